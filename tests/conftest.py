@@ -1,0 +1,25 @@
+"""Shared fixtures: where the real recordings live, and a seeded random generator."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = Path(
+    __import__("os").environ.get("PDR_SHARED_DATA", ROOT.parent / "shared" / "data")
+).resolve()
+
+
+def shared_set(name: str) -> Path:
+    """Path of one real data set in ../shared/data, or skip the test with the reason."""
+    path = SHARED_DATA / name
+    if not path.is_dir():
+        pytest.skip(f"real data set {name!r} not found at {path} (../shared/data is absent on a fresh clone)")
+    return path
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
