@@ -1,0 +1,260 @@
+"""Pre-processing of raw accelerometer/gyro samples for step detection (chapter 3.1, steps 1–2).
+
+Irregular time stamps (phones deliver 100–400 Hz with jitter) and dropped samples (packet
+counters that jump) are normal input. The recording is split into *pieces* at long gaps (never
+interpolated across); inside a piece the samples are linearly interpolated onto a uniform grid at
+an intermediate rate close to the raw rate, low-passed there with a zero-phase Butterworth filter
+(anti-alias, below the target Nyquist frequency) and then sampled onto the target grid
+(default 25 Hz; the chapter says 20–25 Hz is enough).
+
+Outputs: filtered acceleration, the acceleration norm (eq. 6, with the squares the printed text
+lost), the gravity vector tracked by a slower low-pass filter, and the vertical acceleration as
+the projection of the acceleration on the gravity direction (used by p3 and p6, eq. 9 and 12).
+
+Pure numpy/scipy: no file I/O.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import signal as sps
+
+from pipeline.errors import DataError
+
+
+@dataclass(frozen=True)
+class PreprocessParams:
+    """Parameters of :func:`preprocess` (TOML section ``[preprocess]``).
+
+    Attributes
+    ----------
+    target_rate_hz : float
+        Output sampling rate, Hz (chapter 3.1: 20–25 Hz; allowed range 20–25).
+    lowpass_cutoff_hz : float
+        Cut-off of the zero-phase Butterworth low-pass applied to acc and gyro, Hz. Must be below
+        the target Nyquist frequency (anti-alias).
+    lowpass_order : int
+        Butterworth order of that filter (applied forward and backward, so the effective order
+        doubles and the phase is zero).
+    gravity_cutoff_hz : float
+        Cut-off of the low-pass that tracks the gravity vector, Hz (time constant
+        1/(2π·f) ≈ 0.53 s at 0.3 Hz): slow enough to average out steps, fast enough to follow a
+        phone turned in the hand.
+    max_gap_s : float
+        Longest gap between two consecutive raw stamps that is bridged by interpolation, s. A
+        longer gap splits the recording into pieces.
+    gap_factor : float
+        A raw interval longer than ``gap_factor`` × the median interval counts as a gap (dropped
+        samples), reported in the warnings when it is interpolated.
+    min_piece_s : float
+        Pieces shorter than this are dropped (with a warning), s.
+    """
+
+    target_rate_hz: float = 25.0  # Hz
+    lowpass_cutoff_hz: float = 5.0  # Hz
+    lowpass_order: int = 4  # Butterworth order (zero-phase: applied twice)
+    gravity_cutoff_hz: float = 0.3  # Hz
+    max_gap_s: float = 0.5  # s
+    gap_factor: float = 1.5  # × median raw interval
+    min_piece_s: float = 2.0  # s
+
+    def __post_init__(self) -> None:
+        if not (20.0 <= self.target_rate_hz <= 25.0):
+            raise ValueError(f"target_rate_hz must be within 20–25 Hz (chapter 3.1), got {self.target_rate_hz}")
+        if not (0.0 < self.lowpass_cutoff_hz < self.target_rate_hz / 2.0):
+            raise ValueError(
+                f"lowpass_cutoff_hz must be > 0 and below the target Nyquist frequency "
+                f"{self.target_rate_hz / 2.0} Hz, got {self.lowpass_cutoff_hz}"
+            )
+        if not (1 <= int(self.lowpass_order) <= 10):
+            raise ValueError(f"lowpass_order must be 1..10, got {self.lowpass_order}")
+        if not (0.0 < self.gravity_cutoff_hz < self.lowpass_cutoff_hz):
+            raise ValueError(
+                f"gravity_cutoff_hz must be > 0 and below lowpass_cutoff_hz ({self.lowpass_cutoff_hz} Hz), "
+                f"got {self.gravity_cutoff_hz}"
+            )
+        if not self.max_gap_s > 0:
+            raise ValueError(f"max_gap_s must be > 0 s, got {self.max_gap_s}")
+        if not self.gap_factor > 1:
+            raise ValueError(f"gap_factor must be > 1, got {self.gap_factor}")
+        if not self.min_piece_s > 0:
+            raise ValueError(f"min_piece_s must be > 0 s, got {self.min_piece_s}")
+
+
+@dataclass
+class Preprocessed:
+    """Result of :func:`preprocess`; all arrays have the same length n.
+
+    Attributes
+    ----------
+    t_s : (n,) float
+        Time, s, on the recording's own clock; uniform at ``fs_hz`` inside each piece.
+    acc : (n, 3) float
+        Low-passed acceleration including gravity, m/s².
+    gyro : (n, 3) float or None
+        Low-passed angular rate, rad/s (None when the recording has no gyro).
+    norm : (n,) float
+        Acceleration norm sqrt(ax² + ay² + az²), m/s² (eq. 6).
+    gravity : (n, 3) float
+        Gravity vector tracked by the slow low-pass, m/s².
+    vertical : (n,) float
+        Projection of ``acc`` on the gravity direction, m/s² (includes g: ≈ +9.8 at rest).
+    fs_hz : float
+        Sampling rate of the grid, Hz.
+    piece : (n,) int
+        Index (0, 1, …) of the continuous piece a sample belongs to.
+    warnings : list of str
+        What was repaired (interpolated gaps, dropped pieces).
+    """
+
+    t_s: np.ndarray
+    acc: np.ndarray
+    gyro: np.ndarray | None
+    norm: np.ndarray
+    gravity: np.ndarray
+    vertical: np.ndarray
+    fs_hz: float
+    piece: np.ndarray
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def n_pieces(self) -> int:
+        """Number of continuous pieces."""
+        return int(self.piece.max()) + 1 if self.piece.size else 0
+
+
+def _validate(t_s, acc, gyro):
+    t = np.asarray(t_s, dtype=float)
+    a = np.asarray(acc, dtype=float)
+    if t.ndim != 1:
+        raise DataError(f"time stamps must be a 1-D array, got shape {t.shape}")
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] != t.size:
+        raise DataError(f"acceleration must have shape ({t.size}, 3), got {a.shape}")
+    if t.size < 2:
+        raise DataError(f"recording has {t.size} samples; at least a few seconds are needed")
+    if not np.all(np.isfinite(t)):
+        raise DataError("time stamps contain NaN or inf")
+    if not np.all(np.isfinite(a)):
+        raise DataError("acceleration contains NaN or inf values")
+    if np.any(np.diff(t) <= 0):
+        raise DataError("time stamps must be strictly increasing (repair them at ingest)")
+    g = None
+    if gyro is not None:
+        g = np.asarray(gyro, dtype=float)
+        if g.shape != a.shape:
+            raise DataError(f"gyro must have shape {a.shape}, got {g.shape}")
+        if np.all(np.isnan(g)):
+            g = None
+        elif not np.all(np.isfinite(g)):
+            raise DataError("gyro contains NaN or inf values")
+    return t, a, g
+
+
+def _zero_phase_lowpass(x: np.ndarray, fs_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along axis 0 (sosfiltfilt, odd padding, shortened for short x)."""
+    sos = sps.butter(order, cutoff_hz, btype="low", fs=fs_hz, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1) * 4, x.shape[0] - 1)
+    return sps.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=max(padlen, 0))
+
+
+def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> Preprocessed:
+    """Low-pass, resample to a uniform grid, acceleration norm and vertical acceleration.
+
+    Parameters
+    ----------
+    t_s : (m,) array_like
+        Raw time stamps, s, strictly increasing, possibly irregular and with gaps.
+    acc : (m, 3) array_like
+        Raw acceleration including gravity, m/s².
+    gyro : (m, 3) array_like or None
+        Raw angular rate, rad/s (all-NaN counts as absent).
+    params : PreprocessParams
+
+    Returns
+    -------
+    Preprocessed
+        See the class; ``norm`` is eq. 6 (with squares), ``vertical`` the projection on the
+        low-pass gravity direction.
+
+    Raises
+    ------
+    DataError
+        Non-finite values, non-increasing stamps, wrong shapes, or nothing long enough left.
+    """
+    p = params or PreprocessParams()
+    t, a, g = _validate(t_s, acc, gyro)
+    warnings: list[str] = []
+
+    dt = np.diff(t)
+    dt_med = float(np.median(dt))
+    raw_fs = 1.0 / dt_med
+    # Intermediate uniform rate for anti-alias filtering: the raw rate, at least the target rate.
+    fine_fs = max(raw_fs, p.target_rate_hz)
+    gap_thresh = max(p.gap_factor * dt_med, 1.0 / p.target_rate_hz * 0.5)
+    long_gap = dt > p.max_gap_s
+    short_gap = (dt > gap_thresh) & ~long_gap
+    if short_gap.any():
+        missing = float(np.sum(dt[short_gap] - dt_med))
+        warnings.append(
+            f"interpolated {int(short_gap.sum())} short gaps (longest {dt[short_gap].max():.3f} s, "
+            f"about {missing:.2f} s of missing samples in total)"
+        )
+    cuts = np.flatnonzero(long_gap) + 1
+    bounds = np.concatenate([[0], cuts, [t.size]])
+    if cuts.size:
+        warnings.append(
+            f"split the recording at {cuts.size} gaps longer than {p.max_gap_s} s "
+            f"(longest {dt[long_gap].max():.2f} s); not interpolated across"
+        )
+
+    out_t, out_a, out_g, out_grav, out_piece = [], [], [], [], []
+    dropped = 0
+    k = 0
+    for i0, i1 in zip(bounds[:-1], bounds[1:]):
+        tp = t[i0:i1]
+        if tp.size < 2 or tp[-1] - tp[0] < p.min_piece_s:
+            dropped += 1
+            continue
+        n_fine = int(np.floor((tp[-1] - tp[0]) * fine_fs)) + 1
+        t_fine = tp[0] + np.arange(n_fine) / fine_fs
+        a_fine = np.column_stack([np.interp(t_fine, tp, a[i0:i1, j]) for j in range(3)])
+        a_filt = _zero_phase_lowpass(a_fine, fine_fs, p.lowpass_cutoff_hz, p.lowpass_order)
+        n_out = int(np.floor((tp[-1] - tp[0]) * p.target_rate_hz + 1e-9)) + 1
+        t_out = tp[0] + np.arange(n_out) / p.target_rate_hz
+        a_out = np.column_stack([np.interp(t_out, t_fine, a_filt[:, j]) for j in range(3)])
+        grav = _zero_phase_lowpass(a_out, p.target_rate_hz, p.gravity_cutoff_hz, 2)
+        out_t.append(t_out)
+        out_a.append(a_out)
+        out_grav.append(grav)
+        out_piece.append(np.full(n_out, k, dtype=int))
+        if g is not None:
+            g_fine = np.column_stack([np.interp(t_fine, tp, g[i0:i1, j]) for j in range(3)])
+            g_filt = _zero_phase_lowpass(g_fine, fine_fs, p.lowpass_cutoff_hz, p.lowpass_order)
+            out_g.append(np.column_stack([np.interp(t_out, t_fine, g_filt[:, j]) for j in range(3)]))
+        k += 1
+    if dropped:
+        warnings.append(f"dropped {dropped} pieces shorter than {p.min_piece_s} s between long gaps")
+    if k == 0:
+        raise DataError(
+            f"no continuous piece of at least {p.min_piece_s} s (recording spans {t[-1] - t[0]:.2f} s "
+            f"with {cuts.size} gaps longer than {p.max_gap_s} s)"
+        )
+    t_all = np.concatenate(out_t)
+    a_all = np.vstack(out_a)
+    grav_all = np.vstack(out_grav)
+    norm = np.sqrt(np.sum(a_all**2, axis=1))  # eq. 6 (with the squares the printed text lost)
+    gnorm = np.sqrt(np.sum(grav_all**2, axis=1))
+    gnorm = np.where(gnorm > 1e-9, gnorm, 1.0)
+    vertical = np.sum(a_all * grav_all, axis=1) / gnorm  # a_v = a · ĝ
+    return Preprocessed(
+        t_s=t_all,
+        acc=a_all,
+        gyro=np.vstack(out_g) if g is not None else None,
+        norm=norm,
+        gravity=grav_all,
+        vertical=vertical,
+        fs_hz=float(p.target_rate_hz),
+        piece=np.concatenate(out_piece),
+        warnings=warnings,
+    )

@@ -1,0 +1,555 @@
+"""Step detection from the acceleration norm (chapter 3.1, steps 3–4), step patterns p1…p6
+(eq. 7–12), step-event scoring, and a numpy oracle of the step-length maths (eq. 13–16).
+
+Detection (3.1 step 3): a step starts at an upward crossing of the norm through the crossing
+level ("g-crossing") that is followed by a rise rate and a peak height above limits, and that comes
+long enough after the previous accepted crossing. Step 4: the step ends at the next start, or
+``max_step_duration_s`` after its start, whichever is first; steps never span two pieces.
+
+The crossing level. A phone's static norm is rarely 9.81 m/s² (scale-factor and offset errors
+of a few percent, local gravity), and a fixed 9.81 then sits high or low on the step waveform,
+where it misses or doubles crossings. The default level is therefore the recording's own: a
+centred running mean of the norm (``level_mode = "running_mean"``), which follows both the sensor's
+static norm and the walk's own mean (the norm's mean while walking exceeds the static norm a
+little). ``"stationary"`` uses the median norm of the recording's stationary parts (falls back
+to the piece mean), ``"mean"`` the mean norm of each piece, ``"fixed"`` a constant.
+
+The rise-rate and peak-height limits are absolute floors (m/s³, m/s²) combined with limits
+relative to the local signal amplitude (robust standard deviation of the norm around the step),
+so that they scale with placement (hand, pocket, belt) and with sensor scale. The minimum time
+between crossings is cadence-aware: an absolute floor, raised to a fraction of the local median
+step interval measured in a first pass.
+
+Pure numpy/scipy: no file I/O.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy import ndimage
+
+from pipeline.signal.preprocess import Preprocessed
+
+G0 = 9.80665  # m/s², standard gravity
+
+LEVEL_MODES = ("running_mean", "mean", "stationary", "fixed")
+PATTERNS = ("p1", "p2", "p3", "p4", "p5", "p6")
+Q_VALUES = (1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0)
+
+
+@dataclass(frozen=True)
+class StepParams:
+    """Parameters of :func:`detect_steps` (TOML section ``[steps]``).
+
+    Attributes
+    ----------
+    level_mode : str
+        Crossing level: ``running_mean`` (default), ``mean``, ``stationary`` or ``fixed``.
+    level_window_s : float
+        Length of the centred running mean for ``running_mean``, s (a few step periods).
+    level_fixed_mps2 : float
+        Level for ``fixed``, m/s² (9.80665 is the chapter's plain g-crossing).
+    stationary_std_mps2 : float
+        A 1 s window whose norm standard deviation is below this is stationary, m/s²
+        (``stationary`` mode; also used to find the static norm reported as diagnostics).
+    min_peak_height_mps2 : float
+        Absolute floor of the peak height above the crossing level, m/s².
+    peak_height_rel : float
+        Peak height must also exceed this × the local robust amplitude (standard deviation of the
+        norm over ``amplitude_window_s``), dimensionless.
+    min_rise_rate_mps3 : float
+        Absolute floor of the largest rise rate of the norm between the crossing and the peak, m/s³.
+    rise_rate_rel : float
+        Rise rate must also exceed this × local amplitude × 2π·(1 / 1 s), i.e. relative to the
+        slope of a 1 Hz sine of the local amplitude, dimensionless.
+    amplitude_window_s : float
+        Window of the local amplitude estimate, s.
+    peak_search_s : float
+        The peak is searched up to the next downward crossing, at most this long after the
+        upward crossing, s.
+    min_step_interval_s : float
+        Absolute minimum time between accepted crossings, s (≈ 0.25 s: 4 steps/s, a sprint).
+    cadence_fraction : float
+        The minimum interval is raised to this × the local median step interval (from a first
+        pass), dimensionless; 0 disables the cadence-aware interval.
+    cadence_window_s : float
+        Window over which the local median step interval is taken, s.
+    max_step_duration_s : float
+        Maximum duration of a step, s (chapter 3.1 step 4).
+    """
+
+    level_mode: str = "running_mean"
+    level_window_s: float = 2.0  # s
+    level_fixed_mps2: float = G0  # m/s²
+    stationary_std_mps2: float = 0.15  # m/s²
+    min_peak_height_mps2: float = 0.3  # m/s²
+    peak_height_rel: float = 0.3  # × local std of the norm
+    min_rise_rate_mps3: float = 1.0  # m/s³
+    rise_rate_rel: float = 0.0  # × local std × 2π /s
+    amplitude_window_s: float = 4.0  # s
+    peak_search_s: float = 0.5  # s
+    min_step_interval_s: float = 0.25  # s
+    cadence_fraction: float = 0.6  # × local median step interval
+    cadence_window_s: float = 10.0  # s
+    max_step_duration_s: float = 1.0  # s
+
+    def __post_init__(self) -> None:
+        if self.level_mode not in LEVEL_MODES:
+            raise ValueError(f"level_mode must be one of {LEVEL_MODES}, got {self.level_mode!r}")
+        positive = {
+            "level_window_s": self.level_window_s,
+            "level_fixed_mps2": self.level_fixed_mps2,
+            "stationary_std_mps2": self.stationary_std_mps2,
+            "amplitude_window_s": self.amplitude_window_s,
+            "peak_search_s": self.peak_search_s,
+            "min_step_interval_s": self.min_step_interval_s,
+            "cadence_window_s": self.cadence_window_s,
+            "max_step_duration_s": self.max_step_duration_s,
+        }
+        for name, value in positive.items():
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value}")
+        for name in ("min_peak_height_mps2", "peak_height_rel", "min_rise_rate_mps3", "rise_rate_rel"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not (0.0 <= self.cadence_fraction < 1.0):
+            raise ValueError(f"cadence_fraction must be in [0, 1), got {self.cadence_fraction}")
+        if self.max_step_duration_s <= self.min_step_interval_s:
+            raise ValueError(
+                f"max_step_duration_s ({self.max_step_duration_s} s) must exceed "
+                f"min_step_interval_s ({self.min_step_interval_s} s)"
+            )
+
+
+STEP_COLUMNS = (
+    "step_index", "t_start_s", "t_end_s", "p1", "p2", "p3", "p4", "p5", "p6",
+    "piece", "level_mps2", "peak_height_mps2", "rise_rate_mps3",
+)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean over n samples, edges by reflection."""
+    n = max(1, min(int(n), x.size))
+    return ndimage.uniform_filter1d(x, size=n, mode="reflect")
+
+
+def _moving_std(x: np.ndarray, n: int) -> np.ndarray:
+    m = _moving_mean(x, n)
+    m2 = _moving_mean(x * x, n)
+    return np.sqrt(np.maximum(m2 - m * m, 0.0))
+
+
+def stationary_mask(norm: np.ndarray, fs_hz: float, std_thresh_mps2: float, window_s: float = 1.0) -> np.ndarray:
+    """Samples whose surrounding ``window_s`` of norm has a standard deviation below the threshold.
+
+    Parameters
+    ----------
+    norm : (n,) acceleration norm, m/s²
+    fs_hz : sampling rate, Hz
+    std_thresh_mps2 : threshold on the moving standard deviation, m/s²
+    window_s : window length, s
+
+    Returns
+    -------
+    (n,) bool
+    """
+    return _moving_std(np.asarray(norm, float), int(round(window_s * fs_hz))) < std_thresh_mps2
+
+
+def crossing_level(norm: np.ndarray, fs_hz: float, params: StepParams) -> np.ndarray:
+    """Crossing level of one continuous piece, m/s², per sample (see the module docstring)."""
+    x = np.asarray(norm, float)
+    if params.level_mode == "fixed":
+        return np.full(x.size, params.level_fixed_mps2)
+    if params.level_mode == "mean":
+        return np.full(x.size, float(np.mean(x)))
+    if params.level_mode == "stationary":
+        still = stationary_mask(x, fs_hz, params.stationary_std_mps2)
+        if still.sum() >= fs_hz:  # at least 1 s of standing
+            return np.full(x.size, float(np.median(x[still])))
+        return np.full(x.size, float(np.mean(x)))
+    return _moving_mean(x, int(round(params.level_window_s * fs_hz)))
+
+
+def _upward_crossings(x: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """Indices i with x[i-1] < level[i-1] and x[i] >= level[i]."""
+    d = x - level
+    return np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0)) + 1
+
+
+def _candidates(x, level, amp, fs, p: StepParams):
+    """Upward crossings with their sub-sample time offset, peak height and rise rate."""
+    d = x - level
+    idx = _upward_crossings(x, level)
+    n = x.size
+    search = max(2, int(round(p.peak_search_s * fs)))
+    slope = np.gradient(x) * fs  # m/s³
+    frac = np.zeros(idx.size)
+    heights = np.zeros(idx.size)
+    rises = np.zeros(idx.size)
+    for k, i in enumerate(idx):
+        d0, d1 = d[i - 1], d[i]
+        frac[k] = d0 / (d0 - d1) if d1 != d0 else 0.0  # linear interpolation of the crossing
+        j_end = min(n, i + search)
+        seg = d[i:j_end]
+        below = np.flatnonzero(seg < 0)
+        stop = below[0] if below.size else seg.size
+        stop = max(stop, 1)
+        j_peak = int(np.argmax(seg[:stop]))
+        heights[k] = seg[j_peak]
+        rises[k] = float(np.max(slope[i - 1 : i + j_peak + 1]))
+    ok = (heights >= np.maximum(p.min_peak_height_mps2, p.peak_height_rel * amp[idx])) & (
+        rises >= np.maximum(p.min_rise_rate_mps3, p.rise_rate_rel * amp[idx] * 2 * np.pi)
+    )
+    return idx, frac, heights, rises, ok
+
+
+def _select(times: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
+    """Greedy selection: keep a crossing when it is at least min_interval after the last kept one."""
+    keep = np.zeros(times.size, bool)
+    last = -np.inf
+    for k, t in enumerate(times):
+        if t - last >= min_interval[k]:
+            keep[k] = True
+            last = t
+    return keep
+
+
+def _local_median_interval(t_kept: np.ndarray, t_query: np.ndarray, window_s: float, max_s: float) -> np.ndarray:
+    """Median of the step intervals (shorter than max_s) whose midpoints lie within ±window/2."""
+    if t_kept.size < 3:
+        return np.full(t_query.size, np.nan)
+    iv = np.diff(t_kept)
+    mid = t_kept[:-1] + iv / 2
+    good = iv < max_s
+    iv, mid = iv[good], mid[good]
+    out = np.full(t_query.size, np.nan)
+    if iv.size == 0:
+        return out
+    lo = np.searchsorted(mid, t_query - window_s / 2)
+    hi = np.searchsorted(mid, t_query + window_s / 2)
+    for k in range(t_query.size):
+        if hi[k] - lo[k] >= 3:
+            out[k] = np.median(iv[lo[k] : hi[k]])
+    return out
+
+
+# --------------------------------------------------------------------------- detection
+
+
+def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None = None):
+    """Step starts in one continuous, uniformly sampled piece of the acceleration norm.
+
+    Parameters
+    ----------
+    norm : (n,) acceleration norm, m/s² (eq. 6), uniform at fs_hz
+    fs_hz : sampling rate, Hz
+    params : StepParams
+
+    Returns
+    -------
+    dict of arrays (one entry per step): ``t_offset_s`` start time from the first sample, s
+    (sub-sample, linear interpolation of the crossing); ``index`` sample index at or just after the
+    crossing; ``level_mps2``; ``peak_height_mps2``; ``rise_rate_mps3``.
+    """
+    p = params or StepParams()
+    x = np.asarray(norm, float)
+    empty = {k: np.zeros(0) for k in ("t_offset_s", "level_mps2", "peak_height_mps2", "rise_rate_mps3")}
+    empty["index"] = np.zeros(0, int)
+    if x.size < 3:
+        return empty
+    level = crossing_level(x, fs_hz, p)
+    amp = _moving_std(x, int(round(p.amplitude_window_s * fs_hz)))
+    idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, p)
+    idx, frac, heights, rises = idx[ok], frac[ok], heights[ok], rises[ok]
+    times = (idx - 1 + frac) / fs_hz
+    # pass 1: absolute minimum interval (3.1 step 3)
+    keep = _select(times, np.full(times.size, p.min_step_interval_s))
+    if p.cadence_fraction > 0 and keep.sum() >= 3:
+        # pass 2: cadence-aware minimum interval
+        med = _local_median_interval(times[keep], times, p.cadence_window_s, p.max_step_duration_s)
+        min_iv = np.where(np.isfinite(med), np.maximum(p.min_step_interval_s, p.cadence_fraction * med),
+                          p.min_step_interval_s)
+        # where several candidates compete inside one interval, prefer the one with the larger peak:
+        keep = _select_best(times, heights, min_iv)
+    return {
+        "t_offset_s": times[keep],
+        "index": idx[keep],
+        "level_mps2": level[idx[keep]],
+        "peak_height_mps2": heights[keep],
+        "rise_rate_mps3": rises[keep],
+    }
+
+
+def _select_best(times: np.ndarray, heights: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
+    """Keep crossings at least min_interval apart, resolving conflicts in favour of higher peaks.
+
+    Candidates are visited from the highest peak down; one is kept when no already kept
+    crossing lies within its minimum interval on either side.
+    """
+    order = np.argsort(-heights, kind="stable")
+    keep = np.zeros(times.size, bool)
+    kept_t: list[float] = []
+    for k in order:
+        t = times[k]
+        pos = np.searchsorted(kept_t, t)
+        if pos > 0 and t - kept_t[pos - 1] < min_interval[k]:
+            continue
+        if pos < len(kept_t) and kept_t[pos] - t < min_interval[k]:
+            continue
+        kept_t.insert(pos, t)
+        keep[k] = True
+    return keep
+
+
+def step_patterns(norm: np.ndarray, vertical: np.ndarray, fs_hz: float, i0: int, i1: int,
+                  t_start_s: float, t_end_s: float, g_mps2: float) -> tuple[float, ...]:
+    """Patterns p1…p6 of one step over samples i0 ≤ i < i1 (eq. 7–12).
+
+    Parameters
+    ----------
+    norm, vertical : (n,) acceleration norm and vertical acceleration, m/s²
+    fs_hz : sampling rate, Hz (the integral of eq. 10 is a rectangle sum, dt = 1/fs)
+    i0, i1 : sample range of the step, t_s ≤ t < t_e
+    t_start_s, t_end_s : step start and end, s
+    g_mps2 : local gravity subtracted in eq. 10, m/s² (the crossing level)
+
+    Returns
+    -------
+    (p1 1/s, p2 (m/s²)², p3 (m/s²)², p4 m/s, p5 m/s², p6 m/s²)
+    """
+    an = norm[i0:i1]
+    av = vertical[i0:i1]
+    p1 = 1.0 / (t_end_s - t_start_s)  # eq. 7
+    if an.size == 0:
+        return p1, np.nan, np.nan, np.nan, np.nan, np.nan
+    p2 = float(np.var(an))  # eq. 8
+    p3 = float(np.var(av))  # eq. 9
+    p4 = float(np.sum(np.abs(an - g_mps2)) / fs_hz)  # eq. 10
+    p5 = float(np.max(an) - np.min(an))  # eq. 11
+    p6 = float(np.max(av) - np.min(av))  # eq. 12
+    return p1, p2, p3, p4, p5, p6
+
+
+def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.DataFrame:
+    """Detect steps and compute their patterns p1…p6 over a whole pre-processed recording.
+
+    Parameters
+    ----------
+    pre : Preprocessed
+        Output of :func:`pipeline.signal.preprocess.preprocess`.
+    params : StepParams
+
+    Returns
+    -------
+    DataFrame, one row per step, columns:
+    step_index (0-based, over the recording), t_start_s and t_end_s (s, recording clock; end =
+    next start or start + max_step_duration_s, never beyond the piece), p1 (1/s), p2 and p3
+    ((m/s²)²), p4 (m/s), p5 and p6 (m/s²), piece, level_mps2 (crossing level used, also the g
+    of eq. 10), peak_height_mps2 (above the level), rise_rate_mps3.
+    """
+    p = params or StepParams()
+    rows = []
+    for k in np.unique(pre.piece):
+        sel = np.flatnonzero(pre.piece == k)
+        x = pre.norm[sel]
+        v = pre.vertical[sel]
+        t = pre.t_s[sel]
+        fs = pre.fs_hz
+        found = detect_step_starts(x, fs, p)
+        starts = t[0] + found["t_offset_s"]
+        piece_end = t[-1] + 1.0 / fs
+        for j in range(starts.size):
+            ts = float(starts[j])
+            nxt = float(starts[j + 1]) if j + 1 < starts.size else np.inf
+            te = min(nxt, ts + p.max_step_duration_s, piece_end)  # 3.1 step 4
+            i0 = int(np.ceil((ts - t[0]) * fs - 1e-9))
+            i1 = int(np.ceil((te - t[0]) * fs - 1e-9))
+            i1 = max(i1, i0 + 1)
+            g_level = float(found["level_mps2"][j])
+            pats = step_patterns(x, v, fs, i0, min(i1, x.size), ts, te, g_level)
+            rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_mps2"][j]),
+                         float(found["rise_rate_mps3"][j])))
+    df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
+    df.insert(0, "step_index", np.arange(len(df), dtype=int))
+    return df
+
+
+# --------------------------------------------------------------------------- scoring
+
+
+def match_events(detected_t, reference_t, tolerance_s: float, offset_s: float = 0.0) -> dict:
+    """One-to-one matching of detected step times to reference step events.
+
+    Detected times are shifted by ``-offset_s`` (the constant lag of the detector's step start
+    behind the reference event) and matched greedily in order of increasing time difference,
+    each detection and each reference used once, only pairs within ``tolerance_s``.
+
+    Parameters
+    ----------
+    detected_t, reference_t : array_like, s
+    tolerance_s : float, s
+    offset_s : float, s (detected ≈ reference + offset_s)
+
+    Returns
+    -------
+    dict with precision, recall, f1 (fractions), n_detected, n_reference, n_matched,
+    mean_abs_timing_error_s and mean_timing_error_s (detected − offset − reference over matched
+    pairs, s), median_offset_s (median raw detected − reference over matched pairs, s).
+    """
+    if tolerance_s <= 0:
+        raise ValueError(f"tolerance_s must be > 0, got {tolerance_s}")
+    d = np.sort(np.asarray(detected_t, float)) - offset_s
+    r = np.sort(np.asarray(reference_t, float))
+    pairs = []
+    if d.size and r.size:
+        # candidate pairs within tolerance (two-pointer over sorted arrays)
+        lo = np.searchsorted(r, d - tolerance_s, side="left")
+        hi = np.searchsorted(r, d + tolerance_s, side="right")
+        for i in range(d.size):
+            for j in range(lo[i], hi[i]):
+                pairs.append((abs(d[i] - r[j]), i, j))
+    pairs.sort()
+    used_d = np.zeros(d.size, bool)
+    used_r = np.zeros(r.size, bool)
+    err = []
+    for _, i, j in pairs:
+        if not used_d[i] and not used_r[j]:
+            used_d[i] = used_r[j] = True
+            err.append(d[i] - r[j])
+    m = len(err)
+    err = np.asarray(err)
+    precision = m / d.size if d.size else float("nan")
+    recall = m / r.size if r.size else float("nan")
+    f1 = 2 * precision * recall / (precision + recall) if m else 0.0
+    return {
+        "precision": precision,
+        "recall": recall,
+        "f1": f1,
+        "n_detected": int(d.size),
+        "n_reference": int(r.size),
+        "n_matched": m,
+        "mean_abs_timing_error_s": float(np.mean(np.abs(err))) if m else float("nan"),
+        "mean_timing_error_s": float(np.mean(err)) if m else float("nan"),
+        "median_offset_s": float(np.median(err) + offset_s) if m else float("nan"),
+    }
+
+
+def estimate_offset(detected_t, reference_t, max_offset_s: float = 0.5) -> float:
+    """Constant lag of detections behind reference events, s: median of (nearest detection − event).
+
+    Each reference event is paired with its nearest detection; pairs farther than max_offset_s are
+    ignored. Returns NaN when nothing pairs.
+    """
+    d = np.sort(np.asarray(detected_t, float))
+    r = np.asarray(reference_t, float)
+    if d.size == 0 or r.size == 0:
+        return float("nan")
+    pos = np.clip(np.searchsorted(d, r), 1, d.size - 1) if d.size > 1 else np.zeros(r.size, int)
+    cand = np.stack([d[np.maximum(pos - 1, 0)], d[pos]])
+    diffs = cand - r
+    best = diffs[np.argmin(np.abs(diffs), axis=0), np.arange(r.size)]
+    best = best[np.abs(best) <= max_offset_s]
+    return float(np.median(best)) if best.size else float("nan")
+
+
+# --------------------------------------------------------------------------- step-length oracle
+
+
+def fit_K(sum_pq_per_walk, distance_per_walk) -> float:
+    """Scaling factor of the step-length model (eq. 14, for walks of unequal length).
+
+    K = Σ_i s_i / Σ_i Σ_k p(k_i)^q; with n_w equal walks of length s_w this is eq. 14 exactly.
+
+    Parameters
+    ----------
+    sum_pq_per_walk : (n_w,) Σ_k p^q of each walk (unit of p to the power q)
+    distance_per_walk : (n_w,) known distance s_i of each walk, m
+
+    Returns
+    -------
+    K, m per (unit of p)^q
+    """
+    s = np.asarray(sum_pq_per_walk, float)
+    d = np.asarray(distance_per_walk, float)
+    if s.shape != d.shape or s.size == 0:
+        raise ValueError("sum_pq_per_walk and distance_per_walk must be non-empty and of equal length")
+    den = s.sum()
+    if not den > 0:
+        raise ValueError("the sum of p^q over all walks must be > 0")
+    return float(d.sum() / den)  # eq. 14
+
+
+def estimate_distance(K: float, sum_pq_per_walk) -> np.ndarray:
+    """Distance estimate of each walk, m (eq. 15): ŝ_i = K Σ_k p(k_i)^q."""
+    return K * np.asarray(sum_pq_per_walk, float)  # eq. 15
+
+
+def relative_error(estimated_m, true_m) -> float:
+    """Accumulated relative distance error (eq. 16, for unequal walks: Σ|ŝ_i − s_i| / Σ s_i)."""
+    e = np.asarray(estimated_m, float)
+    s = np.asarray(true_m, float)
+    return float(np.sum(np.abs(e - s)) / np.sum(s))  # eq. 16
+
+
+def loo_estimates(sum_pq_per_walk, distance_per_walk) -> np.ndarray:
+    """Leave-one-walk-out distance estimates, m: walk i predicted with K fitted on the others.
+
+    Returns NaN for every walk when there is only one walk.
+    """
+    s = np.asarray(sum_pq_per_walk, float)
+    d = np.asarray(distance_per_walk, float)
+    out = np.full(s.size, np.nan)
+    if s.size < 2:
+        return out
+    for i in range(s.size):
+        m = np.arange(s.size) != i
+        out[i] = fit_K(s[m], d[m]) * s[i]  # eq. 14 without walk i, then eq. 15
+    return out
+
+
+def step_sums(steps: pd.DataFrame, pattern: str, q: float) -> float:
+    """Σ_k p(k)^q over the steps of one walk (rows with NaN pattern are skipped)."""
+    if pattern not in PATTERNS:
+        raise ValueError(f"pattern must be one of {PATTERNS}, got {pattern!r}")
+    v = steps[pattern].to_numpy(float)
+    v = v[np.isfinite(v)]
+    return float(np.sum(np.power(np.maximum(v, 0.0), q)))
+
+
+def rank_models(walk_steps: dict, distances: dict, groups: dict | None = None) -> pd.DataFrame:
+    """Fit and rank every (pattern, q) model per calibration group (numpy oracle of sql/).
+
+    Parameters
+    ----------
+    walk_steps : {walk_id: steps DataFrame of that walk (patterns p1…p6)}
+    distances : {walk_id: known distance, m}
+    groups : {walk_id: calibration group}; default one group "all"
+
+    Returns
+    -------
+    DataFrame calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo, rank
+    (1 = lowest leave-one-out error within the group).
+    """
+    groups = groups or {w: "all" for w in walk_steps}
+    rows = []
+    for grp in sorted(set(groups.values())):
+        walks = [w for w in walk_steps if groups[w] == grp and w in distances]
+        if not walks:
+            continue
+        dist = np.array([distances[w] for w in walks], float)
+        for pat in PATTERNS:
+            for q in Q_VALUES:
+                sums = np.array([step_sums(walk_steps[w], pat, q) for w in walks])
+                K = fit_K(sums, dist)
+                ins = relative_error(estimate_distance(K, sums), dist)
+                loo = loo_estimates(sums, dist)
+                rows.append((grp, pat, q, K, ins, relative_error(loo, dist) if len(walks) > 1 else np.nan))
+    df = pd.DataFrame(rows, columns=["calibration_group", "pattern", "q", "K", "rel_error_in_sample", "rel_error_loo"])
+    df["rank"] = df.groupby("calibration_group")["rel_error_loo"].rank(method="first").astype("Int64")
+    return df.sort_values(["calibration_group", "rank"]).reset_index(drop=True)
