@@ -1,0 +1,103 @@
+"""Closure error and U-turn angle of the PDR heading on the IPOL out-and-back walks.
+
+Reads the raw IPOL files directly (tiny reader, no dependency on the pipeline's ingest): 100 Hz
+Xsens MTw at L5, tab separated, line 1 a comment, line 2 the header; time = PacketCounter / 100
+(dropped packets are missing rows, so the real time stamps are used, never the row index).
+
+Step times are the *reference* footstep events of the json (start packet of each foot event,
+both feet merged); the step length is 20 m / n_steps (the step detector and the step-length model
+are other stages). The heading is pipeline.signal.heading.step_headings (eq. 17-18), the track
+eq. 19. Printed per trial: closure error |end − start| / 20 m and the measured turn (mean heading
+of the steps after the U-turn minus the steps before it).
+
+Usage: python bench/eval_pdr.py [N_TRIALS] [--data DIR] [--bias-mode interpolate|first|mean|none]
+       N_TRIALS = 0 (default) means all trials.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pipeline.signal.heading import HeadingParams, closure_error, propagate, step_headings  # noqa: E402
+
+FS_HZ = 100.0
+WALKED_M = 20.0
+
+
+def read_trial(txt: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """t_s (s), acc (n,3) m/s^2, gyro (n,3) rad/s and the json metadata of one IPOL trial."""
+    data = np.loadtxt(txt, delimiter="\t", skiprows=2, usecols=range(7))
+    keep = np.concatenate([[True], np.diff(data[:, 0]) > 0])  # a repeated PacketCounter: keep the first
+    if not keep.all():
+        print(f"note: {txt.name}: dropped {int((~keep).sum())} row(s) with a repeated/decreasing PacketCounter", file=sys.stderr)
+    data = data[keep]
+    t_s = data[:, 0] / FS_HZ
+    meta = json.loads(txt.with_name(txt.name.replace("_lb.txt", ".json")).read_text())
+    return t_s, data[:, 1:4], data[:, 4:7], meta
+
+
+def reference_steps(meta: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Step start / end times (s): start packets of both feet's events, merged and sorted."""
+    starts = np.sort([ev[0] for ev in meta["LeftFootEvents"] + meta["RightFootEvents"]]).astype(float)
+    ends = np.append(starts[1:], max(meta["TrialBoundaries"][1], starts[-1] + 1))
+    return starts / FS_HZ, ends / FS_HZ
+
+
+def evaluate(txt: Path, params: HeadingParams) -> dict:
+    t_s, acc, gyro, meta = read_trial(txt)
+    ts, te = reference_steps(meta)
+    res = step_headings(t_s, acc, gyro, FS_HZ, ts, te, 0.0, params)
+    ds = np.full(ts.size, WALKED_M / ts.size)
+    x, y = propagate(ds, res.heading_rad)
+    u0, u1 = (b / FS_HZ for b in meta["UTurnBoundaries"])
+    before = res.heading_rad[te <= u0]
+    after = res.heading_rad[ts >= u1]
+    turn = np.degrees(after.mean() - before.mean()) if before.size and after.size else np.nan
+    n_expected = int(t_s[-1] * FS_HZ - t_s[0] * FS_HZ) + 1
+    return {
+        "trial": txt.name.replace("_lb.txt", ""),
+        "closure_pct": 100 * closure_error(x, y, WALKED_M),
+        "turn_deg": turn,
+        "n_steps": ts.size,
+        "dropped_pct": 100 * (1 - t_s.size / n_expected),
+        "stationary_pct": 100 * res.stationary_fraction,
+        "bias_deg_s": np.degrees(res.bias_vertical_rad_s),
+        "tilt_deg": res.tilt_deg,
+        "warn": "; ".join(res.warnings),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("n_trials", nargs="?", type=int, default=0, help="number of trials (0 = all)")
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "ipol-gait" / "GaitData")
+    ap.add_argument("--bias-mode", default=HeadingParams().bias_mode)
+    ap.add_argument("--integration", default=HeadingParams().integration)
+    args = ap.parse_args()
+    files = sorted(args.data.glob("*_lb.txt"), key=lambda p: [int(v) for v in p.name[:-7].split("-")])
+    if args.n_trials > 0:
+        files = files[: args.n_trials]
+    if not files:
+        sys.exit(f"no *_lb.txt files in {args.data}")
+    params = HeadingParams(bias_mode=args.bias_mode, integration=args.integration)
+    rows = [evaluate(f, params) for f in files]
+    print(f"{'trial':>6} {'closure%':>9} {'turn°':>8} {'steps':>5} {'drop%':>6} {'still%':>6} {'bias°/s':>8} {'tilt°':>6}  warnings")
+    for r in rows:
+        print(f"{r['trial']:>6} {r['closure_pct']:9.2f} {r['turn_deg']:8.1f} {r['n_steps']:5d} {r['dropped_pct']:6.1f} "
+              f"{r['stationary_pct']:6.1f} {r['bias_deg_s']:8.3f} {r['tilt_deg']:6.1f}  {r['warn']}")
+    c = np.array([r["closure_pct"] for r in rows])
+    t = np.array([r["turn_deg"] for r in rows])
+    print(f"\n{len(rows)} trials, bias_mode={params.bias_mode}: median closure error {np.median(c):.2f} % of {WALKED_M:g} m "
+          f"(p75 {np.percentile(c, 75):.2f} %, max {c.max():.2f} %); median |turn| {np.nanmedian(np.abs(t)):.1f} deg "
+          f"(median |turn|-180 = {np.nanmedian(np.abs(t)) - 180:+.1f} deg)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,227 @@
+"""Every tunable parameter, loaded from an optional ``pdr-batch.toml``.
+
+Each stage owns one frozen dataclass of its parameters (units in the field names, defaults
+documented beside the field). This module composes them: one TOML table per dataclass, e.g.
+
+.. code-block:: toml
+
+    [steps]
+    min_step_interval_s = 0.3
+
+    [run]
+    jobs = 2
+
+Unknown tables or keys are an error (a typo must not be ignored silently). The effective
+configuration — defaults merged with the file — is serialised canonically and hashed; the hash is
+stored with every run and decides, with the file hashes, which recordings must be re-processed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import json
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class IngestParams:
+    """How raw files are checked at ingest.
+
+    Attributes
+    ----------
+    min_duration_s : float
+        A recording shorter than this (s) fails: nothing downstream can be trusted on it.
+    min_samples : int
+        A recording with fewer samples fails.
+    max_out_of_order_fraction : float
+        Out-of-order time stamps up to this fraction of the rows are sorted (with a warning);
+        more means the time column is not a clock and the recording fails.
+    max_duplicate_fraction : float
+        Duplicate time stamps up to this fraction are dropped, keeping the first (with a warning).
+    acc_norm_range_ms2 : tuple[float, float]
+        Plausible range (m/s²) of the median acceleration norm; outside it the declared unit is
+        taken to be wrong and the recording fails with a suggested unit.
+    max_gyro_rad_s : float
+        A 99th-percentile gyro magnitude above this (rad/s) means deg/s was declared as rad/s.
+    """
+
+    min_duration_s: float = 2.0
+    min_samples: int = 20
+    max_out_of_order_fraction: float = 0.01
+    max_duplicate_fraction: float = 0.01
+    acc_norm_range_ms2: tuple[float, float] = (4.0, 20.0)
+    max_gyro_rad_s: float = 35.0
+
+
+@dataclass(frozen=True)
+class RunParams:
+    """How a run is executed.
+
+    Attributes
+    ----------
+    jobs : int
+        Worker processes for the per-recording stage; 0 = number of CPU cores.
+    report_sample_recordings : int
+        How many recordings get a per-recording figure in the reports.
+    """
+
+    jobs: int = 0
+    report_sample_recordings: int = 6
+
+
+#: TOML table name -> "module:DataclassName". The stage modules own their parameter classes.
+SECTIONS: dict[str, str] = {
+    "ingest": "pipeline.config:IngestParams",
+    "run": "pipeline.config:RunParams",
+    "preprocess": "pipeline.signal.preprocess:PreprocessParams",
+    "steps": "pipeline.signal.steps:StepParams",
+    "heading": "pipeline.signal.heading:HeadingParams",
+    "allan": "pipeline.signal.allan:AllanParams",
+    "windows": "pipeline.signal.features:WindowParams",
+    "classify": "pipeline.classify:ClassifyParams",
+}
+
+
+def _load_class(spec: str) -> type:
+    module_name, cls_name = spec.split(":")
+    module = importlib.import_module(module_name)
+    return getattr(module, cls_name)
+
+
+def _coerce(section: str, f: dataclasses.Field, value: Any) -> Any:
+    """Coerce a TOML value to the dataclass field's declared type, or raise ConfigError."""
+    where = f"[{section}] {f.name}"
+    default = f.default if f.default is not dataclasses.MISSING else None
+    kind = type(default) if default is not None else None
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be a whole number, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where} must be a list, got {value!r}")
+        if default and isinstance(default[0], float):
+            try:
+                return tuple(float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{where} must be a list of numbers, got {value!r}") from None
+        return tuple(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be text, got {value!r}")
+        return value
+    if kind is None:
+        return value
+    return value
+
+
+@dataclass(frozen=True)
+class Config:
+    """The effective configuration: one parameter object per section."""
+
+    sections: dict[str, Any] = field(default_factory=dict)
+    source: str = "defaults"
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self.__dict__["sections"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict of every effective value (for storage and hashing)."""
+        return {name: dataclasses.asdict(obj) for name, obj in sorted(self.sections.items())}
+
+    def to_json(self) -> str:
+        return json.dumps(self.as_dict(), sort_keys=True, default=list)
+
+    @property
+    def hash(self) -> str:
+        """SHA-256 (first 16 hex digits) of the canonical JSON of the effective configuration."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+    def to_toml(self) -> str:
+        """The effective configuration as a TOML text (what `pdr-batch.toml` could contain)."""
+        lines: list[str] = []
+        for name, values in self.as_dict().items():
+            lines.append(f"[{name}]")
+            for key, value in values.items():
+                lines.append(f"{key} = {_toml_value(value)}")
+            lines.append("")
+        return "\n".join(lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if value is None:
+        return '""'
+    return json.dumps(str(value))
+
+
+def load_config(path: Path | None = None, overrides: dict[str, dict[str, Any]] | None = None) -> Config:
+    """Build the effective configuration from the defaults, an optional TOML file and overrides.
+
+    Raises
+    ------
+    ConfigError
+        Unreadable TOML, an unknown table or key, a value of the wrong type, or a value the
+        stage's own parameter class rejects.
+    """
+    raw: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        path = Path(path)
+        try:
+            raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError(f"configuration file {path} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        source = str(path)
+    for section, values in (overrides or {}).items():
+        raw.setdefault(section, {}).update(values)
+    unknown = sorted(set(raw) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(
+            f"{source}: unknown table(s) {', '.join('[' + u + ']' for u in unknown)}; "
+            f"known tables: {', '.join(SECTIONS)}"
+        )
+    sections: dict[str, Any] = {}
+    for name, spec in SECTIONS.items():
+        cls = _load_class(spec)
+        given = raw.get(name, {})
+        if not isinstance(given, dict):
+            raise ConfigError(f"{source}: [{name}] must be a table")
+        by_name = {f.name: f for f in fields(cls)}
+        bad = sorted(set(given) - set(by_name))
+        if bad:
+            raise ConfigError(
+                f"{source}: unknown key(s) {', '.join(bad)} in [{name}]; known keys: {', '.join(by_name)}"
+            )
+        kwargs = {k: _coerce(name, by_name[k], v) for k, v in given.items()}
+        try:
+            sections[name] = cls(**kwargs)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{source}: [{name}]: {exc}") from None
+    return Config(sections=sections, source=source)

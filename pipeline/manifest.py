@@ -1,0 +1,511 @@
+"""The manifest: ``recordings.csv`` (required), ``segments.csv`` and ``events.csv`` (optional).
+
+Reading is strict and specific: every problem names the file, the row (as a spreadsheet shows
+it: the header is row 1, the first data row is row 2) and the column. A problem in one row makes
+that recording fail alone; a problem that makes the whole file unusable (missing, unreadable,
+no ``recording_id``/``path`` column) raises :class:`~pipeline.errors.ManifestError`.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import posixpath
+from dataclasses import asdict, dataclass, field
+from pathlib import Path, PurePosixPath
+
+import pandas as pd
+
+from pipeline.errors import ManifestError
+
+RECORDINGS = "recordings.csv"
+SEGMENTS = "segments.csv"
+EVENTS = "events.csv"
+CONFIG_FILE = "pdr-batch.toml"
+
+#: recordings.csv columns, in the order `init` writes them.
+RECORDING_COLUMNS = (
+    "recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
+    "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject",
+    "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
+    "purpose", "x0_m", "y0_m", "psi0_rad",
+)
+REQUIRED_RECORDING_COLUMNS = ("recording_id", "path")
+SEGMENT_COLUMNS = ("recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps")
+EVENT_COLUMNS = ("recording_id", "t_s", "kind")
+
+FILE_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz", ".tsv", ".tsv.gz", ".parquet")
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "samples": None}
+ACC_UNITS = {"m/s^2": 1.0, "g": 9.80665, "mg": 9.80665e-3}
+GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
+SPLITS = ("train", "test")
+PURPOSES = ("walk", "static")
+DELIMITERS = {"comma": ",", ",": ",", "tab": "\t", "\\t": "\t", "\t": "\t", "semicolon": ";", ";": ";",
+              "space": " ", " ": " ", "whitespace": " ", "|": "|", "pipe": "|"}
+_UNIT_ALIASES = {
+    "m/s2": "m/s^2", "m/s²": "m/s^2", "ms-2": "m/s^2", "mps2": "m/s^2", "m s-2": "m/s^2",
+    "rad/sec": "rad/s", "dps": "deg/s", "deg/sec": "deg/s", "°/s": "deg/s",
+    "sec": "s", "second": "s", "seconds": "s", "µs": "us", "sample": "samples", "counter": "samples",
+}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One problem found in the manifest."""
+
+    file: str
+    row: int | None
+    column: str | None
+    message: str
+    recording_id: str | None = None
+    severity: str = "error"  # "error" makes the recording fail; "warning" is reported only
+
+    def __str__(self) -> str:
+        where = self.file
+        if self.row is not None:
+            where += f", row {self.row}"
+        if self.column:
+            where += f", column {self.column}"
+        return f"{where}: {self.message}"
+
+
+@dataclass(frozen=True)
+class Segment:
+    segment_id: str
+    start_s: float
+    end_s: float
+    label: str | None
+    walked_distance_m: float | None
+    true_steps: int | None
+
+
+@dataclass(frozen=True)
+class RecordingSpec:
+    """One validated row of recordings.csv (columns as DESIGN §2; units converted to factors)."""
+
+    recording_id: str
+    path: str
+    row: int
+    delimiter: str | None = None
+    skip_rows: int | None = None
+    has_header: bool | None = None
+    time_column: str | None = None
+    time_unit: str | None = None
+    sample_rate_hz: float | None = None
+    acc_columns: tuple[str, ...] = ()
+    acc_unit: str = "m/s^2"
+    gyro_columns: tuple[str, ...] = ()
+    gyro_unit: str = "rad/s"
+    subject: str | None = None
+    placement: str | None = None
+    activity: str | None = None
+    walked_distance_m: float | None = None
+    true_steps: int | None = None
+    calibration_group: str | None = None
+    split: str | None = None
+    purpose: str | None = None
+    x0_m: float = 0.0
+    y0_m: float = 0.0
+    psi0_rad: float = 0.0
+    segments: tuple[Segment, ...] = ()
+    events_t_s: tuple[float, ...] = ()
+    errors: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    raw_row: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+    @property
+    def acc_factor(self) -> float:
+        """Multiply raw accelerometer values by this to get m/s²."""
+        return ACC_UNITS[self.acc_unit]
+
+    @property
+    def gyro_factor(self) -> float:
+        """Multiply raw gyro values by this to get rad/s."""
+        return GYRO_UNITS[self.gyro_unit]
+
+    def manifest_hash(self) -> str:
+        """Hash of everything in the manifest that concerns this recording (row, segments, events)."""
+        payload = json.dumps(
+            {"row": list(self.raw_row), "segments": [asdict(s) for s in self.segments],
+             "events": list(self.events_t_s)},
+            sort_keys=True, default=str,
+        )
+        return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+@dataclass
+class Manifest:
+    """The whole manifest of a data folder."""
+
+    data_dir: Path
+    recordings: list[RecordingSpec] = field(default_factory=list)
+    problems: list[Problem] = field(default_factory=list)
+    has_segments: bool = False
+    has_events: bool = False
+
+    @property
+    def errors(self) -> list[Problem]:
+        return [p for p in self.problems if p.severity == "error"]
+
+
+def _blank(value: object) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value)) or str(value).strip() == ""
+
+
+def _text(value: object) -> str | None:
+    return None if _blank(value) else str(value).strip()
+
+
+def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
+    """Read one manifest CSV as text, every cell a string; raise ManifestError when unusable."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            sample = fh.read(4096)
+    except UnicodeDecodeError:
+        raise ManifestError(f"{path.name}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
+    except OSError as exc:
+        raise ManifestError(f"{path.name}: cannot be read: {exc.strerror}") from None
+    if not sample.strip():
+        raise ManifestError(f"{path.name}: the file is empty; it needs a header row with at least {', '.join(required)}")
+    try:
+        dialect = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t")
+        sep = dialect.delimiter
+    except csv.Error:
+        sep = ","
+    try:
+        df = pd.read_csv(path, sep=sep, dtype=str, keep_default_na=False, encoding="utf-8-sig",
+                         skipinitialspace=True)
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
+    df.columns = [str(c).strip() for c in df.columns]
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise ManifestError(
+            f"{path.name}: missing required column(s) {', '.join(missing)} "
+            f"(found: {', '.join(df.columns) or 'none'}; separator used: {sep!r})"
+        )
+    return df
+
+
+def _number(value: object, *, integer: bool = False, positive: bool = False,
+            nonneg: bool = False) -> float | int | None:
+    """Parse an optional number; raise ValueError with a reason when it is not acceptable."""
+    if _blank(value):
+        return None
+    text = str(value).strip()
+    try:
+        number = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{text!r} is not a finite number")
+    if integer:
+        if number != int(number):
+            raise ValueError(f"{text!r} is not a whole number")
+        number = int(number)
+    if positive and number <= 0:
+        raise ValueError(f"{text!r} must be greater than 0")
+    if nonneg and number < 0:
+        raise ValueError(f"{text!r} must not be negative")
+    return number
+
+
+def _bool(value: object) -> bool | None:
+    if _blank(value):
+        return None
+    text = str(value).strip().lower()
+    if text in ("1", "true", "yes", "y", "t"):
+        return True
+    if text in ("0", "false", "no", "n", "f"):
+        return False
+    raise ValueError(f"{value!r} is not yes/no (true/false, 1/0)")
+
+
+def _unit(value: object, allowed: dict) -> str | None:
+    if _blank(value):
+        return None
+    text = str(value).strip()
+    text = _UNIT_ALIASES.get(text.lower(), _UNIT_ALIASES.get(text, text))
+    if text not in allowed:
+        lowered = {k.lower(): k for k in allowed}
+        if text.lower() in lowered:
+            return lowered[text.lower()]
+        raise ValueError(f"unknown unit {value!r}; expected one of {', '.join(allowed)}")
+    return text
+
+
+def _columns(value: object) -> tuple[str, ...]:
+    if _blank(value):
+        return ()
+    text = str(value).replace(";", ",").replace("|", ",")
+    parts = [p.strip() for p in text.split(",")] if "," in text else text.split()
+    return tuple(p for p in parts if p)
+
+
+def check_relative_path(path_text: str) -> str:
+    """Normalise a manifest path (forward slashes) and refuse one that leaves the data folder.
+
+    The check is lexical: an absolute path or one whose ``..`` parts climb above the data folder
+    is refused. A symbolic link that the user placed inside the data folder is followed: that is
+    how a manifest folder can describe read-only raw data kept elsewhere.
+    """
+    text = path_text.strip().replace("\\", "/")
+    if text.startswith("/") or (len(text) > 1 and text[1] == ":"):
+        raise ValueError(f"{path_text!r} is an absolute path; give it relative to the data folder")
+    norm = posixpath.normpath(text)
+    if norm == ".." or norm.startswith("../"):
+        raise ValueError(f"{path_text!r} points outside the data folder")
+    return norm
+
+
+def _parse_recording_row(data_dir: Path, row_no: int, row: dict[str, str]) -> tuple[dict, list[Problem]]:
+    """Parse one recordings.csv row into RecordingSpec keyword arguments and its problems."""
+    problems: list[Problem] = []
+    rid = _text(row.get("recording_id"))
+    kwargs: dict = {"row": row_no, "raw_row": tuple(sorted((k, str(v)) for k, v in row.items()))}
+
+    def bad(column: str, message: str, severity: str = "error") -> None:
+        problems.append(Problem(RECORDINGS, row_no, column, message, rid, severity))
+
+    if rid is None:
+        bad("recording_id", "empty; every recording needs a unique name")
+        rid = f"<row {row_no}>"
+    kwargs["recording_id"] = rid
+    path_text = _text(row.get("path"))
+    if path_text is None:
+        bad("path", "empty; give the file path relative to the data folder")
+        kwargs["path"] = ""
+    else:
+        try:
+            kwargs["path"] = check_relative_path(path_text)
+        except ValueError as exc:
+            bad("path", str(exc))
+            kwargs["path"] = path_text
+        else:
+            lowered = kwargs["path"].lower()
+            if not lowered.endswith(FILE_SUFFIXES):
+                bad("path", f"{path_text!r}: unsupported file type; expected {', '.join(FILE_SUFFIXES)}")
+            full = data_dir / kwargs["path"]
+            if not full.exists():
+                bad("path", f"file {kwargs['path']!r} does not exist in {data_dir}")
+            elif not full.is_file():
+                bad("path", f"{kwargs['path']!r} is not a file")
+
+    delim = _text(row.get("delimiter"))
+    if delim is not None:
+        raw_delim = str(row.get("delimiter"))
+        key = raw_delim if raw_delim in DELIMITERS else delim.lower()
+        if key not in DELIMITERS:
+            bad("delimiter", f"{delim!r} is not a known delimiter; use comma, tab, semicolon, space or |")
+        else:
+            kwargs["delimiter"] = DELIMITERS[key]
+
+    for column, parse, opts in (
+        ("skip_rows", _number, {"integer": True, "nonneg": True}),
+        ("sample_rate_hz", _number, {"positive": True}),
+        ("walked_distance_m", _number, {"positive": True}),
+        ("true_steps", _number, {"integer": True, "nonneg": True}),
+        ("x0_m", _number, {}),
+        ("y0_m", _number, {}),
+        ("psi0_rad", _number, {}),
+    ):
+        try:
+            value = parse(row.get(column), **opts)
+        except ValueError as exc:
+            bad(column, str(exc))
+            continue
+        if value is not None:
+            kwargs[column] = value
+    try:
+        value = _bool(row.get("has_header"))
+        if value is not None:
+            kwargs["has_header"] = value
+    except ValueError as exc:
+        bad("has_header", str(exc))
+
+    for column, allowed in (("time_unit", TIME_UNITS), ("acc_unit", ACC_UNITS), ("gyro_unit", GYRO_UNITS)):
+        try:
+            value = _unit(row.get(column), allowed)
+        except ValueError as exc:
+            bad(column, str(exc))
+            continue
+        if value is not None:
+            kwargs[column] = value
+
+    kwargs["time_column"] = _text(row.get("time_column"))
+    acc = _columns(row.get("acc_columns"))
+    gyro = _columns(row.get("gyro_columns"))
+    if acc and len(acc) != 3:
+        bad("acc_columns", f"needs exactly three column names or 0-based indices, got {len(acc)}: {', '.join(acc)}")
+    if gyro and len(gyro) != 3:
+        bad("gyro_columns", f"needs exactly three column names or 0-based indices, got {len(gyro)}: {', '.join(gyro)}")
+    if not acc:
+        bad("acc_columns", "empty; name the three accelerometer columns (names or 0-based indices), "
+                           "or run `pdr-batch init` to sniff them")
+    kwargs["acc_columns"] = acc
+    kwargs["gyro_columns"] = gyro
+    if kwargs.get("time_unit") == "samples" and kwargs.get("sample_rate_hz") is None:
+        bad("sample_rate_hz", "required when time_unit is 'samples' (a sample/packet counter)")
+    if kwargs["time_column"] is None and kwargs.get("sample_rate_hz") is None:
+        bad("sample_rate_hz", "required when there is no time_column")
+    if kwargs["time_column"] is not None and kwargs.get("time_unit") is None:
+        bad("time_unit", f"empty; say the unit of time column {kwargs['time_column']!r} "
+                         f"({', '.join(TIME_UNITS)})")
+
+    for column in ("subject", "placement", "activity", "calibration_group"):
+        kwargs[column] = _text(row.get(column))
+    split = _text(row.get("split"))
+    if split is not None and split.lower() not in SPLITS:
+        bad("split", f"{split!r}: expected train, test or empty")
+    kwargs["split"] = split.lower() if split else None
+    purpose = _text(row.get("purpose"))
+    if purpose is not None and purpose.lower() not in PURPOSES:
+        bad("purpose", f"{purpose!r}: expected walk, static or empty (auto)")
+    kwargs["purpose"] = purpose.lower() if purpose else None
+    return kwargs, problems
+
+
+def read_manifest(data_dir: Path) -> Manifest:
+    """Read and validate the manifest of a data folder.
+
+    Raises
+    ------
+    ManifestError
+        When recordings.csv is missing or unusable as a whole.
+    """
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise ManifestError(f"data folder {data_dir} does not exist or is not a folder")
+    rec_path = data_dir / RECORDINGS
+    if not rec_path.exists():
+        raise ManifestError(
+            f"{data_dir} has no {RECORDINGS}; run `pdr-batch init {data_dir}` to write a template from the files found"
+        )
+    df = _read_table(rec_path, REQUIRED_RECORDING_COLUMNS)
+    manifest = Manifest(data_dir=data_dir)
+    unknown = [c for c in df.columns if c not in RECORDING_COLUMNS]
+    if unknown:
+        manifest.problems.append(Problem(RECORDINGS, 1, None, f"column(s) not used by pdr-batch (ignored): {', '.join(unknown)}",
+                                         severity="warning"))
+    if df.empty:
+        raise ManifestError(f"{RECORDINGS}: has a header but no recordings")
+
+    parsed: list[tuple[dict, list[Problem]]] = []
+    for i, row in enumerate(df.to_dict("records")):
+        parsed.append(_parse_recording_row(data_dir, i + 2, row))
+
+    counts: dict[str, list[int]] = {}
+    for kwargs, _ in parsed:
+        counts.setdefault(kwargs["recording_id"], []).append(kwargs["row"])
+    for kwargs, problems in parsed:
+        rows = counts[kwargs["recording_id"]]
+        if len(rows) > 1:
+            problems.append(Problem(RECORDINGS, kwargs["row"], "recording_id",
+                                    f"duplicate recording_id {kwargs['recording_id']!r} (rows {', '.join(map(str, rows))}); "
+                                    "ids must be unique, rename one", kwargs["recording_id"]))
+
+    ids = {kwargs["recording_id"] for kwargs, _ in parsed}
+    segments, seg_problems = _read_segments(data_dir, ids)
+    events, ev_problems = _read_events(data_dir, ids)
+    manifest.has_segments = (data_dir / SEGMENTS).exists()
+    manifest.has_events = (data_dir / EVENTS).exists()
+
+    for kwargs, problems in parsed:
+        rid = kwargs["recording_id"]
+        own = problems + [p for p in seg_problems + ev_problems if p.recording_id == rid]
+        errors = tuple(str(p) for p in own if p.severity == "error")
+        warnings = tuple(str(p) for p in own if p.severity == "warning")
+        spec = RecordingSpec(**kwargs, segments=tuple(segments.get(rid, ())),
+                             events_t_s=tuple(events.get(rid, ())), errors=errors, warnings=warnings)
+        manifest.recordings.append(spec)
+        manifest.problems.extend(problems)
+    manifest.problems.extend(seg_problems + ev_problems)
+    return manifest
+
+
+def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segment]], list[Problem]]:
+    path = data_dir / SEGMENTS
+    out: dict[str, list[Segment]] = {}
+    problems: list[Problem] = []
+    if not path.exists():
+        return out, problems
+    df = _read_table(path, ("recording_id", "start_s", "end_s"))
+    seen: set[tuple[str, str]] = set()
+    for i, row in enumerate(df.to_dict("records")):
+        row_no = i + 2
+        rid = _text(row.get("recording_id"))
+        if rid is None or rid not in ids:
+            problems.append(Problem(SEGMENTS, row_no, "recording_id",
+                                    f"{rid!r} is not a recording_id of {RECORDINGS}", None))
+            continue
+        try:
+            start = _number(row.get("start_s"))
+            end = _number(row.get("end_s"))
+            dist = _number(row.get("walked_distance_m"), positive=True)
+            steps = _number(row.get("true_steps"), integer=True, nonneg=True)
+        except ValueError as exc:
+            problems.append(Problem(SEGMENTS, row_no, None, str(exc), rid))
+            continue
+        if start is None or end is None:
+            problems.append(Problem(SEGMENTS, row_no, "start_s" if start is None else "end_s", "empty; a segment needs start_s and end_s", rid))
+            continue
+        if end <= start:
+            problems.append(Problem(SEGMENTS, row_no, "end_s", f"end_s {end} is not after start_s {start}", rid))
+            continue
+        sid = _text(row.get("segment_id")) or f"seg{row_no - 1}"
+        if (rid, sid) in seen:
+            problems.append(Problem(SEGMENTS, row_no, "segment_id", f"duplicate segment_id {sid!r} for recording {rid!r}", rid))
+            continue
+        seen.add((rid, sid))
+        out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _text(row.get("label")), dist, steps))
+    return out, problems
+
+
+def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]], list[Problem]]:
+    path = data_dir / EVENTS
+    out: dict[str, list[float]] = {}
+    problems: list[Problem] = []
+    if not path.exists():
+        return out, problems
+    df = _read_table(path, ("recording_id", "t_s"))
+    for i, row in enumerate(df.to_dict("records")):
+        row_no = i + 2
+        rid = _text(row.get("recording_id"))
+        if rid is None or rid not in ids:
+            problems.append(Problem(EVENTS, row_no, "recording_id", f"{rid!r} is not a recording_id of {RECORDINGS}", None))
+            continue
+        kind = (_text(row.get("kind")) or "step").lower()
+        if kind != "step":
+            problems.append(Problem(EVENTS, row_no, "kind", f"{kind!r} is not a known event kind (only 'step'); row ignored", rid, "warning"))
+            continue
+        try:
+            t = _number(row.get("t_s"))
+        except ValueError as exc:
+            problems.append(Problem(EVENTS, row_no, "t_s", str(exc), rid))
+            continue
+        if t is None:
+            problems.append(Problem(EVENTS, row_no, "t_s", "empty", rid))
+            continue
+        out.setdefault(rid, []).append(float(t))
+    for rid in out:
+        out[rid].sort()
+    return out, problems
+
+
+def write_recordings_csv(path: Path, rows: list[dict[str, object]]) -> None:
+    """Write a recordings.csv with the columns in the documented order (blank where unknown)."""
+    df = pd.DataFrame(rows)
+    for col in RECORDING_COLUMNS:
+        if col not in df.columns:
+            df[col] = ""
+    df = df[list(RECORDING_COLUMNS) + [c for c in df.columns if c not in RECORDING_COLUMNS]]
+    df.to_csv(path, index=False)
+
+
+def relative_posix(path: Path, root: Path) -> str:
+    return PurePosixPath(Path(path).relative_to(root)).as_posix()

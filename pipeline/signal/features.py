@@ -1,0 +1,496 @@
+"""Window features of the acceleration norm for motion-mode classification (chapter 4.2).
+
+Pure numpy; no file I/O. The input is a preprocessed, uniformly sampled recording: times ``t_s``
+(s), the acceleration norm ``norm`` (m/s², eq. 6 with its squares: sqrt(ax² + ay² + az²)) and,
+optionally, the gyro norm (rad/s), at ``fs_hz`` (Hz). An optional integer ``piece`` array marks
+continuous stretches (the preprocessor starts a new piece after a long gap); a window never spans
+two pieces.
+
+Windows
+-------
+The chapter uses non-overlapping 5 s windows (Fig. 11); that is the default. Windows are laid
+out inside *spans*: a span is a continuous piece, further cut at optional ``boundaries_s`` (the
+start/end times of labelled segments, so that a short labelled stretch is not swallowed by a
+window that straddles it). Inside a span of length D:
+
+* full windows of ``window_s`` every ``window_s * (1 - overlap_fraction)`` seconds from the span
+  start;
+* the remainder after the last full window (or the whole span when D < ``window_s``) gets one
+  shorter window when it is at least ``min_window_s`` long.
+
+``min_window_s`` (default 2.5 s) is what makes the short stationary stretches of the IPOL trials
+(3–6 s before and after the walk) count as windows instead of being lost or straddled: 2.5 s
+still holds four or more steps at any walking cadence (≥ 1.6 Hz), 60+ samples at 25 Hz for the
+variance, and every spectral feature below is a *power* (energy per second) on a fixed FFT grid,
+so features of a shorter window are on the same scale as those of a full one. Set
+``min_window_s = window_s`` to get the chapter's fixed-length windows only.
+
+Features (columns of :func:`window_features`)
+---------------------------------------------
+
+=========================== ========== ==============================================================
+column                      unit       meaning (chapter 4.2 list)
+=========================== ========== ==============================================================
+acc_var_m2s4                m²/s⁴      sample variance of the norm (ddof = 1)
+acc_std_ms2                 m/s²       sample standard deviation of the norm (Fig. 11)
+acc_range_ms2               m/s²       maximum minus minimum of the norm
+peak_freq_hz                Hz         peak frequency of the spectrum in ``peak_search_hz`` (Fig. 11)
+peak_amp_ms2                m/s²       amplitude of the sinusoid at the peak frequency
+peak_slope_db_hz            dB/Hz      slope of the peak: drop of the spectrum from the peak to
+                                       ±``peak_halfwidth_hz`` divided by ``peak_halfwidth_hz``
+peak_freq_change_hz         Hz         change of the peak frequency over 4 sub-frames (max − min)
+band1_power_m2s4 … band4    m²/s⁴      energy per second (power) in the four ``band_edges_hz`` bands
+peak_band_power_m2s4        m²/s⁴      power within ±``peak_halfwidth_hz`` of the peak frequency
+peak_power_fraction         1          peak_band_power / total power in ``peak_search_hz``
+gyro_mean_rads              rad/s      mean of the gyro norm (only with a gyro; NaN otherwise)
+gyro_std_rads               rad/s      sample standard deviation of the gyro norm
+gyro_range_rads             rad/s      maximum minus minimum of the gyro norm
+=========================== ========== ==============================================================
+
+Spectra: the window is linearly detrended (removes the mean, i.e. gravity, and a slow drift),
+multiplied by a Hann window and zero-padded to ``nfft`` = the next power of two giving a bin
+spacing ≤ ``fft_resolution_hz``; the one-sided power spectral density is
+P_k = c_k |X_k|² / (fs Σ w²) (c_k = 2 except at DC and Nyquist), so that Σ P_k Δf equals
+Σ (x w)² / Σ w² (Parseval) and band powers are comparable between windows of different length.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+ACC_FEATURES: tuple[str, ...] = (
+    "acc_var_m2s4",
+    "acc_std_ms2",
+    "acc_range_ms2",
+    "peak_freq_hz",
+    "peak_amp_ms2",
+    "peak_slope_db_hz",
+    "peak_freq_change_hz",
+    "band1_power_m2s4",
+    "band2_power_m2s4",
+    "band3_power_m2s4",
+    "band4_power_m2s4",
+    "peak_band_power_m2s4",
+    "peak_power_fraction",
+)
+GYRO_FEATURES: tuple[str, ...] = ("gyro_mean_rads", "gyro_std_rads", "gyro_range_rads")
+FEATURES: tuple[str, ...] = ACC_FEATURES + GYRO_FEATURES
+
+#: Features that are positive scales (variances, powers, amplitudes, ranges): their logarithm is far
+#: closer to Gaussian than the raw value (chapter 4.1 warns the Gaussian model is invalid for a
+#: variance), so the classifier may take their log.
+SCALE_FEATURES: tuple[str, ...] = (
+    "acc_var_m2s4",
+    "acc_std_ms2",
+    "acc_range_ms2",
+    "peak_amp_ms2",
+    "band1_power_m2s4",
+    "band2_power_m2s4",
+    "band3_power_m2s4",
+    "band4_power_m2s4",
+    "peak_band_power_m2s4",
+    "gyro_mean_rads",
+    "gyro_std_rads",
+    "gyro_range_rads",
+)
+
+WINDOW_COLUMNS = ("window_start_s", "window_end_s", "i0", "i1")
+
+
+@dataclass(frozen=True)
+class WindowParams:
+    """Windowing and spectral-feature parameters (chapter 4.2).
+
+    Attributes
+    ----------
+    window_s : window length, s (the chapter: 5 s).
+    overlap_fraction : overlap of consecutive full windows, fraction in [0, 1) (chapter: 0).
+    min_window_s : shortest window kept for a span (or a span's remainder) shorter than
+        ``window_s``, s; ``min_window_s >= window_s`` keeps full windows only.
+    min_valid_fraction : a window is kept only when at least this fraction of its samples is
+        finite (NaN marks invalid samples).
+    band_edges_hz : five increasing edges of the four energy bands, Hz: posture/sway below the
+        first step band, walking cadence (1–2.4 Hz), running cadence (2.4–4 Hz), impacts and
+        harmonics (4–10 Hz).
+    peak_search_hz : (low, high) band in which the peak frequency is searched, Hz; the low edge
+        keeps slow drift and posture changes out, the high edge stays below the 25 Hz Nyquist.
+    peak_halfwidth_hz : half-width of the neighbourhood of the peak for the near-peak energy and
+        the peak slope, Hz.
+    n_subframes : number of sub-frames for the change of peak frequency (chapter: 4).
+    fft_resolution_hz : largest FFT bin spacing after zero padding, Hz.
+    """
+
+    window_s: float = 5.0  # s, chapter 4 (Fig. 11): five-second windows
+    overlap_fraction: float = 0.0  # fraction; chapter: non-overlapping
+    min_window_s: float = 2.5  # s; short labelled stretches (IPOL stands 3-6 s) still count
+    min_valid_fraction: float = 0.8  # fraction of finite samples in a window
+    band_edges_hz: tuple[float, float, float, float, float] = (0.2, 1.0, 2.4, 4.0, 10.0)  # Hz
+    peak_search_hz: tuple[float, float] = (0.5, 8.0)  # Hz
+    peak_halfwidth_hz: float = 0.3  # Hz
+    n_subframes: int = 4  # chapter 4.2: change in the peak frequency over 4 sub-frames
+    fft_resolution_hz: float = 0.05  # Hz
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.window_s) and self.window_s > 0):
+            raise ValueError(f"window_s must be a positive number of seconds, got {self.window_s!r}")
+        if not (0.0 <= self.overlap_fraction < 1.0):
+            raise ValueError(f"overlap_fraction must be in [0, 1), got {self.overlap_fraction!r}")
+        if not (np.isfinite(self.min_window_s) and self.min_window_s > 0):
+            raise ValueError(f"min_window_s must be a positive number of seconds, got {self.min_window_s!r}")
+        if not (0.0 < self.min_valid_fraction <= 1.0):
+            raise ValueError(f"min_valid_fraction must be in (0, 1], got {self.min_valid_fraction!r}")
+        edges = tuple(self.band_edges_hz)
+        if len(edges) != 5 or any(not np.isfinite(e) for e in edges) or edges[0] < 0 or any(
+            b <= a for a, b in zip(edges, edges[1:])
+        ):
+            raise ValueError(f"band_edges_hz must be 5 increasing non-negative frequencies (Hz), got {edges!r}")
+        lo, hi = self.peak_search_hz
+        if not (0 <= lo < hi):
+            raise ValueError(f"peak_search_hz must be (low, high) with 0 <= low < high, got {self.peak_search_hz!r}")
+        if not (self.peak_halfwidth_hz > 0):
+            raise ValueError(f"peak_halfwidth_hz must be > 0 Hz, got {self.peak_halfwidth_hz!r}")
+        if not (isinstance(self.n_subframes, (int, np.integer)) and self.n_subframes >= 2):
+            raise ValueError(f"n_subframes must be an integer >= 2, got {self.n_subframes!r}")
+        if not (self.fft_resolution_hz > 0):
+            raise ValueError(f"fft_resolution_hz must be > 0 Hz, got {self.fft_resolution_hz!r}")
+
+
+def _check_fs(fs_hz: float) -> float:
+    fs = float(fs_hz)
+    if not (np.isfinite(fs) and fs > 0):
+        raise ValueError(f"fs_hz must be a positive sampling rate in Hz, got {fs_hz!r}")
+    return fs
+
+
+def _spans(t: np.ndarray, fs: float, piece: np.ndarray | None, boundaries_s) -> list[tuple[int, int]]:
+    """Index ranges [a, b) of continuous spans: new span at a piece change, a time gap, a boundary."""
+    n = t.size
+    if n == 0:
+        return []
+    cut = np.zeros(n, dtype=bool)
+    cut[0] = True
+    if n > 1:
+        cut[1:] |= np.diff(t) > 1.5 / fs  # a gap in the uniform grid
+        if piece is not None:
+            cut[1:] |= piece[1:] != piece[:-1]
+    if boundaries_s is not None:
+        b = np.asarray(boundaries_s, dtype=float)
+        b = b[np.isfinite(b)]
+        if b.size:
+            # the first sample at or after each boundary starts a new span
+            idx = np.searchsorted(t, b - 0.5 / fs * 1e-6, side="left")
+            idx = idx[(idx > 0) & (idx < n)]
+            cut[idx] = True
+    starts = np.flatnonzero(cut)
+    ends = np.append(starts[1:], n)
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def make_windows(
+    t_s: np.ndarray,
+    fs_hz: float,
+    params: WindowParams = WindowParams(),
+    piece: np.ndarray | None = None,
+    boundaries_s: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """Lay out analysis windows over a uniformly sampled recording.
+
+    Parameters
+    ----------
+    t_s : (n,) sample times, s, strictly increasing (uniform at ``fs_hz`` inside a piece).
+    fs_hz : sampling rate, Hz.
+    params : window parameters.
+    piece : optional (n,) integer labels of continuous pieces; a window never spans two pieces.
+        A time step above 1.5 sample intervals also starts a new piece.
+    boundaries_s : optional times, s (e.g. labelled segment starts and ends); a window never
+        spans one of them.
+
+    Returns
+    -------
+    DataFrame with columns window_start_s (s, time of the first sample), window_end_s (s, time
+    of the last sample + 1/fs), i0 (first sample index), i1 (one past the last sample index).
+    """
+    fs = _check_fs(fs_hz)
+    t = np.asarray(t_s, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"t_s must be one-dimensional, got shape {t.shape}")
+    if piece is not None:
+        piece = np.asarray(piece)
+        if piece.shape != t.shape:
+            raise ValueError(f"piece must have the shape of t_s {t.shape}, got {piece.shape}")
+    n_full = int(round(params.window_s * fs))
+    hop = max(1, int(round(params.window_s * (1.0 - params.overlap_fraction) * fs)))
+    n_min = int(np.ceil(params.min_window_s * fs - 1e-9))
+    n_min = max(n_min, 2)
+    rows: list[tuple[int, int]] = []
+    for a, b in _spans(t, fs, piece, boundaries_s):
+        length = b - a
+        last_end = a
+        start = a
+        while start + n_full <= b:
+            rows.append((start, start + n_full))
+            last_end = start + n_full
+            start += hop
+        if length < n_full:
+            if length >= n_min:
+                rows.append((a, b))
+        elif b - last_end >= n_min:
+            rows.append((last_end, b))
+    if not rows:
+        return pd.DataFrame({"window_start_s": pd.Series(dtype=float), "window_end_s": pd.Series(dtype=float),
+                             "i0": pd.Series(dtype=np.int64), "i1": pd.Series(dtype=np.int64)})
+    idx = np.array(sorted(rows), dtype=np.int64)
+    return pd.DataFrame(
+        {
+            "window_start_s": t[idx[:, 0]],
+            "window_end_s": t[idx[:, 1] - 1] + 1.0 / fs,
+            "i0": idx[:, 0],
+            "i1": idx[:, 1],
+        }
+    )
+
+
+def _nfft(n: int, fs: float, resolution_hz: float) -> int:
+    need = max(n, int(np.ceil(fs / resolution_hz)))
+    return int(2 ** int(np.ceil(np.log2(need))))
+
+
+def psd_onesided(x: np.ndarray, fs_hz: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided PSD of a linearly detrended, Hann-windowed, zero-padded segment.
+
+    Parameters
+    ----------
+    x : (n,) signal, any unit U (here m/s²), finite.
+    fs_hz : sampling rate, Hz.
+    nfft : FFT length (>= n).
+
+    Returns
+    -------
+    f : (nfft//2 + 1,) frequencies, Hz.
+    p : PSD, U²/Hz, with Σ p Δf = Σ (x_d w)² / Σ w² (x_d the detrended signal, w the Hann window).
+    """
+    n = x.size
+    k = np.arange(n, dtype=float)
+    if n >= 2:
+        slope, icpt = np.polyfit(k, x, 1)
+        xd = x - (slope * k + icpt)  # detrend: removes the mean (gravity) and a slow drift
+    else:
+        xd = x - x.mean()
+    w = np.hanning(n) if n > 2 else np.ones(n)
+    sw2 = float(np.sum(w * w))
+    X = np.fft.rfft(xd * w, nfft)
+    p = (np.abs(X) ** 2) / (fs_hz * sw2)
+    p[1:] *= 2.0
+    if nfft % 2 == 0:
+        p[-1] /= 2.0  # Nyquist bin appears once
+    f = np.fft.rfftfreq(nfft, 1.0 / fs_hz)
+    return f, p
+
+
+def _band_power(f: np.ndarray, p: np.ndarray, lo: float, hi: float, df: float) -> float:
+    m = (f >= lo) & (f < hi)
+    return float(np.sum(p[m]) * df)
+
+
+def _peak(f: np.ndarray, p: np.ndarray, lo: float, hi: float) -> tuple[float, int]:
+    """Peak frequency (Hz) in [lo, hi] by the maximum bin refined with a parabola on log power."""
+    m = np.flatnonzero((f >= lo) & (f <= hi))
+    if m.size == 0:
+        return float("nan"), -1
+    k = int(m[np.argmax(p[m])])
+    fk = float(f[k])
+    if 0 < k < p.size - 1 and p[k - 1] > 0 and p[k] > 0 and p[k + 1] > 0:
+        a, b, c = np.log(p[k - 1]), np.log(p[k]), np.log(p[k + 1])
+        den = a - 2 * b + c
+        if den < 0:
+            delta = 0.5 * (a - c) / den
+            fk += float(np.clip(delta, -0.5, 0.5)) * float(f[1] - f[0])
+    return fk, k
+
+
+def _fill_nan(x: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(x)
+    if ok.all():
+        return x
+    idx = np.arange(x.size)
+    return np.interp(idx, idx[ok], x[ok])
+
+
+def _acc_features(x: np.ndarray, fs: float, params: WindowParams) -> dict[str, float]:
+    finite = x[np.isfinite(x)]
+    out: dict[str, float] = {}
+    var = float(np.var(finite, ddof=1)) if finite.size > 1 else float("nan")
+    out["acc_var_m2s4"] = var
+    out["acc_std_ms2"] = float(np.sqrt(var))
+    out["acc_range_ms2"] = float(finite.max() - finite.min())
+    xs = _fill_nan(x)
+    nfft = _nfft(xs.size, fs, params.fft_resolution_hz)
+    f, p = psd_onesided(xs, fs, nfft)
+    df = fs / nfft
+    lo, hi = params.peak_search_hz
+    hi = min(hi, fs / 2.0)
+    fpk, k = _peak(f, p, lo, hi)
+    out["peak_freq_hz"] = fpk
+    n = xs.size
+    w = np.hanning(n) if n > 2 else np.ones(n)
+    # amplitude of a sinusoid at the peak: |X_k| = A * Σw / 2 for a bin-centred sinusoid
+    xw = np.fft.rfft((xs - xs.mean()) * w, nfft)
+    out["peak_amp_ms2"] = float(2.0 * np.abs(xw[k]) / np.sum(w)) if k >= 0 else float("nan")
+    h = params.peak_halfwidth_hz
+    if k >= 0:
+        pk_db = 10 * np.log10(max(p[k], 1e-300))
+        side = np.interp([fpk - h, fpk + h], f, p)
+        side_db = 10 * np.log10(np.maximum(side, 1e-300))
+        out["peak_slope_db_hz"] = float((pk_db - side_db.mean()) / h)
+    else:
+        out["peak_slope_db_hz"] = float("nan")
+    # change of the peak frequency over sub-frames
+    sub = np.array_split(xs, params.n_subframes)
+    fsub = []
+    for s in sub:
+        if s.size >= 4:
+            fs_, ps_ = psd_onesided(s, fs, _nfft(s.size, fs, params.fft_resolution_hz))
+            fsub.append(_peak(fs_, ps_, lo, hi)[0])
+    fsub = np.array([v for v in fsub if np.isfinite(v)])
+    out["peak_freq_change_hz"] = float(fsub.max() - fsub.min()) if fsub.size >= 2 else float("nan")
+    e = params.band_edges_hz
+    for i in range(4):
+        out[f"band{i + 1}_power_m2s4"] = _band_power(f, p, e[i], e[i + 1], df)
+    near = _band_power(f, p, fpk - h, fpk + h + 1e-12, df) if np.isfinite(fpk) else float("nan")
+    out["peak_band_power_m2s4"] = near
+    total = _band_power(f, p, lo, hi + 1e-12, df)
+    out["peak_power_fraction"] = float(near / total) if total > 0 else float("nan")
+    return out
+
+
+def _gyro_features(g: np.ndarray) -> dict[str, float]:
+    gf = g[np.isfinite(g)]
+    if gf.size < 2:
+        return {k: float("nan") for k in GYRO_FEATURES}
+    return {
+        "gyro_mean_rads": float(gf.mean()),
+        "gyro_std_rads": float(np.std(gf, ddof=1)),
+        "gyro_range_rads": float(gf.max() - gf.min()),
+    }
+
+
+def window_features(
+    t_s: np.ndarray,
+    norm: np.ndarray,
+    fs_hz: float,
+    params: WindowParams = WindowParams(),
+    gyro_norm: np.ndarray | None = None,
+    piece: np.ndarray | None = None,
+    boundaries_s: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """Features of chapter 4.2 for every window of a recording.
+
+    Parameters
+    ----------
+    t_s : (n,) sample times, s (uniform at ``fs_hz`` inside each piece).
+    norm : (n,) acceleration norm, m/s² (eq. 6); NaN marks an invalid sample.
+    fs_hz : sampling rate, Hz.
+    params : window and spectrum parameters.
+    gyro_norm : optional (n,) gyro norm, rad/s; gyro columns are NaN without it.
+    piece : optional (n,) integer continuous-piece labels (see :func:`make_windows`).
+    boundaries_s : optional times, s, that windows must not span (labelled segment edges).
+
+    Returns
+    -------
+    DataFrame with window_start_s, window_end_s (s), n_samples, and the columns of
+    :data:`FEATURES` (units in the module docstring). Windows with less than
+    ``min_valid_fraction`` finite samples are dropped.
+    """
+    fs = _check_fs(fs_hz)
+    t = np.asarray(t_s, dtype=float)
+    x = np.asarray(norm, dtype=float)
+    if x.shape != t.shape:
+        raise ValueError(f"norm must have the shape of t_s {t.shape}, got {x.shape}")
+    g = None
+    if gyro_norm is not None:
+        g = np.asarray(gyro_norm, dtype=float)
+        if g.shape != t.shape:
+            raise ValueError(f"gyro_norm must have the shape of t_s {t.shape}, got {g.shape}")
+    win = make_windows(t, fs, params, piece=piece, boundaries_s=boundaries_s)
+    rows = []
+    for ws, we, i0, i1 in win.itertuples(index=False):
+        seg = x[i0:i1]
+        if np.mean(np.isfinite(seg)) < params.min_valid_fraction or np.sum(np.isfinite(seg)) < 4:
+            continue
+        row = {"window_start_s": ws, "window_end_s": we, "n_samples": int(i1 - i0)}
+        row.update(_acc_features(seg, fs, params))
+        if g is not None:
+            row.update(_gyro_features(g[i0:i1]))
+        else:
+            row.update({k: float("nan") for k in GYRO_FEATURES})
+        rows.append(row)
+    cols = ["window_start_s", "window_end_s", "n_samples", *FEATURES]
+    if not rows:
+        return pd.DataFrame({c: pd.Series(dtype=np.int64 if c == "n_samples" else float) for c in cols})
+    return pd.DataFrame(rows, columns=cols)
+
+
+def label_windows(
+    windows: pd.DataFrame,
+    segments: pd.DataFrame | None,
+    default_label: str | None,
+    tolerance_s: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Labels of windows from labelled segments, marking windows that straddle two labels.
+
+    Parameters
+    ----------
+    windows : DataFrame with window_start_s, window_end_s (s).
+    segments : DataFrame with start_s, end_s (s) and label; may be None or empty. Time not covered
+        by any segment carries ``default_label``.
+    default_label : label of uncovered time (the recording's ``activity``), or None when unknown.
+    tolerance_s : overlaps shorter than this (s) are ignored: touching windows and segments, and
+        the up-to-one-sample overhang of a window end (last sample + 1/fs) past a segment end;
+        the default is about one sample at 20–25 Hz.
+
+    Returns
+    -------
+    label : (m,) object array, the single label that covers the whole window, None when the window
+        is unlabelled or straddles two labels (a labelled and an unknown part counts as two).
+    straddles : (m,) bool, True when the window covers more than one label; never guessed.
+    """
+    m = len(windows)
+    label = np.empty(m, dtype=object)
+    straddles = np.zeros(m, dtype=bool)
+    default = None if default_label is None or (isinstance(default_label, float) and np.isnan(default_label)) else default_label
+    if segments is None or len(segments) == 0:
+        label[:] = default
+        return label, straddles
+    seg = segments[["start_s", "end_s", "label"]].copy()
+    seg = seg.sort_values("start_s").reset_index(drop=True)
+    s0 = seg["start_s"].to_numpy(float)
+    s1 = seg["end_s"].to_numpy(float)
+    lab = [None if (v is None or (isinstance(v, float) and np.isnan(v))) else v for v in seg["label"]]
+    for j, (ws, we) in enumerate(zip(windows["window_start_s"].to_numpy(float), windows["window_end_s"].to_numpy(float))):
+        labels: set = set()
+        ov = np.minimum(s1, we) - np.maximum(s0, ws)
+        hit = np.flatnonzero(ov > tolerance_s)
+        for i in hit:
+            labels.add(lab[i])
+        # time in the window not covered by any segment carries the default label
+        covered = 0.0
+        if hit.size:
+            iv = sorted((max(s0[i], ws), min(s1[i], we)) for i in hit)
+            cur_a, cur_b = iv[0]
+            for a, b in iv[1:]:
+                if a <= cur_b:
+                    cur_b = max(cur_b, b)
+                else:
+                    covered += cur_b - cur_a
+                    cur_a, cur_b = a, b
+            covered += cur_b - cur_a
+        if (we - ws) - covered > tolerance_s:
+            labels.add(default)
+        if len(labels) == 1:
+            label[j] = next(iter(labels))
+        else:
+            label[j] = None
+            straddles[j] = True
+    return label, straddles

@@ -1,0 +1,540 @@
+"""Heading from the vertical gyro rate and PDR position propagation (chapter Sect. 3.3, eq. 17-19).
+
+Conventions
+-----------
+* Local level frame: x east, y north, z up (the ENU frame of Sect. 3). Eq. 19 propagates
+  ``x += Δs·cos ψ̄``, ``y += Δs·sin ψ̄``, so the heading ψ is measured from the +x (east) axis and
+  **increases counter-clockwise seen from above** (a left turn increases ψ).
+* The vertical rate ω (eq. 17) is the gyro vector projected on the *up* direction. At rest an
+  accelerometer measures the specific force, which points up (+g along up), so the unit vector of
+  the low-passed accelerometer output is the up direction in the sensor frame. By the right-hand
+  rule a rotation about up with ω > 0 is counter-clockwise seen from above, which is exactly the
+  sign of ψ above. The projection makes a tilted unit work (the chapter's closing remark on tilt:
+  an axis tilted by θ from vertical would otherwise scale the rate by cos θ and mix in other axes).
+  The sensor frame must be right-handed.
+* Gyro bias: "calibrate whenever the IMU is stationary" (Sect. 2.2). The 3-axis gyro bias vector is
+  the mean gyro output over each stationary interval; between intervals it is interpolated
+  linearly, before the first / after the last interval it is held constant. It is removed before
+  the projection, so a change of tilt between the calibration and the walk does not matter.
+
+All functions are pure numpy/scipy; no I/O. Units: s, m, m/s^2, rad, rad/s.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from scipy import signal as sps
+
+from pipeline.errors import DataError
+
+BIAS_MODES = ("interpolate", "first", "mean", "none")
+
+
+@dataclass(frozen=True)
+class HeadingParams:
+    """Tunable parameters of the heading stage (one TOML section ``[heading]``).
+
+    Attributes
+    ----------
+    gravity_lowpass_hz : float
+        Cut-off [Hz] of the zero-phase Butterworth low-pass applied to the accelerometer to
+        estimate the gravity (up) direction; well below the step frequency (~2 Hz) so that the
+        walking accelerations average out.
+    gravity_filter_order : int
+        Order of that Butterworth filter (applied forward and backward).
+    stationary_window_s : float
+        Length [s] of the moving window of the stillness test.
+    stationary_gyro_std_max_rad_s : float
+        Maximum moving standard deviation [rad/s] of each gyro axis for a window to be still.
+    stationary_gyro_mean_max_rad_s : float
+        Maximum norm [rad/s] of the moving-mean gyro vector (rejects steady rotation; large enough
+        to accept a consumer gyro's uncalibrated bias of ~1000 deg/h = 0.005 rad/s).
+    stationary_acc_std_max_m_s2 : float
+        Maximum moving standard deviation [m/s^2] of the acceleration norm.
+    stationary_min_duration_s : float
+        Shortest stationary interval [s] used for a bias estimate.
+    bias_edge_trim_s : float
+        Time [s] trimmed from both ends of a stationary interval before averaging the gyro.
+    bias_mode : str
+        ``"interpolate"`` (bias of each stationary interval, linear in between), ``"first"`` (the
+        first stationary interval only, held), ``"mean"`` (duration-weighted mean of all
+        intervals, held) or ``"none"`` (no bias removal).
+    integration : str
+        ``"rectangle"`` (eq. 17 as printed: ψ_λ = ψ_{λ-1} + ω_λ Δt_λ) or ``"trapezoid"`` (mean
+        of ω_{λ-1}, ω_λ; better across dropped samples). Δt_λ always comes from the time stamps.
+    """
+
+    gravity_lowpass_hz: float = 0.3
+    gravity_filter_order: int = 2
+    stationary_window_s: float = 0.5
+    stationary_gyro_std_max_rad_s: float = 0.03
+    stationary_gyro_mean_max_rad_s: float = 0.1
+    stationary_acc_std_max_m_s2: float = 0.15
+    stationary_min_duration_s: float = 1.0
+    bias_edge_trim_s: float = 0.1
+    bias_mode: str = "interpolate"
+    integration: str = "trapezoid"
+
+    def __post_init__(self) -> None:
+        positive = (
+            "gravity_lowpass_hz",
+            "stationary_window_s",
+            "stationary_gyro_std_max_rad_s",
+            "stationary_gyro_mean_max_rad_s",
+            "stationary_acc_std_max_m_s2",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"HeadingParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.gravity_filter_order < 1:
+            raise ValueError(f"HeadingParams.gravity_filter_order must be >= 1, got {self.gravity_filter_order}")
+        if self.stationary_min_duration_s < 0 or self.bias_edge_trim_s < 0:
+            raise ValueError("HeadingParams.stationary_min_duration_s and bias_edge_trim_s must be >= 0")
+        if self.bias_mode not in BIAS_MODES:
+            raise ValueError(f"HeadingParams.bias_mode must be one of {BIAS_MODES}, got {self.bias_mode!r}")
+        if self.integration not in ("rectangle", "trapezoid"):
+            raise ValueError(f"HeadingParams.integration must be 'rectangle' or 'trapezoid', got {self.integration!r}")
+
+
+class StepHeadingResult(NamedTuple):
+    """Output of :func:`step_headings`.
+
+    Attributes
+    ----------
+    heading_rad : ndarray (m,)
+        Mean heading ψ̄_k of each step [rad] (eq. 18), unwrapped (not reduced to ±π).
+    psi_rad : ndarray (n,)
+        Heading at every sample [rad] (eq. 17).
+    omega_rad_s : ndarray (n,)
+        Bias-corrected vertical rate [rad/s].
+    bias_vertical_rad_s : float
+        Mean over the recording of the removed gyro bias projected on up [rad/s].
+    stationary_fraction : float
+        Fraction of samples flagged stationary.
+    n_stationary_intervals : int
+        Number of stationary intervals used for the bias.
+    tilt_deg : float
+        Median angle [deg] between the sensor z axis and up (diagnostic of mounting tilt).
+    warnings : tuple of str
+        Human-readable notes (e.g. no stationary interval found, bias not removed).
+    """
+
+    heading_rad: np.ndarray
+    psi_rad: np.ndarray
+    omega_rad_s: np.ndarray
+    bias_vertical_rad_s: float
+    stationary_fraction: float
+    n_stationary_intervals: int
+    tilt_deg: float
+    warnings: tuple
+
+
+def _check_imu(acc: np.ndarray, gyro: np.ndarray | None, fs_hz: float) -> tuple[np.ndarray, np.ndarray | None]:
+    acc = np.asarray(acc, dtype=float)
+    if acc.ndim != 2 or acc.shape[1] != 3:
+        raise DataError(f"accelerometer array must have shape (n, 3), got {acc.shape}")
+    if gyro is not None:
+        gyro = np.asarray(gyro, dtype=float)
+        if gyro.shape != acc.shape:
+            raise DataError(f"gyro array shape {gyro.shape} differs from accelerometer shape {acc.shape}")
+        if not np.all(np.isfinite(gyro)):
+            raise DataError("gyro contains NaN or infinite values; heading needs a complete gyro signal")
+    if not np.all(np.isfinite(acc)):
+        raise DataError("accelerometer contains NaN or infinite values")
+    if not fs_hz > 0:
+        raise ValueError(f"fs_hz must be > 0, got {fs_hz!r}")
+    return acc, gyro
+
+
+def gravity_direction(acc: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()) -> np.ndarray:
+    """Unit up vector in the sensor frame at each sample, from the low-passed accelerometer.
+
+    Parameters
+    ----------
+    acc : ndarray (n, 3)
+        Accelerometer output [m/s^2] including gravity (specific force; +g along up at rest).
+    fs_hz : float
+        Sampling rate [Hz] (samples assumed close to uniform).
+    params : HeadingParams
+
+    Returns
+    -------
+    ndarray (n, 3)
+        Unit vectors [-] along up.
+    """
+    acc, _ = _check_imu(acc, None, fs_hz)
+    n = acc.shape[0]
+    if n == 0:
+        return acc.copy()
+    wn = params.gravity_lowpass_hz / (0.5 * fs_hz)
+    if wn >= 1.0:
+        raise ValueError(f"gravity_lowpass_hz={params.gravity_lowpass_hz} Hz is not below the Nyquist rate of {fs_hz} Hz")
+    sos = sps.butter(params.gravity_filter_order, wn, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1) * 10, n - 1)
+    if n > 3 * 2 * len(sos) + 1:
+        low = sps.sosfiltfilt(sos, acc, axis=0, padlen=max(padlen, 0))
+    else:
+        low = np.repeat(acc.mean(axis=0, keepdims=True), n, axis=0)
+    norm = np.linalg.norm(low, axis=1, keepdims=True)
+    if np.any(norm < 1e-6):
+        raise DataError("low-passed acceleration is zero somewhere: the gravity direction is undefined (free fall?)")
+    return low / norm
+
+
+def vertical_rate(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()) -> np.ndarray:
+    """Angular rate about the up direction (the heading rate of eq. 17).
+
+    Parameters
+    ----------
+    acc : ndarray (n, 3)
+        Accelerometer output [m/s^2] including gravity.
+    gyro : ndarray (n, 3)
+        Gyro output [rad/s] (bias already removed if wanted).
+    fs_hz : float
+        Sampling rate [Hz].
+    params : HeadingParams
+
+    Returns
+    -------
+    ndarray (n,)
+        ω [rad/s], positive = counter-clockwise seen from above (ψ increases to the left).
+    """
+    acc, gyro = _check_imu(acc, gyro, fs_hz)
+    up = gravity_direction(acc, fs_hz, params)
+    return np.einsum("ij,ij->i", gyro, up)
+
+
+def _moving_mean(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving mean along axis 0 over w samples (edges: shorter windows)."""
+    c = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), x], axis=0), axis=0)
+    n = x.shape[0]
+    lo = np.clip(np.arange(n) - w // 2, 0, n)
+    hi = np.clip(np.arange(n) - w // 2 + w, 0, n)
+    cnt = (hi - lo).reshape((-1,) + (1,) * (x.ndim - 1))
+    return (c[hi] - c[lo]) / cnt
+
+
+def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index pairs of the True runs of a boolean mask."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def stationary_mask(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()) -> np.ndarray:
+    """Flag the samples where the IMU is stationary.
+
+    A sample is still when, over a centred window of ``stationary_window_s``, the standard
+    deviation of every gyro axis is below ``stationary_gyro_std_max_rad_s``, the norm of the mean
+    gyro vector is below ``stationary_gyro_mean_max_rad_s`` and the standard deviation of the
+    acceleration norm is below ``stationary_acc_std_max_m_s2``. Runs shorter than
+    ``stationary_min_duration_s`` are dropped.
+
+    Parameters
+    ----------
+    acc : ndarray (n, 3)
+        Accelerometer output [m/s^2].
+    gyro : ndarray (n, 3)
+        Gyro output [rad/s].
+    fs_hz : float
+        Sampling rate [Hz].
+    params : HeadingParams
+
+    Returns
+    -------
+    ndarray (n,) of bool
+    """
+    acc, gyro = _check_imu(acc, gyro, fs_hz)
+    n = acc.shape[0]
+    if n == 0:
+        return np.zeros(0, bool)
+    w = max(int(round(params.stationary_window_s * fs_hz)), 2)
+    g_mean = _moving_mean(gyro, w)
+    g_var = np.maximum(_moving_mean(gyro**2, w) - g_mean**2, 0.0)
+    a_norm = np.linalg.norm(acc, axis=1)
+    a_mean = _moving_mean(a_norm, w)
+    a_var = np.maximum(_moving_mean(a_norm**2, w) - a_mean**2, 0.0)
+    still = (
+        (np.sqrt(g_var).max(axis=1) < params.stationary_gyro_std_max_rad_s)
+        & (np.linalg.norm(g_mean, axis=1) < params.stationary_gyro_mean_max_rad_s)
+        & (np.sqrt(a_var) < params.stationary_acc_std_max_m_s2)
+    )
+    min_len = int(np.ceil(params.stationary_min_duration_s * fs_hz))
+    out = np.zeros(n, bool)
+    for a, b in _intervals(still):
+        if b - a >= max(min_len, 1):
+            out[a:b] = True
+    return out
+
+
+def gyro_bias(
+    t_s: np.ndarray, gyro: np.ndarray, mask: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()
+) -> tuple[np.ndarray, int]:
+    """Gyro bias vector at every sample, estimated on the stationary intervals.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times [s], increasing.
+    gyro : ndarray (n, 3)
+        Gyro output [rad/s].
+    mask : ndarray (n,) of bool
+        Stationary samples (:func:`stationary_mask`).
+    fs_hz : float
+        Sampling rate [Hz] (for the edge trim).
+    params : HeadingParams
+        ``bias_mode`` and ``bias_edge_trim_s`` are used.
+
+    Returns
+    -------
+    bias : ndarray (n, 3)
+        Bias [rad/s] to subtract from the gyro output (zeros if no interval or mode ``"none"``).
+    n_intervals : int
+        Number of stationary intervals used.
+    """
+    t_s = np.asarray(t_s, float)
+    gyro = np.asarray(gyro, float)
+    n = gyro.shape[0]
+    bias = np.zeros((n, 3))
+    if params.bias_mode == "none" or n == 0:
+        return bias, 0
+    trim = int(round(params.bias_edge_trim_s * fs_hz))
+    knots_t, knots_b, weights = [], [], []
+    for a, b in _intervals(mask):
+        a2, b2 = a + trim, b - trim
+        if b2 - a2 < 2:
+            a2, b2 = a, b
+        mean = gyro[a2:b2].mean(axis=0)
+        knots_t += [t_s[a], t_s[b - 1]]
+        knots_b += [mean, mean]
+        weights.append(t_s[b - 1] - t_s[a] + 1.0 / fs_hz)
+    n_int = len(weights)
+    if n_int == 0:
+        return bias, 0
+    kb = np.asarray(knots_b)
+    if params.bias_mode == "first":
+        bias[:] = kb[0]
+        return bias, 1
+    if params.bias_mode == "mean":
+        w = np.repeat(np.asarray(weights), 2)
+        bias[:] = (kb * w[:, None]).sum(axis=0) / w.sum()
+        return bias, n_int
+    kt = np.asarray(knots_t)
+    for j in range(3):  # linear between intervals, held outside
+        bias[:, j] = np.interp(t_s, kt, kb[:, j])
+    return bias, n_int
+
+
+def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, method: str = "rectangle") -> np.ndarray:
+    """Heading at every gyro sample (eq. 17): ψ_λ = ψ_{λ-1} + ω_λ Δt_λ.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times [s], strictly increasing (gaps allowed: Δt_λ = t_λ - t_{λ-1}).
+    omega : ndarray (n,)
+        Vertical angular rate [rad/s], positive counter-clockwise seen from above.
+    psi0 : float
+        Heading at the first sample [rad].
+    method : str
+        ``"rectangle"`` (eq. 17 as printed) or ``"trapezoid"`` (ω averaged over each interval).
+
+    Returns
+    -------
+    ndarray (n,)
+        ψ [rad], ψ[0] = psi0, not wrapped.
+    """
+    t_s = np.asarray(t_s, float)
+    omega = np.asarray(omega, float)
+    if t_s.shape != omega.shape or t_s.ndim != 1:
+        raise ValueError(f"t_s {t_s.shape} and omega {omega.shape} must be 1-D of equal length")
+    if t_s.size == 0:
+        return np.zeros(0)
+    dt = np.diff(t_s)
+    if np.any(dt <= 0):
+        raise DataError("time stamps must be strictly increasing for heading integration")
+    if method == "rectangle":
+        inc = omega[1:] * dt  # eq. 17
+    elif method == "trapezoid":
+        inc = 0.5 * (omega[1:] + omega[:-1]) * dt  # eq. 17, trapezoidal rate over Δt
+    else:
+        raise ValueError(f"method must be 'rectangle' or 'trapezoid', got {method!r}")
+    return psi0 + np.concatenate([[0.0], np.cumsum(inc)])
+
+
+def step_mean_heading(t_s: np.ndarray, psi: np.ndarray, t_start_s: np.ndarray, t_end_s: np.ndarray) -> np.ndarray:
+    """Mean heading over each step (eq. 18): samples with t_s(k) ≤ t < t_e(k).
+
+    A step that contains no sample (inside a gap of dropped samples) gets the heading interpolated
+    at its mid time.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times [s], increasing.
+    psi : ndarray (n,)
+        Heading [rad] at the samples (unwrapped).
+    t_start_s, t_end_s : ndarray (m,)
+        Step start and end times [s].
+
+    Returns
+    -------
+    ndarray (m,)
+        ψ̄_k [rad].
+    """
+    t_s = np.asarray(t_s, float)
+    psi = np.asarray(psi, float)
+    ts = np.atleast_1d(np.asarray(t_start_s, float))
+    te = np.atleast_1d(np.asarray(t_end_s, float))
+    if ts.shape != te.shape:
+        raise ValueError("t_start_s and t_end_s must have the same length")
+    if np.any(te < ts):
+        raise DataError("a step ends before it starts (t_end_s < t_start_s)")
+    if t_s.size == 0:
+        raise DataError("no samples to average the heading over")
+    c = np.concatenate([[0.0], np.cumsum(psi)])
+    lo = np.searchsorted(t_s, ts, side="left")  # first sample with t >= t_s(k)
+    hi = np.searchsorted(t_s, te, side="left")  # first sample with t >= t_e(k)
+    n_k = hi - lo
+    out = np.empty(ts.shape)
+    ok = n_k > 0
+    out[ok] = (c[hi[ok]] - c[lo[ok]]) / n_k[ok]  # eq. 18
+    if np.any(~ok):
+        out[~ok] = np.interp(0.5 * (ts[~ok] + te[~ok]), t_s, psi)
+    return out
+
+
+def propagate(step_lengths_m: np.ndarray, mean_heading_rad: np.ndarray, x0: float = 0.0, y0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Position after each step (eq. 19), vectorised as cumulative sums.
+
+    Parameters
+    ----------
+    step_lengths_m : ndarray (m,)
+        Δs_k [m].
+    mean_heading_rad : ndarray (m,)
+        ψ̄_k [rad], from +x (east) counter-clockwise.
+    x0, y0 : float
+        Start position [m] (east, north).
+
+    Returns
+    -------
+    x, y : ndarray (m,)
+        x_k, y_k [m] after step k.
+    """
+    ds = np.asarray(step_lengths_m, float)
+    psi = np.asarray(mean_heading_rad, float)
+    if ds.shape != psi.shape:
+        raise ValueError(f"step_lengths_m {ds.shape} and mean_heading_rad {psi.shape} differ in shape")
+    x = x0 + np.cumsum(ds * np.cos(psi))  # eq. 19
+    y = y0 + np.cumsum(ds * np.sin(psi))  # eq. 19
+    return x, y
+
+
+def step_headings(
+    t_s: np.ndarray,
+    acc: np.ndarray,
+    gyro: np.ndarray,
+    fs_hz: float,
+    t_start_s: np.ndarray,
+    t_end_s: np.ndarray,
+    psi0_rad: float = 0.0,
+    params: HeadingParams = HeadingParams(),
+) -> StepHeadingResult:
+    """Heading of each step of one recording: bias removal, vertical projection, eq. 17-18.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times [s] on the recording clock, strictly increasing (gaps allowed).
+    acc : ndarray (n, 3)
+        Accelerometer [m/s^2] including gravity.
+    gyro : ndarray (n, 3)
+        Gyro [rad/s]. The raw-rate signal is recommended (the filters here assume near-uniform
+        samples at ``fs_hz``; the 25 Hz preprocessed signal works as well).
+    fs_hz : float
+        Nominal sampling rate [Hz].
+    t_start_s, t_end_s : ndarray (m,)
+        Step start / end times [s] (steps table).
+    psi0_rad : float
+        Heading ψ_0 [rad] at the first sample (from +x east, counter-clockwise).
+    params : HeadingParams
+
+    Returns
+    -------
+    StepHeadingResult
+        ``heading_rad`` per step plus diagnostics. Positions then follow from
+        :func:`propagate` (eq. 19): cumulative sums of Δs·cos ψ̄ and Δs·sin ψ̄.
+    """
+    if gyro is None:
+        raise DataError("recording has no gyro: heading (eq. 17) needs an angular rate sensor")
+    acc, gyro = _check_imu(acc, gyro, fs_hz)
+    t_s = np.asarray(t_s, float)
+    if t_s.shape[0] != acc.shape[0]:
+        raise DataError(f"{t_s.shape[0]} time stamps for {acc.shape[0]} samples")
+    if acc.shape[0] < 2:
+        raise DataError("fewer than 2 samples: no heading can be integrated")
+    warnings: list[str] = []
+    mask = stationary_mask(acc, gyro, fs_hz, params)
+    bias, n_int = gyro_bias(t_s, gyro, mask, fs_hz, params)
+    if n_int == 0 and params.bias_mode != "none":
+        warnings.append("no stationary interval found: gyro bias not removed")
+    up = gravity_direction(acc, fs_hz, params)
+    omega = np.einsum("ij,ij->i", gyro - bias, up)
+    psi = integrate_heading(t_s, omega, psi0_rad, params.integration)
+    heading = step_mean_heading(t_s, psi, t_start_s, t_end_s)
+    tilt = float(np.degrees(np.median(np.arccos(np.clip(up[:, 2], -1.0, 1.0)))))
+    return StepHeadingResult(
+        heading_rad=heading,
+        psi_rad=psi,
+        omega_rad_s=omega,
+        bias_vertical_rad_s=float(np.mean(np.einsum("ij,ij->i", bias, up))),
+        stationary_fraction=float(mask.mean()),
+        n_stationary_intervals=int(n_int),
+        tilt_deg=tilt,
+        warnings=tuple(warnings),
+    )
+
+
+def closure_error(x_m: np.ndarray, y_m: np.ndarray, distance_m: float, x0: float = 0.0, y0: float = 0.0) -> float:
+    """Closure error of a walk that returns to its start: |end − start| / distance walked [-].
+
+    Parameters
+    ----------
+    x_m, y_m : ndarray (m,)
+        Track after each step [m].
+    distance_m : float
+        Distance walked [m] (> 0).
+    x0, y0 : float
+        Start point [m].
+    """
+    if not distance_m > 0:
+        raise ValueError(f"distance_m must be > 0, got {distance_m!r}")
+    if len(x_m) == 0:
+        return float("nan")
+    return float(np.hypot(x_m[-1] - x0, y_m[-1] - y0) / distance_m)
+
+
+def turn_angle(heading_rad: np.ndarray, edge_fraction: float = 0.25) -> float:
+    """Measured turn of an out-and-back walk [rad]: mean heading of the last steps minus the first.
+
+    Parameters
+    ----------
+    heading_rad : ndarray (m,)
+        Unwrapped step headings [rad].
+    edge_fraction : float
+        Fraction of the steps at each end that are averaged (0 < f ≤ 0.5).
+
+    Returns
+    -------
+    float
+        ψ̄(last) − ψ̄(first) [rad]; +π for a left (counter-clockwise) U-turn.
+    """
+    if not 0 < edge_fraction <= 0.5:
+        raise ValueError(f"edge_fraction must be in (0, 0.5], got {edge_fraction!r}")
+    h = np.asarray(heading_rad, float)
+    if h.size < 2:
+        return float("nan")
+    k = max(int(round(edge_fraction * h.size)), 1)
+    return float(h[-k:].mean() - h[:k].mean())
