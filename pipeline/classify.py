@@ -1,0 +1,489 @@
+"""Motion-mode classification of windows (chapter 4): Gaussian Bayes, LDA, baselines, evaluation.
+
+The chapter's classifier (4.1) models each class j by a multivariate normal density of the
+feature vector z (eq. 20), takes EQUAL prior probabilities P(C = j) = 1/r (the training data are
+not used for the priors), and returns the posterior by Bayes' theorem
+
+    P(C = j | z) = p_{z|j} P(C = j) / p_z,   p_z = Σ_i p_{z|i} P(C = i)      (eq. 21–22)
+
+(eq. 21 as printed has p_{z_j} in its denominator; the denominator is the total density p_z of
+eq. 22). The decision is the class of maximum posterior; with the reject option of 4.3 (partial
+classification) a window whose maximum posterior is below a threshold is not classified.
+
+Small training sets make the class covariances singular or noisy, so each class covariance is
+shrunk towards a target (Friedman's regularised discriminant analysis):
+Σ_j(λ) = (1 − λ) S_j + λ T_j, T_j = the pooled within-class covariance (``"pooled"``) or the
+diagonal of S_j (``"diag"``), plus ``var_floor`` on the diagonal (features are standardised, so
+the floor is in units of the feature's total variance). λ = 0 and var_floor = 0 is plain QDA.
+
+Features go through a pipeline: log10 of the positive scale features (variances, powers,
+amplitudes, ranges — chapter 4.1 warns the Gaussian model is invalid for a variance; its log is
+close to Gaussian), then standardisation, then the classifier.
+
+Evaluation schemes (``scheme`` column):
+
+* ``loso`` — leave one subject out (needs ≥ 2 subjects): the classifier never sees the test
+  person; the honest figure for a new user.
+* ``holdout`` — the manifest's fixed ``split`` (train / test).
+* ``recording_cv`` — grouped, class-stratified k-fold with the *recording* as the group: no
+  window of a test recording is in training (adjacent windows of one recording are strongly
+  correlated, so window-level k-fold would be optimistic). It cannot rule out that the same
+  person, device or session appears in other recordings of the training folds (ST HAR has no
+  subject ids), so it is an upper bound on what a new user gets.
+* ``per_subject`` — the chapter's "individual training": for each subject with ≥ 2 recordings,
+  recording-grouped k-fold inside that subject's own recordings.
+* ``in_sample`` — trained and tested on the same windows; for reference only (optimistic).
+* ``applied`` — trained on every labelled window, predicting the unlabelled windows.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.special import logsumexp
+from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin, clone
+from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.metrics import accuracy_score, balanced_accuracy_score
+from sklearn.model_selection import LeaveOneGroupOut, StratifiedGroupKFold
+from sklearn.pipeline import Pipeline
+from sklearn.preprocessing import StandardScaler
+
+from pipeline.signal.features import FEATURES, SCALE_FEATURES
+
+MODELS = ("gauss_bayes", "lda_gauss_bayes", "lda", "random_forest")
+SCHEMES = ("loso", "holdout", "recording_cv", "per_subject", "in_sample")
+
+
+@dataclass(frozen=True)
+class ClassifyParams:
+    """Classifier and evaluation parameters (chapter 4.1–4.3).
+
+    Attributes
+    ----------
+    models : models to fit: ``gauss_bayes`` (the chapter's, eq. 20–22, all features),
+        ``lda_gauss_bayes`` (features compressed to the r − 1 best linear discriminant
+        directions, then the chapter's classifier: 4.2's "compress via linear transformations"),
+        ``lda`` (scikit-learn LinearDiscriminantAnalysis, equal priors), ``random_forest``.
+    schemes : evaluation schemes to run when the data allow them (see module docstring).
+    features : feature columns to use; empty = every known feature (``FEATURES``) that is
+        finite in every labelled window.
+    log_scale_features : take log10 of positive scale features before standardising.
+    shrinkage : λ in [0, 1], shrinkage of each class covariance towards ``shrinkage_target``.
+        0.1 keeps a 16-feature class model invertible with ~10 training windows per class.
+    shrinkage_target : ``pooled`` (pooled within-class covariance) or ``diag``.
+    var_floor : added to the covariance diagonal, in standardised units (variance of 1).
+    reject_threshold : default reject threshold on the maximum posterior (4.3), in [0, 1].
+    reject_grid : thresholds of the coverage-vs-accuracy table.
+    n_folds : folds of the recording-grouped k-fold (``recording_cv``, ``per_subject``).
+    n_trees : trees of the random forest.
+    seed : seed of every random generator (folds, random forest).
+    """
+
+    models: tuple[str, ...] = MODELS
+    schemes: tuple[str, ...] = SCHEMES
+    features: tuple[str, ...] = ()
+    log_scale_features: bool = True
+    shrinkage: float = 0.1
+    shrinkage_target: str = "pooled"
+    var_floor: float = 1e-3
+    reject_threshold: float = 0.9
+    reject_grid: tuple[float, ...] = (0.0, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 0.999)
+    n_folds: int = 5
+    n_trees: int = 200
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        bad = [m for m in self.models if m not in MODELS]
+        if bad or not self.models:
+            raise ValueError(f"models must be a non-empty subset of {MODELS}, got {self.models!r}")
+        bad = [s for s in self.schemes if s not in SCHEMES]
+        if bad:
+            raise ValueError(f"schemes must be a subset of {SCHEMES}, got {self.schemes!r}")
+        if not (0.0 <= self.shrinkage <= 1.0):
+            raise ValueError(f"shrinkage must be in [0, 1], got {self.shrinkage!r}")
+        if self.shrinkage_target not in ("pooled", "diag"):
+            raise ValueError(f"shrinkage_target must be 'pooled' or 'diag', got {self.shrinkage_target!r}")
+        if not (self.var_floor >= 0):
+            raise ValueError(f"var_floor must be >= 0, got {self.var_floor!r}")
+        if not (0.0 <= self.reject_threshold <= 1.0):
+            raise ValueError(f"reject_threshold must be in [0, 1], got {self.reject_threshold!r}")
+        if any(not (0.0 <= t <= 1.0) for t in self.reject_grid):
+            raise ValueError(f"reject_grid thresholds must be in [0, 1], got {self.reject_grid!r}")
+        if not (isinstance(self.n_folds, (int, np.integer)) and self.n_folds >= 2):
+            raise ValueError(f"n_folds must be an integer >= 2, got {self.n_folds!r}")
+        if not (isinstance(self.n_trees, (int, np.integer)) and self.n_trees >= 1):
+            raise ValueError(f"n_trees must be a positive integer, got {self.n_trees!r}")
+
+
+class GaussianBayes(ClassifierMixin, BaseEstimator):
+    """The chapter's Gaussian class-model classifier with equal priors (eq. 20–22).
+
+    Parameters
+    ----------
+    shrinkage : λ in [0, 1]; Σ_j = (1 − λ) S_j + λ T_j + var_floor·I.
+    shrinkage_target : ``pooled`` (pooled within-class covariance) or ``diag`` (diag of S_j).
+    var_floor : ridge added to the diagonal, in the features' units squared.
+    priors : ``equal`` (the chapter: P(C = j) = 1/r) or ``empirical`` (class frequencies).
+
+    Attributes (after fit)
+    ----------------------
+    classes_, means_ (r, q), covariances_ (r, q, q), log_priors_ (r,).
+    """
+
+    def __init__(self, shrinkage: float = 0.1, shrinkage_target: str = "pooled", var_floor: float = 1e-3,
+                 priors: str = "equal"):
+        self.shrinkage = shrinkage
+        self.shrinkage_target = shrinkage_target
+        self.var_floor = var_floor
+        self.priors = priors
+
+    def fit(self, X, y):
+        X = np.asarray(X, dtype=float)
+        y = np.asarray(y)
+        if X.ndim != 2 or X.shape[0] != y.shape[0]:
+            raise ValueError(f"X must be (n, q) and y (n,), got {X.shape} and {y.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X contains NaN or infinite feature values")
+        if not (0.0 <= self.shrinkage <= 1.0):
+            raise ValueError(f"shrinkage must be in [0, 1], got {self.shrinkage!r}")
+        if self.shrinkage_target not in ("pooled", "diag"):
+            raise ValueError(f"shrinkage_target must be 'pooled' or 'diag', got {self.shrinkage_target!r}")
+        if self.priors not in ("equal", "empirical"):
+            raise ValueError(f"priors must be 'equal' or 'empirical', got {self.priors!r}")
+        self.classes_, yi = np.unique(y, return_inverse=True)
+        r, q = len(self.classes_), X.shape[1]
+        self.n_features_in_ = q
+        means = np.zeros((r, q))
+        scatter = np.zeros((r, q, q))
+        counts = np.bincount(yi, minlength=r)
+        for j in range(r):
+            Xj = X[yi == j]
+            means[j] = Xj.mean(axis=0)
+            d = Xj - means[j]
+            scatter[j] = d.T @ d
+        dof = max(int(counts.sum()) - r, 1)
+        pooled = scatter.sum(axis=0) / dof
+        covs = np.zeros((r, q, q))
+        for j in range(r):
+            if counts[j] >= 2:
+                S = scatter[j] / (counts[j] - 1)  # unbiased class covariance (as sklearn QDA)
+            else:
+                S = pooled.copy()  # one training window: only the pooled shape is available
+            T = pooled if self.shrinkage_target == "pooled" else np.diag(np.diag(S))
+            covs[j] = (1.0 - self.shrinkage) * S + self.shrinkage * T + self.var_floor * np.eye(q)
+        self.means_ = means
+        self.covariances_ = covs
+        if self.priors == "equal":
+            self.log_priors_ = np.full(r, -np.log(r))  # equal priors P(C = j) = 1/r (chapter 4.1)
+        else:
+            self.log_priors_ = np.log(counts / counts.sum())
+        self._chol = []
+        self._logdet = np.zeros(r)
+        for j in range(r):
+            try:
+                L = np.linalg.cholesky(covs[j])
+            except np.linalg.LinAlgError as exc:
+                raise ValueError(
+                    f"covariance of class {self.classes_[j]!r} is singular ({counts[j]} training windows, "
+                    f"{q} features): raise shrinkage or var_floor"
+                ) from exc
+            self._chol.append(L)
+            self._logdet[j] = 2.0 * np.sum(np.log(np.diag(L)))
+        return self
+
+    def class_log_density(self, X) -> np.ndarray:
+        """log p_{z|j}: log of the normal density of eq. 20 for every class, (n, r)."""
+        X = np.asarray(X, dtype=float)
+        n, q = X.shape
+        out = np.empty((n, len(self.classes_)))
+        for j, L in enumerate(self._chol):
+            d = np.linalg.solve(L, (X - self.means_[j]).T)  # L⁻¹ (z − μ_j)
+            maha = np.sum(d * d, axis=0)
+            out[:, j] = -0.5 * (maha + self._logdet[j] + q * np.log(2.0 * np.pi))  # eq. 20
+        return out
+
+    def predict_log_proba(self, X) -> np.ndarray:
+        """log P(C = j | z) by eq. 21–22 in log space."""
+        joint = self.class_log_density(X) + self.log_priors_  # log p_{z|j} P(C=j), eq. 21 numerator
+        return joint - logsumexp(joint, axis=1, keepdims=True)  # ÷ p_z of eq. 22
+
+    def predict_proba(self, X) -> np.ndarray:
+        return np.exp(self.predict_log_proba(X))
+
+    def predict(self, X) -> np.ndarray:
+        return self.classes_[np.argmax(self.predict_log_proba(X), axis=1)]  # maximum posterior
+
+
+class LogScale(TransformerMixin, BaseEstimator):
+    """log10 of the columns ``columns`` (indices), floored at ``floor`` (positive scale features)."""
+
+    def __init__(self, columns: tuple[int, ...] = (), floor: float = 1e-12):
+        self.columns = columns
+        self.floor = floor
+
+    def fit(self, X, y=None):
+        self.n_features_in_ = np.asarray(X).shape[1]
+        return self
+
+    def transform(self, X):
+        X = np.array(X, dtype=float, copy=True)
+        cols = list(self.columns)
+        if cols:
+            X[:, cols] = np.log10(np.maximum(X[:, cols], self.floor))
+        return X
+
+
+class _Constant(ClassifierMixin, BaseEstimator):
+    """Predicts the single class of a one-class training set with posterior 1."""
+
+    def fit(self, X, y):
+        self.classes_ = np.unique(np.asarray(y))
+        return self
+
+    def predict_proba(self, X):
+        return np.ones((np.asarray(X).shape[0], 1))
+
+    def predict(self, X):
+        return np.repeat(self.classes_[:1], np.asarray(X).shape[0])
+
+
+def make_model(name: str, feature_names: list[str], params: ClassifyParams = ClassifyParams()) -> Pipeline:
+    """The sklearn pipeline of one model: log of scale features → standardise → classifier."""
+    log_cols = tuple(i for i, c in enumerate(feature_names) if c in SCALE_FEATURES) if params.log_scale_features else ()
+    steps = [("log", LogScale(log_cols)), ("scale", StandardScaler())]
+    gb = GaussianBayes(params.shrinkage, params.shrinkage_target, params.var_floor, "equal")
+    if name == "gauss_bayes":
+        steps.append(("clf", gb))
+    elif name == "lda_gauss_bayes":
+        steps.append(("lda", LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto")))
+        steps.append(("clf", gb))
+    elif name == "lda":
+        steps.append(("clf", LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto")))
+    elif name == "random_forest":
+        steps.append(("clf", RandomForestClassifier(n_estimators=params.n_trees, random_state=params.seed,
+                                                    class_weight="balanced", min_samples_leaf=2, n_jobs=1)))
+    else:
+        raise ValueError(f"unknown model {name!r}; expected one of {MODELS}")
+    return Pipeline(steps)
+
+
+def _fit_predict(name, feature_names, params, Xtr, ytr, Xte) -> tuple[np.ndarray, np.ndarray]:
+    """Fit on (Xtr, ytr), return predicted labels and maximum posteriors for Xte."""
+    classes = np.unique(ytr)
+    if classes.size < 2:
+        return np.repeat(classes[:1], len(Xte)).astype(object), np.ones(len(Xte))
+    model = make_model(name, feature_names, params)
+    if name == "lda":
+        # equal priors for the LDA baseline too, so all models answer the same question
+        model.set_params(clf__priors=np.full(classes.size, 1.0 / classes.size))
+    model.fit(Xtr, ytr)
+    proba = model.predict_proba(Xte)
+    k = np.argmax(proba, axis=1)
+    return model.classes_[k].astype(object), proba[np.arange(len(Xte)), k]
+
+
+def lda_projection(X: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams = ClassifyParams(),
+                   X_all: np.ndarray | None = None) -> np.ndarray:
+    """Project features onto the (up to) two best linear discriminant directions (Fig. 12).
+
+    Parameters
+    ----------
+    X : (n, q) labelled features (columns ``feature_names``), y : (n,) labels.
+    X_all : optional (m, q) features to project (default X).
+
+    Returns
+    -------
+    (m, k) projections, k = min(2, r − 1) columns (dimensionless discriminant units).
+    """
+    log_cols = tuple(i for i, c in enumerate(feature_names) if c in SCALE_FEATURES) if params.log_scale_features else ()
+    r = np.unique(y).size
+    if r < 2:
+        raise ValueError("the LDA projection needs at least two classes")
+    k = min(2, r - 1)
+    pipe = Pipeline([("log", LogScale(log_cols)), ("scale", StandardScaler()),
+                     ("lda", LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto", n_components=k))])
+    pipe.fit(X, y)
+    return pipe.transform(X if X_all is None else X_all)
+
+
+def select_features(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) -> list[str]:
+    """Feature columns used: ``params.features`` or every known feature finite in all labelled windows."""
+    lab = features[features["label"].notna()]
+    if params.features:
+        missing = [c for c in params.features if c not in features.columns]
+        if missing:
+            raise ValueError(f"features not in the window table: {missing}")
+        return list(params.features)
+    cols = [c for c in FEATURES if c in features.columns and len(lab) and np.all(np.isfinite(lab[c].to_numpy(float)))]
+    return cols
+
+
+def _folds(scheme: str, lab: pd.DataFrame, params: ClassifyParams):
+    """Yield (fold id, train index, test index) over the labelled windows for a scheme."""
+    y = lab["label"].to_numpy(object).astype(str)
+    idx = np.arange(len(lab))
+    if scheme == "in_sample":
+        yield 0, idx, idx
+    elif scheme == "loso":
+        subj = lab["subject"]
+        ok = subj.notna().to_numpy()
+        groups = subj[ok].astype(str).to_numpy()
+        if np.unique(groups).size < 2:
+            return
+        for f, (tr, te) in enumerate(LeaveOneGroupOut().split(idx[ok], y[ok], groups)):
+            yield f, idx[ok][tr], idx[ok][te]
+    elif scheme == "holdout":
+        split = lab["split"].astype(str).str.lower().to_numpy() if "split" in lab else np.array([])
+        tr, te = idx[split == "train"], idx[split == "test"]
+        if tr.size and te.size:
+            yield 0, tr, te
+    elif scheme == "recording_cv":
+        groups = lab["recording_id"].astype(str).to_numpy()
+        n_rec = np.unique(groups).size
+        if n_rec < 2:
+            return
+        cv = StratifiedGroupKFold(n_splits=min(params.n_folds, n_rec), shuffle=True, random_state=params.seed)
+        for f, (tr, te) in enumerate(cv.split(idx, y, groups)):
+            yield f, tr, te
+    elif scheme == "per_subject":
+        if "subject" not in lab:
+            return
+        f = 0
+        for s, sub in lab.groupby(lab["subject"].astype(str), sort=True):
+            if sub["subject"].isna().all():
+                continue
+            pos = idx[lab.index.get_indexer(sub.index)]
+            groups = sub["recording_id"].astype(str).to_numpy()
+            n_rec = np.unique(groups).size
+            if n_rec < 2:
+                continue
+            ys = y[pos]
+            k = min(params.n_folds, n_rec)
+            cv = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=params.seed)
+            for tr, te in cv.split(pos, ys, groups):
+                yield f, pos[tr], pos[te]
+                f += 1
+
+
+def _metrics(true: np.ndarray, pred: np.ndarray) -> tuple[float, float]:
+    if true.size == 0:
+        return float("nan"), float("nan")
+    return float(accuracy_score(true, pred)), float(balanced_accuracy_score(true, pred))
+
+
+def reject_table(pred: pd.DataFrame, thresholds) -> pd.DataFrame:
+    """Coverage and accuracy on accepted windows over reject thresholds (partial classification, 4.3).
+
+    ``pred`` has model, scheme, true_label, predicted_label, posterior. A window is accepted when
+    its maximum posterior ≥ threshold. Coverage (fraction accepted) never increases with the
+    threshold.
+    """
+    rows = []
+    for (model, scheme), g in pred.groupby(["model", "scheme"], sort=True):
+        t = g["true_label"].to_numpy(object).astype(str)
+        p = g["predicted_label"].to_numpy(object).astype(str)
+        post = g["posterior"].to_numpy(float)
+        for th in thresholds:
+            acc_m = post >= th
+            a, b = _metrics(t[acc_m], p[acc_m])
+            rows.append({"model": model, "scheme": scheme, "threshold": float(th),
+                         "coverage": float(acc_m.mean()) if acc_m.size else float("nan"),
+                         "n_accepted": int(acc_m.sum()), "accuracy_accepted": a,
+                         "balanced_accuracy_accepted": b})
+    cols = ["model", "scheme", "threshold", "coverage", "n_accepted", "accuracy_accepted", "balanced_accuracy_accepted"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) -> dict[str, pd.DataFrame]:
+    """Evaluate every model under every applicable scheme and predict the unlabelled windows.
+
+    Parameters
+    ----------
+    features : one row per window with recording_id, subject (may be null), split (may be null or
+        absent), window_start_s, window_end_s (s), label (null = unlabelled or straddling) and
+        feature columns (see :mod:`pipeline.signal.features`).
+    params : classifier parameters.
+
+    Returns
+    -------
+    dict with
+    ``window_predictions`` — recording_id, window_start_s, window_end_s, model, scheme, fold,
+    true_label (null for ``applied``), predicted_label, posterior (maximum posterior, 0–1),
+    rejected (posterior < reject_threshold); out-of-sample schemes give each window the
+    prediction of the fold in which it was tested.
+    ``classifier_evaluation`` — model, scheme, accuracy, balanced_accuracy (all windows, no
+    rejection), coverage, reject_threshold, accuracy_accepted, balanced_accuracy_accepted,
+    n_windows, n_recordings, n_folds, features.
+    ``reject_curve`` — model, scheme, threshold, coverage, n_accepted, accuracy_accepted,
+    balanced_accuracy_accepted.
+    """
+    need = {"recording_id", "window_start_s", "window_end_s", "label"}
+    missing = need - set(features.columns)
+    if missing:
+        raise ValueError(f"features lacks columns {sorted(missing)}")
+    df = features.reset_index(drop=True).copy()
+    if "subject" not in df:
+        df["subject"] = None
+    if "split" not in df:
+        df["split"] = None
+    cols = select_features(df, params)
+    pred_cols = ["recording_id", "window_start_s", "window_end_s", "model", "scheme", "fold", "true_label",
+                 "predicted_label", "posterior", "rejected"]
+    eval_cols = ["model", "scheme", "accuracy", "balanced_accuracy", "coverage", "reject_threshold",
+                 "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds", "features"]
+    lab = df[df["label"].notna()].reset_index(drop=True)
+    out_pred: list[pd.DataFrame] = []
+    evals = []
+    if not cols or lab["label"].nunique() < 2:
+        empty = pd.DataFrame(columns=pred_cols)
+        return {"window_predictions": empty, "classifier_evaluation": pd.DataFrame(columns=eval_cols),
+                "reject_curve": reject_table(empty, params.reject_grid)}
+    X = lab[cols].to_numpy(float)
+    y = lab["label"].astype(str).to_numpy()
+    for scheme in params.schemes:
+        folds = list(_folds(scheme, lab, params))
+        if not folds:
+            continue
+        for model in params.models:
+            parts = []
+            for f, tr, te in folds:
+                p, post = _fit_predict(model, cols, params, X[tr], y[tr], X[te])
+                parts.append(pd.DataFrame({"i": te, "fold": f, "predicted_label": p, "posterior": post}))
+            pr = pd.concat(parts, ignore_index=True)
+            w = lab.loc[pr["i"], ["recording_id", "window_start_s", "window_end_s"]].reset_index(drop=True)
+            w["model"], w["scheme"], w["fold"] = model, scheme, pr["fold"].to_numpy()
+            w["true_label"] = y[pr["i"].to_numpy()]
+            w["predicted_label"] = pr["predicted_label"].to_numpy()
+            w["posterior"] = pr["posterior"].to_numpy(float)
+            w["rejected"] = w["posterior"] < params.reject_threshold
+            out_pred.append(w[pred_cols])
+            t, p = w["true_label"].to_numpy(str), w["predicted_label"].to_numpy(str)
+            acc, bal = _metrics(t, p)
+            keep = ~w["rejected"].to_numpy()
+            acc_a, bal_a = _metrics(t[keep], p[keep])
+            evals.append({"model": model, "scheme": scheme, "accuracy": acc, "balanced_accuracy": bal,
+                          "coverage": float(keep.mean()), "reject_threshold": params.reject_threshold,
+                          "accuracy_accepted": acc_a, "balanced_accuracy_accepted": bal_a,
+                          "n_windows": int(len(w)), "n_recordings": int(w["recording_id"].nunique()),
+                          "n_folds": int(len(folds)), "features": ",".join(cols)})
+    pred = pd.concat(out_pred, ignore_index=True) if out_pred else pd.DataFrame(columns=pred_cols)
+    curve = reject_table(pred, params.reject_grid)
+    # applied: every labelled window trains, unlabelled windows are predicted
+    unl = df[df["label"].isna()].reset_index(drop=True)
+    if len(unl):
+        Xu = unl[cols].to_numpy(float)
+        ok = np.all(np.isfinite(Xu), axis=1)
+        for model in params.models:
+            w = unl[["recording_id", "window_start_s", "window_end_s"]].copy()
+            w["model"], w["scheme"], w["fold"], w["true_label"] = model, "applied", 0, None
+            p = np.full(len(unl), None, dtype=object)
+            post = np.full(len(unl), np.nan)
+            if ok.any():
+                p[ok], post[ok] = _fit_predict(model, cols, params, X, y, Xu[ok])
+            w["predicted_label"], w["posterior"] = p, post
+            w["rejected"] = ~(post >= params.reject_threshold)
+            pred = pd.concat([pred, w[pred_cols]], ignore_index=True)
+    return {"window_predictions": pred, "classifier_evaluation": pd.DataFrame(evals, columns=eval_cols),
+            "reject_curve": curve}
