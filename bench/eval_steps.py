@@ -9,7 +9,7 @@ preprocess + detect_steps, and prints:
   for one group of all subjects (20 m per trial).
 
 Usage:
-    python bench/eval_steps.py [--data ../shared/data] [--n-oxford 48] [--n-ipol 66]
+    python bench/eval_steps.py [--data ../shared/data] [--n-oxford 48] [--n-ipol all]
         [--tolerance 0.25] [--set key=value ...] [--subjects odd|even|all] [--quiet]
 """
 from __future__ import annotations
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--n-oxford", type=int, default=48, help="number of Oxford walks (size argument)")
-    ap.add_argument("--n-ipol", type=int, default=66, help="number of IPOL trials (size argument)")
+    ap.add_argument("--n-ipol", type=int, default=1000, help="number of IPOL trials (size argument)")
     ap.add_argument("--tolerance", type=float, default=0.25, help="event matching tolerance, s")
     ap.add_argument("--subjects", default="all", choices=["all", "odd", "even"], help="IPOL subject half")
     ap.add_argument("--set", nargs="*", default=[], help="StepParams/PreprocessParams overrides key=value")

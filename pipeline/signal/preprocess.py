@@ -52,7 +52,7 @@ class PreprocessParams:
     """
 
     target_rate_hz: float = 25.0  # Hz
-    lowpass_cutoff_hz: float = 5.0  # Hz
+    lowpass_cutoff_hz: float = 3.0  # Hz
     lowpass_order: int = 4  # Butterworth order (zero-phase: applied twice)
     gravity_cutoff_hz: float = 0.3  # Hz
     max_gap_s: float = 0.5  # s

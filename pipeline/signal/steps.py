@@ -78,15 +78,23 @@ class StepParams:
         Window over which the local median step interval is taken, s.
     max_step_duration_s : float
         Maximum duration of a step, s (chapter 3.1 step 4).
+    min_bout_steps : int
+        Steps come in walking bouts: a run of accepted starts whose consecutive intervals are all
+        at most ``max_step_duration_s`` (and, if ``bout_regularity`` > 0, similar to each other)
+        is kept only when it holds at least this many steps. Rejects isolated crossings from
+        handling the device (putting a phone into a pocket); 1 disables the rule.
+    bout_regularity : float
+        When > 0, two consecutive intervals whose ratio r has |ln r| above this break the bout,
+        dimensionless (e.g. 0.7 ≈ a factor of 2).
     """
 
     level_mode: str = "running_mean"
     level_window_s: float = 2.0  # s
     level_fixed_mps2: float = G0  # m/s²
     stationary_std_mps2: float = 0.15  # m/s²
-    min_peak_height_mps2: float = 0.3  # m/s²
-    peak_height_rel: float = 0.3  # × local std of the norm
-    min_rise_rate_mps3: float = 1.0  # m/s³
+    min_peak_height_mps2: float = 0.15  # m/s²
+    peak_height_rel: float = 0.2  # × local std of the norm
+    min_rise_rate_mps3: float = 0.5  # m/s³
     rise_rate_rel: float = 0.0  # × local std × 2π /s
     amplitude_window_s: float = 4.0  # s
     peak_search_s: float = 0.5  # s
@@ -94,6 +102,8 @@ class StepParams:
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
     max_step_duration_s: float = 1.0  # s
+    min_bout_steps: int = 4  # steps
+    bout_regularity: float = 0.0  # max |log(interval ratio)|, 0 = off
 
     def __post_init__(self) -> None:
         if self.level_mode not in LEVEL_MODES:
@@ -116,6 +126,10 @@ class StepParams:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (0.0 <= self.cadence_fraction < 1.0):
             raise ValueError(f"cadence_fraction must be in [0, 1), got {self.cadence_fraction}")
+        if int(self.min_bout_steps) < 1:
+            raise ValueError(f"min_bout_steps must be >= 1, got {self.min_bout_steps}")
+        if self.bout_regularity < 0:
+            raise ValueError(f"bout_regularity must be >= 0, got {self.bout_regularity}")
         if self.max_step_duration_s <= self.min_step_interval_s:
             raise ValueError(
                 f"max_step_duration_s ({self.max_step_duration_s} s) must exceed "
@@ -277,6 +291,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
                           p.min_step_interval_s)
         # where several candidates compete inside one interval, prefer the one with the larger peak:
         keep = _select_best(times, heights, min_iv)
+    keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity)
     return {
         "t_offset_s": times[keep],
         "index": idx[keep],
@@ -284,6 +299,34 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         "peak_height_mps2": heights[keep],
         "rise_rate_mps3": rises[keep],
     }
+
+
+def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, regularity: float = 0.0) -> np.ndarray:
+    """Mask of the step starts that belong to walking bouts of at least ``min_steps`` steps.
+
+    Parameters
+    ----------
+    times : (m,) sorted step start times, s
+    max_interval_s : consecutive starts farther apart than this end a bout, s
+    min_steps : smallest bout kept, steps
+    regularity : if > 0, a bout also breaks where |ln(interval_k / interval_{k-1})| > regularity
+
+    Returns
+    -------
+    (m,) bool
+    """
+    m = times.size
+    if m == 0 or min_steps <= 1:
+        return np.ones(m, bool)
+    iv = np.diff(times)
+    link = iv <= max_interval_s  # link[k]: step k and k+1 in the same bout
+    if regularity > 0 and iv.size > 1:
+        ratio = np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9)))
+        # an irregular interval breaks the link it belongs to
+        link[1:] &= ratio <= regularity
+    bout_id = np.concatenate([[0], np.cumsum(~link)])
+    sizes = np.bincount(bout_id)
+    return sizes[bout_id] >= min_steps
 
 
 def _select_best(times: np.ndarray, heights: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
