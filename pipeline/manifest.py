@@ -29,7 +29,7 @@ RECORDING_COLUMNS = (
     "recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
     "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject",
     "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
-    "purpose", "x0_m", "y0_m", "psi0_rad",
+    "purpose", "x0_m", "y0_m", "psi0_rad", "notes",
 )
 REQUIRED_RECORDING_COLUMNS = ("recording_id", "path")
 SEGMENT_COLUMNS = ("recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps")

@@ -221,18 +221,20 @@ def make_windows(
         if piece.shape != t.shape:
             raise ValueError(f"piece must have the shape of t_s {t.shape}, got {piece.shape}")
     n_full = int(round(params.window_s * fs))
-    hop = max(1, int(round(params.window_s * (1.0 - params.overlap_fraction) * fs)))
+    hop = max(1.0, params.window_s * (1.0 - params.overlap_fraction) * fs)  # samples, may be fractional
     n_min = int(np.ceil(params.min_window_s * fs - 1e-9))
     n_min = max(n_min, 2)
     rows: list[tuple[int, int]] = []
     for a, b in _spans(t, fs, piece, boundaries_s):
         length = b - a
         last_end = a
+        k = 0
         start = a
         while start + n_full <= b:
             rows.append((start, start + n_full))
             last_end = start + n_full
-            start += hop
+            k += 1
+            start = a + int(np.floor(k * hop + 0.5))  # no drift of the hop for fractional hops
         if length < n_full:
             if length >= n_min:
                 rows.append((a, b))

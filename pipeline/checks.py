@@ -1,0 +1,57 @@
+"""`pdr-batch check`: validate a data folder without changing anything in it or in any OUT."""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from pipeline.config import load_config
+from pipeline.errors import PdrError
+from pipeline.ingest import connect, ingest_recording
+from pipeline.manifest import CONFIG_FILE, read_manifest
+
+
+def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
+    """Every problem of the manifest, the configuration and the files, as printable lines.
+
+    Each file is read through the real ingest into a temporary folder that is removed afterwards.
+
+    Returns
+    -------
+    lines : the report, one problem or recording a line
+    n_errors : how many recordings would fail (plus manifest-level errors)
+    """
+    data_dir = Path(data_dir)
+    config_path = data_dir / CONFIG_FILE
+    config = load_config(config_path if config_path.exists() else None)
+    manifest = read_manifest(data_dir)
+    lines: list[str] = [f"configuration: {config.source} (hash {config.hash})"]
+    n_errors = 0
+    general = [p for p in manifest.problems if p.recording_id is None]
+    for p in general:
+        lines.append(f"{p.severity}: {p}")
+        n_errors += p.severity == "error"
+    con = connect(threads=2)
+    try:
+        with tempfile.TemporaryDirectory(prefix="pdr-batch-check-") as tmp:
+            for spec in manifest.recordings:
+                if not spec.ok:
+                    n_errors += 1
+                    lines.append(f"FAILED {spec.recording_id}: " + "; ".join(spec.errors))
+                    continue
+                try:
+                    info = ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con)
+                except PdrError as exc:
+                    n_errors += 1
+                    lines.append(f"FAILED {spec.recording_id}: {exc}")
+                    continue
+                finally:
+                    (Path(tmp) / "x.parquet").unlink(missing_ok=True)
+                warn = list(spec.warnings) + info.warnings
+                lines.append(f"ok     {spec.recording_id}: {info.n_samples} samples, {info.fs_hz:.1f} Hz, "
+                             f"{info.duration_s:.1f} s, gyro {'yes' if info.has_gyro else 'no'}"
+                             + (f"; warnings: {'; '.join(warn)}" if warn else ""))
+    finally:
+        con.close()
+    n_ok = sum(1 for line in lines if line.startswith("ok "))
+    lines.append(f"{len(manifest.recordings)} recordings: {n_ok} ok, {n_errors} with errors")
+    return lines, n_errors

@@ -1,0 +1,200 @@
+"""The `pdr-batch` command line: parse arguments, call the library, turn errors into exit codes.
+
+Exit codes: 0 success; 1 some recordings failed (the rest were processed) or problems were found;
+2 unusable arguments, manifest or configuration.
+"""
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from pipeline.errors import ConfigError, ManifestError, PdrError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_show_locals=False,
+                  help="Batch pipeline for IMU recordings: steps, step length, PDR, Allan deviation, "
+                       "motion-mode classification -> DuckDB tables and markdown reports.")
+simulate_app = typer.Typer(no_args_is_help=False, invoke_without_command=True,
+                           help="Sensor-grade error budgets (Tables 2–4) and synthetic recordings.")
+app.add_typer(simulate_app, name="simulate")
+
+
+def _fail(message: str, code: int) -> None:
+    typer.echo(f"pdr-batch: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _setup_logging() -> None:
+    logging.basicConfig(level=logging.INFO if sys.stderr.isatty() else logging.WARNING,
+                        format="%(levelname)s %(message)s", stream=sys.stderr)
+
+
+@app.command()
+def run(
+    data_dir: Path = typer.Argument(..., help="Folder with recordings.csv and the raw files."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default reports/<name of DATA_DIR>)."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="pdr-batch.toml (default DATA_DIR/pdr-batch.toml if present)."),
+    jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Worker processes (0 = all cores)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run the whole pipeline over DATA_DIR, incrementally.
+
+    Example:
+
+        pdr-batch run data/sample --out reports/sample
+    """
+    from pipeline.run import run_pipeline
+
+    _setup_logging()
+    try:
+        summary = run_pipeline(data_dir, out, config, jobs, scheduler, progress=None if not quiet else False)
+    except (ManifestError, ConfigError) as exc:
+        _fail(str(exc), 2)
+    except PdrError as exc:
+        _fail(str(exc), 2)
+    typer.echo(f"{summary.n_recordings} recordings: {summary.n_ok} ok, {summary.n_failed} failed, "
+               f"{summary.n_skipped} unchanged; results in {summary.out_dir / 'results.duckdb'}, "
+               f"report {summary.out_dir / 'run.md'}")
+    for rid, error in summary.failures:
+        typer.echo(f"  failed: {rid}: {error.splitlines()[0] if error else ''}", err=True)
+    raise typer.Exit(1 if summary.n_failed else 0)
+
+
+@app.command()
+def init(
+    data_dir: Path = typer.Argument(..., help="Folder of raw recording files."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing recordings.csv."),
+) -> None:
+    """Scan DATA_DIR and write a recordings.csv template with sniffed columns and units.
+
+    Example:
+
+        pdr-batch init my_recordings/
+    """
+    from pipeline.manifest import RECORDINGS, write_recordings_csv
+    from pipeline.sniff import find_data_files, sniff_file
+
+    if not data_dir.is_dir():
+        _fail(f"{data_dir} is not a folder", 2)
+    target = data_dir / RECORDINGS
+    if target.exists() and not force:
+        _fail(f"{target} exists; use --force to overwrite it", 2)
+    files = find_data_files(data_dir)
+    if not files:
+        _fail(f"no recording files (.csv, .csv.gz, .txt, .tsv, .parquet) found in {data_dir}", 1)
+    rows = [sniff_file(f, data_dir) for f in files]
+    write_recordings_csv(target, rows)
+    typer.echo(f"wrote {target} with {len(rows)} recordings; check the guesses (see the notes column), then run "
+               f"`pdr-batch check {data_dir}`")
+    for r in rows:
+        if r.get("notes"):
+            typer.echo(f"  {r['recording_id']}: {r['notes']}")
+
+
+@app.command()
+def check(data_dir: Path = typer.Argument(..., help="Folder with recordings.csv.")) -> None:
+    """Validate the manifest and read every file; print every problem; change nothing.
+
+    Example:
+
+        pdr-batch check data/sample
+    """
+    from pipeline.checks import check_data_folder
+
+    try:
+        lines, n_errors = check_data_folder(data_dir)
+    except (ManifestError, ConfigError) as exc:
+        _fail(str(exc), 2)
+    for line in lines:
+        typer.echo(line)
+    raise typer.Exit(1 if n_errors else 0)
+
+
+@app.command()
+def report(out: Path = typer.Argument(..., help="Output folder of a run (holds results.duckdb).")) -> None:
+    """Rebuild the markdown reports and figures from OUT/results.duckdb alone (for scheduled jobs).
+
+    Example:
+
+        pdr-batch report reports/sample
+    """
+    from pipeline.run import rebuild_reports
+
+    try:
+        pages = rebuild_reports(out)
+    except PdrError as exc:
+        _fail(str(exc), 2)
+    typer.echo("wrote " + ", ".join(str(p) for p in pages))
+
+
+@app.command()
+def query(
+    out: Path = typer.Argument(..., help="Output folder of a run (holds results.duckdb)."),
+    sql: str = typer.Argument(..., help="A read-only SQL query."),
+    fmt: str = typer.Option("table", "--format", "-f", help="table, csv, json or markdown."),
+) -> None:
+    """Run a read-only SQL query on OUT/results.duckdb.
+
+    Example:
+
+        pdr-batch query reports/sample "select recording_id, status from recordings" --format csv
+    """
+    from pipeline.query import run_query
+
+    try:
+        text = run_query(out, sql, fmt)
+    except PdrError as exc:
+        _fail(str(exc), 2)
+    typer.echo(text, nl=not text.endswith("\n"))
+
+
+@simulate_app.callback()
+def simulate(
+    ctx: typer.Context,
+    out: Path = typer.Option(Path("reports/simulate"), "--out", "-o", help="Output folder."),
+) -> None:
+    """Sensor-grade error budgets (chapter Tables 2–4, Monte Carlo) into OUT/results.duckdb.
+
+    Example:
+
+        pdr-batch simulate --out reports/simulate
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from pipeline.run import simulate_only
+
+    try:
+        path = simulate_only(out)
+    except PdrError as exc:
+        _fail(str(exc), 2)
+    typer.echo(f"wrote the sensor-grade tables into {out / 'results.duckdb'} and {path}")
+
+
+@simulate_app.command("walks")
+def simulate_walks(
+    data_dir: Path = typer.Argument(..., help="Folder to write (raw files + manifest)."),
+    n_walks: int = typer.Option(8, "--walks", help="Number of walks."),
+    seed: int = typer.Option(7, "--seed", help="Random seed."),
+    noise: float = typer.Option(0.05, "--noise", help="Accelerometer noise standard deviation (m/s²)."),
+) -> None:
+    """Write a data folder of synthetic walks with known step times and lengths.
+
+    Example:
+
+        pdr-batch simulate walks data/synthetic --walks 8
+    """
+    from pipeline.synthetic import write_walks_folder
+
+    try:
+        write_walks_folder(data_dir, n_walks=n_walks, seed=seed, noise_std=noise)
+    except (ValueError, PdrError) as exc:
+        _fail(str(exc), 2)
+    typer.echo(f"wrote {n_walks} synthetic walks and their manifest into {data_dir}")
+
+
+def main() -> None:  # pragma: no cover
+    app()

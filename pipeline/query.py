@@ -1,0 +1,46 @@
+"""`pdr-batch query`: read-only SQL on the results database, formatted for people or programs."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import duckdb
+
+from pipeline import db as dbm
+from pipeline.errors import PdrError
+from pipeline.report.common import md_table
+
+FORMATS = ("table", "csv", "json", "markdown")
+
+
+def run_query(out_dir: Path, sql: str, fmt: str = "table") -> str:
+    """Run `sql` on OUT/results.duckdb opened read-only and format the result.
+
+    Raises
+    ------
+    PdrError
+        Unknown format, a write statement, or an SQL error (with DuckDB's message).
+    """
+    if fmt not in FORMATS:
+        raise PdrError(f"unknown --format {fmt!r}; use one of {', '.join(FORMATS)}")
+    con = dbm.open_results(out_dir, read_only=True)
+    try:
+        try:
+            df = con.execute(sql).fetchdf()
+        except duckdb.Error as exc:
+            msg = str(exc).splitlines()[0]
+            if "read-only" in msg.lower() or "read only" in msg.lower():
+                raise PdrError(f"query is read-only: the results database cannot be changed ({msg})") from None
+            raise PdrError(f"SQL error: {msg}") from None
+    finally:
+        con.close()
+    if fmt == "csv":
+        return df.to_csv(index=False)
+    if fmt == "json":
+        return json.dumps(json.loads(df.to_json(orient="records", date_format="iso")), indent=2) + "\n"
+    if fmt == "markdown":
+        return md_table(df, digits=6)
+    import pandas as pd
+
+    with pd.option_context("display.max_rows", 200, "display.max_columns", 50, "display.width", 200):
+        return df.to_string(index=False) + "\n" if not df.empty else "(no rows)\n"

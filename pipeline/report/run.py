@@ -1,0 +1,63 @@
+"""The run page OUT/run.md: what was processed, with status, rates and durations; every failure."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from pipeline.report.common import fmt, md_escape, md_table, table_exists
+
+PAGES = (("steps.md", "Steps and step-length models"), ("pdr.md", "PDR tracks"),
+         ("allan.md", "Allan deviation and noise terms"), ("simulate.md", "Sensor grade and PDR error budget"),
+         ("classify.md", "Motion-mode classification"))
+
+
+def render(con, out_dir: Path) -> str:
+    """Markdown of the run page, from the `runs` and `recordings` tables."""
+    lines = ["# pdr-batch run", ""]
+    if table_exists(con, "runs"):
+        run = con.execute("select * from runs order by started_at desc limit 1").fetchdf()
+        if not run.empty:
+            r = run.iloc[0]
+            lines += [
+                f"- run id: `{r['run_id']}`",
+                f"- started: {r['started_at']}, finished: {r['finished_at']}",
+                f"- data folder: {md_escape(r.get('data_dir', ''))}",
+                f"- configuration: {md_escape(r.get('config_source', ''))} (hash `{r['config_hash']}`), "
+                f"code version {md_escape(r['code_version'])}",
+                f"- recordings: {int(r['n_recordings'])} — {int(r['n_ok'])} ok, {int(r['n_failed'])} failed, "
+                f"{int(r['n_skipped'])} unchanged since the last run (reused)",
+                "",
+            ]
+    links = [f"[{title}]({name})" for name, title in PAGES]
+    lines += ["Pages: " + " · ".join(links), ""]
+    if not table_exists(con, "recordings"):
+        return "\n".join(lines + ["No recordings table in this database.", ""])
+    recs = con.execute("""
+        select recording_id, status, placement, activity, purpose, fs_hz, n_samples, duration_s,
+               has_gyro, n_gaps, missing_fraction, warnings, error
+        from recordings order by status desc, recording_id""").fetchdf()
+    lines += ["## Recordings", ""]
+    shown = recs[["recording_id", "status", "placement", "activity", "purpose", "fs_hz", "n_samples",
+                  "duration_s", "has_gyro", "n_gaps"]].copy()
+    shown = shown.rename(columns={"fs_hz": "rate (Hz)", "duration_s": "duration (s)", "n_samples": "samples",
+                                  "has_gyro": "gyro", "n_gaps": "gaps"})
+    lines += [md_table(shown, digits=4), ""]
+    failed = recs[recs["status"] != "ok"]
+    lines += [f"## Failures ({len(failed)})", ""]
+    if failed.empty:
+        lines += ["Every recording was processed.", ""]
+    for row in failed.itertuples(index=False):
+        error = (row.error or "").split(" Traceback")[0]
+        lines += [f"- **{md_escape(row.recording_id)}**: {md_escape(error)}"]
+        if isinstance(row.warnings, str) and row.warnings:
+            lines += [f"  - warnings: {md_escape(row.warnings)}"]
+    lines.append("")
+    warned = recs[(recs["status"] == "ok") & recs["warnings"].notna()]
+    lines += [f"## Warnings ({len(warned)} recordings)", ""]
+    if warned.empty:
+        lines += ["No warnings.", ""]
+    for row in warned.itertuples(index=False):
+        lines += [f"- **{md_escape(row.recording_id)}**: {md_escape(row.warnings)}"]
+    lines.append("")
+    return "\n".join(lines)

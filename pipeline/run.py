@@ -1,0 +1,455 @@
+"""The stage order: the one place that joins I/O to computation.
+
+``run_pipeline`` reads the manifest and configuration, plans which recordings changed, runs the
+per-recording task (ingest -> numeric kernels -> per-recording Parquet results) in a process pool
+or on a Dask cluster, then builds a new results database from the warehouse, runs the set-based
+stages (SQL files in ``sql/`` and the cross-recording Python stages) in order, writes the reports,
+and swaps the database into place atomically.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import datetime as dt
+import json
+import logging
+import os
+import sys
+import time
+import traceback
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import duckdb
+import pandas as pd
+
+from pipeline import __version__
+from pipeline import db as dbm
+from pipeline.config import Config, load_config
+from pipeline.errors import ConfigError, DataError, ManifestError, PdrError
+from pipeline.ingest import connect as ingest_connect
+from pipeline.ingest import ingest_recording, read_arrays
+from pipeline.manifest import CONFIG_FILE, Manifest, RecordingSpec, read_manifest
+from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
+from pipeline.warehouse import partition_key, samples_path
+
+log = logging.getLogger("pdr-batch")
+
+#: Per-recording result tables written by the task, one Parquet file per recording.
+PER_RECORDING_TABLES = ("steps", "step_event_scores", "allan", "noise_parameters", "window_features",
+                        "error_model_fits", "static_intervals", "noise_budget")
+
+
+@dataclass
+class RunSummary:
+    run_id: str
+    out_dir: Path
+    n_recordings: int
+    n_ok: int
+    n_failed: int
+    n_skipped: int
+    failures: list[tuple[str, str]] = field(default_factory=list)
+    reports: list[Path] = field(default_factory=list)
+
+
+def default_out_dir(data_dir: Path) -> Path:
+    """``reports/<name of DATA_DIR>`` below the current folder (DESIGN §3)."""
+    return Path("reports") / Path(data_dir).resolve().name
+
+
+def results_path(out_dir: Path, table: str, key: str) -> Path:
+    return Path(out_dir) / "warehouse" / "results" / table / f"{key}.parquet"
+
+
+# ---------------------------------------------------------------------------------------------
+# The per-recording task (runs in a worker process or on a Dask worker)
+# ---------------------------------------------------------------------------------------------
+
+def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Config, fp: dict) -> dict:
+    """Ingest and process one recording; write its warehouse files and state; return its row.
+
+    Never raises for a data problem: a failure is returned as ``status = 'failed'`` with the error.
+    """
+    from pipeline.recording import process_recording
+
+    data_dir_p, out_dir_p = Path(data_dir), Path(out_dir)
+    key = partition_key(spec.recording_id)
+    row = base_row(spec)
+    started = time.perf_counter()
+    warnings = list(spec.warnings)
+    try:
+        con = ingest_connect(threads=1)
+        try:
+            info = ingest_recording(spec, data_dir_p, samples_path(out_dir_p, spec.recording_id),
+                                    config.ingest, con=con)
+        finally:
+            con.close()
+        warnings += info.warnings
+        row.update(fs_hz=info.fs_hz, fs_nominal_hz=info.fs_nominal_hz, n_samples=info.n_samples,
+                   duration_s=info.duration_s, t_first_s=info.t_first_s, has_gyro=info.has_gyro,
+                   median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
+                   missing_fraction=info.missing_fraction)
+        t, acc, gyro = read_arrays(samples_path(out_dir_p, spec.recording_id))
+        tables, more = process_recording(t, acc, gyro, info.fs_hz, spec, config)
+        warnings += more
+        for table in PER_RECORDING_TABLES:
+            path = results_path(out_dir_p, table, key)
+            df = tables.get(table)
+            if df is None or df.empty:
+                path.unlink(missing_ok=True)
+                continue
+            df = df.copy()
+            df.insert(0, "recording_id", spec.recording_id)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".parquet.tmp")
+            df.to_parquet(tmp, index=False)
+            os.replace(tmp, path)
+        row.update(status="ok", error=None)
+    except PdrError as exc:
+        row.update(status="failed", error=str(exc))
+    except MemoryError:
+        row.update(status="failed", error="ran out of memory processing this recording")
+    except Exception as exc:  # a bug, not a data problem: keep the traceback for the maintainers
+        tb = traceback.format_exc(limit=6)
+        row.update(status="failed", error=f"internal error ({type(exc).__name__}: {exc}); please report it. {tb}")
+    row["warnings"] = "; ".join(warnings) if warnings else None
+    row["processing_s"] = time.perf_counter() - started
+    row["processed_at"] = dt.datetime.now(dt.timezone.utc).isoformat()
+    if row["status"] == "failed":
+        for table in PER_RECORDING_TABLES:
+            results_path(out_dir_p, table, key).unlink(missing_ok=True)
+    save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
+    return row
+
+
+def base_row(spec: RecordingSpec) -> dict:
+    """The `recordings` row of a recording before processing (manifest columns)."""
+    return {
+        "recording_id": spec.recording_id, "path": spec.path, "manifest_row": spec.row,
+        "subject": spec.subject, "placement": spec.placement, "activity": spec.activity,
+        "purpose": spec.purpose, "calibration_group": spec.calibration_group, "split": spec.split,
+        "walked_distance_m": spec.walked_distance_m, "true_steps": spec.true_steps,
+        "x0_m": spec.x0_m, "y0_m": spec.y0_m, "psi0_rad": spec.psi0_rad,
+        "fs_hz": None, "fs_nominal_hz": spec.sample_rate_hz, "n_samples": None, "duration_s": None,
+        "t_first_s": None, "has_gyro": bool(spec.gyro_columns), "median_norm_ms2": None, "n_gaps": None,
+        "missing_fraction": None, "status": "failed", "error": None, "warnings": None,
+        "processing_s": None, "processed_at": None, "reused": False,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Executors
+# ---------------------------------------------------------------------------------------------
+
+def _executor(jobs: int, scheduler: str | None):
+    """A concurrent.futures-style executor: a process pool, or a Dask distributed client."""
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'") from None
+        try:
+            return Client(scheduler, timeout="10s").get_executor()
+        except OSError as exc:
+            raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+    if jobs <= 1:
+        return None
+    return cf.ProcessPoolExecutor(max_workers=jobs)
+
+
+class _Progress:
+    """A rich progress bar on a terminal; on a pipe (cron) a log line per failure only."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.bar = None
+        if enabled and total:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TimeRemainingColumn(), transient=False)
+            self.bar.start()
+            self.task = self.bar.add_task("processing recordings", total=total)
+
+    def advance(self, row: dict) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, advance=1, description=f"processing {row['recording_id'][:40]}")
+        if row["status"] == "failed":
+            log.warning("recording %s failed: %s", row["recording_id"], (row["error"] or "").splitlines()[0])
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, description="processing recordings")
+            self.bar.stop()
+
+
+# ---------------------------------------------------------------------------------------------
+# The run
+# ---------------------------------------------------------------------------------------------
+
+def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path | None = None,
+                 jobs: int | None = None, scheduler: str | None = None,
+                 progress: bool | None = None) -> RunSummary:
+    """Run the whole pipeline over a data folder; see DESIGN §3–§5.
+
+    Raises
+    ------
+    ManifestError, ConfigError
+        When the manifest or configuration is unusable as a whole (nothing is processed).
+    """
+    data_dir = Path(data_dir)
+    out_dir = Path(out_dir) if out_dir else default_out_dir(data_dir)
+    manifest = read_manifest(data_dir)
+    if config_path is None and (data_dir / CONFIG_FILE).exists():
+        config_path = data_dir / CONFIG_FILE
+    config = load_config(config_path)
+    if jobs is None:
+        jobs = config.run.jobs
+    if jobs < 0:
+        raise ConfigError(f"--jobs must be 0 (all cores) or more, got {jobs}")
+    jobs = jobs or os.cpu_count() or 1
+    if progress is None:
+        progress = sys.stderr.isatty()
+
+    with dbm.run_lock(out_dir):
+        started_at = dt.datetime.now(dt.timezone.utc)
+        run_id = started_at.strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
+        rows, n_skipped = _process_all(manifest, data_dir, out_dir, config, jobs, scheduler, progress)
+        building = dbm.new_database_path(out_dir)
+        try:
+            con = duckdb.connect(str(building))
+            try:
+                build_database(con, out_dir, manifest, rows, config)
+                n_ok = sum(r["status"] == "ok" for r in rows)
+                n_failed = len(rows) - n_ok
+                runs = _runs_table(out_dir, {
+                    "run_id": run_id, "started_at": started_at,
+                    "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": config.hash,
+                    "code_version": __version__, "n_recordings": len(rows), "n_ok": n_ok,
+                    "n_failed": n_failed, "n_skipped": n_skipped, "data_dir": str(data_dir.resolve()),
+                    "config_source": config.source, "config_json": config.to_json(),
+                })
+                dbm.create_from_frame(con, "runs", runs)
+                con.execute("checkpoint").fetchall()
+                reports = write_reports(con, out_dir)
+            finally:
+                con.close()
+            dbm.swap_into_place(building, out_dir)
+        except BaseException:
+            building.unlink(missing_ok=True)
+            Path(str(building) + ".wal").unlink(missing_ok=True)
+            raise
+    failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
+    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures, reports)
+
+
+def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Config, jobs: int,
+                 scheduler: str | None, progress: bool) -> tuple[list[dict], int]:
+    """Plan and run the per-recording tasks; returns every recording's row and the skip count."""
+    rows: dict[int, dict] = {}
+    todo: list[tuple[int, RecordingSpec, dict]] = []
+    n_skipped = 0
+    for i, spec in enumerate(manifest.recordings):
+        if not spec.ok:
+            row = base_row(spec)
+            row.update(status="failed", error="; ".join(spec.errors),
+                       warnings="; ".join(spec.warnings) or None)
+            rows[i] = row
+            continue
+        key = partition_key(spec.recording_id)
+        previous = load_state(out_dir, key)
+        try:
+            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config.hash, __version__, previous)
+        except OSError as exc:
+            row = base_row(spec)
+            row.update(status="failed", error=f"file {spec.path!r} cannot be read: {exc.strerror}")
+            rows[i] = row
+            continue
+        fpd = fingerprint_dict(fp)
+        prev_fp = (previous or {}).get("fingerprint")
+        prev_row = (previous or {}).get("row")
+        if (prev_fp and prev_row and prev_row.get("status") == "ok"
+                and all(prev_fp.get(k) == fpd[k] for k in ("content_hash", "manifest_hash", "config_hash", "code_version"))
+                and samples_path(out_dir, spec.recording_id).exists()):
+            prev_row = dict(prev_row, reused=True)
+            rows[i] = prev_row
+            n_skipped += 1
+            continue
+        todo.append((i, spec, fpd))
+
+    bar = _Progress(len(todo), progress)
+    try:
+        executor = _executor(jobs, scheduler) if len(todo) > 1 else None
+        if executor is None:
+            for i, spec, fpd in todo:
+                rows[i] = recording_task(spec, str(data_dir), str(out_dir), config, fpd)
+                bar.advance(rows[i])
+        else:
+            with executor:
+                futures = {executor.submit(recording_task, spec, str(data_dir), str(out_dir), config, fpd): (i, spec)
+                           for i, spec, fpd in todo}
+                for fut in cf.as_completed(futures):
+                    i, spec = futures[fut]
+                    try:
+                        rows[i] = fut.result()
+                    except Exception as exc:  # a worker died (killed, out of memory)
+                        row = base_row(spec)
+                        row.update(status="failed", error=f"worker process failed: {type(exc).__name__}: {exc}")
+                        rows[i] = row
+                    bar.advance(rows[i])
+    finally:
+        bar.close()
+    return [rows[i] for i in sorted(rows)], n_skipped
+
+
+def _runs_table(out_dir: Path, this_run: dict) -> pd.DataFrame:
+    """The previous runs' history (from the current results.duckdb) plus this run."""
+    history = pd.DataFrame()
+    path = out_dir / dbm.DB_NAME
+    if path.exists():
+        try:
+            with duckdb.connect(str(path), read_only=True) as old:
+                history = old.execute("select * from runs").fetchdf()
+        except duckdb.Error:
+            history = pd.DataFrame()
+    now = pd.DataFrame([this_run])
+    return pd.concat([history, now], ignore_index=True) if not history.empty else now
+
+
+# ---------------------------------------------------------------------------------------------
+# Set-based stages
+# ---------------------------------------------------------------------------------------------
+
+def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Manifest, rows: list[dict],
+                   config: Config) -> None:
+    """Create the public tables from the warehouse and run the set-based stages in order."""
+    from pipeline import set_stages
+
+    recordings = pd.DataFrame(rows)
+    dbm.create_from_frame(con, "recordings", recordings)
+    dbm.create_from_frame(con, "segments", segments_frame(manifest, recordings))
+    dbm.create_from_frame(con, "events", events_frame(manifest))
+    ok = recordings.loc[recordings["status"] == "ok", "recording_id"].tolist()
+    for table in PER_RECORDING_TABLES:
+        files = [results_path(out_dir, table, partition_key(r)) for r in ok]
+        files = [str(f) for f in files if f.exists()]
+        if files:
+            con.execute(f'create or replace table "{table}" as select * from read_parquet(?, union_by_name = true)',
+                        [files]).fetchall()
+        else:
+            con.execute(set_stages.empty_table_sql(table)).fetchall()
+    set_stages.run_stages(con, config, out_dir)
+
+
+def segments_frame(manifest: Manifest, recordings: pd.DataFrame) -> pd.DataFrame:
+    """The `segments` table: the manifest's segments, or one segment covering each recording."""
+    info = recordings.set_index("recording_id")
+    rows = []
+    for spec in manifest.recordings:
+        if spec.segments:
+            for s in spec.segments:
+                rows.append({"recording_id": spec.recording_id, "segment_id": s.segment_id,
+                             "start_s": s.start_s, "end_s": s.end_s, "label": s.label,
+                             "walked_distance_m": s.walked_distance_m, "true_steps": s.true_steps,
+                             "whole_recording": False})
+        else:
+            r = info.loc[spec.recording_id] if spec.recording_id in info.index else None
+            if isinstance(r, pd.DataFrame):
+                r = r.iloc[0]
+            t0 = r["t_first_s"] if r is not None and pd.notna(r["t_first_s"]) else None
+            dur = r["duration_s"] if r is not None and pd.notna(r["duration_s"]) else None
+            rows.append({"recording_id": spec.recording_id, "segment_id": "all",
+                         "start_s": t0, "end_s": (t0 + dur) if t0 is not None and dur is not None else None,
+                         "label": spec.activity, "walked_distance_m": spec.walked_distance_m,
+                         "true_steps": spec.true_steps, "whole_recording": True})
+    df = pd.DataFrame(rows, columns=["recording_id", "segment_id", "start_s", "end_s", "label",
+                                     "walked_distance_m", "true_steps", "whole_recording"])
+    return df.astype({"start_s": "float64", "end_s": "float64", "walked_distance_m": "float64",
+                      "true_steps": "Int64", "label": "object"})
+
+
+def events_frame(manifest: Manifest) -> pd.DataFrame:
+    rows = [{"recording_id": s.recording_id, "t_s": t, "kind": "step"} for s in manifest.recordings for t in s.events_t_s]
+    return pd.DataFrame(rows, columns=["recording_id", "t_s", "kind"]).astype({"t_s": "float64"})
+
+
+# ---------------------------------------------------------------------------------------------
+# Reports
+# ---------------------------------------------------------------------------------------------
+
+#: report pages in the order they are linked from run.md: (file name, module).
+REPORT_PAGES = (
+    ("run.md", "pipeline.report.run"),
+    ("steps.md", "pipeline.report.steps"),
+    ("pdr.md", "pipeline.report.pdr"),
+    ("allan.md", "pipeline.report.allan"),
+    ("simulate.md", "pipeline.report.simulate"),
+    ("classify.md", "pipeline.report.classify"),
+)
+
+
+def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path) -> list[Path]:
+    """Render every report page from the results database into OUT/*.md (and OUT/figures)."""
+    import importlib
+
+    written = []
+    for name, module_name in REPORT_PAGES:
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError:
+            continue
+        try:
+            text = module.render(con, out_dir)
+        except Exception as exc:  # a report bug must not lose the run's results
+            log.error("report %s failed: %s", name, exc)
+            text = f"# {name}\n\nThis page could not be rendered: {type(exc).__name__}: {exc}\n"
+        path = out_dir / name
+        tmp = path.with_suffix(".md.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+        written.append(path)
+    return written
+
+
+def rebuild_reports(out_dir: Path) -> list[Path]:
+    """`pdr-batch report OUT`: re-render the pages from results.duckdb alone."""
+    out_dir = Path(out_dir)
+    con = dbm.open_results(out_dir, read_only=True)
+    try:
+        return write_reports(con, out_dir)
+    finally:
+        con.close()
+
+
+def simulate_only(out_dir: Path) -> Path:
+    """`pdr-batch simulate --out OUT`: the sensor-grade tables into OUT/results.duckdb and a report.
+
+    An existing results database is copied, given the new tables and swapped in atomically, so the
+    other tables of a previous run are kept.
+    """
+    import shutil
+
+    from pipeline import set_stages
+    from pipeline.report import simulate as simulate_report
+
+    out_dir = Path(out_dir)
+    with dbm.run_lock(out_dir):
+        building = dbm.new_database_path(out_dir)
+        final = out_dir / dbm.DB_NAME
+        if final.exists():
+            shutil.copyfile(final, building)
+        try:
+            con = duckdb.connect(str(building))
+            try:
+                set_stages.run_stages(con, load_config(), out_dir, only=("simulate",))
+                con.execute("checkpoint").fetchall()
+                text = simulate_report.render(con, out_dir)
+            finally:
+                con.close()
+            dbm.swap_into_place(building, out_dir)
+        except BaseException:
+            building.unlink(missing_ok=True)
+            raise
+    page = out_dir / "simulate.md"
+    page.write_text(text, encoding="utf-8")
+    return page

@@ -1,0 +1,119 @@
+"""The set-based stages after the per-recording work: SQL files and cross-recording Python stages.
+
+SQL stage files ``sql/NNN_name.sql`` each hold one select and become table ``name``. Python stages
+that need all recordings at once (the classifier's cross-validation, the sensor-grade simulation)
+are registered here with a number of the same kind, and everything runs in number order.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Callable
+
+import duckdb
+import pandas as pd
+
+from pipeline import db as dbm
+from pipeline.config import Config
+
+log = logging.getLogger("pdr-batch")
+
+#: Columns (and DuckDB types) every per-recording table has even when no recording produced rows,
+#: so that the SQL stages and users' queries work on an empty result.
+SCHEMAS: dict[str, dict[str, str]] = {
+    "steps": {"recording_id": "varchar", "step_index": "integer", "t_start_s": "double", "t_end_s": "double",
+              "p1": "double", "p2": "double", "p3": "double", "p4": "double", "p5": "double", "p6": "double",
+              "heading_rad": "double"},
+    "step_event_scores": {"recording_id": "varchar", "n_reference": "integer", "n_detected": "integer",
+                          "precision": "double", "recall": "double", "timing_error_s": "double",
+                          "tolerance_s": "double"},
+    "allan": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar", "method": "varchar",
+              "tau_s": "double", "adev": "double", "adev_lo": "double", "adev_hi": "double", "n_clusters": "bigint"},
+    "noise_parameters": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar",
+                         "white_noise": "double", "bias_instability": "double", "rate_random_walk": "double",
+                         "grade": "varchar", "warnings": "varchar"},
+    "window_features": {"recording_id": "varchar", "window_start_s": "double", "window_end_s": "double",
+                        "label": "varchar"},
+    "error_model_fits": {"recording_id": "varchar", "model": "varchar", "parameter": "varchar",
+                         "value": "double", "unit": "varchar"},
+    "static_intervals": {"recording_id": "varchar", "start_s": "double", "end_s": "double"},
+    "noise_budget": {"recording_id": "varchar"},
+    "window_predictions": {"recording_id": "varchar", "window_start_s": "double", "model": "varchar",
+                           "scheme": "varchar", "true_label": "varchar", "predicted_label": "varchar",
+                           "posterior": "double", "rejected": "boolean"},
+    "classifier_evaluation": {"model": "varchar", "scheme": "varchar", "accuracy": "double",
+                              "balanced_accuracy": "double", "coverage": "double", "reject_threshold": "double"},
+}
+
+
+def empty_table_sql(table: str) -> str:
+    cols = ", ".join(f'"{c}" {t}' for c, t in SCHEMAS[table].items())
+    return f'create or replace table "{table}" ({cols})'
+
+
+def ensure_columns(con: duckdb.DuckDBPyConnection, table: str) -> None:
+    """Add any schema column a table lacks (e.g. heading_rad when no recording had a gyro)."""
+    have = {r[0] for r in con.execute(f'describe "{table}"').fetchall()}
+    for col, typ in SCHEMAS.get(table, {}).items():
+        if col not in have:
+            con.execute(f'alter table "{table}" add column "{col}" {typ}').fetchall()
+
+
+def _stage_classify(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
+    """Cross-validated motion-mode classification over every recording's windows (chapter 4)."""
+    from pipeline.classify import evaluate
+
+    feats = con.execute("""
+        select w.*, r.subject, r.split
+        from window_features w join recordings r using (recording_id)
+        order by w.recording_id, w.window_start_s""").fetchdf()
+    results = evaluate(feats, config.classify) if not feats.empty else {}
+    for table in ("window_predictions", "classifier_evaluation", "reject_curve"):
+        df = results.get(table)
+        if df is not None and not df.empty:
+            dbm.create_from_frame(con, table, df)
+        elif table in SCHEMAS:
+            con.execute(empty_table_sql(table)).fetchall()
+        else:
+            dbm.create_from_frame(con, table, pd.DataFrame(
+                {"model": pd.Series(dtype=str), "scheme": pd.Series(dtype=str), "threshold": pd.Series(dtype=float)}))
+    for table in ("window_predictions", "classifier_evaluation"):
+        ensure_columns(con, table)
+
+
+def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
+    """The sensor-grade error budgets of Tables 2–4 (and the Monte Carlo budget), by simulation."""
+    from pipeline.simulate import simulate_tables
+
+    for table, df in simulate_tables().items():
+        dbm.create_from_frame(con, table, df)
+
+
+#: number -> (name, function); run between the SQL files of neighbouring numbers.
+PYTHON_STAGES: dict[int, tuple[str, Callable]] = {
+    65: ("classify", _stage_classify),
+    90: ("simulate", _stage_simulate),
+}
+
+
+def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
+               only: tuple[str, ...] | None = None) -> list[tuple[str, int | None]]:
+    """Run the SQL files and Python stages in number order; returns (stage, rows) pairs."""
+    for table in SCHEMAS:
+        if table in dbm.table_names(con):
+            ensure_columns(con, table)
+    stages: list[tuple[int, str, Callable[[], int | None]]] = []
+    for name, path in dbm.stage_files():
+        number = int(path.name[:3])
+        stages.append((number, name, lambda name=name, path=path: dbm.run_stage(con, name, path)))
+    for number, (name, func) in PYTHON_STAGES.items():
+        stages.append((number, name, lambda func=func: func(con, config, out_dir)))
+    done = []
+    for number, name, call in sorted(stages, key=lambda s: s[0]):
+        if only is not None and name not in only:
+            continue
+        try:
+            done.append((name, call()))
+        except ImportError as exc:  # TEMPORARY during integration: stage module not written yet
+            log.warning("stage %s skipped: %s", name, exc)
+    return done

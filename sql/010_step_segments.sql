@@ -1,0 +1,25 @@
+-- Each detected step assigned to the segment its start falls in (start_s <= t_start_s < end_s).
+-- Times are on the recording's own clock, in s.
+with steps_in as (
+    select * from steps
+),
+segs as (
+    select recording_id, segment_id, start_s, end_s, label, walked_distance_m, true_steps
+    from segments
+    where start_s is not null and end_s is not null
+),
+final as (
+    select
+        s.recording_id,
+        g.segment_id,
+        s.step_index,
+        s.t_start_s,
+        s.t_end_s,
+        s.p1, s.p2, s.p3, s.p4, s.p5, s.p6
+    from steps_in s
+    join segs g
+      on g.recording_id = s.recording_id
+     and s.t_start_s >= g.start_s
+     and s.t_start_s < g.end_s
+)
+select * from final

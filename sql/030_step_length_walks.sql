@@ -1,0 +1,49 @@
+-- One row per walk of known length (segment or whole recording), step pattern p_j and exponent q:
+-- the sum over the walk's steps of p_j(k)^q, the inner sum of eq. 14 and eq. 15.
+-- Walks with no calibration_group in the manifest form the group 'all' (DESIGN §2).
+with walks as (
+    select
+        g.recording_id,
+        g.segment_id,
+        g.walked_distance_m,
+        coalesce(r.calibration_group, 'all') as calibration_group
+    from segments g
+    join recordings r on r.recording_id = g.recording_id and r.status = 'ok'
+    where g.walked_distance_m is not null and g.walked_distance_m > 0
+),
+patterns as (
+    unpivot (select recording_id, segment_id, step_index, p1, p2, p3, p4, p5, p6 from step_segments)
+    on p1, p2, p3, p4, p5, p6
+    into name pattern value p
+),
+exponents as (
+    select * from (values (1.0), (1.0 / 2), (1.0 / 3), (1.0 / 4)) as e(q)
+),
+sums as (
+    select
+        pt.recording_id,
+        pt.segment_id,
+        pt.pattern,
+        e.q,
+        sum(pow(pt.p, e.q)) as sum_pq,          -- sum_k p_j(k)^q over the walk's steps
+        count(*) as n_steps
+    from patterns pt
+    cross join exponents e
+    where pt.p is not null and pt.p >= 0 and isfinite(pt.p)
+    group by pt.recording_id, pt.segment_id, pt.pattern, e.q
+),
+final as (
+    select
+        w.calibration_group,
+        w.recording_id,
+        w.segment_id,
+        s.pattern,
+        s.q,
+        w.walked_distance_m,
+        s.sum_pq,
+        s.n_steps
+    from walks w
+    join sums s using (recording_id, segment_id)
+    where s.sum_pq > 0
+)
+select * from final

@@ -1,0 +1,31 @@
+-- Distance estimate of every walk of known length with every model (eq. 15), in-sample and
+-- leave-one-walk-out (K fitted without the walk it predicts: the honest figure). Metres.
+with walks as (
+    select * from step_length_walks
+),
+totals as (
+    select calibration_group, pattern, q,
+           sum(walked_distance_m) as total_m, sum(sum_pq) as total_pq, count(*) as n_walks
+    from walks
+    group by calibration_group, pattern, q
+),
+final as (
+    select
+        w.recording_id,
+        w.segment_id,
+        w.calibration_group,
+        w.pattern,
+        w.q,
+        w.n_steps,
+        w.walked_distance_m as true_m,
+        t.total_m / t.total_pq * w.sum_pq as estimated_m,                       -- eq. 15
+        case when t.n_walks > 1 and t.total_pq - w.sum_pq > 0
+             then (t.total_m - w.walked_distance_m) / (t.total_pq - w.sum_pq) * w.sum_pq
+        end as estimated_m_loo,
+        m.rank
+    from walks w
+    join totals t using (calibration_group, pattern, q)
+    join step_length_models m using (calibration_group, pattern, q)
+    order by w.recording_id, w.segment_id, m.rank
+)
+select * from final

@@ -1,0 +1,44 @@
+-- Closure of walks that return to their start (out-and-back trials): the PDR position at the
+-- walk's last step against the position before its first step, relative to the distance walked,
+-- and the turn measured as the change of step heading from the walk's first to its last steps.
+with segs as (
+    select recording_id, segment_id, start_s, end_s, walked_distance_m
+    from segments
+    where walked_distance_m is not null
+),
+tr as (
+    select t.*, g.segment_id, g.walked_distance_m,
+           row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) as k_first,
+           row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last
+    from trajectory t
+    join steps s on s.recording_id = t.recording_id and s.step_index = t.step_index
+    join segs g on g.recording_id = t.recording_id and s.t_start_s >= g.start_s and s.t_start_s < g.end_s
+),
+ends as (
+    select recording_id, segment_id, any_value(walked_distance_m) as walked_distance_m,
+           count(*) as n_steps,
+           -- start point: position before the first step = its end point minus its own displacement
+           max(case when k_first = 1 then x_m - step_length_m * cos(heading_rad) end) as x_start_m,
+           max(case when k_first = 1 then y_m - step_length_m * sin(heading_rad) end) as y_start_m,
+           max(case when k_last = 1 then x_m end) as x_end_m,
+           max(case when k_last = 1 then y_m end) as y_end_m,
+           sum(step_length_m) as pdr_distance_m,
+           avg(case when k_first <= 3 then heading_rad end) as heading_first_rad,
+           avg(case when k_last <= 3 then heading_rad end) as heading_last_rad
+    from tr
+    group by recording_id, segment_id
+),
+final as (
+    select
+        recording_id,
+        segment_id,
+        n_steps,
+        walked_distance_m,
+        pdr_distance_m,
+        sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) as closure_m,
+        sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) / walked_distance_m as closure_rel,
+        degrees(heading_last_rad - heading_first_rad) as turn_deg
+    from ends
+    order by recording_id, segment_id
+)
+select * from final
