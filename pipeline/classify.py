@@ -126,6 +126,7 @@ class GaussianBayes(ClassifierMixin, BaseEstimator):
     shrinkage_target : ``pooled`` (pooled within-class covariance) or ``diag`` (diag of S_j).
     var_floor : ridge added to the diagonal, in the features' units squared.
     priors : ``equal`` (the chapter: P(C = j) = 1/r) or ``empirical`` (class frequencies).
+    ddof : class covariances are scatter / (n_j − ddof): 1 unbiased (default), 0 maximum likelihood.
 
     Attributes (after fit)
     ----------------------
@@ -133,11 +134,12 @@ class GaussianBayes(ClassifierMixin, BaseEstimator):
     """
 
     def __init__(self, shrinkage: float = 0.1, shrinkage_target: str = "pooled", var_floor: float = 1e-3,
-                 priors: str = "equal"):
+                 priors: str = "equal", ddof: int = 1):
         self.shrinkage = shrinkage
         self.shrinkage_target = shrinkage_target
         self.var_floor = var_floor
         self.priors = priors
+        self.ddof = ddof
 
     def fit(self, X, y):
         X = np.asarray(X, dtype=float)
@@ -152,6 +154,8 @@ class GaussianBayes(ClassifierMixin, BaseEstimator):
             raise ValueError(f"shrinkage_target must be 'pooled' or 'diag', got {self.shrinkage_target!r}")
         if self.priors not in ("equal", "empirical"):
             raise ValueError(f"priors must be 'equal' or 'empirical', got {self.priors!r}")
+        if self.ddof not in (0, 1):
+            raise ValueError(f"ddof must be 0 or 1, got {self.ddof!r}")
         self.classes_, yi = np.unique(y, return_inverse=True)
         r, q = len(self.classes_), X.shape[1]
         self.n_features_in_ = q
@@ -168,7 +172,7 @@ class GaussianBayes(ClassifierMixin, BaseEstimator):
         covs = np.zeros((r, q, q))
         for j in range(r):
             if counts[j] >= 2:
-                S = scatter[j] / (counts[j] - 1)  # unbiased class covariance (as sklearn QDA)
+                S = scatter[j] / (counts[j] - self.ddof)  # class covariance estimate of eq. 20
             else:
                 S = pooled.copy()  # one training window: only the pooled shape is available
             T = pooled if self.shrinkage_target == "pooled" else np.diag(np.diag(S))

@@ -1,0 +1,190 @@
+"""Gaussian Bayes (eq. 20-22), evaluation schemes and the reject option (chapter 4)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import shared_set
+from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
+
+from pipeline.classify import ClassifyParams, GaussianBayes, _folds, evaluate, lda_projection, reject_table
+from pipeline.signal.features import window_features
+
+
+def _normal_pdf(z, mu, var):
+    return math.exp(-((z - mu) ** 2) / (2 * var)) / math.sqrt(2 * math.pi * var)
+
+
+def test_posteriors_equal_a_hand_computation_for_two_classes_in_1d():
+    X = np.array([[0.0], [1.0], [2.0], [4.0], [6.0]])
+    y = np.array(["a", "a", "a", "b", "b"])
+    gb = GaussianBayes(shrinkage=0.0, var_floor=0.0).fit(X, y)
+    # class a: mean 1, variance 1; class b: mean 5, variance 2 (ddof = 1)
+    np.testing.assert_allclose(gb.means_.ravel(), [1.0, 5.0])
+    np.testing.assert_allclose(gb.covariances_.ravel(), [1.0, 2.0])
+    for z in (-1.0, 2.5, 3.2, 8.0):
+        pa, pb = _normal_pdf(z, 1.0, 1.0), _normal_pdf(z, 5.0, 2.0)
+        expected = pa * 0.5 / (pa * 0.5 + pb * 0.5)  # eq. 21-22, equal priors
+        post = gb.predict_proba([[z]])[0]
+        assert post[0] == pytest.approx(expected, rel=1e-10)
+        assert post.sum() == pytest.approx(1.0)
+        assert gb.predict([[z]])[0] == ("a" if expected > 0.5 else "b")
+
+
+def test_equal_priors_are_honoured_with_unbalanced_training():
+    rng = np.random.default_rng(1)
+    X = np.r_[rng.normal(0, 1, (500, 2)), rng.normal(2, 1, (10, 2))]
+    y = np.r_[np.zeros(500, int), np.ones(10, int)]
+    gb = GaussianBayes(shrinkage=0.0, var_floor=0.0).fit(X, y)
+    Z = rng.normal(1, 2, (50, 2))
+    dens = gb.class_log_density(Z)
+    logpost = gb.predict_log_proba(Z)
+    # with equal priors the posterior log-odds equal the density log-ratio: class counts play no part
+    np.testing.assert_allclose(logpost[:, 1] - logpost[:, 0], dens[:, 1] - dens[:, 0], rtol=1e-10, atol=1e-10)
+    emp = GaussianBayes(shrinkage=0.0, var_floor=0.0, priors="empirical").fit(X, y)
+    lp = emp.predict_log_proba(Z)
+    np.testing.assert_allclose(lp[:, 1] - lp[:, 0], dens[:, 1] - dens[:, 0] + math.log(10 / 500), atol=1e-9)
+
+
+def test_matches_sklearn_qda_with_equal_priors_without_regularisation():
+    rng = np.random.default_rng(2)
+    X = np.r_[rng.normal(0, 1, (60, 3)), rng.normal(1, 2, (25, 3)) @ np.diag([1, 0.5, 2]),
+              rng.normal(-1, 0.7, (40, 3))]
+    y = np.repeat(["x", "y", "z"], [60, 25, 40])
+    qda = QuadraticDiscriminantAnalysis(priors=np.full(3, 1 / 3), reg_param=0.0, store_covariance=True).fit(X, y)
+    # scikit-learn changed its covariance normalisation between versions (n - 1 before 1.8, n since):
+    # follow whichever the installed QDA uses
+    ddof = 1 if np.allclose(qda.covariance_[0], np.cov(X[:60].T, ddof=1)) else 0
+    assert np.allclose(qda.covariance_[0], np.cov(X[:60].T, ddof=ddof))
+    gb = GaussianBayes(shrinkage=0.0, var_floor=0.0, ddof=ddof).fit(X, y)
+    Z = rng.normal(0, 2, (100, 3))
+    np.testing.assert_allclose(gb.predict_proba(Z), qda.predict_proba(Z), rtol=1e-7, atol=1e-10)
+    assert (gb.predict(Z) == qda.predict(Z)).all()
+
+
+def test_log_space_posteriors_are_stable_far_from_the_classes():
+    X = np.array([[0.0], [0.1], [0.2], [10.0], [10.1], [10.2]])
+    y = np.array([0, 0, 0, 1, 1, 1])
+    gb = GaussianBayes(shrinkage=0.0, var_floor=0.0).fit(X, y)
+    p = gb.predict_proba([[1e4]])  # both densities underflow to 0 in linear space
+    assert np.all(np.isfinite(p)) and p.sum() == pytest.approx(1.0)
+
+
+def test_shrinkage_makes_a_tiny_training_set_usable():
+    rng = np.random.default_rng(3)
+    X = np.r_[rng.normal(0, 1, (4, 8)), rng.normal(3, 1, (4, 8))]  # fewer windows than features
+    y = np.repeat([0, 1], 4)
+    with pytest.raises(ValueError, match="singular"):
+        GaussianBayes(shrinkage=0.0, var_floor=0.0).fit(X, y)
+    gb = GaussianBayes(shrinkage=0.2, shrinkage_target="diag", var_floor=1e-3).fit(X, y)
+    assert (gb.predict(X) == y).all()
+    with pytest.raises(ValueError):
+        GaussianBayes(shrinkage=1.5).fit(X, y)
+
+
+def _synthetic_windows(n_subjects=4, n_rec=3, per_rec=6, seed=0):
+    """Windows whose std and peak frequency depend on the class, with a per-subject offset."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in range(n_subjects):
+        off = rng.normal(0, 0.1)
+        for r in range(n_rec):
+            for lab, (std, f) in {"stationary": (0.02, 3.0), "walking": (1.5, 1.9)}.items():
+                for k in range(per_rec):
+                    rows.append({"recording_id": f"s{s}-r{r}", "subject": f"s{s}", "split": "train" if s < 3 else "test",
+                                 "window_start_s": 5.0 * k + (0 if lab == "stationary" else 100), "label": lab,
+                                 "acc_std_ms2": std * math.exp(rng.normal(off, 0.3)),
+                                 "peak_freq_hz": f + rng.normal(0, 0.5 if lab == "stationary" else 0.1)})
+    df = pd.DataFrame(rows)
+    df["window_end_s"] = df["window_start_s"] + 5.0
+    return df
+
+
+def test_loso_never_trains_on_the_test_subject():
+    df = _synthetic_windows()
+    lab = df[df["label"].notna()].reset_index(drop=True)
+    folds = list(_folds("loso", lab, ClassifyParams()))
+    assert len(folds) == 4
+    seen = []
+    for _, tr, te in folds:
+        assert set(lab["subject"].iloc[tr]).isdisjoint(set(lab["subject"].iloc[te]))
+        seen.extend(te)
+    assert sorted(seen) == list(range(len(lab)))
+    for scheme in ("recording_cv", "per_subject"):
+        for _, tr, te in _folds(scheme, lab, ClassifyParams(n_folds=3)):
+            assert set(lab["recording_id"].iloc[tr]).isdisjoint(set(lab["recording_id"].iloc[te]))
+    for _, tr, te in _folds("per_subject", lab, ClassifyParams(n_folds=3)):
+        assert lab["subject"].iloc[np.r_[tr, te]].nunique() == 1
+
+
+def test_evaluate_tables_and_applied_predictions():
+    df = _synthetic_windows()
+    unl = df.iloc[:5].copy()
+    unl["recording_id"], unl["label"] = "unlabelled", None
+    res = evaluate(pd.concat([df, unl], ignore_index=True),
+                   ClassifyParams(models=("gauss_bayes", "lda", "random_forest"), n_trees=20))
+    ev = res["classifier_evaluation"]
+    assert set(ev["scheme"]) == {"loso", "holdout", "recording_cv", "per_subject", "in_sample"}
+    gb_loso = ev[(ev["model"] == "gauss_bayes") & (ev["scheme"] == "loso")].iloc[0]
+    assert gb_loso["balanced_accuracy"] > 0.95 and gb_loso["n_windows"] == len(df)
+    hold = ev[(ev["model"] == "gauss_bayes") & (ev["scheme"] == "holdout")].iloc[0]
+    assert hold["n_windows"] == (df["split"] == "test").sum()
+    pred = res["window_predictions"]
+    app = pred[pred["scheme"] == "applied"]
+    assert len(app) == 5 * 3 and (app["recording_id"] == "unlabelled").all() and app["true_label"].isna().all()
+    assert set(app["predicted_label"]) <= {"stationary", "walking"}
+    loso = pred[(pred["scheme"] == "loso") & (pred["model"] == "gauss_bayes")]
+    assert (loso["rejected"] == (loso["posterior"] < 0.9)).all()
+    assert {"model", "scheme", "threshold", "coverage", "accuracy_accepted"} <= set(res["reject_curve"].columns)
+
+
+def test_reject_option_coverage_is_monotone_and_raises_accuracy():
+    rng = np.random.default_rng(5)
+    n = 400
+    post = rng.uniform(0.5, 1.0, n)
+    correct = rng.random(n) < post  # calibrated posteriors: confident windows are right more often
+    true = rng.choice(["a", "b"], n)
+    pred = np.where(correct, true, np.where(true == "a", "b", "a"))
+    df = pd.DataFrame({"model": "m", "scheme": "s", "true_label": true, "predicted_label": pred, "posterior": post})
+    th = np.linspace(0, 1, 21)
+    tab = reject_table(df, th)
+    assert (np.diff(tab["coverage"].to_numpy()) <= 0).all()
+    assert tab["coverage"].iloc[0] == 1.0
+    acc = tab.set_index("threshold")["accuracy_accepted"]
+    assert acc.loc[0.9] > acc.loc[0.0] + 0.1
+
+
+def test_lda_projection_shape():
+    df = _synthetic_windows()
+    X = df[["acc_std_ms2", "peak_freq_hz"]].to_numpy()
+    z = lda_projection(X, df["label"].to_numpy(), ["acc_std_ms2", "peak_freq_hz"])
+    assert z.shape == (len(df), 1)
+
+
+def test_bad_parameters_raise():
+    for bad in (dict(models=("svm",)), dict(shrinkage=-0.1), dict(reject_threshold=1.2), dict(n_folds=1),
+                dict(shrinkage_target="identity"), dict(schemes=("kfold",))):
+        with pytest.raises(ValueError):
+            ClassifyParams(**bad)
+
+
+@pytest.mark.realdata
+def test_st_har_subset_recording_grouped_cv():
+    from scipy.signal import resample_poly
+
+    root = shared_set("st-har") / "dataset"
+    frames = []
+    for cls in ("stationary", "walking", "running"):
+        for f in sorted((root / cls).glob("*.csv"))[:6]:
+            raw = pd.read_csv(f, header=None, skipinitialspace=True).to_numpy(float)[:, :3] * 9.80665e-3  # mg
+            acc = resample_poly(raw, 25, 26, axis=0)
+            wf = window_features(np.arange(acc.shape[0]) / 25.0, np.linalg.norm(acc, axis=1), 25.0)
+            wf["recording_id"], wf["label"] = f.stem, cls
+            frames.append(wf)
+    feats = pd.concat(frames, ignore_index=True)
+    res = evaluate(feats, ClassifyParams(models=("gauss_bayes",), schemes=("recording_cv",), n_folds=3))
+    ev = res["classifier_evaluation"].iloc[0]
+    assert ev["n_recordings"] == 18
+    assert ev["balanced_accuracy"] > 0.8
