@@ -42,7 +42,6 @@ import pandas as pd
 import scipy.optimize
 import scipy.special
 import scipy.stats
-from numpy.lib.stride_tricks import as_strided
 
 from pipeline.errors import DataError
 from pipeline.grades import (
@@ -220,16 +219,15 @@ def _oavar_sum(s: np.ndarray, m: int, buf: np.ndarray, tmp: np.ndarray) -> tuple
             np.subtract(d[m:], d[:ln], out=w)
             acc += float(np.dot(w, w))
     else:
-        coef = np.array([1.0, -2.0, 1.0])
-        stride = s.strides[0]
         for a in range(0, n_terms, c):
             b = min(a + c, n_terms)
             ln = b - a
-            # columns S[i], S[i+m], S[i+2m] as one strided (ln, 3) matrix: one BLAS gemv
-            x = as_strided(s[a:], shape=(ln, 3), strides=(stride, m * stride), writeable=False)
+            v = buf[:ln]
             w = tmp[:ln]
-            np.dot(x, coef, out=w)
-            acc += float(np.dot(w, w))
+            np.subtract(s[a + 2 * m : b + 2 * m], s[a + m : b + m], out=v)  # D[i+m]
+            np.subtract(s[a + m : b + m], s[a:b], out=w)  # D[i]
+            np.subtract(v, w, out=v)
+            acc += float(np.dot(v, v))
     return acc, n_terms
 
 
