@@ -55,7 +55,7 @@ class IngestParams:
     min_samples: int = 20
     max_out_of_order_fraction: float = 0.01
     max_duplicate_fraction: float = 0.01
-    acc_norm_range_ms2: tuple[float, float] = (4.0, 20.0)
+    acc_norm_range_ms2: tuple[float, float] = (3.0, 40.0)
     max_gyro_rad_s: float = 35.0
 
 

@@ -34,7 +34,7 @@ from pipeline.signal.preprocess import Preprocessed
 
 G0 = 9.80665  # m/s², standard gravity
 
-LEVEL_MODES = ("running_mean", "mean", "stationary", "fixed")
+LEVEL_MODES = ("running_median", "running_mean", "mean", "stationary", "fixed")
 PATTERNS = ("p1", "p2", "p3", "p4", "p5", "p6")
 Q_VALUES = (1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0)
 
@@ -187,7 +187,10 @@ def crossing_level(norm: np.ndarray, fs_hz: float, params: StepParams) -> np.nda
         if still.sum() >= fs_hz:  # at least 1 s of standing
             return np.full(x.size, float(np.median(x[still])))
         return np.full(x.size, float(np.mean(x)))
-    return _moving_mean(x, int(round(params.level_window_s * fs_hz)))
+    n = max(1, min(int(round(params.level_window_s * fs_hz)), x.size))
+    if params.level_mode == "running_median":
+        return ndimage.median_filter(x, size=n, mode="reflect")
+    return _moving_mean(x, n)
 
 
 def _upward_crossings(x: np.ndarray, level: np.ndarray) -> np.ndarray:

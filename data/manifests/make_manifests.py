@@ -1,0 +1,193 @@
+#!/usr/bin/env python3
+"""Write pdr-batch data folders (manifests) for the real recordings in ../shared/data.
+
+The raw files are not copied: each data folder gets a symbolic link ``raw`` to the read-only set,
+and the manifest's paths go through it (``raw/walks/.../accelerometer.csv.gz``). Ground truth is
+taken from the sets' own annotation files:
+
+- oxford-step-counter: true steps = 0→1 transitions of either foot pad in stepcounter.csv (this
+  recount gives exactly the totals of stats.csv); the transitions become events.csv.
+- ipol-gait: the trial segment between the TrialBoundaries packets (20 m walked, out 10 m, U-turn,
+  back 10 m) with true steps = number of footsteps, stationary segments before and after it, and
+  the footstep starts (packet / 100 Hz) as events. Calibration groups per subject (default) or one
+  group for all (``--ipol-group all``).
+- st-har: one recording per file, activity = the class folder; no subject ids.
+- adis16405-static: the two static logs, purpose = static.
+
+Usage::
+
+    python data/manifests/make_manifests.py reports/manifests            # all four sets
+    python data/manifests/make_manifests.py reports/manifests --sets ipol --ipol-group all
+    pdr-batch run reports/manifests/ipol --out reports/ipol
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_SHARED = ROOT.parent / "shared" / "data"
+FS_IPOL = 100.0
+
+
+def _link(folder: Path, target: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    link = folder / "raw"
+    if link.is_symlink() or link.exists():
+        link.unlink()
+    os.symlink(target.resolve(), link, target_is_directory=True)
+
+
+def _write(path: Path, header: list[str], rows: list[dict]) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=header, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+
+
+REC_HEADER = ["recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
+              "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject", "placement",
+              "activity", "walked_distance_m", "true_steps", "calibration_group", "split", "purpose"]
+SEG_HEADER = ["recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps"]
+EV_HEADER = ["recording_id", "t_s", "kind"]
+
+
+def oxford(shared: Path, out: Path) -> int:
+    src = shared / "oxford-step-counter"
+    _link(out, src)
+    stats = {}
+    with open(src / "stats.csv") as fh:
+        for row in csv.reader(fh, skipinitialspace=True):
+            if row and not row[0].startswith("#"):
+                stats[row[0].strip()] = [c.strip() for c in row]
+    recs, events = [], []
+    for walk in sorted((src / "walks").iterdir()):
+        if not (walk / "accelerometer.csv.gz").exists():
+            continue
+        rid = walk.name
+        t_steps = []
+        prev = None
+        with open(walk / "stepcounter.csv") as fh:
+            for line in csv.reader(fh):
+                t, left, right = int(line[0]), int(line[1]), int(line[2])
+                if prev is not None:
+                    if (prev[0] == 0 and left == 1) or (prev[1] == 0 and right == 1):
+                        # both feet can switch on in one row: count each transition
+                        n = int(prev[0] == 0 and left == 1) + int(prev[1] == 0 and right == 1)
+                        t_steps += [t * 1e-9] * n
+                prev = (left, right)
+        user, phone, position = (stats.get(rid, [rid, "", "", ""]) + ["", "", ""])[1:4]
+        recs.append({"recording_id": rid, "path": f"raw/walks/{rid}/accelerometer.csv.gz", "delimiter": "comma",
+                     "has_header": "no", "time_column": "0", "time_unit": "ns", "acc_columns": "2,3,4",
+                     "acc_unit": "m/s^2", "subject": user, "placement": position, "activity": "walking",
+                     "true_steps": len(t_steps), "purpose": "walk"})
+        events += [{"recording_id": rid, "t_s": f"{t:.9f}", "kind": "step"} for t in t_steps]
+    _write(out / "recordings.csv", REC_HEADER, recs)
+    _write(out / "events.csv", EV_HEADER, events)
+    return len(recs)
+
+
+def _packet_range(path: Path) -> tuple[float, float]:
+    first = last = None
+    with open(path) as fh:
+        fh.readline()
+        fh.readline()
+        for line in fh:
+            if line.strip():
+                value = float(line.split("\t", 1)[0])
+                first = value if first is None else first
+                last = value
+    return first, last
+
+
+def ipol(shared: Path, out: Path, group: str = "subject") -> int:
+    src = shared / "ipol-gait"
+    _link(out, src)
+    recs, segs, events = [], [], []
+    for meta_path in sorted((src / "GaitData").glob("*.json"), key=lambda p: [int(x) for x in p.stem.split("-")]):
+        raw = meta_path.with_name(meta_path.stem + "_lb.txt")
+        if not raw.exists():
+            continue
+        meta = json.loads(meta_path.read_text())
+        rid = f"ipol_{meta_path.stem}"
+        start, end = meta["TrialBoundaries"]
+        foot = meta["LeftFootEvents"] + meta["RightFootEvents"]
+        first, last = _packet_range(raw)
+        recs.append({"recording_id": rid, "path": f"raw/GaitData/{raw.name}", "delimiter": "tab", "skip_rows": 1,
+                     "has_header": "yes", "time_column": "PacketCounter", "time_unit": "samples",
+                     "sample_rate_hz": FS_IPOL, "acc_columns": "Acc_X,Acc_Y,Acc_Z", "acc_unit": "m/s^2",
+                     "gyro_columns": "Gyr_X,Gyr_Y,Gyr_Z", "gyro_unit": "rad/s", "subject": f"S{meta['Subject']:02d}",
+                     "placement": "lower_back", "activity": "",
+                     "calibration_group": f"S{meta['Subject']:02d}" if group == "subject" else "all",
+                     "purpose": "walk"})
+        # Packets -> seconds on the recording's clock (PacketCounter / 100 Hz), as ingest does.
+        if start > first:
+            segs.append({"recording_id": rid, "segment_id": "stand_before", "start_s": first / FS_IPOL,
+                         "end_s": start / FS_IPOL, "label": "stationary"})
+        segs.append({"recording_id": rid, "segment_id": "trial", "start_s": start / FS_IPOL, "end_s": end / FS_IPOL,
+                     "label": "walking", "walked_distance_m": 20, "true_steps": len(foot)})
+        if last > end:
+            segs.append({"recording_id": rid, "segment_id": "stand_after", "start_s": end / FS_IPOL,
+                         "end_s": (last + 1) / FS_IPOL, "label": "stationary"})
+        events += [{"recording_id": rid, "t_s": f"{e[0] / FS_IPOL:.2f}", "kind": "step"} for e in sorted(foot)]
+    _write(out / "recordings.csv", REC_HEADER, recs)
+    _write(out / "segments.csv", SEG_HEADER, segs)
+    _write(out / "events.csv", EV_HEADER, events)
+    return len(recs)
+
+
+def st_har(shared: Path, out: Path) -> int:
+    src = shared / "st-har"
+    _link(out, src)
+    recs = []
+    for cls_dir in sorted((src / "dataset").iterdir()):
+        if not cls_dir.is_dir():
+            continue
+        for f in sorted(cls_dir.glob("*.csv")):
+            recs.append({"recording_id": f"sthar_{f.stem}", "path": f"raw/dataset/{cls_dir.name}/{f.name}",
+                         "delimiter": "comma", "has_header": "no", "sample_rate_hz": 26, "acc_columns": "0,1,2",
+                         "acc_unit": "mg", "activity": cls_dir.name})
+    _write(out / "recordings.csv", REC_HEADER, recs)
+    return len(recs)
+
+
+def adis(shared: Path, out: Path) -> int:
+    src = shared / "adis16405-static"
+    _link(out, src)
+    recs = []
+    for f in sorted(src.glob("adis_16405_imu*_100Hz.csv.gz")):
+        recs.append({"recording_id": f.name.split("_100Hz")[0], "path": f"raw/{f.name}", "delimiter": "comma",
+                     "has_header": "yes", "time_column": "sample", "time_unit": "samples", "sample_rate_hz": 100,
+                     "acc_columns": "acc_x_g,acc_y_g,acc_z_g", "acc_unit": "g",
+                     "gyro_columns": "gyro_x_dps,gyro_y_dps,gyro_z_dps", "gyro_unit": "deg/s",
+                     "placement": "bench", "activity": "stationary", "purpose": "static"})
+    _write(out / "recordings.csv", REC_HEADER, recs)
+    return len(recs)
+
+
+SETS = {"oxford": oxford, "ipol": ipol, "st-har": st_har, "adis": adis}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("out", type=Path, help="parent folder for the data folders (one per set)")
+    parser.add_argument("--shared", type=Path, default=DEFAULT_SHARED, help="the shared data folder")
+    parser.add_argument("--sets", nargs="+", default=list(SETS), choices=list(SETS))
+    parser.add_argument("--ipol-group", choices=("subject", "all"), default="subject",
+                        help="calibration groups for IPOL: one per subject, or one for all")
+    args = parser.parse_args(argv)
+    if not args.shared.is_dir():
+        parser.error(f"shared data folder {args.shared} not found")
+    for name in args.sets:
+        folder = args.out / name
+        n = ipol(args.shared, folder, args.ipol_group) if name == "ipol" else SETS[name](args.shared, folder)
+        print(f"{folder}: {n} recordings")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

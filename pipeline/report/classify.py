@@ -1,0 +1,277 @@
+"""Report page of motion-mode classification (chapter 4): OUT/classify.md.
+
+Reads the tables ``classifier_evaluation``, ``confusion``, ``reject_curve``, ``window_features``
+and ``window_predictions`` of OUT/results.duckdb and writes figures into OUT/figures.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, table_exists  # noqa: E402
+
+SCHEME_TEXT = {
+    "loso": "leave-one-subject-out (the test person is never in training)",
+    "holdout": "the manifest's fixed train/test split",
+    "recording_cv": "recording-grouped stratified k-fold (no window of a test recording in training; the same "
+                    "person may appear in other recordings)",
+    "per_subject": "individual training: recording-grouped k-fold inside each subject's own recordings",
+    "in_sample": "trained and tested on the same windows (reference only, optimistic)",
+}
+HONEST_ORDER = ("loso", "holdout", "recording_cv", "per_subject", "in_sample")
+MAX_TIMELINES = 30
+
+
+def _frame(con, sql: str) -> pd.DataFrame:
+    try:
+        return con.execute(sql).fetchdf()
+    except Exception:  # a missing column in an older results file: treat as no data
+        return pd.DataFrame()
+
+
+def _label_colors(labels) -> dict:
+    cmap = plt.get_cmap("tab10")
+    return {lab: cmap(i % 10) for i, lab in enumerate(sorted(map(str, labels)))}
+
+
+def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
+    if not table_exists(con, "classifier_evaluation"):
+        return "No classifier evaluation: the table `classifier_evaluation` is missing.\n", pd.DataFrame()
+    ev = _frame(con, "select * from classifier_evaluation")
+    if ev.empty:
+        return ("No classifier evaluation: fewer than two labelled motion modes among the windows "
+                "(label recordings with `activity` or `segments.csv`).\n"), ev
+    ev["_o"] = ev["scheme"].map({s: i for i, s in enumerate(HONEST_ORDER)}).fillna(99)
+    ev = ev.sort_values(["_o", "scheme", "balanced_accuracy"], ascending=[True, True, False]).drop(columns="_o")
+    cols = [c for c in ("scheme", "model", "balanced_accuracy", "accuracy", "reject_threshold", "coverage",
+                        "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds")
+            if c in ev.columns]
+    lines = ["## Evaluation", "",
+             "Balanced accuracy is the mean of the per-class recalls (a class with few windows counts as much "
+             "as a large one). `accuracy` and `balanced_accuracy` use every window; `coverage` is the fraction "
+             "of windows whose maximum posterior reaches `reject_threshold` (partial classification, 4.3) and the "
+             "`*_accepted` columns are measured on those windows only.", "",
+             md_table(ev[cols], digits=4)]
+    lines.append("Schemes:\n")
+    for s in [s for s in HONEST_ORDER if s in set(ev["scheme"])] + sorted(set(ev["scheme"]) - set(HONEST_ORDER)):
+        lines.append(f"- `{md_escape(s)}`: {SCHEME_TEXT.get(s, 'see pipeline.classify')}")
+    lines.append("")
+    # which model wins where
+    wins = []
+    for s, g in ev.groupby("scheme", sort=False):
+        g = g.dropna(subset=["balanced_accuracy"])
+        if g.empty:
+            continue
+        best = g.sort_values("balanced_accuracy", ascending=False).iloc[0]
+        gb = g[g["model"] == "gauss_bayes"]
+        txt = (f"- `{md_escape(s)}`: **{md_escape(best['model'])}** wins with balanced accuracy "
+               f"{fmt(best['balanced_accuracy'], 4)}")
+        if not gb.empty and best["model"] != "gauss_bayes":
+            txt += f" (the chapter's Gaussian Bayes: {fmt(gb['balanced_accuracy'].iloc[0], 4)})"
+        if "accuracy_accepted" in g:
+            ba = g.sort_values("balanced_accuracy_accepted", ascending=False).iloc[0]
+            txt += (f"; on accepted windows {md_escape(ba['model'])} is best "
+                    f"({fmt(ba['balanced_accuracy_accepted'], 4)} at coverage {fmt(ba['coverage'], 3)})")
+        wins.append(txt)
+    if wins:
+        lines += ["Which model wins where (ties broken by table order; differences of one or two windows are "
+                  "not meaningful):", "", *wins, ""]
+    return "\n".join(lines) + "\n", ev
+
+
+def _confusion_section(con) -> str:
+    if not table_exists(con, "confusion"):
+        return "## Confusion matrices\n\nNo data: the table `confusion` is missing.\n"
+    cf = _frame(con, "select model, scheme, true_label, predicted_label, n from confusion")
+    if cf.empty:
+        return "## Confusion matrices\n\nNo data: no labelled window predictions.\n"
+    out = ["## Confusion matrices", "",
+           "Rows are the true motion mode, columns the predicted one, counted over the windows that were "
+           "classified (not rejected) in each scheme's out-of-sample predictions.", ""]
+    cf["_o"] = cf["scheme"].map({s: i for i, s in enumerate(HONEST_ORDER)}).fillna(99)
+    for (o, scheme, model), g in cf.groupby(["_o", "scheme", "model"], sort=True):
+        m = g.pivot_table(index="true_label", columns="predicted_label", values="n", aggfunc="sum", fill_value=0)
+        labels = sorted(set(m.index) | set(m.columns))
+        m = m.reindex(index=labels, columns=labels, fill_value=0).astype(int)
+        m.insert(0, "true \\ predicted", m.index)
+        out += [f"**{md_escape(model)} — {md_escape(scheme)}**", "", md_table(m.reset_index(drop=True))]
+    return "\n".join(out) + "\n"
+
+
+def _reject_section(con, fig_dir: Path) -> str:
+    if not table_exists(con, "reject_curve"):
+        return "## Partial classification\n\nNo data: the table `reject_curve` is missing.\n"
+    rc = _frame(con, "select * from reject_curve")
+    if rc.empty or "coverage" not in rc:
+        return "## Partial classification\n\nNo data: no reject curve was computed.\n"
+    schemes = [s for s in HONEST_ORDER if s in set(rc["scheme"]) and s != "in_sample"] or sorted(set(rc["scheme"]))
+    fig, axes = plt.subplots(1, len(schemes), figsize=(5 * len(schemes), 4), squeeze=False)
+    for ax, s in zip(axes[0], schemes):
+        for model, g in rc[rc["scheme"] == s].groupby("model"):
+            g = g.sort_values("threshold")
+            ax.plot(g["coverage"], g["accuracy_accepted"], marker="o", label=str(model))
+        ax.set_xlabel("coverage (fraction of windows classified)")
+        ax.set_ylabel("accuracy on accepted windows")
+        ax.set_title(f"reject option — {s}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "classify_reject_curve.png", dpi=110)
+    plt.close(fig)
+    main = schemes[0]
+    tab = rc[rc["scheme"] == main].pivot_table(index="threshold", columns="model",
+                                               values=["coverage", "accuracy_accepted"])
+    order = sorted(tab.columns, key=lambda c: (c[1], c[0] != "coverage"))
+    tab = tab[order]
+    tab.columns = [f"{b} {a}" for a, b in tab.columns]
+    tab = tab.reset_index()
+    return "\n".join([
+        "## Partial classification (reject option, 4.3)", "",
+        "A window is left unclassified when its maximum posterior is below the threshold. Raising the threshold "
+        "trades coverage for accuracy on the accepted windows. Note that the Gaussian posteriors of eq. 21 are "
+        "optimistic (the chapter's 4.3): a threshold near 1 rejects few windows.", "",
+        "![coverage vs accuracy](figures/classify_reject_curve.png)", "",
+        f"Coverage and accuracy on accepted windows, scheme `{md_escape(main)}`:", "",
+        md_table(tab, digits=4), ""])
+
+
+def _feature_figures(con, fig_dir: Path) -> str:
+    if not table_exists(con, "window_features"):
+        return "## Features\n\nNo data: the table `window_features` is missing.\n"
+    wf = _frame(con, "select * from window_features")
+    if wf.empty or "acc_std_ms2" not in wf or "peak_freq_hz" not in wf:
+        return "## Features\n\nNo data: no windows with features.\n"
+    out = ["## Features (4.2)", "",
+           f"{len(wf)} windows over {wf['recording_id'].nunique()} recordings "
+           f"({int(wf['label'].notna().sum())} labelled).", ""]
+    labels = sorted(wf["label"].dropna().astype(str).unique())
+    colors = _label_colors(labels)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    unl = wf[wf["label"].isna()]
+    if len(unl):
+        ax.scatter(unl["acc_std_ms2"], unl["peak_freq_hz"], s=8, c="lightgrey", label="unlabelled / straddling")
+    for lab in labels:
+        g = wf[wf["label"].astype(str) == lab]
+        ax.scatter(g["acc_std_ms2"], g["peak_freq_hz"], s=10, color=colors[lab], label=lab)
+    ax.set_xscale("log")
+    ax.set_xlabel("standard deviation σ of the acceleration norm (m/s²)")
+    ax.set_ylabel("peak frequency (Hz)")
+    ax.set_title("σ and peak frequency per window (Fig. 11 style)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "classify_fig11_std_peak.png", dpi=110)
+    plt.close(fig)
+    out += ["![std vs peak frequency](figures/classify_fig11_std_peak.png)", ""]
+    if len(labels) >= 2:
+        from pipeline.classify import ClassifyParams, lda_projection, select_features
+
+        cols = select_features(wf)
+        lab = wf[wf["label"].notna()]
+        ok_all = np.all(np.isfinite(wf[cols].to_numpy(float)), axis=1) if cols else np.zeros(len(wf), bool)
+        try:
+            z = lda_projection(lab[cols].to_numpy(float), lab["label"].astype(str).to_numpy(), cols,
+                               ClassifyParams(), X_all=wf.loc[ok_all, cols].to_numpy(float))
+        except ValueError as exc:
+            out += [f"No LDA projection: {md_escape(exc)}.", ""]
+            return "\n".join(out) + "\n"
+        proj = wf.loc[ok_all, ["label"]].copy()
+        proj["ld1"] = z[:, 0]
+        proj["ld2"] = z[:, 1] if z.shape[1] > 1 else np.nan
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        if z.shape[1] > 1:
+            pu = proj[proj["label"].isna()]
+            if len(pu):
+                ax.scatter(pu["ld1"], pu["ld2"], s=8, c="lightgrey", label="unlabelled / straddling")
+            for lb in labels:
+                g = proj[proj["label"].astype(str) == lb]
+                ax.scatter(g["ld1"], g["ld2"], s=10, color=colors[lb], label=lb)
+            ax.set_xlabel("first linear discriminant (standardised units)")
+            ax.set_ylabel("second linear discriminant (standardised units)")
+        else:
+            bins = np.linspace(np.nanmin(proj["ld1"]), np.nanmax(proj["ld1"]), 40)
+            for lb in labels:
+                g = proj[proj["label"].astype(str) == lb]
+                ax.hist(g["ld1"], bins=bins, alpha=0.6, color=colors[lb], label=lb)
+            ax.set_xlabel("linear discriminant (standardised units; two classes give one direction)")
+            ax.set_ylabel("windows")
+        ax.set_title("features projected on the best discriminant directions (Fig. 12 style)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(fig_dir / "classify_fig12_lda.png", dpi=110)
+        plt.close(fig)
+        out += [f"LDA over the {len(cols)} features used by the classifiers "
+                f"({md_escape(', '.join(cols))}; scale features as log10, standardised):", "",
+                "![LDA projection](figures/classify_fig12_lda.png)", ""]
+    return "\n".join(out) + "\n"
+
+
+def _timeline_section(con, fig_dir: Path) -> str:
+    head = "## Motion modes of unlabelled recordings"
+    if not table_exists(con, "window_predictions"):
+        return f"{head}\n\nNo data: the table `window_predictions` is missing.\n"
+    wp = _frame(con, "select * from window_predictions where scheme = 'applied'")
+    if wp.empty:
+        return f"{head}\n\nNo unlabelled windows to classify.\n"
+    models = list(dict.fromkeys(wp["model"]))
+    model = "gauss_bayes" if "gauss_bayes" in models else models[0]
+    wp = wp[wp["model"] == model].copy()
+    if "window_end_s" not in wp:
+        wp["window_end_s"] = np.nan
+    wp["rejected"] = wp["rejected"].fillna(True).astype(bool)
+    wp["mode"] = np.where(wp["rejected"] | wp["predicted_label"].isna(), "unclassified",
+                          wp["predicted_label"].astype(str))
+    recs = sorted(wp["recording_id"].unique())
+    shown = recs[:MAX_TIMELINES]
+    labels = sorted(set(wp["mode"]) - {"unclassified"})
+    colors = _label_colors(labels)
+    colors["unclassified"] = (0.85, 0.85, 0.85, 1.0)
+    fig, ax = plt.subplots(figsize=(9, 0.4 * len(shown) + 1.5))
+    for i, rid in enumerate(shown):
+        g = wp[wp["recording_id"] == rid].sort_values("window_start_s")
+        t0 = g["window_start_s"].min()
+        end = g["window_end_s"].where(g["window_end_s"].notna(), g["window_start_s"] + 5.0)
+        for s, e, m in zip(g["window_start_s"] - t0, end - t0, g["mode"]):
+            ax.barh(i, e - s, left=s, color=colors[m], edgecolor="none", height=0.7)
+    ax.set_yticks(range(len(shown)))
+    ax.set_yticklabels([str(r)[:30] for r in shown], fontsize=7)
+    ax.set_xlabel("time from the first window (s)")
+    ax.set_title(f"predicted motion mode per window ({model}, trained on all labelled windows)")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colors[m]) for m in [*labels, "unclassified"]]
+    ax.legend(handles, [*labels, "unclassified (rejected)"], fontsize=8, loc="upper right")
+    ax.invert_yaxis()
+    fig.tight_layout()
+    fig.savefig(fig_dir / "classify_timeline.png", dpi=110)
+    plt.close(fig)
+    wp["dur"] = wp["window_end_s"].fillna(wp["window_start_s"] + 5.0) - wp["window_start_s"]
+    summ = wp.pivot_table(index="recording_id", columns="mode", values="dur", aggfunc="sum", fill_value=0.0)
+    summ = summ.div(summ.sum(axis=1), axis=0).reset_index()
+    summ.columns = ["recording_id", *[f"{c} (fraction of time)" for c in summ.columns[1:]]]
+    more = f" (the first {MAX_TIMELINES} of {len(recs)} shown)" if len(recs) > MAX_TIMELINES else ""
+    return "\n".join([
+        head, "",
+        f"Windows without a label are classified by `{md_escape(model)}` trained on every labelled window; a "
+        f"window below the reject threshold is left unclassified (4.4: walking windows enable PDR){more}.", "",
+        "![motion-mode timeline](figures/classify_timeline.png)", "",
+        md_table(summ, digits=3), ""])
+
+
+def render(con, out_dir: Path) -> str:
+    """Markdown of the classification page; figures go to out_dir/figures."""
+    fig_dir = figures_dir(Path(out_dir))
+    parts = ["# Motion-mode classification (chapter 4)", "",
+             "Windows of the acceleration norm (eq. 6) are described by the features of 4.2 and classified by the "
+             "chapter's Gaussian class models with equal priors (eq. 20–22, `gauss_bayes`), the same classifier on "
+             "the LDA-compressed features (`lda_gauss_bayes`), and two scikit-learn baselines (`lda`, "
+             "`random_forest`). Windows straddling two labels are not used for training or scoring.", ""]
+    ev_md, _ = _evaluation_section(con)
+    parts.append(ev_md)
+    for section in (_confusion_section(con), _reject_section(con, fig_dir), _feature_figures(con, fig_dir),
+                    _timeline_section(con, fig_dir)):
+        parts.append(section)
+    return "\n".join(parts)

@@ -1,0 +1,238 @@
+"""Synthetic walks with ground truth (for `pdr-batch simulate walks DIR` and the tests).
+
+A walk is: ``standing_s`` of standing, ``n_steps`` steps, ``standing_s`` of standing. Each step k
+of duration T_k = 1/f_k adds to the vertical (world up) acceleration one period of a sine,
+a_up(t) = (A_k / 2)·sin(2π (t − t_s(k)) / T_k), starting at t_s(k) with an upward crossing of g,
+so the chapter's g-crossing detector (3.1) finds t_s(k) as the step start. The peak-to-peak
+amplitude A_k is tied to the step length by the chosen step-length model with pattern p5
+(eq. 11, 13): Δs_k = K · A_k^q, i.e. A_k = (Δs_k / K)^(1/q); with no forward component the norm is
+g + a_up, so p5 = A_k and K is recoverable by eq. 14. An optional forward acceleration
+(trunk-like, a quarter period out of phase) makes the signal more realistic and p5 approximate.
+
+The body (sensor) frame is the world frame turned by a constant tilt (roll, pitch) and by the
+heading ψ(t), which changes during an optional turn in the middle of the walk (a smooth yaw-rate
+bump); the gyro measures that yaw rate in the body frame. A sensor scale factor and local gravity
+other than 9.80665 m/s² can be set to exercise the crossing-level calibration.
+
+`synthetic_walk` is pure numpy; `write_walks_folder` writes a data folder (raw CSVs + manifest).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+G0 = 9.80665  # m/s²
+
+
+def _rot_x(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def synthetic_walk(
+    n_steps: int = 40,
+    step_freq_hz: float | np.ndarray = 1.8,
+    step_lengths_m: float | np.ndarray = 0.7,
+    fs_hz: float = 100.0,
+    noise_std: float = 0.0,
+    seed: int = 0,
+    tilt_rad: tuple[float, float] = (0.0, 0.0),
+    turn_deg: float = 0.0,
+    turn_duration_s: float = 2.0,
+    standing_s: float = 3.0,
+    model_K: float = 0.5,
+    model_q: float = 0.25,
+    forward_ratio: float = 0.0,
+    g_mps2: float = G0,
+    acc_scale: float = 1.0,
+    gyro_noise_std: float = 0.0,
+    t0_s: float = 0.0,
+) -> dict:
+    """One synthetic walk with known step starts and step lengths.
+
+    Parameters
+    ----------
+    n_steps : number of steps
+    step_freq_hz : step frequency, Hz (scalar or one per step)
+    step_lengths_m : step length Δs, m (scalar or one per step)
+    fs_hz : sampling rate, Hz
+    noise_std : white noise added to each acceleration axis, m/s²
+    seed : seed of the noise generator
+    tilt_rad : constant (roll, pitch) of the sensor, rad
+    turn_deg : heading change of a turn centred in the middle of the walk, degrees
+    turn_duration_s : duration of the turn, s
+    standing_s : standing time before and after the walk, s
+    model_K, model_q : the step-length model Δs = K·p5^q tying amplitude to length (eq. 13)
+    forward_ratio : forward acceleration amplitude as a fraction of the vertical one
+    g_mps2 : local gravity, m/s²
+    acc_scale : accelerometer scale factor (1 = perfect)
+    gyro_noise_std : white noise added to each gyro axis, rad/s
+    t0_s : time of the first sample, s
+
+    Returns
+    -------
+    dict with t_s (n,) s; acc (n, 3) m/s² (body frame, incl. gravity); gyro (n, 3) rad/s;
+    step_starts_s (n_steps,) s; step_lengths_m (n_steps,) m; step_amplitudes_mps2 (n_steps,)
+    peak-to-peak vertical amplitude (p5 when forward_ratio = 0), m/s²; walked_distance_m;
+    true_steps; walk_start_s, walk_end_s (s); heading_rad (n,); model_K; model_q.
+    """
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+    if fs_hz <= 0 or model_K <= 0 or model_q <= 0:
+        raise ValueError("fs_hz, model_K and model_q must be > 0")
+    freq = np.broadcast_to(np.asarray(step_freq_hz, float), (n_steps,)).copy()
+    lengths = np.broadcast_to(np.asarray(step_lengths_m, float), (n_steps,)).copy()
+    if np.any(freq <= 0) or np.any(lengths <= 0):
+        raise ValueError("step frequencies and lengths must be > 0")
+    amps = (lengths / model_K) ** (1.0 / model_q)  # eq. 13 inverted: A = (Δs / K)^(1/q)
+    if np.any(amps / 2 >= g_mps2):
+        raise ValueError("step lengths imply an amplitude above 2 g; lower them or raise model_K")
+    durations = 1.0 / freq
+    starts = t0_s + standing_s + np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+    walk_end = starts[-1] + durations[-1]
+    t_end = walk_end + standing_s
+    n = int(np.floor((t_end - t0_s) * fs_hz)) + 1
+    t = t0_s + np.arange(n) / fs_hz
+
+    up = np.zeros(n)
+    fwd = np.zeros(n)
+    k = np.searchsorted(starts, t, side="right") - 1
+    inside = (k >= 0) & (t < walk_end)
+    kk = k[inside]
+    phase = 2 * np.pi * (t[inside] - starts[kk]) / durations[kk]
+    up[inside] = amps[kk] / 2 * np.sin(phase)
+    fwd[inside] = forward_ratio * amps[kk] / 2 * np.cos(phase)
+
+    # heading: a raised-cosine yaw-rate bump centred in the walk
+    heading = np.zeros(n)
+    yaw_rate = np.zeros(n)
+    if turn_deg != 0:
+        tc = (starts[0] + walk_end) / 2
+        d = turn_duration_s
+        in_turn = np.abs(t - tc) < d / 2
+        total = np.deg2rad(turn_deg)
+        yaw_rate[in_turn] = total / d * (1 + np.cos(2 * np.pi * (t[in_turn] - tc) / d))
+        heading = np.cumsum(yaw_rate) / fs_hz
+    # world-frame specific force: gravity reaction up plus the step accelerations
+    world = np.column_stack([fwd * np.cos(heading), fwd * np.sin(heading), g_mps2 + up])
+    R_tilt = _rot_y(tilt_rad[1]) @ _rot_x(tilt_rad[0])
+    acc = np.empty((n, 3))
+    gyro = np.empty((n, 3))
+    for i0 in range(0, n, 100000):  # chunks keep memory bounded
+        sl = slice(i0, min(n, i0 + 100000))
+        c, s = np.cos(heading[sl]), np.sin(heading[sl])
+        # body = R_tilt^T · R_yaw^T · world
+        bx = c * world[sl, 0] + s * world[sl, 1]
+        by = -s * world[sl, 0] + c * world[sl, 1]
+        b = np.column_stack([bx, by, world[sl, 2]])
+        acc[sl] = b @ R_tilt  # (R_tilt^T b^T)^T = b R_tilt
+        gyro[sl] = np.column_stack([np.zeros(sl.stop - sl.start), np.zeros(sl.stop - sl.start), yaw_rate[sl]]) @ R_tilt
+    rng = np.random.default_rng(seed)
+    acc = acc_scale * acc
+    if noise_std > 0:
+        acc = acc + rng.normal(0.0, noise_std, acc.shape)
+    if gyro_noise_std > 0:
+        gyro = gyro + rng.normal(0.0, gyro_noise_std, gyro.shape)
+    return {
+        "t_s": t,
+        "acc": acc,
+        "gyro": gyro,
+        "step_starts_s": starts,
+        "step_lengths_m": lengths,
+        "step_amplitudes_mps2": amps,
+        "walked_distance_m": float(lengths.sum()),
+        "true_steps": int(n_steps),
+        "walk_start_s": float(starts[0]),
+        "walk_end_s": float(walk_end),
+        "heading_rad": heading,
+        "model_K": float(model_K),
+        "model_q": float(model_q),
+    }
+
+
+RECORDING_COLUMNS = (
+    "recording_id", "path", "time_column", "time_unit", "acc_columns", "acc_unit", "gyro_columns",
+    "gyro_unit", "subject", "placement", "activity", "walked_distance_m", "true_steps",
+    "calibration_group", "purpose",
+)
+
+
+def write_walks_folder(
+    out_dir,
+    n_walks: int = 6,
+    seed: int = 0,
+    n_subjects: int = 2,
+    fs_hz: float = 100.0,
+    noise_std: float = 0.05,
+    model_K: float = 0.5,
+    model_q: float = 0.25,
+    forward_ratio: float = 0.25,
+    standing_s: float = 3.0,
+) -> dict:
+    """Write a data folder of synthetic walks with ground truth.
+
+    Writes ``walks/<id>.csv`` (header ``t_s,ax,ay,az,gx,gy,gz``; s, m/s², rad/s),
+    ``recordings.csv`` (DESIGN §2 columns), ``segments.csv`` (standing before, walk, standing
+    after; the walk segment carries walked_distance_m and true_steps) and ``events.csv`` (the true
+    step starts, kind ``step``). Each walk has its own speed (step length 0.55–0.85 m, cadence
+    rising with it), tilt and, for every other walk, a 180° turn in the middle.
+
+    Parameters
+    ----------
+    out_dir : folder to write (created)
+    n_walks, seed, n_subjects : how many walks, the seed of every random choice, subjects (one
+        calibration group each)
+    fs_hz, noise_std, model_K, model_q, forward_ratio, standing_s : see :func:`synthetic_walk`
+
+    Returns
+    -------
+    dict: recordings, segments, events as DataFrames (what was written).
+    """
+    if n_walks < 1 or n_subjects < 1:
+        raise ValueError("n_walks and n_subjects must be >= 1")
+    out = Path(out_dir)
+    (out / "walks").mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    recs, segs, evs = [], [], []
+    for i in range(n_walks):
+        subject = f"synth{i % n_subjects + 1}"
+        rid = f"{subject}_walk{i + 1:02d}"
+        base_len = rng.uniform(0.55, 0.85)
+        n_steps = int(rng.integers(30, 50))
+        lengths = base_len * (1 + 0.03 * rng.standard_normal(n_steps))
+        freq = 1.3 + 1.0 * (base_len - 0.5)  # Hz; longer steps come with faster cadence
+        w = synthetic_walk(
+            n_steps=n_steps, step_freq_hz=freq, step_lengths_m=lengths, fs_hz=fs_hz,
+            noise_std=noise_std, seed=int(rng.integers(2**31)),
+            tilt_rad=(float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
+            turn_deg=180.0 if i % 2 == 1 else 0.0, standing_s=standing_s, model_K=model_K,
+            model_q=model_q, forward_ratio=forward_ratio, gyro_noise_std=0.002,
+        )
+        df = pd.DataFrame({"t_s": w["t_s"], "ax": w["acc"][:, 0], "ay": w["acc"][:, 1], "az": w["acc"][:, 2],
+                           "gx": w["gyro"][:, 0], "gy": w["gyro"][:, 1], "gz": w["gyro"][:, 2]})
+        rel = f"walks/{rid}.csv"
+        df.to_csv(out / rel, index=False, float_format="%.6f")
+        recs.append((rid, rel, "t_s", "s", "ax,ay,az", "m/s^2", "gx,gy,gz", "rad/s", subject, "lower_back",
+                     "walking", round(w["walked_distance_m"], 4), w["true_steps"], subject, "walk"))
+        t_first, t_last = float(w["t_s"][0]), float(w["t_s"][-1])
+        segs += [
+            (rid, "standing_before", t_first, w["walk_start_s"], "stationary", None, 0),
+            (rid, "walk", w["walk_start_s"], w["walk_end_s"], "walking", round(w["walked_distance_m"], 4), w["true_steps"]),
+            (rid, "standing_after", w["walk_end_s"], t_last, "stationary", None, 0),
+        ]
+        evs += [(rid, round(float(s), 6), "step") for s in w["step_starts_s"]]
+    recordings = pd.DataFrame(recs, columns=list(RECORDING_COLUMNS))
+    segments = pd.DataFrame(segs, columns=["recording_id", "segment_id", "start_s", "end_s", "label",
+                                           "walked_distance_m", "true_steps"])
+    events = pd.DataFrame(evs, columns=["recording_id", "t_s", "kind"])
+    recordings.to_csv(out / "recordings.csv", index=False)
+    segments.to_csv(out / "segments.csv", index=False)
+    events.to_csv(out / "events.csv", index=False)
+    return {"recordings": recordings, "segments": segments, "events": events}
