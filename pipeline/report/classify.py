@@ -243,10 +243,11 @@ def _timeline_section(con, fig_dir: Path) -> str:
     ax.set_xlabel("time from the first window (s)")
     ax.set_title(f"predicted motion mode per window ({model}, trained on all labelled windows)")
     handles = [plt.Rectangle((0, 0), 1, 1, color=colors[m]) for m in [*labels, "unclassified"]]
-    ax.legend(handles, [*labels, "unclassified (rejected)"], fontsize=8, loc="upper right")
+    ax.legend(handles, [*labels, "unclassified (rejected)"], fontsize=8, loc="upper center",
+              bbox_to_anchor=(0.5, -0.18), ncol=len(handles))
     ax.invert_yaxis()
     fig.tight_layout()
-    fig.savefig(fig_dir / "classify_timeline.png", dpi=110)
+    fig.savefig(fig_dir / "classify_timeline.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     wp["dur"] = wp["window_end_s"].fillna(wp["window_start_s"] + 5.0) - wp["window_start_s"]
     summ = wp.pivot_table(index="recording_id", columns="mode", values="dur", aggfunc="sum", fill_value=0.0)
