@@ -69,6 +69,10 @@ class StepParams:
     peak_search_s : float
         The peak is searched up to the next downward crossing, at most this long after the
         upward crossing, s.
+    max_above_s : float
+        A step's norm oscillates: after the upward crossing it must fall back below the level
+        within this time, s (rejects the crossing where the norm settles back to g when a walk
+        stops; 0 disables).
     min_step_interval_s : float
         Absolute minimum time between accepted crossings, s (≈ 0.25 s: 4 steps/s, a sprint).
     cadence_fraction : float
@@ -98,6 +102,7 @@ class StepParams:
     rise_rate_rel: float = 0.0  # × local std × 2π /s
     amplitude_window_s: float = 4.0  # s
     peak_search_s: float = 0.5  # s
+    max_above_s: float = 0.8  # s
     min_step_interval_s: float = 0.25  # s
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
@@ -121,7 +126,7 @@ class StepParams:
         for name, value in positive.items():
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value}")
-        for name in ("min_peak_height_mps2", "peak_height_rel", "min_rise_rate_mps3", "rise_rate_rel"):
+        for name in ("max_above_s", "min_peak_height_mps2", "peak_height_rel", "min_rise_rate_mps3", "rise_rate_rel"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (0.0 <= self.cadence_fraction < 1.0):
@@ -209,7 +214,13 @@ def _candidates(x, level, amp, fs, p: StepParams):
     frac = np.zeros(idx.size)
     heights = np.zeros(idx.size)
     rises = np.zeros(idx.size)
+    returns = np.ones(idx.size, bool)
+    above = int(round(p.max_above_s * fs))
+    neg = np.flatnonzero(d < 0)
     for k, i in enumerate(idx):
+        if above > 0:
+            pos = np.searchsorted(neg, i)
+            returns[k] = pos < neg.size and neg[pos] - i <= above
         d0, d1 = d[i - 1], d[i]
         frac[k] = d0 / (d0 - d1) if d1 != d0 else 0.0  # linear interpolation of the crossing
         j_end = min(n, i + search)
@@ -220,7 +231,7 @@ def _candidates(x, level, amp, fs, p: StepParams):
         j_peak = int(np.argmax(seg[:stop]))
         heights[k] = seg[j_peak]
         rises[k] = float(np.max(slope[i - 1 : i + j_peak + 1]))
-    ok = (heights >= np.maximum(p.min_peak_height_mps2, p.peak_height_rel * amp[idx])) & (
+    ok = returns & (heights >= np.maximum(p.min_peak_height_mps2, p.peak_height_rel * amp[idx])) & (
         rises >= np.maximum(p.min_rise_rate_mps3, p.rise_rate_rel * amp[idx] * 2 * np.pi)
     )
     return idx, frac, heights, rises, ok
