@@ -115,7 +115,7 @@ class SimulationParams:
     table2_raw_rate_hz: float = 100.0
     table3_gyro_rate_hz: float = 10.0
     table3_max_duration_s: float = 400 * 86400.0
-    table3_chunk_steps: int = 400_000
+    table3_chunk_steps: int = 100_000
     table4_gyro_rate_hz: float = 100.0
     table4_turn_s: float = 2.0
     table4_walk_s: float = 60.0
@@ -315,9 +315,18 @@ def simulate_imu(
         np.fill_diagonal(m, 0.0)
         return np.eye(3) + np.diag(scale) + m
 
-    acc = f @ mix(err.acc_scale_factor, err.acc_cross_coupling).T + np.asarray(err.acc_bias_m_s2)
-    gyro = w @ mix(err.gyro_scale_factor, err.gyro_cross_coupling).T + np.asarray(err.gyro_bias_rad_s)
-    gyro = gyro + f @ np.asarray(err.gyro_g_sensitivity_rad_s_per_m_s2, float).reshape(3, 3).T
+    def apply(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+        if np.array_equal(m, np.eye(3)):
+            return x.copy()
+        if np.count_nonzero(m - np.diag(np.diag(m))) == 0:
+            return x * np.diag(m)
+        return x @ m.T
+
+    acc = apply(f, mix(err.acc_scale_factor, err.acc_cross_coupling)) + np.asarray(err.acc_bias_m_s2)
+    gyro = apply(w, mix(err.gyro_scale_factor, err.gyro_cross_coupling)) + np.asarray(err.gyro_bias_rad_s)
+    g_sens = np.asarray(err.gyro_g_sensitivity_rad_s_per_m_s2, float).reshape(3, 3)
+    if np.any(g_sens):
+        gyro = gyro + f @ g_sens.T
     needs_rng = (err.gyro_arw_rad_sqrt_s > 0 or err.gyro_bias_instability_rad_s > 0
                  or err.gyro_rate_random_walk_rad_s_sqrt_s > 0 or err.acc_noise_m_s2_sqrt_hz > 0)
     if needs_rng and rng is None:
