@@ -15,6 +15,7 @@ Usage::
 
     python bench/eval_classify.py [--set ipol|st-har|both] [--size N] [--data DIR]
                                   [--window-s 5] [--overlap 0] [--min-window-s 2.5] [--grid]
+                                  [--no-gyro] [--block N] [--models a,b]
 
 ``--size N`` keeps the first N recordings per set (per class for ST HAR); 0 = all.
 ``--grid`` lays windows on a plain grid instead of restarting them at labelled-segment edges.
@@ -143,6 +144,9 @@ def main(argv=None) -> int:
     ap.add_argument("--grid", action="store_true", help="plain window grid (no restart at segment edges)")
     ap.add_argument("--no-gyro", action="store_true", help="IPOL: accelerometer features only")
     ap.add_argument("--models", default=",".join(ClassifyParams.models))
+    ap.add_argument("--block", type=int, default=0,
+                    help="ST HAR: also cross-validate with N consecutive files of a class as one group "
+                         "(a stricter check in case neighbouring files share a session or person)")
     args = ap.parse_args(argv)
     wp = WindowParams(window_s=args.window_s, overlap_fraction=args.overlap, min_window_s=args.min_window_s)
     cp = ClassifyParams(models=tuple(args.models.split(",")))
@@ -156,6 +160,11 @@ def main(argv=None) -> int:
     if args.set in ("st-har", "both"):
         feats = featurise(load_st_har(args.data / "st-har", args.size), wp, args.grid)
         report("ST HAR stationary / walking / running", feats, cp, ["recording_cv", "in_sample"])
+        if args.block > 0:
+            num = feats["recording_id"].str.extract(r"_(\d+)_26Hz")[0].astype(int)
+            blocked = feats.copy()
+            blocked["recording_id"] = feats["label"].astype(str) + "-block" + ((num - 1) // args.block).astype(str)
+            report(f"ST HAR, {args.block} consecutive files per group", blocked, cp, ["recording_cv"])
     return 0
 
 

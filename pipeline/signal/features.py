@@ -41,7 +41,7 @@ peak_slope_db_hz            dB/Hz      slope of the peak: drop of the spectrum f
 peak_freq_change_hz         Hz         change of the peak frequency over 4 sub-frames (max − min)
 band1_power_m2s4 … band4    m²/s⁴      energy per second (power) in the four ``band_edges_hz`` bands
 peak_band_power_m2s4        m²/s⁴      power within ±``peak_halfwidth_hz`` of the peak frequency
-peak_power_fraction         1          peak_band_power / total power in ``peak_search_hz``
+peak_power_fraction         1          power near the peak / power in ``peak_search_hz`` (0–1)
 gyro_mean_rads              rad/s      mean of the gyro norm (only with a gyro; NaN otherwise)
 gyro_std_rads               rad/s      sample standard deviation of the gyro norm
 gyro_range_rads             rad/s      maximum minus minimum of the gyro norm
@@ -363,7 +363,9 @@ def _acc_features(x: np.ndarray, fs: float, params: WindowParams) -> dict[str, f
     near = _band_power(f, p, fpk - h, fpk + h + 1e-12, df) if np.isfinite(fpk) else float("nan")
     out["peak_band_power_m2s4"] = near
     total = _band_power(f, p, lo, hi + 1e-12, df)
-    out["peak_power_fraction"] = float(near / total) if total > 0 else float("nan")
+    # fraction of the search-band power near the peak (the neighbourhood clipped to the search band)
+    near_in = _band_power(f, p, max(fpk - h, lo), min(fpk + h, hi) + 1e-12, df) if np.isfinite(fpk) else float("nan")
+    out["peak_power_fraction"] = float(near_in / total) if total > 0 else float("nan")
     return out
 
 
