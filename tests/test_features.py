@@ -7,6 +7,7 @@ import pytest
 from scipy.signal import detrend
 from scipy.signal.windows import hann
 
+from pipeline.errors import DataError
 from pipeline.signal.features import (
     ACC_FEATURES,
     GYRO_FEATURES,
@@ -144,3 +145,5 @@ def test_invalid_samples_drop_a_window_and_bad_parameters_raise():
         make_windows(t, 0.0)
     with pytest.raises(ValueError, match="shape"):
         window_features(t, x[:-1], FS)
+    with pytest.raises(DataError, match="strictly increasing"):
+        make_windows(t[::-1], FS)

@@ -60,6 +60,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pipeline.errors import DataError
+
 ACC_FEATURES: tuple[str, ...] = (
     "acc_var_m2s4",
     "acc_std_ms2",
@@ -216,6 +218,10 @@ def make_windows(
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1:
         raise ValueError(f"t_s must be one-dimensional, got shape {t.shape}")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        raise DataError("sample times t_s are not strictly increasing: repair (sort, drop duplicates) before windowing")
+    if not np.all(np.isfinite(t)):
+        raise DataError("sample times t_s contain NaN or infinite values")
     if piece is not None:
         piece = np.asarray(piece)
         if piece.shape != t.shape:
