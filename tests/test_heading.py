@@ -1,0 +1,163 @@
+"""Tests of pipeline.signal.heading: eq. 17-19 by hand, tilt, bias removal, real IPOL walks."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import shared_set
+from pipeline.errors import DataError
+from pipeline.signal.heading import (
+    HeadingParams,
+    closure_error,
+    gyro_bias,
+    integrate_heading,
+    propagate,
+    stationary_mask,
+    step_headings,
+    step_mean_heading,
+    turn_angle,
+    vertical_rate,
+)
+
+G = 9.80665
+
+
+def test_integrate_heading_eq17_by_hand():
+    t = np.array([0.0, 0.1, 0.2, 0.4])  # one gap of 0.2 s
+    w = np.array([5.0, 1.0, 2.0, 3.0])
+    # ψ0 = 1; ψ1 = 1 + 1*0.1; ψ2 = 1.1 + 2*0.1; ψ3 = 1.3 + 3*0.2
+    np.testing.assert_allclose(integrate_heading(t, w, 1.0, "rectangle"), [1.0, 1.1, 1.3, 1.9])
+    # trapezoid: 1 + 0.3 + 0.15 + 0.5
+    np.testing.assert_allclose(integrate_heading(t, w, 1.0, "trapezoid"), [1.0, 1.3, 1.45, 1.95])
+    with pytest.raises(DataError):
+        integrate_heading(np.array([0.0, 0.1, 0.1]), np.zeros(3))
+    with pytest.raises(ValueError):
+        integrate_heading(t, w, 0.0, "simpson")
+
+
+def test_step_mean_heading_eq18_by_hand():
+    t = np.arange(10) * 0.1
+    psi = np.arange(10, dtype=float)
+    # step [0.0, 0.3) -> samples 0,1,2 -> mean 1 ; [0.3, 0.75) -> 3..7 -> 5 ; a step inside no sample
+    out = step_mean_heading(t, psi, np.array([0.0, 0.3, 0.71]), np.array([0.3, 0.75, 0.72]))
+    np.testing.assert_allclose(out[:2], [1.0, 5.0])
+    np.testing.assert_allclose(out[2], 7.15)  # interpolated at the mid time 0.715 s
+    with pytest.raises(DataError):
+        step_mean_heading(t, psi, np.array([0.5]), np.array([0.4]))
+
+
+def test_propagate_eq19_by_hand():
+    x, y = propagate(np.array([1.0, 2.0, 1.0]), np.array([0.0, np.pi / 2, np.pi]), 10.0, -1.0)
+    np.testing.assert_allclose(x, [11.0, 11.0, 10.0], atol=1e-12)
+    np.testing.assert_allclose(y, [-1.0, 1.0, 1.0], atol=1e-12)
+    with pytest.raises(ValueError):
+        propagate(np.ones(2), np.ones(3))
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    a = axis / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def _tilted_unit(tilt_deg: float, fs: float = 100.0, seconds: float = 20.0, rng=None):
+    """A unit tilted by tilt_deg turning left at a known yaw rate profile, plus walking noise."""
+    t = np.arange(int(seconds * fs)) / fs
+    yaw_rate = np.where((t > 5) & (t < 7), np.pi / 2 * (1 - np.cos(2 * np.pi * (t - 5) / 2)), 0.0)  # ∫ = π
+    r_sb = _rot(np.array([1.0, 0.3, 0.0]), np.radians(tilt_deg))  # sensor axes in the level frame
+    up_s = r_sb.T @ np.array([0.0, 0.0, 1.0])  # up expressed in the sensor frame (fixed tilt)
+    gyro = np.outer(yaw_rate, up_s)
+    acc = np.outer(np.full(t.size, G), up_s)
+    if rng is not None:  # walking accelerations (step frequency) that the low-pass must ignore
+        acc += 1.5 * np.sin(2 * np.pi * 2.0 * t)[:, None] * (r_sb.T @ np.array([0.3, 0.1, 1.0]))
+    return t, acc, gyro, yaw_rate
+
+
+def test_vertical_rate_tilted_unit_recovers_yaw(rng):
+    t, acc, gyro, yaw_rate = _tilted_unit(35.0, rng=rng)
+    w = vertical_rate(acc, gyro, 100.0)
+    np.testing.assert_allclose(w, yaw_rate, atol=0.02 * np.pi)
+    psi = integrate_heading(t, w, 0.0, "trapezoid")
+    assert psi[-1] == pytest.approx(np.pi, abs=np.radians(1.0))
+    # the z gyro alone would see cos(35°) of the turn: the projection is what fixes it
+    assert integrate_heading(t, gyro[:, 2], 0.0)[-1] == pytest.approx(np.pi * np.cos(np.radians(35)), rel=1e-3)
+
+
+def test_sign_convention_left_turn_positive():
+    t, acc, gyro, _ = _tilted_unit(0.0)
+    w = vertical_rate(acc, gyro, 100.0)
+    assert integrate_heading(t, w)[-1] > 3.0  # CCW seen from above = ψ increases
+
+
+def test_stationary_bias_removed_and_interpolated(rng):
+    fs = 100.0
+    t = np.arange(int(40 * fs)) / fs
+    moving = (t > 5) & (t < 35)
+    bias = np.column_stack([0.01 + 0.0005 * t, -0.02 + 0 * t, 0.005 + 0.0002 * t])  # slowly drifting
+    acc = np.tile([0.0, 0.0, G], (t.size, 1)) + 0.01 * rng.standard_normal((t.size, 3))
+    acc[moving, 2] += 2.0 * np.sin(2 * np.pi * 2 * t[moving])
+    gyro = bias + 0.002 * rng.standard_normal((t.size, 3))
+    gyro[moving, 0] += 0.3 * np.sin(2 * np.pi * 1 * t[moving])  # sway while walking
+    mask = stationary_mask(acc, gyro, fs)
+    assert mask[(t > 0.5) & (t < 4.5)].all() and mask[(t > 35.5) & (t < 39.5)].all()
+    assert not mask[(t > 6) & (t < 34)].any()
+    b, n_int = gyro_bias(t, gyro, mask, fs)
+    assert n_int == 2
+    # linear bias drift is recovered between the intervals to a small fraction of its change
+    mid = (t > 10) & (t < 30)
+    np.testing.assert_allclose(b[mid], bias[mid], atol=2e-3)
+    ts = np.arange(6, 34, 0.5)
+    res = step_headings(t, acc, gyro, fs, ts, ts + 0.5, 0.0)
+    assert abs(res.heading_rad[-1]) < np.radians(1.0)  # no true rotation: heading stays ~0
+    uncorrected = step_headings(t, acc, gyro, fs, ts, ts + 0.5, 0.0, HeadingParams(bias_mode="none"))
+    assert abs(uncorrected.heading_rad[-1]) > np.radians(10.0)
+    assert res.n_stationary_intervals == 2 and 0.15 < res.stationary_fraction < 0.3
+
+
+def test_no_stationary_interval_warns_and_no_gyro_fails(rng):
+    fs = 100.0
+    t = np.arange(1000) / fs
+    acc = np.tile([0.0, 0.0, G], (t.size, 1)) + 1.0 * np.sin(2 * np.pi * 2 * t)[:, None]
+    gyro = 0.2 * np.sin(2 * np.pi * t)[:, None] * np.ones(3)
+    res = step_headings(t, acc, gyro, fs, np.array([1.0]), np.array([2.0]))
+    assert res.warnings and "no stationary" in res.warnings[0]
+    with pytest.raises(DataError, match="no gyro"):
+        step_headings(t, acc, None, fs, np.array([1.0]), np.array([2.0]))
+    with pytest.raises(ValueError):
+        HeadingParams(bias_mode="magic")
+
+
+def test_closure_and_turn_angle():
+    h = np.array([0.0] * 4 + [np.pi] * 4)
+    x, y = propagate(np.ones(8), h)
+    assert closure_error(x, y, 8.0) == pytest.approx(0.0, abs=1e-12)
+    assert np.degrees(turn_angle(h)) == pytest.approx(180.0)
+    x, y = propagate(np.ones(8), h + np.concatenate([np.zeros(4), np.full(4, 0.1)]))
+    assert closure_error(x, y, 8.0) == pytest.approx(2 * np.sin(0.05) * 4 / 8, rel=1e-9)
+
+
+@pytest.mark.realdata
+@pytest.mark.slow
+def test_ipol_walks_turn_and_closure():
+    """Median U-turn within ±5° of 180° on IPOL walks (reference steps, fixed step length)."""
+    root = shared_set("ipol-gait") / "GaitData"
+    files = sorted(root.glob("*_lb.txt"))[::6]  # a subset keeps the test quick
+    turns, closures = [], []
+    for f in files:
+        data = np.loadtxt(f, delimiter="\t", skiprows=2, usecols=range(7))
+        data = data[np.concatenate([[True], np.diff(data[:, 0]) > 0])]
+        t = data[:, 0] / 100.0
+        meta = json.loads(f.with_name(f.name.replace("_lb.txt", ".json")).read_text())
+        t0, t1 = meta["TrialBoundaries"]
+        ev = sorted(e for e in meta["LeftFootEvents"] + meta["RightFootEvents"] if t0 <= e[0] < t1)
+        ts = np.array([e[0] for e in ev], float) / 100
+        te = np.append(ts[1:], ev[-1][1] / 100)
+        res = step_headings(t, data[:, 1:4], data[:, 4:7], 100.0, ts, te, 0.0)
+        u0, u1 = (b / 100 for b in meta["UTurnBoundaries"])
+        turns.append(np.degrees(res.heading_rad[ts >= u1].mean() - res.heading_rad[te <= u0].mean()))
+        x, y = propagate(np.full(ts.size, 20.0 / ts.size), res.heading_rad)
+        closures.append(closure_error(x, y, 20.0))
+    assert abs(np.median(np.abs(turns)) - 180.0) < 5.0
+    assert np.median(closures) < 0.10  # fixed step length; ~5 % median over all trials

@@ -1,0 +1,118 @@
+"""Tests of pipeline.simulate: Tables 2-4 within 5 % of the chapter's printed values, IMU model, MC."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.grades import DEG_H_TO_RAD_S, GRADES
+from pipeline.simulate import (
+    PRINTED_TABLE2,
+    PRINTED_TABLE3,
+    PRINTED_TABLE4,
+    ImuErrors,
+    SimulationParams,
+    budget_from_noise_terms,
+    fig3_realisations,
+    imu_errors_from_grade,
+    monte_carlo_budget,
+    simulate_imu,
+    table2_accel_scale_effect,
+    table2_by_pattern,
+    table3_gyro_bias_effect,
+    table4_gyro_scale_effect,
+)
+
+
+def test_table2_within_5pct_of_printed():
+    df = table2_accel_scale_effect()
+    assert list(df.columns) == ["function", "q", "step_length_error_pct"]
+    assert len(df) == 4
+    for q, v in zip(df["q"], df["step_length_error_pct"]):
+        printed = next(p for k, p in PRINTED_TABLE2.items() if abs(k - q) < 1e-9)
+        assert v == pytest.approx(printed, rel=0.05)
+
+
+def test_table2_by_pattern_frequency_immune_variance_doubled():
+    df = table2_by_pattern()
+    raw = df[df["q"] == 1.0].set_index("pattern")["step_length_error_pct"]
+    assert raw["p1"] == pytest.approx(0.0, abs=1e-9)  # step frequency ignores the scale factor
+    assert raw["p2"] == pytest.approx(2.01, rel=0.01)  # a variance scales with (1.01)^2
+    assert raw["p5"] == pytest.approx(1.0, rel=0.01)
+
+
+@pytest.mark.slow
+def test_table3_within_5pct_of_printed():
+    df = table3_gyro_bias_effect()
+    assert list(df.columns) == ["grade", "bias_instability_deg_h", "time_to_2pct_s", "time_to_3pct_s", "time_to_3deg_s"]
+    assert list(df["grade"]) == ["navigation", "tactical", "consumer"]
+    for row in df.itertuples():
+        for got, printed in zip((row.time_to_2pct_s, row.time_to_3pct_s, row.time_to_3deg_s), PRINTED_TABLE3[row.grade]):
+            assert got == pytest.approx(printed, rel=0.05), (row.grade, got, printed)
+
+
+def test_table4_within_5pct_of_printed():
+    df = table4_gyro_scale_effect()
+    assert list(df.columns) == ["grade", "scale_factor_error_pct", "heading_error_deg", "relative_position_error_pct"]
+    for row in df.itertuples():
+        h, r = PRINTED_TABLE4[row.grade]
+        assert row.heading_error_deg == pytest.approx(h, rel=0.05)
+        assert row.relative_position_error_pct == pytest.approx(r, rel=0.05)
+
+
+def test_table4_turn_direction_and_error_growth_with_scale_factor():
+    # a larger scale factor gives a proportionally larger heading error (eq. 17 with (1+s)ω)
+    p = SimulationParams(table4_walk_s=10.0)
+    df = table4_gyro_scale_effect(p)
+    h = df.set_index("grade")["heading_error_deg"]
+    assert h["consumer"] / h["tactical"] == pytest.approx(1.0 / 0.015, rel=1e-3)
+
+
+def test_simulate_imu_applies_scale_bias_coupling_and_noise():
+    rng = np.random.default_rng(1)
+    n, fs = 20_000, 100.0
+    f = np.tile([0.0, 0.0, 9.80665], (n, 1))
+    w = np.tile([0.0, 0.0, 1.0], (n, 1))
+    err = ImuErrors(gyro_scale_factor=(0.0, 0.0, 0.01), gyro_bias_rad_s=(0.1, 0.0, 0.0),
+                    gyro_cross_coupling=(0, 0, 0.002, 0, 0, 0, 0, 0, 0),
+                    gyro_g_sensitivity_rad_s_per_m_s2=(0, 0, 0, 0, 0, 1e-3, 0, 0, 0))
+    _, g = simulate_imu(f, w, fs, err)
+    np.testing.assert_allclose(g[:, 2], 1.01)
+    np.testing.assert_allclose(g[:, 0], 0.1 + 0.002)
+    np.testing.assert_allclose(g[:, 1], 9.80665e-3)
+    # ARW: the integrated white noise grows as N·sqrt(t)
+    arw = 1e-3
+    ang = [np.cumsum(simulate_imu(f[:1000], 0 * w[:1000], fs, ImuErrors(gyro_arw_rad_sqrt_s=arw), rng)[1][:, 0])[-1] / fs
+           for _ in range(400)]
+    assert np.std(ang) == pytest.approx(arw * np.sqrt(10.0), rel=0.12)
+    # grade presets: nominal uses Table 1 values, draws are reproducible with the seed
+    e = imu_errors_from_grade(GRADES["consumer"], nominal=True)
+    assert e.gyro_scale_factor[2] == pytest.approx(0.01)
+    assert e.gyro_bias_instability_rad_s == pytest.approx(25 * DEG_H_TO_RAD_S)
+    a = imu_errors_from_grade(GRADES["tactical"], np.random.default_rng(4))
+    b = imu_errors_from_grade(GRADES["tactical"], np.random.default_rng(4))
+    assert a == b
+    with pytest.raises(ValueError):
+        imu_errors_from_grade(GRADES["tactical"])
+
+
+def test_monte_carlo_reproducible_and_ordered_by_grade():
+    p = SimulationParams(mc_gyro_rate_hz=4.0)
+    a = monte_carlo_budget("consumer", 30, seed=5, durations_s=(60, 300), params=p)
+    b = monte_carlo_budget("consumer", 30, seed=5, durations_s=(60, 300), params=p)
+    assert a.equals(b)
+    c = monte_carlo_budget("consumer", 30, seed=6, durations_s=(60, 300), params=p)
+    assert not a.equals(c)
+    t = monte_carlo_budget("tactical", 30, seed=5, durations_s=(60, 300), params=p)
+    assert (a["median_position_error_m"] > 10 * t["median_position_error_m"]).all()
+    assert (a["p95_position_error_m"] >= a["median_position_error_m"]).all()
+    assert a["median_position_error_m"].iloc[1] > a["median_position_error_m"].iloc[0]
+    n = budget_from_noise_terms(1e-4, 2e-5, float("nan"), 0.0, 20, 1, (60,), p, source="rec")
+    assert n["source"].item() == "rec" and n["median_position_error_m"].item() > 0
+    with pytest.raises(ValueError):
+        budget_from_noise_terms(0.0, 0.0, 0.0)
+
+
+def test_fig3_same_driving_noise():
+    df = fig3_realisations(500, 300.0, seed=1)
+    np.testing.assert_allclose(df["random_walk"], np.cumsum(df["white_noise"]))
+    assert df["random_walk"].abs().max() > df["white_noise"].abs().max()
