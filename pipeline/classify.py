@@ -491,3 +491,38 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
             pred = pd.concat([pred, w[pred_cols]], ignore_index=True)
     return {"window_predictions": pred, "classifier_evaluation": pd.DataFrame(evals, columns=eval_cols),
             "reject_curve": curve}
+
+
+def walking_intervals(predictions: pd.DataFrame, label: str = "walking", model: str = "gauss_bayes",
+                      scheme: str = "applied", max_gap_s: float = 0.5) -> pd.DataFrame:
+    """Time intervals classified as ``label`` (accepted windows only), merged per recording (4.4).
+
+    Parameters
+    ----------
+    predictions : ``window_predictions`` rows (recording_id, window_start_s, window_end_s, model,
+        scheme, predicted_label, rejected).
+    label : the motion mode to keep (walking enables PDR).
+    model, scheme : which predictions to use.
+    max_gap_s : windows closer than this (s) are merged into one interval.
+
+    Returns
+    -------
+    DataFrame recording_id, start_s, end_s (s, recording clock), n_windows.
+    """
+    cols = ["recording_id", "start_s", "end_s", "n_windows"]
+    p = predictions[(predictions["model"] == model) & (predictions["scheme"] == scheme)
+                    & (predictions["predicted_label"] == label) & ~predictions["rejected"].astype(bool)]
+    rows = []
+    for rid, g in p.sort_values(["recording_id", "window_start_s"]).groupby("recording_id", sort=True):
+        cur = None
+        for s, e in zip(g["window_start_s"].to_numpy(float), g["window_end_s"].to_numpy(float)):
+            if cur is not None and s <= cur[1] + max_gap_s:
+                cur[1] = max(cur[1], e)
+                cur[2] += 1
+            else:
+                if cur is not None:
+                    rows.append((rid, *cur))
+                cur = [s, e, 1]
+        if cur is not None:
+            rows.append((rid, *cur))
+    return pd.DataFrame(rows, columns=cols)

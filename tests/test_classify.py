@@ -188,3 +188,15 @@ def test_st_har_subset_recording_grouped_cv():
     ev = res["classifier_evaluation"].iloc[0]
     assert ev["n_recordings"] == 18
     assert ev["balanced_accuracy"] > 0.8
+
+
+def test_walking_intervals_merge_accepted_walking_windows():
+    from pipeline.classify import walking_intervals
+
+    p = pd.DataFrame({"recording_id": "r", "model": "gauss_bayes", "scheme": "applied",
+                      "window_start_s": [0.0, 5.0, 10.0, 15.0, 20.0, 25.0],
+                      "window_end_s": [5.0, 10.0, 15.0, 20.0, 25.0, 30.0],
+                      "predicted_label": ["walking", "walking", "stationary", "walking", "walking", "walking"],
+                      "rejected": [False, False, False, False, True, False]})
+    iv = walking_intervals(p)
+    assert iv[["start_s", "end_s", "n_windows"]].values.tolist() == [[0.0, 10.0, 2], [15.0, 20.0, 1], [25.0, 30.0, 1]]

@@ -147,3 +147,18 @@ def test_invalid_samples_drop_a_window_and_bad_parameters_raise():
         window_features(t, x[:-1], FS)
     with pytest.raises(DataError, match="strictly increasing"):
         make_windows(t[::-1], FS)
+
+
+def test_recording_window_features_labels_short_segments():
+    t = np.arange(0, 30, 1 / FS)
+    x = 9.81 + np.where((t >= 4.0) & (t < 26.0), 2.0 * np.sin(2 * np.pi * 1.9 * t), 0.01 * np.sin(2 * np.pi * 5 * t))
+    seg = pd.DataFrame({"start_s": [0.0, 4.0, 26.0], "end_s": [4.0, 26.0, 30.0],
+                        "label": ["stationary", "walking", "stationary"]})
+    from pipeline.signal.features import recording_window_features
+
+    wf = recording_window_features(t, x, FS, segments=seg)
+    assert not wf["straddles"].any()
+    # 0-4 s: one short window; 4-26 s: four full windows (the 2 s remainder is < min_window_s); 26-30 s: one
+    assert list(wf["label"]) == ["stationary"] + ["walking"] * 4 + ["stationary"]
+    np.testing.assert_allclose(wf["window_start_s"], [0, 4, 9, 14, 19, 26], atol=1e-9)
+    assert (wf.loc[wf["label"] == "walking", "peak_freq_hz"].sub(1.9).abs() < 0.05).all()

@@ -504,3 +504,40 @@ def label_windows(
             label[j] = None
             straddles[j] = True
     return label, straddles
+
+
+def recording_window_features(
+    t_s: np.ndarray,
+    norm: np.ndarray,
+    fs_hz: float,
+    params: WindowParams = WindowParams(),
+    gyro_norm: np.ndarray | None = None,
+    piece: np.ndarray | None = None,
+    segments: pd.DataFrame | None = None,
+    activity: str | None = None,
+) -> pd.DataFrame:
+    """Windows, features and labels of one recording: the rows of the ``window_features`` table.
+
+    Windows restart at the labelled segments' start and end times (so a short labelled stretch
+    gets windows of its own), never span two pieces, and are labelled by :func:`label_windows`
+    with the recording's ``activity`` for time outside the segments.
+
+    Parameters
+    ----------
+    t_s, norm, fs_hz, params, gyro_norm, piece : as :func:`window_features` (s, m/s², Hz, rad/s).
+    segments : optional DataFrame with start_s, end_s (s, recording clock) and label.
+    activity : label of the whole recording (time outside segments), or None.
+
+    Returns
+    -------
+    DataFrame: window_start_s, window_end_s, n_samples, the :data:`FEATURES` columns, label
+    (None = unlabelled or straddling) and straddles (bool).
+    """
+    boundaries = None
+    if segments is not None and len(segments):
+        boundaries = np.unique(np.r_[segments["start_s"].to_numpy(float), segments["end_s"].to_numpy(float)])
+    wf = window_features(t_s, norm, fs_hz, params, gyro_norm=gyro_norm, piece=piece, boundaries_s=boundaries)
+    label, straddles = label_windows(wf, segments, activity, tolerance_s=1.0 / float(fs_hz))
+    wf["label"] = label
+    wf["straddles"] = straddles
+    return wf
