@@ -226,17 +226,17 @@ def _check_and_finish(con, tmp: Path, out_path: Path, spec: RecordingSpec, path:
     stats = con.execute(f"""
         with d as (select t_s, t_s - lag(t_s) over () as dt from {pq})
         select min(t_s), max(t_s),
-               count(*) filter (where dt < 0), count(*) filter (where dt = 0),
+               count(*) filter (where dt < 0), count(*) - count(distinct t_s),
                median(dt) filter (where dt > 0)
         from d""").fetchone()
     t_min, t_max, n_back, n_dup, med_dt = stats
     duration = float(t_max - t_min)
-    if med_dt is None or duration <= 0:
-        raise DataError(f"{path.name}: all time stamps are equal; check time_column and time_unit")
     if n_back > params.max_out_of_order_fraction * n:
         raise DataError(f"{path.name}: {n_back} time stamps go backwards ({100 * n_back / n:.1f}% of rows); "
                         f"the time column {spec.time_column!r} is not a clock, or the file is several logs "
                         "concatenated; split it or choose another time column")
+    if med_dt is None or duration <= 0:
+        raise DataError(f"{path.name}: all time stamps are equal; check time_column and time_unit")
     if n_dup > params.max_duplicate_fraction * n:
         raise DataError(f"{path.name}: {n_dup} duplicate time stamps ({100 * n_dup / n:.1f}% of rows); "
                         f"check time_unit ({spec.time_unit!r}: too coarse a unit makes stamps collide)")

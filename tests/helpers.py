@@ -1,0 +1,56 @@
+"""Small synthetic data folders for the foundation tests (no real data needed)."""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+G0 = 9.80665
+HEADER = ["recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
+          "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject", "placement",
+          "activity", "walked_distance_m", "true_steps", "calibration_group", "split", "purpose"]
+
+
+def walk_signal(duration_s: float = 20.0, fs: float = 50.0, seed: int = 0):
+    """A trunk-like walk at 2 steps/s: t (s), acc (n,3) m/s² with gravity on z, gyro (n,3) rad/s."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, duration_s, 1 / fs)
+    az = G0 + 2.5 * np.sin(2 * np.pi * 2.0 * t) + rng.normal(0, 0.05, t.size)
+    ax = 0.8 * np.sin(2 * np.pi * 1.0 * t) + rng.normal(0, 0.05, t.size)
+    ay = rng.normal(0, 0.05, t.size)
+    gyro = np.column_stack([rng.normal(0, 0.01, t.size), rng.normal(0, 0.01, t.size),
+                            0.05 * np.sin(2 * np.pi * 1.0 * t)])
+    return t, np.column_stack([ax, ay, az]), gyro
+
+
+def write_csv(path: Path, header: list[str] | None, rows, delimiter: str = ",") -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh, delimiter=delimiter)
+        if header:
+            w.writerow(header)
+        for r in rows:
+            w.writerow(r)
+
+
+def write_walk(path: Path, seed: int = 0, duration_s: float = 20.0, fs: float = 50.0, acc_scale: float = 1.0,
+               delimiter: str = ",") -> None:
+    t, acc, gyro = walk_signal(duration_s, fs, seed)
+    rows = np.column_stack([t, acc * acc_scale, gyro])
+    write_csv(path, ["t_s", "ax", "ay", "az", "gx", "gy", "gz"], [[f"{v:.6f}" for v in r] for r in rows], delimiter)
+
+
+def recording_row(rid: str, path: str, **kw) -> dict:
+    row = {"recording_id": rid, "path": path, "time_column": "t_s", "time_unit": "s", "acc_columns": "ax,ay,az",
+           "acc_unit": "m/s^2", "gyro_columns": "gx,gy,gz", "gyro_unit": "rad/s", "activity": "walking"}
+    row.update(kw)
+    return row
+
+
+def write_manifest(data_dir: Path, rows: list[dict]) -> None:
+    with open(data_dir / "recordings.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=HEADER)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)

@@ -1,0 +1,104 @@
+"""recordings.csv / segments.csv / events.csv validation: every problem names file, row, column."""
+from __future__ import annotations
+
+import pytest
+
+from helpers import recording_row, write_manifest, write_walk
+from pipeline.errors import ManifestError
+from pipeline.manifest import check_relative_path, read_manifest
+
+
+def test_valid_manifest(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv", walked_distance_m="20", true_steps="30")])
+    m = read_manifest(tmp_path)
+    (spec,) = m.recordings
+    assert spec.ok and spec.walked_distance_m == 20 and spec.true_steps == 30
+    assert spec.acc_columns == ("ax", "ay", "az") and spec.acc_factor == 1.0
+
+
+def test_missing_recordings_csv_points_to_init(tmp_path):
+    with pytest.raises(ManifestError, match="pdr-batch init"):
+        read_manifest(tmp_path)
+
+
+def test_missing_required_column(tmp_path):
+    (tmp_path / "recordings.csv").write_text("name,file\na,a.csv\n")
+    with pytest.raises(ManifestError, match="missing required column"):
+        read_manifest(tmp_path)
+
+
+def test_duplicate_ids_fail_every_row_with_the_id(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv"), recording_row("a", "a.csv"), recording_row("b", "a.csv")])
+    m = read_manifest(tmp_path)
+    errs = {(s.recording_id, s.row): s.errors for s in m.recordings}
+    assert "duplicate recording_id" in errs[("a", 2)][0] and "rows 2, 3" in errs[("a", 2)][0]
+    assert errs[("a", 3)] and not errs[("b", 4)]
+
+
+@pytest.mark.parametrize("path", ["../outside.csv", "/etc/passwd", "sub/../../x.csv"])
+def test_path_outside_data_folder_is_refused(tmp_path, path):
+    write_manifest(tmp_path, [recording_row("a", path)])
+    (spec,) = read_manifest(tmp_path).recordings
+    assert not spec.ok
+    assert "column path" in spec.errors[0] and ("outside" in spec.errors[0] or "absolute" in spec.errors[0])
+
+
+def test_symlink_inside_data_folder_is_followed(tmp_path):
+    raw = tmp_path / "elsewhere"
+    write_walk(raw / "a.csv")
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "raw").symlink_to(raw)
+    write_manifest(data, [recording_row("a", "raw/a.csv")])
+    assert read_manifest(data).recordings[0].ok
+    assert check_relative_path("raw/./a.csv") == "raw/a.csv"
+
+
+def test_row_problems_name_row_and_column(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [
+        recording_row("a", "a.csv", acc_unit="furlongs"),
+        recording_row("b", "a.csv", acc_columns="ax,ay"),
+        recording_row("c", "missing.csv"),
+        recording_row("d", "a.csv", time_column="", sample_rate_hz=""),
+        recording_row("e", "a.csv", walked_distance_m="twenty"),
+        recording_row("f", "a.csv", split="validation"),
+    ])
+    errs = {s.recording_id: " ".join(s.errors) for s in read_manifest(tmp_path).recordings}
+    assert "row 2, column acc_unit" in errs["a"] and "m/s^2" in errs["a"]
+    assert "row 3, column acc_columns" in errs["b"] and "exactly three" in errs["b"]
+    assert "row 4, column path" in errs["c"] and "does not exist" in errs["c"]
+    assert "row 5, column sample_rate_hz" in errs["d"]
+    assert "row 6, column walked_distance_m" in errs["e"] and "not a number" in errs["e"]
+    assert "row 7, column split" in errs["f"]
+
+
+def test_segments_and_events(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    (tmp_path / "segments.csv").write_text(
+        "recording_id,segment_id,start_s,end_s,label,walked_distance_m,true_steps\n"
+        "a,walk,1,10,walking,12.5,18\n"
+        "a,bad,5,2,walking,,\n"
+        "zz,x,0,1,,,\n")
+    (tmp_path / "events.csv").write_text("recording_id,t_s,kind\na,1.5,step\na,1.0,step\na,abc,step\n")
+    m = read_manifest(tmp_path)
+    (spec,) = m.recordings
+    assert [s.segment_id for s in spec.segments] == ["walk"]
+    assert spec.events_t_s == (1.0, 1.5)
+    text = " ".join(spec.errors)
+    assert "segments.csv, row 3, column end_s" in text and "events.csv, row 4, column t_s" in text
+    assert any("segments.csv, row 4" in str(p) and "not a recording_id" in str(p) for p in m.problems)
+
+
+def test_manifest_hash_changes_with_row_and_segments(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    h1 = read_manifest(tmp_path).recordings[0].manifest_hash()
+    write_manifest(tmp_path, [recording_row("a", "a.csv", subject="S1")])
+    h2 = read_manifest(tmp_path).recordings[0].manifest_hash()
+    (tmp_path / "segments.csv").write_text("recording_id,segment_id,start_s,end_s\na,s,0,5\n")
+    h3 = read_manifest(tmp_path).recordings[0].manifest_hash()
+    assert len({h1, h2, h3}) == 3
