@@ -82,6 +82,10 @@ class StepParams:
         Window over which the local median step interval is taken, s.
     max_step_duration_s : float
         Maximum duration of a step, s (chapter 3.1 step 4).
+    bout_end_rel : float
+        The last step of a walking bout is dropped when its peak height is below this × the
+        bout's median peak height, dimensionless: when a walk stops, the norm settles back to
+        g with a small upward crossing that is not a step (0 disables).
     min_bout_steps : int
         Steps come in walking bouts: a run of accepted starts whose consecutive intervals are all
         at most ``max_step_duration_s`` (and, if ``bout_regularity`` > 0, similar to each other)
@@ -107,6 +111,7 @@ class StepParams:
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
     max_step_duration_s: float = 1.0  # s
+    bout_end_rel: float = 0.3  # × median peak height of the bout
     min_bout_steps: int = 4  # steps
     bout_regularity: float = 0.0  # max |log(interval ratio)|, 0 = off
 
@@ -126,7 +131,7 @@ class StepParams:
         for name, value in positive.items():
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value}")
-        for name in ("max_above_s", "min_peak_height_mps2", "peak_height_rel", "min_rise_rate_mps3", "rise_rate_rel"):
+        for name in ("bout_end_rel", "max_above_s", "min_peak_height_mps2", "peak_height_rel", "min_rise_rate_mps3", "rise_rate_rel"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (0.0 <= self.cadence_fraction < 1.0):
@@ -306,6 +311,14 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         # where several candidates compete inside one interval, prefer the one with the larger peak:
         keep = _select_best(times, heights, min_iv)
     keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity)
+    if p.bout_end_rel > 0 and keep.any():
+        kidx = np.flatnonzero(keep)
+        kt, kh = times[kidx], heights[kidx]
+        bout_id = np.concatenate([[0], np.cumsum(np.diff(kt) > p.max_step_duration_s)])
+        for b in np.unique(bout_id):
+            members = np.flatnonzero(bout_id == b)
+            if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.median(kh[members]):
+                keep[kidx[members[-1]]] = False
     return {
         "t_offset_s": times[keep],
         "index": idx[keep],

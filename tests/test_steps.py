@@ -1,0 +1,204 @@
+"""Tests of pipeline.signal.steps: patterns (eq. 7-12), detection (3.1), scoring, eq. 14-16."""
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import shared_set
+from pipeline.signal.preprocess import preprocess
+from pipeline.signal.steps import (
+    StepParams, bout_mask, detect_steps, estimate_distance, estimate_offset, fit_K, loo_estimates,
+    match_events, rank_models, relative_error, step_patterns,
+)
+from pipeline.synthetic import synthetic_walk
+
+
+# ----------------------------------------------------------------- patterns, worked by hand
+
+
+def test_patterns_hand_worked():
+    norm = np.array([10.0, 12.0, 9.0, 11.0])  # m/s², 4 samples at 4 Hz
+    vert = np.array([9.0, 9.0, 8.0, 12.0])
+    p = step_patterns(norm, vert, fs_hz=4.0, i0=0, i1=4, t_start_s=0.0, t_end_s=0.8, g_mps2=10.0)
+    p1, p2, p3, p4, p5, p6 = p
+    assert p1 == pytest.approx(1 / 0.8)  # eq. 7
+    assert p2 == pytest.approx(1.25)  # eq. 8: mean 10.5, (0.25+2.25+2.25+0.25)/4
+    assert p3 == pytest.approx(2.25)  # eq. 9: mean 9.5, (0.25+0.25+2.25+6.25)/4
+    assert p4 == pytest.approx(1.0)  # eq. 10: (0+2+1+1) × 0.25 s
+    assert p5 == pytest.approx(3.0)  # eq. 11: 12 − 9
+    assert p6 == pytest.approx(4.0)  # eq. 12: 12 − 8
+
+
+# ----------------------------------------------------------------- eq. 14-16, worked by hand
+
+
+def test_step_length_maths_hand_worked():
+    sums = [10.0, 20.0]  # Σ p^q per walk
+    dist = [5.0, 9.0]  # m
+    K = fit_K(sums, dist)
+    assert K == pytest.approx(14 / 30)  # eq. 14, unequal walks: Σ s_i / Σ Σ p^q
+    est = estimate_distance(K, sums)
+    assert est == pytest.approx([14 / 3, 28 / 3])  # eq. 15
+    assert relative_error(est, dist) == pytest.approx((1 / 3 + 1 / 3) / 14)  # eq. 16
+    loo = loo_estimates(sums, dist)
+    assert loo == pytest.approx([9 / 20 * 10, 5 / 10 * 20])  # K without the walk predicted
+    assert relative_error(loo, dist) == pytest.approx((0.5 + 1.0) / 14)
+
+
+def test_fit_K_equal_walks_is_chapter_eq14():
+    sums = np.array([30.0, 32.0, 28.0])
+    sw = 20.0
+    assert fit_K(sums, [sw] * 3) == pytest.approx(3 * sw / sums.sum())
+
+
+def test_fit_K_rejects_bad_input():
+    with pytest.raises(ValueError):
+        fit_K([], [])
+    with pytest.raises(ValueError):
+        fit_K([0.0, 0.0], [1.0, 2.0])
+
+
+def test_rank_models_recovers_exact_model():
+    rng = np.random.default_rng(3)
+    walks, dist = {}, {}
+    for i in range(5):
+        p5 = rng.uniform(2, 6, 30)
+        walks[f"w{i}"] = pd.DataFrame({f"p{j}": rng.uniform(0.5, 2, 30) for j in range(1, 7)} | {"p5": p5})
+        dist[f"w{i}"] = float(np.sum(0.45 * p5**0.25))
+    r = rank_models(walks, dist)
+    best = r.iloc[0]
+    assert (best.pattern, best.q) == ("p5", 0.25)
+    assert best.K == pytest.approx(0.45)
+    assert best.rel_error_loo == pytest.approx(0.0, abs=1e-12)
+    assert list(r["rank"][:3]) == [1, 2, 3]
+
+
+# ----------------------------------------------------------------- scoring
+
+
+def test_match_events_counts_and_offset():
+    ref = np.arange(10) * 0.5
+    det = np.concatenate([ref[:8] + 0.1, [10.0]])  # 8 hits lagging 0.1 s, 1 false, 2 missed
+    m = match_events(det, ref, tolerance_s=0.2)
+    assert m["n_matched"] == 8
+    assert m["precision"] == pytest.approx(8 / 9)
+    assert m["recall"] == pytest.approx(8 / 10)
+    assert m["mean_abs_timing_error_s"] == pytest.approx(0.1)
+    m2 = match_events(det, ref, tolerance_s=0.2, offset_s=0.1)
+    assert m2["mean_abs_timing_error_s"] == pytest.approx(0.0, abs=1e-12)
+    assert m2["median_offset_s"] == pytest.approx(0.1)
+    assert estimate_offset(det, ref) == pytest.approx(0.1)
+    # one detection cannot match two references
+    assert match_events([1.0], [0.95, 1.05], 0.1)["n_matched"] == 1
+    with pytest.raises(ValueError):
+        match_events(det, ref, 0.0)
+
+
+def test_bout_mask_drops_isolated_crossings():
+    t = np.array([0.0, 3.0, 3.5, 4.0, 4.5, 5.0, 9.0, 9.5])
+    assert bout_mask(t, 1.0, 4).tolist() == [False, True, True, True, True, True, False, False]
+    assert bout_mask(t, 1.0, 1).all()
+
+
+# ----------------------------------------------------------------- detection on synthetic walks
+
+
+@pytest.mark.parametrize("freq,length", [(1.3, 0.55), (1.8, 0.7), (2.3, 0.85)])
+def test_detects_every_synthetic_step_exactly(freq, length):
+    w = synthetic_walk(n_steps=40, step_freq_hz=freq, step_lengths_m=length, fs_hz=100.0,
+                       tilt_rad=(0.2, -0.1), turn_deg=180.0, forward_ratio=0.25)
+    st = detect_steps(preprocess(w["t_s"], w["acc"], w["gyro"]))
+    assert len(st) == 40
+    # the zero-phase filter's pre-ringing moves the first crossing of a walk by up to ~0.07 s
+    m = match_events(st["t_start_s"], w["step_starts_s"], tolerance_s=0.1)
+    assert m["precision"] == 1.0 and m["recall"] == 1.0
+    assert np.median(np.abs(st["t_start_s"].to_numpy() - w["step_starts_s"])) < 0.01
+    # step end = next start (3.1 step 4) except the last
+    assert np.allclose(st["t_end_s"].to_numpy()[:-1], st["t_start_s"].to_numpy()[1:])
+    assert np.all(st["t_end_s"] - st["t_start_s"] <= StepParams().max_step_duration_s + 1e-9)
+    assert st["step_index"].tolist() == list(range(40))
+
+
+def test_standing_gives_no_steps(rng):
+    t = np.arange(3000) / 100.0
+    acc = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, 9.81)])
+    acc = acc + rng.normal(0, 0.03, acc.shape)
+    assert len(detect_steps(preprocess(t, acc))) == 0
+
+
+def test_level_calibration_handles_scale_error():
+    # a sensor reading 8 % high, with small steps: a fixed 9.81 level sits below the waveform
+    w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=0.55, fs_hz=100.0, acc_scale=1.08)
+    pre = preprocess(w["t_s"], w["acc"], w["gyro"])
+    assert len(detect_steps(pre, StepParams(level_mode="running_mean"))) == 40
+    assert len(detect_steps(pre, StepParams(level_mode="stationary"))) == 40
+    assert len(detect_steps(pre, StepParams(level_mode="fixed"))) < 30
+
+
+def test_steps_never_span_pieces():
+    w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0)
+    keep = (w["t_s"] < 12.0) | (w["t_s"] > 13.0)  # a 1 s hole in the walk: two pieces
+    pre = preprocess(w["t_s"][keep], w["acc"][keep], w["gyro"][keep])
+    st = detect_steps(pre)
+    assert pre.n_pieces == 2
+    for _, row in st.iterrows():
+        assert not (row.t_start_s < 12.0 < row.t_end_s)
+    assert 34 <= len(st) <= 39
+
+
+@pytest.mark.parametrize("kwargs", [dict(level_mode="peak"), dict(min_step_interval_s=0.0),
+                                    dict(max_step_duration_s=0.2), dict(cadence_fraction=1.0),
+                                    dict(min_bout_steps=0), dict(peak_height_rel=-1.0)])
+def test_bad_step_parameters_raise(kwargs):
+    with pytest.raises(ValueError):
+        StepParams(**kwargs)
+
+
+# ----------------------------------------------------------------- real data (small)
+
+
+@pytest.mark.realdata
+def test_oxford_walks_step_count():
+    root = shared_set("oxford-step-counter")
+    walks = sorted(glob.glob(str(root / "walks" / "*_InHand_1")))[:2] + sorted(glob.glob(str(root / "walks" / "*_NeckPouch_1")))[:1]
+    assert walks
+    errs = []
+    for w in walks:
+        a = pd.read_csv(os.path.join(w, "accelerometer.csv.gz"), header=None).to_numpy(float)
+        t = a[:, 0] * 1e-9
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        sc = pd.read_csv(os.path.join(w, "stepcounter.csv"), header=None).to_numpy(int)
+        true = sum(int(np.sum((sc[1:, c] == 1) & (sc[:-1, c] == 0))) for c in (1, 2))
+        st = detect_steps(preprocess(t[keep], a[keep, 2:5]))
+        errs.append(abs(len(st) - true) / true)
+    assert np.mean(errs) < 0.05, errs
+
+
+@pytest.mark.realdata
+def test_ipol_trials_step_count_and_events():
+    root = shared_set("ipol-gait")
+    errs, recalls = [], []
+    for name in ("1-4", "5-3", "10-1"):
+        d = pd.read_csv(root / "GaitData" / f"{name}_lb.txt", sep="\t", skiprows=1)
+        meta = json.loads((root / "GaitData" / f"{name}.json").read_text())
+        t = d["PacketCounter"].to_numpy(float) / 100.0
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        pre = preprocess(t[keep], d[["Acc_X", "Acc_Y", "Acc_Z"]].to_numpy()[keep],
+                         d[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy()[keep])
+        st = detect_steps(pre)
+        tb0, tb1 = (x / 100.0 for x in meta["TrialBoundaries"])
+        ev = np.array([e[0] for e in meta["LeftFootEvents"] + meta["RightFootEvents"]]) / 100.0
+        ev = ev[(ev >= tb0) & (ev <= tb1)]
+        ts = st["t_start_s"].to_numpy()
+        off = estimate_offset(ts, ev)
+        assert -0.4 < off < 0.1  # the g-crossing precedes the foot-event start by ~0.2 s
+        ts = ts[(ts - off >= tb0 - 0.25) & (ts - off <= tb1)]
+        errs.append(abs(ts.size - ev.size) / ev.size)
+        recalls.append(match_events(ts, ev, 0.25, off)["recall"])
+    assert np.mean(errs) < 0.08, errs
+    assert np.mean(recalls) > 0.9, recalls

@@ -1,0 +1,97 @@
+"""Tests of pipeline.synthetic: known truth recovered by preprocess + detect_steps + eq. 14."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.signal.preprocess import preprocess
+from pipeline.signal.steps import fit_K, match_events, relative_error, estimate_distance, step_sums, detect_steps
+from pipeline.synthetic import synthetic_walk, write_walks_folder
+
+
+def test_clean_walk_truth_is_consistent():
+    w = synthetic_walk(n_steps=10, step_freq_hz=2.0, step_lengths_m=0.8, fs_hz=100.0, model_K=0.5, model_q=0.5)
+    assert w["true_steps"] == 10
+    assert w["walked_distance_m"] == pytest.approx(8.0)
+    assert w["step_amplitudes_mps2"] == pytest.approx((0.8 / 0.5) ** 2)  # Δs = K·A^q, eq. 13
+    assert np.diff(w["step_starts_s"]) == pytest.approx(0.5)
+    # standing: the norm equals g; no rotation without a turn
+    still = w["t_s"] < w["walk_start_s"]
+    assert np.linalg.norm(w["acc"][still], axis=1) == pytest.approx(9.80665)
+    assert np.abs(w["gyro"]).max() == 0.0
+
+
+def test_turn_integrates_to_the_heading_change():
+    w = synthetic_walk(n_steps=30, turn_deg=180.0, tilt_rad=(0.1, 0.2))
+    dt = np.diff(w["t_s"]).mean()
+    # the gyro measures the yaw rate in the tilted body frame: its norm integrates to π
+    assert np.sum(np.linalg.norm(w["gyro"], axis=1)) * dt == pytest.approx(np.pi, rel=1e-3)
+    assert w["heading_rad"][-1] == pytest.approx(np.pi, rel=1e-3)
+
+
+def _walks(noise_std, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for i, L in enumerate((0.55, 0.65, 0.75, 0.85)):
+        lengths = L * (1 + 0.02 * rng.standard_normal(36))
+        out.append(synthetic_walk(n_steps=36, step_freq_hz=1.3 + (L - 0.5), step_lengths_m=lengths, fs_hz=100.0,
+                                  noise_std=noise_std, seed=seed + i, model_K=0.5, model_q=0.25,
+                                  tilt_rad=(0.1 * i, -0.05 * i), turn_deg=180.0 * (i % 2)))
+    return out
+
+
+def _fit(walks):
+    sums, dist, counts = [], [], []
+    for w in walks:
+        st = detect_steps(preprocess(w["t_s"], w["acc"], w["gyro"]))
+        counts.append((len(st), w["true_steps"]))
+        sums.append(step_sums(st, "p5", 0.25))
+        dist.append(w["walked_distance_m"])
+    K = fit_K(sums, dist)
+    return K, relative_error(estimate_distance(K, sums), dist), counts
+
+
+def test_clean_walks_exact_counts_and_K():
+    K, err, counts = _fit(_walks(noise_std=0.0))
+    assert all(d == t for d, t in counts), counts
+    # the 3 Hz low-pass attenuates the 1.35–1.65 Hz step waveform by < 1 %, so K = 0.5 within 1.5 %
+    assert K == pytest.approx(0.5, rel=0.015)
+    assert err < 0.005
+
+
+def test_noise_degrades_gracefully():
+    K, err, counts = _fit(_walks(noise_std=0.3, seed=7))
+    assert all(abs(d - t) <= 1 for d, t in counts), counts
+    assert K == pytest.approx(0.5, rel=0.05)
+    assert err < 0.03
+
+
+def test_write_walks_folder(tmp_path):
+    out = write_walks_folder(tmp_path / "synth", n_walks=3, seed=1, n_subjects=2)
+    rec = pd.read_csv(tmp_path / "synth" / "recordings.csv")
+    seg = pd.read_csv(tmp_path / "synth" / "segments.csv")
+    ev = pd.read_csv(tmp_path / "synth" / "events.csv")
+    assert list(rec.columns[:8]) == ["recording_id", "path", "time_column", "time_unit", "acc_columns", "acc_unit",
+                                     "gyro_columns", "gyro_unit"]
+    assert rec.recording_id.is_unique and len(rec) == 3
+    assert set(rec.calibration_group) == {"synth1", "synth2"}
+    assert (rec.purpose == "walk").all() and (rec.activity == "walking").all()
+    assert len(seg) == 9 and set(seg.label) == {"stationary", "walking"}
+    assert ev.groupby("recording_id").size().to_dict() == rec.set_index("recording_id").true_steps.to_dict()
+    for r in rec.itertuples():
+        df = pd.read_csv(tmp_path / "synth" / r.path)
+        assert list(df.columns) == ["t_s", "ax", "ay", "az", "gx", "gy", "gz"]
+        st = detect_steps(preprocess(df.t_s.to_numpy(), df[["ax", "ay", "az"]].to_numpy(), df[["gx", "gy", "gz"]].to_numpy()))
+        m = match_events(st.t_start_s, ev[ev.recording_id == r.recording_id].t_s, 0.1)
+        assert m["recall"] == 1.0 and m["precision"] == 1.0
+    assert out["events"].shape[0] == len(ev)
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError):
+        synthetic_walk(n_steps=0)
+    with pytest.raises(ValueError):
+        synthetic_walk(step_lengths_m=3.0)  # amplitude above 2 g
+    with pytest.raises(ValueError):
+        write_walks_folder("/tmp/unused", n_walks=0)
