@@ -27,8 +27,7 @@ seconds. A constant bias on a straight walk is exact at any gyro rate.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from typing import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -811,7 +810,7 @@ def budget_from_noise_terms(
     return monte_carlo_budget(terms, n_runs, seed, durations_s, params, label=source)
 
 
-def run_all(params: SimulationParams = SimulationParams(), n_runs: int = 200, seed: int = 0) -> dict[str, pd.DataFrame]:
+def simulate_tables(params: SimulationParams = SimulationParams(), n_runs: int = 200, seed: int = 0) -> dict[str, pd.DataFrame]:
     """Every sensor-grade table for ``pdr-batch simulate``: name -> DataFrame.
 
     Tables ``table2_accel_scale_effect``, ``table2_by_pattern``, ``table3_gyro_bias_effect``,

@@ -1,0 +1,123 @@
+"""Report page of pedestrian dead reckoning (chapter 3.3): OUT/pdr.md.
+
+Reads ``trajectory`` (recording_id, step_index, t_s, heading_rad, x_m, y_m), ``closure`` (walks
+with a known distance: closure_rel = |end − start| / distance walked, turn_deg) and ``recordings``
+(for recordings without a gyro, which get no track) of OUT/results.duckdb. Track plots in the
+style of Figs. 6/8: x east, y north, equal axes, start and end marked.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from pipeline.report.common import figures_dir, md_escape, md_table  # noqa: E402
+
+TRACKS_PER_FIGURE = 12
+
+
+def table_exists(con, name: str) -> bool:
+    """Whether the results database has a table or view `name` (fetches the whole result, so the
+    connection has no unfinished result afterwards; common.table_exists leaves one with fetchone)."""
+    q = "select count(*) from information_schema.tables where table_name = ?"
+    return con.execute(q, [name]).fetchall()[0][0] > 0
+
+
+def _frame(con, sql: str) -> pd.DataFrame:
+    try:
+        return con.execute(sql).fetchdf()
+    except Exception:
+        return pd.DataFrame()
+
+
+def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
+    ids = list(dict.fromkeys(tr["recording_id"]))
+    links = []
+    for page, start in enumerate(range(0, len(ids), TRACKS_PER_FIGURE)):
+        chunk = ids[start:start + TRACKS_PER_FIGURE]
+        ncol = min(4, len(chunk))
+        nrow = int(np.ceil(len(chunk) / ncol))
+        fig, axs = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.4 * nrow), squeeze=False)
+        for ax, rid in zip(axs.ravel(), chunk):
+            d = tr[tr["recording_id"] == rid].sort_values("step_index")
+            x = np.concatenate([[d["x_m"].iloc[0] - d["step_length_m"].iloc[0] * np.cos(d["heading_rad"].iloc[0])]
+                                if "step_length_m" in d and d["step_length_m"].notna().iloc[0] else [],
+                                d["x_m"].to_numpy()])
+            y = np.concatenate([[d["y_m"].iloc[0] - d["step_length_m"].iloc[0] * np.sin(d["heading_rad"].iloc[0])]
+                                if "step_length_m" in d and d["step_length_m"].notna().iloc[0] else [],
+                                d["y_m"].to_numpy()])
+            ax.plot(x, y, ".-", ms=3, lw=1)
+            ax.plot(x[0], y[0], "go", label="start")
+            ax.plot(x[-1], y[-1], "rs", label="end")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(str(rid)[:40], fontsize=9)
+            ax.set_xlabel("x, east (m)")
+            ax.set_ylabel("y, north (m)")
+            ax.grid(alpha=0.3)
+        for ax in axs.ravel()[len(chunk):]:
+            ax.axis("off")
+        axs.ravel()[0].legend(fontsize=8)
+        fig.tight_layout()
+        name = f"pdr_tracks_{page + 1}.png"
+        fig.savefig(figs / name, dpi=90)
+        plt.close(fig)
+        links.append(f"![PDR tracks {page + 1}](figures/{name})")
+    return links
+
+
+def _closure_section(con) -> str:
+    if not table_exists(con, "closure"):
+        return "No closure table: `closure` is missing (walks that return to their start need segments or recordings with `walked_distance_m`).\n"
+    cl = _frame(con, "select * from closure order by recording_id, segment_id")
+    if cl.empty:
+        return "No walk with a known distance has a track, so no closure error is reported.\n"
+    cl = cl.copy()
+    cl["closure_pct"] = 100 * cl["closure_rel"]
+    turned = cl["turn_deg"].abs() > 90  # out-and-back walks (a U-turn); straight walks do not return
+    lines = ["## Closure of walks that return to their start", "",
+             "closure = |end − start| / distance walked; turn = mean heading of the last three steps minus the "
+             "first three (eq. 18 headings, +° = left). Only walks that contain a turn of more than 90° are "
+             "out-and-back candidates; for others the closure is the straight-line distance and not an error.", ""]
+    ob = cl[turned]
+    if not ob.empty:
+        lines += [f"Out-and-back walks: **{len(ob)}**; median closure error **{ob['closure_pct'].median():.2f} %** "
+                  f"of the distance walked (75th percentile {ob['closure_pct'].quantile(0.75):.2f} %); median |turn| "
+                  f"**{ob['turn_deg'].abs().median():.1f}°**.", ""]
+    cols = [c for c in ("recording_id", "segment_id", "n_steps", "walked_distance_m", "pdr_distance_m", "closure_m",
+                        "closure_pct", "turn_deg") if c in cl.columns]
+    lines.append(md_table(cl[cols], digits=4))
+    return "\n".join(lines) + "\n"
+
+
+def render(con, out_dir: Path) -> str:
+    """Markdown of the PDR page; track figures into out_dir/figures."""
+    figs = figures_dir(out_dir)
+    parts = ["# Pedestrian dead reckoning (3.3)", "",
+             "Heading from the gyro rate about the vertical (the gyro vector projected on the low-passed "
+             "accelerometer's up direction, so a tilted unit works), gyro bias estimated on stationary intervals and "
+             "interpolated between them, integrated by eq. 17, averaged over each step (eq. 18); positions by eq. 19 "
+             "from x0, y0, ψ0 with the step lengths of the best leave-one-out step-length model. x is east, y north, "
+             "ψ from +x counter-clockwise.", ""]
+    if not table_exists(con, "trajectory"):
+        parts.append("No tracks: the table `trajectory` is missing.")
+        return "\n".join(parts) + "\n"
+    tr = _frame(con, "select * from trajectory order by recording_id, step_index")
+    no_gyro = _frame(con, "select recording_id from recordings where status = 'ok' and not coalesce(has_gyro, false)") \
+        if table_exists(con, "recordings") else pd.DataFrame()
+    if tr.empty:
+        parts.append("No tracks: no recording has both a gyro and detected steps with a step-length model.")
+    else:
+        n = tr["recording_id"].nunique()
+        parts += [f"Tracks of {n} recording(s).", "", *_track_figures(tr, figs), ""]
+    if not no_gyro.empty:
+        names = ", ".join(md_escape(r) for r in no_gyro["recording_id"].head(30))
+        more = f" and {len(no_gyro) - 30} more" if len(no_gyro) > 30 else ""
+        parts += ["", f"No track for {len(no_gyro)} recording(s) without a gyro (heading needs an angular rate "
+                  f"sensor): {names}{more}.", ""]
+    parts.append(_closure_section(con))
+    return "\n".join(parts) + "\n"
