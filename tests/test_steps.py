@@ -202,3 +202,45 @@ def test_ipol_trials_step_count_and_events():
         recalls.append(match_events(ts, ev, 0.25, off)["recall"])
     assert np.mean(errs) < 0.08, errs
     assert np.mean(recalls) > 0.9, recalls
+
+
+# ----------------------------------------------------------------- report page
+
+
+def test_report_renders_with_and_without_data(tmp_path):
+    import duckdb
+
+    from pipeline.report.steps import render
+    from pipeline.signal.steps import rank_models
+    from pipeline.warehouse import samples_path
+
+    con = duckdb.connect()
+    text = render(con, tmp_path)
+    assert "No data" in text  # empty database: sentences, no crash
+
+    w = synthetic_walk(n_steps=30, fs_hz=100.0)
+    rid = "walk|1"  # a name with markdown punctuation
+    path = samples_path(tmp_path, rid)
+    path.parent.mkdir(parents=True)
+    pd.DataFrame({"t_s": w["t_s"], "ax": w["acc"][:, 0], "ay": w["acc"][:, 1], "az": w["acc"][:, 2],
+                  "gx": w["gyro"][:, 0], "gy": w["gyro"][:, 1], "gz": w["gyro"][:, 2]}).to_parquet(path)
+    st = detect_steps(preprocess(w["t_s"], w["acc"], w["gyro"]))
+    st.insert(0, "recording_id", rid)
+    events = pd.DataFrame({"recording_id": rid, "t_s": w["step_starts_s"], "kind": "step"})
+    sce = pd.DataFrame({"recording_id": [rid], "segment_id": ["all"], "true_steps": [30],
+                        "detected_steps": [len(st)], "rel_error": [(len(st) - 30) / 30]})
+    models = rank_models({"a": st, "b": st.iloc[:20]}, {"a": 21.0, "b": 14.0})
+    con.register("st_df", st)
+    con.execute("create table steps as select * from st_df")
+    con.register("ev_df", events)
+    con.execute("create table events as select * from ev_df")
+    con.register("sce_df", sce)
+    con.execute("create table step_count_errors as select * from sce_df")
+    con.register("m_df", models)
+    con.execute("create table step_length_models as select * from m_df")
+    text = render(con, tmp_path)
+    assert "30 steps detected in 1 recordings" in text
+    assert "walk\\|1" in text
+    figs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
+    assert any(f.startswith("steps_walk") for f in figs) and "step_models_all.png" in figs
+    assert "(figures/" in text

@@ -1,0 +1,152 @@
+"""Report page OUT/steps.md: step detection (Fig. 4 style), step-count errors, step-length models
+(Fig. 5 style), K per calibration group, step-event precision/recall."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name  # noqa: E402
+
+N_SAMPLE_RECORDINGS = 3
+PLOT_WINDOW_S = 10.0
+
+
+def _df(con, sql: str) -> pd.DataFrame:
+    return con.execute(sql).fetchdf()
+
+
+def _has_rows(con, name: str) -> bool:
+    """Whether table/view `name` exists and has rows (results fully fetched: duckdb forbids new work
+    on a connection with an unfinished result)."""
+    q = "select count(*) from information_schema.tables where table_name = ?"
+    if con.execute(q, [name]).fetchall()[0][0] == 0:
+        return False
+    return con.execute(f'select count(*) from "{name}"').fetchall()[0][0] > 0
+
+
+def _fig4(con, out_dir: Path, figs: Path) -> list[str]:
+    """Norm with detected step starts (and reference events) for a sample of recordings."""
+    from pipeline.signal.preprocess import preprocess
+    from pipeline.warehouse import read_samples
+
+    lines = []
+    ids = _df(con, "select recording_id, min(t_start_s) as t0 from steps group by recording_id "
+                   "order by recording_id")
+    if ids.empty:
+        return ["No steps were detected, so there is no step-detection figure.\n"]
+    sample = ids.iloc[np.linspace(0, len(ids) - 1, min(N_SAMPLE_RECORDINGS, len(ids))).astype(int)]
+    have_events = _has_rows(con, "events")
+    for rec in sample.itertuples():
+        try:
+            s = read_samples(out_dir, rec.recording_id)
+            gyro = s[["gx", "gy", "gz"]].to_numpy() if "gx" in s else None
+            pre = preprocess(s["t_s"].to_numpy(), s[["ax", "ay", "az"]].to_numpy(), gyro)
+        except Exception as exc:  # a missing warehouse file must not break the page
+            lines.append(f"Could not plot {md_escape(rec.recording_id)}: {md_escape(exc)}.\n")
+            continue
+        t0 = float(rec.t0) - 1.0
+        t1 = t0 + PLOT_WINDOW_S
+        m = (pre.t_s >= t0) & (pre.t_s <= t1)
+        st = con.execute("select t_start_s from steps where recording_id = ? and t_start_s between ? and ? "
+                         "order by t_start_s", [rec.recording_id, t0, t1]).fetchdf()["t_start_s"].to_numpy()
+        fig, ax = plt.subplots(figsize=(9, 3.2))
+        ax.plot(pre.t_s[m] - t0, pre.norm[m], lw=1.0, label="acceleration norm (eq. 6)")
+        ax.plot(st - t0, np.interp(st, pre.t_s, pre.norm), "rv", label="detected step start")
+        if have_events:
+            ev = con.execute("select t_s from events where recording_id = ? and t_s between ? and ? and "
+                             "coalesce(kind, 'step') = 'step'", [rec.recording_id, t0, t1]).fetchdf()["t_s"].to_numpy()
+            if ev.size:
+                lo = float(np.min(pre.norm[m])) if m.any() else 9.0
+                ax.plot(ev - t0, np.full(ev.size, lo), "k^", label="reference step event")
+        ax.set_xlabel(f"time − {t0:.2f} s [s]")
+        ax.set_ylabel("norm [m/s²]")
+        ax.set_title(f"Step detection: {rec.recording_id}")
+        ax.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        name = f"steps_{safe_name(rec.recording_id)}.png"
+        fig.savefig(figs / name, dpi=100)
+        plt.close(fig)
+        lines.append(f"![step detection, {md_escape(rec.recording_id)}](figures/{name})\n")
+    return lines
+
+
+def _fig5(con, figs: Path) -> list[str]:
+    m = _df(con, "select * from step_length_models order by calibration_group, rank")
+    out = []
+    for grp, g in m.groupby("calibration_group", sort=True):
+        g = g.sort_values("rank").head(15)
+        labels = [f"{r.pattern}, q={fmt(float(r.q), 2)}" for r in g.itertuples()]
+        x = np.arange(len(g))
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        ax.bar(x - 0.2, 100 * g["rel_error_in_sample"].to_numpy(float), 0.4, label="in-sample (chapter, eq. 16)")
+        ax.bar(x + 0.2, 100 * g["rel_error_loo"].to_numpy(float), 0.4, label="leave-one-walk-out")
+        ax.set_xticks(x)
+        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=8)
+        ax.set_ylabel("relative distance error [%]")
+        ax.set_title(f"15 best step-length models, group {grp}")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        name = f"step_models_{safe_name(grp)}.png"
+        fig.savefig(figs / name, dpi=100)
+        plt.close(fig)
+        out.append(f"![15 best models, group {md_escape(grp)}](figures/{name})\n")
+    return out
+
+
+def render(con, out_dir: Path) -> str:
+    """Render OUT/steps.md from results.duckdb; returns the markdown text.
+
+    Parameters
+    ----------
+    con : duckdb connection to OUT/results.duckdb
+    out_dir : OUT (figures go to OUT/figures; samples are read from OUT/warehouse)
+    """
+    out_dir = Path(out_dir)
+    figs = figures_dir(out_dir)
+    md = ["# Steps and step length\n",
+          "Step starts are g-crossings of the acceleration norm followed by a rise rate and a peak "
+          "height above limits (chapter 3.1); step patterns p1…p6 (eq. 7–12); step-length models "
+          "Δs = K·p^q (eq. 13) with K fitted by eq. 14 and errors by eq. 16.\n"]
+
+    md.append("## Step detection\n")
+    if _has_rows(con, "steps"):
+        n = _df(con, "select count(*) as n_steps, count(distinct recording_id) as n_recordings from steps")
+        md.append(f"{int(n.n_steps[0])} steps detected in {int(n.n_recordings[0])} recordings.\n")
+        md += _fig4(con, out_dir, figs)
+    else:
+        md.append("No data: the `steps` table is missing or empty.\n")
+
+    md.append("## Step-count errors\n")
+    if _has_rows(con, "step_count_errors"):
+        e = _df(con, "select recording_id, segment_id, true_steps, detected_steps, rel_error "
+                     "from step_count_errors order by recording_id, segment_id")
+        mape = float(np.nanmean(np.abs(e["rel_error"].to_numpy(float))))
+        md.append(f"Mean absolute percentage error over {len(e)} segments: {100 * mape:.2f} %.\n")
+        md.append(md_table(e))
+    else:
+        md.append("No data: no segment has a known step count.\n")
+
+    if _has_rows(con, "step_event_scores"):
+        md.append("## Step events against the reference\n")
+        s = _df(con, "select recording_id, precision, recall, timing_error_s from step_event_scores order by recording_id")
+        md.append(f"Mean precision {fmt(float(s.precision.mean()))}, mean recall {fmt(float(s.recall.mean()))}, "
+                  f"mean timing error {fmt(float(s.timing_error_s.mean()))} s.\n")
+        md.append(md_table(s))
+
+    md.append("## Step-length models\n")
+    if _has_rows(con, "step_length_models"):
+        md += _fig5(con, figs)
+        best = _df(con, "select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo "
+                        "from step_length_models where rank = 1 order by calibration_group")
+        md.append("Best model (lowest leave-one-walk-out error) and its K per calibration group "
+                  "(K in m per unit of p^q):\n")
+        md.append(md_table(best))
+    else:
+        md.append("No data: no calibration group has walks of known length.\n")
+    return "\n".join(md)
