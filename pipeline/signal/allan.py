@@ -86,8 +86,17 @@ class AllanParams:
     bias_instability_rel_accuracy : float
         Relative half-width of the bias-instability confidence interval for which the required
         record length is reported (0.1 = +-10 %) [fraction].
+    bias_instability_min_edf : float
+        The flat-region minimum is taken among taus whose Allan variance has at least this many
+        equivalent degrees of freedom (20: +-16 % at 1 sigma), so a lucky low point at the longest
+        taus is not read as the floor [-].
     fit_gauss_markov : bool
         Add a first-order Gauss-Markov term (eq. 3) to the least-squares model fit.
+    fit_model_error : float
+        Relative error floor of each Allan variance point in the model fit [fraction]: real
+        sensors deviate from the power-law model (filters, sample-and-hold, periodic terms) by a
+        few percent, which the chi-squared error of the many-EDF short-tau points does not cover.
+        0 is optimal when the model is exact (synthetic power-law noise).
     min_samples : int
         Shortest record analysed [samples]; shorter ones raise DataError.
     static_window_s : float
@@ -108,7 +117,9 @@ class AllanParams:
     noise_id_min_points: int = 30
     slope_tolerance: float = 0.15
     bias_instability_rel_accuracy: float = 0.1
+    bias_instability_min_edf: float = 20.0
     fit_gauss_markov: bool = False
+    fit_model_error: float = 0.02
     min_samples: int = 1000
     static_window_s: float = 1.0
     static_acc_std_m_s2: float = 0.05
@@ -131,6 +142,10 @@ class AllanParams:
                 "AllanParams.bias_instability_rel_accuracy must be in (0, 1), "
                 f"got {self.bias_instability_rel_accuracy}"
             )
+        if not self.bias_instability_min_edf >= 1.0:
+            raise ValueError(f"AllanParams.bias_instability_min_edf must be >= 1, got {self.bias_instability_min_edf}")
+        if not 0.0 <= self.fit_model_error < 1.0:
+            raise ValueError(f"AllanParams.fit_model_error must be in [0, 1), got {self.fit_model_error}")
         if int(self.min_samples) < 16:
             raise ValueError(f"AllanParams.min_samples must be >= 16, got {self.min_samples}")
         for name in ("static_window_s", "static_acc_std_m_s2", "static_gyro_std_rad_s", "static_min_duration_s"):
@@ -652,26 +667,30 @@ def _gm_avar(tau: np.ndarray, tc: float) -> np.ndarray:
     return (tc**2 / tau) * (1.0 - (3.0 - 4.0 * np.exp(-x) + np.exp(-2.0 * x)) / (2.0 * x))
 
 
-def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidence: float = ONE_SIGMA) -> dict:
+def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidence: float = ONE_SIGMA,
+                    model_error: float = 0.02) -> dict:
     """Weighted non-negative least-squares fit of the full Allan-variance model.
 
     sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln2 / pi) B^2 + K^2 tau / 3 + R^2 tau^2 / 2
-    [+ Gauss-Markov term] (IEEE Std 952, Annex C), weights edf / (2 sigma^4) (the variance of
-    an Allan variance estimate with EDF nu is 2 sigma^4 / nu).
+    [+ Gauss-Markov term] (IEEE Std 952, Annex C). Each point's relative standard error of
+    sigma^2 is sqrt(2 / edf + model_error^2): the chi-squared part (the variance of an Allan
+    variance estimate with EDF nu is 2 sigma^4 / nu) plus a floor ``model_error`` [fraction] for
+    what the power-law model cannot describe (filtering, sample-and-hold, periodic terms), so the
+    many-EDF short-tau points do not pin the whole fit.
 
     Returns
     -------
     dict
         ``Q`` [u*s], ``N`` [u/sqrt(Hz)], ``B`` [u], ``K`` [u/sqrt(s)], ``R`` [u/s], their
         ``*_lo``/``*_hi`` bounds (normal approximation on the squared coefficient, clipped at 0),
-        ``gm_sigma`` [u], ``gm_tau_s`` [s], residuals ``rel_residuals`` (adev_model/adev - 1),
-        ``rel_rms``, ``max_rel``, ``chi2_per_dof``. Points of the octave grid are correlated, so
+        ``gm_sigma`` [u], ``gm_tau_s`` [s], residuals ``rel_residuals`` (adev_model/adev - 1, every
+        point), ``rel_rms`` and ``max_rel`` over the points with edf >= 10, ``chi2_per_dof``. Points of the octave grid are correlated, so
         the bounds are optimistic.
     """
     ok = np.isfinite(curve.edf) & (curve.adev > 0)
     t = curve.taus[ok]
     av = curve.adev[ok] ** 2
-    w = np.sqrt(curve.edf[ok] / 2.0) / av
+    rel_se = np.sqrt(2.0 / curve.edf[ok] + model_error**2)
     base = np.column_stack([3.0 / t**2, 1.0 / t, np.full(t.size, FLICKER_FACTOR**2), t / 3.0, t**2 / 2.0])
     names = ["Q", "N", "B", "K", "R"]
     best = None
@@ -680,15 +699,26 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
         gm_grid += list(np.geomspace(t[0], t[-1], 25))
     for tc in gm_grid:
         a = base if tc is None else np.column_stack([base, _gm_avar(t, tc)])
-        coef, rnorm = scipy.optimize.nnls(a * w[:, None], av * w)
+        # iteratively reweighted: weights from the model, not from the noisy measured values
+        # (weights 1/measured favour the points that happen to be low and bias the fit down)
+        scale = av
+        for _ in range(4):
+            w = 1.0 / (rel_se * scale)
+            coef, rnorm = scipy.optimize.nnls(a * w[:, None], av * w)
+            model = a @ coef
+            if not np.all(model > 0):
+                break
+            scale = model
         if best is None or rnorm < best[1] * (1 - 1e-6):
-            best = (coef, rnorm, tc, a)
-    coef, rnorm, tc, a = best
+            best = (coef, rnorm, tc, a, w)
+    coef, rnorm, tc, a, w = best
     model = a @ coef
     rel = np.sqrt(model / av) - 1.0
     dof = max(t.size - int(np.count_nonzero(coef > 0)), 1)
-    out: dict = {"rel_residuals": rel, "rel_rms": float(np.sqrt(np.mean(rel**2))) if rel.size else float("nan"),
-                 "max_rel": float(np.max(np.abs(rel))) if rel.size else float("nan"),
+    sure = curve.edf[ok] >= 10.0  # judge the fit where a point is known to better than ~25 %
+    rs = rel[sure] if np.any(sure) else rel
+    out: dict = {"rel_residuals": rel, "rel_rms": float(np.sqrt(np.mean(rs**2))) if rs.size else float("nan"),
+                 "max_rel": float(np.max(np.abs(rs))) if rs.size else float("nan"),
                  "chi2_per_dof": float(rnorm**2 / dof)}
     z = float(scipy.stats.norm.ppf(0.5 + confidence / 2.0))
     active = np.flatnonzero(coef > 0)
@@ -766,7 +796,7 @@ def required_record_length_s(tau_s: float, rate: float, rel_accuracy: float = 0.
 
 
 def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: float = 0.1,
-                fit_gauss_markov: bool = False) -> NoiseTerms:
+                fit_gauss_markov: bool = False, model_error: float = 0.02, min_edf: float = 20.0) -> NoiseTerms:
     """Read white noise, bias instability and rate random walk from an Allan curve.
 
     Slope-line reading (IEEE Std 952 Annex C):
@@ -774,7 +804,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     * N: points whose local slope is -1/2 +- ``slope_tolerance`` before the minimum; the -1/2 line
       through them (EDF-weighted) read at tau = 1 s. Without such a region N <= min sigma sqrt(tau)
       (every term adds to the variance) is reported as an upper bound, with a warning.
-    * B: minimum of the curve / 0.664; a warning (and upper bound) when the minimum is the
+    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664; a warning (and upper bound) when the minimum is the
       longest tau (the curve has not levelled off) or the shortest.
     * K: points after the minimum with local slope +1/2 +- tolerance; the +1/2 line read at
       tau = 3 s. Without such a region K <= min sigma sqrt(3 / tau) over tau >= the minimum is an
@@ -790,6 +820,11 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         Relative accuracy for `required_record_length_s` [fraction].
     fit_gauss_markov : bool
         Add a Gauss-Markov term to the model fit.
+    model_error : float
+        Relative error floor of the fit (see `fit_noise_model`).
+    min_edf : float
+        The flat-region minimum is searched among the points with at least this EDF (all points
+        when none has).
     """
     if not 0.0 < slope_tolerance < 0.5:
         raise ValueError(f"slope_tolerance must be in (0, 0.5), got {slope_tolerance}")
@@ -800,7 +835,10 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         raise DataError("Allan curve has fewer than 3 usable points; the record is too short for noise terms")
     t, d, lo, hi, edf = t[good], d[good], lo[good], hi[good], edf[good]
     slope = local_slopes(t, d)
-    imin = int(np.argmin(d))
+    # the minimum among the points known well enough: the global minimum of a noisy flat region
+    # sits on a low-EDF point that happens to be low (biased low)
+    firm = np.flatnonzero(edf >= min_edf)
+    imin = int(firm[np.argmin(d[firm])]) if firm.size else int(np.argmin(d))
     # --- white noise, -1/2 line read at tau = 1 s
     cand = np.flatnonzero((np.abs(slope + 0.5) <= slope_tolerance) & (np.arange(t.size) <= imin))
     if cand.size:
@@ -846,8 +884,8 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
                     "flicker floor); K is an upper bound")
     if t.size >= 3 and slope[-1] > 0.5 + 2 * slope_tolerance:
         warn.append(f"slope {slope[-1]:+.2f} at the longest tau: a rate ramp or drift (e.g. temperature) is present")
-    fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence)
-    if fit["rel_rms"] > 0.2:
+    fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
+    if fit["rel_rms"] > 0.1:
         warn.append(f"model fit: rms relative residual {fit['rel_rms']:.2f}; the power-law model does not describe the curve")
     record_s = curve.n_samples / curve.rate
     try:
@@ -1035,7 +1073,7 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
                     "edf": c.edf, "noise_alpha": c.alpha.astype(np.int64),
                 }))
             nt = noise_terms(curves["overlapping"], params.slope_tolerance, params.bias_instability_rel_accuracy,
-                             params.fit_gauss_markov)
+                             params.fit_gauss_markov, params.fit_model_error, params.bias_instability_min_edf)
             grade, reason = grade_sensor(sensor, nt.bias_instability, nt.white_noise)
             row = {"sensor": sensor, "axis": axis, "white_noise": nt.white_noise,
                    "bias_instability": nt.bias_instability, "rate_random_walk": nt.rate_random_walk,
