@@ -440,7 +440,7 @@ def table3_series(grade: str | GradeSpec = "consumer", duration_s: float = 600.0
 
 
 def _straight_walk_series(errors: ImuErrors, walk_s: float, turn_s: float, psi0: float, p: SimulationParams,
-                          fs: float | None = None) -> pd.DataFrame:
+                          fs: float | None = None, samples: bool = False) -> pd.DataFrame:
     """Optional in-place turn from psi0 to 0 (raised-cosine rate over turn_s), then a walk along +x."""
     fs = fs or p.table4_gyro_rate_hz
     n_turn = int(round(turn_s * fs))
@@ -454,6 +454,9 @@ def _straight_walk_series(errors: ImuErrors, walk_s: float, turn_s: float, psi0:
         w[: n_turn + 1, 2] = (-psi0 / turn_s) * (1.0 - np.cos(2 * np.pi * tt / turn_s))  # ∫ = −psi0
     _, gyro = simulate_imu(_level_static_acc(n), w, fs, errors)
     psi = integrate_heading(t, gyro[:, 2], psi0, "rectangle")  # eq. 17
+    if samples:
+        psi_true = integrate_heading(t, w[:, 2], psi0, "rectangle")
+        return pd.DataFrame({"t_s": t, "heading_error_deg": np.degrees(psi - psi_true)})
     k = np.arange(n_steps)
     ts = n_turn / fs + k / p.step_rate_hz
     te = ts + 1.0 / p.step_rate_hz
@@ -479,6 +482,20 @@ def table4_series(grade: str | GradeSpec = "consumer", params: SimulationParams 
     g = _grade(grade)
     sf = g.gyro_scale_factor_pct / 100.0
     return _straight_walk_series(ImuErrors(gyro_scale_factor=(sf, sf, sf)), params.table4_walk_s, params.table4_turn_s, -np.pi, params)
+
+
+def table4_heading_samples(grade: str | GradeSpec = "consumer", params: SimulationParams = SimulationParams()) -> pd.DataFrame:
+    """Fig. 9a data: heading error at every gyro sample through the turn and the walk.
+
+    Returns
+    -------
+    DataFrame
+        ``t_s`` [s], ``heading_error_deg`` (estimated − true, eq. 17 on both).
+    """
+    g = _grade(grade)
+    sf = g.gyro_scale_factor_pct / 100.0
+    return _straight_walk_series(ImuErrors(gyro_scale_factor=(sf, sf, sf)), params.table4_walk_s, params.table4_turn_s,
+                                 -np.pi, params, samples=True)
 
 
 def table4_gyro_scale_effect(params: SimulationParams = SimulationParams(), grades=GRADE_ORDER) -> pd.DataFrame:

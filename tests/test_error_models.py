@@ -103,3 +103,25 @@ def test_bias_series_and_fit_error_models_table():
         em.fit_error_models(np.arange(5.0), 1.0)
     with pytest.raises(DataError):
         em.bias_series(np.zeros(10), 100.0, 1.0)
+
+
+@pytest.mark.realdata
+@pytest.mark.slow
+def test_static_adis_gyro_bias_is_correlated():
+    """On a real static log the 10 s bias series is better explained by GM / AR than a constant."""
+    import pandas as pd
+
+    from conftest import shared_set
+
+    path = shared_set("adis16405-static") / "adis_16405_imu1_100Hz.csv.gz"
+    gz = np.radians(pd.read_csv(path, usecols=["gyro_z_dps"])["gyro_z_dps"].to_numpy())
+    series, dt = em.bias_series(gz, 100.0, 10.0)
+    df = em.fit_error_models(series, dt)
+    aic = df.groupby("model")["aic"].first()
+    assert aic["gauss_markov"] < aic["random_constant"]
+    assert aic["ar"] <= aic["gauss_markov"] + 10
+    tau = df.query("model == 'gauss_markov' and parameter == 'correlation_time'")["value"].item()
+    assert dt < tau < 1e5
+    three = em.fit_static_recording(np.column_stack([gz, gz, gz])[:200_000], 100.0)
+    assert set(three["axis"]) == {"x", "y", "z"} and (three["sensor"] == "gyro").all()
+    assert em.fit_static_recording(np.zeros((50, 3)) + 1.0, 100.0).empty

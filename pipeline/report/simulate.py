@@ -27,6 +27,7 @@ from pipeline.simulate import (  # noqa: E402
     PRINTED_TABLE4,
     fig3_realisations,
     table3_series,
+    table4_heading_samples,
     table4_series,
 )
 
@@ -174,9 +175,10 @@ def _fig3(path: Path) -> None:
     plt.close(fig)
 
 
-def _fig_track(s: pd.DataFrame, path: Path, title: str) -> None:
+def _fig_track(s: pd.DataFrame, path: Path, title: str, heading: pd.DataFrame | None = None) -> None:
     fig, axs = plt.subplots(1, 3, figsize=(13, 3.8))
-    axs[0].plot(s["t_s"] / 60, s["heading_error_deg"])
+    h = s if heading is None else heading
+    axs[0].plot(h["t_s"] / 60, h["heading_error_deg"])
     axs[0].set_xlabel("time (min)")
     axs[0].set_ylabel("heading error (°)")
     axs[0].set_title("(a) heading error")
@@ -192,6 +194,8 @@ def _fig_track(s: pd.DataFrame, path: Path, title: str) -> None:
     axs[2].set_title("(c) position error / distance")
     for ax in axs:
         ax.grid(alpha=0.3)
+        ax.ticklabel_format(useOffset=False, axis="y")
+    axs[2].set_ylim(0, 1.15 * float(s["relative_position_error_pct"].max()) + 1e-9)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -205,7 +209,8 @@ def render(con, out_dir: Path) -> str:
     _fig_track(table3_series("consumer", 600.0), figs / "sim_fig8_gyro_bias.png",
                "Fig. 8 style: consumer gyro bias 25 °/h, walking along +x")
     _fig_track(table4_series("consumer"), figs / "sim_fig9_gyro_scale.png",
-               "Fig. 9 style: 1 % gyro scale-factor error, 180° turn from −180°, then along +x")
+               "Fig. 9 style: 1 % gyro scale-factor error, 180° turn from −180°, then along +x",
+               heading=table4_heading_samples("consumer"))
     parts = [
         "# Sensor grade and PDR error budget", "",
         "Tables 2–4 of the chapter reproduced by running the pipeline's own code (step patterns, eq. 17–19) on "

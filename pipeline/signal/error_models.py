@@ -486,3 +486,45 @@ def fit_error_models(bias: np.ndarray, dt_s: float, params: ErrorModelParams = E
     rows += [("ar", f"a{i + 1}", v, "1", ar.log_likelihood, ar.aic, n) for i, v in enumerate(ar.coefficients)]
     rows.append(("ar", "driving_sigma", ar.sigma_eta, unit, ar.log_likelihood, ar.aic, n))
     return pd.DataFrame(rows, columns=["model", "parameter", "value", "unit", "log_likelihood", "aic", "n"])
+
+
+def fit_static_recording(
+    gyro: np.ndarray, fs_hz: float, params: ErrorModelParams = ErrorModelParams(), sensor: str = "gyro", unit: str = "rad/s"
+) -> pd.DataFrame:
+    """Error-model fits of every axis of a static recording (rows for ``error_model_fits``).
+
+    The output of each axis is averaged over blocks of ``params.block_s`` (:func:`bias_series`)
+    and fitted with :func:`fit_error_models`. An axis too short for a fit is skipped.
+
+    Parameters
+    ----------
+    gyro : ndarray (n, 3)
+        Sensor output at rest [rad/s] (or an accelerometer [m/s^2] with ``sensor="acc"``).
+    fs_hz : float
+        Sampling rate [Hz].
+    params : ErrorModelParams
+    sensor, unit : str
+        Written into the ``sensor`` and ``unit`` columns.
+
+    Returns
+    -------
+    DataFrame
+        ``sensor, axis, block_s, model, parameter, value, unit, log_likelihood, aic, n``
+        (empty with these columns when no axis could be fitted).
+    """
+    g = np.asarray(gyro, float)
+    if g.ndim != 2 or g.shape[1] != 3:
+        raise DataError(f"static recording must have shape (n, 3), got {g.shape}")
+    frames = []
+    for j, axis in enumerate("xyz"):
+        try:
+            series, dt = bias_series(g[:, j], fs_hz, params.block_s)
+            df = fit_error_models(series, dt, params, unit)
+        except DataError:
+            continue
+        df.insert(0, "block_s", dt)
+        df.insert(0, "axis", axis)
+        df.insert(0, "sensor", sensor)
+        frames.append(df)
+    cols = ["sensor", "axis", "block_s", "model", "parameter", "value", "unit", "log_likelihood", "aic", "n"]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
