@@ -15,7 +15,7 @@ Usage::
 
     python bench/eval_classify.py [--set ipol|st-har|both] [--size N] [--data DIR]
                                   [--window-s 5] [--overlap 0] [--min-window-s 2.5] [--grid]
-                                  [--no-gyro] [--block N] [--models a,b]
+                                  [--no-gyro] [--block N] [--models a,b] [--pipeline-lowpass-hz F]
 
 ``--size N`` keeps the first N recordings per set (per class for ST HAR); 0 = all.
 ``--grid`` lays windows on a plain grid instead of restarting them at labelled-segment edges.
@@ -57,7 +57,16 @@ def _pieces_100hz(counter: np.ndarray, data: np.ndarray) -> list[tuple[float, np
     return out
 
 
-def load_ipol(root: Path, size: int) -> list[dict]:
+def _pipeline_pre(t: np.ndarray, acc: np.ndarray, gyro, cutoff_hz: float) -> dict:
+    """The pipeline's own preprocess (pipeline.signal.preprocess) with the given low-pass cut-off."""
+    from pipeline.signal.preprocess import PreprocessParams, preprocess
+
+    pre = preprocess(t, acc, gyro, PreprocessParams(target_rate_hz=FS, lowpass_cutoff_hz=cutoff_hz))
+    g = None if pre.gyro is None else np.linalg.norm(pre.gyro, axis=1)
+    return {"t": pre.t_s, "norm": pre.norm, "gyro": g, "piece": pre.piece}
+
+
+def load_ipol(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
     recs = []
     files = sorted(root.glob("GaitData/*_lb.txt"), key=lambda p: [int(v) for v in p.name[:-7].split("-")])
     if size:
@@ -72,6 +81,15 @@ def load_ipol(root: Path, size: int) -> list[dict]:
         counter = counter[keep]
         acc = df[["Acc_X", "Acc_Y", "Acc_Z"]].to_numpy(float)[order][keep]
         gyr = df[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy(float)[order][keep]
+        start, end = (v / 100.0 for v in meta["TrialBoundaries"])
+        base = {"recording_id": f"ipol-{meta['Filename']}", "subject": f"ipol-{meta['Subject']}",
+                "boundaries": np.array([start, end]), "activity": None}
+        if cutoff_hz > 0:
+            sig = _pipeline_pre(counter / 100.0, acc, gyr, cutoff_hz)
+            seg = pd.DataFrame({"start_s": [sig["t"][0], start, end], "end_s": [start, end, sig["t"][-1] + 1 / FS],
+                                "label": ["stationary", "walking", "stationary"]})
+            recs.append({**base, **sig, "segments": seg})
+            continue
         ts, ns, gs, ps = [], [], [], []
         for k, (t0, block) in enumerate(_pieces_100hz(counter, np.column_stack([acc, gyr]))):
             if block.shape[0] < 40:
@@ -82,16 +100,14 @@ def load_ipol(root: Path, size: int) -> list[dict]:
             gs.append(np.sqrt(np.sum(r[:, 3:] ** 2, axis=1)))
             ps.append(np.full(r.shape[0], k))
         t = np.concatenate(ts)
-        start, end = (v / 100.0 for v in meta["TrialBoundaries"])
         seg = pd.DataFrame({"start_s": [t[0], start, end], "end_s": [start, end, t[-1] + 1 / FS],
                             "label": ["stationary", "walking", "stationary"]})
-        recs.append({"recording_id": f"ipol-{meta['Filename']}", "subject": f"ipol-{meta['Subject']}",
-                     "t": t, "norm": np.concatenate(ns), "gyro": np.concatenate(gs), "piece": np.concatenate(ps),
-                     "segments": seg, "boundaries": np.array([start, end]), "activity": None})
+        recs.append({**base, "t": t, "norm": np.concatenate(ns), "gyro": np.concatenate(gs),
+                     "piece": np.concatenate(ps), "segments": seg})
     return recs
 
 
-def load_st_har(root: Path, size: int) -> list[dict]:
+def load_st_har(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
     recs = []
     for cls in ("stationary", "walking", "running"):
         files = sorted((root / "dataset" / cls).glob("*.csv"))
@@ -99,10 +115,14 @@ def load_st_har(root: Path, size: int) -> list[dict]:
             files = files[:size]
         for f in files:
             raw = pd.read_csv(f, header=None, skipinitialspace=True).to_numpy(float)[:, :3] * MG  # mg -> m/s^2
+            base = {"recording_id": f"st-har-{f.stem}", "subject": None, "segments": None, "boundaries": None,
+                    "activity": cls}
+            if cutoff_hz > 0:
+                recs.append({**base, **_pipeline_pre(np.arange(raw.shape[0]) / 26.0, raw, None, cutoff_hz)})
+                continue
             r = resample_poly(raw, 25, 26, axis=0)  # 26 Hz -> 25 Hz
-            recs.append({"recording_id": f"st-har-{f.stem}", "subject": None, "t": np.arange(r.shape[0]) / FS,
-                         "norm": np.sqrt(np.sum(r ** 2, axis=1)), "gyro": None, "piece": None,
-                         "segments": None, "boundaries": None, "activity": cls})
+            recs.append({**base, "t": np.arange(r.shape[0]) / FS, "norm": np.sqrt(np.sum(r ** 2, axis=1)),
+                         "gyro": None, "piece": None})
     return recs
 
 
@@ -147,18 +167,21 @@ def main(argv=None) -> int:
     ap.add_argument("--block", type=int, default=0,
                     help="ST HAR: also cross-validate with N consecutive files of a class as one group "
                          "(a stricter check in case neighbouring files share a session or person)")
+    ap.add_argument("--pipeline-lowpass-hz", type=float, default=0.0,
+                    help="use pipeline.signal.preprocess with this low-pass cut-off (Hz) instead of plain "
+                         "resample_poly; 0 = resample_poly only (anti-alias at the 12.5 Hz Nyquist)")
     args = ap.parse_args(argv)
     wp = WindowParams(window_s=args.window_s, overlap_fraction=args.overlap, min_window_s=args.min_window_s)
     cp = ClassifyParams(models=tuple(args.models.split(",")))
     if args.set in ("ipol", "both"):
-        recs = load_ipol(args.data / "ipol-gait", args.size)
+        recs = load_ipol(args.data / "ipol-gait", args.size, args.pipeline_lowpass_hz)
         if args.no_gyro:
             for r in recs:
                 r["gyro"] = None
         feats = featurise(recs, wp, args.grid)
         report("IPOL stationary vs walking", feats, cp, ["loso", "per_subject", "in_sample"])
     if args.set in ("st-har", "both"):
-        feats = featurise(load_st_har(args.data / "st-har", args.size), wp, args.grid)
+        feats = featurise(load_st_har(args.data / "st-har", args.size, args.pipeline_lowpass_hz), wp, args.grid)
         report("ST HAR stationary / walking / running", feats, cp, ["recording_cv", "in_sample"])
         if args.block > 0:
             num = feats["recording_id"].str.extract(r"_(\d+)_26Hz")[0].astype(int)
