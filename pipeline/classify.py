@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from scipy.special import logsumexp
-from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin, clone
+from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.metrics import accuracy_score, balanced_accuracy_score
@@ -237,20 +237,6 @@ class LogScale(TransformerMixin, BaseEstimator):
         if cols:
             X[:, cols] = np.log10(np.maximum(X[:, cols], self.floor))
         return X
-
-
-class _Constant(ClassifierMixin, BaseEstimator):
-    """Predicts the single class of a one-class training set with posterior 1."""
-
-    def fit(self, X, y):
-        self.classes_ = np.unique(np.asarray(y))
-        return self
-
-    def predict_proba(self, X):
-        return np.ones((np.asarray(X).shape[0], 1))
-
-    def predict(self, X):
-        return np.repeat(self.classes_[:1], np.asarray(X).shape[0])
 
 
 def make_model(name: str, feature_names: list[str], params: ClassifyParams = ClassifyParams()) -> Pipeline:

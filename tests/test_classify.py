@@ -200,3 +200,33 @@ def test_walking_intervals_merge_accepted_walking_windows():
                       "rejected": [False, False, False, False, True, False]})
     iv = walking_intervals(p)
     assert iv[["start_s", "end_s", "n_windows"]].values.tolist() == [[0.0, 10.0, 2], [15.0, 20.0, 1], [25.0, 30.0, 1]]
+
+
+def test_report_renders_tables_figures_and_no_data(tmp_path):
+    import duckdb
+
+    from pipeline.report.classify import render
+
+    df = _synthetic_windows()
+    unl = df.iloc[:4].copy()
+    unl["recording_id"], unl["label"] = "new_walk", None
+    feats = pd.concat([df, unl], ignore_index=True)
+    res = evaluate(feats, ClassifyParams(models=("gauss_bayes", "lda"), schemes=("loso", "in_sample")))
+    con = duckdb.connect()
+    con.register("f", feats.drop(columns=["subject", "split"]))
+    con.execute("create table window_features as select * from f")
+    for name, table in res.items():
+        con.register("t", table)
+        con.execute(f"create table {name} as select * from t")
+        con.unregister("t")
+    con.execute("""create table confusion as select model, scheme, true_label, predicted_label, count(*) as n
+                   from window_predictions where true_label is not null and not rejected group by all""")
+    md = render(con, tmp_path)
+    for text in ("## Evaluation", "wins with balanced accuracy", "gauss\\_bayes — loso", "figures/classify_fig12_lda.png",
+                 "new\\_walk"):
+        assert text in md
+    for png in ("classify_reject_curve.png", "classify_fig11_std_peak.png", "classify_fig12_lda.png",
+                "classify_timeline.png"):
+        assert (tmp_path / "figures" / png).stat().st_size > 1000
+    empty = render(duckdb.connect(), tmp_path / "empty")
+    assert "No data" in empty and "table `confusion` is missing" in empty
