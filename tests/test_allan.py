@@ -9,6 +9,7 @@ import pytest
 
 from conftest import shared_set
 from pipeline.errors import DataError
+from pipeline.report import allan as RA
 from pipeline.grades import BELOW_CONSUMER, DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, G0_M_S2, GRADES
 from pipeline.signal import allan as A
 
@@ -319,3 +320,53 @@ def test_find_static_intervals():
     assert len(iv2) == 3
     assert all(e - s >= 600.0 for s, e in iv2)
     assert not any(s < 2005 < e for s, e in iv2)
+
+
+# ------------------------------------------------------------------ report page and Kalibr file
+def _tables_for_report():
+    rng = np.random.default_rng(21)
+    n, fs = 30_000, 100.0
+    acc = np.column_stack([white_noise(n, fs, 1e-3, rng) for _ in range(3)]) + [0.0, 0.0, 9.81]
+    gyro = np.column_stack([white_noise(n, fs, 5e-4, rng) for _ in range(3)])
+    allan, noise = A.characterise(fs, acc, gyro, A.AllanParams())
+    allan.insert(0, "recording_id", "bench|1")
+    noise.insert(0, "recording_id", "bench|1")
+    return allan, noise
+
+
+def test_kalibr_yaml_values():
+    _, noise = _tables_for_report()
+    text = RA.kalibr_yaml(noise, 100.0)
+    vals = {}
+    for line in text.splitlines():
+        if ":" in line and not line.startswith("#"):
+            key, rest = line.split(":", 1)
+            vals[key.strip()] = rest.split("#")[0].strip()
+    assert float(vals["gyroscope_noise_density"]) == pytest.approx(noise[noise.sensor == "gyro"].white_noise.max())
+    assert float(vals["accelerometer_noise_density"]) == pytest.approx(noise[noise.sensor == "acc"].white_noise.max())
+    assert float(vals["update_rate"]) == 100.0
+    assert "accelerometer_random_walk" in vals and "gyroscope_random_walk" in vals
+    # white noise only: the random walks are upper bounds and say so
+    assert "upper bound" in text
+    no_gyro = RA.kalibr_yaml(noise[noise.sensor == "acc"], 100.0)
+    assert "gyroscope_noise_density: .nan" in no_gyro
+    with pytest.raises(ValueError, match="fs_hz"):
+        RA.kalibr_yaml(noise, 0.0)
+
+
+def test_render_page(tmp_path):
+    duckdb = pytest.importorskip("duckdb")
+    con = duckdb.connect()
+    report = RA
+    empty = report.render(con, tmp_path)
+    assert "No Allan analysis" in empty
+    allan, noise = _tables_for_report()
+    con.register("allan_df", allan)
+    con.register("noise_df", noise)
+    con.execute("create table allan as select * from allan_df")
+    con.execute("create table noise_parameters as select * from noise_df")
+    md = report.render(con, tmp_path)
+    assert "bench\\|1" in md  # escaped recording id
+    assert "(figures/allan_bench_1_gyro.png)" in md and (tmp_path / "figures" / "allan_bench_1_gyro.png").is_file()
+    assert (tmp_path / "kalibr" / "bench_1_imu.yaml").is_file()
+    assert "Grade beside Table 1" in md and "0.0035" in md

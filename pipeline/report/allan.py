@@ -1,0 +1,368 @@
+"""Report page of the sensor characterisation (chapter Sect. 2.1.2, eq. 1; Sect. 2.2, Table 1): OUT/allan.md.
+
+Reads the tables ``allan`` and ``noise_parameters`` (and ``recordings`` for the sample rate, when
+present) of OUT/results.duckdb. Per recording and sensor: a log-log Allan deviation plot of the
+three axes (overlapping estimator with chi-squared error bars, the chapter's non-overlapping eq. 1
+as open points, slope guides -1/2, 0, +1/2 through the read noise terms, Fig. 2 style); the noise
+terms in SI and datasheet units with their confidence intervals and warnings; the grade beside
+Table 1 of the chapter; a Kalibr-style ``imu.yaml`` (written to OUT/kalibr/<recording>_imu.yaml
+and shown in the page).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from pipeline.grades import BELOW_CONSUMER, DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, GRADE_ORDER, GRADES, MG_TO_M_S2  # noqa: E402
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name  # noqa: E402
+
+_AXIS_COLOURS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
+_SI_UNIT = {"gyro": "rad/s", "acc": "m/s²"}
+_BI_DIVISOR = 0.664
+
+
+def _table_exists(con, name: str) -> bool:
+    q = "select count(*) from information_schema.tables where table_name = ?"
+    return con.execute(q, [name]).fetchall()[0][0] > 0
+
+
+def _frame(con, name: str) -> pd.DataFrame:
+    if not _table_exists(con, name):
+        return pd.DataFrame()
+    try:
+        return con.execute(f'select * from "{name}"').fetchdf()
+    except Exception:  # a broken table must not break the whole report
+        return pd.DataFrame()
+
+
+def _num(row, name: str) -> float:
+    """A float column of a row, NaN when the column is absent or null."""
+    v = row.get(name, float("nan")) if hasattr(row, "get") else getattr(row, name, float("nan"))
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+    return v
+
+
+def _flag(row, name: str) -> bool:
+    v = row.get(name, False)
+    try:
+        return bool(v) and not (isinstance(v, float) and math.isnan(v))
+    except (TypeError, ValueError):
+        return False
+
+
+# ------------------------------------------------------------------ Kalibr
+def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0") -> str:
+    """Kalibr-style ``imu.yaml`` text from one recording's ``noise_parameters`` rows.
+
+    Kalibr takes one value per sensor: the largest of the three axes is used (conservative).
+    accelerometer_noise_density [m/s^2/sqrt(Hz)] and gyroscope_noise_density [rad/s/sqrt(Hz)] are
+    the white-noise densities N; accelerometer_random_walk [m/s^3/sqrt(Hz)] and
+    gyroscope_random_walk [rad/s^2/sqrt(Hz)] are the rate-random-walk coefficients K (a comment
+    marks them when only an upper bound could be read). A sensor without rows gets ``.nan``.
+
+    Parameters
+    ----------
+    noise_rows : DataFrame
+        Columns sensor, axis, white_noise, rate_random_walk (SI), optionally rate_random_walk_bound.
+    fs_hz : float
+        Sample rate [Hz] (update_rate).
+    rostopic : str
+        IMU topic written into the file.
+
+    Returns
+    -------
+    str
+        YAML text.
+    """
+    if not (isinstance(fs_hz, (int, float, np.floating, np.integer)) and np.isfinite(fs_hz) and fs_hz > 0):
+        raise ValueError(f"fs_hz must be a positive sample rate in Hz, got {fs_hz!r}")
+    if not {"sensor", "white_noise", "rate_random_walk"} <= set(noise_rows.columns):
+        raise ValueError("noise_rows needs the columns sensor, white_noise, rate_random_walk")
+    lines = [
+        "# Kalibr IMU noise model (continuous time), from the pdr-batch Allan deviation analysis.",
+        "# Largest of the three axes. Kalibr's authors advise inflating these values for real use",
+        "# (vibration, temperature); random walks read as upper bounds are marked.",
+    ]
+
+    def value(sensor: str, col: str) -> tuple[str, str]:
+        rows = noise_rows[noise_rows["sensor"] == sensor]
+        vals = pd.to_numeric(rows[col], errors="coerce").to_numpy(float) if len(rows) else np.array([])
+        vals = vals[np.isfinite(vals)]
+        if vals.size == 0:
+            return ".nan", "  # not measured"
+        note = ""
+        if col == "rate_random_walk" and "rate_random_walk_bound" in rows.columns:
+            if rows["rate_random_walk_bound"].fillna(False).astype(bool).any():
+                note = "  # upper bound: no +1/2 slope in the record"
+        return f"{float(np.max(vals)):.6e}", note
+
+    for key, sensor, col, unit in (
+        ("accelerometer_noise_density", "acc", "white_noise", "m/s^2/sqrt(Hz)"),
+        ("accelerometer_random_walk", "acc", "rate_random_walk", "m/s^3/sqrt(Hz)"),
+        ("gyroscope_noise_density", "gyro", "white_noise", "rad/s/sqrt(Hz)"),
+        ("gyroscope_random_walk", "gyro", "rate_random_walk", "rad/s^2/sqrt(Hz)"),
+    ):
+        v, note = value(sensor, col)
+        lines.append(f"{key}: {v}  # [{unit}]{note}")
+    lines.append(f"rostopic: {rostopic}")
+    lines.append(f"update_rate: {float(fs_hz):.6g}  # [Hz]")
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------ figure
+def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sensor: str) -> None:
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    unit = _SI_UNIT.get(sensor, "")
+    tmin, tmax = float(allan["tau_s"].min()), float(allan["tau_s"].max())
+    for axis in ("x", "y", "z"):
+        c = _AXIS_COLOURS[axis]
+        ov = allan[(allan["axis"] == axis) & (allan["method"] == "overlapping")].sort_values("tau_s")
+        if len(ov):
+            d = ov["adev"].to_numpy(float)
+            yerr = np.vstack([d - ov["adev_lo"].to_numpy(float), ov["adev_hi"].to_numpy(float) - d])
+            yerr = np.where(np.isfinite(yerr), np.clip(yerr, 0, None), 0.0)
+            ax.errorbar(ov["tau_s"], d, yerr=yerr, color=c, marker="o", ms=3, lw=1.2, capsize=2,
+                        label=f"{axis} overlapping (±CI)")
+        no = allan[(allan["axis"] == axis) & (allan["method"] == "non_overlapping")]
+        if len(no):
+            ax.plot(no["tau_s"], no["adev"], ls="none", marker="s", ms=4, mfc="none", color=c,
+                    label=f"{axis} non-overlapping (eq. 1)")
+        nr = noise[noise["axis"] == axis]
+        if len(nr):
+            r = nr.iloc[0]
+            tau = np.geomspace(tmin, tmax, 50)
+            n_w, b, k = _num(r, "white_noise"), _num(r, "bias_instability"), _num(r, "rate_random_walk")
+            if np.isfinite(n_w) and n_w > 0:
+                ax.plot(tau, n_w / np.sqrt(tau), ls=":", color=c, lw=0.9)
+                ax.plot([1.0], [n_w], marker="v", color=c, ms=7, ls="none")
+            if np.isfinite(b) and b > 0:
+                tb = _num(r, "tau_bias_instability_s")
+                lo_t, hi_t = (tb / 10, tb * 10) if np.isfinite(tb) else (tmin, tmax)
+                ax.plot([lo_t, hi_t], [_BI_DIVISOR * b] * 2, ls="--", color=c, lw=0.9)
+                if np.isfinite(tb):
+                    ax.plot([tb], [_BI_DIVISOR * b], marker="D", color=c, ms=6, ls="none")
+            if np.isfinite(k) and k > 0:
+                ax.plot(tau, k * np.sqrt(tau / 3.0), ls="-.", color=c, lw=0.9)
+                ax.plot([3.0], [k], marker="^", color=c, ms=7, ls="none")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(tmin / 1.5, tmax * 1.5)
+    ys = allan["adev"].to_numpy(float)
+    ys = ys[np.isfinite(ys) & (ys > 0)]
+    if ys.size:
+        ax.set_ylim(ys.min() / 3, ys.max() * 3)
+    ax.set_xlabel("averaging time τ [s]")
+    ax.set_ylabel(f"Allan deviation σ(τ) [{unit}]")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    # slope guide legend entries
+    ax.plot([], [], ls=":", color="grey", label="−½ slope: N/√τ (▼ N at τ = 1 s)")
+    ax.plot([], [], ls="--", color="grey", label="0 slope: 0.664·B (◆ minimum)")
+    ax.plot([], [], ls="-.", color="grey", label="+½ slope: K·√(τ/3) (▲ K at τ = 3 s)")
+    ax.legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.85)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------ tables
+def _ci(row, name: str) -> str:
+    lo, hi = _num(row, name + "_lo"), _num(row, name + "_hi")
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return "–"
+    return f"[{fmt(lo)}, {fmt(hi)}]"
+
+
+def _terms_table(noise: pd.DataFrame) -> str:
+    rows = []
+    for _, r in noise.iterrows():
+        sensor = str(r["sensor"])
+        unit = _SI_UNIT.get(sensor, "")
+        bound_k = " (≤)" if _flag(r, "rate_random_walk_bound") else ""
+        bound_n = " (≤)" if _flag(r, "white_noise_bound") else ""
+        ds = (lambda col: fmt(_num(r, col + "_datasheet")) + " " + str(r.get(col + "_unit", "") or "")) \
+            if "white_noise_datasheet" in noise.columns else (lambda col: "–")
+        rows.append({
+            "sensor": sensor, "axis": r["axis"],
+            f"N [{unit}/√Hz]": fmt(_num(r, "white_noise")) + bound_n, "N CI": _ci(r, "white_noise"),
+            "N datasheet": ds("white_noise"),
+            f"B [{unit}]": fmt(_num(r, "bias_instability")), "B CI": _ci(r, "bias_instability"),
+            "B datasheet": ds("bias_instability"), "τ_min [s]": fmt(_num(r, "tau_bias_instability_s")),
+            f"K [{unit}/√s]": fmt(_num(r, "rate_random_walk")) + bound_k, "K CI": _ci(r, "rate_random_walk"),
+            "K datasheet": ds("rate_random_walk"),
+            "grade": r.get("grade", ""),
+        })
+    return md_table(pd.DataFrame(rows))
+
+
+def _fit_table(noise: pd.DataFrame) -> str:
+    if "fit_white_noise" not in noise.columns:
+        return ""
+    rows = []
+    for _, r in noise.iterrows():
+        u = _SI_UNIT.get(str(r["sensor"]), "")
+        rows.append({
+            "sensor": r["sensor"], "axis": r["axis"], f"Q [{u}·s]": _num(r, "fit_quantization"),
+            f"N [{u}/√Hz]": _num(r, "fit_white_noise"), f"B [{u}]": _num(r, "fit_bias_instability"),
+            f"K [{u}/√s]": _num(r, "fit_rate_random_walk"), f"R [{u}/s]": _num(r, "fit_ramp"),
+            "rms rel. residual": _num(r, "fit_rel_rms_residual"),
+            "max rel. residual": _num(r, "fit_max_rel_residual"),
+            "record [h]": _num(r, "record_length_s") / 3600.0,
+            "record for ±10 % B [h]": _num(r, "required_record_length_s") / 3600.0,
+        })
+    return md_table(pd.DataFrame(rows))
+
+
+def _worst(noise: pd.DataFrame, sensor: str) -> str:
+    grades = [g for g in noise.loc[noise["sensor"] == sensor, "grade"].astype(str)]
+    order = list(GRADE_ORDER) + [BELOW_CONSUMER]
+    known = [g for g in grades if g in order]
+    return max(known, key=order.index) if known else "–"
+
+
+def _grade_table(noise: pd.DataFrame) -> str:
+    g = noise[noise["sensor"] == "gyro"]
+    a = noise[noise["sensor"] == "acc"]
+
+    def worst_val(df: pd.DataFrame, col: str, scale: float) -> str:
+        if df.empty or col not in df.columns:
+            return "–"
+        v = pd.to_numeric(df[col], errors="coerce").to_numpy(float)
+        v = v[np.isfinite(v)]
+        return fmt(float(v.max()) / scale) if v.size else "–"
+
+    rows = [
+        {"parameter": "gyro bias instability [°/h]",
+         **{k: fmt(GRADES[k].gyro_bias_instability_deg_h) for k in GRADE_ORDER},
+         "this sensor (worst axis)": worst_val(g, "bias_instability", DEG_H_TO_RAD_S)},
+        {"parameter": "gyro angular random walk [°/√h]",
+         **{k: fmt(GRADES[k].gyro_arw_deg_sqrt_h) for k in GRADE_ORDER},
+         "this sensor (worst axis)": worst_val(g, "white_noise", DEG_SQRT_H_TO_RAD_SQRT_S)},
+        {"parameter": "acc pre-calibration bias [mg] (vs. measured bias instability)",
+         **{k: fmt(GRADES[k].acc_bias_mg) for k in GRADE_ORDER},
+         "this sensor (worst axis)": worst_val(a, "bias_instability", MG_TO_M_S2)},
+        {"parameter": "grade", **{k: k for k in GRADE_ORDER},
+         "this sensor (worst axis)": f"gyro: {_worst(noise, 'gyro')}; acc: {_worst(noise, 'acc')}"},
+    ]
+    return md_table(pd.DataFrame(rows))
+
+
+def _fs_for(rid: str, recordings: pd.DataFrame, allan: pd.DataFrame) -> float:
+    if not recordings.empty and "fs_hz" in recordings.columns:
+        v = pd.to_numeric(recordings.loc[recordings["recording_id"] == rid, "fs_hz"], errors="coerce")
+        v = v[np.isfinite(v)]
+        if len(v):
+            return float(v.iloc[0])
+    t = pd.to_numeric(allan["tau_s"], errors="coerce")
+    t = t[np.isfinite(t) & (t > 0)]
+    return float(1.0 / t.min()) if len(t) else float("nan")
+
+
+def render(con, out_dir: Path) -> str:
+    """Markdown of the Allan page; figures into out_dir/figures, Kalibr files into out_dir/kalibr.
+
+    Parameters
+    ----------
+    con : duckdb connection
+        To OUT/results.duckdb (tables ``allan``, ``noise_parameters``, optionally ``recordings``).
+    out_dir : pathlib.Path
+        OUT.
+
+    Returns
+    -------
+    str
+        The page text (markdown).
+    """
+    out_dir = Path(out_dir)
+    allan = _frame(con, "allan")
+    noise = _frame(con, "noise_parameters")
+    recordings = _frame(con, "recordings")
+    parts = [
+        "# Allan deviation and sensor noise terms",
+        "",
+        "Chapter Sect. 2.1.2 (eq. 1) and 2.2 (Table 1). Overlapping Allan deviation with chi-squared "
+        "confidence intervals from the equivalent degrees of freedom (Greenhall & Riley, noise type "
+        "identified per τ), the chapter's non-overlapping estimator (eq. 1) beside it. Noise terms in SI: "
+        "white noise N as a density (the −½ line at τ = 1 s), bias instability B = flat-region minimum / 0.664, "
+        "rate random walk K (the +½ line at τ = 3 s); datasheet units: ARW °/√h and VRW m/s/√h, °/h and mg, "
+        "°/h/√h and m/s/h/√h. (≤) marks a value that is only an upper bound because the curve does not show "
+        "the slope it is read from. Gyros are graded by bias instability and ARW against Table 1; Table 1 "
+        "gives no accelerometer noise terms, so accelerometers are graded by their bias instability against "
+        "the table's pre-calibration bias (a necessary condition only).",
+        "",
+    ]
+    if allan.empty or "recording_id" not in allan.columns:
+        parts.append("No Allan analysis in this run (no recording with `purpose = static` and no long static "
+                     "stretch found).")
+        return "\n".join(parts) + "\n"
+    figs = figures_dir(out_dir)
+    kal_dir = out_dir / "kalibr"
+    for rid in sorted(allan["recording_id"].astype(str).unique()):
+        a_r = allan[allan["recording_id"].astype(str) == rid]
+        n_r = noise[noise["recording_id"].astype(str) == rid] if not noise.empty and "recording_id" in noise.columns \
+            else pd.DataFrame(columns=["sensor", "axis"])
+        parts.append(f"## {md_escape(rid)}")
+        parts.append("")
+        for sensor in ("gyro", "acc"):
+            a_s = a_r[a_r["sensor"] == sensor]
+            if a_s.empty:
+                continue
+            name = f"allan_{safe_name(rid)}_{sensor}.png"
+            _plot(a_s, n_r[n_r["sensor"] == sensor] if len(n_r) else n_r, f"{rid} — {sensor}", figs / name, sensor)
+            parts.append(f"![Allan deviation of {md_escape(rid)} {sensor}](figures/{name})")
+            parts.append("")
+        if n_r.empty:
+            parts.append("No noise parameters for this recording.")
+            parts.append("")
+            continue
+        parts.append("### Noise terms (slope-line reading, CI at the run's confidence level)")
+        parts.append("")
+        for sensor in ("gyro", "acc"):
+            sub = n_r[n_r["sensor"] == sensor]
+            if len(sub):
+                parts.append(_terms_table(sub))
+        if "fit_white_noise" in n_r.columns:
+            parts.append("### Weighted least-squares fit of the full model (Q, N, B, K, R)")
+            parts.append("")
+            for sensor in ("gyro", "acc"):
+                sub = n_r[n_r["sensor"] == sensor]
+                if len(sub):
+                    parts.append(_fit_table(sub))
+        parts.append("### Grade beside Table 1")
+        parts.append("")
+        parts.append(_grade_table(n_r))
+        reasons = [f"- {md_escape(r['sensor'])} {md_escape(r['axis'])}: {md_escape(r['grade'])} — "
+                   f"{md_escape(r.get('grade_reason', ''))}" for _, r in n_r.iterrows() if r.get("grade_reason")]
+        if reasons:
+            parts.extend(reasons)
+            parts.append("")
+        warns = [f"- {md_escape(r['sensor'])} {md_escape(r['axis'])}: {md_escape(r['warnings'])}"
+                 for _, r in n_r.iterrows() if isinstance(r.get("warnings"), str) and r.get("warnings")]
+        if warns:
+            parts.append("**Warnings**")
+            parts.append("")
+            parts.extend(warns)
+            parts.append("")
+        fs = _fs_for(rid, recordings, a_r)
+        if np.isfinite(fs) and fs > 0:
+            text = kalibr_yaml(n_r, fs)
+            kal_dir.mkdir(parents=True, exist_ok=True)
+            fname = f"{safe_name(rid)}_imu.yaml"
+            (kal_dir / fname).write_text(text)
+            parts.append(f"Kalibr `imu.yaml` ([kalibr/{fname}](kalibr/{fname})):")
+            parts.append("")
+            parts.append("```yaml")
+            parts.append(text.rstrip("\n"))
+            parts.append("```")
+            parts.append("")
+    return "\n".join(parts) + "\n"
