@@ -370,3 +370,9 @@ def test_render_page(tmp_path):
     assert "(figures/allan_bench_1_gyro.png)" in md and (tmp_path / "figures" / "allan_bench_1_gyro.png").is_file()
     assert (tmp_path / "kalibr" / "bench_1_imu.yaml").is_file()
     assert "Grade beside Table 1" in md and "0.0035" in md
+
+
+def test_constant_axis_is_data_error():
+    acc = np.tile([0.0, 0.0, 9.81], (5000, 1))
+    with pytest.raises(DataError, match="constant"):
+        A.characterise(100.0, acc, None)

@@ -601,10 +601,10 @@ def local_slopes(taus: np.ndarray, dev: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         lt, ld = np.log(t), np.log(d)
         seg = np.diff(ld) / np.diff(lt)
-    out[0] = seg[0]
-    out[-1] = seg[-1]
-    if t.size > 2:
-        out[1:-1] = (ld[2:] - ld[:-2]) / (lt[2:] - lt[:-2])
+        out[0] = seg[0]
+        out[-1] = seg[-1]
+        if t.size > 2:
+            out[1:-1] = (ld[2:] - ld[:-2]) / (lt[2:] - lt[:-2])
     return out
 
 
@@ -831,6 +831,8 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     t, d, lo, hi, edf = curve.taus, curve.adev, curve.adev_lo, curve.adev_hi, curve.edf
     warn: list[str] = []
     good = np.isfinite(edf) & (d > 0)
+    if d.size and not np.any(d > 0):
+        raise DataError("the signal is constant (Allan deviation 0 at every tau): a stuck or saturated sensor axis?")
     if np.count_nonzero(good) < 3:
         raise DataError("Allan curve has fewer than 3 usable points; the record is too short for noise terms")
     t, d, lo, hi, edf = t[good], d[good], lo[good], hi[good], edf[good]
@@ -1044,6 +1046,10 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
     """
     if not (isinstance(fs_hz, (int, float, np.floating, np.integer)) and np.isfinite(fs_hz) and fs_hz > 0):
         raise ValueError(f"fs_hz must be a positive sample rate in Hz, got {fs_hz!r}")
+    n_max_all = 200_000
+    if params.tau_grid == "all" and np.asarray(acc).shape[0] > n_max_all:
+        raise ValueError(f"tau_grid = 'all' costs O(n^2): use 'octave' or 'decade' for records longer than "
+                         f"{n_max_all} samples (this one has {np.asarray(acc).shape[0]})")
     sensors = [("acc", acc)]
     if gyro is not None:
         g = np.asarray(gyro, dtype=float)
