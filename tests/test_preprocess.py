@@ -106,3 +106,27 @@ def test_bad_data_raise():
         preprocess(t, acc[:, :2])
     with pytest.raises(DataError, match="no continuous piece"):
         preprocess(t[:50], acc[:50])
+
+
+def test_pattern_signal_keeps_the_band_the_detection_filter_removes():
+    # a 4 Hz ripple on the vertical axis: attenuated by the 3 Hz detection low-pass (order 4,
+    # twice: |H|^2 = 1/(1+(4/3)^8) ≈ 0.09), kept by the 5 Hz pattern low-pass (≈ 0.87)
+    fs = 100.0
+    t = np.arange(3000) / fs
+    acc = np.column_stack([np.zeros(t.size), np.zeros(t.size), 9.81 + 1.0 * np.sin(2 * np.pi * 4.0 * t)])
+    pre = preprocess(t, acc, None, PreprocessParams(lowpass_cutoff_hz=3.0, pattern_cutoff_hz=5.0))
+    inner = slice(100, -100)
+    amp_det = (pre.norm[inner].max() - pre.norm[inner].min()) / 2
+    amp_pat = (pre.norm_pattern[inner].max() - pre.norm_pattern[inner].min()) / 2
+    assert amp_det == pytest.approx(1 / (1 + (4 / 3) ** 8), abs=0.03)
+    assert amp_pat == pytest.approx(1 / (1 + (4 / 5) ** 8), abs=0.03)
+    assert np.allclose(pre.vertical_pattern[inner], pre.norm_pattern[inner], atol=0.02)
+    # a pattern band at or below the detection band gives the detection signal itself
+    same = preprocess(t, acc, None, PreprocessParams(lowpass_cutoff_hz=3.0, pattern_cutoff_hz=2.0))
+    assert np.array_equal(same.norm_pattern, same.norm)
+
+
+@pytest.mark.parametrize("bad", [0.0, 12.5, 20.0])
+def test_bad_pattern_cutoff_raises(bad):
+    with pytest.raises(ValueError, match="pattern_cutoff_hz"):
+        PreprocessParams(pattern_cutoff_hz=bad)

@@ -37,6 +37,12 @@ class PreprocessParams:
     lowpass_order : int
         Butterworth order of that filter (applied forward and backward, so the effective order
         doubles and the phase is zero).
+    pattern_cutoff_hz : float
+        Cut-off of a second, wider-band zero-phase low-pass (same order) whose norm and vertical
+        acceleration feed the step patterns p2…p6 (eq. 8–12), Hz. Detection wants a narrow band
+        (one smooth crossing per step); the patterns want the step's impact peaks that a 3 Hz
+        filter smooths away. Below the target Nyquist frequency; a value at or below
+        ``lowpass_cutoff_hz`` makes the pattern signal the detection signal.
     gravity_cutoff_hz : float
         Cut-off of the low-pass that tracks the gravity vector, Hz (time constant
         1/(2π·f) ≈ 0.53 s at 0.3 Hz): slow enough to average out steps, fast enough to follow a
@@ -54,6 +60,7 @@ class PreprocessParams:
     target_rate_hz: float = 25.0  # Hz
     lowpass_cutoff_hz: float = 3.0  # Hz
     lowpass_order: int = 4  # Butterworth order (zero-phase: applied twice)
+    pattern_cutoff_hz: float = 5.0  # Hz, wider band for the step patterns p2…p6 (see docstring)
     gravity_cutoff_hz: float = 0.3  # Hz
     max_gap_s: float = 0.5  # s
     gap_factor: float = 1.5  # × median raw interval
@@ -66,6 +73,11 @@ class PreprocessParams:
             raise ValueError(
                 f"lowpass_cutoff_hz must be > 0 and below the target Nyquist frequency "
                 f"{self.target_rate_hz / 2.0} Hz, got {self.lowpass_cutoff_hz}"
+            )
+        if not (0.0 < self.pattern_cutoff_hz < self.target_rate_hz / 2.0):
+            raise ValueError(
+                f"pattern_cutoff_hz must be > 0 and below the target Nyquist frequency "
+                f"{self.target_rate_hz / 2.0} Hz, got {self.pattern_cutoff_hz}"
             )
         if not (1 <= int(self.lowpass_order) <= 10):
             raise ValueError(f"lowpass_order must be 1..10, got {self.lowpass_order}")
@@ -106,6 +118,12 @@ class Preprocessed:
         Index (0, 1, …) of the continuous piece a sample belongs to.
     warnings : list of str
         What was repaired (interpolated gaps, dropped pieces).
+    norm_pattern : (n,) float or None
+        Acceleration norm (eq. 6) of the wider-band (``pattern_cutoff_hz``) acceleration, m/s²;
+        the step patterns use it (None: use ``norm``).
+    vertical_pattern : (n,) float or None
+        Projection of the wider-band acceleration on the gravity direction, m/s² (None: use
+        ``vertical``).
     """
 
     t_s: np.ndarray
@@ -117,6 +135,8 @@ class Preprocessed:
     fs_hz: float
     piece: np.ndarray
     warnings: list[str] = field(default_factory=list)
+    norm_pattern: np.ndarray | None = None
+    vertical_pattern: np.ndarray | None = None
 
     @property
     def n_pieces(self) -> int:
@@ -208,7 +228,7 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
             f"(longest {dt[long_gap].max():.2f} s); not interpolated across"
         )
 
-    out_t, out_a, out_g, out_grav, out_piece = [], [], [], [], []
+    out_t, out_a, out_w, out_g, out_grav, out_piece = [], [], [], [], [], []
     dropped = 0
     k = 0
     for i0, i1 in zip(bounds[:-1], bounds[1:]):
@@ -223,9 +243,15 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
         n_out = int(np.floor((tp[-1] - tp[0]) * p.target_rate_hz + 1e-9)) + 1
         t_out = tp[0] + np.arange(n_out) / p.target_rate_hz
         a_out = np.column_stack([np.interp(t_out, t_fine, a_filt[:, j]) for j in range(3)])
+        if p.pattern_cutoff_hz > p.lowpass_cutoff_hz:
+            a_wide = _zero_phase_lowpass(a_fine, fine_fs, p.pattern_cutoff_hz, p.lowpass_order)
+            w_out = np.column_stack([np.interp(t_out, t_fine, a_wide[:, j]) for j in range(3)])
+        else:
+            w_out = a_out
         grav = _zero_phase_lowpass(a_out, p.target_rate_hz, p.gravity_cutoff_hz, 2)
         out_t.append(t_out)
         out_a.append(a_out)
+        out_w.append(w_out)
         out_grav.append(grav)
         out_piece.append(np.full(n_out, k, dtype=int))
         if g is not None:
@@ -247,6 +273,9 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     gnorm = np.sqrt(np.sum(grav_all**2, axis=1))
     gnorm = np.where(gnorm > 1e-9, gnorm, 1.0)
     vertical = np.sum(a_all * grav_all, axis=1) / gnorm  # a_v = a · ĝ
+    w_all = np.vstack(out_w)
+    norm_w = np.sqrt(np.sum(w_all**2, axis=1))  # eq. 6 of the wider-band acceleration
+    vertical_w = np.sum(w_all * grav_all, axis=1) / gnorm
     return Preprocessed(
         t_s=t_all,
         acc=a_all,
@@ -257,4 +286,6 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
         fs_hz=float(p.target_rate_hz),
         piece=np.concatenate(out_piece),
         warnings=warnings,
+        norm_pattern=norm_w,
+        vertical_pattern=vertical_w,
     )

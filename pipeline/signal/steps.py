@@ -428,7 +428,9 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     for k in np.unique(pre.piece):
         sel = np.flatnonzero(pre.piece == k)
         x = pre.norm[sel]
-        v = pre.vertical[sel]
+        # patterns (eq. 8–12) on the wider-band signal when preprocess provides it
+        xp = (pre.norm_pattern if pre.norm_pattern is not None else pre.norm)[sel]
+        v = (pre.vertical_pattern if pre.vertical_pattern is not None else pre.vertical)[sel]
         t = pre.t_s[sel]
         fs = pre.fs_hz
         found = detect_step_starts(x, fs, p)
@@ -442,7 +444,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
             i1 = int(np.ceil((te - t[0]) * fs - 1e-9))
             i1 = max(i1, i0 + 1)
             g_level = float(found["level_mps2"][j])
-            pats = step_patterns(x, v, fs, i0, min(i1, x.size), ts, te, g_level)
+            pats = step_patterns(xp, v, fs, i0, min(i1, x.size), ts, te, g_level)
             rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_mps2"][j]),
                          float(found["rise_rate_mps3"][j])))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
