@@ -17,8 +17,7 @@ from pipeline.errors import ConfigError, ManifestError, PdrError
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_show_locals=False,
                   help="Batch pipeline for IMU recordings: steps, step length, PDR, Allan deviation, "
                        "motion-mode classification -> DuckDB tables and markdown reports.")
-simulate_app = typer.Typer(no_args_is_help=False, invoke_without_command=True,
-                           help="Sensor-grade error budgets (Tables 2–4) and synthetic recordings.")
+simulate_app = typer.Typer(no_args_is_help=False, invoke_without_command=True)
 app.add_typer(simulate_app, name="simulate")
 
 

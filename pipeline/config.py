@@ -85,6 +85,8 @@ SECTIONS: dict[str, str] = {
     "allan": "pipeline.signal.allan:AllanParams",
     "windows": "pipeline.signal.features:WindowParams",
     "classify": "pipeline.classify:ClassifyParams",
+    "error_models": "pipeline.signal.error_models:ErrorModelParams",
+    "simulate": "pipeline.simulate:SimulationParams",
 }
 
 

@@ -34,10 +34,15 @@ SCHEMAS: dict[str, dict[str, str]] = {
                          "grade": "varchar", "warnings": "varchar"},
     "window_features": {"recording_id": "varchar", "window_start_s": "double", "window_end_s": "double",
                         "label": "varchar"},
-    "error_model_fits": {"recording_id": "varchar", "model": "varchar", "parameter": "varchar",
-                         "value": "double", "unit": "varchar"},
+    "error_model_fits": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar", "block_s": "double",
+                         "model": "varchar", "parameter": "varchar", "value": "double", "unit": "varchar",
+                         "log_likelihood": "double", "aic": "double", "n": "bigint"},
     "static_intervals": {"recording_id": "varchar", "start_s": "double", "end_s": "double"},
-    "noise_budget": {"recording_id": "varchar"},
+    "noise_budget": {"recording_id": "varchar", "gyro_axis": "varchar", "source": "varchar", "grade": "varchar",
+                     "duration_s": "double", "distance_m": "double", "n_runs": "bigint", "seed": "bigint",
+                     "median_position_error_m": "double", "p95_position_error_m": "double",
+                     "median_relative_error_pct": "double", "p95_relative_error_pct": "double",
+                     "median_heading_error_deg": "double", "p95_heading_error_deg": "double"},
     "window_predictions": {"recording_id": "varchar", "window_start_s": "double", "model": "varchar",
                            "scheme": "varchar", "true_label": "varchar", "predicted_label": "varchar",
                            "posterior": "double", "rejected": "boolean"},
@@ -82,10 +87,27 @@ def _stage_classify(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
 
 
 def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
-    """The sensor-grade error budgets of Tables 2–4 (and the Monte Carlo budget), by simulation."""
+    """The sensor-grade error budgets of Tables 2–4 (and the Monte Carlo budget), by simulation.
+
+    The simulation depends only on the code and the [simulate] parameters, so its tables are
+    cached in OUT/warehouse/simulate/ under that key and recomputed only when either changes.
+    """
+    import hashlib
+    import json
+
+    from pipeline import __version__
     from pipeline.simulate import simulate_tables
 
-    for table, df in simulate_tables().items():
+    key = hashlib.sha256(json.dumps([__version__, repr(config.simulate)]).encode()).hexdigest()[:16]
+    cache = Path(out_dir) / "warehouse" / "simulate" / key
+    if cache.is_dir() and any(cache.glob("*.parquet")):
+        tables = {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))}
+    else:
+        tables = simulate_tables(config.simulate)
+        cache.mkdir(parents=True, exist_ok=True)
+        for name, df in tables.items():
+            df.to_parquet(cache / f"{name}.parquet", index=False)
+    for table, df in tables.items():
         dbm.create_from_frame(con, table, df)
 
 

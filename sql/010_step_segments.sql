@@ -1,5 +1,6 @@
--- Each detected step assigned to the segment its start falls in (start_s <= t_start_s < end_s).
--- Times are on the recording's own clock, in s.
+-- Each detected step assigned to the segment that holds its midpoint (start_s <= mid < end_s):
+-- the segment where most of the step happens, whatever point of the gait cycle the detector's
+-- step start corresponds to. Times are on the recording's own clock, in s.
 with steps_in as (
     select * from steps
 ),
@@ -19,7 +20,7 @@ final as (
     from steps_in s
     join segs g
       on g.recording_id = s.recording_id
-     and s.t_start_s >= g.start_s
-     and s.t_start_s < g.end_s
+     and (s.t_start_s + s.t_end_s) / 2 >= g.start_s
+     and (s.t_start_s + s.t_end_s) / 2 < g.end_s
 )
 select * from final

@@ -9,10 +9,12 @@ with segs as (
 tr as (
     select t.*, g.segment_id, g.walked_distance_m,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) as k_first,
-           row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last
+           row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last,
+           count(*) over (partition by t.recording_id, g.segment_id) as n_seg
     from trajectory t
     join steps s on s.recording_id = t.recording_id and s.step_index = t.step_index
-    join segs g on g.recording_id = t.recording_id and s.t_start_s >= g.start_s and s.t_start_s < g.end_s
+    join segs g on g.recording_id = t.recording_id
+     and (s.t_start_s + s.t_end_s) / 2 >= g.start_s and (s.t_start_s + s.t_end_s) / 2 < g.end_s
 ),
 ends as (
     select recording_id, segment_id, any_value(walked_distance_m) as walked_distance_m,
@@ -23,8 +25,9 @@ ends as (
            max(case when k_last = 1 then x_m end) as x_end_m,
            max(case when k_last = 1 then y_m end) as y_end_m,
            sum(step_length_m) as pdr_distance_m,
-           avg(case when k_first <= 3 then heading_rad end) as heading_first_rad,
-           avg(case when k_last <= 3 then heading_rad end) as heading_last_rad
+           -- the legs' headings: medians over the first and the last quarter of the walk's steps
+           median(case when k_first <= greatest(1, n_seg / 4) then heading_rad end) as heading_first_rad,
+           median(case when k_last <= greatest(1, n_seg / 4) then heading_rad end) as heading_last_rad
     from tr
     group by recording_id, segment_id
 ),

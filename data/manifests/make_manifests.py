@@ -129,7 +129,10 @@ def ipol(shared: Path, out: Path, group: str = "subject") -> int:
             segs.append({"recording_id": rid, "segment_id": "stand_before", "start_s": first / FS_IPOL,
                          "end_s": start / FS_IPOL, "label": "stationary"})
         segs.append({"recording_id": rid, "segment_id": "trial", "start_s": start / FS_IPOL, "end_s": end / FS_IPOL,
-                     "label": "walking", "walked_distance_m": 20, "true_steps": len(foot)})
+                     "label": "walking", "walked_distance_m": 20,
+                     # some trials annotate footsteps after the trial end (walking off): only the
+                     # steps that start inside the boundaries belong to the 20 m
+                     "true_steps": sum(1 for e in foot if start <= e[0] < end)})
         if last > end:
             segs.append({"recording_id": rid, "segment_id": "stand_after", "start_s": end / FS_IPOL,
                          "end_s": (last + 1) / FS_IPOL, "label": "stationary"})

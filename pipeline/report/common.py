@@ -70,4 +70,4 @@ def safe_name(text: str) -> str:
 def table_exists(con, name: str) -> bool:
     """Whether the results database has a table or view called `name`."""
     q = "select count(*) from information_schema.tables where table_name = ?"
-    return con.execute(q, [name]).fetchone()[0] > 0
+    return con.execute(q, [name]).fetchall()[0][0] > 0

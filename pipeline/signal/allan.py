@@ -200,7 +200,7 @@ def tau_factors(n_samples: int, rate: float, taus: Union[str, Sequence[float], n
     return np.unique(m).astype(np.int64)
 
 
-def centered_cumsum(data: np.ndarray) -> np.ndarray:
+def centered_cumsum(data: np.ndarray, mean: Optional[float] = None) -> np.ndarray:
     """Cumulative sum S of the mean-removed samples, S[0] = 0, length n + 1 (float64).
 
     Parameters
@@ -211,7 +211,8 @@ def centered_cumsum(data: np.ndarray) -> np.ndarray:
     y = np.asarray(data)
     s = np.empty(y.size + 1, dtype=np.float64)
     s[0] = 0.0
-    np.subtract(y, np.mean(y, dtype=np.float64), out=s[1:], casting="unsafe")
+    mu = np.mean(y, dtype=np.float64) if mean is None else mean
+    np.subtract(y, mu, out=s[1:], casting="unsafe")
     np.cumsum(s[1:], out=s[1:])
     return s
 
@@ -470,7 +471,8 @@ def _validate_data(data: np.ndarray, rate: float) -> np.ndarray:
         raise DataError(f"Allan deviation needs numeric samples, got dtype {y.dtype}")
     if y.size < 3:
         raise DataError(f"Allan deviation needs at least 3 samples, got {y.size}")
-    if not np.all(np.isfinite(y)):
+    # the mean is finite exactly when every sample is (barring overflow): one pass instead of two
+    if not np.isfinite(np.mean(y, dtype=np.float64)) and not np.all(np.isfinite(y)):
         bad = int(np.size(y) - np.count_nonzero(np.isfinite(y)))
         raise DataError(f"{bad} samples are NaN or infinite; remove or repair them before the Allan analysis")
     return y
@@ -500,8 +502,8 @@ def allan_curve(
     rate = float(rate)
     n = y.size
     ms = tau_factors(n, rate, taus)
-    s = centered_cumsum(y)
     mean = float(np.mean(y, dtype=np.float64))
+    s = centered_cumsum(y, mean)
     del y
     avar = np.zeros(ms.size)
     nterm = np.zeros(ms.size, dtype=np.int64)
