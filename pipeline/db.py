@@ -21,7 +21,10 @@ _STAGE_RE = re.compile(r"^(\d{3})_([a-z0-9_]+)\.sql$")
 
 
 def sql_dir() -> Path:
-    """The folder of the packaged SQL files (``sql/`` in the source tree)."""
+    """The folder of the SQL files: ``sql/`` of the source tree, or its installed copy ``pipeline/sql``."""
+    source = Path(__file__).resolve().parents[1] / "sql"
+    if source.is_dir():
+        return source
     return Path(str(resources.files("pipeline.sql")))
 
 
