@@ -490,8 +490,14 @@ def allan_curve(
 ) -> AllanCurve:
     """Allan deviation with EDF-based confidence intervals; see `adev` for the parameters.
 
-    ``noise_alpha`` forces one power-law noise type for every tau (default: identified per tau);
-    ``noise_id_min_points`` is the fewest cluster averages for lag-1 noise identification.
+    ``noise_alpha`` forces one power-law noise type for every tau (default: identified per tau
+    by the lag-1 autocorrelation of the first at most 2^17 cluster averages, or from the local
+    slope where fewer than ``noise_id_min_points`` clusters exist).
+
+    Returns
+    -------
+    AllanCurve
+        taus [s], adev / adev_lo / adev_hi [unit of data], n [terms], edf, alpha.
     """
     y = _validate_data(data, rate)
     _check_confidence(confidence)
