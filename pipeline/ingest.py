@@ -168,7 +168,6 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
             sel.append(f"{num(c)} * {gyro_f!r} as {out}")
     else:
         sel.extend(f"cast('NaN' as double) as {g}" for g in ("gx", "gy", "gz"))
-    all_acc_null = " and ".join(f"{num(c)} is null" for c in acc_cols)
 
     if time_col:
         if spec.time_unit == "samples":
@@ -182,16 +181,24 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     out_path.parent.mkdir(parents=True, exist_ok=True)
     base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}"
     try:
+        # One parse of the raw file: everything goes to Parquet as it is; rows without any
+        # accelerometer value (other sensors' rows of an event-style log) are counted and
+        # dropped afterwards from the Parquet file, which is cheap to re-read.
+        con.execute(f"copy ({base}) to {_lit(str(tmp))} (format parquet)").fetchall()
+        pq = f"read_parquet({_lit(str(tmp))})"
         n_total, n_empty = con.execute(
-            f"select count(*), count(*) filter (where {all_acc_null}) from {src}").fetchone()
+            f"select count(*), count(*) filter (where ax is null and ay is null and az is null) from {pq}").fetchall()[0]
         if n_total == 0:
             raise DataError(f"{path.name}: the file has a header but no data rows")
         if n_empty == n_total:
             raise DataError(f"{path.name}: the acc columns {', '.join(acc_cols)} hold no numbers")
-        where = f" where not ({all_acc_null})" if n_empty else ""
-        query = f"{base}{where}"
-        con.execute(f"copy ({query}) to {_lit(str(tmp))} (format parquet, compression zstd)")
+        if n_empty:
+            kept = out_path.with_name(out_path.name + ".kept")
+            con.execute(f"copy (select * from {pq} where not (ax is null and ay is null and az is null)) "
+                        f"to {_lit(str(kept))} (format parquet)").fetchall()
+            os.replace(kept, tmp)
     except duckdb.Error as exc:
+        tmp.unlink(missing_ok=True)
         msg = str(exc).splitlines()[0]
         raise DataError(f"{path.name}: reading failed: {msg}") from None
     if n_empty:
@@ -210,26 +217,30 @@ def _check_and_finish(con, tmp: Path, out_path: Path, spec: RecordingSpec, path:
     pq = f"read_parquet({_lit(str(tmp))})"
     chans = ["t_s", "ax", "ay", "az"] + (["gx", "gy", "gz"] if has_gyro else [])
     bad_counts = ", ".join(f"count(*) filter (where {c} is null or isnan({c}) or isinf({c}))" for c in chans)
-    row = con.execute(f"select count(*), {bad_counts} from {pq}").fetchone()
-    n = row[0]
-    for c, nbad in zip(chans, row[1:]):
+    gyro_q = "quantile_cont(sqrt(gx*gx + gy*gy + gz*gz), 0.99)" if has_gyro else "null"
+    # one pass over the Parquet file: bad values per channel and the magnitudes for the unit checks
+    row = con.execute(f"select count(*), median(sqrt(ax*ax + ay*ay + az*az)), {gyro_q}, {bad_counts} "
+                      f"from {pq}").fetchall()[0]
+    n, med_norm, p99_gyro = row[0], row[1], row[2]
+    for c, nbad in zip(chans, row[3:]):
         if nbad:
             first = con.execute(
                 f"select rn from (select row_number() over () as rn, {c} as v from {pq}) "
-                f"where v is null or isnan(v) or isinf(v) limit 1").fetchone()[0]
+                f"where v is null or isnan(v) or isinf(v) limit 1").fetchall()[0][0]
             what = {"t_s": "time"}.get(c, c)
             raise DataError(f"{path.name}: {nbad} missing, NaN or infinite {what} value(s) "
                             f"(first at data row {first}); fix or remove those rows")
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")
 
-    stats = con.execute(f"""
+    # time stamps in file order: steps backwards, repeated stamps, the typical step
+    t_min, t_max, n_back, n_dup, med_dt = con.execute(f"""
         with d as (select t_s, t_s - lag(t_s) over () as dt from {pq})
-        select min(t_s), max(t_s),
-               count(*) filter (where dt < 0), count(*) - count(distinct t_s),
+        select min(t_s), max(t_s), count(*) filter (where dt < 0), count(*) filter (where dt = 0),
                median(dt) filter (where dt > 0)
-        from d""").fetchone()
-    t_min, t_max, n_back, n_dup, med_dt = stats
+        from d""").fetchall()[0]
+    if n_back:  # after sorting, a repeated stamp need not be adjacent in the file
+        n_dup = con.execute(f"select count(*) - count(distinct t_s) from {pq}").fetchall()[0][0]
     duration = float(t_max - t_min)
     if n_back > params.max_out_of_order_fraction * n:
         raise DataError(f"{path.name}: {n_back} time stamps go backwards ({100 * n_back / n:.1f}% of rows); "
@@ -253,22 +264,19 @@ def _check_and_finish(con, tmp: Path, out_path: Path, spec: RecordingSpec, path:
     if nominal and spec.time_column and spec.time_unit != "samples" and abs(fs - nominal) > 0.1 * nominal:
         warnings.append(f"time stamps give {fs:.1f} Hz but sample_rate_hz says {nominal:g} Hz; using the stamps")
 
+    order = "order by t_s" if n_back else ""
     gaps = con.execute(f"""
-        with d as (select t_s - lag(t_s) over (order by t_s) as dt from {pq})
+        with d as (select t_s - lag(t_s) over ({order}) as dt from {pq})
         select count(*) filter (where dt > {1.5 * float(med_dt)!r}),
                coalesce(sum(dt - {float(med_dt)!r}) filter (where dt > {1.5 * float(med_dt)!r}), 0)
-        from d""").fetchone()
+        from d""").fetchall()[0]
     n_gaps, gap_s = int(gaps[0]), float(gaps[1])
     missing = gap_s / duration if duration > 0 else 0.0
     if n_gaps and (spec.time_unit == "samples" or missing > 0.005):
         warnings.append(f"{n_gaps} gap(s) in the time stamps (dropped samples?) totalling {gap_s:.2f} s "
                         f"({100 * missing:.1f}% of the recording)")
 
-    mags = con.execute(f"""
-        select median(sqrt(ax*ax + ay*ay + az*az)),
-               {'quantile_cont(sqrt(gx*gx + gy*gy + gz*gz), 0.99)' if has_gyro else 'null'}
-        from {pq}""").fetchone()
-    med_norm, p99_gyro = float(mags[0]), mags[1]
+    med_norm = float(med_norm)
     lo, hi = params.acc_norm_range_ms2
     if not lo <= med_norm <= hi:
         raw = med_norm / spec.acc_factor
@@ -282,7 +290,7 @@ def _check_and_finish(con, tmp: Path, out_path: Path, spec: RecordingSpec, path:
 
     if repair:
         con.execute(f"""copy (select * from {pq} qualify row_number() over (partition by t_s) = 1 order by t_s)
-                        to {_lit(str(out_path))} (format parquet, compression zstd)""")
+                        to {_lit(str(out_path))} (format parquet)""")
         tmp.unlink()
         n = con.execute(f"select count(*) from read_parquet({_lit(str(out_path))})").fetchone()[0]
     else:

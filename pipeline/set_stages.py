@@ -134,8 +134,5 @@ def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
     for number, name, call in sorted(stages, key=lambda s: s[0]):
         if only is not None and name not in only:
             continue
-        try:
-            done.append((name, call()))
-        except ImportError as exc:  # TEMPORARY during integration: stage module not written yet
-            log.warning("stage %s skipped: %s", name, exc)
+        done.append((name, call()))
     return done

@@ -133,6 +133,8 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
             yerr = np.where(np.isfinite(yerr), np.clip(yerr, 0, None), 0.0)
             ax.errorbar(ov["tau_s"], d, yerr=yerr, color=c, marker="o", ms=3, lw=1.2, capsize=2,
                         label=f"{axis} overlapping (±CI)")
+        if len(ov) and "fit_adev" in ov.columns and np.isfinite(pd.to_numeric(ov["fit_adev"], errors="coerce")).any():
+            ax.plot(ov["tau_s"], pd.to_numeric(ov["fit_adev"], errors="coerce"), color=c, lw=2.5, alpha=0.25)
         no = allan[(allan["axis"] == axis) & (allan["method"] == "non_overlapping")]
         if len(no):
             ax.plot(no["tau_s"], no["adev"], ls="none", marker="s", ms=4, mfc="none", color=c,
@@ -169,6 +171,8 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
     ax.plot([], [], ls=":", color="grey", label="−½ slope: N/√τ (▼ N at τ = 1 s)")
     ax.plot([], [], ls="--", color="grey", label="0 slope: 0.664·B (◆ minimum)")
     ax.plot([], [], ls="-.", color="grey", label="+½ slope: K·√(τ/3) (▲ K at τ = 3 s)")
+    if "fit_adev" in allan.columns:
+        ax.plot([], [], color="grey", lw=2.5, alpha=0.35, label="least-squares model fit")
     ax.legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.85)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

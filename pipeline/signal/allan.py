@@ -671,8 +671,13 @@ def _weighted_log_mean(values: np.ndarray, weights: np.ndarray) -> float:
 
 def _gm_avar(tau: np.ndarray, tc: float) -> np.ndarray:
     """Allan variance of a first-order Gauss-Markov process (eq. 3) per unit q^2 = 2 sigma^2 / T."""
-    x = tau / tc
-    return (tc**2 / tau) * (1.0 - (3.0 - 4.0 * np.exp(-x) + np.exp(-2.0 * x)) / (2.0 * x))
+    x = np.asarray(tau / tc, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        exact = 1.0 - (-4.0 * np.expm1(-x) + np.expm1(-2.0 * x)) / (2.0 * x)
+    # series for small tau / T, where the bracket cancels: x^2/3 - x^3/4 + 7 x^4/60 - x^5/24
+    series = x**2 / 3.0 - x**3 / 4.0 + 7.0 * x**4 / 60.0 - x**5 / 24.0
+    bracket = np.where(x < 1e-2, series, exact)
+    return (tc**2 / tau) * bracket
 
 
 def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidence: float = ONE_SIGMA,
@@ -751,6 +756,21 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
         out["gm_sigma"] = float("nan")
         out["gm_tau_s"] = float("nan")
     return out
+
+
+def model_adev(taus: np.ndarray, q: float = 0.0, n: float = 0.0, b: float = 0.0, k: float = 0.0, r: float = 0.0,
+               gm_sigma: float = float("nan"), gm_tau_s: float = float("nan")) -> np.ndarray:
+    """Allan deviation of the noise model of `fit_noise_model` at ``taus`` [s].
+
+    sigma^2 = 3 Q^2 / tau^2 + N^2 / tau + (2 ln2 / pi) B^2 + K^2 tau / 3 + R^2 tau^2 / 2 (+ GM),
+    units as in `fit_noise_model`; NaN coefficients count as 0.
+    """
+    t = np.asarray(taus, dtype=float)
+    z = [0.0 if not np.isfinite(v) else float(v) for v in (q, n, b, k, r)]
+    av = 3 * z[0] ** 2 / t**2 + z[1] ** 2 / t + (FLICKER_FACTOR * z[2]) ** 2 + z[3] ** 2 * t / 3 + z[4] ** 2 * t**2 / 2
+    if np.isfinite(gm_sigma) and np.isfinite(gm_tau_s) and gm_tau_s > 0:
+        av = av + 2.0 * gm_sigma**2 / gm_tau_s * _gm_avar(t, gm_tau_s)
+    return np.sqrt(av)
 
 
 def required_record_length_s(tau_s: float, rate: float, rel_accuracy: float = 0.1,
@@ -1023,7 +1043,8 @@ def _better(name: str) -> Optional[str]:
 # per-recording entry points
 # --------------------------------------------------------------------------------------------
 
-ALLAN_COLUMNS = ["sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters", "edf", "noise_alpha"]
+ALLAN_COLUMNS = ["sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters", "edf", "noise_alpha",
+                 "fit_adev"]
 
 
 def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
@@ -1044,7 +1065,8 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
     -------
     allan : DataFrame
         sensor (gyro/acc), axis (x/y/z), method (overlapping/non_overlapping), tau_s [s],
-        adev, adev_lo, adev_hi [rad/s or m/s^2], n_clusters [terms], edf [-], noise_alpha [-].
+        adev, adev_lo, adev_hi [rad/s or m/s^2], n_clusters [terms], edf [-], noise_alpha [-],
+        fit_adev [rad/s or m/s^2] (the fitted model at tau_s; overlapping rows only, else NaN).
     noise_parameters : DataFrame
         sensor, axis, white_noise [rad/s/sqrt(Hz) | m/s^2/sqrt(Hz)], bias_instability [rad/s | m/s^2],
         rate_random_walk [rad/s/sqrt(s) | m/s^2/sqrt(s)], grade, warnings ("; "-joined), and
@@ -1089,6 +1111,11 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
                 }))
             nt = noise_terms(curves["overlapping"], params.slope_tolerance, params.bias_instability_rel_accuracy,
                              params.fit_gauss_markov, params.fit_model_error, params.bias_instability_min_edf)
+            fitted = model_adev(curves["overlapping"].taus, nt.fit_quantization, nt.fit_white_noise,
+                                nt.fit_bias_instability, nt.fit_rate_random_walk, nt.fit_ramp,
+                                nt.fit_gm_sigma, nt.fit_gm_tau_s)
+            allan_rows[-2]["fit_adev"] = fitted  # overlapping rows of this axis
+            allan_rows[-1]["fit_adev"] = np.nan
             grade, reason = grade_sensor(sensor, nt.bias_instability, nt.white_noise)
             row = {"sensor": sensor, "axis": axis, "white_noise": nt.white_noise,
                    "bias_instability": nt.bias_instability, "rate_random_walk": nt.rate_random_walk,

@@ -94,6 +94,17 @@ class StepParams:
     bout_regularity : float
         When > 0, two consecutive intervals whose ratio r has |ln r| above this break the bout,
         dimensionless (e.g. 0.7 ≈ a factor of 2).
+    min_periodicity : float
+        Walking is periodic: a step start is kept only when the norm around it (minus the crossing
+        level, over ``periodicity_window_s`` centred on it) correlates with itself shifted by one
+        step or one stride at least this much — the largest normalised autocorrelation over lags
+        ``periodicity_min_lag_s`` … 2 × ``max_step_duration_s``, dimensionless in [0, 1); rejects
+        the crossings of handling a phone before and after a walk; 0 disables.
+    periodicity_window_s : float
+        Length of the window of that autocorrelation, s (≥ a stride or two).
+    periodicity_min_lag_s : float
+        Shortest lag tried, s (above the correlation time of the low-passed norm, so that a
+        smooth but aperiodic signal does not pass; a stride of two fast steps is still tried).
     """
 
     level_mode: str = "running_mean"
@@ -114,6 +125,9 @@ class StepParams:
     bout_end_rel: float = 0.3  # × median peak height of the bout
     min_bout_steps: int = 4  # steps
     bout_regularity: float = 0.0  # max |log(interval ratio)|, 0 = off
+    min_periodicity: float = 0.5  # normalised autocorrelation at a step or stride lag, 0 = off
+    periodicity_window_s: float = 3.0  # s
+    periodicity_min_lag_s: float = 0.5  # s
 
     def __post_init__(self) -> None:
         if self.level_mode not in LEVEL_MODES:
@@ -138,6 +152,15 @@ class StepParams:
             raise ValueError(f"cadence_fraction must be in [0, 1), got {self.cadence_fraction}")
         if int(self.min_bout_steps) < 1:
             raise ValueError(f"min_bout_steps must be >= 1, got {self.min_bout_steps}")
+        if not (0.0 <= self.min_periodicity < 1.0):
+            raise ValueError(f"min_periodicity must be in [0, 1), got {self.min_periodicity}")
+        if not self.periodicity_window_s > 0:
+            raise ValueError(f"periodicity_window_s must be > 0 s, got {self.periodicity_window_s}")
+        if not (0.0 < self.periodicity_min_lag_s < 2 * self.max_step_duration_s):
+            raise ValueError(
+                f"periodicity_min_lag_s must be > 0 and below 2 × max_step_duration_s "
+                f"({2 * self.max_step_duration_s} s), got {self.periodicity_min_lag_s}"
+            )
         if self.bout_regularity < 0:
             raise ValueError(f"bout_regularity must be >= 0, got {self.bout_regularity}")
         if self.max_step_duration_s <= self.min_step_interval_s:
@@ -272,6 +295,47 @@ def _local_median_interval(t_kept: np.ndarray, t_query: np.ndarray, window_s: fl
     return out
 
 
+def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, min_lag_s: float,
+                max_lag_s: float) -> np.ndarray:
+    """Largest normalised autocorrelation of ``d`` around each index over a range of lags.
+
+    For a window w of ``window_s`` centred on sample i, r(L) = Σ w·w_L / sqrt(Σ w² Σ w_L²) where
+    w_L is the same window shifted by L samples forward (or backward when forward runs out of
+    the signal); the result is max over L in [min_lag_s, max_lag_s] of r(L).
+
+    Parameters
+    ----------
+    d : (n,) norm minus its crossing level, m/s²
+    fs_hz : sampling rate, Hz
+    idx : (m,) sample indices of the candidate step starts
+    window_s, min_lag_s, max_lag_s : window length and lag range, s
+
+    Returns
+    -------
+    (m,) float in [-1, 1] (0 where the signal is too short or flat)
+    """
+    n = d.size
+    half = max(1, int(round(window_s * fs_hz / 2)))
+    lags = np.arange(max(1, int(round(min_lag_s * fs_hz))), max(2, int(round(max_lag_s * fs_hz))) + 1)
+    out = np.zeros(idx.size)
+    for k, i in enumerate(idx):
+        a0, a1 = max(0, i - half), min(n, i + half)
+        w = d[a0:a1]
+        best = 0.0
+        for sign in (1, -1):
+            ok = (a0 + sign * lags >= 0) & (a1 + sign * lags <= n)
+            if not ok.any():
+                continue
+            L = sign * lags[ok]
+            seg = np.stack([d[a0 + l : a1 + l] for l in L])  # (nl, len(w))
+            num = seg @ w
+            den = np.sqrt(np.sum(seg * seg, axis=1) * np.dot(w, w))
+            r = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
+            best = max(best, float(r.max()))
+        out[k] = best
+    return out
+
+
 # --------------------------------------------------------------------------- detection
 
 
@@ -310,6 +374,11 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
                           p.min_step_interval_s)
         # where several candidates compete inside one interval, prefer the one with the larger peak:
         keep = _select_best(times, heights, min_iv)
+    if p.min_periodicity > 0 and keep.any():
+        kidx = np.flatnonzero(keep)
+        r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
+                        2 * p.max_step_duration_s)
+        keep[kidx[r < p.min_periodicity]] = False
     keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity)
     if p.bout_end_rel > 0 and keep.any():
         kidx = np.flatnonzero(keep)
