@@ -376,3 +376,31 @@ def test_constant_axis_is_data_error():
     acc = np.tile([0.0, 0.0, 9.81], (5000, 1))
     with pytest.raises(DataError, match="constant"):
         A.characterise(100.0, acc, None)
+
+
+def test_model_adev_terms():
+    t = np.array([1.0, 3.0, 100.0])
+    np.testing.assert_allclose(A.model_adev(t, n=2.0), 2.0 / np.sqrt(t))
+    np.testing.assert_allclose(A.model_adev(t, k=2.0), 2.0 * np.sqrt(t / 3.0))
+    np.testing.assert_allclose(A.model_adev(t, b=2.0), 2.0 * 0.6643, rtol=1e-3)
+    # a Gauss-Markov process looks like a random walk for tau << T: sigma^2 ~ q^2 tau / 3
+    tc, sig = 1e6, 1.0
+    np.testing.assert_allclose(A.model_adev(np.array([1.0]), gm_sigma=sig, gm_tau_s=tc),
+                               np.sqrt(2 * sig**2 / tc / 3.0), rtol=1e-3)
+
+
+def test_gauss_markov_term_fitted():
+    import scipy.signal
+
+    rng = np.random.default_rng(5)
+    fs, n, tc, sig = 10.0, 1 << 20, 50.0, 1e-2
+    phi = math.exp(-1.0 / (fs * tc))  # eq. 3 with dt = 1 / fs
+    gm = scipy.signal.lfilter([1.0], [1.0, -phi], sig * math.sqrt(1 - phi**2) * rng.standard_normal(n))
+    y = gm + white_noise(n, fs, 1e-3, rng)
+    curve = A.allan_curve(y, fs)
+    with_gm = A.noise_terms(curve, fit_gauss_markov=True, model_error=0.0)
+    without = A.noise_terms(curve, fit_gauss_markov=False, model_error=0.0)
+    assert with_gm.fit_gm_sigma == pytest.approx(sig, rel=0.1)
+    assert with_gm.fit_gm_tau_s == pytest.approx(tc, rel=0.2)
+    assert with_gm.fit_white_noise == pytest.approx(1e-3, rel=0.05)
+    assert with_gm.fit_rel_rms_residual < without.fit_rel_rms_residual

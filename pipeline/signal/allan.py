@@ -710,7 +710,7 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
     gm_grid = [None]
     if fit_gauss_markov and t.size >= 4:
         gm_grid += list(np.geomspace(t[0], t[-1], 25))
-    for tc in gm_grid:
+    def solve(tc):
         a = base if tc is None else np.column_stack([base, _gm_avar(t, tc)])
         # iteratively reweighted: weights from the model, not from the noisy measured values
         # (weights 1/measured favour the points that happen to be low and bias the fit down)
@@ -722,8 +722,24 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
             if not np.all(model > 0):
                 break
             scale = model
-        if best is None or rnorm < best[1] * (1 - 1e-6):
-            best = (coef, rnorm, tc, a, w)
+        return coef, rnorm, tc, a, w
+
+    for tc in gm_grid:
+        cand = solve(tc)
+        if best is None or cand[1] < best[1] * (1 - 1e-6):
+            best = cand
+    if best[2] is not None:
+        # refine the Gauss-Markov correlation time between the neighbouring grid points
+        i = gm_grid.index(best[2])
+        lo_t = gm_grid[max(i - 1, 1)]
+        hi_t = gm_grid[min(i + 1, len(gm_grid) - 1)]
+        if hi_t > lo_t:
+            res = scipy.optimize.minimize_scalar(lambda lt: solve(float(np.exp(lt)))[1],
+                                                 bounds=(math.log(lo_t), math.log(hi_t)), method="bounded",
+                                                 options={"xatol": 1e-3})
+            cand = solve(float(np.exp(res.x)))
+            if cand[1] <= best[1]:
+                best = cand
     coef, rnorm, tc, a, w = best
     model = a @ coef
     rel = np.sqrt(model / av) - 1.0
