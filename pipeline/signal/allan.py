@@ -845,12 +845,13 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
 
     Slope-line reading (IEEE Std 952 Annex C):
 
-    * N: points whose local slope is -1/2 +- ``slope_tolerance`` before the minimum; the -1/2 line
-      through them (EDF-weighted) read at tau = 1 s. Without such a region N <= min sigma sqrt(tau)
+    * N: points before the minimum whose neighbouring segments both have slope -1/2 +-
+      ``slope_tolerance``; the -1/2 line through them (weighted by 1 / (2 / edf + model_error^2))
+      read at tau = 1 s. Without such a region N <= min sigma sqrt(tau)
       (every term adds to the variance) is reported as an upper bound, with a warning.
     * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664; a warning (and upper bound) when the minimum is the
       longest tau (the curve has not levelled off) or the shortest.
-    * K: points after the minimum with local slope +1/2 +- tolerance; the +1/2 line read at
+    * K: points after the minimum on a +1/2 +- tolerance slope (both segments); the +1/2 line read at
       tau = 3 s. Without such a region K <= min sigma sqrt(3 / tau) over tau >= the minimum is an
       upper bound, with a warning (record too short to see the +1/2 slope).
 
@@ -886,10 +887,27 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     firm = np.flatnonzero(edf >= min_edf)
     imin = int(firm[np.argmin(d[firm])]) if firm.size else int(np.argmin(d))
     # --- white noise, -1/2 line read at tau = 1 s
-    cand = np.flatnonzero((np.abs(slope + 0.5) <= slope_tolerance) & (np.arange(t.size) <= imin))
+    # a point is on a slope line when both segments beside it have that slope (a central slope
+    # alone lets a kink, e.g. sample-and-hold at the shortest tau, pass as -1/2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        seg = np.diff(np.log(d)) / np.diff(np.log(t))
+    seg_l = np.concatenate([[np.nan], seg])
+    seg_r = np.concatenate([seg, [np.nan]])
+
+    def on_line(target: float) -> np.ndarray:
+        ok_l = np.abs(seg_l - target) <= slope_tolerance
+        ok_r = np.abs(seg_r - target) <= slope_tolerance
+        ok_l[0] = ok_r[0]
+        ok_r[-1] = ok_l[-1]
+        return ok_l & ok_r
+
+    # weights: chi-squared information with the fit's model-error floor, so the many-EDF shortest
+    # taus do not decide alone
+    wts = 1.0 / (2.0 / edf + max(model_error, 1e-3) ** 2)
+    cand = np.flatnonzero(on_line(-0.5) & (np.arange(t.size) <= imin))
     if cand.size:
         vals = d[cand] * np.sqrt(t[cand])
-        n_w = _weighted_log_mean(vals, edf[cand])
+        n_w = _weighted_log_mean(vals, wts[cand])
         j = cand[np.argmax(edf[cand])]
         n_lo, n_hi, n_bound = n_w * lo[j] / d[j], n_w * hi[j] / d[j], False
         if not (t[cand].min() <= 1.0 <= t[cand].max()):
@@ -914,10 +932,10 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         warn.append(f"bias instability: flat region not clearly resolved (slope {slope[imin]:+.2f} at the minimum)")
     # --- rate random walk, +1/2 line read at tau = 3 s
     after = np.arange(t.size) > imin
-    cand = np.flatnonzero((np.abs(slope - 0.5) <= slope_tolerance) & after)
+    cand = np.flatnonzero(on_line(0.5) & after)
     if cand.size:
         vals = d[cand] * np.sqrt(3.0 / t[cand])
-        k = _weighted_log_mean(vals, edf[cand])
+        k = _weighted_log_mean(vals, wts[cand])
         j = cand[np.argmax(edf[cand])]
         k_lo, k_hi, k_bound = k * lo[j] / d[j], k * hi[j] / d[j], False
     else:
