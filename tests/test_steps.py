@@ -13,7 +13,7 @@ from conftest import shared_set
 from pipeline.signal.preprocess import preprocess
 from pipeline.signal.steps import (
     StepParams, bout_mask, detect_steps, estimate_distance, estimate_offset, fit_K, loo_estimates,
-    match_events, rank_models, relative_error, step_patterns,
+    match_events, periodicity, rank_models, relative_error, step_patterns,
 )
 from pipeline.synthetic import synthetic_walk
 
@@ -153,10 +153,58 @@ def test_steps_never_span_pieces():
 
 @pytest.mark.parametrize("kwargs", [dict(level_mode="peak"), dict(min_step_interval_s=0.0),
                                     dict(max_step_duration_s=0.2), dict(cadence_fraction=1.0),
-                                    dict(min_bout_steps=0), dict(peak_height_rel=-1.0)])
+                                    dict(min_bout_steps=0), dict(peak_height_rel=-1.0),
+                                    dict(min_periodicity=1.0), dict(periodicity_window_s=0.0),
+                                    dict(periodicity_min_lag_s=2.5)])
 def test_bad_step_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         StepParams(**kwargs)
+
+
+def test_periodicity_separates_walking_from_aperiodic_handling(rng):
+    fs = 25.0
+    t = np.arange(int(20 * fs)) / fs
+    walk = 2.0 * np.sin(2 * np.pi * 1.8 * t)  # one step per period
+    idx = np.arange(50, 450, 25)
+    assert periodicity(walk, fs, idx, 3.0, 0.5, 2.0).min() > 0.95
+    # a limp: alternate steps differ, the stride lag (2 steps) still repeats exactly
+    limp = np.where(np.sin(np.pi * 1.8 * t) > 0, 1.0, 0.5) * walk
+    assert periodicity(limp, fs, idx, 3.0, 0.5, 2.0).min() > 0.95
+    # low-passed white noise at the same band: no lag in 0.5-2 s repeats it
+    from scipy.signal import butter, sosfiltfilt
+    noise = sosfiltfilt(butter(4, 3.0, fs=fs, output="sos"), rng.normal(0, 1, t.size))
+    assert np.median(periodicity(noise, fs, idx, 3.0, 0.5, 2.0)) < 0.5
+    assert periodicity(np.zeros(t.size), fs, idx, 3.0, 0.5, 2.0).max() == 0.0
+
+
+def test_handling_before_a_walk_gives_no_steps(rng):
+    # 6 s of handling (smooth random motion of ~1 m/s² on every axis) before a clean walk
+    from scipy.signal import butter, sosfiltfilt
+    w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0, standing_s=6.0)
+    sos = butter(4, 2.5, fs=100.0, output="sos")
+    handling = (w["t_s"] > 0.5) & (w["t_s"] < 5.5)
+    jiggle = sosfiltfilt(sos, rng.normal(0, 3.0, (w["t_s"].size, 3)), axis=0)
+    acc = w["acc"] + jiggle * handling[:, None]
+    pre = preprocess(w["t_s"], acc, w["gyro"])
+    plain = detect_steps(pre, StepParams(min_periodicity=0.0, min_bout_steps=1))
+    gated = detect_steps(pre, StepParams())
+    assert (plain["t_start_s"] < 5.5).sum() >= 2 and len(plain) > 40  # the handling makes crossings...
+    assert len(gated) == 40  # ...which the periodicity rule rejects; every step is kept
+    assert match_events(gated["t_start_s"], w["step_starts_s"], 0.1)["recall"] == 1.0
+
+
+def test_patterns_use_the_wider_band_signal():
+    w = synthetic_walk(n_steps=30, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0)
+    t = w["t_s"]
+    acc = w["acc"].copy()
+    acc[:, 2] += 0.8 * np.sin(2 * np.pi * 4.5 * t) * ((t > w["walk_start_s"]) & (t < w["walk_end_s"]))
+    from pipeline.signal.preprocess import PreprocessParams
+    narrow = detect_steps(preprocess(t, acc, None, PreprocessParams(pattern_cutoff_hz=3.0)))
+    wide = detect_steps(preprocess(t, acc, None, PreprocessParams(pattern_cutoff_hz=8.0)))
+    # detection runs on the same 3 Hz signal either way
+    assert np.allclose(narrow["t_start_s"], wide["t_start_s"])
+    # the 4.5 Hz impact ripple is visible in the range of the norm only on the wide band
+    assert (wide["p5"] - narrow["p5"]).median() > 0.8
 
 
 # ----------------------------------------------------------------- real data (small)
