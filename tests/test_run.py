@@ -1,0 +1,147 @@
+"""The run as a whole: exit codes, one bad recording alone, incremental re-runs, atomicity, lock,
+read-only queries, report escaping — through the CLI runner as a user would."""
+from __future__ import annotations
+
+import duckdb
+import pytest
+from typer.testing import CliRunner
+
+from helpers import recording_row, write_manifest, write_walk
+from pipeline import run as runmod
+from pipeline.cli import app
+from pipeline.db import run_lock
+from pipeline.errors import PdrError
+
+runner = CliRunner()
+
+
+@pytest.fixture
+def folder(tmp_path):
+    data = tmp_path / "data"
+    for i in range(3):
+        write_walk(data / f"w{i}.csv", seed=i)
+    write_walk(data / "bad_units.csv", seed=9, acc_scale=1 / 9.80665)
+    rows = [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(3)]
+    rows.append(recording_row("<b>units|bad</b>", "bad_units.csv"))
+    write_manifest(data, rows)
+    return data, tmp_path / "out"
+
+
+def test_run_exit_1_when_one_fails_and_the_rest_is_processed(folder):
+    data, out = folder
+    res = runner.invoke(app, ["run", str(data), "--out", str(out), "--jobs", "1", "--quiet"])
+    assert res.exit_code == 1, res.output
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    st = dict(con.execute("select recording_id, status from recordings").fetchall())
+    err = con.execute("select error from recordings where status = 'failed'").fetchall()[0][0]
+    con.close()
+    assert st == {"walk 0": "ok", "walk 1": "ok", "walk 2": "ok", "<b>units|bad</b>": "failed"}
+    assert "look like g" in err
+    page = (out / "run.md").read_text()
+    assert "\\<b\\>units\\|bad\\</b\\>" in page and "<b>" not in page  # names from the data are escaped
+    assert (out / "warehouse" / "samples").is_dir()
+
+
+def test_exit_0_and_incremental_rerun(folder):
+    data, out = folder
+    (data / "bad_units.csv").unlink()
+    rows = [recording_row(f"walk {i}", f"w{i}.csv") for i in range(3)]
+    write_manifest(data, rows)
+    assert runner.invoke(app, ["run", str(data), "--out", str(out), "--jobs", "2", "-q"]).exit_code == 0
+    assert runner.invoke(app, ["run", str(data), "--out", str(out), "-q"]).exit_code == 0
+    write_walk(data / "w1.csv", seed=42)  # new content: only this one is processed again
+    assert runner.invoke(app, ["run", str(data), "--out", str(out), "-q"]).exit_code == 0
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    runs = con.execute("select n_recordings, n_ok, n_failed, n_skipped from runs order by started_at").fetchall()
+    reused = dict(con.execute("select recording_id, reused from recordings").fetchall())
+    con.close()
+    assert runs == [(3, 3, 0, 0), (3, 3, 0, 3), (3, 3, 0, 2)]
+    assert reused == {"walk 0": True, "walk 1": False, "walk 2": True}
+
+
+def test_config_change_reprocesses_everything(folder):
+    data, out = folder
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    (data / "pdr-batch.toml").write_text("[ingest]\nmin_duration_s = 3.0\n")
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    skipped = con.execute("select n_skipped from runs order by started_at").fetchall()
+    con.close()
+    assert skipped == [(0,), (0,)]
+
+
+def test_unusable_arguments_exit_2(tmp_path, folder):
+    data, out = folder
+    assert runner.invoke(app, ["run", str(tmp_path / "nope")]).exit_code == 2
+    (data / "pdr-batch.toml").write_text("[steps]\nno_such_key = 1\n")
+    res = runner.invoke(app, ["run", str(data), "--out", str(out)])
+    assert res.exit_code == 2 and "no_such_key" in res.output
+
+
+def test_a_crash_leaves_the_previous_database_intact(folder, monkeypatch):
+    data, out = folder
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    before = (out / "results.duckdb").read_bytes()
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt("killed")
+
+    monkeypatch.setattr(runmod, "write_reports", boom)
+    with pytest.raises(KeyboardInterrupt):
+        runmod.run_pipeline(data, out, progress=False)
+    assert (out / "results.duckdb").read_bytes() == before
+    assert not list(out.glob(".results.duckdb.building-*"))
+
+
+def test_lock_stops_a_second_run(folder):
+    data, out = folder
+    with run_lock(out):
+        with pytest.raises(PdrError, match="another pdr-batch run"):
+            runmod.run_pipeline(data, out, progress=False)
+
+
+def test_query_formats_and_read_only(folder):
+    data, out = folder
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    res = runner.invoke(app, ["query", str(out), "select recording_id from recordings order by 1", "--format", "csv"])
+    assert res.exit_code == 0 and res.output.splitlines()[0] == "recording_id"
+    res = runner.invoke(app, ["query", str(out), "select count(*) as n from recordings", "--format", "json"])
+    assert '"n": 4' in res.output
+    res = runner.invoke(app, ["query", str(out), "select 1 as a", "--format", "markdown"])
+    assert "| a |" in res.output
+    res = runner.invoke(app, ["query", str(out), "delete from recordings"])
+    assert res.exit_code == 2 and "read-only" in res.output
+    res = runner.invoke(app, ["query", str(out), "select * from no_such_table"])
+    assert res.exit_code == 2 and "SQL error" in res.output
+
+
+def test_report_rebuilds_from_database_alone(folder):
+    data, out = folder
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    (out / "run.md").unlink()
+    res = runner.invoke(app, ["report", str(out)])
+    assert res.exit_code == 0 and (out / "run.md").exists()
+
+
+def test_init_and_check(tmp_path):
+    data = tmp_path / "d"
+    write_walk(data / "a.csv")
+    write_walk(data / "sub" / "b.csv", seed=1)
+    res = runner.invoke(app, ["init", str(data)])
+    assert res.exit_code == 0, res.output
+    text = (data / "recordings.csv").read_text()
+    assert "sub/b.csv" in text and "ax,ay,az" in text and "m/s^2" in text
+    res = runner.invoke(app, ["check", str(data)])
+    assert res.exit_code == 0, res.output
+    assert "2 ok" in res.output
+    assert runner.invoke(app, ["init", str(data)]).exit_code == 2  # refuses to overwrite
+
+
+def test_every_command_has_an_example():
+    import typer.main
+
+    group = typer.main.get_command(app)
+    for name, cmd in group.commands.items():
+        sub = getattr(cmd, "commands", None)
+        for c in ([cmd] + list(sub.values()) if sub else [cmd]):
+            assert "Example:" in (c.help or ""), f"command {name} {c.name} lacks an Example"
