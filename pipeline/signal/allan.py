@@ -669,6 +669,19 @@ def _weighted_log_mean(values: np.ndarray, weights: np.ndarray) -> float:
     return float(np.exp(np.sum(weights * np.log(values)) / np.sum(weights)))
 
 
+def _line_interval(value: float, vals: np.ndarray, w: np.ndarray, cand: np.ndarray, d: np.ndarray,
+                   lo: np.ndarray, hi: np.ndarray, edf: np.ndarray) -> tuple[float, float]:
+    """Interval of a slope-line reading: the chi-squared interval of its best point, widened (in
+    log) by the weighted spread of the points about the line (how well the line fits them)."""
+    j = cand[np.argmax(edf[cand])]
+    lv = np.log(vals)
+    mean = np.sum(w * lv) / np.sum(w)
+    spread = math.sqrt(float(np.sum(w * (lv - mean) ** 2) / np.sum(w))) if vals.size > 1 else 0.0
+    s_lo = math.log(d[j] / lo[j]) if lo[j] > 0 else float("inf")
+    s_hi = math.log(hi[j] / d[j])
+    return (value * math.exp(-math.hypot(s_lo, spread)), value * math.exp(math.hypot(s_hi, spread)))
+
+
 def _gm_avar(tau: np.ndarray, tc: float) -> np.ndarray:
     """Allan variance of a first-order Gauss-Markov process (eq. 3) per unit q^2 = 2 sigma^2 / T."""
     x = np.asarray(tau / tc, dtype=float)
@@ -908,8 +921,8 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     if cand.size:
         vals = d[cand] * np.sqrt(t[cand])
         n_w = _weighted_log_mean(vals, wts[cand])
-        j = cand[np.argmax(edf[cand])]
-        n_lo, n_hi, n_bound = n_w * lo[j] / d[j], n_w * hi[j] / d[j], False
+        n_lo, n_hi = _line_interval(n_w, vals, wts[cand], cand, d, lo, hi, edf)
+        n_bound = False
         if not (t[cand].min() <= 1.0 <= t[cand].max()):
             warn.append(f"white noise: -1/2 slope seen for tau {t[cand].min():.3g}-{t[cand].max():.3g} s, "
                         "extrapolated to tau = 1 s")
@@ -936,8 +949,8 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     if cand.size:
         vals = d[cand] * np.sqrt(3.0 / t[cand])
         k = _weighted_log_mean(vals, wts[cand])
-        j = cand[np.argmax(edf[cand])]
-        k_lo, k_hi, k_bound = k * lo[j] / d[j], k * hi[j] / d[j], False
+        k_lo, k_hi = _line_interval(k, vals, wts[cand], cand, d, lo, hi, edf)
+        k_bound = False
     else:
         idx = np.flatnonzero(np.arange(t.size) >= imin)
         vals = d[idx] * np.sqrt(3.0 / t[idx])
