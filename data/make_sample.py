@@ -43,7 +43,7 @@ def _rows(path: Path) -> list[dict]:
 
 
 def static_log(path: Path, seed: int = 11, fs: float = 50.0, minutes: float = 20.0) -> None:
-    """A static 6-axis log: white noise + bias random walk, in integer counts (mdps, mg)."""
+    """A static 6-axis log: white noise + bias random walk; gyro in deg/s (0.1 mdps resolution), acc in mg counts."""
     rng = np.random.default_rng(seed)
     n = int(minutes * 60 * fs)
     arw = np.radians(0.3) / 60.0 * np.sqrt(fs)          # 0.3 °/√h as a per-sample std, rad/s
@@ -52,11 +52,11 @@ def static_log(path: Path, seed: int = 11, fs: float = 50.0, minutes: float = 20
     acc = rng.normal(0, 0.004 * np.sqrt(fs / 50.0), (n, 3)) + np.array([0.0, 0.0, 1.0])  # g
     with gzip.open(path, "wt", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["sample", "gx_mdps", "gy_mdps", "gz_mdps", "ax_mg", "ay_mg", "az_mg"])
-        g = np.round(np.degrees(gyro) * 1000).astype(int)
+        w.writerow(["sample", "gx_dps", "gy_dps", "gz_dps", "ax_mg", "ay_mg", "az_mg"])
+        g = np.degrees(gyro)
         a = np.round(acc * 1000).astype(int)
         for i in range(n):
-            w.writerow([i, *g[i], *a[i]])
+            w.writerow([i, *(f"{v:.4f}" for v in g[i]), *a[i]])
 
 
 def main(argv=None) -> int:
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
     recs.append({"recording_id": "synthetic_static_imu", "path": "synthetic/static_imu_50Hz.csv.gz",
                  "delimiter": "comma", "has_header": "yes", "time_column": "sample", "time_unit": "samples",
                  "sample_rate_hz": 50, "acc_columns": "ax_mg,ay_mg,az_mg", "acc_unit": "mg",
-                 "gyro_columns": "gx_mdps,gy_mdps,gz_mdps", "gyro_unit": "deg/s", "placement": "bench",
+                 "gyro_columns": "gx_dps,gy_dps,gz_dps", "gyro_unit": "deg/s", "placement": "bench",
                  "activity": "stationary", "purpose": "static"})
 
     with open(out / "recordings.csv", "w", newline="") as fh:
