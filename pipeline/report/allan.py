@@ -97,14 +97,15 @@ def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0")
     def value(sensor: str, col: str) -> tuple[str, str]:
         rows = noise_rows[noise_rows["sensor"] == sensor]
         vals = pd.to_numeric(rows[col], errors="coerce").to_numpy(float) if len(rows) else np.array([])
-        vals = vals[np.isfinite(vals)]
-        if vals.size == 0:
+        finite = np.isfinite(vals)
+        if not finite.any():
             return ".nan", "  # not measured"
+        i = int(np.flatnonzero(finite)[np.argmax(vals[finite])])
         note = ""
-        if col == "rate_random_walk" and "rate_random_walk_bound" in rows.columns:
-            if rows["rate_random_walk_bound"].fillna(False).astype(bool).any():
-                note = "  # upper bound: no +1/2 slope in the record"
-        return f"{float(np.max(vals)):.6e}", note
+        bound_col = col + "_bound"
+        if bound_col in rows.columns and bool(pd.Series(rows[bound_col]).fillna(False).astype(bool).iloc[i]):
+            note = "  # upper bound: the slope it is read from is not in the record"
+        return f"{float(vals[i]):.6e}", note
 
     for key, sensor, col, unit in (
         ("accelerometer_noise_density", "acc", "white_noise", "m/s^2/sqrt(Hz)"),
