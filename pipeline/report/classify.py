@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, table_exists  # noqa: E402
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, query_frame, table_exists  # noqa: E402
 
 SCHEME_TEXT = {
     "loso": "leave-one-subject-out (the test person is never in training)",
@@ -28,13 +28,6 @@ HONEST_ORDER = ("loso", "holdout", "recording_cv", "per_subject", "in_sample")
 MAX_TIMELINES = 30
 
 
-def _frame(con, sql: str) -> pd.DataFrame:
-    try:
-        return con.execute(sql).fetchdf()
-    except Exception:  # a missing column in an older results file: treat as no data
-        return pd.DataFrame()
-
-
 def _label_colors(labels) -> dict:
     cmap = plt.get_cmap("tab10")
     return {lab: cmap(i % 10) for i, lab in enumerate(sorted(map(str, labels)))}
@@ -43,7 +36,7 @@ def _label_colors(labels) -> dict:
 def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
     if not table_exists(con, "classifier_evaluation"):
         return "No classifier evaluation: the table `classifier_evaluation` is missing.\n", pd.DataFrame()
-    ev = _frame(con, "select * from classifier_evaluation")
+    ev = query_frame(con, "select * from classifier_evaluation")
     if ev.empty:
         return ("No classifier evaluation: fewer than two labelled motion modes among the windows "
                 "(label recordings with `activity` or `segments.csv`).\n"), ev
@@ -88,7 +81,7 @@ def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
 def _confusion_section(con) -> str:
     if not table_exists(con, "confusion"):
         return "## Confusion matrices\n\nNo data: the table `confusion` is missing.\n"
-    cf = _frame(con, "select model, scheme, true_label, predicted_label, n from confusion")
+    cf = query_frame(con, "select model, scheme, true_label, predicted_label, n from confusion")
     if cf.empty:
         return "## Confusion matrices\n\nNo data: no labelled window predictions.\n"
     out = ["## Confusion matrices", "",
@@ -107,7 +100,7 @@ def _confusion_section(con) -> str:
 def _reject_section(con, fig_dir: Path) -> str:
     if not table_exists(con, "reject_curve"):
         return "## Partial classification\n\nNo data: the table `reject_curve` is missing.\n"
-    rc = _frame(con, "select * from reject_curve")
+    rc = query_frame(con, "select * from reject_curve")
     if rc.empty or "coverage" not in rc:
         return "## Partial classification\n\nNo data: no reject curve was computed.\n"
     schemes = [s for s in HONEST_ORDER if s in set(rc["scheme"]) and s != "in_sample"] or sorted(set(rc["scheme"]))
@@ -144,7 +137,7 @@ def _reject_section(con, fig_dir: Path) -> str:
 def _feature_figures(con, fig_dir: Path) -> str:
     if not table_exists(con, "window_features"):
         return "## Features\n\nNo data: the table `window_features` is missing.\n"
-    wf = _frame(con, "select * from window_features")
+    wf = query_frame(con, "select * from window_features")
     if wf.empty or "acc_std_ms2" not in wf or "peak_freq_hz" not in wf:
         return "## Features\n\nNo data: no windows with features.\n"
     out = ["## Features (4.2)", "",
@@ -215,7 +208,7 @@ def _timeline_section(con, fig_dir: Path) -> str:
     head = "## Motion modes of unlabelled recordings"
     if not table_exists(con, "window_predictions"):
         return f"{head}\n\nNo data: the table `window_predictions` is missing.\n"
-    wp = _frame(con, "select * from window_predictions where scheme = 'applied'")
+    wp = query_frame(con, "select * from window_predictions where scheme = 'applied'")
     if wp.empty:
         return f"{head}\n\nNo unlabelled windows to classify.\n"
     models = list(dict.fromkeys(wp["model"]))

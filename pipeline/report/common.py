@@ -71,3 +71,13 @@ def table_exists(con, name: str) -> bool:
     """Whether the results database has a table or view called `name`."""
     q = "select count(*) from information_schema.tables where table_name = ?"
     return con.execute(q, [name]).fetchall()[0][0] > 0
+
+
+def query_frame(con, sql: str) -> pd.DataFrame:
+    """Run a report query; an empty frame when it fails (e.g. a column missing in an older database)."""
+    import duckdb
+
+    try:
+        return con.execute(sql).fetchdf()
+    except duckdb.Error:
+        return pd.DataFrame()

@@ -16,23 +16,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, md_escape, md_table  # noqa: E402
+from pipeline.report.common import figures_dir, md_escape, md_table, query_frame, table_exists  # noqa: E402
 
 TRACKS_PER_FIGURE = 12
-
-
-def table_exists(con, name: str) -> bool:
-    """Whether the results database has a table or view `name` (fetches the whole result, so the
-    connection has no unfinished result afterwards; common.table_exists leaves one with fetchone)."""
-    q = "select count(*) from information_schema.tables where table_name = ?"
-    return con.execute(q, [name]).fetchall()[0][0] > 0
-
-
-def _frame(con, sql: str) -> pd.DataFrame:
-    try:
-        return con.execute(sql).fetchdf()
-    except Exception:
-        return pd.DataFrame()
 
 
 def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
@@ -73,7 +59,7 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
 def _closure_section(con) -> str:
     if not table_exists(con, "closure"):
         return "No closure table: `closure` is missing (walks that return to their start need segments or recordings with `walked_distance_m`).\n"
-    cl = _frame(con, "select * from closure order by recording_id, segment_id")
+    cl = query_frame(con, "select * from closure order by recording_id, segment_id")
     if cl.empty:
         return "No walk with a known distance has a track, so no closure error is reported.\n"
     cl = cl.copy()
@@ -106,8 +92,8 @@ def render(con, out_dir: Path) -> str:
     if not table_exists(con, "trajectory"):
         parts.append("No tracks: the table `trajectory` is missing.")
         return "\n".join(parts) + "\n"
-    tr = _frame(con, "select * from trajectory order by recording_id, step_index")
-    no_gyro = _frame(con, "select recording_id from recordings where status = 'ok' and not coalesce(has_gyro, false)") \
+    tr = query_frame(con, "select * from trajectory order by recording_id, step_index")
+    no_gyro = query_frame(con, "select recording_id from recordings where status = 'ok' and not coalesce(has_gyro, false)") \
         if table_exists(con, "recordings") else pd.DataFrame()
     if tr.empty:
         parts.append("No tracks: no recording has both a gyro and detected steps with a step-length model.")

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, md_table  # noqa: E402
+from pipeline.report.common import figures_dir, md_table, table_exists  # noqa: E402
 from pipeline.simulate import (  # noqa: E402
     DAY_S,
     HOUR_S,
@@ -30,13 +30,6 @@ from pipeline.simulate import (  # noqa: E402
     table4_heading_samples,
     table4_series,
 )
-
-
-def table_exists(con, name: str) -> bool:
-    """Whether the results database has a table or view `name` (fetches the whole result, so the
-    connection has no unfinished result afterwards; common.table_exists leaves one with fetchone)."""
-    q = "select count(*) from information_schema.tables where table_name = ?"
-    return con.execute(q, [name]).fetchall()[0][0] > 0
 
 
 def _frame(con, name: str) -> pd.DataFrame:
