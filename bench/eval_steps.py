@@ -37,7 +37,7 @@ from pipeline.signal.steps import StepParams, detect_steps, estimate_offset, mat
 
 
 def read_oxford(walk_dir: str):
-    """(t_s, acc, true_steps, true_step_times_s) of one Oxford walk."""
+    """(t_s, acc, true_steps, true_step_times_s, true_steps_debounced) of one Oxford walk."""
     a = pd.read_csv(os.path.join(walk_dir, "accelerometer.csv.gz"), header=None).to_numpy(float)
     t = a[:, 0] * 1e-9
     order = np.argsort(t, kind="stable")
@@ -45,13 +45,30 @@ def read_oxford(walk_dir: str):
     keep = np.concatenate([[True], np.diff(t) > 0])
     sc = pd.read_csv(os.path.join(walk_dir, "stepcounter.csv"), header=None).to_numpy(float)
     ts = sc[:, 0] * 1e-9
-    ev = []
+    ev, ev_clean = [], []
     for col in (1, 2):
         x = sc[:, col]
         up = np.flatnonzero((x[1:] == 1) & (x[:-1] == 0)) + 1
         ev.append(ts[up])
+        ev_clean.append(debounce(ts[up], SAME_FOOT_MIN_S))
     ev = np.sort(np.concatenate(ev))
-    return t[keep], acc[keep], ev.size, ev
+    return t[keep], acc[keep], ev.size, ev, int(sum(e.size for e in ev_clean))
+
+
+# The same foot cannot strike twice within 0.6 s (a walking stride takes 0.9–1.3 s): a pad that
+# re-triggers sooner bounced. Used only for a secondary, "debounced" figure; the official truth is
+# the raw count (it equals stats.csv).
+SAME_FOOT_MIN_S = 0.6  # s
+
+
+def debounce(t: np.ndarray, min_s: float) -> np.ndarray:
+    """Drop events less than min_s after the previous kept event (s)."""
+    out, last = [], -np.inf
+    for x in t:
+        if x - last >= min_s:
+            out.append(x)
+            last = x
+    return np.asarray(out)
 
 
 def read_ipol(lb_path: str):
@@ -72,11 +89,13 @@ def eval_oxford(data: Path, n: int, pp, sp, quiet: bool):
     walks = sorted(glob.glob(str(data / "oxford-step-counter" / "walks" / "*")))[:n]
     rows = []
     for w in walks:
-        t, acc, true, ev = read_oxford(w)
+        t, acc, true, ev, true_db = read_oxford(w)
         pre = preprocess(t, acc, None, pp)
         st = detect_steps(pre, sp)
-        rows.append((os.path.basename(w), true, len(st), (len(st) - true) / true))
-    df = pd.DataFrame(rows, columns=["walk", "true_steps", "detected_steps", "rel_error"])
+        rows.append((os.path.basename(w), true, len(st), (len(st) - true) / true, true_db,
+                     (len(st) - true_db) / true_db))
+    df = pd.DataFrame(rows, columns=["walk", "true_steps", "detected_steps", "rel_error", "true_debounced",
+                                     "rel_error_debounced"])
     if not quiet:
         print(df.to_string(index=False))
     return df
@@ -156,6 +175,9 @@ def main(argv=None) -> int:
         ox = eval_oxford(data, a.n_oxford, pp, sp, a.quiet)
         print(f"Oxford: {len(ox)} walks, step-count MAPE {100 * ox.rel_error.abs().mean():.2f}% "
               f"(max {100 * ox.rel_error.abs().max():.1f}%, mean signed {100 * ox.rel_error.mean():+.2f}%)")
+        print(f"Oxford, truth with pad bounces removed (same foot < {SAME_FOOT_MIN_S} s; "
+              f"{int((ox.true_steps - ox.true_debounced).sum())} of {int(ox.true_steps.sum())} events): MAPE "
+              f"{100 * ox.rel_error_debounced.abs().mean():.2f}% (mean signed {100 * ox.rel_error_debounced.mean():+.2f}%)")
     if a.n_ipol > 0:
         ip, off, per_subj, single = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
         tot = ip[["true_steps", "detected_steps"]].sum()
