@@ -55,9 +55,30 @@ def _fit(walks):
 def test_clean_walks_exact_counts_and_K():
     K, err, counts = _fit(_walks(noise_std=0.0))
     assert all(d == t for d, t in counts), counts
-    # the 3 Hz low-pass attenuates the 1.35–1.65 Hz step waveform by < 1 %, so K = 0.5 within 1.5 %
-    assert K == pytest.approx(0.5, rel=0.015)
-    assert err < 0.005
+    # patterns come from the 5 Hz pattern band, which passes the 1.35–1.65 Hz step waveform
+    # unattenuated (|H|² > 0.999): K = 0.5 within 0.5 %
+    assert K == pytest.approx(0.5, rel=0.005)
+    assert err < 0.003
+
+
+@pytest.mark.parametrize(
+    "freq,length,forward,scale,fs",
+    [(1.3, 0.55, 0.25, 1.0, 100.0), (1.6, 0.7, 0.5, 1.05, 200.0), (2.2, 0.85, 0.25, 0.97, 50.0),
+     (1.8, 0.7, 0.0, 1.0, 400.0), (2.6, 0.9, 0.25, 1.0, 100.0)],
+)
+def test_clean_phone_like_walks_exact_counts(freq, length, forward, scale, fs):
+    # jittered stamps (±30 % of the interval), sensor scale error, tilt, a turn: every step found
+    rng = np.random.default_rng(3)
+    w = synthetic_walk(n_steps=50, step_freq_hz=freq, step_lengths_m=length, fs_hz=fs, forward_ratio=forward,
+                       acc_scale=scale, tilt_rad=(0.3, -0.2), turn_deg=90.0)
+    t = w["t_s"] + rng.uniform(-0.3, 0.3, w["t_s"].size) / fs
+    st = detect_steps(preprocess(t, w["acc"], w["gyro"]))
+    assert len(st) == 50
+    m = match_events(st["t_start_s"], w["step_starts_s"], 0.1)
+    assert m["precision"] == 1.0 and m["recall"] == 1.0
+    # p5 tracks the amplitude (approximately when there is a forward component and a scale error)
+    ratio = 0.5 * step_sums(st, "p5", 0.25) / w["walked_distance_m"]
+    assert ratio == pytest.approx(1.0, abs=0.02 + abs(scale - 1.0) * 0.25)
 
 
 def test_noise_degrades_gracefully():
