@@ -38,37 +38,46 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     y = 9.8 + 1e-3 * rng.standard_normal(args.n) + 1e-6 * np.cumsum(rng.standard_normal(args.n))
 
-    t_ours = float("inf")
+    allantools = None
+    if not args.no_allantools:
+        import allantools
+    # interleaved runs, best of each: the machine is shared, so load changes between runs
+    wall = {"ours": float("inf"), "allantools": float("inf")}
+    cpu = {"ours": float("inf"), "allantools": float("inf")}
+    res = {}
     for _ in range(max(args.repeat, 1)):
-        t0 = time.perf_counter()
-        taus, dev, lo, hi, n = adev(y, rate=args.rate, taus=args.taus, overlapping=True)
-        t_ours = min(t_ours, time.perf_counter() - t0)
+        for name in ("ours", "allantools"):
+            if name == "allantools" and allantools is None:
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            if name == "ours":
+                res[name] = adev(y, rate=args.rate, taus=args.taus, overlapping=True)
+            else:
+                res[name] = allantools.oadev(y, rate=args.rate, data_type="freq", taus=res["ours"][0])
+            wall[name] = min(wall[name], time.perf_counter() - t0)
+            cpu[name] = min(cpu[name], time.process_time() - c0)
+    taus, dev, lo, hi, n = res["ours"]
 
     tracemalloc.start()
     adev(y, rate=args.rate, taus=args.taus, overlapping=True)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
 
-    print(f"n = {args.n}, {taus.size} taus ({args.taus}), rate {args.rate} Hz")
-    print(f"best of {args.repeat}: ours (pipeline.signal.allan.adev, overlapping, with EDF CIs): {t_ours:.3f} s")
+    print(f"n = {args.n}, {taus.size} taus ({args.taus}), rate {args.rate} Hz; best of {args.repeat} interleaved runs")
+    print(f"ours (pipeline.signal.allan.adev, overlapping, with EDF CIs): wall {wall['ours']:.3f} s, "
+          f"cpu {cpu['ours']:.3f} s")
     print(f"peak memory of ours: {peak / 1e6:.1f} MB = {peak / y.nbytes:.2f} x input ({y.nbytes / 1e6:.1f} MB)")
-    if args.no_allantools:
+    if allantools is None:
         return
-    import allantools
-
-    t_at = float("inf")
-    for _ in range(max(args.repeat, 1)):
-        t0 = time.perf_counter()
-        t_a, d_a, _, n_a = allantools.oadev(y, rate=args.rate, data_type="freq", taus=taus)
-        t_at = min(t_at, time.perf_counter() - t0)
+    t_a, d_a, _, n_a = res["allantools"]
     if not np.array_equal(t_a, taus):
         print("WARNING: tau grids differ", t_a, taus)
         return
     rel = np.max(np.abs(dev / d_a - 1.0))
-    print(f"best of {args.repeat}: allantools.oadev(data_type='freq', same taus): {t_at:.3f} s")
-    print(f"speed-up: {t_at / t_ours:.2f} x")
+    print(f"allantools.oadev(data_type='freq', same taus): wall {wall['allantools']:.3f} s, "
+          f"cpu {cpu['allantools']:.3f} s")
+    print(f"speed-up: wall {wall['allantools'] / wall['ours']:.2f} x, cpu {cpu['allantools'] / cpu['ours']:.2f} x")
     print(f"max relative difference of adev: {rel:.3g}; n equal: {bool(np.array_equal(n, n_a))}")
-
 
 if __name__ == "__main__":
     main()

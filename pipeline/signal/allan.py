@@ -58,7 +58,18 @@ ONE_SIGMA = float(scipy.special.erf(1.0 / math.sqrt(2.0)))
 #: Flicker floor of the Allan deviation: sigma_min = sqrt(2 ln 2 / pi) * B = 0.664 B (IEEE 952).
 FLICKER_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
 _BI_DIVISOR = 0.664  # DESIGN §3: bias_instability = flat-region ADEV / 0.664
-_CHUNK = 8192  # samples per chunk of the overlapping kernel (fits in L1/L2 cache)
+_CHUNK = 32768  # samples per chunk of the overlapping kernel (the chunk's arrays stay in L2 cache)
+_DOT = 8192  # length of each dot product: below OpenBLAS's threading threshold (10000), so no BLAS
+# helper threads spin on a shared machine
+
+
+def _sumsq(w: np.ndarray) -> float:
+    """Sum of squares of a cache-resident chunk by single-threaded BLAS dots of <= _DOT elements."""
+    acc = 0.0
+    for j in range(0, w.size, _DOT):
+        x = w[j : j + _DOT]
+        acc += float(np.dot(x, x))
+    return acc
 _TAU_KEYWORDS = ("octave", "decade", "all")
 _NOISE_ID_MAX_POINTS = 1 << 17  # lag-1 noise identification uses at most this many cluster averages
 
@@ -213,7 +224,7 @@ def centered_cumsum(data: np.ndarray, mean: Optional[float] = None) -> np.ndarra
     s[0] = 0.0
     mu = np.mean(y, dtype=np.float64) if mean is None else mean
     np.subtract(y, mu, out=s[1:], casting="unsafe")
-    np.cumsum(s[1:], out=s[1:])
+    np.cumsum(s[1:], out=s[1:])  # sequential float64 additions, as allantools' frequency2phase
     return s
 
 
@@ -233,7 +244,7 @@ def _oavar_sum(s: np.ndarray, m: int, buf: np.ndarray, tmp: np.ndarray) -> tuple
             w = tmp[:ln]
             np.subtract(s[a + m : b + 2 * m], s[a : b + m], out=d)
             np.subtract(d[m:], d[:ln], out=w)
-            acc += float(np.dot(w, w))
+            acc += _sumsq(w)
     else:
         for a in range(0, n_terms, c):
             b = min(a + c, n_terms)
@@ -243,7 +254,7 @@ def _oavar_sum(s: np.ndarray, m: int, buf: np.ndarray, tmp: np.ndarray) -> tuple
             np.subtract(s[a + 2 * m : b + 2 * m], s[a + m : b + m], out=v)  # D[i+m]
             np.subtract(s[a + m : b + m], s[a:b], out=w)  # D[i]
             np.subtract(v, w, out=v)
-            acc += float(np.dot(v, v))
+            acc += _sumsq(v)
     return acc, n_terms
 
 
@@ -254,7 +265,7 @@ def _avar_sum_nonoverlapping(s: np.ndarray, m: int) -> tuple[float, int]:
         return 0.0, 0
     d = np.diff(s[: k * m + 1 : m])  # cluster sums
     v = np.diff(d)  # eq. 1: ybar(i+1) - ybar(i), times m
-    return float(np.dot(v, v)), int(v.size)
+    return float(np.sum(np.square(v))), int(v.size)  # pairwise sum; no threaded BLAS on long vectors
 
 
 # --------------------------------------------------------------------------------------------
@@ -263,10 +274,10 @@ def _avar_sum_nonoverlapping(s: np.ndarray, m: int) -> tuple[float, int]:
 
 def _lag1(x: np.ndarray) -> float:
     xc = x - x.mean()
-    den = float(np.dot(xc, xc))
+    den = float(np.einsum("i,i->", xc, xc))  # einsum: not a threaded BLAS call
     if den <= 0.0:
         return 0.0
-    return float(np.dot(xc[:-1], xc[1:])) / den
+    return float(np.einsum("i,i->", xc[:-1], xc[1:])) / den
 
 
 def noise_id_lag1(cluster_means: np.ndarray, dmax: int = 2) -> int:
@@ -291,7 +302,7 @@ def noise_id_lag1(cluster_means: np.ndarray, dmax: int = 2) -> int:
     t = np.arange(z.size, dtype=np.float64)
     t -= t.mean()
     zc = z - z.mean()
-    z = zc - t * (np.dot(t, zc) / np.dot(t, t))  # linear detrend
+    z = zc - t * (np.einsum("i,i->", t, zc) / np.einsum("i,i->", t, t))  # linear detrend
     d = 0
     while True:
         r1 = _lag1(z)
@@ -461,7 +472,8 @@ class AllanCurve:
     confidence: float
 
 
-def _validate_data(data: np.ndarray, rate: float) -> np.ndarray:
+def _validate_data(data: np.ndarray, rate: float) -> tuple[np.ndarray, float]:
+    """The samples as an array and their mean (float64), or ValueError / DataError."""
     if not (isinstance(rate, (int, float, np.floating, np.integer)) and np.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be a positive sample rate in Hz, got {rate!r}")
     y = np.asarray(data)
@@ -472,10 +484,13 @@ def _validate_data(data: np.ndarray, rate: float) -> np.ndarray:
     if y.size < 3:
         raise DataError(f"Allan deviation needs at least 3 samples, got {y.size}")
     # the mean is finite exactly when every sample is (barring overflow): one pass instead of two
-    if not np.isfinite(np.mean(y, dtype=np.float64)) and not np.all(np.isfinite(y)):
+    mean = float(np.mean(y, dtype=np.float64))
+    if not np.isfinite(mean):
         bad = int(np.size(y) - np.count_nonzero(np.isfinite(y)))
-        raise DataError(f"{bad} samples are NaN or infinite; remove or repair them before the Allan analysis")
-    return y
+        if bad:
+            raise DataError(f"{bad} samples are NaN or infinite; remove or repair them before the Allan analysis")
+        raise DataError("the samples overflow float64 when summed; check the unit of the data")
+    return y, mean
 
 
 def allan_curve(
@@ -499,7 +514,7 @@ def allan_curve(
     AllanCurve
         taus [s], adev / adev_lo / adev_hi [unit of data], n [terms], edf, alpha.
     """
-    y = _validate_data(data, rate)
+    y, mean = _validate_data(data, rate)
     _check_confidence(confidence)
     if int(min_terms) < 1:
         raise ValueError(f"min_terms must be >= 1, got {min_terms}")
@@ -508,7 +523,6 @@ def allan_curve(
     rate = float(rate)
     n = y.size
     ms = tau_factors(n, rate, taus)
-    mean = float(np.mean(y, dtype=np.float64))
     s = centered_cumsum(y, mean)
     del y
     avar = np.zeros(ms.size)
