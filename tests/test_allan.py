@@ -404,3 +404,18 @@ def test_gauss_markov_term_fitted():
     assert with_gm.fit_gm_tau_s == pytest.approx(tc, rel=0.2)
     assert with_gm.fit_white_noise == pytest.approx(1e-3, rel=0.05)
     assert with_gm.fit_rel_rms_residual < without.fit_rel_rms_residual
+
+
+def test_render_with_key_columns_only(tmp_path):
+    duckdb = pytest.importorskip("duckdb")
+    allan, noise = _tables_for_report()
+    allan = allan[["recording_id", "sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters"]]
+    noise = noise[["recording_id", "sensor", "axis", "white_noise", "bias_instability", "rate_random_walk",
+                   "grade", "warnings"]]
+    con = duckdb.connect()
+    con.register("allan_df", allan)
+    con.register("noise_df", noise)
+    con.execute("create table allan as select * from allan_df")
+    con.execute("create table noise_parameters as select * from noise_df")
+    md = RA.render(con, tmp_path)
+    assert "Grade beside Table 1" in md and "update_rate: 100" in md
