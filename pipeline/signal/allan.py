@@ -977,7 +977,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         warn.append(f"slope {slope[-1]:+.2f} at the longest tau: a rate ramp or drift (e.g. temperature) is present")
     fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
     if fit["rel_rms"] > 0.1:
-        warn.append(f"model fit: rms relative residual {fit['rel_rms']:.2f} (> 0.10): the power-law model describes "
+        warn.append(f"model fit: rms relative residual {fit['rel_rms']:.3f} (> 0.10): the power-law model describes "
                     "the curve only roughly; prefer the slope readings")
     record_s = curve.n_samples / curve.rate
     try:
