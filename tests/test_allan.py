@@ -419,3 +419,21 @@ def test_render_with_key_columns_only(tmp_path):
     con.execute("create table noise_parameters as select * from noise_df")
     md = RA.render(con, tmp_path)
     assert "Grade beside Table 1" in md and "update_rate: 100" in md
+
+
+@pytest.mark.realdata
+def test_find_static_intervals_noisy_sensor_at_rest():
+    # the ADIS at rest is noisier per sample (acc ~0.045 m/s^2, gyro ~0.007 rad/s at 100 Hz) than
+    # the fixed thresholds allow; the adaptive threshold still finds one long stretch
+    path = shared_set("adis16405-static")
+    f = sorted(path.glob("adis_16405_imu*_100Hz.csv.gz"))[0]
+    df = pd.read_csv(f, nrows=120_000)
+    acc = df[["acc_x_g", "acc_y_g", "acc_z_g"]].to_numpy(float) * G0_M_S2
+    gyro = np.deg2rad(df[["gyro_x_dps", "gyro_y_dps", "gyro_z_dps"]].to_numpy(float))
+    t = np.arange(len(df)) / 100.0
+    iv = A.find_static_intervals(t, acc, gyro, min_duration_s=600.0)
+    assert len(iv) >= 1 and max(e - s for s, e in iv) > 0.9 * t[-1]
+    # walking-level motion stays non-static even though it is "the recording's own noise"
+    rng = np.random.default_rng(0)
+    walk = acc + 2.0 * rng.standard_normal(acc.shape)
+    assert A.find_static_intervals(t, walk, None, min_duration_s=60.0) == []

@@ -113,9 +113,18 @@ class AllanParams:
     static_window_s : float
         Window of the static-interval detector [s].
     static_acc_std_m_s2 : float
-        Largest standard deviation of the acceleration norm in a static window [m/s^2].
+        Standard deviation of the acceleration norm in a window that always counts as static
+        [m/s^2] (the threshold is at least this).
     static_gyro_std_rad_s : float
-        Largest standard deviation of each gyro axis in a static window [rad/s].
+        Same for each gyro axis [rad/s].
+    static_noise_factor : float
+        A noisy sensor at rest can exceed the fixed thresholds, so the threshold is raised to this
+        factor times the recording's quietest windows (10th percentile of the window standard
+        deviations), capped by ``static_acc_std_max_m_s2`` / ``static_gyro_std_max_rad_s`` [-].
+    static_acc_std_max_m_s2 : float
+        Cap of the acceleration threshold: walking is never static [m/s^2].
+    static_gyro_std_max_rad_s : float
+        Cap of the gyro threshold [rad/s].
     static_min_duration_s : float
         Shortest static stretch reported by `find_static_intervals` [s].
     static_max_gap_factor : float
@@ -135,6 +144,9 @@ class AllanParams:
     static_window_s: float = 1.0
     static_acc_std_m_s2: float = 0.05
     static_gyro_std_rad_s: float = 0.01
+    static_noise_factor: float = 3.0
+    static_acc_std_max_m_s2: float = 0.2
+    static_gyro_std_max_rad_s: float = 0.05
     static_min_duration_s: float = 600.0
     static_max_gap_factor: float = 3.0
 
@@ -159,9 +171,15 @@ class AllanParams:
             raise ValueError(f"AllanParams.fit_model_error must be in [0, 1), got {self.fit_model_error}")
         if int(self.min_samples) < 16:
             raise ValueError(f"AllanParams.min_samples must be >= 16, got {self.min_samples}")
-        for name in ("static_window_s", "static_acc_std_m_s2", "static_gyro_std_rad_s", "static_min_duration_s"):
+        for name in ("static_window_s", "static_acc_std_m_s2", "static_gyro_std_rad_s", "static_min_duration_s",
+                     "static_acc_std_max_m_s2", "static_gyro_std_max_rad_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"AllanParams.{name} must be > 0, got {getattr(self, name)}")
+        if not self.static_noise_factor >= 1.0:
+            raise ValueError(f"AllanParams.static_noise_factor must be >= 1, got {self.static_noise_factor}")
+        if self.static_acc_std_max_m_s2 < self.static_acc_std_m_s2 or \
+                self.static_gyro_std_max_rad_s < self.static_gyro_std_rad_s:
+            raise ValueError("AllanParams.static_*_std_max_* must be >= the matching static_*_std_* threshold")
         if not self.static_max_gap_factor >= 1.0:
             raise ValueError(f"AllanParams.static_max_gap_factor must be >= 1, got {self.static_max_gap_factor}")
 
@@ -1197,8 +1215,10 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
     """Long static stretches of a recording, for an Allan analysis of a non-static recording.
 
     A window of ``params.static_window_s`` is static when the standard deviation of the
-    acceleration norm is <= ``static_acc_std_m_s2`` and (with a gyro) that of each gyro axis is
-    <= ``static_gyro_std_rad_s``; consecutive static windows without a time gap longer than
+    acceleration norm is <= the acceleration threshold and (with a gyro) that of each gyro axis is
+    <= the gyro threshold; a threshold is ``static_*_std_*`` raised to ``static_noise_factor`` times
+    the 10th percentile of the window standard deviations (the sensor's own noise at rest), capped
+    at ``static_*_std_max_*``; consecutive static windows without a time gap longer than
     ``static_max_gap_factor`` median sample periods are merged; stretches shorter than
     ``min_duration_s`` (default ``params.static_min_duration_s``) are dropped.
 
@@ -1234,13 +1254,20 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
         return []
     sl = slice(0, nw * w)
     norm = np.sqrt(np.sum(a[sl] ** 2, axis=1)).reshape(nw, w)
-    ok = np.nanstd(norm, axis=1) <= params.static_acc_std_m_s2
+    def threshold(stds: np.ndarray, floor: float, cap: float) -> float:
+        fin = stds[np.isfinite(stds)]
+        q10 = float(np.percentile(fin, 10)) if fin.size else 0.0
+        return min(max(floor, params.static_noise_factor * q10), cap)
+
+    sa = np.nanstd(norm, axis=1)
+    ok = sa <= threshold(sa, params.static_acc_std_m_s2, params.static_acc_std_max_m_s2)
     ok &= np.all(np.isfinite(norm), axis=1)
     if gyro is not None:
         g = np.asarray(gyro, dtype=float)
         if not np.all(np.isnan(g)):
             gs = np.nanstd(g[sl].reshape(nw, w, 3), axis=1)
-            ok &= np.all(gs <= params.static_gyro_std_rad_s, axis=1)
+            thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
+            ok &= np.all(gs <= thr, axis=1)
             ok &= np.all(np.isfinite(g[sl]).reshape(nw, w * 3), axis=1)
     tw = t[sl].reshape(nw, w)
     gap_in = np.max(np.diff(tw, axis=1), axis=1) > params.static_max_gap_factor * dt
