@@ -141,6 +141,26 @@ def test_confidence_interval_coverage_white_noise():
     assert 0.60 <= hits_non / reps <= 0.77
 
 
+@pytest.mark.parametrize("kind", ["random_walk", "flicker"])
+def test_confidence_interval_coverage_correlated_noise(kind):
+    # the EDF must follow the noise type: with white-noise EDF these intervals would be far too
+    # narrow at long tau (random walk) and coverage would collapse
+    rng = np.random.default_rng(77)
+    reps, n = 150, 4096
+    hits, total = 0, 0
+    for _ in range(reps):
+        if kind == "random_walk":
+            y = rate_random_walk(n, 1.0, 1.0, rng)
+        else:
+            y = flicker_noise(n, 1.0, 1.0 / 0.664, rng)
+        t, d, lo, hi, _ = A.adev(y, 1.0, "octave", overlapping=True)
+        sel = t >= 16
+        true = np.sqrt(t[sel] / 3.0) if kind == "random_walk" else np.ones(int(sel.sum()))
+        hits += int(np.sum((lo[sel] <= true) & (true <= hi[sel])))
+        total += int(sel.sum())
+    assert 0.58 <= hits / total <= 0.78
+
+
 def test_confidence_level_parameter_widens_interval():
     rng = np.random.default_rng(5)
     y = rng.standard_normal(5000)

@@ -524,8 +524,9 @@ def allan_curve(
     """Allan deviation with EDF-based confidence intervals; see `adev` for the parameters.
 
     ``noise_alpha`` forces one power-law noise type for every tau (default: identified per tau
-    by the lag-1 autocorrelation of the first at most 2^17 cluster averages, or from the local
-    slope where fewer than ``noise_id_min_points`` clusters exist).
+    by the lag-1 autocorrelation of the first at most 2^17 cluster averages; where fewer than
+    ``noise_id_min_points`` clusters exist, from the local slope of the curve, or without a curve
+    the type identified at the longest averaging time that has enough clusters).
 
     Returns
     -------
@@ -577,9 +578,17 @@ def allan_curve(
                 identified[i] = True
         if not identified.all():
             slope = local_slopes(ms / rate, dev)
+            m_last = n // noise_id_min_points  # the longest averaging factor that can be identified
+            fallback = None
             for i in np.flatnonzero(~identified):
-                a = int(np.clip(np.round(-2.0 * slope[i] - 1.0), -2, 1)) if np.isfinite(slope[i]) else 0
-                alpha[i] = a
+                if np.isfinite(slope[i]):
+                    alpha[i] = int(np.clip(np.round(-2.0 * slope[i] - 1.0), -2, 1))
+                    continue
+                if fallback is None:  # no curve to take a slope from: the type at the longest tau possible
+                    k = min(noise_id_min_points, n // max(m_last, 1))
+                    fallback = (noise_id_lag1(np.diff(s[: k * m_last + 1 : m_last]) / float(m_last))
+                                if m_last >= 1 and k >= 8 else 0)
+                alpha[i] = fallback
     edf = np.array([edf_greenhall(int(a), int(m), n, overlapping) for a, m in zip(alpha, ms)])
     lo, hi = chi2_interval(dev, edf, confidence)
     return AllanCurve(
