@@ -158,7 +158,8 @@ def test_confidence_interval_coverage_correlated_noise(kind):
         true = np.sqrt(t[sel] / 3.0) if kind == "random_walk" else np.ones(int(sel.sum()))
         hits += int(np.sum((lo[sel] <= true) & (true <= hi[sel])))
         total += int(sel.sum())
-    assert 0.58 <= hits / total <= 0.78
+    # nominal 0.683; with the white-noise EDF forced (noise_alpha=0) this gives 0.59-0.62
+    assert 0.63 <= hits / total <= 0.74
 
 
 def test_confidence_level_parameter_widens_interval():
