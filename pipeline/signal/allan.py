@@ -1205,6 +1205,10 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
             allan_rows[-2]["fit_adev"] = fitted  # overlapping rows of this axis
             allan_rows[-1]["fit_adev"] = np.nan
             grade, reason = grade_sensor(sensor, nt.bias_instability, nt.white_noise)
+            g_lo, _ = grade_sensor(sensor, nt.bias_instability_lo, nt.white_noise_lo)
+            g_hi, _ = grade_sensor(sensor, nt.bias_instability_hi, nt.white_noise_hi)
+            if g_lo != g_hi:
+                reason += f"; borderline: the confidence interval spans {g_lo} to {g_hi}"
             row = {"sensor": sensor, "axis": axis, "white_noise": nt.white_noise,
                    "bias_instability": nt.bias_instability, "rate_random_walk": nt.rate_random_walk,
                    "grade": grade, "warnings": "; ".join(nt.warnings)}
