@@ -20,6 +20,15 @@ so that they scale with placement (hand, pocket, belt) and with sensor scale. Th
 between crossings is cadence-aware: an absolute floor, raised to a fraction of the local median
 step interval measured in a first pass.
 
+Walking is periodic, handling a phone is not: a crossing is kept only when the norm around it
+repeats itself after one step or one stride (normalised autocorrelation ≥ ``min_periodicity``),
+which rejects the crossings made while a phone is taken out of or put into a pocket or purse
+before and after a walk. Runs of fewer than ``min_bout_steps`` steps are then dropped.
+
+The patterns p2…p6 are computed on the wider-band norm and vertical acceleration of
+:class:`~pipeline.signal.preprocess.Preprocessed` (``norm_pattern``, ``vertical_pattern``), the
+detection on the narrow-band ``norm``.
+
 Pure numpy/scipy: no file I/O.
 """
 from __future__ import annotations
@@ -300,8 +309,9 @@ def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, m
     """Largest normalised autocorrelation of ``d`` around each index over a range of lags.
 
     For a window w of ``window_s`` centred on sample i, r(L) = Σ w·w_L / sqrt(Σ w² Σ w_L²) where
-    w_L is the same window shifted by L samples forward (or backward when forward runs out of
-    the signal); the result is max over L in [min_lag_s, max_lag_s] of r(L).
+    w_L is the same window shifted by L samples forward or backward (each direction where it
+    stays inside the signal); the result is the max over both directions and over L in
+    [min_lag_s, max_lag_s] of r(L). Cost: O(m · lags · window) per piece.
 
     Parameters
     ----------
