@@ -47,14 +47,16 @@ def main() -> None:
         t0 = time.perf_counter()
         allan, noise = characterise(fs, acc, gyro, AllanParams())
         t_ours = time.perf_counter() - t0
-        print(f"\n=== {f.name}: {len(df)} samples ({len(df) / fs / 3600:.2f} h); characterise: {t_ours:.2f} s (6 axes x 2 methods)")
+        print(f"\n=== {f.name}: {len(df)} samples ({len(df) / fs / 3600:.2f} h); "
+              f"characterise: {t_ours:.2f} s (6 axes x 2 methods)")
         for r in noise.itertuples(index=False):
             print(f"{r.sensor} {r.axis}: grade {r.grade} — {r.grade_reason}")
             print(f"   N = {r.white_noise:.4g} [{r.white_noise_lo:.4g}, {r.white_noise_hi:.4g}] SI"
                   f" = {r.white_noise_datasheet:.4g} {r.white_noise_unit}"
                   f"{' (upper bound)' if r.white_noise_bound else ''}; fit {r.fit_white_noise:.4g}")
             print(f"   B = {r.bias_instability:.4g} [{r.bias_instability_lo:.4g}, {r.bias_instability_hi:.4g}] SI"
-                  f" = {r.bias_instability_datasheet:.4g} {r.bias_instability_unit} at tau {r.tau_bias_instability_s:.4g} s;"
+                  f" = {r.bias_instability_datasheet:.4g} {r.bias_instability_unit}"
+                  f" at tau {r.tau_bias_instability_s:.4g} s;"
                   f" fit {r.fit_bias_instability:.4g}; +-10% needs {r.required_record_length_s / 3600:.3g} h")
             print(f"   K = {r.rate_random_walk:.4g} [{r.rate_random_walk_lo:.4g}, {r.rate_random_walk_hi:.4g}] SI"
                   f" = {r.rate_random_walk_datasheet:.4g} {r.rate_random_walk_unit}"

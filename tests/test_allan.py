@@ -70,7 +70,8 @@ def test_matches_allantools_synthetic(taus, overlapping):
     rng = np.random.default_rng(7)
     n = 3001 if isinstance(taus, str) and taus == "all" else 40_000
     # large offset + white + random walk + flicker: the mean removal and cumsum round-off matter
-    y = 9.81 + white_noise(n, 20.0, 1e-3, rng) + rate_random_walk(n, 20.0, 1e-4, rng) + flicker_noise(n, 20.0, 1e-4, rng)
+    y = (9.81 + white_noise(n, 20.0, 1e-3, rng) + rate_random_walk(n, 20.0, 1e-4, rng)
+         + flicker_noise(n, 20.0, 1e-4, rng))
     ours = A.adev(y, rate=20.0, taus=taus, overlapping=overlapping)
     fn = allantools.oadev if overlapping else allantools.adev
     ref = fn(y, rate=20.0, data_type="freq", taus=taus)

@@ -20,7 +20,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.grades import BELOW_CONSUMER, DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, GRADE_ORDER, GRADES, MG_TO_M_S2  # noqa: E402
+from pipeline.grades import (  # noqa: E402
+    BELOW_CONSUMER,
+    DEG_H_TO_RAD_S,
+    DEG_SQRT_H_TO_RAD_SQRT_S,
+    GRADE_ORDER,
+    GRADES,
+    MG_TO_M_S2,
+)
 from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name  # noqa: E402
 
 _AXIS_COLOURS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}

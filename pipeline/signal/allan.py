@@ -375,7 +375,8 @@ def _basic_sum(jj: float, mm: float, ss: float, f: float, alpha: int) -> float:
 
 
 # Greenhall & Riley 2003, Tables 2 and 3, column d = 2 (Allan variance), rows alpha = 2 ... -2
-_G_TABLE2 = {2: (35.0 / 18.0, 1.0), 1: (790.0, 410.0), 0: (2.0 / 3.0, 1.0 / 3.0), -1: (0.852, 0.375), -2: (1.079, 0.368)}
+_G_TABLE2 = {2: (35.0 / 18.0, 1.0), 1: (790.0, 410.0), 0: (2.0 / 3.0, 1.0 / 3.0),
+             -1: (0.852, 0.375), -2: (1.079, 0.368)}
 _G_TABLE3_ALPHA1 = (15.23, 12.0)
 
 
@@ -751,8 +752,8 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
         ``Q`` [u*s], ``N`` [u/sqrt(Hz)], ``B`` [u], ``K`` [u/sqrt(s)], ``R`` [u/s], their
         ``*_lo``/``*_hi`` bounds (normal approximation on the squared coefficient, clipped at 0),
         ``gm_sigma`` [u], ``gm_tau_s`` [s], residuals ``rel_residuals`` (adev_model/adev - 1, every
-        point), ``rel_rms`` and ``max_rel`` over the points with edf >= 10, ``chi2_per_dof``. Points of the octave grid are correlated, so
-        the bounds are optimistic.
+        point), ``rel_rms`` and ``max_rel`` over the points with edf >= 10, ``chi2_per_dof``.
+        Points of the octave grid are correlated, so the bounds are optimistic.
     """
     ok = np.isfinite(curve.edf) & (curve.adev > 0)
     t = curve.taus[ok]
@@ -903,8 +904,9 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
       ``slope_tolerance``; the -1/2 line through them (weighted by 1 / (2 / edf + model_error^2))
       read at tau = 1 s. Without such a region N <= min sigma sqrt(tau)
       (every term adds to the variance) is reported as an upper bound, with a warning.
-    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664; a warning (and upper bound) when the minimum is the
-      longest tau (the curve has not levelled off) or the shortest.
+    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664; a warning (and
+      upper bound) when the minimum is the longest tau (the curve has not levelled off) or the
+      shortest.
     * K: points after the minimum on a +1/2 +- tolerance slope (both segments); the +1/2 line read at
       tau = 3 s. Without such a region K <= min sigma sqrt(3 / tau) over tau >= the minimum is an
       upper bound, with a warning (record too short to see the +1/2 slope).
