@@ -29,6 +29,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(HERE / "manifests"))
+
+from make_manifests import oxford_step_times  # noqa: E402  (one recount of the foot pads for both scripts)
 
 OXFORD_WALKS = ("Nexus_Jamie_Hard_InHand_1", "Nexus_Jamie_Hard_InHand_2", "Samsung_Jamie_Hard_InHand_1")
 ST_HAR = {"stationary": (1, 2, 3), "walking": (1, 2, 3), "running": (1, 2, 3)}
@@ -77,14 +80,7 @@ def main(argv=None) -> int:
         dst = out / "oxford" / walk
         dst.mkdir(parents=True)
         shutil.copyfile(ox / walk / "accelerometer.csv.gz", dst / "accelerometer.csv.gz")
-        t_steps, prev = [], None
-        with open(ox / walk / "stepcounter.csv") as fh:
-            for line in csv.reader(fh):
-                t, left, right = int(line[0]), int(line[1]), int(line[2])
-                if prev is not None:
-                    n = int(prev[0] == 0 and left == 1) + int(prev[1] == 0 and right == 1)
-                    t_steps += [t * 1e-9] * n
-                prev = (left, right)
+        t_steps = oxford_step_times(ox / walk / "stepcounter.csv")
         recs.append({"recording_id": f"oxford_{walk}", "path": f"oxford/{walk}/accelerometer.csv.gz",
                      "delimiter": "comma", "has_header": "no", "time_column": "0", "time_unit": "ns",
                      "acc_columns": "2,3,4", "acc_unit": "m/s^2", "subject": "Jamie", "placement": "InHand",

@@ -56,6 +56,23 @@ SEG_HEADER = ["recording_id", "segment_id", "start_s", "end_s", "label", "walked
 EV_HEADER = ["recording_id", "t_s", "kind"]
 
 
+def oxford_step_times(stepcounter: Path) -> list[float]:
+    """Step times (s) of an Oxford walk: 0→1 transitions of either foot pad in stepcounter.csv.
+
+    Both feet can switch on in one row; each transition counts.
+    """
+    t_steps: list[float] = []
+    prev = None
+    with open(stepcounter) as fh:
+        for line in csv.reader(fh):
+            t, left, right = int(line[0]), int(line[1]), int(line[2])
+            if prev is not None:
+                n = int(prev[0] == 0 and left == 1) + int(prev[1] == 0 and right == 1)
+                t_steps += [t * 1e-9] * n
+            prev = (left, right)
+    return t_steps
+
+
 def oxford(shared: Path, out: Path) -> int:
     src = shared / "oxford-step-counter"
     _link(out, src)
@@ -69,17 +86,7 @@ def oxford(shared: Path, out: Path) -> int:
         if not (walk / "accelerometer.csv.gz").exists():
             continue
         rid = walk.name
-        t_steps = []
-        prev = None
-        with open(walk / "stepcounter.csv") as fh:
-            for line in csv.reader(fh):
-                t, left, right = int(line[0]), int(line[1]), int(line[2])
-                if prev is not None:
-                    if (prev[0] == 0 and left == 1) or (prev[1] == 0 and right == 1):
-                        # both feet can switch on in one row: count each transition
-                        n = int(prev[0] == 0 and left == 1) + int(prev[1] == 0 and right == 1)
-                        t_steps += [t * 1e-9] * n
-                prev = (left, right)
+        t_steps = oxford_step_times(walk / "stepcounter.csv")
         user, phone, position = (stats.get(rid, [rid, "", "", ""]) + ["", "", ""])[1:4]
         recs.append({"recording_id": rid, "path": f"raw/walks/{rid}/accelerometer.csv.gz", "delimiter": "comma",
                      "has_header": "no", "time_column": "0", "time_unit": "ns", "acc_columns": "2,3,4",
