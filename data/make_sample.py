@@ -8,7 +8,8 @@ Contents, with their sources:
   published, true steps recounted from the foot pads, the foot-pad events as ``events.csv`` rows;
 - ``st-har/``: three recordings per class of the STMicroelectronics HAR data set (BSD-3-Clause,
   github.com/STMicroelectronics/stm32ai-wiki, AI_resources/HAR/dataset);
-- ``synthetic/``: synthetic trunk-IMU walks with known step times and lengths
+- ``synthetic/``: synthetic trunk-IMU walks with known step times and lengths, two runs, one
+  unlabelled session of standing, walking and running (its truth in ``sessions/*_bouts.csv``)
   (``pipeline.synthetic.write_walks_folder``) and a synthetic 20-minute static IMU log with known
   white noise and random walk, quantised to integer counts like a real sensor.
 
@@ -99,7 +100,7 @@ def main(argv=None) -> int:
     shutil.copyfile(har / "LICENSE", out / "st-har" / "LICENSE")
 
     syn = out / "synthetic"
-    write_walks_folder(syn, n_walks=6, seed=7, n_subjects=2)
+    write_walks_folder(syn, n_walks=6, seed=7, n_subjects=2, n_runs=2, n_sessions=1)
     for r in _rows(syn / "recordings.csv"):
         r["path"] = f"synthetic/{r['path']}"
         recs.append(r)

@@ -37,6 +37,7 @@ Evaluation schemes (``scheme`` column):
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +46,6 @@ from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.ensemble import RandomForestClassifier
-from sklearn.metrics import accuracy_score, balanced_accuracy_score
 from sklearn.model_selection import LeaveOneGroupOut, StratifiedGroupKFold
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
@@ -79,6 +79,12 @@ class ClassifyParams:
     n_folds : folds of the recording-grouped k-fold (``recording_cv``, ``per_subject``).
     n_trees : trees of the random forest.
     seed : seed of every random generator (folds, random forest).
+    applied_model : the model whose ``applied`` predictions decide the motion mode of unlabelled
+        recordings (table ``motion_intervals``); empty = the first of ``models``.
+    pdr_modes : motion modes that enable PDR (4.4): in a recording without labels only the steps
+        inside intervals classified as one of these feed step counts, step-length models,
+        distances and tracks (table ``pdr_steps``).
+    merge_gap_s : accepted windows of one mode closer than this (s) form one interval.
     """
 
     models: tuple[str, ...] = MODELS
@@ -93,6 +99,9 @@ class ClassifyParams:
     n_folds: int = 5
     n_trees: int = 200
     seed: int = 0
+    applied_model: str = ""
+    pdr_modes: tuple[str, ...] = ("walking",)
+    merge_gap_s: float = 0.5
 
     def __post_init__(self) -> None:
         bad = [m for m in self.models if m not in MODELS]
@@ -115,6 +124,15 @@ class ClassifyParams:
             raise ValueError(f"n_folds must be an integer >= 2, got {self.n_folds!r}")
         if not (isinstance(self.n_trees, (int, np.integer)) and self.n_trees >= 1):
             raise ValueError(f"n_trees must be a positive integer, got {self.n_trees!r}")
+        if self.applied_model and self.applied_model not in self.models:
+            raise ValueError(f"applied_model must be one of models {self.models!r}, got {self.applied_model!r}")
+        if not (self.merge_gap_s >= 0):
+            raise ValueError(f"merge_gap_s must be >= 0 s, got {self.merge_gap_s!r}")
+
+    @property
+    def mode_model(self) -> str:
+        """The model that labels unlabelled recordings (``applied_model`` or the first model)."""
+        return self.applied_model or self.models[0]
 
 
 class GaussianBayes(ClassifierMixin, BaseEstimator):
@@ -335,7 +353,7 @@ def _folds(scheme: str, lab: pd.DataFrame, params: ClassifyParams):
         if n_rec < 2:
             return
         cv = StratifiedGroupKFold(n_splits=min(params.n_folds, n_rec), shuffle=True, random_state=params.seed)
-        for f, (tr, te) in enumerate(cv.split(idx, y, groups)):
+        for f, (tr, te) in enumerate(_quiet_split(cv, idx, y, groups)):
             yield f, tr, te
     elif scheme == "per_subject":
         if "subject" not in lab:
@@ -352,15 +370,26 @@ def _folds(scheme: str, lab: pd.DataFrame, params: ClassifyParams):
             ys = y[pos]
             k = min(params.n_folds, n_rec)
             cv = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=params.seed)
-            for tr, te in cv.split(pos, ys, groups):
+            for tr, te in _quiet_split(cv, pos, ys, groups):
                 yield f, pos[tr], pos[te]
                 f += 1
 
 
+def _quiet_split(cv, X, y, groups) -> list:
+    """The folds of ``cv``, without scikit-learn's warning that a class has fewer recordings than
+    folds (stratification is then best effort; every fold is still a valid grouped split)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="The least populated class in y has only")
+        return list(cv.split(X, y, groups))
+
+
 def _metrics(true: np.ndarray, pred: np.ndarray) -> tuple[float, float]:
+    """Accuracy and balanced accuracy (the mean over the true classes of each class's recall)."""
     if true.size == 0:
         return float("nan"), float("nan")
-    return float(accuracy_score(true, pred)), float(balanced_accuracy_score(true, pred))
+    hit = true == pred
+    recalls = [hit[true == c].mean() for c in np.unique(true)]
+    return float(hit.mean()), float(np.mean(recalls))
 
 
 def reject_table(pred: pd.DataFrame, thresholds) -> pd.DataFrame:
@@ -477,38 +506,3 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
             pred = pd.concat([pred, w[pred_cols]], ignore_index=True)
     return {"window_predictions": pred, "classifier_evaluation": pd.DataFrame(evals, columns=eval_cols),
             "reject_curve": curve}
-
-
-def walking_intervals(predictions: pd.DataFrame, label: str = "walking", model: str = "gauss_bayes",
-                      scheme: str = "applied", max_gap_s: float = 0.5) -> pd.DataFrame:
-    """Time intervals classified as ``label`` (accepted windows only), merged per recording (4.4).
-
-    Parameters
-    ----------
-    predictions : ``window_predictions`` rows (recording_id, window_start_s, window_end_s, model,
-        scheme, predicted_label, rejected).
-    label : the motion mode to keep (walking enables PDR).
-    model, scheme : which predictions to use.
-    max_gap_s : windows closer than this (s) are merged into one interval.
-
-    Returns
-    -------
-    DataFrame recording_id, start_s, end_s (s, recording clock), n_windows.
-    """
-    cols = ["recording_id", "start_s", "end_s", "n_windows"]
-    p = predictions[(predictions["model"] == model) & (predictions["scheme"] == scheme)
-                    & (predictions["predicted_label"] == label) & ~predictions["rejected"].astype(bool)]
-    rows = []
-    for rid, g in p.sort_values(["recording_id", "window_start_s"]).groupby("recording_id", sort=True):
-        cur = None
-        for s, e in zip(g["window_start_s"].to_numpy(float), g["window_end_s"].to_numpy(float)):
-            if cur is not None and s <= cur[1] + max_gap_s:
-                cur[1] = max(cur[1], e)
-                cur[2] += 1
-            else:
-                if cur is not None:
-                    rows.append((rid, *cur))
-                cur = [s, e, 1]
-        if cur is not None:
-            rows.append((rid, *cur))
-    return pd.DataFrame(rows, columns=cols)

@@ -7,6 +7,7 @@ are registered here with a number of the same kind, and everything runs in numbe
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 from typing import Callable
 
@@ -43,7 +44,8 @@ SCHEMAS: dict[str, dict[str, str]] = {
                      "median_position_error_m": "double", "p95_position_error_m": "double",
                      "median_relative_error_pct": "double", "p95_relative_error_pct": "double",
                      "median_heading_error_deg": "double", "p95_heading_error_deg": "double"},
-    "window_predictions": {"recording_id": "varchar", "window_start_s": "double", "model": "varchar",
+    "window_predictions": {"recording_id": "varchar", "window_start_s": "double", "window_end_s": "double",
+                           "model": "varchar",
                            "scheme": "varchar", "true_label": "varchar", "predicted_label": "varchar",
                            "posterior": "double", "rejected": "boolean"},
     "classifier_evaluation": {"model": "varchar", "scheme": "varchar", "accuracy": "double",
@@ -111,11 +113,31 @@ def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
         dbm.create_from_frame(con, table, df)
 
 
-#: number -> (name, function); run between the SQL files of neighbouring numbers.
+#: number -> (name, function); run between the SQL files of neighbouring numbers. Classification
+#: comes first: the motion modes decide which steps of an unlabelled recording feed PDR (4.4).
 PYTHON_STAGES: dict[int, tuple[str, Callable]] = {
-    65: ("classify", _stage_classify),
+    5: ("classify", _stage_classify),
     90: ("simulate", _stage_simulate),
 }
+
+
+def stage_params(config: Config) -> dict:
+    """Values of the ``$name`` parameters the SQL stage files may use, from the configuration."""
+    return {
+        "model": config.classify.mode_model,          # [classify] applied_model
+        "pdr_modes": list(config.classify.pdr_modes),  # [classify] pdr_modes
+        "merge_gap_s": config.classify.merge_gap_s,    # [classify] merge_gap_s, s
+    }
+
+
+def _params_for(sql: str, params: dict) -> dict:
+    """The subset of ``params`` that ``sql`` names as ``$name`` (comments ignored): DuckDB refuses extras."""
+    code = "\n".join(line.split("--", 1)[0] for line in sql.splitlines())
+    used = set(re.findall(r"\$([A-Za-z_]\w*)", code))
+    missing = used - params.keys()
+    if missing:
+        raise KeyError(f"SQL stage uses unknown parameters: {sorted(missing)}")
+    return {k: v for k, v in params.items() if k in used}
 
 
 def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
@@ -125,9 +147,11 @@ def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
         if table in dbm.table_names(con):
             ensure_columns(con, table)
     stages: list[tuple[int, str, Callable[[], int | None]]] = []
+    params = stage_params(config)
     for name, path in dbm.stage_files():
         number = int(path.name[:3])
-        stages.append((number, name, lambda name=name, path=path: dbm.run_stage(con, name, path)))
+        used = _params_for(dbm.read_sql(path), params)
+        stages.append((number, name, lambda name=name, path=path, used=used: dbm.run_stage(con, name, path, used)))
     for number, (name, func) in PYTHON_STAGES.items():
         stages.append((number, name, lambda func=func: func(con, config, out_dir)))
     done = []

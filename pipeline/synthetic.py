@@ -14,7 +14,11 @@ heading ψ(t), which changes during an optional turn in the middle of the walk (
 bump); the gyro measures that yaw rate in the body frame. A sensor scale factor and local gravity
 other than 9.80665 m/s² can be set to exercise the crossing-level calibration.
 
-`synthetic_walk` is pure numpy; `write_walks_folder` writes a data folder (raw CSVs + manifest).
+A *session* (`synthetic_session`) strings bouts of standing, walking and running together in one
+recording without labels, so that the classifier has to find the walking (4.4) before PDR.
+
+`synthetic_walk` and `synthetic_session` are pure numpy; `write_walks_folder` writes a data
+folder (raw CSVs + manifest).
 """
 from __future__ import annotations
 
@@ -157,6 +161,100 @@ def synthetic_walk(
     }
 
 
+#: mode -> (cadence, Hz; step length, m) of the bouts of a synthetic session. The running step
+#: length with the default model (K = 0.5, q = 1/4) means a peak-to-peak amplitude of ~10 m/s².
+BOUT_GAITS = {"walking": (1.8, 0.70), "running": (2.7, 0.90)}
+
+
+def synthetic_session(
+    bouts,
+    fs_hz: float = 100.0,
+    noise_std: float = 0.05,
+    seed: int = 0,
+    tilt_rad: tuple[float, float] = (0.1, -0.05),
+    model_K: float = 0.5,
+    model_q: float = 0.25,
+    forward_ratio: float = 0.25,
+    gyro_noise_std: float = 0.002,
+) -> dict:
+    """One recording made of bouts of standing, walking and running, with the truth of each bout.
+
+    Parameters
+    ----------
+    bouts : sequence of (mode, amount): ``("stationary", seconds)``, ``("walking", n_steps)`` or
+        ``("running", n_steps)``; cadence and step length of a gait bout from ``BOUT_GAITS`` with
+        a 2 % / 3 % step-to-step spread. The sensor keeps one tilt; the heading does not change.
+    fs_hz : sampling rate, Hz
+    noise_std : white noise on each acceleration axis, m/s²
+    seed : seed of every random choice
+    tilt_rad : constant (roll, pitch) of the sensor, rad
+    model_K, model_q, forward_ratio : see :func:`synthetic_walk`
+    gyro_noise_std : white noise on each gyro axis, rad/s
+
+    Returns
+    -------
+    dict with t_s (n,) s; acc (n, 3) m/s²; gyro (n, 3) rad/s; bouts (DataFrame: mode, start_s,
+    end_s (s), n_steps, distance_m (m)); step_starts_s (m,) s; step_modes (m,) the bout mode of
+    each step; step_lengths_m (m,) m.
+    """
+    rng = np.random.default_rng(seed)
+    t0 = 0.0
+    ts, accs, gyros, rows, starts, modes, lengths = [], [], [], [], [], [], []
+    R_tilt = _rot_y(tilt_rad[1]) @ _rot_x(tilt_rad[0])
+    for mode, amount in bouts:
+        if mode == "stationary":
+            n = int(round(float(amount) * fs_hz))
+            if n < 1:
+                raise ValueError(f"a stationary bout needs a positive duration, got {amount!r}")
+            t = t0 + np.arange(n) / fs_hz
+            acc = np.tile(np.array([0.0, 0.0, G0]) @ R_tilt, (n, 1))
+            gyro = np.zeros((n, 3))
+            end = t0 + n / fs_hz
+            rows.append((mode, t0, end, 0, 0.0))
+        elif mode in BOUT_GAITS:
+            cadence, length = BOUT_GAITS[mode]
+            k = int(amount)
+            lens = length * (1 + 0.03 * rng.standard_normal(k))
+            w = synthetic_walk(n_steps=k, step_freq_hz=cadence * (1 + 0.02 * rng.standard_normal(k)),
+                               step_lengths_m=lens, fs_hz=fs_hz, tilt_rad=tilt_rad, standing_s=0.0,
+                               model_K=model_K, model_q=model_q, forward_ratio=forward_ratio, t0_s=t0)
+            end = w["walk_end_s"]
+            keep = w["t_s"] < end  # half-open bouts: the next one starts at `end`
+            t, acc, gyro = w["t_s"][keep], w["acc"][keep], w["gyro"][keep]
+            rows.append((mode, t0, end, k, float(lens.sum())))
+            starts.append(w["step_starts_s"])
+            modes += [mode] * k
+            lengths.append(lens)
+        else:
+            raise ValueError(f"bout mode must be 'stationary' or one of {sorted(BOUT_GAITS)}, got {mode!r}")
+        ts.append(t)
+        accs.append(acc)
+        gyros.append(gyro)
+        t0 = end
+    if not ts:
+        raise ValueError("a session needs at least one bout")
+    acc = np.concatenate(accs)
+    gyro = np.concatenate(gyros)
+    if noise_std > 0:
+        acc = acc + rng.normal(0.0, noise_std, acc.shape)
+    if gyro_noise_std > 0:
+        gyro = gyro + rng.normal(0.0, gyro_noise_std, gyro.shape)
+    return {
+        "t_s": np.concatenate(ts),
+        "acc": acc,
+        "gyro": gyro,
+        "bouts": pd.DataFrame(rows, columns=["mode", "start_s", "end_s", "n_steps", "distance_m"]),
+        "step_starts_s": np.concatenate(starts) if starts else np.zeros(0),
+        "step_modes": np.array(modes, dtype=object),
+        "step_lengths_m": np.concatenate(lengths) if lengths else np.zeros(0),
+    }
+
+
+def _imu_frame(t, acc, gyro) -> pd.DataFrame:
+    return pd.DataFrame({"t_s": t, "ax": acc[:, 0], "ay": acc[:, 1], "az": acc[:, 2],
+                         "gx": gyro[:, 0], "gy": gyro[:, 1], "gz": gyro[:, 2]})
+
+
 RECORDING_COLUMNS = (
     "recording_id", "path", "time_column", "time_unit", "acc_columns", "acc_unit", "gyro_columns",
     "gyro_unit", "subject", "placement", "activity", "walked_distance_m", "true_steps",
@@ -175,6 +273,8 @@ def write_walks_folder(
     model_q: float = 0.25,
     forward_ratio: float = 0.25,
     standing_s: float = 3.0,
+    n_runs: int = 0,
+    n_sessions: int = 0,
 ) -> dict:
     """Write a data folder of synthetic walks with ground truth.
 
@@ -190,13 +290,19 @@ def write_walks_folder(
     n_walks, seed, n_subjects : how many walks, the seed of every random choice, subjects (one
         calibration group each)
     fs_hz, noise_std, model_K, model_q, forward_ratio, standing_s : see :func:`synthetic_walk`
+    n_runs : labelled running recordings (standing, 40–60 running steps, standing; activity
+        ``running``, true_steps known, no distance so they do not calibrate walking models)
+    n_sessions : unlabelled sessions (:func:`synthetic_session`: standing, walking, standing,
+        running, standing, walking, standing; no activity, no segments), written as
+        ``sessions/<id>.csv`` with their truth in ``sessions/<id>_bouts.csv``
 
     Returns
     -------
-    dict: recordings, segments, events as DataFrames (what was written).
+    dict: recordings, segments, events as DataFrames (what was written) and sessions
+    (recording_id -> the bouts DataFrame of :func:`synthetic_session`).
     """
-    if n_walks < 1 or n_subjects < 1:
-        raise ValueError("n_walks and n_subjects must be >= 1")
+    if n_walks < 1 or n_subjects < 1 or n_runs < 0 or n_sessions < 0:
+        raise ValueError("n_walks and n_subjects must be >= 1, n_runs and n_sessions >= 0")
     out = Path(out_dir)
     (out / "walks").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -215,10 +321,8 @@ def write_walks_folder(
             turn_deg=180.0 if i % 2 == 1 else 0.0, standing_s=standing_s, model_K=model_K,
             model_q=model_q, forward_ratio=forward_ratio, gyro_noise_std=0.002,
         )
-        df = pd.DataFrame({"t_s": w["t_s"], "ax": w["acc"][:, 0], "ay": w["acc"][:, 1], "az": w["acc"][:, 2],
-                           "gx": w["gyro"][:, 0], "gy": w["gyro"][:, 1], "gz": w["gyro"][:, 2]})
         rel = f"walks/{rid}.csv"
-        df.to_csv(out / rel, index=False, float_format="%.6f")
+        _imu_frame(w["t_s"], w["acc"], w["gyro"]).to_csv(out / rel, index=False, float_format="%.6f")
         recs.append((rid, rel, "t_s", "s", "ax,ay,az", "m/s^2", "gx,gy,gz", "rad/s", subject, "lower_back",
                      "walking", round(w["walked_distance_m"], 4), w["true_steps"], subject, "walk"))
         t_first, t_last = float(w["t_s"][0]), float(w["t_s"][-1])
@@ -228,11 +332,42 @@ def write_walks_folder(
             (rid, "standing_after", w["walk_end_s"], t_last, "stationary", None, 0),
         ]
         evs += [(rid, round(float(s), 6), "step") for s in w["step_starts_s"]]
+    sessions = {}
+    plans = [("run", i, [("stationary", standing_s), ("running", int(rng.integers(40, 60))), ("stationary", standing_s)])
+             for i in range(n_runs)]
+    plans += [("session", i, [("stationary", 8.0), ("walking", int(rng.integers(25, 35))), ("stationary", 6.0),
+                              ("running", int(rng.integers(25, 35))), ("stationary", 6.0),
+                              ("walking", int(rng.integers(20, 30))), ("stationary", 8.0)])
+              for i in range(n_sessions)]
+    for kind, i, bouts in plans:
+        subject = f"synth{i % n_subjects + 1}"
+        rid = f"{subject}_{kind}{i + 1:02d}"
+        w = synthetic_session(bouts, fs_hz=fs_hz, noise_std=noise_std, seed=int(rng.integers(2**31)),
+                              tilt_rad=(float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
+                              model_K=model_K, model_q=model_q, forward_ratio=forward_ratio)
+        folder = "walks" if kind == "run" else "sessions"
+        (out / folder).mkdir(exist_ok=True)
+        rel = f"{folder}/{rid}.csv"
+        _imu_frame(w["t_s"], w["acc"], w["gyro"]).to_csv(out / rel, index=False, float_format="%.6f")
+        evs += [(rid, round(float(s), 6), "step") for s in w["step_starts_s"]]
+        b = w["bouts"]
+        if kind == "run":
+            n_run = int(b["n_steps"].sum())
+            recs.append((rid, rel, "t_s", "s", "ax,ay,az", "m/s^2", "gx,gy,gz", "rad/s", subject, "lower_back",
+                         "running", None, n_run, subject, "walk"))
+            segs += [(rid, f"{m}_{j}" if m == "stationary" else m, st, en, m, None, int(n))
+                     for j, (m, st, en, n) in enumerate(b[["mode", "start_s", "end_s", "n_steps"]].itertuples(index=False))]
+        else:
+            recs.append((rid, rel, "t_s", "s", "ax,ay,az", "m/s^2", "gx,gy,gz", "rad/s", subject, "lower_back",
+                         None, None, None, subject, None))
+            b.to_csv(out / "sessions" / f"{rid}_bouts.csv", index=False, float_format="%.6f")
+            sessions[rid] = b
     recordings = pd.DataFrame(recs, columns=list(RECORDING_COLUMNS))
+    recordings["true_steps"] = recordings["true_steps"].astype("Int64")  # whole numbers, empty when unknown
     segments = pd.DataFrame(segs, columns=["recording_id", "segment_id", "start_s", "end_s", "label",
                                            "walked_distance_m", "true_steps"])
     events = pd.DataFrame(evs, columns=["recording_id", "t_s", "kind"])
     recordings.to_csv(out / "recordings.csv", index=False)
     segments.to_csv(out / "segments.csv", index=False)
     events.to_csv(out / "events.csv", index=False)
-    return {"recordings": recordings, "segments": segments, "events": events}
+    return {"recordings": recordings, "segments": segments, "events": events, "sessions": sessions}

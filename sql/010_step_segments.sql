@@ -1,8 +1,9 @@
 -- Each detected step assigned to the segment that holds its midpoint (start_s <= mid < end_s):
 -- the segment where most of the step happens, whatever point of the gait cycle the detector's
--- step start corresponds to. Times are on the recording's own clock, in s.
+-- step start corresponds to. Times are on the recording's own clock, in s. The steps are those
+-- of pdr_steps: in a recording without labels, the steps in walking intervals (4.4).
 with steps_in as (
-    select * from steps
+    select * from pdr_steps
 ),
 segs as (
     select recording_id, segment_id, start_s, end_s, label, walked_distance_m, true_steps

@@ -1,7 +1,8 @@
 -- PDR track of every recording with a gyro (eq. 19): x_k = x_{k-1} + Δs_k cos ψ̄_k,
 -- y_k = y_{k-1} + Δs_k sin ψ̄_k, from x0_m, y0_m. Δs_k = K·p^q of the best leave-one-out model
 -- (rank 1) of the recording's calibration group, or of the best model over all groups when the
--- recording's group has none. ψ̄_k (rad) is the step-averaged heading of eq. 18 (steps.heading_rad).
+-- recording's group has none. Only the steps of pdr_steps (walking, 4.4) move the track.
+-- ψ̄_k (rad) is the step-averaged heading of eq. 18 (steps.heading_rad).
 with recs as (
     select recording_id, coalesce(calibration_group, 'all') as calibration_group,
            coalesce(x0_m, 0) as x0_m, coalesce(y0_m, 0) as y0_m
@@ -33,7 +34,7 @@ step_lengths as (
         s.recording_id, s.step_index, s.t_start_s, s.t_end_s, s.heading_rad, m.x0_m, m.y0_m, m.pattern, m.q,
         m.K * pow(case m.pattern when 'p1' then s.p1 when 'p2' then s.p2 when 'p3' then s.p3
                                  when 'p4' then s.p4 when 'p5' then s.p5 else s.p6 end, m.q) as step_length_m  -- eq. 13
-    from steps s
+    from pdr_steps s
     join model m using (recording_id)
     where s.heading_rad is not null
 ),

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -190,16 +192,75 @@ def test_st_har_subset_recording_grouped_cv():
     assert ev["balanced_accuracy"] > 0.8
 
 
-def test_walking_intervals_merge_accepted_walking_windows():
-    from pipeline.classify import walking_intervals
+def _stage_db(predictions: pd.DataFrame, steps: pd.DataFrame, activity: dict, labelled_segments=()):
+    import duckdb
 
-    p = pd.DataFrame({"recording_id": "r", "model": "gauss_bayes", "scheme": "applied",
-                      "window_start_s": [0.0, 5.0, 10.0, 15.0, 20.0, 25.0],
-                      "window_end_s": [5.0, 10.0, 15.0, 20.0, 25.0, 30.0],
-                      "predicted_label": ["walking", "walking", "stationary", "walking", "walking", "walking"],
-                      "rejected": [False, False, False, False, True, False]})
-    iv = walking_intervals(p)
-    assert iv[["start_s", "end_s", "n_windows"]].values.tolist() == [[0.0, 10.0, 2], [15.0, 20.0, 1], [25.0, 30.0, 1]]
+    con = duckdb.connect()
+    rec = pd.DataFrame({"recording_id": list(activity), "status": "ok", "activity": list(activity.values())})
+    for name, df in (("recordings", rec), ("window_predictions", predictions), ("steps", steps)):
+        con.register("t", df)
+        con.execute(f"create table {name} as select * from t")
+        con.unregister("t")
+    con.execute("create table segments (recording_id varchar, segment_id varchar, start_s double, end_s double, "
+                "label varchar)")
+    for r in labelled_segments:
+        con.execute("insert into segments values (?, 's', 0, 100, 'walking')", [r])
+    return con
+
+
+def _applied(rid, labels, rejected=None, model="gauss_bayes"):
+    n = len(labels)
+    return pd.DataFrame({"recording_id": rid, "model": model, "scheme": "applied",
+                         "window_start_s": 5.0 * np.arange(n), "window_end_s": 5.0 * np.arange(1, n + 1),
+                         "predicted_label": labels, "posterior": 0.99,
+                         "rejected": rejected if rejected is not None else [False] * n})
+
+
+def test_motion_intervals_merge_runs_and_rejected_windows_break_them():
+    from pipeline.config import load_config
+    from pipeline.set_stages import run_stages
+
+    p = pd.concat([
+        _applied("u", ["walking", "walking", "stationary", "walking", "walking", "walking"],
+                 [False, False, False, False, True, False]),
+        _applied("u", ["running"] * 6, model="lda"),             # another model: ignored
+        _applied("labelled", ["walking"] * 6),                   # has an activity: no intervals
+    ], ignore_index=True)
+    steps = pd.DataFrame({"recording_id": "u", "step_index": np.arange(3), "t_start_s": [1.0, 12.0, 21.0],
+                          "t_end_s": [1.5, 12.5, 21.5]})
+    con = _stage_db(p, steps, {"u": None, "labelled": "walking"})
+    run_stages(con, load_config(), Path("."), only=("motion_intervals",))
+    iv = con.execute("select label, start_s, end_s, n_windows from motion_intervals order by start_s").fetchall()
+    assert iv == [("walking", 0.0, 10.0, 2), ("stationary", 10.0, 15.0, 1), ("walking", 15.0, 20.0, 1),
+                  ("walking", 25.0, 30.0, 1)]
+    cfg = load_config(overrides={"classify": {"applied_model": "lda"}})
+    run_stages(con, cfg, Path("."), only=("motion_intervals",))
+    assert con.execute("select label, start_s, end_s from motion_intervals").fetchall() == [("running", 0.0, 30.0)]
+
+
+def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
+    from pipeline.config import load_config
+    from pipeline.set_stages import run_stages
+
+    p = pd.concat([_applied("u", ["stationary", "walking", "running", "walking"]),
+                   _applied("seg", ["stationary"] * 4), _applied("act", ["stationary"] * 4)], ignore_index=True)
+    mids = np.arange(0.5, 20.0, 1.0)  # one step a second over 20 s in every recording
+    steps = pd.concat([pd.DataFrame({"recording_id": r, "step_index": np.arange(mids.size),
+                                     "t_start_s": mids - 0.25, "t_end_s": mids + 0.25})
+                       for r in ("u", "seg", "act", "none")], ignore_index=True)
+    con = _stage_db(p, steps, {"u": None, "seg": None, "act": "walking", "none": None}, labelled_segments=("seg",))
+    con.execute("delete from window_predictions where recording_id = 'none'")
+    run_stages(con, load_config(), Path("."), only=("motion_intervals", "pdr_steps"))
+    got = dict(con.execute("select recording_id, count(*) from pdr_steps group by all").fetchall())
+    # u: walking in [5, 10) and [15, 20): 10 steps; the others keep all 20
+    assert got == {"u": 10, "seg": 20, "act": 20, "none": 20}
+    src = dict(con.execute("select recording_id, any_value(mode_source) from pdr_steps group by all").fetchall())
+    assert src == {"u": "classifier", "seg": "labels", "act": "labels", "none": "unclassified"}
+    kept = con.execute("select (t_start_s + t_end_s) / 2 from pdr_steps where recording_id = 'u'").fetchall()
+    assert all(5 <= m < 10 or 15 <= m < 20 for (m,) in kept)
+    run_stages(con, load_config(overrides={"classify": {"pdr_modes": ["walking", "running"]}}), Path("."),
+               only=("motion_intervals", "pdr_steps"))
+    assert con.execute("select count(*) from pdr_steps where recording_id = 'u'").fetchall()[0][0] == 15
 
 
 def test_report_renders_tables_figures_and_no_data(tmp_path):
@@ -221,6 +282,9 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
         con.unregister("t")
     con.execute("""create table confusion as select model, scheme, true_label, predicted_label, count(*) as n
                    from window_predictions where true_label is not null and not rejected group by all""")
+    con.execute("""create table recordings as select distinct recording_id,
+                   case when recording_id = 'new_walk' then null else 'walking' end as activity from window_features""")
+    con.execute("create table segments (recording_id varchar, label varchar)")
     md = render(con, tmp_path)
     for text in ("## Evaluation", "wins with balanced accuracy", "gauss\\_bayes — loso", "figures/classify_fig12_lda.png",
                  "new\\_walk"):
@@ -230,3 +294,18 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
         assert (tmp_path / "figures" / png).stat().st_size > 1000
     empty = render(duckdb.connect(), tmp_path / "empty")
     assert "No data" in empty and "table `confusion` is missing" in empty
+
+
+@pytest.mark.filterwarnings("ignore:y_pred contains classes not in y_true")
+def test_metrics_match_scikit_learn(rng):
+    from sklearn.metrics import accuracy_score, balanced_accuracy_score
+
+    from pipeline.classify import _metrics
+
+    for _ in range(20):
+        t = rng.choice(["a", "b", "c"], size=50, p=[0.6, 0.3, 0.1])
+        p = np.where(rng.random(50) < 0.7, t, rng.choice(["a", "b", "c", "d"], size=50))
+        acc, bal = _metrics(t, p)
+        assert acc == pytest.approx(accuracy_score(t, p))
+        assert bal == pytest.approx(balanced_accuracy_score(t, p))
+    assert _metrics(np.array(["a", "a"]), np.array(["a", "b"])) == (0.5, 0.5)  # one class: no warning, no error

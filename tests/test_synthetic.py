@@ -116,3 +116,54 @@ def test_bad_arguments_raise():
         synthetic_walk(step_lengths_m=3.0)  # amplitude above 2 g
     with pytest.raises(ValueError):
         write_walks_folder("/tmp/unused", n_walks=0)
+
+
+def test_session_truth_and_bad_bouts():
+    from pipeline.synthetic import BOUT_GAITS, synthetic_session
+
+    s = synthetic_session([("stationary", 2.0), ("walking", 10), ("running", 8), ("stationary", 1.5)], fs_hz=50.0)
+    b = s["bouts"]
+    assert b["mode"].tolist() == ["stationary", "walking", "running", "stationary"]
+    assert np.allclose(b["start_s"].to_numpy()[1:], b["end_s"].to_numpy()[:-1])  # bouts are contiguous
+    assert np.all(np.diff(s["t_s"]) > 0)
+    assert s["step_starts_s"].size == 18 and list(s["step_modes"]).count("running") == 8
+    walk = b.iloc[1]
+    assert walk.end_s - walk.start_s == pytest.approx(10 / BOUT_GAITS["walking"][0], rel=0.05)
+    with pytest.raises(ValueError):
+        synthetic_session([("swimming", 3)])
+    with pytest.raises(ValueError):
+        synthetic_session([])
+
+
+def test_unlabelled_session_feeds_only_its_walking_to_pdr(tmp_path):
+    """4.4 end to end: the classifier, trained on the labelled walks, runs and standing, finds the
+    walking bouts of an unlabelled session; its running steps are detected but left out of PDR."""
+    import duckdb
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    data = tmp_path / "synth"
+    truth = write_walks_folder(data, n_walks=4, seed=5, n_subjects=1, fs_hz=50.0, n_runs=2, n_sessions=1)
+    (rid, bouts), = truth["sessions"].items()
+    res = CliRunner().invoke(app, ["run", str(data), "--out", str(tmp_path / "out"), "-q"])
+    assert res.exit_code == 0, res.output
+    con = duckdb.connect(str(tmp_path / "out" / "results.duckdb"), read_only=True)
+    n_all = con.execute("select count(*) from steps where recording_id = ?", [rid]).fetchall()[0][0]
+    used = con.execute("select (t_start_s + t_end_s) / 2, mode_source from pdr_steps where recording_id = ?",
+                       [rid]).fetchall()
+    track = con.execute("select sum(step_length_m) from trajectory where recording_id = ?", [rid]).fetchall()[0][0]
+    modes = con.execute("select distinct label from motion_intervals where recording_id = ?", [rid]).fetchall()
+    con.close()
+    walking = bouts[bouts["mode"] == "walking"]
+    n_walk, n_run = int(walking["n_steps"].sum()), int(bouts.loc[bouts["mode"] == "running", "n_steps"].sum())
+    assert {m for (m,) in modes} >= {"walking", "running", "stationary"}
+    assert abs(n_all - (n_walk + n_run)) <= 2          # every step is detected ...
+    assert abs(len(used) - n_walk) <= 2                # ... but only the walking ones feed PDR
+    assert {s for _, s in used} == {"classifier"}
+    run_bout = bouts[bouts["mode"] == "running"].iloc[0]
+    assert sum(run_bout.start_s + 0.5 <= m < run_bout.end_s - 0.5 for m, _ in used) == 0
+    # the track is as long as the walking, not the walking plus the running
+    assert track == pytest.approx(float(walking["distance_m"].sum()), rel=0.05)
+    page = (tmp_path / "out" / "steps.md").read_text()
+    assert "Walking in recordings without labels" in page and f"walking_{rid}.png" in page

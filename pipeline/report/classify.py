@@ -208,11 +208,19 @@ def _timeline_section(con, fig_dir: Path) -> str:
     head = "## Motion modes of unlabelled recordings"
     if not table_exists(con, "window_predictions"):
         return f"{head}\n\nNo data: the table `window_predictions` is missing.\n"
-    wp = query_frame(con, "select * from window_predictions where scheme = 'applied'")
+    # windows of the recordings without labels (a labelled recording's straddling windows are
+    # predicted too, but its segments already say what it is)
+    wp = query_frame(con, """
+        select p.* from window_predictions p
+        join recordings r using (recording_id)
+        where p.scheme = 'applied' and r.activity is null
+          and not exists (select 1 from segments g where g.recording_id = p.recording_id and g.label is not null)""")
     if wp.empty:
-        return f"{head}\n\nNo unlabelled windows to classify.\n"
+        return f"{head}\n\nNo recording without labels to classify.\n"
     models = list(dict.fromkeys(wp["model"]))
-    model = "gauss_bayes" if "gauss_bayes" in models else models[0]
+    used = (query_frame(con, "select distinct model from motion_intervals")["model"].tolist()
+            if table_exists(con, "motion_intervals") else [])
+    model = used[0] if used and used[0] in models else ("gauss_bayes" if "gauss_bayes" in models else models[0])
     wp = wp[wp["model"] == model].copy()
     if "window_end_s" not in wp:
         wp["window_end_s"] = np.nan

@@ -99,6 +99,76 @@ def _fig5(con, figs: Path) -> list[str]:
     return out
 
 
+MODE_COLORS = {"walking": "tab:green", "running": "tab:orange", "stationary": "tab:blue"}
+
+
+def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
+    """Steps kept for PDR in recordings without labels (4.4): table and norm-with-modes figures."""
+    from pipeline.signal.preprocess import preprocess
+    from pipeline.warehouse import read_samples
+
+    head = ["## Walking in recordings without labels (4.4)\n"]
+    if not (_has_rows(con, "pdr_steps") or _has_rows(con, "motion_intervals")):
+        return head + ["Every recording with steps has labels (activity or segments), so all its steps are used.\n"]
+    summary = _df(con, """
+        with unl as (
+            select distinct recording_id from motion_intervals
+            union select distinct recording_id from pdr_steps where mode_source <> 'labels'
+        ),
+        det as (select recording_id, count(*) as detected_steps from steps group by recording_id),
+        used as (select recording_id, any_value(mode_source) as mode_source, count(*) as pdr_steps
+                 from pdr_steps group by recording_id),
+        modes as (select recording_id, label, sum(end_s - start_s) as s from motion_intervals group by all)
+        select u.recording_id, coalesce(used.mode_source, 'classifier') as mode_source,
+               coalesce(det.detected_steps, 0) as detected_steps, coalesce(used.pdr_steps, 0) as pdr_steps,
+               (select sum(s) from modes m where m.recording_id = u.recording_id and m.label = 'walking') as walking_s,
+               (select string_agg(label || ' ' || round(s, 1) || ' s', ', ' order by label) from modes m
+                 where m.recording_id = u.recording_id) as modes
+        from unl u left join det using (recording_id) left join used using (recording_id)
+        order by u.recording_id""")
+    if summary.empty:
+        return head + ["Every recording with steps has labels (activity or segments), so all its steps are used.\n"]
+    lines = head + [
+        "A recording without labels is classified window by window (classify.md); only its steps whose "
+        "midpoint lies in an interval of a PDR mode (`[classify] pdr_modes`, default walking) feed the "
+        "step counts, step-length models, distances and tracks (table `pdr_steps`). `unclassified` "
+        "means nothing was labelled to train on, so every step is kept.\n",
+        md_table(summary)]
+    for rid in summary["recording_id"].iloc[:N_SAMPLE_RECORDINGS]:
+        try:
+            smp = read_samples(out_dir, rid)
+            pre = preprocess(smp["t_s"].to_numpy(), smp[["ax", "ay", "az"]].to_numpy(), None)
+        except Exception as exc:  # a missing warehouse file must not break the page
+            lines.append(f"Could not plot {md_escape(rid)}: {md_escape(exc)}.\n")
+            continue
+        iv = con.execute("select label, start_s, end_s from motion_intervals where recording_id = ?", [rid]).fetchdf()
+        st = con.execute("select t_start_s from steps where recording_id = ? order by t_start_s", [rid]).fetchdf()
+        kept = set(con.execute("select t_start_s from pdr_steps where recording_id = ?", [rid]).fetchdf()["t_start_s"])
+        fig, ax = plt.subplots(figsize=(10, 3.2))
+        for lab, a, b in iv.itertuples(index=False):
+            ax.axvspan(a, b, color=MODE_COLORS.get(lab, "tab:gray"), alpha=0.15, lw=0)
+        ax.plot(pre.t_s, pre.norm, lw=0.6, color="k", label="acceleration norm (eq. 6)")
+        t = st["t_start_s"].to_numpy(float)
+        used = np.array([x in kept for x in t], dtype=bool)
+        y = np.interp(t, pre.t_s, pre.norm)
+        ax.plot(t[used], y[used], "v", color="tab:green", ms=4, label="step used for PDR")
+        ax.plot(t[~used], y[~used], "x", color="tab:red", ms=4, label="step left out (not walking)")
+        handles, labels = ax.get_legend_handles_labels()
+        for lab in sorted(set(iv["label"])):
+            handles.append(plt.Rectangle((0, 0), 1, 1, color=MODE_COLORS.get(lab, "tab:gray"), alpha=0.3))
+            labels.append(f"classified {lab}")
+        ax.legend(handles, labels, loc="upper right", fontsize=7, ncol=2)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("norm [m/s²]")
+        ax.set_title(f"Motion modes and steps used for PDR: {rid}")
+        fig.tight_layout()
+        name = f"walking_{safe_name(rid)}.png"
+        fig.savefig(figs / name, dpi=100)
+        plt.close(fig)
+        lines.append(f"![walking intervals, {md_escape(rid)}](figures/{name})\n")
+    return lines
+
+
 def render(con, out_dir: Path) -> str:
     """Render OUT/steps.md from results.duckdb; returns the markdown text.
 
@@ -121,6 +191,8 @@ def render(con, out_dir: Path) -> str:
         md += _fig4(con, out_dir, figs)
     else:
         md.append("No data: the `steps` table is missing or empty.\n")
+
+    md += _walking_section(con, out_dir, figs)
 
     md.append("## Step-count errors\n")
     if _has_rows(con, "step_count_errors"):
