@@ -22,6 +22,33 @@ def _segments_frame(spec: RecordingSpec) -> pd.DataFrame:
                         columns=["start_s", "end_s", "label"])
 
 
+def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.DataFrame:
+    """Share of the raw samples missing (dropped packets) in each segment, or the whole recording.
+
+    Parameters
+    ----------
+    t_s : (n,) raw time stamps, s
+    fs_hz : the rate estimated from the stamps, Hz
+    spec : the recording's manifest row (segments; none = one segment ``all``)
+
+    Returns
+    -------
+    DataFrame segment_id, n_samples, expected_samples ((end − start) · fs), missing_fraction
+    (1 − n / expected, clipped to [0, 1]).
+    """
+    t = np.asarray(t_s, float)
+    segs = [(s.segment_id, s.start_s, s.end_s) for s in spec.segments if s.start_s is not None and s.end_s is not None]
+    if not spec.segments:
+        segs = [("all", float(t[0]), float(t[-1]) + 1.0 / fs_hz)]
+    rows = []
+    for sid, a, b in segs:
+        n = int(np.count_nonzero((t >= a) & (t < b)))
+        expected = max((b - a) * fs_hz, 1.0)
+        rows.append({"segment_id": sid, "n_samples": n, "expected_samples": expected,
+                     "missing_fraction": float(np.clip(1.0 - n / expected, 0.0, 1.0))})
+    return pd.DataFrame(rows, columns=["segment_id", "n_samples", "expected_samples", "missing_fraction"])
+
+
 def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None, fs_hz: float,
                       spec: RecordingSpec, config: Config) -> tuple[dict[str, pd.DataFrame], list[str]]:
     """Run the numeric stages on one recording.
@@ -51,6 +78,7 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         pre.t_s, pre.norm, pre.fs_hz, config.windows, gyro_norm=gyro_norm, piece=pre.piece,
         segments=_segments_frame(spec), activity=spec.activity)
 
+    tables["segment_quality"] = segment_quality(t_s, fs_hz, spec)
     if spec.purpose != "static":
         tables.update(_steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings))
 
@@ -63,7 +91,7 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
 
 def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings) -> dict[str, pd.DataFrame]:
     """Steps (3.1), patterns (eq. 7–12), step headings (eq. 17–18) and event scores."""
-    from pipeline.signal.steps import detect_steps, estimate_offset, match_events
+    from pipeline.signal.steps import detect_steps
 
     out: dict[str, pd.DataFrame] = {}
     steps = detect_steps(pre, config.steps)
@@ -85,17 +113,37 @@ def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings) -> dict[str, pd.D
             warnings += list(res.warnings)
     out["steps"] = steps
     if spec.events_t_s:
-        ref = np.asarray(spec.events_t_s, float)
-        det = steps["t_start_s"].to_numpy()
-        offset = estimate_offset(det, ref)
-        tol = config.steps.event_tolerance_s if hasattr(config.steps, "event_tolerance_s") else 0.25
-        score = match_events(det, ref, tol, offset_s=0.0 if np.isnan(offset) else offset)
-        out["step_event_scores"] = pd.DataFrame([{
-            "n_reference": int(ref.size), "n_detected": int(det.size),
-            "precision": score["precision"], "recall": score["recall"],
-            "timing_error_s": score["mean_abs_timing_error_s"], "offset_s": offset, "tolerance_s": tol,
-        }])
+        out["step_event_scores"] = _event_scores(steps["t_start_s"].to_numpy(), np.asarray(spec.events_t_s, float),
+                                                 spec, config)
     return out
+
+
+def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFrame:
+    """Step-event precision, recall and timing against the reference events (events.csv).
+
+    One row for the whole recording (scope ``recording``) and one per labelled walking segment
+    (a label of ``[classify] pdr_modes``; scope ``segment``): the reference events starting inside
+    the segment against the detected starts that, corrected by the recording's constant offset,
+    lie in [start − tolerance, end]. The offset (detector start − event, s) is estimated once per
+    recording.
+    """
+    from pipeline.signal.steps import estimate_offset, match_events
+
+    offset = estimate_offset(det, ref)
+    off = 0.0 if np.isnan(offset) else offset
+    tol = config.steps.event_tolerance_s if hasattr(config.steps, "event_tolerance_s") else 0.25
+    scopes = [("recording", None, np.ones(det.size, bool), np.ones(ref.size, bool))]
+    for seg in spec.segments:
+        if seg.label in config.classify.pdr_modes and seg.start_s is not None and seg.end_s is not None:
+            scopes.append(("segment", seg.segment_id, (det - off >= seg.start_s - tol) & (det - off <= seg.end_s),
+                           (ref >= seg.start_s) & (ref <= seg.end_s)))
+    rows = []
+    for scope, seg_id, d_in, r_in in scopes:
+        score = match_events(det[d_in], ref[r_in], tol, offset_s=off)
+        rows.append({"scope": scope, "segment_id": seg_id, "n_reference": int(r_in.sum()),
+                     "n_detected": int(d_in.sum()), "precision": score["precision"], "recall": score["recall"],
+                     "timing_error_s": score["mean_abs_timing_error_s"], "offset_s": offset, "tolerance_s": tol})
+    return pd.DataFrame(rows)
 
 
 def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, whole: bool) -> dict[str, pd.DataFrame]:

@@ -24,7 +24,7 @@ from typing import Callable, Iterable
 import duckdb
 import pandas as pd
 
-from pipeline import __version__
+from pipeline import code_version
 from pipeline import db as dbm
 from pipeline.config import Config, load_config
 from pipeline.errors import ConfigError, DataError, ManifestError, PdrError
@@ -38,7 +38,7 @@ log = logging.getLogger("pdr-batch")
 
 #: Per-recording result tables written by the task, one Parquet file per recording.
 PER_RECORDING_TABLES = ("steps", "step_event_scores", "allan", "noise_parameters", "window_features",
-                        "error_model_fits", "static_intervals", "noise_budget")
+                        "error_model_fits", "static_intervals", "noise_budget", "segment_quality")
 
 
 @dataclass
@@ -225,7 +225,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                 runs = _runs_table(out_dir, {
                     "run_id": run_id, "started_at": started_at,
                     "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": config.hash,
-                    "code_version": __version__, "n_recordings": len(rows), "n_ok": n_ok,
+                    "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
                     "n_failed": n_failed, "n_skipped": n_skipped, "data_dir": str(data_dir.resolve()),
                     "config_source": config.source, "config_json": config.to_json(),
                 })
@@ -259,7 +259,7 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
         key = partition_key(spec.recording_id)
         previous = load_state(out_dir, key)
         try:
-            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config.hash, __version__, previous)
+            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config.hash, code_version(), previous)
         except OSError as exc:
             row = base_row(spec)
             row.update(status="failed", error=f"file {spec.path!r} cannot be read: {exc.strerror}")

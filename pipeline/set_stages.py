@@ -24,8 +24,9 @@ log = logging.getLogger("pdr-batch")
 SCHEMAS: dict[str, dict[str, str]] = {
     "steps": {"recording_id": "varchar", "step_index": "integer", "t_start_s": "double", "t_end_s": "double",
               "p1": "double", "p2": "double", "p3": "double", "p4": "double", "p5": "double", "p6": "double",
-              "heading_rad": "double"},
-    "step_event_scores": {"recording_id": "varchar", "n_reference": "integer", "n_detected": "integer",
+              "heading_rad": "double", "inferred": "boolean", "patterns_imputed": "boolean"},
+    "step_event_scores": {"recording_id": "varchar", "scope": "varchar", "segment_id": "varchar",
+                          "n_reference": "integer", "n_detected": "integer",
                           "precision": "double", "recall": "double", "timing_error_s": "double",
                           "tolerance_s": "double"},
     "allan": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar", "method": "varchar",
@@ -39,6 +40,8 @@ SCHEMAS: dict[str, dict[str, str]] = {
                          "model": "varchar", "parameter": "varchar", "value": "double", "unit": "varchar",
                          "log_likelihood": "double", "aic": "double", "n": "bigint"},
     "static_intervals": {"recording_id": "varchar", "start_s": "double", "end_s": "double"},
+    "segment_quality": {"recording_id": "varchar", "segment_id": "varchar", "n_samples": "bigint",
+                        "expected_samples": "double", "missing_fraction": "double"},
     "noise_budget": {"recording_id": "varchar", "gyro_axis": "varchar", "source": "varchar", "grade": "varchar",
                      "duration_s": "double", "distance_m": "double", "n_runs": "bigint", "seed": "bigint",
                      "median_position_error_m": "double", "p95_position_error_m": "double",
@@ -97,10 +100,10 @@ def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
     import hashlib
     import json
 
-    from pipeline import __version__
+    from pipeline import code_version
     from pipeline.simulate import simulate_tables
 
-    key = hashlib.sha256(json.dumps([__version__, repr(config.simulate)]).encode()).hexdigest()[:16]
+    key = hashlib.sha256(json.dumps([code_version(), repr(config.simulate)]).encode()).hexdigest()[:16]
     cache = Path(out_dir) / "warehouse" / "simulate" / key
     if cache.is_dir() and any(cache.glob("*.parquet")):
         tables = {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))}
@@ -127,6 +130,7 @@ def stage_params(config: Config) -> dict:
         "model": config.classify.mode_model,          # [classify] applied_model
         "pdr_modes": list(config.classify.pdr_modes),  # [classify] pdr_modes
         "merge_gap_s": config.classify.merge_gap_s,    # [classify] merge_gap_s, s
+        "max_missing": config.steps.max_missing_calibration,  # [steps] max_missing_calibration
     }
 
 

@@ -1,14 +1,20 @@
 -- One row per walk of known length (segment or whole recording), step pattern p_j and exponent q:
 -- the sum over the walk's steps of p_j(k)^q, the inner sum of eq. 14 and eq. 15.
--- Walks with no calibration_group in the manifest form the group 'all' (DESIGN §2).
+-- Walks with no calibration_group in the manifest form the group 'all' (DESIGN §2). A walk whose
+-- raw samples are missing for more than [steps] max_missing_calibration of its duration
+-- (segment_quality) has calibration = false: its step patterns are biased by the dropped
+-- packets, so it is estimated but neither fits K nor ranks the models.
 with walks as (
     select
         g.recording_id,
         g.segment_id,
         g.walked_distance_m,
-        coalesce(r.calibration_group, 'all') as calibration_group
+        coalesce(r.calibration_group, 'all') as calibration_group,
+        q.missing_fraction,
+        coalesce(q.missing_fraction, 0) <= $max_missing as calibration
     from segments g
     join recordings r on r.recording_id = g.recording_id and r.status = 'ok'
+    left join segment_quality q on q.recording_id = g.recording_id and q.segment_id = g.segment_id
     where g.walked_distance_m is not null and g.walked_distance_m > 0
 ),
 patterns as (
@@ -41,7 +47,9 @@ final as (
         s.q,
         w.walked_distance_m,
         s.sum_pq,
-        s.n_steps
+        s.n_steps,
+        w.missing_fraction,
+        w.calibration
     from walks w
     join sums s using (recording_id, segment_id)
     where s.sum_pq > 0

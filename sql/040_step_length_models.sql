@@ -3,8 +3,14 @@
 -- in-sample error ε = Σ_i |ŝ_i − s_i| / Σ_i s_i (eq. 16; equals the chapter's form for equal s_i);
 -- leave-one-walk-out: walk i is predicted with K fitted on the other walks of its group.
 -- Errors are fractions. Models are ranked by the leave-one-out error (ties: in-sample error).
+-- Only calibration walks (step_length_walks.calibration) fit K and rank the models.
 with walks as (
-    select * from step_length_walks
+    select * from step_length_walks where calibration
+),
+excluded as (
+    select calibration_group, pattern, q, count(*) as n_walks_excluded
+    from step_length_walks where not calibration
+    group by calibration_group, pattern, q
 ),
 totals as (
     select calibration_group, pattern, q,
@@ -44,11 +50,13 @@ final as (
         e.rel_error_loo,
         e.mean_rel_error_loo,
         t.n_walks,
+        coalesce(x.n_walks_excluded, 0) as n_walks_excluded,
         t.total_m,
         rank() over (partition by t.calibration_group
                      order by e.rel_error_loo asc nulls last, e.rel_error_in_sample asc, t.pattern, t.q desc) as rank
     from totals t
     join errors e using (calibration_group, pattern, q)
+    left join excluded x using (calibration_group, pattern, q)
     order by t.calibration_group, rank
 )
 select * from final

@@ -145,3 +145,22 @@ def test_every_command_has_an_example():
         sub = getattr(cmd, "commands", None)
         for c in ([cmd] + list(sub.values()) if sub else [cmd]):
             assert "Example:" in (c.help or ""), f"command {name} {c.name} lacks an Example"
+
+
+def test_code_version_tracks_the_sources(tmp_path, monkeypatch):
+    """Reuse is keyed on a digest of the package's sources, not only its version number."""
+    import pipeline
+    from pipeline import db
+
+    pipeline.code_version.cache_clear()
+    before = pipeline.code_version()
+    assert before.startswith(pipeline.__version__ + "+")
+    sql = tmp_path / "sql"
+    sql.mkdir()
+    (sql / "010_x.sql").write_text("select 1 as x")
+    monkeypatch.setattr(db, "sql_dir", lambda: sql)
+    pipeline.code_version.cache_clear()
+    try:
+        assert pipeline.code_version() != before  # another SQL stage: another code version
+    finally:
+        pipeline.code_version.cache_clear()

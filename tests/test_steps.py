@@ -12,8 +12,8 @@ import pytest
 from conftest import shared_set
 from pipeline.signal.preprocess import preprocess
 from pipeline.signal.steps import (
-    StepParams, bout_mask, detect_steps, estimate_distance, estimate_offset, fit_K, loo_estimates,
-    match_events, periodicity, rank_models, relative_error, step_patterns,
+    StepParams, bout_mask, detect_steps, estimate_distance, estimate_offset, fit_K, gap_overlap, loo_estimates,
+    lost_steps, match_events, periodicity, rank_models, relative_error, step_patterns,
 )
 from pipeline.synthetic import synthetic_walk
 
@@ -144,18 +144,80 @@ def test_steps_never_span_pieces():
     w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0)
     keep = (w["t_s"] < 12.0) | (w["t_s"] > 13.0)  # a 1 s hole in the walk: two pieces
     pre = preprocess(w["t_s"][keep], w["acc"][keep], w["gyro"][keep])
-    st = detect_steps(pre)
     assert pre.n_pieces == 2
-    for _, row in st.iterrows():
-        assert not (row.t_start_s < 12.0 < row.t_end_s)
-    assert 34 <= len(st) <= 39
+    for bridge in (False, True):
+        st = detect_steps(pre, StepParams(bridge_lost_steps=bridge))
+        detected = st[~st["inferred"]]
+        for _, row in detected.iterrows():
+            assert not (row.t_start_s < 12.0 < row.t_end_s)
+        assert 34 <= len(detected) <= 39
+    # the steps lost in the hole are inferred there, and the count is whole again
+    assert st["inferred"].sum() >= 1 and abs(len(st) - 40) <= 1
+    assert st.loc[st["inferred"], "t_start_s"].between(11.0, 14.0).all()
+
+
+# ----------------------------------------------------------------- steps the norm cannot show
+
+
+def test_lost_steps_hand_worked():
+    t = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.5, 4.0, 4.5, 5.0])  # T = 0.5 s, one interval of 3 T
+    iv = np.diff(t)
+    none, gap = np.zeros(iv.size), np.where(iv > 1, 0.4, 0.0)
+    kw = dict(max_step_s=1.0, ratio=1.5, min_gap_fraction=0.25, min_turn_rad=np.pi / 4, max_bridge_s=4.0,
+              window_s=10.0)
+    assert np.allclose(lost_steps(t, gap, none, **kw), [2.5, 3.0])          # dropped packets
+    assert np.allclose(lost_steps(t, none, np.where(iv > 1, np.pi, 0), **kw), [2.5, 3.0])  # a U-turn
+    assert lost_steps(t, none, none, **kw).size == 0                         # a pause: nothing lost
+    assert lost_steps(t, np.where(iv > 1, 0.1, 0.0), none, **kw).size == 0   # a gap too short to hide a step
+    assert lost_steps(t, gap, none, **{**kw, "max_bridge_s": 1.2}).size == 0  # too long to bridge
+    assert np.allclose(gap_overlap(np.array([0.0, 2.0]), np.array([1.0, 3.0]), np.array([[0.5, 2.5]])), [0.5, 0.5])
+
+
+def _drop(w, t0, t1):
+    keep = (w["t_s"] < t0) | (w["t_s"] > t1)
+    return w["t_s"][keep], w["acc"][keep], w["gyro"][keep]
+
+
+def test_dropped_packets_inside_a_walk_are_bridged():
+    """A 0.45 s hole (interpolated: shorter than max_gap_s) flattens a step the detector then misses."""
+    w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0, forward_ratio=0.25)
+    k = 20
+    t0 = w["step_starts_s"][k] - 0.05
+    pre = preprocess(*_drop(w, t0, t0 + 0.45))
+    plain = detect_steps(pre, StepParams(bridge_lost_steps=False))
+    st = detect_steps(pre)
+    assert len(plain) < 40 and len(st) == 40
+    assert st["inferred"].sum() == 40 - len(plain)
+    m = match_events(st["t_start_s"], w["step_starts_s"], tolerance_s=0.15)
+    assert m["recall"] == 1.0
+    # a step that lost its samples takes its neighbours' patterns, not the flattened ones
+    assert st["patterns_imputed"].any()
+    assert st["p5"].min() > 0.5 * np.median(st["p5"])
+
+
+def test_steps_in_a_turn_on_the_spot_are_inferred_only_with_a_gyro():
+    """At a U-turn a trunk sensor's norm hardly moves: steps with (almost) no amplitude, 180° turn."""
+    lengths = np.full(40, 0.7)
+    lengths[18:22] = 0.12  # amplitude (0.12 / K)^(1/q) ≈ 0.003 m/s²: invisible to the detector
+    freq = np.full(40, 1.8)
+    w = synthetic_walk(n_steps=40, step_freq_hz=freq, step_lengths_m=lengths, fs_hz=100.0, turn_deg=180.0,
+                       turn_duration_s=4 / 1.8, forward_ratio=0.25)
+    with_gyro = detect_steps(preprocess(w["t_s"], w["acc"], w["gyro"]))
+    no_gyro = detect_steps(preprocess(w["t_s"], w["acc"], None))
+    assert len(no_gyro) <= 37 and not no_gyro["inferred"].any()
+    assert abs(len(with_gyro) - 40) <= 1 and with_gyro["inferred"].sum() >= 3
+    # a pause with the same silent stretch and no turn is a pause: nothing inferred
+    still = synthetic_walk(n_steps=40, step_freq_hz=freq, step_lengths_m=lengths, fs_hz=100.0, forward_ratio=0.25)
+    assert not detect_steps(preprocess(still["t_s"], still["acc"], still["gyro"]))["inferred"].any()
 
 
 @pytest.mark.parametrize("kwargs", [dict(level_mode="peak"), dict(min_step_interval_s=0.0),
                                     dict(max_step_duration_s=0.2), dict(cadence_fraction=1.0),
                                     dict(min_bout_steps=0), dict(peak_height_rel=-1.0),
                                     dict(min_periodicity=1.0), dict(periodicity_window_s=0.0),
-                                    dict(periodicity_min_lag_s=2.5)])
+                                    dict(periodicity_min_lag_s=2.5), dict(bridge_ratio=1.0),
+                                    dict(bridge_min_gap_fraction=0.0), dict(bridge_turn_deg=0.0),
+                                    dict(bridge_max_s=0.0)])
 def test_bad_step_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         StepParams(**kwargs)

@@ -206,10 +206,20 @@ def render(con, out_dir: Path) -> str:
 
     if _has_rows(con, "step_event_scores"):
         md.append("## Step events against the reference\n")
-        s = _df(con, "select recording_id, precision, recall, timing_error_s from step_event_scores order by recording_id")
-        md.append(f"Mean precision {fmt(float(s.precision.mean()))}, mean recall {fmt(float(s.recall.mean()))}, "
-                  f"mean timing error {fmt(float(s.timing_error_s.mean()))} s.\n")
-        md.append(md_table(s))
+        s = _df(con, "select recording_id, coalesce(scope, 'recording') as scope, segment_id, n_reference, "
+                     "n_detected, precision, recall, timing_error_s, offset_s, tolerance_s from step_event_scores "
+                     "order by recording_id, scope, segment_id")
+        tol = fmt(float(s.tolerance_s.iloc[0])) if len(s) else "?"
+        md.append(f"A detected step start matches a reference event within ±{tol} s after removing the "
+                  "recording's constant offset (the detector's start precedes a foot-contact event by a "
+                  "fraction of a step); inferred steps (gaps, turns) count as detections.\n")
+        for scope, what in (("recording", "whole recordings"), ("segment", "labelled walking segments")):
+            g = s[s.scope == scope]
+            if len(g):
+                md.append(f"- {what} ({len(g)}): mean precision {fmt(float(g.precision.mean()))}, mean recall "
+                          f"{fmt(float(g.recall.mean()))}, mean timing error {fmt(float(g.timing_error_s.mean()))} s")
+        md.append("")
+        md.append(md_table(s.drop(columns=["tolerance_s"])))
 
     md.append("## Step-length models\n")
     if _has_rows(con, "step_length_models"):
@@ -219,6 +229,15 @@ def render(con, out_dir: Path) -> str:
         md.append("Best model (lowest leave-one-walk-out error) and its K per calibration group "
                   "(K in m per unit of p^q):\n")
         md.append(md_table(best))
+        if _has_rows(con, "distance_estimates"):
+            left = _df(con, "select recording_id, segment_id, missing_fraction, true_m, estimated_m_loo, "
+                            "estimated_m_loo / true_m - 1 as rel_error from distance_estimates "
+                            "where rank = 1 and not calibration order by recording_id, segment_id")
+            if len(left):
+                md.append(f"{len(left)} walks lost more than `[steps] max_missing_calibration` of their raw "
+                          "samples to dropped packets; their step patterns are biased, so they did not fit K or "
+                          "rank the models. Their out-of-sample estimates with the best model of their group:\n")
+                md.append(md_table(left))
     else:
         md.append("No data: no calibration group has walks of known length.\n")
     return "\n".join(md)

@@ -124,6 +124,9 @@ class Preprocessed:
     vertical_pattern : (n,) float or None
         Projection of the wider-band acceleration on the gravity direction, m/s² (None: use
         ``vertical``).
+    gaps_s : (g, 2) float
+        Raw-data gaps (dropped packets) as (last stamp before, first stamp after), s: the short
+        ones that were interpolated and the long ones that split the recording.
     """
 
     t_s: np.ndarray
@@ -137,6 +140,7 @@ class Preprocessed:
     warnings: list[str] = field(default_factory=list)
     norm_pattern: np.ndarray | None = None
     vertical_pattern: np.ndarray | None = None
+    gaps_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def n_pieces(self) -> int:
@@ -221,6 +225,8 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
             f"about {missing:.2f} s of missing samples in total)"
         )
     cuts = np.flatnonzero(long_gap) + 1
+    gap_at = np.flatnonzero(short_gap | long_gap)
+    gaps_s = np.column_stack([t[gap_at], t[gap_at + 1]]) if gap_at.size else np.zeros((0, 2))
     bounds = np.concatenate([[0], cuts, [t.size]])
     if cuts.size:
         warnings.append(
@@ -288,4 +294,5 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
         warnings=warnings,
         norm_pattern=norm_w,
         vertical_pattern=vertical_w,
+        gaps_s=gaps_s,
     )

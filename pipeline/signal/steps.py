@@ -114,6 +114,28 @@ class StepParams:
     periodicity_min_lag_s : float
         Shortest lag tried, s (above the correlation time of the low-passed norm, so that a
         smooth but aperiodic signal does not pass; a stride of two fast steps is still tried).
+    bridge_lost_steps : bool
+        Infer the steps the norm cannot show (see :func:`lost_steps`): where two detected starts
+        are more than ``bridge_ratio`` local step intervals apart and raw data are missing
+        between them (dropped packets) or the heading turns by ``bridge_turn_deg`` (a U-turn),
+        the missing steps are added (``inferred``); a detected step that lost more than
+        ``bridge_min_gap_fraction`` of its samples gets its neighbours' patterns
+        (``patterns_imputed``).
+    bridge_ratio : float
+        An interval counts as holding lost steps when it exceeds this × the local step interval.
+    bridge_min_gap_fraction : float
+        Missing raw data inside the interval must be at least this × the local step interval
+        (a shorter gap cannot hide a step); also the share of a step's duration that must be
+        missing for its patterns to be imputed, dimensionless.
+    bridge_turn_deg : float
+        Heading change inside an interval that marks a turn, degrees (needs a gyro).
+    bridge_max_s : float
+        Longest interval between two detected starts that is bridged, s (a longer one may be a
+        stop, not lost data).
+    max_missing_calibration : float
+        A walk of known length whose raw samples are missing (dropped packets) for more than this
+        fraction of its duration does not calibrate: it is left out of the K fit (eq. 14) and of
+        the model ranking, and gets an out-of-sample estimate like any new walk; 1 keeps all.
     """
 
     level_mode: str = "running_mean"
@@ -137,6 +159,12 @@ class StepParams:
     min_periodicity: float = 0.5  # normalised autocorrelation at a step or stride lag, 0 = off
     periodicity_window_s: float = 3.0  # s
     periodicity_min_lag_s: float = 0.5  # s
+    bridge_lost_steps: bool = True
+    bridge_ratio: float = 1.5  # × local step interval
+    bridge_min_gap_fraction: float = 0.25  # × local step interval
+    bridge_turn_deg: float = 45.0  # degrees
+    bridge_max_s: float = 4.0  # s
+    max_missing_calibration: float = 0.10  # fraction of the walk's samples
 
     def __post_init__(self) -> None:
         if self.level_mode not in LEVEL_MODES:
@@ -172,6 +200,16 @@ class StepParams:
             )
         if self.bout_regularity < 0:
             raise ValueError(f"bout_regularity must be >= 0, got {self.bout_regularity}")
+        if not self.bridge_ratio > 1:
+            raise ValueError(f"bridge_ratio must be > 1, got {self.bridge_ratio}")
+        if not (0.0 < self.bridge_min_gap_fraction <= 1.0):
+            raise ValueError(f"bridge_min_gap_fraction must be in (0, 1], got {self.bridge_min_gap_fraction}")
+        if not self.bridge_turn_deg > 0:
+            raise ValueError(f"bridge_turn_deg must be > 0 degrees, got {self.bridge_turn_deg}")
+        if not (0.0 <= self.max_missing_calibration <= 1.0):
+            raise ValueError(f"max_missing_calibration must be in [0, 1], got {self.max_missing_calibration}")
+        if not self.bridge_max_s > 0:
+            raise ValueError(f"bridge_max_s must be > 0 s, got {self.bridge_max_s}")
         if self.max_step_duration_s <= self.min_step_interval_s:
             raise ValueError(
                 f"max_step_duration_s ({self.max_step_duration_s} s) must exceed "
@@ -181,7 +219,7 @@ class StepParams:
 
 STEP_COLUMNS = (
     "step_index", "t_start_s", "t_end_s", "p1", "p2", "p3", "p4", "p5", "p6",
-    "piece", "level_mps2", "peak_height_mps2", "rise_rate_mps3",
+    "piece", "level_mps2", "peak_height_mps2", "rise_rate_mps3", "inferred", "patterns_imputed",
 )
 
 
@@ -485,6 +523,193 @@ def step_patterns(norm: np.ndarray, vertical: np.ndarray, fs_hz: float, i0: int,
     return p1, p2, p3, p4, p5, p6
 
 
+def gap_overlap(a_s: np.ndarray, b_s: np.ndarray, gaps_s: np.ndarray) -> np.ndarray:
+    """Time of missing raw data inside each interval [a, b), s.
+
+    Parameters
+    ----------
+    a_s, b_s : (m,) interval starts and ends, s
+    gaps_s : (g, 2) raw gaps (last stamp before, first stamp after), s
+
+    Returns
+    -------
+    (m,) s
+    """
+    a = np.asarray(a_s, float)[:, None]
+    b = np.asarray(b_s, float)[:, None]
+    g = np.asarray(gaps_s, float).reshape(-1, 2)
+    if g.size == 0 or a.size == 0:
+        return np.zeros(a.shape[0])
+    return np.clip(np.minimum(b, g[None, :, 1]) - np.maximum(a, g[None, :, 0]), 0.0, None).sum(axis=1)
+
+
+def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray) -> np.ndarray:
+    """Heading change inside each interval [a, b), rad, from the vertical gyro rate (eq. 17–18).
+
+    ω = gyro · ĝ with ĝ the low-passed gravity direction of ``pre``; the heading is its running
+    rectangle integral (no bias removal: over the few seconds of an interval a consumer gyro's
+    bias adds a degree or two). Zero everywhere when the recording has no gyro.
+    """
+    a = np.asarray(a_s, float)
+    if pre.gyro is None or a.size == 0:
+        return np.zeros(a.size)
+    g = pre.gravity / np.maximum(np.linalg.norm(pre.gravity, axis=1, keepdims=True), 1e-9)
+    omega = np.sum(pre.gyro * g, axis=1)  # eq. 17, rad/s
+    psi = np.concatenate([[0.0], np.cumsum(omega[:-1] * np.diff(pre.t_s))])  # eq. 18, rad
+    return np.interp(np.asarray(b_s, float), pre.t_s, psi) - np.interp(a, pre.t_s, psi)
+
+
+def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray, max_step_s: float,
+               ratio: float, min_gap_fraction: float, min_turn_rad: float, max_bridge_s: float,
+               window_s: float) -> np.ndarray:
+    """Start times of the steps a norm detector cannot see between two detected step starts.
+
+    Two cases leave a walker stepping while the norm shows no step: a gap in the raw data (a
+    wireless sensor drops packets, and the interpolated norm is flat), and a turn on the spot
+    (at a U-turn a trunk sensor's norm is nearly flat while the feet pivot). Between consecutive
+    detected starts t_k < t_{k+1}, I = t_{k+1} − t_k, the steps are taken as lost, not paused, when
+
+        ratio · T ≤ I ≤ max_bridge_s   and   (missing data ≥ min_gap_fraction · T  or  |Δψ| ≥ min_turn_rad),
+
+    T being the local step interval: the median of the nearby intervals (midpoints within
+    ±window_s/2) that are at most max_step_s long, contain no missing data and no such turn.
+    round(I / T) − 1 starts are then placed evenly in the interval.
+
+    Parameters
+    ----------
+    starts_s : (m,) sorted detected step starts, s
+    missing_s : (m − 1,) missing raw data inside each interval, s (:func:`gap_overlap`)
+    turn_rad : (m − 1,) heading change inside each interval, rad (:func:`turn_angle`)
+    max_step_s : longest step interval taken as walking, s
+    ratio, min_gap_fraction : dimensionless thresholds above
+    min_turn_rad : smallest heading change that marks a turn, rad
+    max_bridge_s : longest interval bridged, s
+    window_s : window of the local step interval, s
+
+    Returns
+    -------
+    (r,) sorted start times of the inferred steps, s
+    """
+    t = np.asarray(starts_s, float)
+    if t.size < 3:
+        return np.zeros(0)
+    iv = np.diff(t)
+    missing = np.asarray(missing_s, float)
+    turn = np.abs(np.asarray(turn_rad, float))
+    clean = (iv <= max_step_s) & (missing == 0) & (turn < min_turn_rad)
+    if clean.sum() < 3:
+        return np.zeros(0)
+    mid = (t[:-1] + t[1:]) / 2
+    cm, civ = mid[clean], iv[clean]
+    out = []
+    for k in np.flatnonzero(((missing > 0) | (turn >= min_turn_rad)) & (iv <= max_bridge_s)):
+        lo, hi = np.searchsorted(cm, mid[k] - window_s / 2), np.searchsorted(cm, mid[k] + window_s / 2)
+        if hi - lo < 3:
+            continue
+        T = float(np.median(civ[lo:hi]))
+        if iv[k] < ratio * T or (missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad):
+            continue
+        n = int(round(iv[k] / T)) - 1
+        if n >= 1:
+            out.extend(t[k] + iv[k] * np.arange(1, n + 1) / (n + 1))
+    return np.asarray(sorted(out))
+
+
+def inferred_mask(df: pd.DataFrame) -> np.ndarray:
+    """Rows of a step table that were inferred, not detected (False when the column is absent)."""
+    return df["inferred"].to_numpy(bool) if "inferred" in df else np.zeros(len(df), bool)
+
+
+def _impute_patterns(df: pd.DataFrame, bad: np.ndarray, exclude: np.ndarray | None = None, n_side: int = 4) -> None:
+    """Replace p2…p6 of the ``bad`` rows by the median of up to n_side good neighbours each side.
+
+    Good neighbours are rows neither ``bad`` nor ``exclude``d (inferred steps: a turn's short
+    steps are no guide to the walking around a gap); the median of up to 2·n_side of them is
+    robust to one odd neighbour.
+    """
+    good = np.flatnonzero(~bad & (~exclude if exclude is not None else True))
+    if good.size == 0:
+        return
+    cols = [df.columns.get_loc(c) for c in PATTERNS[1:]]
+    vals = df.iloc[:, cols].to_numpy(float)
+    for i in np.flatnonzero(bad):
+        pos = np.searchsorted(good, i)
+        nb = np.concatenate([good[max(0, pos - n_side):pos], good[pos:pos + n_side]])
+        df.iloc[i, cols] = np.median(vals[nb], axis=0)
+
+
+def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.DataFrame:
+    """Add the steps lost in raw-data gaps and turns (:func:`lost_steps`) to the detected ones.
+
+    Step ends and p1 are recomputed (3.1 step 4, eq. 7). The patterns p2…p6 of an inferred step
+    come from its own samples when they are there (a turn), else from its neighbours (a gap);
+    a detected step that lost more than ``bridge_min_gap_fraction`` of its duration to a gap gets
+    its neighbours' patterns too. ``inferred`` and ``patterns_imputed`` flag both.
+    """
+    df = df.sort_values("t_start_s", kind="stable").reset_index(drop=True)
+    ts = df["t_start_s"].to_numpy(float)
+    missing = gap_overlap(ts[:-1], ts[1:], pre.gaps_s)
+    turn = turn_angle(pre, ts[:-1], ts[1:])
+    lost = lost_steps(ts, missing, turn, p.max_step_duration_s, p.bridge_ratio, p.bridge_min_gap_fraction,
+                      np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s)
+    if lost.size:
+        prev = np.clip(np.searchsorted(ts, lost) - 1, 0, None)
+        add = df.iloc[prev].copy()
+        add["t_start_s"] = lost
+        add["piece"] = _piece_at(pre, lost)
+        add[["peak_height_mps2", "rise_rate_mps3"]] = np.nan
+        add["inferred"] = True
+        df = pd.concat([df, add], ignore_index=True).sort_values("t_start_s", kind="stable").reset_index(drop=True)
+    ts = df["t_start_s"].to_numpy(float)
+    inferred = df["inferred"].to_numpy(bool)
+    if inferred.any():
+        # the next start ends a step in the same piece (3.1 step 4); an inferred step in a hole
+        # between pieces (piece −1) ends at the next start; a detected step never leaves its piece
+        piece = df["piece"].to_numpy()
+        link = np.append((piece[1:] == piece[:-1]) | (piece[:-1] < 0), False)
+        nxt = np.append(ts[1:], np.inf)
+        te_old = df["t_end_s"].to_numpy(float)
+        te = np.where(link, np.minimum(nxt, ts + p.max_step_duration_s), te_old)
+        df["t_end_s"] = te
+        df["p1"] = 1.0 / (te - ts)  # eq. 7
+        # an inferred step, and a detected one that now ends earlier, get the patterns of their samples
+        for i in np.flatnonzero(inferred | (np.abs(te - te_old) > 1e-9)):
+            pats = _patterns_at(pre, float(ts[i]), float(te[i]), float(df.at[i, "level_mps2"]))
+            if pats is not None:
+                df.loc[i, list(PATTERNS[1:])] = pats[1:]
+    dur = (df["t_end_s"] - df["t_start_s"]).to_numpy(float)
+    lost_part = gap_overlap(ts, df["t_end_s"].to_numpy(float), pre.gaps_s)
+    hurt = lost_part > p.bridge_min_gap_fraction * dur
+    df["patterns_imputed"] = hurt
+    if hurt.any():
+        _impute_patterns(df, hurt, exclude=inferred_mask(df))
+    return df
+
+
+def _piece_at(pre: Preprocessed, t_s: np.ndarray) -> np.ndarray:
+    """Piece index of each time (s), −1 for a time in a hole between pieces."""
+    i = np.clip(np.searchsorted(pre.t_s, t_s, side="right") - 1, 0, pre.t_s.size - 1)
+    piece = pre.piece[i].copy()
+    inside = t_s <= pre.t_s[i] + 1.0 / pre.fs_hz
+    nxt = np.minimum(i + 1, pre.t_s.size - 1)
+    inside |= pre.piece[nxt] == pre.piece[i]  # between two samples of one piece
+    piece[~inside] = -1
+    return piece
+
+
+def _patterns_at(pre: Preprocessed, ts: float, te: float, level: float):
+    """Patterns p1…p6 (eq. 7–12) of the samples of one piece in [ts, te); None when there are none."""
+    k = _piece_at(pre, np.array([ts]))[0]
+    if k < 0:
+        return None
+    sel = np.flatnonzero((pre.piece == k) & (pre.t_s >= ts) & (pre.t_s < te))
+    if sel.size < 2:
+        return None
+    xp = pre.norm_pattern if pre.norm_pattern is not None else pre.norm
+    v = pre.vertical_pattern if pre.vertical_pattern is not None else pre.vertical
+    return step_patterns(xp[sel], v[sel], pre.fs_hz, 0, sel.size, ts, te, level)
+
+
 def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.DataFrame:
     """Detect steps and compute their patterns p1…p6 over a whole pre-processed recording.
 
@@ -525,8 +750,10 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
             g_level = float(found["level_mps2"][j])
             pats = step_patterns(xp, v, fs, i0, min(i1, x.size), ts, te, g_level)
             rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_mps2"][j]),
-                         float(found["rise_rate_mps3"][j])))
+                         float(found["rise_rate_mps3"][j]), False, False))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
+    if p.bridge_lost_steps and len(df) >= 3:
+        df = _with_lost_steps(df, pre, p)
     df.insert(0, "step_index", np.arange(len(df), dtype=int))
     return df
 

@@ -1,0 +1,162 @@
+"""The set-based SQL stages (sql/0*.sql) against the numpy oracles and hand-worked values:
+step ↔ segment assignment, step-count errors, the K fit (eq. 14), distances (eq. 15), errors
+(eq. 16) in-sample and leave-one-walk-out, the calibration exclusion of walks with dropped
+packets, and the PDR track (eq. 19)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.config import load_config
+from pipeline.set_stages import SCHEMAS, empty_table_sql, run_stages
+from pipeline.signal.steps import PATTERNS, rank_models
+
+STAGES = ("pdr_steps", "step_segments", "step_count_errors", "step_length_walks", "step_length_models",
+          "distance_estimates", "trajectory")
+
+
+def _table(con, name, df):
+    con.register("t", df)
+    con.execute(f'create or replace table "{name}" as select * from t')
+    con.unregister("t")
+
+
+def _walk_steps(rng, n, t0=0.0, length=0.7):
+    t = t0 + np.arange(n) * 0.55
+    df = pd.DataFrame({"step_index": np.arange(n), "t_start_s": t, "t_end_s": t + 0.55,
+                       "heading_rad": np.where(np.arange(n) < n // 2, 0.0, np.pi)})
+    for j, p in enumerate(PATTERNS):
+        df[p] = length * (1 + j) * rng.uniform(0.8, 1.2, n)
+    return df
+
+
+def _db(walks: dict, missing: dict | None = None, groups: dict | None = None):
+    """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording."""
+    con = duckdb.connect()
+    recs, segs, steps, qual = [], [], [], []
+    for rid, (st, dist) in walks.items():
+        recs.append({"recording_id": rid, "status": "ok", "activity": "walking",
+                     "calibration_group": (groups or {}).get(rid), "x0_m": None, "y0_m": None})
+        segs.append({"recording_id": rid, "segment_id": "trial", "start_s": float(st.t_start_s.min()) - 0.1,
+                     "end_s": float(st.t_end_s.max()) + 0.1, "label": "walking", "walked_distance_m": dist,
+                     "true_steps": len(st) + 1})
+        steps.append(st.assign(recording_id=rid))
+        qual.append({"recording_id": rid, "segment_id": "trial", "n_samples": 0, "expected_samples": 0.0,
+                     "missing_fraction": (missing or {}).get(rid, 0.0)})
+    _table(con, "recordings", pd.DataFrame(recs).astype({"calibration_group": object, "x0_m": float, "y0_m": float}))
+    _table(con, "segments", pd.DataFrame(segs))
+    _table(con, "steps", pd.concat(steps, ignore_index=True))
+    _table(con, "segment_quality", pd.DataFrame(qual))
+    con.execute(empty_table_sql("window_predictions"))
+    con.execute("create table motion_intervals (recording_id varchar, label varchar, start_s double, end_s double)")
+    return con
+
+
+def test_step_length_stages_match_the_numpy_oracle(rng):
+    walks = {f"w{i}": (_walk_steps(rng, n), d) for i, (n, d) in enumerate([(30, 20.0), (36, 25.0), (28, 19.0), (40, 27.5)])}
+    groups = {"w0": "A", "w1": "A", "w2": "B", "w3": "B"}
+    con = _db(walks, groups=groups)
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    sql = con.execute("select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo, rank "
+                      "from step_length_models order by calibration_group, pattern, q").fetchdf()
+    oracle = rank_models({w: s for w, (s, _) in walks.items()}, {w: d for w, (_, d) in walks.items()}, groups)
+    oracle = oracle.sort_values(["calibration_group", "pattern", "q"]).reset_index(drop=True)
+    assert len(sql) == len(oracle) == 2 * 6 * 4
+    for col in ("K", "rel_error_in_sample", "rel_error_loo"):
+        np.testing.assert_allclose(sql[col].to_numpy(float), oracle[col].to_numpy(float), rtol=1e-10)
+    # the SQL ranking uses the same leave-one-out order (ties broken by in-sample error)
+    best_sql = sql[sql["rank"] == 1].set_index("calibration_group")
+    best_or = oracle[oracle["rank"] == 1].set_index("calibration_group")
+    for g in ("A", "B"):
+        assert best_sql.loc[g, "rel_error_loo"] == pytest.approx(best_or.loc[g, "rel_error_loo"])
+    # step counts: every step's midpoint lies in its segment; true_steps was set one higher
+    e = con.execute("select recording_id, detected_steps, true_steps, rel_error from step_count_errors").fetchall()
+    for rid, det, true, rel in e:
+        assert det == len(walks[rid][0]) and rel == pytest.approx((det - true) / true)
+
+
+def test_hand_worked_K_and_leave_one_out():
+    # three walks of one group, pattern p1 with q = 1: Σp = 10, 20, 30 for 10, 22, 27 m
+    walks = {}
+    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0)}.items():
+        st = _walk_steps(np.random.default_rng(0), n)
+        st["p1"] = 1.0
+        walks[rid] = (st, dist)
+    con = _db(walks)
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    K, ins, loo = con.execute("select K, rel_error_in_sample, rel_error_loo from step_length_models "
+                              "where pattern = 'p1' and q = 1").fetchall()[0]
+    assert K == pytest.approx(59 / 60)                                          # eq. 14: Σs / Σp
+    assert ins == pytest.approx((abs(59 / 6 - 10) + abs(59 / 3 - 22) + abs(29.5 - 27)) / 59)  # eq. 16
+    loo_est = {"a": 49 / 50 * 10, "b": 37 / 40 * 20, "c": 32 / 30 * 30}
+    assert loo == pytest.approx((abs(loo_est["a"] - 10) + abs(loo_est["b"] - 22) + abs(loo_est["c"] - 27)) / 59)
+    got = dict(con.execute("select recording_id, estimated_m_loo from distance_estimates "
+                           "where pattern = 'p1' and q = 1").fetchall())
+    assert got == pytest.approx(loo_est)
+
+
+def test_walks_with_dropped_packets_do_not_calibrate():
+    walks = {}
+    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0)}.items():
+        st = _walk_steps(np.random.default_rng(0), n)
+        st["p1"] = 1.0
+        walks[rid] = (st, dist)
+    con = _db(walks, missing={"c": 0.2})  # above the default max_missing_calibration = 0.10
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
+                            "where pattern = 'p1' and q = 1").fetchall()[0]
+    assert (K, n, n_x) == (pytest.approx(32 / 30), 2, 1)                       # a and b only
+    est = dict(con.execute("select recording_id, estimated_m_loo from distance_estimates "
+                           "where pattern = 'p1' and q = 1").fetchall())
+    assert est["c"] == pytest.approx(32 / 30 * 30)  # predicted out of sample by K of a and b
+    assert est["a"] == pytest.approx(22 / 20 * 10)  # leave-one-out among the calibration walks
+    # max_missing_calibration = 1 keeps every walk
+    run_stages(con, load_config(overrides={"steps": {"max_missing_calibration": 1.0}}), Path("."), only=STAGES)
+    assert con.execute("select K from step_length_models where pattern = 'p1' and q = 1").fetchall()[0][0] == \
+        pytest.approx(59 / 60)
+
+
+def test_trajectory_is_the_cumulative_sum_of_eq19(rng):
+    walks = {"w0": (_walk_steps(rng, 20), 14.0), "w1": (_walk_steps(rng, 24), 17.0)}
+    con = _db(walks)
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    pat, q, K = con.execute("select pattern, q, K from step_length_models where rank = 1").fetchall()[0]
+    tr = con.execute("select step_index, step_length_m, x_m, y_m from trajectory where recording_id = 'w0' "
+                     "order by step_index").fetchdf()
+    st = walks["w0"][0]
+    length = K * st[pat].to_numpy() ** q                                         # eq. 13
+    np.testing.assert_allclose(tr["step_length_m"], length, rtol=1e-12)
+    np.testing.assert_allclose(tr["x_m"], np.cumsum(length * np.cos(st["heading_rad"])), atol=1e-9)  # eq. 19
+    np.testing.assert_allclose(tr["y_m"], np.cumsum(length * np.sin(st["heading_rad"])), atol=1e-9)
+
+
+def test_every_sql_stage_runs_on_empty_tables():
+    con = duckdb.connect()
+    for table in SCHEMAS:
+        con.execute(empty_table_sql(table))
+    con.execute("""create table recordings (recording_id varchar, status varchar, activity varchar,
+                   calibration_group varchar, x0_m double, y0_m double)""")
+    con.execute("""create table segments (recording_id varchar, segment_id varchar, start_s double, end_s double,
+                   label varchar, walked_distance_m double, true_steps integer)""")
+    con.execute("create table events (recording_id varchar, t_s double, kind varchar)")
+    done = run_stages(con, load_config(), Path("."), only=STAGES + ("motion_intervals", "confusion", "closure"))
+    assert {name for name, _ in done} == set(STAGES) | {"motion_intervals", "confusion", "closure"}
+    assert all(rows == 0 for _, rows in done)
+
+
+def test_segment_quality_counts_the_missing_samples():
+    from pipeline.manifest import RecordingSpec, Segment
+    from pipeline.recording import segment_quality
+
+    t = np.arange(0, 20, 0.01)                        # 100 Hz, 20 s
+    t = t[(t < 12.0) | (t >= 13.0)]                    # 1 s of dropped packets
+    segs = (Segment("stand", 0.0, 5.0, "stationary", None, None), Segment("walk", 5.0, 15.0, "walking", 20.0, None))
+    q = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2, segments=segs))
+    got = dict(zip(q["segment_id"], q["missing_fraction"]))
+    assert got["stand"] == pytest.approx(0.0, abs=1e-9) and got["walk"] == pytest.approx(0.1, abs=1e-3)
+    whole = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2))
+    assert whole["segment_id"].tolist() == ["all"] and whole["missing_fraction"].iloc[0] == pytest.approx(0.05, abs=1e-3)
