@@ -114,8 +114,10 @@ def eval_ipol(data: Path, n: int, pp, sp, tol: float, subjects: str, quiet: bool
         st = detect_steps(pre, sp)
         tb0, tb1 = (x / 100.0 for x in meta["TrialBoundaries"])
         ev = np.sort([e[0] / 100.0 for e in meta["LeftFootEvents"] + meta["RightFootEvents"]])
+        inside = (t >= tb0) & (t <= tb1)
+        missing = 1.0 - inside.sum() / ((tb1 - tb0) * 100.0 + 1)  # share of the trial's packets lost
         recs.append(dict(name=meta["Filename"], subject=meta["Subject"], steps=st, tb=(tb0, tb1), ev=ev,
-                         warnings=pre.warnings))
+                         warnings=pre.warnings, missing=missing))
     # constant offset of the detector's step start relative to the foot-event start
     all_off = []
     for r in recs:
@@ -145,7 +147,12 @@ def eval_ipol(data: Path, n: int, pp, sp, tol: float, subjects: str, quiet: bool
     dist = {w: 20.0 for w in walk_steps}
     per_subj = rank_models(walk_steps, dist, {r["name"]: f"s{r['subject']}" for r in recs})
     single = rank_models(walk_steps, dist, None)
-    return df, offset, per_subj, single
+    # calibration walks only: trials that lost at most max_missing_calibration of their packets
+    good = {r["name"] for r in recs if r["missing"] <= sp.max_missing_calibration}
+    per_subj_cal = rank_models({w: s for w, s in walk_steps.items() if w in good}, dist,
+                               {r["name"]: f"s{r['subject']}" for r in recs if r["name"] in good})
+    per_subj_cal.attrs["n_walks"] = len(good)
+    return df, offset, per_subj, single, per_subj_cal
 
 
 def main(argv=None) -> int:
@@ -179,7 +186,7 @@ def main(argv=None) -> int:
               f"{int((ox.true_steps - ox.true_debounced).sum())} of {int(ox.true_steps.sum())} events): MAPE "
               f"{100 * ox.rel_error_debounced.abs().mean():.2f}% (mean signed {100 * ox.rel_error_debounced.mean():+.2f}%)")
     if a.n_ipol > 0:
-        ip, off, per_subj, single = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
+        ip, off, per_subj, single, per_subj_cal = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
         tot = ip[["true_steps", "detected_steps"]].sum()
         print(f"IPOL: {len(ip)} trials, trial-segment step-count MAPE {100 * ip.rel_error.abs().mean():.2f}% "
               f"(max {100 * ip.rel_error.abs().max():.1f}%, signed {100 * ip.rel_error.mean():+.2f}%)")
@@ -194,6 +201,12 @@ def main(argv=None) -> int:
         print("  top models (mean LOO over subjects, in-sample): " + ", ".join(
             f"{p} q={q:.3g} {100 * v:.2f}% ({100 * per_subj[(per_subj.pattern == p) & (per_subj.q == q)].rel_error_in_sample.mean():.2f}%)"
             for (p, q), v in mean_by_model.head(6).items()))
+        bc = per_subj_cal[per_subj_cal["rank"] == 1]
+        mc = per_subj_cal.groupby(["pattern", "q"])["rel_error_loo"].mean().sort_values()
+        print(f"IPOL distance, calibration walks only ({per_subj_cal.attrs['n_walks']} trials with at most "
+              f"{100 * sp.max_missing_calibration:.0f}% of packets lost): per-subject best models: mean "
+              f"{100 * bc.rel_error_loo.mean():.2f}%; best single model {mc.index[0][0]} q={mc.index[0][1]:.3g}: "
+              f"{100 * mc.iloc[0]:.2f}%")
         s1 = single.iloc[0]
         print(f"IPOL distance, single group: best {s1.pattern} q={s1.q:.3g}: LOO {100 * s1.rel_error_loo:.2f}% "
               f"(in-sample {100 * s1.rel_error_in_sample:.2f}%)")

@@ -217,7 +217,8 @@ def test_steps_in_a_turn_on_the_spot_are_inferred_only_with_a_gyro():
                                     dict(min_periodicity=1.0), dict(periodicity_window_s=0.0),
                                     dict(periodicity_min_lag_s=2.5), dict(bridge_ratio=1.0),
                                     dict(bridge_min_gap_fraction=0.0), dict(bridge_turn_deg=0.0),
-                                    dict(bridge_max_s=0.0)])
+                                    dict(bridge_max_s=0.0), dict(bridge_activity_rel=-1.0),
+                                    dict(max_missing_calibration=1.5)])
 def test_bad_step_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         StepParams(**kwargs)
@@ -354,3 +355,21 @@ def test_report_renders_with_and_without_data(tmp_path):
     figs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
     assert any(f.startswith("steps_walk") for f in figs) and "step_models_all.png" in figs
     assert "(figures/" in text
+
+
+def test_irregular_but_active_stretch_inside_a_walk_is_bridged(rng):
+    """Three steps whose norm is replaced by aperiodic motion of walking size: the periodicity
+    rule rejects their crossings, the activity case of lost_steps puts the steps back."""
+    w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0, forward_ratio=0.25)
+    a, b = w["step_starts_s"][20], w["step_starts_s"][23]
+    acc = w["acc"].copy()
+    m = (w["t_s"] >= a) & (w["t_s"] < b)
+    # smooth random motion with the walk's spread, but no period
+    noise = np.cumsum(rng.normal(0, 1, (m.sum(), 3)), axis=0)
+    noise -= noise.mean(axis=0)
+    acc[m] = acc[m].mean(axis=0) + noise / noise.std() * acc[:, 2].std() * 0.8
+    pre = preprocess(w["t_s"], acc, None)
+    off = detect_steps(pre, StepParams(bridge_activity_rel=0.0))
+    on = detect_steps(pre)
+    assert len(off) < len(on) and abs(len(on) - 40) <= 1
+    assert on.loc[on["inferred"], "t_start_s"].between(a - 0.6, b + 0.6).all()

@@ -129,6 +129,10 @@ class StepParams:
         missing for its patterns to be imputed, dimensionless.
     bridge_turn_deg : float
         Heading change inside an interval that marks a turn, degrees (needs a gyro).
+    bridge_activity_rel : float
+        An interval whose norm varies at least this × as much as the surrounding walking
+        (standard deviation) holds steps too irregular to pass the periodicity rule, dimensionless;
+        0 disables this case.
     bridge_max_s : float
         Longest interval between two detected starts that is bridged, s (a longer one may be a
         stop, not lost data).
@@ -163,6 +167,7 @@ class StepParams:
     bridge_ratio: float = 1.5  # × local step interval
     bridge_min_gap_fraction: float = 0.25  # × local step interval
     bridge_turn_deg: float = 45.0  # degrees
+    bridge_activity_rel: float = 0.5  # × local walking std of the norm, 0 = off
     bridge_max_s: float = 4.0  # s
     max_missing_calibration: float = 0.10  # fraction of the walk's samples
 
@@ -204,6 +209,8 @@ class StepParams:
             raise ValueError(f"bridge_ratio must be > 1, got {self.bridge_ratio}")
         if not (0.0 < self.bridge_min_gap_fraction <= 1.0):
             raise ValueError(f"bridge_min_gap_fraction must be in (0, 1], got {self.bridge_min_gap_fraction}")
+        if self.bridge_activity_rel < 0:
+            raise ValueError(f"bridge_activity_rel must be >= 0, got {self.bridge_activity_rel}")
         if not self.bridge_turn_deg > 0:
             raise ValueError(f"bridge_turn_deg must be > 0 degrees, got {self.bridge_turn_deg}")
         if not (0.0 <= self.max_missing_calibration <= 1.0):
@@ -559,21 +566,40 @@ def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray) -> np.ndarra
     return np.interp(np.asarray(b_s, float), pre.t_s, psi) - np.interp(a, pre.t_s, psi)
 
 
+def interval_activity(pre: Preprocessed, starts_s: np.ndarray) -> np.ndarray:
+    """Standard deviation of the norm (m/s²) inside each interval between consecutive starts (s)."""
+    t = np.asarray(starts_s, float)
+    if t.size < 2:
+        return np.zeros(0)
+    lo = np.searchsorted(pre.t_s, t[:-1])
+    hi = np.searchsorted(pre.t_s, t[1:])
+    c1 = np.concatenate([[0.0], np.cumsum(pre.norm)])
+    c2 = np.concatenate([[0.0], np.cumsum(pre.norm ** 2)])
+    n = np.maximum(hi - lo, 1)
+    mean = (c1[hi] - c1[lo]) / n
+    return np.sqrt(np.maximum((c2[hi] - c2[lo]) / n - mean ** 2, 0.0))
+
+
 def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray, max_step_s: float,
                ratio: float, min_gap_fraction: float, min_turn_rad: float, max_bridge_s: float,
-               window_s: float) -> np.ndarray:
+               window_s: float, activity: np.ndarray | None = None, min_activity_rel: float = 0.0) -> np.ndarray:
     """Start times of the steps a norm detector cannot see between two detected step starts.
 
-    Two cases leave a walker stepping while the norm shows no step: a gap in the raw data (a
-    wireless sensor drops packets, and the interpolated norm is flat), and a turn on the spot
-    (at a U-turn a trunk sensor's norm is nearly flat while the feet pivot). Between consecutive
-    detected starts t_k < t_{k+1}, I = t_{k+1} − t_k, the steps are taken as lost, not paused, when
+    Three cases leave a walker stepping while the detector sees no step: a gap in the raw data (a
+    wireless sensor drops packets, and the interpolated norm is flat), a turn on the spot (at a
+    U-turn a trunk sensor's norm is nearly flat while the feet pivot), and a stretch where the
+    norm keeps moving as much as in walking but too irregularly for the periodicity rule (a
+    phone in the hand while the arm moves). Between consecutive detected starts
+    t_k < t_{k+1}, I = t_{k+1} − t_k, the steps are taken as lost, not paused, when
 
-        ratio · T ≤ I ≤ max_bridge_s   and   (missing data ≥ min_gap_fraction · T  or  |Δψ| ≥ min_turn_rad),
+        ratio · T ≤ I ≤ max_bridge_s   and   (missing data ≥ min_gap_fraction · T
+                                              or |Δψ| ≥ min_turn_rad
+                                              or activity ≥ min_activity_rel · A),
 
-    T being the local step interval: the median of the nearby intervals (midpoints within
-    ±window_s/2) that are at most max_step_s long, contain no missing data and no such turn.
-    round(I / T) − 1 starts are then placed evenly in the interval.
+    T and A being the local step interval and the local activity (standard deviation of the norm
+    inside an interval): medians over the nearby intervals (midpoints within ±window_s/2) that
+    are at most max_step_s long, contain no missing data and no such turn. A pause is still: its
+    activity is far below A. round(I / T) − 1 starts are then placed evenly in the interval.
 
     Parameters
     ----------
@@ -585,6 +611,8 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     min_turn_rad : smallest heading change that marks a turn, rad
     max_bridge_s : longest interval bridged, s
     window_s : window of the local step interval, s
+    activity : (m − 1,) standard deviation of the norm inside each interval, m/s² (None: not used)
+    min_activity_rel : activity threshold relative to the local walking activity; 0 disables
 
     Returns
     -------
@@ -601,13 +629,21 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
         return np.zeros(0)
     mid = (t[:-1] + t[1:]) / 2
     cm, civ = mid[clean], iv[clean]
+    use_act = activity is not None and min_activity_rel > 0
+    act = np.asarray(activity, float) if use_act else np.zeros(iv.size)
+    cact = act[clean]
     out = []
-    for k in np.flatnonzero(((missing > 0) | (turn >= min_turn_rad)) & (iv <= max_bridge_s)):
+    for k in np.flatnonzero((iv > max_step_s) & (iv <= max_bridge_s) | (missing > 0) | (turn >= min_turn_rad)):
+        if iv[k] > max_bridge_s:
+            continue
         lo, hi = np.searchsorted(cm, mid[k] - window_s / 2), np.searchsorted(cm, mid[k] + window_s / 2)
         if hi - lo < 3:
             continue
         T = float(np.median(civ[lo:hi]))
-        if iv[k] < ratio * T or (missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad):
+        if iv[k] < ratio * T:
+            continue
+        active = use_act and act[k] >= min_activity_rel * float(np.median(cact[lo:hi]))
+        if missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad and not active:
             continue
         n = int(round(iv[k] / T)) - 1
         if n >= 1:
@@ -651,7 +687,8 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.D
     missing = gap_overlap(ts[:-1], ts[1:], pre.gaps_s)
     turn = turn_angle(pre, ts[:-1], ts[1:])
     lost = lost_steps(ts, missing, turn, p.max_step_duration_s, p.bridge_ratio, p.bridge_min_gap_fraction,
-                      np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s)
+                      np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s,
+                      activity=interval_activity(pre, ts), min_activity_rel=p.bridge_activity_rel)
     if lost.size:
         prev = np.clip(np.searchsorted(ts, lost) - 1, 0, None)
         add = df.iloc[prev].copy()
