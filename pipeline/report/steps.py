@@ -186,8 +186,13 @@ def render(con, out_dir: Path) -> str:
 
     md.append("## Step detection\n")
     if _has_rows(con, "steps"):
-        n = _df(con, "select count(*) as n_steps, count(distinct recording_id) as n_recordings from steps")
-        md.append(f"{int(n.n_steps[0])} steps detected in {int(n.n_recordings[0])} recordings.\n")
+        cols = {r[0] for r in con.execute("describe steps").fetchall()}
+        inf = "sum(case when inferred then 1 else 0 end)" if "inferred" in cols else "0"
+        n = _df(con, f"select count(*) as n_steps, count(distinct recording_id) as n_recordings, {inf} as n_inf "
+                     "from steps")
+        extra = (f" ({int(n.n_inf[0])} of them inferred where the norm cannot show a step: dropped-packet gaps, "
+                 "turns on the spot, irregular stretches inside a walk; `steps.inferred`)") if int(n.n_inf[0] or 0) else ""
+        md.append(f"{int(n.n_steps[0])} steps detected in {int(n.n_recordings[0])} recordings{extra}.\n")
         md += _fig4(con, out_dir, figs)
     else:
         md.append("No data: the `steps` table is missing or empty.\n")
