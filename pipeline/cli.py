@@ -179,20 +179,24 @@ def simulate_walks(
     n_walks: int = typer.Option(8, "--walks", help="Number of walks."),
     seed: int = typer.Option(7, "--seed", help="Random seed."),
     noise: float = typer.Option(0.05, "--noise", help="Accelerometer noise standard deviation (m/s²)."),
+    n_runs: int = typer.Option(0, "--runs", help="Labelled running recordings to add."),
+    n_sessions: int = typer.Option(0, "--sessions", help="Unlabelled sessions (standing, walking, running) to add."),
 ) -> None:
     """Write a data folder of synthetic walks with known step times and lengths.
 
     Example:
 
-        pdr-batch simulate walks data/synthetic --walks 8
+        pdr-batch simulate walks data/synthetic --walks 8 --runs 2 --sessions 1
     """
     from pipeline.synthetic import write_walks_folder
 
     try:
-        write_walks_folder(data_dir, n_walks=n_walks, seed=seed, noise_std=noise)
+        write_walks_folder(data_dir, n_walks=n_walks, seed=seed, noise_std=noise, n_runs=n_runs,
+                           n_sessions=n_sessions)
     except (ValueError, PdrError) as exc:
         _fail(str(exc), 2)
-    typer.echo(f"wrote {n_walks} synthetic walks and their manifest into {data_dir}")
+    extra = f", {n_runs} runs and {n_sessions} unlabelled sessions" if n_runs or n_sessions else ""
+    typer.echo(f"wrote {n_walks} synthetic walks{extra} and their manifest into {data_dir}")
 
 
 def main() -> None:  # pragma: no cover
