@@ -113,6 +113,29 @@ def check(data_dir: Path = typer.Argument(..., help="Folder with recordings.csv.
     raise typer.Exit(1 if n_errors else 0)
 
 
+@app.command("config")
+def show_config(
+    data_dir: Optional[Path] = typer.Argument(None, help="Data folder whose pdr-batch.toml to apply (optional)."),
+) -> None:
+    """Print the effective configuration as a commented pdr-batch.toml: every parameter, its unit
+    and its value (the default unless DATA_DIR/pdr-batch.toml sets it).
+
+    Example:
+
+        pdr-batch config my_data/ > my_data/pdr-batch.toml
+    """
+    from pipeline.config import load_config
+    from pipeline.run import CONFIG_FILE
+
+    path = data_dir / CONFIG_FILE if data_dir is not None and (data_dir / CONFIG_FILE).exists() else None
+    try:
+        cfg = load_config(path)
+    except PdrError as exc:
+        _fail(str(exc), 2)
+    typer.echo(f"# pdr-batch configuration ({cfg.source}); every key may be left out to keep its default\n")
+    typer.echo(cfg.to_toml(comments=True))
+
+
 @app.command()
 def report(out: Path = typer.Argument(..., help="Output folder of a run (holds results.duckdb).")) -> None:
     """Rebuild the markdown reports and figures from OUT/results.duckdb alone (for scheduled jobs).

@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import importlib
 import json
+import re
+import textwrap
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -156,15 +159,61 @@ class Config:
         """SHA-256 (first 16 hex digits) of the canonical JSON of the effective configuration."""
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
-    def to_toml(self) -> str:
-        """The effective configuration as a TOML text (what `pdr-batch.toml` could contain)."""
+    def to_toml(self, comments: bool = False) -> str:
+        """The effective configuration as a TOML text (what `pdr-batch.toml` could contain).
+
+        With ``comments``, each key is preceded by its description in the stage's parameter
+        class (which states its unit).
+        """
         lines: list[str] = []
         for name, values in self.as_dict().items():
             lines.append(f"[{name}]")
+            docs = field_docs(type(self.sections[name])) if comments else {}
             for key, value in values.items():
+                if docs.get(key):
+                    lines += [f"# {ln}" for ln in textwrap.wrap(docs[key], 96)]
                 lines.append(f"{key} = {_toml_value(value)}")
             lines.append("")
         return "\n".join(lines)
+
+
+_TYPE_WORDS = re.compile(r"^(int|float|str|bool|tuple|list|dict)\b")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The description of each attribute in a numpy-style class docstring (one line of text).
+
+    Understands both ``name : type`` followed by an indented description and
+    ``name : description`` on one line (continued on indented lines).
+    """
+    doc = inspect.getdoc(cls) or ""
+    out: dict[str, str] = {}
+    lines = doc.splitlines()
+    try:
+        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Attributes") + 2
+    except StopIteration:
+        return out
+    current, text = None, []
+
+    def flush():
+        if current is not None:
+            joined = " ".join(t.strip() for t in text if t.strip())
+            out[current] = joined
+
+    for ln in lines[start:]:
+        m = re.match(r"^(\w+)\s*:\s*(.*)$", ln)
+        if m and not ln.startswith(" "):
+            flush()
+            current, rest = m.group(1), m.group(2)
+            text = [] if _TYPE_WORDS.match(rest) else [rest]
+        elif ln.startswith(" ") and current is not None:
+            text.append(ln)
+        elif not ln.strip():
+            continue
+        else:
+            break
+    flush()
+    return out
 
 
 def _toml_value(value: Any) -> str:

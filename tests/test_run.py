@@ -164,3 +164,24 @@ def test_code_version_tracks_the_sources(tmp_path, monkeypatch):
         assert pipeline.code_version() != before  # another SQL stage: another code version
     finally:
         pipeline.code_version.cache_clear()
+
+
+def test_config_command_prints_a_commented_loadable_toml(tmp_path):
+    import dataclasses
+    import tomllib
+
+    from pipeline.config import field_docs, load_config
+
+    (tmp_path / "pdr-batch.toml").write_text("[steps]\nbridge_max_s = 2.5\n")
+    res = runner.invoke(app, ["config", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    parsed = tomllib.loads(res.output)
+    assert parsed["steps"]["bridge_max_s"] == 2.5
+    out = tmp_path / "again.toml"
+    out.write_text(res.output)
+    assert load_config(out).hash == load_config(tmp_path / "pdr-batch.toml").hash
+    # every parameter of every stage is documented (the comment above its key)
+    for name, obj in load_config().sections.items():
+        docs = field_docs(type(obj))
+        assert all(docs.get(f.name) for f in dataclasses.fields(obj)), name
+    assert res.output.count("\n# ") > 100
