@@ -171,6 +171,13 @@ def test_lost_steps_hand_worked():
     assert lost_steps(t, np.where(iv > 1, 0.1, 0.0), none, **kw).size == 0   # a gap too short to hide a step
     assert lost_steps(t, gap, none, **{**kw, "max_bridge_s": 1.2}).size == 0  # too long to bridge
     assert np.allclose(gap_overlap(np.array([0.0, 2.0]), np.array([1.0, 3.0]), np.array([[0.5, 2.5]])), [0.5, 0.5])
+    # activity: an active 1.5 s interval holds lost steps, a still one is a pause; an active
+    # interval shorter than max_step_s is a step, never filled
+    act = np.ones(iv.size)
+    assert np.allclose(lost_steps(t, none, none, **kw, activity=act, min_activity_rel=0.5), [2.5, 3.0])
+    assert lost_steps(t, none, none, **kw, activity=np.where(iv > 1, 0.1, 1.0), min_activity_rel=0.5).size == 0
+    t2 = np.array([0.0, 0.5, 1.0, 1.5, 2.4, 2.9, 3.4, 3.9])  # a 0.9 s interval, T = 0.5 s
+    assert lost_steps(t2, np.zeros(7), np.zeros(7), **kw, activity=np.ones(7), min_activity_rel=0.5).size == 0
 
 
 def _drop(w, t0, t1):

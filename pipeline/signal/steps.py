@@ -594,12 +594,15 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
 
         ratio · T ≤ I ≤ max_bridge_s   and   (missing data ≥ min_gap_fraction · T
                                               or |Δψ| ≥ min_turn_rad
-                                              or activity ≥ min_activity_rel · A),
+                                              or I > max_step_s and activity ≥ min_activity_rel · A),
 
     T and A being the local step interval and the local activity (standard deviation of the norm
     inside an interval): medians over the nearby intervals (midpoints within ±window_s/2) that
     are at most max_step_s long, contain no missing data and no such turn. A pause is still: its
-    activity is far below A. round(I / T) − 1 starts are then placed evenly in the interval.
+    activity is far below A. The activity case needs I > max_step_s: a shorter active interval is
+    a real step where the detector found two crossings elsewhere (T too short), and filling it
+    over-counted one Oxford walk by 23 %. round(I / T) − 1 starts are then placed evenly in the
+    interval.
 
     Parameters
     ----------
@@ -633,16 +636,18 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     act = np.asarray(activity, float) if use_act else np.zeros(iv.size)
     cact = act[clean]
     out = []
-    for k in np.flatnonzero((iv > max_step_s) & (iv <= max_bridge_s) | (missing > 0) | (turn >= min_turn_rad)):
-        if iv[k] > max_bridge_s:
-            continue
+    # candidates: intervals with missing data or a turn, and intervals longer than a step (the
+    # activity case only applies to these: within max_step_s, an active interval is just a step
+    # the detector read as one, e.g. a stride of an arm-swinging phone)
+    long = iv > max_step_s
+    for k in np.flatnonzero((long | (missing > 0) | (turn >= min_turn_rad)) & (iv <= max_bridge_s)):
         lo, hi = np.searchsorted(cm, mid[k] - window_s / 2), np.searchsorted(cm, mid[k] + window_s / 2)
         if hi - lo < 3:
             continue
         T = float(np.median(civ[lo:hi]))
         if iv[k] < ratio * T:
             continue
-        active = use_act and act[k] >= min_activity_rel * float(np.median(cact[lo:hi]))
+        active = use_act and long[k] and act[k] >= min_activity_rel * float(np.median(cact[lo:hi]))
         if missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad and not active:
             continue
         n = int(round(iv[k] / T)) - 1
