@@ -17,6 +17,10 @@ from pipeline.errors import DataError
 from pipeline.manifest import RecordingSpec
 
 
+#: A detected step start matches a reference event within this, s, after the constant offset.
+EVENT_TOLERANCE_S = 0.25
+
+
 def _segments_frame(spec: RecordingSpec) -> pd.DataFrame:
     return pd.DataFrame([{"start_s": s.start_s, "end_s": s.end_s, "label": s.label} for s in spec.segments],
                         columns=["start_s", "end_s", "label"])
@@ -131,7 +135,7 @@ def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFram
 
     offset = estimate_offset(det, ref)
     off = 0.0 if np.isnan(offset) else offset
-    tol = config.steps.event_tolerance_s if hasattr(config.steps, "event_tolerance_s") else 0.25
+    tol = EVENT_TOLERANCE_S
     scopes = [("recording", None, np.ones(det.size, bool), np.ones(ref.size, bool))]
     for seg in spec.segments:
         if seg.label in config.classify.pdr_modes and seg.start_s is not None and seg.end_s is not None:

@@ -4,11 +4,7 @@
 -- merge_gap_s (s) after the previous one ends. A rejected window (maximum posterior below the
 -- reject threshold, 4.3) belongs to no interval and so breaks a run. Times in s, recording clock.
 with unlabelled as (
-    select r.recording_id
-    from recordings r
-    where r.status = 'ok'
-      and r.activity is null
-      and not exists (select 1 from segments g where g.recording_id = r.recording_id and g.label is not null)
+    select recording_id from recording_labels where not has_labels
 ),
 accepted as (
     select p.recording_id, p.window_start_s as start_s, p.window_end_s as end_s,

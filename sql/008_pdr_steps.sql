@@ -8,15 +8,12 @@
 --                  step is kept, as without classification.
 with recs as (
     select
-        r.recording_id,
-        r.activity is not null
-            or exists (select 1 from segments g where g.recording_id = r.recording_id and g.label is not null)
-            as has_labels,
+        l.recording_id,
+        l.has_labels,
         exists (select 1 from window_predictions p
-                where p.recording_id = r.recording_id and p.scheme = 'applied' and p.model = $model)
+                where p.recording_id = l.recording_id and p.scheme = 'applied' and p.model = $model)
             as classified
-    from recordings r
-    where r.status = 'ok'
+    from recording_labels l
 ),
 pdr_intervals as (
     select recording_id, start_s, end_s

@@ -229,12 +229,12 @@ def test_motion_intervals_merge_runs_and_rejected_windows_break_them():
     steps = pd.DataFrame({"recording_id": "u", "step_index": np.arange(3), "t_start_s": [1.0, 12.0, 21.0],
                           "t_end_s": [1.5, 12.5, 21.5]})
     con = _stage_db(p, steps, {"u": None, "labelled": "walking"})
-    run_stages(con, load_config(), Path("."), only=("motion_intervals",))
+    run_stages(con, load_config(), Path("."), only=("recording_labels", "motion_intervals"))
     iv = con.execute("select label, start_s, end_s, n_windows from motion_intervals order by start_s").fetchall()
     assert iv == [("walking", 0.0, 10.0, 2), ("stationary", 10.0, 15.0, 1), ("walking", 15.0, 20.0, 1),
                   ("walking", 25.0, 30.0, 1)]
     cfg = load_config(overrides={"classify": {"applied_model": "lda"}})
-    run_stages(con, cfg, Path("."), only=("motion_intervals",))
+    run_stages(con, cfg, Path("."), only=("recording_labels", "motion_intervals"))
     assert con.execute("select label, start_s, end_s from motion_intervals").fetchall() == [("running", 0.0, 30.0)]
 
 
@@ -250,7 +250,7 @@ def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
                        for r in ("u", "seg", "act", "none")], ignore_index=True)
     con = _stage_db(p, steps, {"u": None, "seg": None, "act": "walking", "none": None}, labelled_segments=("seg",))
     con.execute("delete from window_predictions where recording_id = 'none'")
-    run_stages(con, load_config(), Path("."), only=("motion_intervals", "pdr_steps"))
+    run_stages(con, load_config(), Path("."), only=("recording_labels", "motion_intervals", "pdr_steps"))
     got = dict(con.execute("select recording_id, count(*) from pdr_steps group by all").fetchall())
     # u: walking in [5, 10) and [15, 20): 10 steps; the others keep all 20
     assert got == {"u": 10, "seg": 20, "act": 20, "none": 20}
@@ -259,7 +259,7 @@ def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
     kept = con.execute("select (t_start_s + t_end_s) / 2 from pdr_steps where recording_id = 'u'").fetchall()
     assert all(5 <= m < 10 or 15 <= m < 20 for (m,) in kept)
     run_stages(con, load_config(overrides={"classify": {"pdr_modes": ["walking", "running"]}}), Path("."),
-               only=("motion_intervals", "pdr_steps"))
+               only=("recording_labels", "motion_intervals", "pdr_steps"))
     assert con.execute("select count(*) from pdr_steps where recording_id = 'u'").fetchall()[0][0] == 15
 
 
@@ -285,6 +285,8 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
     con.execute("""create table recordings as select distinct recording_id,
                    case when recording_id = 'new_walk' then null else 'walking' end as activity from window_features""")
     con.execute("create table segments (recording_id varchar, label varchar)")
+    con.execute("create table recording_labels as select recording_id, activity is not null as has_labels "
+                "from recordings")
     md = render(con, tmp_path)
     for text in ("## Evaluation", "wins with balanced accuracy", "gauss\\_bayes — loso", "figures/classify_fig12_lda.png",
                  "new\\_walk"):

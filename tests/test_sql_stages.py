@@ -15,8 +15,8 @@ from pipeline.config import load_config
 from pipeline.set_stages import SCHEMAS, empty_table_sql, run_stages
 from pipeline.signal.steps import PATTERNS, rank_models
 
-STAGES = ("pdr_steps", "step_segments", "step_count_errors", "step_length_walks", "step_length_models",
-          "distance_estimates", "trajectory")
+STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
+          "step_length_models", "distance_estimates", "trajectory")
 
 
 def _table(con, name, df):

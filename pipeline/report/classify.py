@@ -212,9 +212,8 @@ def _timeline_section(con, fig_dir: Path) -> str:
     # predicted too, but its segments already say what it is)
     wp = query_frame(con, """
         select p.* from window_predictions p
-        join recordings r using (recording_id)
-        where p.scheme = 'applied' and r.activity is null
-          and not exists (select 1 from segments g where g.recording_id = p.recording_id and g.label is not null)""")
+        join recording_labels l using (recording_id)
+        where p.scheme = 'applied' and not l.has_labels""")
     if wp.empty:
         return f"{head}\n\nNo recording without labels to classify.\n"
     models = list(dict.fromkeys(wp["model"]))

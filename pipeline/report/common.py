@@ -62,6 +62,19 @@ def figures_dir(out_dir: Path) -> Path:
     return path
 
 
+def save_figure(fig, fig_dir: Path, name: str, alt: str, dpi: int = 100) -> str:
+    """Lay out, write ``fig_dir/name`` and close a matplotlib figure; returns its markdown image line.
+
+    ``alt`` is the alt text as given (escape names from the data first with :func:`md_escape`).
+    """
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(Path(fig_dir) / name, dpi=dpi)
+    plt.close(fig)
+    return f"![{alt}](figures/{name})"
+
+
 def safe_name(text: str) -> str:
     """A file-name-safe version of a recording id (for figure file names)."""
     return re.sub(r"[^A-Za-z0-9._-]+", "_", str(text))[:120] or "unnamed"

@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, md_escape, md_table, query_frame, table_exists  # noqa: E402
+from pipeline.report.common import figures_dir, md_escape, md_table, query_frame, save_figure, table_exists  # noqa: E402
 
 TRACKS_PER_FIGURE = 12
 
@@ -48,11 +48,7 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
         for ax in axs.ravel()[len(chunk):]:
             ax.axis("off")
         axs.ravel()[0].legend(fontsize=8)
-        fig.tight_layout()
-        name = f"pdr_tracks_{page + 1}.png"
-        fig.savefig(figs / name, dpi=90)
-        plt.close(fig)
-        links.append(f"![PDR tracks {page + 1}](figures/{name})")
+        links.append(save_figure(fig, figs, f"pdr_tracks_{page + 1}.png", f"PDR tracks {page + 1}", dpi=90))
     return links
 
 

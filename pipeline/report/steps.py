@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name  # noqa: E402
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name, save_figure  # noqa: E402
 
 N_SAMPLE_RECORDINGS = 3
 PLOT_WINDOW_S = 10.0
@@ -68,11 +68,8 @@ def _fig4(con, out_dir: Path, figs: Path) -> list[str]:
         ax.set_ylabel("norm [m/s²]")
         ax.set_title(f"Step detection: {rec.recording_id}")
         ax.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        name = f"steps_{safe_name(rec.recording_id)}.png"
-        fig.savefig(figs / name, dpi=100)
-        plt.close(fig)
-        lines.append(f"![step detection, {md_escape(rec.recording_id)}](figures/{name})\n")
+        lines.append(save_figure(fig, figs, f"steps_{safe_name(rec.recording_id)}.png",
+                                 f"step detection, {md_escape(rec.recording_id)}") + "\n")
     return lines
 
 
@@ -91,11 +88,8 @@ def _fig5(con, figs: Path) -> list[str]:
         ax.set_ylabel("relative distance error [%]")
         ax.set_title(f"15 best step-length models, group {grp}")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        name = f"step_models_{safe_name(grp)}.png"
-        fig.savefig(figs / name, dpi=100)
-        plt.close(fig)
-        out.append(f"![15 best models, group {md_escape(grp)}](figures/{name})\n")
+        out.append(save_figure(fig, figs, f"step_models_{safe_name(grp)}.png",
+                               f"15 best models, group {md_escape(grp)}") + "\n")
     return out
 
 
@@ -161,11 +155,8 @@ def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
         ax.set_xlabel("time [s]")
         ax.set_ylabel("norm [m/s²]")
         ax.set_title(f"Motion modes and steps used for PDR: {rid}")
-        fig.tight_layout()
-        name = f"walking_{safe_name(rid)}.png"
-        fig.savefig(figs / name, dpi=100)
-        plt.close(fig)
-        lines.append(f"![walking intervals, {md_escape(rid)}](figures/{name})\n")
+        lines.append(save_figure(fig, figs, f"walking_{safe_name(rid)}.png",
+                                 f"walking intervals, {md_escape(rid)}") + "\n")
     return lines
 
 

@@ -551,7 +551,7 @@ def gap_overlap(a_s: np.ndarray, b_s: np.ndarray, gaps_s: np.ndarray) -> np.ndar
 
 
 def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray) -> np.ndarray:
-    """Heading change inside each interval [a, b), rad, from the vertical gyro rate (eq. 17–18).
+    """Heading change inside each interval [a, b), rad, from the vertical gyro rate (eq. 17).
 
     ω = gyro · ĝ with ĝ the low-passed gravity direction of ``pre``; the heading is its running
     rectangle integral (no bias removal: over the few seconds of an interval a consumer gyro's
@@ -560,9 +560,11 @@ def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray) -> np.ndarra
     a = np.asarray(a_s, float)
     if pre.gyro is None or a.size == 0:
         return np.zeros(a.size)
+    from pipeline.signal.heading import integrate_heading
+
     g = pre.gravity / np.maximum(np.linalg.norm(pre.gravity, axis=1, keepdims=True), 1e-9)
-    omega = np.sum(pre.gyro * g, axis=1)  # eq. 17, rad/s
-    psi = np.concatenate([[0.0], np.cumsum(omega[:-1] * np.diff(pre.t_s))])  # eq. 18, rad
+    omega = np.sum(pre.gyro * g, axis=1)  # vertical rate, rad/s
+    psi = integrate_heading(pre.t_s, omega)  # eq. 17, rad
     return np.interp(np.asarray(b_s, float), pre.t_s, psi) - np.interp(a, pre.t_s, psi)
 
 
@@ -656,11 +658,6 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     return np.asarray(sorted(out))
 
 
-def inferred_mask(df: pd.DataFrame) -> np.ndarray:
-    """Rows of a step table that were inferred, not detected (False when the column is absent)."""
-    return df["inferred"].to_numpy(bool) if "inferred" in df else np.zeros(len(df), bool)
-
-
 def _impute_patterns(df: pd.DataFrame, bad: np.ndarray, exclude: np.ndarray | None = None, n_side: int = 4) -> None:
     """Replace p2…p6 of the ``bad`` rows by the median of up to n_side good neighbours each side.
 
@@ -724,7 +721,7 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.D
     hurt = lost_part > p.bridge_min_gap_fraction * dur
     df["patterns_imputed"] = hurt
     if hurt.any():
-        _impute_patterns(df, hurt, exclude=inferred_mask(df))
+        _impute_patterns(df, hurt, exclude=inferred)
     return df
 
 
