@@ -78,12 +78,23 @@ def ipol(man: Path, work: Path) -> None:
                count(distinct recording_id) as recordings
         from inside""").fetchdf().iloc[0]
     modes = con.execute("select mode_source, count(distinct recording_id) from pdr_steps group by 1").fetchall()
+    lost = con.execute("""
+        select s.recording_id, least((s.t_start_s + s.t_end_s) / 2 - t.start_s,
+                                     t.end_s - (s.t_start_s + s.t_end_s) / 2) as from_edge_s
+        from steps s join trial t using (recording_id)
+        where (s.t_start_s + s.t_end_s) / 2 >= t.start_s and (s.t_start_s + s.t_end_s) / 2 < t.end_s
+          and not exists (select 1 from pdr_steps p where p.recording_id = s.recording_id
+                          and p.step_index = s.step_index)""").fetchdf()
     con.close()
     print(f"IPOL, {int(r.recordings)} recordings of odd subjects without labels (mode_source {dict(modes)}):")
     print(f"  steps detected {int(r.detected)}, kept for PDR {int(r.kept)}; inside the hidden trial "
           f"{int(r.kept_in_trial)} of {int(r.detected_in_trial)} kept "
           f"({100 * r.kept_in_trial / max(r.detected_in_trial, 1):.1f}%); outside it "
           f"{int(r.kept_outside)} of {int(r.detected_outside)} kept")
+    far = lost[lost["from_edge_s"] > 3.0]
+    by_subject = far["recording_id"].str.extract(r"_(\d+)-")[0].value_counts().to_dict()
+    print(f"  trial steps left out: {len(lost) - len(far)} within 3 s of a trial edge (window resolution), "
+          f"{len(far)} farther (by subject: {by_subject})")
 
 
 def st_har(man: Path, work: Path) -> None:
