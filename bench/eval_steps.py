@@ -2,7 +2,9 @@
 
 Reads the raw files directly (a tiny reader, independent of the pipeline's ingest), runs
 preprocess + detect_steps, and prints:
-- Oxford phone walks: step-count MAPE against the foot-pad counts (0→1 transitions of either pad);
+- Oxford phone walks: step-count MAPE against the foot-pad counts (0→1 transitions of either pad),
+  and, as secondary figures, against the pad counts with bounces removed and skipped strikes
+  filled (the pads' own errors), with the score a perfect detector would get on the official counts;
 - IPOL lower-back trials: step-count MAPE on the trial segment ([TrialBoundaries]; true steps =
   foot events starting inside it), step-event precision/recall/timing against the foot-event
   starts, and the leave-one-walk-out distance error of the (pattern, q) models, per subject and
@@ -37,7 +39,12 @@ from pipeline.signal.steps import StepParams, detect_steps, estimate_offset, mat
 
 
 def read_oxford(walk_dir: str):
-    """(t_s, acc, true_steps, true_step_times_s, true_steps_debounced) of one Oxford walk."""
+    """(t_s, acc, true_steps, true_step_times_s, true_steps_debounced, true_steps_cleaned) of one Oxford walk.
+
+    ``true_steps`` is the official count (0→1 transitions of either pad, = stats.csv);
+    ``true_steps_debounced`` drops pad bounces; ``true_steps_cleaned`` also fills skipped strikes
+    (see :func:`filled_strikes`).
+    """
     a = pd.read_csv(os.path.join(walk_dir, "accelerometer.csv.gz"), header=None).to_numpy(float)
     t = a[:, 0] * 1e-9
     order = np.argsort(t, kind="stable")
@@ -52,7 +59,8 @@ def read_oxford(walk_dir: str):
         ev.append(ts[up])
         ev_clean.append(debounce(ts[up], SAME_FOOT_MIN_S))
     ev = np.sort(np.concatenate(ev))
-    return t[keep], acc[keep], ev.size, ev, int(sum(e.size for e in ev_clean))
+    n_db = int(sum(e.size for e in ev_clean))
+    return t[keep], acc[keep], ev.size, ev, n_db, n_db + sum(filled_strikes(e) for e in ev_clean)
 
 
 # The same foot cannot strike twice within 0.6 s (a walking stride takes 0.9–1.3 s): a pad that
@@ -69,6 +77,17 @@ def debounce(t: np.ndarray, min_s: float) -> np.ndarray:
             out.append(x)
             last = x
     return np.asarray(out)
+
+
+def filled_strikes(t: np.ndarray) -> int:
+    """Number of strikes one (debounced) pad skipped: a same-foot interval of k strides while
+    walking (1.5–3.5 × the pad's median stride) hid k − 1 strikes (events in s)."""
+    iv = np.diff(t)
+    if iv.size < 3:
+        return 0
+    med = float(np.median(iv))
+    long = iv[(iv > 1.5 * med) & (iv < 3.5 * med)]
+    return int(np.sum(np.round(long / med) - 1))
 
 
 def read_ipol(lb_path: str):
@@ -89,13 +108,13 @@ def eval_oxford(data: Path, n: int, pp, sp, quiet: bool):
     walks = sorted(glob.glob(str(data / "oxford-step-counter" / "walks" / "*")))[:n]
     rows = []
     for w in walks:
-        t, acc, true, ev, true_db = read_oxford(w)
+        t, acc, true, ev, true_db, true_cl = read_oxford(w)
         pre = preprocess(t, acc, None, pp)
         st = detect_steps(pre, sp)
         rows.append((os.path.basename(w), true, len(st), (len(st) - true) / true, true_db,
-                     (len(st) - true_db) / true_db))
+                     (len(st) - true_db) / true_db, true_cl, (len(st) - true_cl) / true_cl))
     df = pd.DataFrame(rows, columns=["walk", "true_steps", "detected_steps", "rel_error", "true_debounced",
-                                     "rel_error_debounced"])
+                                     "rel_error_debounced", "true_cleaned", "rel_error_cleaned"])
     if not quiet:
         print(df.to_string(index=False))
     return df
@@ -185,6 +204,10 @@ def main(argv=None) -> int:
         print(f"Oxford, truth with pad bounces removed (same foot < {SAME_FOOT_MIN_S} s; "
               f"{int((ox.true_steps - ox.true_debounced).sum())} of {int(ox.true_steps.sum())} events): MAPE "
               f"{100 * ox.rel_error_debounced.abs().mean():.2f}% (mean signed {100 * ox.rel_error_debounced.mean():+.2f}%)")
+        floor = ((ox.true_cleaned - ox.true_steps).abs() / ox.true_steps).mean()
+        print(f"Oxford, truth cleaned (bounces removed, {int((ox.true_cleaned - ox.true_debounced).sum())} skipped "
+              f"strikes filled): MAPE {100 * ox.rel_error_cleaned.abs().mean():.2f}%; a detector that counted "
+              f"exactly the cleaned truth would score {100 * floor:.2f}% against the official counts")
     if a.n_ipol > 0:
         ip, off, per_subj, single, per_subj_cal = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
         tot = ip[["true_steps", "detected_steps"]].sum()
