@@ -40,6 +40,16 @@ def _rot_y(a):
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
 
 
+def _white_noise(rng, acc, gyro, acc_std: float, gyro_std: float):
+    """acc (m/s²) and gyro (rad/s), (n, 3) each, plus white noise of those standard deviations
+    per axis (acc drawn first, as every caller's seed expects)."""
+    if acc_std > 0:
+        acc = acc + rng.normal(0.0, acc_std, acc.shape)
+    if gyro_std > 0:
+        gyro = gyro + rng.normal(0.0, gyro_std, gyro.shape)
+    return acc, gyro
+
+
 def synthetic_walk(
     n_steps: int = 40,
     step_freq_hz: float | np.ndarray = 1.8,
@@ -138,12 +148,7 @@ def synthetic_walk(
         b = np.column_stack([bx, by, world[sl, 2]])
         acc[sl] = b @ R_tilt  # (R_tilt^T b^T)^T = b R_tilt
         gyro[sl] = np.column_stack([np.zeros(sl.stop - sl.start), np.zeros(sl.stop - sl.start), yaw_rate[sl]]) @ R_tilt
-    rng = np.random.default_rng(seed)
-    acc = acc_scale * acc
-    if noise_std > 0:
-        acc = acc + rng.normal(0.0, noise_std, acc.shape)
-    if gyro_noise_std > 0:
-        gyro = gyro + rng.normal(0.0, gyro_noise_std, gyro.shape)
+    acc, gyro = _white_noise(np.random.default_rng(seed), acc_scale * acc, gyro, noise_std, gyro_noise_std)
     return {
         "t_s": t,
         "acc": acc,
@@ -233,12 +238,7 @@ def synthetic_session(
         t0 = end
     if not ts:
         raise ValueError("a session needs at least one bout")
-    acc = np.concatenate(accs)
-    gyro = np.concatenate(gyros)
-    if noise_std > 0:
-        acc = acc + rng.normal(0.0, noise_std, acc.shape)
-    if gyro_noise_std > 0:
-        gyro = gyro + rng.normal(0.0, gyro_noise_std, gyro.shape)
+    acc, gyro = _white_noise(rng, np.concatenate(accs), np.concatenate(gyros), noise_std, gyro_noise_std)
     return {
         "t_s": np.concatenate(ts),
         "acc": acc,

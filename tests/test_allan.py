@@ -12,6 +12,7 @@ from pipeline.errors import DataError
 from pipeline.report import allan as RA
 from pipeline.grades import BELOW_CONSUMER, DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, G0_M_S2, GRADES
 from pipeline.signal import allan as A
+from pipeline.db import create_from_frame
 
 allantools = pytest.importorskip("allantools")
 
@@ -383,10 +384,8 @@ def test_render_page(tmp_path):
     empty = report.render(con, tmp_path)
     assert "No Allan analysis" in empty
     allan, noise = _tables_for_report()
-    con.register("allan_df", allan)
-    con.register("noise_df", noise)
-    con.execute("create table allan as select * from allan_df")
-    con.execute("create table noise_parameters as select * from noise_df")
+    create_from_frame(con, "allan", allan)
+    create_from_frame(con, "noise_parameters", noise)
     md = report.render(con, tmp_path)
     assert "bench\\|1" in md  # escaped recording id
     assert "(figures/allan_bench_1_gyro.png)" in md and (tmp_path / "figures" / "allan_bench_1_gyro.png").is_file()
@@ -435,10 +434,8 @@ def test_render_with_key_columns_only(tmp_path):
     noise = noise[["recording_id", "sensor", "axis", "white_noise", "bias_instability", "rate_random_walk",
                    "grade", "warnings"]]
     con = duckdb.connect()
-    con.register("allan_df", allan)
-    con.register("noise_df", noise)
-    con.execute("create table allan as select * from allan_df")
-    con.execute("create table noise_parameters as select * from noise_df")
+    create_from_frame(con, "allan", allan)
+    create_from_frame(con, "noise_parameters", noise)
     md = RA.render(con, tmp_path)
     assert "Grade beside Table 1" in md and "update_rate: 100" in md
 

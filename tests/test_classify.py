@@ -13,6 +13,7 @@ from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 
 from pipeline.classify import ClassifyParams, GaussianBayes, _folds, evaluate, lda_projection, reject_table
 from pipeline.signal.features import window_features
+from pipeline.db import create_from_frame
 
 
 def _normal_pdf(z, mu, var):
@@ -198,9 +199,7 @@ def _stage_db(predictions: pd.DataFrame, steps: pd.DataFrame, activity: dict, la
     con = duckdb.connect()
     rec = pd.DataFrame({"recording_id": list(activity), "status": "ok", "activity": list(activity.values())})
     for name, df in (("recordings", rec), ("window_predictions", predictions), ("steps", steps)):
-        con.register("t", df)
-        con.execute(f"create table {name} as select * from t")
-        con.unregister("t")
+        create_from_frame(con, name, df)
     con.execute("create table segments (recording_id varchar, segment_id varchar, start_s double, end_s double, "
                 "label varchar)")
     for r in labelled_segments:
@@ -274,12 +273,9 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
     feats = pd.concat([df, unl], ignore_index=True)
     res = evaluate(feats, ClassifyParams(models=("gauss_bayes", "lda"), schemes=("loso", "in_sample")))
     con = duckdb.connect()
-    con.register("f", feats.drop(columns=["subject", "split"]))
-    con.execute("create table window_features as select * from f")
+    create_from_frame(con, "window_features", feats.drop(columns=["subject", "split"]))
     for name, table in res.items():
-        con.register("t", table)
-        con.execute(f"create table {name} as select * from t")
-        con.unregister("t")
+        create_from_frame(con, name, table)
     con.execute("""create table confusion as select model, scheme, true_label, predicted_label, count(*) as n
                    from window_predictions where true_label is not null and not rejected group by all""")
     con.execute("""create table recordings as select distinct recording_id,

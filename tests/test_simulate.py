@@ -21,6 +21,7 @@ from pipeline.simulate import (
     table3_gyro_bias_effect,
     table4_gyro_scale_effect,
 )
+from pipeline.db import create_from_frame
 
 
 def test_table2_within_5pct_of_printed():
@@ -130,18 +131,15 @@ def test_report_pages_render_with_and_without_tables(tmp_path):
     assert "No Table 2 data" in text and (tmp_path / "figures" / "sim_fig3_error_models.png").exists()
     assert "No tracks" in pdr.render(con, tmp_path)
     t4 = table4_gyro_scale_effect(SimulationParams(table4_walk_s=5.0))
-    con.register("t4", t4)
-    con.execute("create table table4_gyro_scale_effect as select * from t4")
+    create_from_frame(con, "table4_gyro_scale_effect", t4)
     assert "| consumer | 1 | 1.8 | 1.8 |" in rs.render(con, tmp_path)
     tr = pd.DataFrame({"recording_id": ["a|b"] * 4, "step_index": range(4), "t_s": [0.5, 1, 1.5, 2.0],
                        "heading_rad": [0, 0, np.pi, np.pi], "step_length_m": [1.0] * 4,
                        "x_m": [1.0, 2, 1, 0], "y_m": [0.0] * 4})
     cl = pd.DataFrame({"recording_id": ["a|b"], "segment_id": ["all"], "n_steps": [4], "walked_distance_m": [4.0],
                        "pdr_distance_m": [4.0], "closure_m": [0.0], "closure_rel": [0.0], "turn_deg": [180.0]})
-    con.register("tr", tr)
-    con.register("cl", cl)
-    con.execute("create table trajectory as select * from tr")
-    con.execute("create table closure as select * from cl")
+    create_from_frame(con, "trajectory", tr)
+    create_from_frame(con, "closure", cl)
     md = pdr.render(con, tmp_path)
     assert "a\\|b" in md and "median closure error **0.00 %**" in md
     assert (tmp_path / "figures" / "pdr_tracks_1.png").exists()

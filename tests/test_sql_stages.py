@@ -14,15 +14,10 @@ import pytest
 from pipeline.config import load_config
 from pipeline.set_stages import SCHEMAS, empty_table_sql, run_stages
 from pipeline.signal.steps import PATTERNS, rank_models
+from pipeline.db import create_from_frame
 
 STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
           "step_length_models", "distance_estimates", "trajectory")
-
-
-def _table(con, name, df):
-    con.register("t", df)
-    con.execute(f'create or replace table "{name}" as select * from t')
-    con.unregister("t")
 
 
 def _walk_steps(rng, n, t0=0.0, length=0.7):
@@ -47,10 +42,10 @@ def _db(walks: dict, missing: dict | None = None, groups: dict | None = None):
         steps.append(st.assign(recording_id=rid))
         qual.append({"recording_id": rid, "segment_id": "trial", "n_samples": 0, "expected_samples": 0.0,
                      "missing_fraction": (missing or {}).get(rid, 0.0)})
-    _table(con, "recordings", pd.DataFrame(recs).astype({"calibration_group": object, "x0_m": float, "y0_m": float}))
-    _table(con, "segments", pd.DataFrame(segs))
-    _table(con, "steps", pd.concat(steps, ignore_index=True))
-    _table(con, "segment_quality", pd.DataFrame(qual))
+    create_from_frame(con, "recordings", pd.DataFrame(recs).astype({"calibration_group": object, "x0_m": float, "y0_m": float}))
+    create_from_frame(con, "segments", pd.DataFrame(segs))
+    create_from_frame(con, "steps", pd.concat(steps, ignore_index=True))
+    create_from_frame(con, "segment_quality", pd.DataFrame(qual))
     con.execute(empty_table_sql("window_predictions"))
     con.execute("create table motion_intervals (recording_id varchar, label varchar, start_s double, end_s double)")
     return con

@@ -16,6 +16,7 @@ from pipeline.signal.steps import (
     lost_steps, match_events, periodicity, rank_models, relative_error, step_patterns,
 )
 from pipeline.synthetic import synthetic_walk
+from pipeline.db import create_from_frame
 
 
 # ----------------------------------------------------------------- patterns, worked by hand
@@ -348,14 +349,8 @@ def test_report_renders_with_and_without_data(tmp_path):
     sce = pd.DataFrame({"recording_id": [rid], "segment_id": ["all"], "true_steps": [30],
                         "detected_steps": [len(st)], "rel_error": [(len(st) - 30) / 30]})
     models = rank_models({"a": st, "b": st.iloc[:20]}, {"a": 21.0, "b": 14.0})
-    con.register("st_df", st)
-    con.execute("create table steps as select * from st_df")
-    con.register("ev_df", events)
-    con.execute("create table events as select * from ev_df")
-    con.register("sce_df", sce)
-    con.execute("create table step_count_errors as select * from sce_df")
-    con.register("m_df", models)
-    con.execute("create table step_length_models as select * from m_df")
+    for name, df in (("steps", st), ("events", events), ("step_count_errors", sce), ("step_length_models", models)):
+        create_from_frame(con, name, df)
     text = render(con, tmp_path)
     assert "30 steps detected in 1 recordings" in text
     assert "walk\\|1" in text

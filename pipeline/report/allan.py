@@ -28,7 +28,7 @@ from pipeline.grades import (  # noqa: E402
     GRADES,
     MG_TO_M_S2,
 )
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name  # noqa: E402
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name, write_figure  # noqa: E402
 
 _AXIS_COLOURS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
 _SI_UNIT = {"gyro": "rad/s", "acc": "m/s²"}
@@ -182,9 +182,7 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
     if "fit_adev" in allan.columns:
         ax.plot([], [], color="grey", lw=2.5, alpha=0.35, label="least-squares model fit")
     ax.legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.85)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    write_figure(fig, path, dpi=110)
 
 
 # ------------------------------------------------------------------ tables

@@ -14,7 +14,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, query_frame, table_exists  # noqa: E402
+from pipeline.report.common import (  # noqa: E402
+    figures_dir, fmt, md_escape, md_table, query_frame, save_figure, table_exists,
+)
 
 SCHEME_TEXT = {
     "loso": "leave-one-subject-out (the test person is never in training)",
@@ -114,9 +116,7 @@ def _reject_section(con, fig_dir: Path) -> str:
         ax.set_title(f"reject option — {s}")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(fig_dir / "classify_reject_curve.png", dpi=110)
-    plt.close(fig)
+    figure = save_figure(fig, fig_dir, "classify_reject_curve.png", "coverage vs accuracy", dpi=110)
     main = schemes[0]
     tab = rc[rc["scheme"] == main].pivot_table(index="threshold", columns="model",
                                                values=["coverage", "accuracy_accepted"])
@@ -129,9 +129,19 @@ def _reject_section(con, fig_dir: Path) -> str:
         "A window is left unclassified when its maximum posterior is below the threshold. Raising the threshold "
         "trades coverage for accuracy on the accepted windows. Note that the Gaussian posteriors of eq. 21 are "
         "optimistic (the chapter's 4.3): a threshold near 1 rejects few windows.", "",
-        "![coverage vs accuracy](figures/classify_reject_curve.png)", "",
+        figure, "",
         f"Coverage and accuracy on accepted windows, scheme `{md_escape(main)}`:", "",
         md_table(tab, digits=4), ""])
+
+
+def _scatter_by_label(ax, df: pd.DataFrame, x: str, y: str, labels, colors) -> None:
+    """Scatter windows coloured by label; unlabelled (or straddling) windows in grey beneath."""
+    unl = df[df["label"].isna()]
+    if len(unl):
+        ax.scatter(unl[x], unl[y], s=8, c="lightgrey", label="unlabelled / straddling")
+    for lab in labels:
+        g = df[df["label"].astype(str) == lab]
+        ax.scatter(g[x], g[y], s=10, color=colors[lab], label=lab)
 
 
 def _feature_figures(con, fig_dir: Path) -> str:
@@ -146,21 +156,13 @@ def _feature_figures(con, fig_dir: Path) -> str:
     labels = sorted(wf["label"].dropna().astype(str).unique())
     colors = _label_colors(labels)
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    unl = wf[wf["label"].isna()]
-    if len(unl):
-        ax.scatter(unl["acc_std_ms2"], unl["peak_freq_hz"], s=8, c="lightgrey", label="unlabelled / straddling")
-    for lab in labels:
-        g = wf[wf["label"].astype(str) == lab]
-        ax.scatter(g["acc_std_ms2"], g["peak_freq_hz"], s=10, color=colors[lab], label=lab)
+    _scatter_by_label(ax, wf, "acc_std_ms2", "peak_freq_hz", labels, colors)
     ax.set_xscale("log")
     ax.set_xlabel("standard deviation σ of the acceleration norm (m/s²)")
     ax.set_ylabel("peak frequency (Hz)")
     ax.set_title("σ and peak frequency per window (Fig. 11 style)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(fig_dir / "classify_fig11_std_peak.png", dpi=110)
-    plt.close(fig)
-    out += ["![std vs peak frequency](figures/classify_fig11_std_peak.png)", ""]
+    out += [save_figure(fig, fig_dir, "classify_fig11_std_peak.png", "std vs peak frequency", dpi=110), ""]
     if len(labels) >= 2:
         from pipeline.classify import ClassifyParams, lda_projection, select_features
 
@@ -178,12 +180,7 @@ def _feature_figures(con, fig_dir: Path) -> str:
         proj["ld2"] = z[:, 1] if z.shape[1] > 1 else np.nan
         fig, ax = plt.subplots(figsize=(6, 4.5))
         if z.shape[1] > 1:
-            pu = proj[proj["label"].isna()]
-            if len(pu):
-                ax.scatter(pu["ld1"], pu["ld2"], s=8, c="lightgrey", label="unlabelled / straddling")
-            for lb in labels:
-                g = proj[proj["label"].astype(str) == lb]
-                ax.scatter(g["ld1"], g["ld2"], s=10, color=colors[lb], label=lb)
+            _scatter_by_label(ax, proj, "ld1", "ld2", labels, colors)
             ax.set_xlabel("first linear discriminant (standardised units)")
             ax.set_ylabel("second linear discriminant (standardised units)")
         else:
@@ -195,12 +192,10 @@ def _feature_figures(con, fig_dir: Path) -> str:
             ax.set_ylabel("windows")
         ax.set_title("features projected on the best discriminant directions (Fig. 12 style)")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(fig_dir / "classify_fig12_lda.png", dpi=110)
-        plt.close(fig)
+        figure = save_figure(fig, fig_dir, "classify_fig12_lda.png", "LDA projection", dpi=110)
         out += [f"LDA over the {len(cols)} features used by the classifiers "
                 f"({md_escape(', '.join(cols))}; scale features as log10, standardised):", "",
-                "![LDA projection](figures/classify_fig12_lda.png)", ""]
+                figure, ""]
     return "\n".join(out) + "\n"
 
 
@@ -246,9 +241,7 @@ def _timeline_section(con, fig_dir: Path) -> str:
     ax.legend(handles, [*labels, "unclassified (rejected)"], fontsize=8, loc="upper center",
               bbox_to_anchor=(0.5, -0.18), ncol=len(handles))
     ax.invert_yaxis()
-    fig.tight_layout()
-    fig.savefig(fig_dir / "classify_timeline.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    figure = save_figure(fig, fig_dir, "classify_timeline.png", "motion-mode timeline", dpi=110, bbox_inches="tight")
     wp["dur"] = wp["window_end_s"].fillna(wp["window_start_s"] + 5.0) - wp["window_start_s"]
     summ = wp.pivot_table(index="recording_id", columns="mode", values="dur", aggfunc="sum", fill_value=0.0)
     summ = summ.div(summ.sum(axis=1), axis=0).reset_index()
@@ -258,7 +251,7 @@ def _timeline_section(con, fig_dir: Path) -> str:
         head, "",
         f"Windows without a label are classified by `{md_escape(model)}` trained on every labelled window; a "
         f"window below the reject threshold is left unclassified (4.4: walking windows enable PDR){more}.", "",
-        "![motion-mode timeline](figures/classify_timeline.png)", "",
+        figure, "",
         md_table(summ, digits=3), ""])
 
 

@@ -62,16 +62,21 @@ def figures_dir(out_dir: Path) -> Path:
     return path
 
 
-def save_figure(fig, fig_dir: Path, name: str, alt: str, dpi: int = 100) -> str:
-    """Lay out, write ``fig_dir/name`` and close a matplotlib figure; returns its markdown image line.
-
-    ``alt`` is the alt text as given (escape names from the data first with :func:`md_escape`).
-    """
+def write_figure(fig, path: Path, dpi: int = 100, **savefig_kw) -> None:
+    """Lay out, write to ``path`` and close a matplotlib figure."""
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(Path(fig_dir) / name, dpi=dpi)
+    fig.savefig(path, dpi=dpi, **savefig_kw)
     plt.close(fig)
+
+
+def save_figure(fig, fig_dir: Path, name: str, alt: str, dpi: int = 100, **savefig_kw) -> str:
+    """Write ``fig_dir/name`` with :func:`write_figure`; returns the figure's markdown image line.
+
+    ``alt`` is the alt text as given (escape names from the data first with :func:`md_escape`).
+    """
+    write_figure(fig, Path(fig_dir) / name, dpi=dpi, **savefig_kw)
     return f"![{alt}](figures/{name})"
 
 

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, md_table, table_exists  # noqa: E402
+from pipeline.report.common import figures_dir, md_table, table_exists, write_figure  # noqa: E402
 from pipeline.simulate import (  # noqa: E402
     DAY_S,
     HOUR_S,
@@ -163,9 +163,7 @@ def _fig3(path: Path) -> None:
     ax.set_title("Fig. 3 style: realisations from the same driving noise")
     ax.legend(loc="upper left")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    write_figure(fig, path, dpi=110)
 
 
 def _fig_track(s: pd.DataFrame, path: Path, title: str, heading: pd.DataFrame | None = None) -> None:
@@ -190,9 +188,7 @@ def _fig_track(s: pd.DataFrame, path: Path, title: str, heading: pd.DataFrame | 
         ax.ticklabel_format(useOffset=False, axis="y")
     axs[2].set_ylim(0, 1.15 * float(s["relative_position_error_pct"].max()) + 1e-9)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    write_figure(fig, path, dpi=110)
 
 
 def render(con, out_dir: Path) -> str:
