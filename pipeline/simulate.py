@@ -35,6 +35,7 @@ import pandas as pd
 from pipeline.errors import DataError
 from pipeline.grades import DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, G0_M_S2, GRADE_ORDER, GRADES, MG_TO_M_S2, GradeSpec
 from pipeline.signal import error_models as em
+from pipeline.signal.allan.terms import NoiseTerms
 from pipeline.signal.heading import integrate_heading, propagate, step_mean_heading
 
 #: The chapter's printed values (Tables 2-4), for the report and the tests.
@@ -631,39 +632,14 @@ def fig3_realisations(n: int = 1000, gamma_samples: float = 300.0, seed: int = 3
 # ------------------------------------------------------------------------ Monte Carlo budget
 
 
-@dataclass(frozen=True)
-class NoiseTerms:
-    """Gyro noise terms of one source for :func:`monte_carlo_budget` (SI).
-
-    Attributes
-    ----------
-    white_noise_rad_s_sqrt_hz : float
-        ARW / white rate-noise density [rad/s/sqrt(Hz)] = [rad/sqrt(s)].
-    bias_instability_rad_s : float
-        GM stationary std [rad/s]; also the 1-σ of the residual random constant bias.
-    rate_random_walk_rad_s_sqrt_s : float
-        Rate random walk [rad/s/sqrt(s)] (0 when not measured).
-    scale_factor : float
-        1-σ scale-factor error, fraction (random constant per run).
-    precalibration_bias_rad_s : float
-        1-σ of an extra random constant bias [rad/s] (0 for a calibrated gyro).
-    """
-
-    white_noise_rad_s_sqrt_hz: float
-    bias_instability_rad_s: float
-    rate_random_walk_rad_s_sqrt_s: float = 0.0
-    scale_factor: float = 0.0
-    precalibration_bias_rad_s: float = 0.0
-
-
 def noise_terms_from_grade(grade: str | GradeSpec, params: SimulationParams = SimulationParams()) -> NoiseTerms:
-    """The budget's noise terms of a Table 1 grade (SI)."""
+    """The gyro noise terms of a Table 1 grade (SI): white noise N [rad/s/sqrt(Hz)], bias instability
+    B [rad/s], rate random walk K = 0 (Table 1 gives none)."""
     g = _grade(grade)
     return NoiseTerms(
-        white_noise_rad_s_sqrt_hz=g.gyro_arw_deg_sqrt_h * DEG_SQRT_H_TO_RAD_SQRT_S,
-        bias_instability_rad_s=g.gyro_bias_instability_deg_h * DEG_H_TO_RAD_S,
-        scale_factor=g.gyro_scale_factor_pct / 100.0,
-        precalibration_bias_rad_s=g.gyro_bias_deg_h * DEG_H_TO_RAD_S if params.mc_include_precalibration_bias else 0.0,
+        white_noise=g.gyro_arw_deg_sqrt_h * DEG_SQRT_H_TO_RAD_SQRT_S,
+        bias_instability=g.gyro_bias_instability_deg_h * DEG_H_TO_RAD_S,
+        rate_random_walk=0.0,
     )
 
 
@@ -695,6 +671,7 @@ def monte_carlo_budget(
     durations_s=(60.0, 300.0, 1800.0),
     params: SimulationParams = SimulationParams(),
     label: str | None = None,
+    scale_factor: float = 0.0,
 ) -> pd.DataFrame:
     """Monte Carlo PDR position-error budget of a gyro's full stochastic model (beyond the chapter).
 
@@ -717,6 +694,9 @@ def monte_carlo_budget(
     params : SimulationParams
     label : str, optional
         Text of the ``source`` column (default: the grade name or "noise_terms").
+    scale_factor : float
+        1-σ scale-factor error [fraction] when ``source`` is NoiseTerms (a grade brings its own,
+        and its pre-calibration bias when ``mc_include_precalibration_bias``).
 
     Returns
     -------
@@ -731,10 +711,14 @@ def monte_carlo_budget(
     if durations.size == 0 or durations[0] <= 0:
         raise ValueError("durations_s must be positive walking times in seconds")
     if isinstance(source, NoiseTerms):
-        terms, grade_name = source, ""
+        terms, grade_name, sf, precal = source, "", float(scale_factor), 0.0
     else:
         g = _grade(source)
         terms, grade_name = noise_terms_from_grade(g, params), g.name
+        sf = g.gyro_scale_factor_pct / 100.0
+        precal = g.gyro_bias_deg_h * DEG_H_TO_RAD_S if params.mc_include_precalibration_bias else 0.0
+    arw, bias, rrw = (0.0 if not np.isfinite(v) else float(v)
+                      for v in (terms.white_noise, terms.bias_instability, terms.rate_random_walk))
     label = label or grade_name or "noise_terms"
     rng = np.random.default_rng(seed)
     fs = params.mc_gyro_rate_hz
@@ -751,13 +735,12 @@ def monte_carlo_budget(
     true_gyro[:, 2] = omega_true
     for r in range(n_runs):
         err = ImuErrors(
-            gyro_bias_rad_s=(0.0, 0.0, terms.bias_instability_rad_s * rng.standard_normal()
-                             + terms.precalibration_bias_rad_s * rng.standard_normal()),
-            gyro_scale_factor=(0.0, 0.0, terms.scale_factor * rng.standard_normal()),
-            gyro_arw_rad_sqrt_s=terms.white_noise_rad_s_sqrt_hz,
-            gyro_bias_instability_rad_s=terms.bias_instability_rad_s,
+            gyro_bias_rad_s=(0.0, 0.0, bias * rng.standard_normal() + precal * rng.standard_normal()),
+            gyro_scale_factor=(0.0, 0.0, sf * rng.standard_normal()),
+            gyro_arw_rad_sqrt_s=arw,
+            gyro_bias_instability_rad_s=bias,
             gyro_bias_correlation_time_s=params.mc_gm_correlation_time_s,
-            gyro_rate_random_walk_rad_s_sqrt_s=terms.rate_random_walk_rad_s_sqrt_s,
+            gyro_rate_random_walk_rad_s_sqrt_s=rrw,
         )
         _, gyro = simulate_imu(true_acc, true_gyro, fs, err, rng)
         psi_bar = step_mean_heading(t, integrate_heading(t, gyro[:, 2], 0.0, "rectangle"), ts, te)  # eq. 17-18
@@ -823,8 +806,8 @@ def budget_from_noise_terms(
         vals.append(v)
     if vals[0] == 0 and vals[1] == 0 and vals[2] == 0:
         raise ValueError("all noise terms are zero or missing: no budget to simulate")
-    terms = NoiseTerms(vals[0], vals[1], vals[2], vals[3])
-    return monte_carlo_budget(terms, n_runs, seed, durations_s, params, label=source)
+    terms = NoiseTerms(white_noise=vals[0], bias_instability=vals[1], rate_random_walk=vals[2])
+    return monte_carlo_budget(terms, n_runs, seed, durations_s, params, label=source, scale_factor=vals[3])
 
 
 def simulate_tables(params: SimulationParams = SimulationParams(), n_runs: int = 200, seed: int = 0) -> dict[str, pd.DataFrame]:

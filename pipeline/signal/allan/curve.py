@@ -1,0 +1,186 @@
+"""Allan deviation curves with EDF-based confidence intervals (chapter eq. 1; NIST SP1065 eq. 7)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from pipeline.signal.allan.edf import _G_TABLE2, chi2_interval, edf_greenhall
+from pipeline.signal.allan.kernel import (
+    _CHUNK,
+    _avar_sum_nonoverlapping,
+    _oavar_sum,
+    _validate_data,
+    centered_cumsum,
+    tau_factors,
+)
+from pipeline.signal.allan.noise_id import _NOISE_ID_MAX_POINTS, noise_id_lag1
+from pipeline.signal.allan.params import ONE_SIGMA, _check_confidence
+
+
+@dataclass(frozen=True)
+class AllanCurve:
+    """An Allan deviation curve with its uncertainty (all arrays of one length).
+
+    taus [s], adev / adev_lo / adev_hi [unit of the data], n [terms], edf [-], alpha [-]
+    (power-law noise type used for the EDF), overlapping, n_samples, rate [Hz].
+    """
+
+    taus: np.ndarray
+    adev: np.ndarray
+    adev_lo: np.ndarray
+    adev_hi: np.ndarray
+    n: np.ndarray
+    edf: np.ndarray
+    alpha: np.ndarray
+    overlapping: bool
+    n_samples: int
+    rate: float
+    confidence: float
+
+
+def allan_curve(
+    data: np.ndarray,
+    rate: float = 1.0,
+    taus: Union[str, Sequence[float], np.ndarray] = "octave",
+    overlapping: bool = True,
+    confidence: float = ONE_SIGMA,
+    min_terms: int = 2,
+    noise_alpha: Optional[int] = None,
+    noise_id_min_points: int = 30,
+) -> AllanCurve:
+    """Allan deviation with EDF-based confidence intervals; see `adev` for the parameters.
+
+    ``noise_alpha`` forces one power-law noise type for every tau (default: identified per tau
+    by the lag-1 autocorrelation of the first at most 2^17 cluster averages; where fewer than
+    ``noise_id_min_points`` clusters exist, from the local slope of the curve, or without a curve
+    the type identified at the longest averaging time that has enough clusters).
+
+    Returns
+    -------
+    AllanCurve
+        taus [s], adev / adev_lo / adev_hi [unit of data], n [terms], edf, alpha.
+    """
+    y, mean = _validate_data(data, rate)
+    _check_confidence(confidence)
+    if int(min_terms) < 1:
+        raise ValueError(f"min_terms must be >= 1, got {min_terms}")
+    if noise_alpha is not None and int(noise_alpha) not in _G_TABLE2:
+        raise ValueError(f"noise_alpha must be None or an integer in -2 ... 2, got {noise_alpha}")
+    rate = float(rate)
+    n = y.size
+    ms = tau_factors(n, rate, taus)
+    s = centered_cumsum(y, mean)
+    del y
+    avar = np.zeros(ms.size)
+    nterm = np.zeros(ms.size, dtype=np.int64)
+    if overlapping:
+        c = _CHUNK
+        buf = np.empty(c + int(min(ms.max(initial=1), c)))
+        tmp = np.empty(c)
+        for i, m in enumerate(ms):
+            acc, k = _oavar_sum(s, int(m), buf, tmp)
+            nterm[i] = k
+            avar[i] = acc / (2.0 * k * float(m) ** 2) if k > 0 else 0.0
+    else:
+        for i, m in enumerate(ms):
+            acc, k = _avar_sum_nonoverlapping(s, int(m))
+            nterm[i] = k
+            avar[i] = acc / (2.0 * k * float(m) ** 2) if k > 0 else 0.0  # eq. 1
+    keep = nterm >= max(int(min_terms), 1)
+    ms, avar, nterm = ms[keep], avar[keep], nterm[keep]
+    dev = np.sqrt(avar)
+    # noise type per tau: lag-1 ACF of the cluster averages where enough clusters, else slope
+    alpha = np.full(ms.size, 0, dtype=np.int64)
+    identified = np.zeros(ms.size, dtype=bool)
+    if noise_alpha is not None:
+        alpha[:] = int(noise_alpha)
+        identified[:] = True
+    else:
+        for i, m in enumerate(ms):
+            k = n // int(m)
+            if k >= noise_id_min_points:
+                k = min(k, _NOISE_ID_MAX_POINTS)  # the first 2^17 clusters identify the type well enough
+                means = np.diff(s[: k * int(m) + 1 : int(m)]) / float(m) + mean
+                alpha[i] = noise_id_lag1(means)
+                identified[i] = True
+        if not identified.all():
+            slope = local_slopes(ms / rate, dev)
+            m_last = n // noise_id_min_points  # the longest averaging factor that can be identified
+            fallback = None
+            for i in np.flatnonzero(~identified):
+                if np.isfinite(slope[i]):
+                    alpha[i] = int(np.clip(np.round(-2.0 * slope[i] - 1.0), -2, 1))
+                    continue
+                if fallback is None:  # no curve to take a slope from: the type at the longest tau possible
+                    k = min(noise_id_min_points, n // max(m_last, 1))
+                    fallback = (noise_id_lag1(np.diff(s[: k * m_last + 1 : m_last]) / float(m_last))
+                                if m_last >= 1 and k >= 8 else 0)
+                alpha[i] = fallback
+    edf = np.array([edf_greenhall(int(a), int(m), n, overlapping) for a, m in zip(alpha, ms)])
+    lo, hi = chi2_interval(dev, edf, confidence)
+    return AllanCurve(
+        taus=ms / rate, adev=dev, adev_lo=lo, adev_hi=hi, n=nterm, edf=edf, alpha=alpha,
+        overlapping=bool(overlapping), n_samples=n, rate=rate, confidence=float(confidence),
+    )
+
+
+def adev(
+    data: np.ndarray,
+    rate: float = 1.0,
+    taus: Union[str, Sequence[float], np.ndarray] = "octave",
+    overlapping: bool = True,
+    confidence: float = ONE_SIGMA,
+    min_terms: int = 2,
+    noise_alpha: Optional[int] = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Allan deviation of rate data (chapter eq. 1, or the overlapping form), with CIs.
+
+    Parameters
+    ----------
+    data : (n,) array
+        Rate samples at a constant rate: gyro [rad/s] or accelerometer [m/s^2] (any unit u).
+    rate : float
+        Sample rate [Hz].
+    taus : {"octave", "decade", "all"} or array of float
+        Averaging times [s]; an array is rounded to integer multiples m of 1/rate (duplicates and
+        taus with fewer than ``min_terms`` terms dropped), as allantools does.
+    overlapping : bool
+        True: overlapping ADEV (NIST SP1065 eq. 7, same values as ``allantools.oadev(data,
+        rate, data_type="freq")``); False: the chapter's eq. 1 (``allantools.adev``).
+    confidence : float
+        Two-sided confidence level of ``adev_lo``/``adev_hi`` (default 0.6827, 1 sigma).
+    min_terms : int
+        Fewest difference terms kept at a tau.
+    noise_alpha : int or None
+        Force the power-law noise type alpha for the EDF (default: identified per tau).
+
+    Returns
+    -------
+    taus : ndarray [s]
+    adev : ndarray [u]
+    adev_lo, adev_hi : ndarray [u]
+        Chi-squared confidence interval from the Greenhall EDF.
+    n : ndarray of int
+        Number of difference terms (overlapping) or N_b - 1 (non-overlapping, eq. 1).
+    """
+    c = allan_curve(data, rate, taus, overlapping, confidence, min_terms, noise_alpha)
+    return c.taus, c.adev, c.adev_lo, c.adev_hi, c.n
+
+
+def local_slopes(taus: np.ndarray, dev: np.ndarray) -> np.ndarray:
+    """Local log-log slope d ln(adev) / d ln(tau) at each point (central where possible) [-]."""
+    t = np.asarray(taus, dtype=float)
+    d = np.asarray(dev, dtype=float)
+    out = np.full(t.size, np.nan)
+    if t.size < 2:
+        return out
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lt, ld = np.log(t), np.log(d)
+        seg = np.diff(ld) / np.diff(lt)
+        out[0] = seg[0]
+        out[-1] = seg[-1]
+        if t.size > 2:
+            out[1:-1] = (ld[2:] - ld[:-2]) / (lt[2:] - lt[:-2])
+    return out

@@ -1,0 +1,104 @@
+"""Per-recording entry point: Allan curves and noise-parameter rows of a static recording."""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+import pandas as pd
+
+from pipeline.errors import DataError
+from pipeline.signal.allan.curve import allan_curve
+from pipeline.signal.allan.fit import model_adev
+from pipeline.signal.allan.grade import datasheet_units, grade_sensor
+from pipeline.signal.allan.params import AllanParams
+from pipeline.signal.allan.terms import noise_terms
+
+ALLAN_COLUMNS = ["sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters", "edf", "noise_alpha",
+                 "fit_adev"]
+
+
+def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
+                 params: AllanParams = AllanParams()) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Allan curves and noise parameters of one static recording (rows without recording_id).
+
+    Parameters
+    ----------
+    fs_hz : float
+        Constant sample rate [Hz] (resample irregular stamps first; gaps invalidate the analysis).
+    acc : (n, 3) array
+        Specific force [m/s^2] (gravity included; the mean is removed per axis).
+    gyro : (n, 3) array or None
+        Angular rate [rad/s]; None (or all NaN) when the recording has no gyro.
+    params : AllanParams
+
+    Returns
+    -------
+    allan : DataFrame
+        sensor (gyro/acc), axis (x/y/z), method (overlapping/non_overlapping), tau_s [s],
+        adev, adev_lo, adev_hi [rad/s or m/s^2], n_clusters [terms], edf [-], noise_alpha [-],
+        fit_adev [rad/s or m/s^2] (the fitted model at tau_s; overlapping rows only, else NaN).
+    noise_parameters : DataFrame
+        sensor, axis, white_noise [rad/s/sqrt(Hz) | m/s^2/sqrt(Hz)], bias_instability [rad/s | m/s^2],
+        rate_random_walk [rad/s/sqrt(s) | m/s^2/sqrt(s)], grade, warnings ("; "-joined), and
+        ``*_lo``/``*_hi``/``*_bound`` columns, datasheet-unit values (``*_datasheet``,
+        ``*_unit``), ``fit_*`` model values, ``tau_bias_instability_s`` [s], ``record_length_s``,
+        ``required_record_length_s`` [s], ``grade_reason``.
+    """
+    if not (isinstance(fs_hz, (int, float, np.floating, np.integer)) and np.isfinite(fs_hz) and fs_hz > 0):
+        raise ValueError(f"fs_hz must be a positive sample rate in Hz, got {fs_hz!r}")
+    n_max_all = 200_000
+    if params.tau_grid == "all" and np.asarray(acc).shape[0] > n_max_all:
+        raise ValueError(f"tau_grid = 'all' costs O(n^2): use 'octave' or 'decade' for records longer than "
+                         f"{n_max_all} samples (this one has {np.asarray(acc).shape[0]})")
+    sensors = [("acc", acc)]
+    if gyro is not None:
+        g = np.asarray(gyro, dtype=float)
+        if not np.all(np.isnan(g)):
+            sensors.append(("gyro", g))
+    sensors.sort(key=lambda s: s[0] != "gyro")
+    allan_rows: list[pd.DataFrame] = []
+    noise_rows: list[dict] = []
+    for sensor, arr in sensors:
+        x = np.asarray(arr, dtype=float)
+        if x.ndim != 2 or x.shape[1] != 3:
+            raise DataError(f"{sensor} must be an (n, 3) array, got shape {x.shape}")
+        if x.shape[0] < params.min_samples:
+            raise DataError(f"{sensor}: {x.shape[0]} samples, the Allan analysis needs at least "
+                            f"{params.min_samples} ({params.min_samples / fs_hz:.3g} s)")
+        for k, axis in enumerate("xyz"):
+            y = np.ascontiguousarray(x[:, k])
+            if not np.all(np.isfinite(y)):
+                raise DataError(f"{sensor} {axis}: NaN or infinite samples; the Allan analysis needs a gap-free record")
+            curves = {}
+            for method, ov in (("overlapping", True), ("non_overlapping", False)):
+                c = allan_curve(y, fs_hz, params.tau_grid, ov, params.confidence, params.min_terms,
+                                None, params.noise_id_min_points)
+                curves[method] = c
+                allan_rows.append(pd.DataFrame({
+                    "sensor": sensor, "axis": axis, "method": method, "tau_s": c.taus, "adev": c.adev,
+                    "adev_lo": c.adev_lo, "adev_hi": c.adev_hi, "n_clusters": c.n.astype(np.int64),
+                    "edf": c.edf, "noise_alpha": c.alpha.astype(np.int64),
+                }))
+            nt = noise_terms(curves["overlapping"], params.slope_tolerance, params.bias_instability_rel_accuracy,
+                             params.fit_gauss_markov, params.fit_model_error, params.bias_instability_min_edf)
+            fitted = model_adev(curves["overlapping"].taus, nt.fit_quantization, nt.fit_white_noise,
+                                nt.fit_bias_instability, nt.fit_rate_random_walk, nt.fit_ramp,
+                                nt.fit_gm_sigma, nt.fit_gm_tau_s)
+            allan_rows[-2]["fit_adev"] = fitted  # overlapping rows of this axis
+            allan_rows[-1]["fit_adev"] = np.nan
+            grade, reason = grade_sensor(sensor, nt.bias_instability, nt.white_noise)
+            g_lo, _ = grade_sensor(sensor, nt.bias_instability_lo, nt.white_noise_lo)
+            g_hi, _ = grade_sensor(sensor, nt.bias_instability_hi, nt.white_noise_hi)
+            if g_lo != g_hi:
+                reason += f"; borderline: the confidence interval spans {g_lo} to {g_hi}"
+            row = {"sensor": sensor, "axis": axis, "white_noise": nt.white_noise,
+                   "bias_instability": nt.bias_instability, "rate_random_walk": nt.rate_random_walk,
+                   "grade": grade, "warnings": "; ".join(nt.warnings)}
+            for name, val in nt.__dict__.items():
+                if name not in row and name != "warnings":
+                    row[name] = val
+            row.update(datasheet_units(sensor, nt.white_noise, nt.bias_instability, nt.rate_random_walk))
+            row["grade_reason"] = reason
+            noise_rows.append(row)
+    allan = pd.concat(allan_rows, ignore_index=True) if allan_rows else pd.DataFrame(columns=ALLAN_COLUMNS)
+    return allan, pd.DataFrame(noise_rows)

@@ -1,0 +1,87 @@
+"""Long static stretches of a recording, for an Allan analysis of a non-static recording."""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.signal.allan.params import AllanParams
+
+
+def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.ndarray] = None,
+                          min_duration_s: Optional[float] = None,
+                          params: AllanParams = AllanParams()) -> list[tuple[float, float]]:
+    """Long static stretches of a recording, for an Allan analysis of a non-static recording.
+
+    A window of ``params.static_window_s`` is static when the standard deviation of the
+    acceleration norm is <= the acceleration threshold and (with a gyro) that of each gyro axis is
+    <= the gyro threshold; a threshold is ``static_*_std_*`` raised to ``static_noise_factor`` times
+    the 10th percentile of the window standard deviations (the sensor's own noise at rest), capped
+    at ``static_*_std_max_*``; consecutive static windows without a time gap longer than
+    ``static_max_gap_factor`` median sample periods are merged; stretches shorter than
+    ``min_duration_s`` (default ``params.static_min_duration_s``) are dropped.
+
+    Parameters
+    ----------
+    t_s : (n,) array
+        Time stamps [s], increasing.
+    acc : (n, 3) array
+        Acceleration [m/s^2].
+    gyro : (n, 3) array or None
+        Angular rate [rad/s].
+
+    Returns
+    -------
+    list of (start_s, end_s)
+        On the recording's clock [s]; end is the time of the last sample of the stretch.
+    """
+    min_d = params.static_min_duration_s if min_duration_s is None else float(min_duration_s)
+    if not min_d > 0:
+        raise ValueError(f"min_duration_s must be > 0, got {min_duration_s}")
+    t = np.asarray(t_s, dtype=float)
+    a = np.asarray(acc, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] != t.size:
+        raise DataError(f"acc must be (n, 3) with n = len(t_s) = {t.size}, got {a.shape}")
+    if t.size < 3:
+        return []
+    if np.any(np.diff(t) <= 0):
+        raise DataError("t_s must be strictly increasing for static-interval detection")
+    dt = float(np.median(np.diff(t)))
+    w = max(int(round(params.static_window_s / dt)), 2)
+    nw = t.size // w
+    if nw == 0:
+        return []
+    sl = slice(0, nw * w)
+    norm = np.sqrt(np.sum(a[sl] ** 2, axis=1)).reshape(nw, w)
+    def threshold(stds: np.ndarray, floor: float, cap: float) -> float:
+        fin = stds[np.isfinite(stds)]
+        q10 = float(np.percentile(fin, 10)) if fin.size else 0.0
+        return min(max(floor, params.static_noise_factor * q10), cap)
+
+    sa = np.nanstd(norm, axis=1)
+    ok = sa <= threshold(sa, params.static_acc_std_m_s2, params.static_acc_std_max_m_s2)
+    ok &= np.all(np.isfinite(norm), axis=1)
+    if gyro is not None:
+        g = np.asarray(gyro, dtype=float)
+        if not np.all(np.isnan(g)):
+            gs = np.nanstd(g[sl].reshape(nw, w, 3), axis=1)
+            thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
+            ok &= np.all(gs <= thr, axis=1)
+            ok &= np.all(np.isfinite(g[sl]).reshape(nw, w * 3), axis=1)
+    tw = t[sl].reshape(nw, w)
+    gap_in = np.max(np.diff(tw, axis=1), axis=1) > params.static_max_gap_factor * dt
+    ok &= ~gap_in
+    out: list[tuple[float, float]] = []
+    start = None
+    for i in range(nw):
+        joined = start is not None and ok[i] and (tw[i, 0] - tw[i - 1, -1]) <= params.static_max_gap_factor * dt
+        if ok[i] and start is None:
+            start = i
+        elif start is not None and not joined:
+            if tw[i - 1, -1] - tw[start, 0] >= min_d:
+                out.append((float(tw[start, 0]), float(tw[i - 1, -1])))
+            start = i if ok[i] else None
+    if start is not None and tw[nw - 1, -1] - tw[start, 0] >= min_d:
+        out.append((float(tw[start, 0]), float(tw[nw - 1, -1])))
+    return out

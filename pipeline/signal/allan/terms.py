@@ -1,0 +1,219 @@
+"""Noise terms read from an Allan curve: white noise N, bias instability B, rate random walk K."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.errors import DataError
+from pipeline.signal.allan.curve import AllanCurve, local_slopes
+from pipeline.signal.allan.edf import required_record_length_s
+from pipeline.signal.allan.fit import fit_noise_model
+from pipeline.signal.allan.params import _BI_DIVISOR
+
+_NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class NoiseTerms:
+    """Noise terms read from an Allan curve, in SI (u = rad/s or m/s^2).
+
+    white_noise N [u/sqrt(Hz)] (= -1/2 line at tau = 1 s), bias_instability B [u]
+    (= flat-region minimum / 0.664), rate_random_walk K [u*sqrt(Hz)] = [u/sqrt(s)] (+1/2 line at
+    tau = 3 s); ``*_lo``/``*_hi`` confidence bounds; ``*_bound`` True when the value is an upper
+    bound only; fitted-model values ``fit_*`` (quantisation Q [u*s], white, flicker, random walk,
+    ramp R [u/s], optional Gauss-Markov sigma [u] and correlation time [s]); warnings.
+
+    The one noise-terms type of the project: `noise_terms` fills every field from a curve; a
+    model source (a Table 1 grade for the PDR error budget, `pipeline.simulate`) sets only
+    ``white_noise``, ``bias_instability`` and ``rate_random_walk`` (the rest stay NaN / False).
+    """
+
+    white_noise: float = _NAN
+    white_noise_lo: float = _NAN
+    white_noise_hi: float = _NAN
+    white_noise_bound: bool = False
+    bias_instability: float = _NAN
+    bias_instability_lo: float = _NAN
+    bias_instability_hi: float = _NAN
+    bias_instability_bound: bool = False
+    tau_bias_instability_s: float = _NAN
+    rate_random_walk: float = _NAN
+    rate_random_walk_lo: float = _NAN
+    rate_random_walk_hi: float = _NAN
+    rate_random_walk_bound: bool = False
+    fit_quantization: float = _NAN
+    fit_white_noise: float = _NAN
+    fit_white_noise_lo: float = _NAN
+    fit_white_noise_hi: float = _NAN
+    fit_bias_instability: float = _NAN
+    fit_bias_instability_lo: float = _NAN
+    fit_bias_instability_hi: float = _NAN
+    fit_rate_random_walk: float = _NAN
+    fit_rate_random_walk_lo: float = _NAN
+    fit_rate_random_walk_hi: float = _NAN
+    fit_ramp: float = _NAN
+    fit_gm_sigma: float = _NAN
+    fit_gm_tau_s: float = _NAN
+    fit_rel_rms_residual: float = _NAN
+    fit_max_rel_residual: float = _NAN
+    fit_chi2_per_dof: float = _NAN
+    record_length_s: float = _NAN
+    required_record_length_s: float = _NAN
+    warnings: tuple[str, ...] = ()
+
+
+def _weighted_log_mean(values: np.ndarray, weights: np.ndarray) -> float:
+    return float(np.exp(np.sum(weights * np.log(values)) / np.sum(weights)))
+
+
+def _line_interval(value: float, vals: np.ndarray, w: np.ndarray, cand: np.ndarray, d: np.ndarray,
+                   lo: np.ndarray, hi: np.ndarray, edf: np.ndarray) -> tuple[float, float]:
+    """Interval of a slope-line reading: the chi-squared interval of its best point, widened (in
+    log) by the weighted spread of the points about the line (how well the line fits them)."""
+    j = cand[np.argmax(edf[cand])]
+    lv = np.log(vals)
+    mean = np.sum(w * lv) / np.sum(w)
+    spread = math.sqrt(float(np.sum(w * (lv - mean) ** 2) / np.sum(w))) if vals.size > 1 else 0.0
+    s_lo = math.log(d[j] / lo[j]) if lo[j] > 0 else float("inf")
+    s_hi = math.log(hi[j] / d[j])
+    return (value * math.exp(-math.hypot(s_lo, spread)), value * math.exp(math.hypot(s_hi, spread)))
+
+
+def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: float = 0.1,
+                fit_gauss_markov: bool = False, model_error: float = 0.02, min_edf: float = 20.0) -> NoiseTerms:
+    """Read white noise, bias instability and rate random walk from an Allan curve.
+
+    Slope-line reading (IEEE Std 952 Annex C):
+
+    * N: points before the minimum whose neighbouring segments both have slope -1/2 +-
+      ``slope_tolerance``; the -1/2 line through them (weighted by 1 / (2 / edf + model_error^2))
+      read at tau = 1 s. Without such a region N <= min sigma sqrt(tau)
+      (every term adds to the variance) is reported as an upper bound, with a warning.
+    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664; a warning (and
+      upper bound) when the minimum is the longest tau (the curve has not levelled off) or the
+      shortest.
+    * K: points after the minimum on a +1/2 +- tolerance slope (both segments); the +1/2 line read at
+      tau = 3 s. Without such a region K <= min sigma sqrt(3 / tau) over tau >= the minimum is an
+      upper bound, with a warning (record too short to see the +1/2 slope).
+
+    Parameters
+    ----------
+    curve : AllanCurve
+        Preferably overlapping, rate data in u (rad/s or m/s^2).
+    slope_tolerance : float
+        Tolerance on the slope [-].
+    rel_accuracy : float
+        Relative accuracy for `required_record_length_s` [fraction].
+    fit_gauss_markov : bool
+        Add a Gauss-Markov term to the model fit.
+    model_error : float
+        Relative error floor of the fit (see `fit_noise_model`).
+    min_edf : float
+        The flat-region minimum is searched among the points with at least this EDF (all points
+        when none has).
+    """
+    if not 0.0 < slope_tolerance < 0.5:
+        raise ValueError(f"slope_tolerance must be in (0, 0.5), got {slope_tolerance}")
+    t, d, lo, hi, edf = curve.taus, curve.adev, curve.adev_lo, curve.adev_hi, curve.edf
+    warn: list[str] = []
+    good = np.isfinite(edf) & (d > 0)
+    if d.size and not np.any(d > 0):
+        raise DataError("the signal is constant (Allan deviation 0 at every tau): a stuck or saturated sensor axis?")
+    if np.count_nonzero(good) < 3:
+        raise DataError("Allan curve has fewer than 3 usable points; the record is too short for noise terms")
+    t, d, lo, hi, edf = t[good], d[good], lo[good], hi[good], edf[good]
+    slope = local_slopes(t, d)
+    # the minimum among the points known well enough: the global minimum of a noisy flat region
+    # sits on a low-EDF point that happens to be low (biased low)
+    firm = np.flatnonzero(edf >= min_edf)
+    imin = int(firm[np.argmin(d[firm])]) if firm.size else int(np.argmin(d))
+    # --- white noise, -1/2 line read at tau = 1 s
+    # a point is on a slope line when both segments beside it have that slope (a central slope
+    # alone lets a kink, e.g. sample-and-hold at the shortest tau, pass as -1/2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        seg = np.diff(np.log(d)) / np.diff(np.log(t))
+    seg_l = np.concatenate([[np.nan], seg])
+    seg_r = np.concatenate([seg, [np.nan]])
+
+    def on_line(target: float) -> np.ndarray:
+        ok_l = np.abs(seg_l - target) <= slope_tolerance
+        ok_r = np.abs(seg_r - target) <= slope_tolerance
+        ok_l[0] = ok_r[0]
+        ok_r[-1] = ok_l[-1]
+        return ok_l & ok_r
+
+    # weights: chi-squared information with the fit's model-error floor, so the many-EDF shortest
+    # taus do not decide alone
+    wts = 1.0 / (2.0 / edf + max(model_error, 1e-3) ** 2)
+    cand = np.flatnonzero(on_line(-0.5) & (np.arange(t.size) <= imin))
+    if cand.size:
+        vals = d[cand] * np.sqrt(t[cand])
+        n_w = _weighted_log_mean(vals, wts[cand])
+        n_lo, n_hi = _line_interval(n_w, vals, wts[cand], cand, d, lo, hi, edf)
+        n_bound = False
+        if not (t[cand].min() <= 1.0 <= t[cand].max()):
+            warn.append(f"white noise: -1/2 slope seen for tau {t[cand].min():.3g}-{t[cand].max():.3g} s, "
+                        "extrapolated to tau = 1 s")
+    else:
+        vals = d * np.sqrt(t)
+        j = int(np.argmin(vals))
+        n_w, n_lo, n_hi, n_bound = float(vals[j]), float(lo[j] * np.sqrt(t[j])), float(hi[j] * np.sqrt(t[j])), True
+        warn.append("white noise: no -1/2 slope region; N is an upper bound (min of adev*sqrt(tau))")
+    # --- bias instability, minimum / 0.664
+    b = d[imin] / _BI_DIVISOR
+    b_lo, b_hi = lo[imin] / _BI_DIVISOR, hi[imin] / _BI_DIVISOR
+    b_bound = False
+    if imin == t.size - 1:
+        b_bound = True
+        warn.append("bias instability: curve still falling at the longest tau (no flat region); B is an "
+                    "upper bound, record longer")
+    elif imin == 0:
+        warn.append("bias instability: minimum at the shortest tau (no white-noise region); B is not a flicker floor")
+    elif abs(slope[imin]) > slope_tolerance:
+        warn.append(f"bias instability: flat region not clearly resolved (slope {slope[imin]:+.2f} at the minimum)")
+    # --- rate random walk, +1/2 line read at tau = 3 s
+    after = np.arange(t.size) > imin
+    cand = np.flatnonzero(on_line(0.5) & after)
+    if cand.size:
+        vals = d[cand] * np.sqrt(3.0 / t[cand])
+        k = _weighted_log_mean(vals, wts[cand])
+        k_lo, k_hi = _line_interval(k, vals, wts[cand], cand, d, lo, hi, edf)
+        k_bound = False
+    else:
+        idx = np.flatnonzero(np.arange(t.size) >= imin)
+        vals = d[idx] * np.sqrt(3.0 / t[idx])
+        j = idx[int(np.argmin(vals))]
+        k = float(d[j] * np.sqrt(3.0 / t[j]))
+        k_lo, k_hi, k_bound = 0.0, float(hi[j] * np.sqrt(3.0 / t[j])), True
+        warn.append("rate random walk: no +1/2 slope after the minimum (record too short or RRW below the "
+                    "flicker floor); K is an upper bound")
+    if t.size >= 3 and slope[-1] > 0.5 + 2 * slope_tolerance:
+        warn.append(f"slope {slope[-1]:+.2f} at the longest tau: a rate ramp or drift (e.g. temperature) is present")
+    fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
+    if fit["rel_rms"] > 0.1:
+        warn.append(f"model fit: rms relative residual {fit['rel_rms']:.3f} (> 0.10): the power-law model describes "
+                    "the curve only roughly; prefer the slope readings")
+    record_s = curve.n_samples / curve.rate
+    try:
+        need = required_record_length_s(t[imin], curve.rate, rel_accuracy, curve.confidence, curve.overlapping)
+    except ValueError:
+        need = float("nan")
+    if need > record_s:
+        warn.append(f"bias instability: +-{rel_accuracy:.0%} needs {need / 3600:.3g} h of data, record is "
+                    f"{record_s / 3600:.3g} h")
+    return NoiseTerms(
+        white_noise=float(n_w), white_noise_lo=float(n_lo), white_noise_hi=float(n_hi), white_noise_bound=n_bound,
+        bias_instability=float(b), bias_instability_lo=float(b_lo), bias_instability_hi=float(b_hi),
+        bias_instability_bound=b_bound, tau_bias_instability_s=float(t[imin]),
+        rate_random_walk=float(k), rate_random_walk_lo=float(k_lo), rate_random_walk_hi=float(k_hi),
+        rate_random_walk_bound=k_bound,
+        fit_quantization=fit["Q"], fit_white_noise=fit["N"], fit_white_noise_lo=fit["N_lo"],
+        fit_white_noise_hi=fit["N_hi"], fit_bias_instability=fit["B"], fit_bias_instability_lo=fit["B_lo"],
+        fit_bias_instability_hi=fit["B_hi"], fit_rate_random_walk=fit["K"], fit_rate_random_walk_lo=fit["K_lo"],
+        fit_rate_random_walk_hi=fit["K_hi"], fit_ramp=fit["R"], fit_gm_sigma=fit["gm_sigma"],
+        fit_gm_tau_s=fit["gm_tau_s"], fit_rel_rms_residual=fit["rel_rms"], fit_max_rel_residual=fit["max_rel"],
+        fit_chi2_per_dof=fit["chi2_per_dof"], record_length_s=float(record_s),
+        required_record_length_s=float(need), warnings=tuple(warn),
+    )
