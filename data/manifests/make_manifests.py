@@ -13,10 +13,16 @@ taken from the sets' own annotation files:
   group for all (``--ipol-group all``).
 - st-har: one recording per file, activity = the class folder; no subject ids.
 - adis16405-static: the two static logs, purpose = static.
+- mobgap-lab: already a data folder; its manifests are copied and ``raw`` links to its raw/.
+- trundlewheel: the publisher's conditioned export (semicolon separated, time in ms), read with the
+  with-gravity columns ``m_accG_*`` and the rotation rate (deg/s); the walk is cut into 50 m
+  segments at the trundle wheel's metre ticks (the time its ``distance`` column reaches 0, 50,
+  100, … m). Their ``true_steps`` is the PHONE PEDOMETER's count over the piece (its cumulative
+  ``steps`` column, rounded), not ground truth: the segment_id says so (``pedometer_…``).
 
 Usage::
 
-    python data/manifests/make_manifests.py reports/manifests            # all four sets
+    python data/manifests/make_manifests.py reports/manifests            # all sets
     python data/manifests/make_manifests.py reports/manifests --sets ipol --ipol-group all
     pdr-batch run reports/manifests/ipol --out reports/ipol
 """
@@ -179,7 +185,86 @@ def adis(shared: Path, out: Path) -> int:
     return len(recs)
 
 
-SETS = {"oxford": oxford, "ipol": ipol, "st-har": st_har, "adis": adis}
+def mobgap_lab(shared: Path, out: Path) -> int:
+    """The mobgap-lab set is a data folder already: copy its three manifests, link raw/."""
+    src = shared / "mobgap-lab"
+    _link(out, src / "raw")
+    n = 0
+    for name in ("recordings.csv", "segments.csv", "events.csv"):
+        text = (src / name).read_text()
+        (out / name).write_text(text)
+        if name == "recordings.csv":
+            n = sum(1 for line in csv.reader(text.splitlines()[1:]) if line)
+    return n
+
+
+TRUNDLE_FILE = "fast_speed_2_conditioned_2.csv"
+TRUNDLE_PIECE_M = 50.0  # m, length of a distance segment
+
+
+def trundle_pieces(time_s: list[float], distance_m: list[float], steps: list[float],
+                   piece_m: float = TRUNDLE_PIECE_M) -> list[dict]:
+    """50 m pieces of a trundle-wheel walk, cut at the wheel's metre ticks.
+
+    Parameters
+    ----------
+    time_s : sample times, s (increasing)
+    distance_m : the wheel's cumulative metres at those times (non-decreasing; linear between ticks)
+    steps : the phone pedometer's cumulative step count at those times
+    piece_m : piece length, m
+
+    Returns
+    -------
+    one dict per whole piece: segment_id, start_s, end_s (times at which the wheel reads
+    k·piece_m and (k+1)·piece_m, s), walked_distance_m, true_steps (the pedometer's count over the
+    piece, rounded; not ground truth)
+    """
+    import numpy as np
+
+    t, d, st = (np.asarray(v, float) for v in (time_s, distance_m, steps))
+    # first time the wheel reaches each mark (d is flat before the first tick)
+    marks = np.arange(0.0, d[-1] + 1e-9, piece_m)
+    i_at = np.searchsorted(d, marks, side="left")
+    rows = []
+    for k in range(marks.size - 1):
+        i0, i1 = int(i_at[k]), int(i_at[k + 1])
+        if i1 >= d.size:
+            break
+        t0 = float(np.interp(marks[k], d[i0 - 1:i0 + 1], t[i0 - 1:i0 + 1])) if i0 > 0 else float(t[0])
+        t1 = float(np.interp(marks[k + 1], d[i1 - 1:i1 + 1], t[i1 - 1:i1 + 1]))
+        n = float(np.interp(t1, t, st) - np.interp(t0, t, st))
+        rows.append({"segment_id": f"pedometer_m{int(marks[k]):04d}-{int(marks[k + 1]):04d}",
+                     "start_s": f"{t0:.3f}", "end_s": f"{t1:.3f}", "label": "walking",
+                     "walked_distance_m": piece_m, "true_steps": int(round(n))})
+    return rows
+
+
+def trundlewheel(shared: Path, out: Path) -> int:
+    src = shared / "trundlewheel"
+    _link(out, src)
+    time_s, dist, steps = [], [], []
+    with open(src / TRUNDLE_FILE) as fh:
+        rd = csv.DictReader(fh, delimiter=";")
+        for row in rd:
+            time_s.append(float(row["time"]) * 1e-3)
+            dist.append(float(row["distance"]))
+            steps.append(float(row["steps"]))
+    rid = "trundle_fast_speed_2"
+    segs = [{"recording_id": rid, **r} for r in trundle_pieces(time_s, dist, steps)]
+    recs = [{"recording_id": rid, "path": f"raw/{TRUNDLE_FILE}", "delimiter": "semicolon", "has_header": "yes",
+             "time_column": "time", "time_unit": "ms", "acc_columns": "m_accG_x,m_accG_y,m_accG_z",
+             "acc_unit": "m/s^2", "gyro_columns": "m_rotTate_beta,m_rotTate_gamma,m_rotTate_alpha",
+             "gyro_unit": "deg/s", "subject": "trundle", "placement": "", "activity": "",
+             "calibration_group": "trundlewheel", "purpose": "walk",
+             "notes": "trundlewheel fast walk (conditioned export); segments pedometer_*: 50 m by the wheel, "
+                      "true_steps = the phone pedometer's count, not ground truth"}]
+    _write(out / "recordings.csv", REC_HEADER + ["notes"], recs)
+    _write(out / "segments.csv", SEG_HEADER, segs)
+    return len(recs)
+
+
+SETS = {"oxford": oxford, "ipol": ipol, "st-har": st_har, "adis": adis, "mobgap-lab": mobgap_lab,
+        "trundlewheel": trundlewheel}
 
 
 def main(argv: list[str] | None = None) -> int:
