@@ -49,7 +49,7 @@ def _pieces_100hz(counter: np.ndarray, data: np.ndarray) -> list[tuple[float, np
     starts = np.r_[0, jumps + 1]
     ends = np.r_[jumps + 1, counter.size]
     out = []
-    for a, b in zip(starts, ends):
+    for a, b in zip(starts, ends, strict=True):
         c = counter[a:b]
         grid = np.arange(c[0], c[-1] + 1)
         filled = np.column_stack([np.interp(grid, c, data[a:b, k]) for k in range(data.shape[1])])

@@ -73,7 +73,7 @@ def step_pattern(t_s: np.ndarray, acc: np.ndarray, ts: np.ndarray, te: np.ndarra
     lo, hi = np.searchsorted(t_s, ts), np.searchsorted(t_s, te)
     g = a_n.mean()
     out = np.full(ts.size, np.nan)
-    for k, (a, b) in enumerate(zip(lo, hi)):
+    for k, (a, b) in enumerate(zip(lo, hi, strict=True)):
         if b - a >= 2:
             if name == "p5":
                 out[k] = a_n[a:b].max() - a_n[a:b].min()  # eq. 11
@@ -142,7 +142,7 @@ def main() -> None:
         ts, te = reference_steps(meta)
         trials.append({"name": f.name.replace("_lb.txt", ""), "t_s": t_s, "acc": acc, "gyro": gyro, "meta": meta, "ts": ts, "te": te})
     lengths = [None] * len(trials) if args.step_length == "fixed" else loso_step_lengths(trials, args.step_length, args.q)
-    rows = [evaluate(tr, params, ds) for tr, ds in zip(trials, lengths)]
+    rows = [evaluate(tr, params, ds) for tr, ds in zip(trials, lengths, strict=True)]
     print(f"{'trial':>6} {'closure%':>9} {'turn°':>8} {'steps':>5} {'drop%':>6} {'still%':>6} {'bias°/s':>8} {'tilt°':>6}  warnings")
     for r in rows:
         print(f"{r['trial']:>6} {r['closure_pct']:9.2f} {r['turn_deg']:8.1f} {r['n_steps']:5d} {r['dropped_pct']:6.1f} "

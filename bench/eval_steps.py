@@ -34,7 +34,6 @@ sys.path.insert(0, str(ROOT))
 from pipeline.signal.preprocess import PreprocessParams, preprocess  # noqa: E402
 from pipeline.signal.steps import StepParams, detect_steps, estimate_offset, match_events, rank_models  # noqa: E402
 
-
 # ----------------------------------------------------------------------------- tiny readers
 
 
@@ -210,7 +209,6 @@ def main(argv=None) -> int:
               f"exactly the cleaned truth would score {100 * floor:.2f}% against the official counts")
     if a.n_ipol > 0:
         ip, off, per_subj, single, per_subj_cal = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
-        tot = ip[["true_steps", "detected_steps"]].sum()
         print(f"IPOL: {len(ip)} trials, trial-segment step-count MAPE {100 * ip.rel_error.abs().mean():.2f}% "
               f"(max {100 * ip.rel_error.abs().max():.1f}%, signed {100 * ip.rel_error.mean():+.2f}%)")
         print(f"IPOL events: tolerance ±{a.tolerance} s, detector offset (step start − foot-event start) "

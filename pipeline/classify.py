@@ -359,7 +359,7 @@ def _folds(scheme: str, lab: pd.DataFrame, params: ClassifyParams):
         if "subject" not in lab:
             return
         f = 0
-        for s, sub in lab.groupby(lab["subject"].astype(str), sort=True):
+        for _, sub in lab.groupby(lab["subject"].astype(str), sort=True):
             if sub["subject"].isna().all():
                 continue
             pos = idx[lab.index.get_indexer(sub.index)]

@@ -26,6 +26,22 @@ def _fail(message: str, code: int) -> None:
     raise typer.Exit(code)
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from pipeline import code_version
+
+        typer.echo(f"pdr-batch {code_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="Print the version (release + digest of the sources) and exit."),
+) -> None:
+    """Batch pipeline for IMU recordings."""
+
+
 def _setup_logging() -> None:
     logging.basicConfig(level=logging.INFO if sys.stderr.isatty() else logging.WARNING,
                         format="%(levelname)s %(message)s", stream=sys.stderr)

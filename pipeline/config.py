@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import inspect
 import importlib
+import inspect
 import json
 import re
 import textwrap

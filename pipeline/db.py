@@ -44,11 +44,19 @@ def read_sql(path: Path) -> str:
     return path.read_text(encoding="utf-8").strip().rstrip(";")
 
 
+def scalar(con: duckdb.DuckDBPyConnection, sql: str, params: list | dict | None = None):
+    """The single value of a query that returns one row (count(*), max(...))."""
+    row = con.execute(sql, params).fetchone()
+    if row is None:
+        raise RuntimeError(f"query returned no row: {sql}")
+    return row[0]
+
+
 def run_stage(con: duckdb.DuckDBPyConnection, table: str, path: Path, params: dict | None = None) -> int:
     """Materialise one SQL stage file (a single select) as a table; returns its row count."""
     sql = read_sql(path)
     con.execute(f'create or replace table "{table}" as {sql}', params or None).fetchall()
-    return con.execute(f'select count(*) from "{table}"').fetchone()[0]
+    return scalar(con, f'select count(*) from "{table}"')
 
 
 def run_checks(con: duckdb.DuckDBPyConnection, folder: Path | None = None) -> list[tuple[str, int, pd.DataFrame]]:

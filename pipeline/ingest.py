@@ -8,7 +8,6 @@ with a warning that says what was done; the others raise :class:`~pipeline.error
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,21 +160,24 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     gyro_f = spec.gyro_factor if gyro_cols else 1.0
     sel = []
     # Unit conversion to SI happens here, once: acc × factor -> m/s², gyro × factor -> rad/s.
-    for out, c in zip(("ax", "ay", "az"), acc_cols):
+    for out, c in zip(("ax", "ay", "az"), acc_cols, strict=True):
         sel.append(f"{num(c)} * {acc_f!r} as {out}")
     if gyro_cols:
-        for out, c in zip(("gx", "gy", "gz"), gyro_cols):
+        for out, c in zip(("gx", "gy", "gz"), gyro_cols, strict=True):
             sel.append(f"{num(c)} * {gyro_f!r} as {out}")
     else:
         sel.extend(f"cast('NaN' as double) as {g}" for g in ("gx", "gy", "gz"))
 
-    if time_col:
-        if spec.time_unit == "samples":
-            t_expr = f"{num(time_col)} / {float(spec.sample_rate_hz)!r}"  # counter / rate -> s
-        else:
-            t_expr = f"{num(time_col)} * {TIME_UNITS[spec.time_unit]!r}"  # unit -> s
+    # The manifest guarantees a rate for counters and for files without a time column, and a
+    # time unit for a time column.
+    if time_col and spec.time_unit != "samples":
+        assert spec.time_unit is not None
+        t_expr = f"{num(time_col)} * {TIME_UNITS[spec.time_unit]!r}"  # unit -> s
     else:
-        t_expr = f"(row_number() over () - 1) / {float(spec.sample_rate_hz)!r}"  # index / rate -> s
+        assert spec.sample_rate_hz is not None
+        rate = float(spec.sample_rate_hz)
+        index = num(time_col) if time_col else "(row_number() over () - 1)"
+        t_expr = f"{index} / {rate!r}"  # counter or row index / rate -> s
 
     tmp = out_path.with_name(out_path.name + ".tmp")
     out_path.parent.mkdir(parents=True, exist_ok=True)
@@ -222,7 +224,7 @@ def _check_and_finish(con, tmp: Path, out_path: Path, spec: RecordingSpec, path:
     row = con.execute(f"select count(*), median(sqrt(ax*ax + ay*ay + az*az)), {gyro_q}, {bad_counts} "
                       f"from {pq}").fetchall()[0]
     n, med_norm, p99_gyro = row[0], row[1], row[2]
-    for c, nbad in zip(chans, row[3:]):
+    for c, nbad in zip(chans, row[3:], strict=True):
         if nbad:
             first = con.execute(
                 f"select rn from (select row_number() over () as rn, {c} as v from {pq}) "
@@ -320,5 +322,5 @@ def read_arrays(out_path: Path):
     acc = np.column_stack([table.column(c).to_numpy() for c in ("ax", "ay", "az")])
     gyro = np.column_stack([table.column(c).to_numpy() for c in ("gx", "gy", "gz")])
     if np.isnan(gyro[: min(len(gyro), 1000)]).all():
-        gyro = None
+        return t, acc, None
     return t, acc, gyro

@@ -263,7 +263,7 @@ def check_relative_path(path_text: str) -> str:
     return norm
 
 
-def _parse_recording_row(data_dir: Path, row_no: int, row: dict[str, str]) -> tuple[dict, list[Problem]]:
+def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, list[Problem]]:
     """Parse one recordings.csv row into RecordingSpec keyword arguments and its problems."""
     problems: list[Problem] = []
     rid = _text(row.get("recording_id"))
@@ -330,12 +330,12 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict[str, str]) -> tu
 
     for column, allowed in (("time_unit", TIME_UNITS), ("acc_unit", ACC_UNITS), ("gyro_unit", GYRO_UNITS)):
         try:
-            value = _unit(row.get(column), allowed)
+            unit = _unit(row.get(column), allowed)
         except ValueError as exc:
             bad(column, str(exc))
             continue
-        if value is not None:
-            kwargs[column] = value
+        if unit is not None:
+            kwargs[column] = unit
 
     kwargs["time_column"] = _text(row.get("time_column"))
     acc = _columns(row.get("acc_columns"))
@@ -462,7 +462,8 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
             problems.append(Problem(SEGMENTS, row_no, "segment_id", f"duplicate segment_id {sid!r} for recording {rid!r}", rid))
             continue
         seen.add((rid, sid))
-        out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _text(row.get("label")), dist, steps))
+        out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _text(row.get("label")), dist,
+                                          None if steps is None else int(steps)))
     return out, problems
 
 

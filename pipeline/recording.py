@@ -16,7 +16,6 @@ from pipeline.config import Config
 from pipeline.errors import DataError
 from pipeline.manifest import RecordingSpec
 
-
 #: A detected step start matches a reference event within this, s, after the constant offset.
 EVENT_TOLERANCE_S = 0.25
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import datetime as dt
-import json
 import logging
 import os
 import sys
@@ -19,7 +18,6 @@ import traceback
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable
 
 import duckdb
 import pandas as pd
@@ -27,7 +25,7 @@ import pandas as pd
 from pipeline import code_version
 from pipeline import db as dbm
 from pipeline.config import Config, load_config
-from pipeline.errors import ConfigError, DataError, ManifestError, PdrError
+from pipeline.errors import ConfigError, PdrError
 from pipeline.ingest import connect as ingest_connect
 from pipeline.ingest import ingest_recording, read_arrays
 from pipeline.manifest import CONFIG_FILE, Manifest, RecordingSpec, read_manifest
@@ -331,8 +329,8 @@ def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Mani
     dbm.create_from_frame(con, "events", events_frame(manifest))
     ok = recordings.loc[recordings["status"] == "ok", "recording_id"].tolist()
     for table in PER_RECORDING_TABLES:
-        files = [results_path(out_dir, table, partition_key(r)) for r in ok]
-        files = [str(f) for f in files if f.exists()]
+        paths = [results_path(out_dir, table, partition_key(r)) for r in ok]
+        files = [str(f) for f in paths if f.exists()]
         if files:
             con.execute(f'create or replace table "{table}" as select * from read_parquet(?, union_by_name = true)',
                         [files]).fetchall()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import re
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -155,11 +156,11 @@ def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
     for name, path in dbm.stage_files():
         number = int(path.name[:3])
         used = _params_for(dbm.read_sql(path), params)
-        stages.append((number, name, lambda name=name, path=path, used=used: dbm.run_stage(con, name, path, used)))
+        stages.append((number, name, partial(dbm.run_stage, con, name, path, used)))
     for number, (name, func) in PYTHON_STAGES.items():
-        stages.append((number, name, lambda func=func: func(con, config, out_dir)))
+        stages.append((number, name, partial(func, con, config, out_dir)))
     done = []
-    for number, name, call in sorted(stages, key=lambda s: s[0]):
+    for _, name, call in sorted(stages, key=lambda s: s[0]):
         if only is not None and name not in only:
             continue
         done.append((name, call()))

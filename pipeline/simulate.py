@@ -202,6 +202,12 @@ class ImuErrors:
     acc_noise_m_s2_sqrt_hz: float = 0.0
 
 
+def _require_rng(rng: np.random.Generator | None) -> np.random.Generator:
+    if rng is None:
+        raise ValueError("a seeded numpy Generator (rng) is needed to draw random IMU errors")
+    return rng
+
+
 def imu_errors_from_grade(
     grade: GradeSpec,
     rng: np.random.Generator | None = None,
@@ -240,13 +246,13 @@ def imu_errors_from_grade(
             return np.zeros(shape)
         if nominal:
             return np.full(shape, float(sigma))
-        return sigma * rng.standard_normal(shape)
+        return sigma * _require_rng(rng).standard_normal(shape)
 
     def coupling(mrad: float | None, pct: float | None) -> tuple:
         s = (mrad or 0.0) * 1e-3 + (pct or 0.0) / 100.0
         if nominal or s == 0:
             return (0.0,) * 9
-        m = s * rng.standard_normal((3, 3))
+        m = s * _require_rng(rng).standard_normal((3, 3))
         np.fill_diagonal(m, 0.0)
         return _mat3(m)
 
@@ -332,14 +338,14 @@ def simulate_imu(
     if needs_rng and rng is None:
         raise ValueError("a seeded numpy Generator (rng) is needed for the noise terms")
     if err.acc_noise_m_s2_sqrt_hz > 0:
-        acc = acc + err.acc_noise_m_s2_sqrt_hz / np.sqrt(dt) * rng.standard_normal((n, 3))
+        acc = acc + err.acc_noise_m_s2_sqrt_hz / np.sqrt(dt) * _require_rng(rng).standard_normal((n, 3))
     if err.gyro_arw_rad_sqrt_s > 0:
-        gyro = gyro + err.gyro_arw_rad_sqrt_s / np.sqrt(dt) * rng.standard_normal((n, 3))
+        gyro = gyro + err.gyro_arw_rad_sqrt_s / np.sqrt(dt) * _require_rng(rng).standard_normal((n, 3))
     if err.gyro_bias_instability_rad_s > 0:
         tau = err.gyro_bias_correlation_time_s
         s_eta = em.gm_driving_sigma(err.gyro_bias_instability_rad_s, dt, tau)
         for j in range(3):
-            x0 = err.gyro_bias_instability_rad_s * rng.standard_normal()  # stationary start
+            x0 = err.gyro_bias_instability_rad_s * _require_rng(rng).standard_normal()  # stationary start
             gyro[:, j] += em.gauss_markov(n, dt, tau, s_eta, rng=rng, x0=x0)  # eq. 3
     if err.gyro_rate_random_walk_rad_s_sqrt_s > 0:
         s_rw = err.gyro_rate_random_walk_rad_s_sqrt_s * np.sqrt(dt)
@@ -423,7 +429,7 @@ def _table3_times(bias_rad_s: float, p: SimulationParams) -> tuple[float, float,
                 if hit.size:
                     found[i] = float(te[hit[0]])
         t_last, om_last, psi_last, x_last, y_last, k0 = t[-1], om[-1], psi[-1], x[-1], y[-1], k0 + m
-    return tuple(found)
+    return found[0], found[1], found[2]
 
 
 def table3_series(grade: str | GradeSpec = "consumer", duration_s: float = 600.0, params: SimulationParams = SimulationParams()) -> pd.DataFrame:
@@ -553,7 +559,7 @@ def _patterns(t_s: np.ndarray, acc: np.ndarray, starts: np.ndarray, ends: np.nda
     t0, fs = pre.t_s[0], pre.fs_hz
     g_level = float(np.mean(pre.norm))  # the crossing level ≈ mean of the norm (adaptive g)
     out = []
-    for ts, te in zip(starts, ends):
+    for ts, te in zip(starts, ends, strict=True):
         i0 = int(np.ceil((ts - t0) * fs - 1e-9))
         i1 = int(np.ceil((te - t0) * fs - 1e-9))
         out.append(step_patterns(pre.norm, pre.vertical, fs, i0, i1, ts, te, g_level))

@@ -45,6 +45,9 @@ def sniff_file(path: Path, data_dir: Path, n_rows: int = 5000) -> dict[str, obje
             rel_sql = f"read_parquet({_lit(str(path))})"
         else:
             sniff = con.execute(f"select Delimiter, HasHeader, SkipRows from sniff_csv({_lit(str(path))})").fetchone()
+            if sniff is None:
+                row["notes"] = "could not be read as a table: DuckDB found no CSV dialect"
+                return row
             delim, header, skip = sniff
             row["delimiter"] = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}.get(delim, delim)
             row["has_header"] = "yes" if header else "no"

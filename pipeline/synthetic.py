@@ -306,7 +306,9 @@ def write_walks_folder(
     out = Path(out_dir)
     (out / "walks").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    recs, segs, evs = [], [], []
+    recs: list[tuple] = []
+    segs: list[tuple] = []
+    evs: list[tuple] = []
     for i in range(n_walks):
         subject = f"synth{i % n_subjects + 1}"
         rid = f"{subject}_walk{i + 1:02d}"

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import shared_set
-from pipeline.errors import DataError
-from pipeline.report import allan as RA
-from pipeline.grades import BELOW_CONSUMER, DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, G0_M_S2, GRADES
-from pipeline.signal import allan as A
+
 from pipeline.db import create_from_frame
+from pipeline.errors import DataError
+from pipeline.grades import BELOW_CONSUMER, DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, G0_M_S2, GRADES
+from pipeline.report import allan as RA
+from pipeline.signal import allan as A
 
 allantools = pytest.importorskip("allantools")
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 
 import numpy as np
@@ -12,8 +11,8 @@ from conftest import shared_set
 from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 
 from pipeline.classify import ClassifyParams, GaussianBayes, _folds, evaluate, lda_projection, reject_table
-from pipeline.signal.features import window_features
 from pipeline.db import create_from_frame
+from pipeline.signal.features import window_features
 
 
 def _normal_pdf(z, mu, var):
@@ -119,7 +118,7 @@ def test_loso_never_trains_on_the_test_subject():
         for _, tr, te in _folds(scheme, lab, ClassifyParams(n_folds=3)):
             assert set(lab["recording_id"].iloc[tr]).isdisjoint(set(lab["recording_id"].iloc[te]))
     for _, tr, te in _folds("per_subject", lab, ClassifyParams(n_folds=3)):
-        assert lab["subject"].iloc[np.r_[tr, te]].nunique() == 1
+        assert len(set(lab["subject"].iloc[np.r_[tr, te]])) == 1
 
 
 def test_evaluate_tables_and_applied_predictions():

@@ -110,7 +110,6 @@ def test_bias_series_and_fit_error_models_table():
 def test_static_adis_gyro_bias_is_correlated():
     """On a real static log the 10 s bias series is better explained by GM / AR than a constant."""
     import pandas as pd
-
     from conftest import shared_set
 
     path = shared_set("adis16405-static") / "adis_16405_imu1_100Hz.csv.gz"

@@ -90,7 +90,7 @@ def test_windows_never_straddle_pieces_or_gaps():
     t[1500:] += 7.0  # a time gap without a piece change
     w = make_windows(t, FS, WindowParams(overlap_fraction=0.5), piece=piece)
     assert len(w) > 10
-    for i0, i1 in zip(w["i0"], w["i1"]):
+    for i0, i1 in zip(w["i0"], w["i1"], strict=True):
         assert np.unique(piece[i0:i1]).size == 1
         assert np.all(np.diff(t[i0:i1]) < 1.5 / FS)
         assert (i1 - i0) >= round(2.5 * FS)

@@ -5,8 +5,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import shared_set
+
 from pipeline.errors import DataError
 from pipeline.signal.heading import (
     HeadingParams,

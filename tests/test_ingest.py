@@ -6,10 +6,10 @@ import gzip
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import G0, walk_signal, write_csv
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from helpers import G0, walk_signal, write_csv
 from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.ingest import ingest_recording, read_arrays

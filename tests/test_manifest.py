@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import pytest
-
 from helpers import recording_row, write_manifest, write_walk
+
 from pipeline.errors import ManifestError
 from pipeline.manifest import check_relative_path, read_manifest
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import duckdb
 import pytest
+from helpers import recording_row, write_manifest, write_walk
 from typer.testing import CliRunner
 
-from helpers import recording_row, write_manifest, write_walk
 from pipeline import run as runmod
 from pipeline.cli import app
 from pipeline.db import run_lock
@@ -185,3 +185,12 @@ def test_config_command_prints_a_commented_loadable_toml(tmp_path):
         docs = field_docs(type(obj))
         assert all(docs.get(f.name) for f in dataclasses.fields(obj)), name
     assert res.output.count("\n# ") > 100
+
+
+def test_version_option_prints_release_and_source_digest():
+    import pipeline
+
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0
+    assert res.output.strip() == f"pdr-batch {pipeline.code_version()}"
+    assert pipeline.code_version().startswith(pipeline.__version__ + "+")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.db import create_from_frame
 from pipeline.grades import DEG_H_TO_RAD_S, GRADES
 from pipeline.simulate import (
     PRINTED_TABLE2,
@@ -21,14 +22,13 @@ from pipeline.simulate import (
     table3_gyro_bias_effect,
     table4_gyro_scale_effect,
 )
-from pipeline.db import create_from_frame
 
 
 def test_table2_within_5pct_of_printed():
     df = table2_accel_scale_effect()
     assert list(df.columns) == ["function", "q", "step_length_error_pct"]
     assert len(df) == 4
-    for q, v in zip(df["q"], df["step_length_error_pct"]):
+    for q, v in zip(df["q"], df["step_length_error_pct"], strict=True):
         printed = next(p for k, p in PRINTED_TABLE2.items() if abs(k - q) < 1e-9)
         assert v == pytest.approx(printed, rel=0.05)
 
@@ -47,7 +47,7 @@ def test_table3_within_5pct_of_printed():
     assert list(df.columns) == ["grade", "bias_instability_deg_h", "time_to_2pct_s", "time_to_3pct_s", "time_to_3deg_s"]
     assert list(df["grade"]) == ["navigation", "tactical", "consumer"]
     for row in df.itertuples():
-        for got, printed in zip((row.time_to_2pct_s, row.time_to_3pct_s, row.time_to_3deg_s), PRINTED_TABLE3[row.grade]):
+        for got, printed in zip((row.time_to_2pct_s, row.time_to_3pct_s, row.time_to_3deg_s), PRINTED_TABLE3[row.grade], strict=True):
             assert got == pytest.approx(printed, rel=0.05), (row.grade, got, printed)
 
 
@@ -124,7 +124,8 @@ def test_report_pages_render_with_and_without_tables(tmp_path):
     import duckdb
     import pandas as pd
 
-    from pipeline.report import pdr, simulate as rs
+    from pipeline.report import pdr
+    from pipeline.report import simulate as rs
 
     con = duckdb.connect()
     text = rs.render(con, tmp_path)  # no tables: "no data" sentences, never a crash

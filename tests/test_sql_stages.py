@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 from pipeline.config import load_config
+from pipeline.db import create_from_frame
 from pipeline.set_stages import SCHEMAS, empty_table_sql, run_stages
 from pipeline.signal.steps import PATTERNS, rank_models
-from pipeline.db import create_from_frame
 
 STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
           "step_length_models", "distance_estimates", "trajectory")
@@ -151,7 +151,7 @@ def test_segment_quality_counts_the_missing_samples():
     t = t[(t < 12.0) | (t >= 13.0)]                    # 1 s of dropped packets
     segs = (Segment("stand", 0.0, 5.0, "stationary", None, None), Segment("walk", 5.0, 15.0, "walking", 20.0, None))
     q = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2, segments=segs))
-    got = dict(zip(q["segment_id"], q["missing_fraction"]))
+    got = dict(zip(q["segment_id"], q["missing_fraction"], strict=True))
     assert got["stand"] == pytest.approx(0.0, abs=1e-9) and got["walk"] == pytest.approx(0.1, abs=1e-3)
     whole = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2))
     assert whole["segment_id"].tolist() == ["all"] and whole["missing_fraction"].iloc[0] == pytest.approx(0.05, abs=1e-3)

@@ -8,16 +8,27 @@ import os
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import shared_set
+
+from pipeline.db import create_from_frame
 from pipeline.signal.preprocess import preprocess
 from pipeline.signal.steps import (
-    StepParams, bout_mask, detect_steps, estimate_distance, estimate_offset, fit_K, gap_overlap, loo_estimates,
-    lost_steps, match_events, periodicity, rank_models, relative_error, step_patterns,
+    StepParams,
+    bout_mask,
+    detect_steps,
+    estimate_distance,
+    estimate_offset,
+    fit_K,
+    gap_overlap,
+    loo_estimates,
+    lost_steps,
+    match_events,
+    periodicity,
+    rank_models,
+    relative_error,
+    step_patterns,
 )
 from pipeline.synthetic import synthetic_walk
-from pipeline.db import create_from_frame
-
 
 # ----------------------------------------------------------------- patterns, worked by hand
 

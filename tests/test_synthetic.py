@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from pipeline.signal.preprocess import preprocess
-from pipeline.signal.steps import fit_K, match_events, relative_error, estimate_distance, step_sums, detect_steps
+from pipeline.signal.steps import detect_steps, estimate_distance, fit_K, match_events, relative_error, step_sums
 from pipeline.synthetic import synthetic_walk, write_walks_folder
 
 

@@ -193,6 +193,13 @@ def _ci(row, name: str) -> str:
     return f"[{fmt(lo)}, {fmt(hi)}]"
 
 
+def _datasheet(row: pd.Series, name: str) -> str:
+    """The datasheet value of a noise term with its unit, – when the table has none."""
+    if name + "_datasheet" not in row.index:
+        return "–"
+    return fmt(_num(row, name + "_datasheet")) + " " + str(row.get(name + "_unit", "") or "")
+
+
 def _terms_table(noise: pd.DataFrame) -> str:
     rows = []
     for _, r in noise.iterrows():
@@ -200,16 +207,14 @@ def _terms_table(noise: pd.DataFrame) -> str:
         unit = _SI_UNIT.get(sensor, "")
         bound_k = " (≤)" if _flag(r, "rate_random_walk_bound") else ""
         bound_n = " (≤)" if _flag(r, "white_noise_bound") else ""
-        ds = (lambda col: fmt(_num(r, col + "_datasheet")) + " " + str(r.get(col + "_unit", "") or "")) \
-            if "white_noise_datasheet" in noise.columns else (lambda col: "–")
         rows.append({
             "sensor": sensor, "axis": r["axis"],
             f"N [{unit}/√Hz]": fmt(_num(r, "white_noise")) + bound_n, "N CI": _ci(r, "white_noise"),
-            "N datasheet": ds("white_noise"),
+            "N datasheet": _datasheet(r, "white_noise"),
             f"B [{unit}]": fmt(_num(r, "bias_instability")), "B CI": _ci(r, "bias_instability"),
-            "B datasheet": ds("bias_instability"), "τ_min [s]": fmt(_num(r, "tau_bias_instability_s")),
+            "B datasheet": _datasheet(r, "bias_instability"), "τ_min [s]": fmt(_num(r, "tau_bias_instability_s")),
             f"K [{unit}/√s]": fmt(_num(r, "rate_random_walk")) + bound_k, "K CI": _ci(r, "rate_random_walk"),
-            "K datasheet": ds("rate_random_walk"),
+            "K datasheet": _datasheet(r, "rate_random_walk"),
             "grade": r.get("grade", ""),
         })
     return md_table(pd.DataFrame(rows))

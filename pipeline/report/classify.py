@@ -15,7 +15,13 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pipeline.report.common import (  # noqa: E402
-    figures_dir, fmt, md_escape, md_table, query_frame, save_figure, table_exists,
+    figures_dir,
+    fmt,
+    md_escape,
+    md_table,
+    query_frame,
+    save_figure,
+    table_exists,
 )
 
 SCHEME_TEXT = {
@@ -90,7 +96,7 @@ def _confusion_section(con) -> str:
            "Rows are the true motion mode, columns the predicted one, counted over the windows that were "
            "classified (not rejected) in each scheme's out-of-sample predictions.", ""]
     cf["_o"] = cf["scheme"].map({s: i for i, s in enumerate(HONEST_ORDER)}).fillna(99)
-    for (o, scheme, model), g in cf.groupby(["_o", "scheme", "model"], sort=True):
+    for (_, scheme, model), g in cf.groupby(["_o", "scheme", "model"], sort=True):
         m = g.pivot_table(index="true_label", columns="predicted_label", values="n", aggfunc="sum", fill_value=0)
         labels = sorted(set(m.index) | set(m.columns))
         m = m.reindex(index=labels, columns=labels, fill_value=0).astype(int)
@@ -107,7 +113,7 @@ def _reject_section(con, fig_dir: Path) -> str:
         return "## Partial classification\n\nNo data: no reject curve was computed.\n"
     schemes = [s for s in HONEST_ORDER if s in set(rc["scheme"]) and s != "in_sample"] or sorted(set(rc["scheme"]))
     fig, axes = plt.subplots(1, len(schemes), figsize=(5 * len(schemes), 4), squeeze=False)
-    for ax, s in zip(axes[0], schemes):
+    for ax, s in zip(axes[0], schemes, strict=True):
         for model, g in rc[rc["scheme"] == s].groupby("model"):
             g = g.sort_values("threshold")
             ax.plot(g["coverage"], g["accuracy_accepted"], marker="o", label=str(model))
@@ -184,7 +190,7 @@ def _feature_figures(con, fig_dir: Path) -> str:
             ax.set_xlabel("first linear discriminant (standardised units)")
             ax.set_ylabel("second linear discriminant (standardised units)")
         else:
-            bins = np.linspace(np.nanmin(proj["ld1"]), np.nanmax(proj["ld1"]), 40)
+            bins = np.linspace(np.nanmin(proj["ld1"]), np.nanmax(proj["ld1"]), 40).tolist()
             for lb in labels:
                 g = proj[proj["label"].astype(str) == lb]
                 ax.hist(g["ld1"], bins=bins, alpha=0.6, color=colors[lb], label=lb)
@@ -231,7 +237,7 @@ def _timeline_section(con, fig_dir: Path) -> str:
         g = wp[wp["recording_id"] == rid].sort_values("window_start_s")
         t0 = g["window_start_s"].min()
         end = g["window_end_s"].where(g["window_end_s"].notna(), g["window_start_s"] + 5.0)
-        for s, e, m in zip(g["window_start_s"] - t0, end - t0, g["mode"]):
+        for s, e, m in zip(g["window_start_s"] - t0, end - t0, g["mode"], strict=True):
             ax.barh(i, e - s, left=s, color=colors[m], edgecolor="none", height=0.7)
     ax.set_yticks(range(len(shown)))
     ax.set_yticklabels([str(r)[:30] for r in shown], fontsize=7)

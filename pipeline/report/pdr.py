@@ -29,7 +29,7 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
         ncol = min(4, len(chunk))
         nrow = int(np.ceil(len(chunk) / ncol))
         fig, axs = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.4 * nrow), squeeze=False)
-        for ax, rid in zip(axs.ravel(), chunk):
+        for ax, rid in zip(axs.ravel(), chunk, strict=False):
             d = tr[tr["recording_id"] == rid].sort_values("step_index")
             x = np.concatenate([[d["x_m"].iloc[0] - d["step_length_m"].iloc[0] * np.cos(d["heading_rad"].iloc[0])]
                                 if "step_length_m" in d and d["step_length_m"].notna().iloc[0] else [],

@@ -3,9 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pandas as pd
-
-from pipeline.report.common import fmt, md_escape, md_table, table_exists
+from pipeline.report.common import md_escape, md_table, table_exists
 
 PAGES = (("steps.md", "Steps and step-length models"), ("pdr.md", "PDR tracks"),
          ("allan.md", "Allan deviation and noise terms"), ("simulate.md", "Sensor grade and PDR error budget"),

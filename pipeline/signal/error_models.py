@@ -380,7 +380,7 @@ def fit_ar(x: np.ndarray, order: int | None = None, max_order: int = 5, min_samp
     p_max = max(orders)
     if z.size <= 2 * p_max + 2:
         raise DataError(f"bias series of {z.size} samples is too short for an AR({p_max}) fit")
-    best = None
+    best: ARFit | None = None
     for p in orders:
         a = _yule_walker(z, p)
         # one-step prediction residuals on a common sample range t = p_max..n-1
@@ -392,6 +392,7 @@ def fit_ar(x: np.ndarray, order: int | None = None, max_order: int = 5, min_samp
         fit = ARFit(tuple(float(v) for v in a), sigma, mean, ll, aic, p, int(x.size))
         if best is None or fit.aic < best.aic:
             best = fit
+    assert best is not None  # orders is not empty (p_max above)
     return best
 
 

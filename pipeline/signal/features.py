@@ -145,7 +145,7 @@ class WindowParams:
             raise ValueError(f"min_valid_fraction must be in (0, 1], got {self.min_valid_fraction!r}")
         edges = tuple(self.band_edges_hz)
         if len(edges) != 5 or any(not np.isfinite(e) for e in edges) or edges[0] < 0 or any(
-            b <= a for a, b in zip(edges, edges[1:])
+            b <= a for a, b in zip(edges, edges[1:], strict=False)
         ):
             raise ValueError(f"band_edges_hz must be 5 increasing non-negative frequencies (Hz), got {edges!r}")
         lo, hi = self.peak_search_hz
@@ -187,7 +187,7 @@ def _spans(t: np.ndarray, fs: float, piece: np.ndarray | None, boundaries_s) -> 
             cut[idx] = True
     starts = np.flatnonzero(cut)
     ends = np.append(starts[1:], n)
-    return list(zip(starts.tolist(), ends.tolist()))
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 def make_windows(
@@ -356,12 +356,12 @@ def _acc_features(x: np.ndarray, fs: float, params: WindowParams) -> dict[str, f
         out["peak_slope_db_hz"] = float("nan")
     # change of the peak frequency over sub-frames
     sub = np.array_split(xs, params.n_subframes)
-    fsub = []
+    peaks = []
     for s in sub:
         if s.size >= 4:
             fs_, ps_ = psd_onesided(s, fs, _nfft(s.size, fs, params.fft_resolution_hz))
-            fsub.append(_peak(fs_, ps_, lo, hi)[0])
-    fsub = np.array([v for v in fsub if np.isfinite(v)])
+            peaks.append(_peak(fs_, ps_, lo, hi)[0])
+    fsub = np.array([v for v in peaks if np.isfinite(v)])
     out["peak_freq_change_hz"] = float(fsub.max() - fsub.min()) if fsub.size >= 2 else float("nan")
     e = params.band_edges_hz
     for i in range(4):
@@ -478,7 +478,7 @@ def label_windows(
     s0 = seg["start_s"].to_numpy(float)
     s1 = seg["end_s"].to_numpy(float)
     lab = [None if (v is None or (isinstance(v, float) and np.isnan(v))) else v for v in seg["label"]]
-    for j, (ws, we) in enumerate(zip(windows["window_start_s"].to_numpy(float), windows["window_end_s"].to_numpy(float))):
+    for j, (ws, we) in enumerate(zip(windows["window_start_s"].to_numpy(float), windows["window_end_s"].to_numpy(float), strict=True)):
         labels: set = set()
         ov = np.minimum(s1, we) - np.maximum(s0, ws)
         hit = np.flatnonzero(ov > tolerance_s)

@@ -131,20 +131,24 @@ class StepHeadingResult(NamedTuple):
     warnings: tuple
 
 
-def _check_imu(acc: np.ndarray, gyro: np.ndarray | None, fs_hz: float) -> tuple[np.ndarray, np.ndarray | None]:
+def _check_acc(acc: np.ndarray, fs_hz: float) -> np.ndarray:
     acc = np.asarray(acc, dtype=float)
     if acc.ndim != 2 or acc.shape[1] != 3:
         raise DataError(f"accelerometer array must have shape (n, 3), got {acc.shape}")
-    if gyro is not None:
-        gyro = np.asarray(gyro, dtype=float)
-        if gyro.shape != acc.shape:
-            raise DataError(f"gyro array shape {gyro.shape} differs from accelerometer shape {acc.shape}")
-        if not np.all(np.isfinite(gyro)):
-            raise DataError("gyro contains NaN or infinite values; heading needs a complete gyro signal")
     if not np.all(np.isfinite(acc)):
         raise DataError("accelerometer contains NaN or infinite values")
     if not fs_hz > 0:
         raise ValueError(f"fs_hz must be > 0, got {fs_hz!r}")
+    return acc
+
+
+def _check_imu(acc: np.ndarray, gyro: np.ndarray, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    acc = _check_acc(acc, fs_hz)
+    gyro = np.asarray(gyro, dtype=float)
+    if gyro.shape != acc.shape:
+        raise DataError(f"gyro array shape {gyro.shape} differs from accelerometer shape {acc.shape}")
+    if not np.all(np.isfinite(gyro)):
+        raise DataError("gyro contains NaN or infinite values; heading needs a complete gyro signal")
     return acc, gyro
 
 
@@ -164,7 +168,7 @@ def gravity_direction(acc: np.ndarray, fs_hz: float, params: HeadingParams = Hea
     ndarray (n, 3)
         Unit vectors [-] along up.
     """
-    acc, _ = _check_imu(acc, None, fs_hz)
+    acc = _check_acc(acc, fs_hz)
     n = acc.shape[0]
     if n == 0:
         return acc.copy()
@@ -220,7 +224,7 @@ def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index pairs of the True runs of a boolean mask."""
     m = np.concatenate([[False], np.asarray(mask, bool), [False]])
     d = np.diff(m.astype(np.int8))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
 
 
 def stationary_mask(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()) -> np.ndarray:

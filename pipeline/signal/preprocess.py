@@ -237,7 +237,7 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     out_t, out_a, out_w, out_g, out_grav, out_piece = [], [], [], [], [], []
     dropped = 0
     k = 0
-    for i0, i1 in zip(bounds[:-1], bounds[1:]):
+    for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
         tp = t[i0:i1]
         if tp.size < 2 or tp[-1] - tp[0] < p.min_piece_s:
             dropped += 1

@@ -382,7 +382,7 @@ def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, m
             if not ok.any():
                 continue
             L = sign * lags[ok]
-            seg = np.stack([d[a0 + l : a1 + l] for l in L])  # (nl, len(w))
+            seg = np.stack([d[a0 + lag : a1 + lag] for lag in L])  # (nl, len(w))
             num = seg @ w
             den = np.sqrt(np.sum(seg * seg, axis=1) * np.dot(w, w))
             r = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
@@ -713,7 +713,7 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.D
         df["p1"] = 1.0 / (te - ts)  # eq. 7
         # an inferred step, and a detected one that now ends earlier, get the patterns of their samples
         for i in np.flatnonzero(inferred | (np.abs(te - te_old) > 1e-9)):
-            pats = _patterns_at(pre, float(ts[i]), float(te[i]), float(df.at[i, "level_mps2"]))
+            pats = _patterns_at(pre, float(ts[i]), float(te[i]), float(df.loc[i, "level_mps2"]))
             if pats is not None:
                 df.loc[i, list(PATTERNS[1:])] = pats[1:]
     dur = (df["t_end_s"] - df["t_start_s"]).to_numpy(float)
@@ -834,13 +834,13 @@ def match_events(detected_t, reference_t, tolerance_s: float, offset_s: float = 
     pairs.sort()
     used_d = np.zeros(d.size, bool)
     used_r = np.zeros(r.size, bool)
-    err = []
+    matched = []
     for _, i, j in pairs:
         if not used_d[i] and not used_r[j]:
             used_d[i] = used_r[j] = True
-            err.append(d[i] - r[j])
-    m = len(err)
-    err = np.asarray(err)
+            matched.append(d[i] - r[j])
+    m = len(matched)
+    err = np.asarray(matched)
     precision = m / d.size if d.size else float("nan")
     recall = m / r.size if r.size else float("nan")
     f1 = 2 * precision * recall / (precision + recall) if m else 0.0
