@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, shared_set
 
 _spec = importlib.util.spec_from_file_location("make_manifests", ROOT / "data" / "manifests" / "make_manifests.py")

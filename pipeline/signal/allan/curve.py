@@ -108,8 +108,8 @@ def allan_curve(
         if not identified.all():
             slope = local_slopes(ms / rate, dev)
             m_last = n // noise_id_min_points  # the longest averaging factor that can be identified
-            fallback = None
-            for i in np.flatnonzero(~identified):
+            fallback: int | None = None
+            for i in map(int, np.flatnonzero(~identified)):
                 if np.isfinite(slope[i]):
                     alpha[i] = int(np.clip(np.round(-2.0 * slope[i] - 1.0), -2, 1))
                     continue
@@ -118,7 +118,7 @@ def allan_curve(
                     fallback = (noise_id_lag1(np.diff(s[: k * m_last + 1 : m_last]) / float(m_last))
                                 if m_last >= 1 and k >= 8 else 0)
                 alpha[i] = fallback
-    edf = np.array([edf_greenhall(int(a), int(m), n, overlapping) for a, m in zip(alpha, ms)])
+    edf = np.array([edf_greenhall(int(a), int(m), n, overlapping) for a, m in zip(alpha, ms, strict=True)])
     lo, hi = chi2_interval(dev, edf, confidence)
     return AllanCurve(
         taus=ms / rate, adev=dev, adev_lo=lo, adev_hi=hi, n=nterm, edf=edf, alpha=alpha,

@@ -83,18 +83,18 @@ def edf_greenhall(alpha: int, m: int, n_samples: int, overlapping: bool = True) 
         raise ValueError(f"alpha must be an integer in -2 ... 2 for the Allan variance, got {alpha}")
     d, jmax = 2, 100
     n_phase = float(n_samples) + 1.0
-    m = float(m)
-    f = m  # unmodified variance
-    s = m if overlapping else 1.0
-    length = m / f + m * d
+    mf = float(m)
+    f = mf  # unmodified variance
+    s = mf if overlapping else 1.0
+    length = mf / f + mf * d
     if n_phase < length:
         return float("nan")
-    mm = 1.0 + math.floor(s * (n_phase - length) / m)
+    mm = 1.0 + math.floor(s * (n_phase - length) / mf)
     jj = min(mm, (d + 1) * s)
     r = mm / s
     if alpha <= 0:
         if jj <= jmax:
-            mp = m if m * (d + 1) <= jmax else float("inf")
+            mp = mf if mf * (d + 1) <= jmax else float("inf")
             inv = _basic_sum(jj, mm, s, mp, alpha) / (float(_sz(np.array([0.0]), mp, alpha)[0]) ** 2 * mm)
         elif r > d + 1:
             a0, a1 = _G_TABLE2[alpha]
@@ -106,13 +106,13 @@ def edf_greenhall(alpha: int, m: int, n_samples: int, overlapping: bool = True) 
     elif alpha == 1:
         b0, b1 = _G_TABLE3_ALPHA1
         if jj <= jmax:
-            inv = _basic_sum(jj, mm, s, m, 1) / (float(_sz(np.array([0.0]), m, 1)[0]) ** 2 * mm)
+            inv = _basic_sum(jj, mm, s, mf, 1) / (float(_sz(np.array([0.0]), mf, 1)[0]) ** 2 * mm)
         elif r > d + 1:
             a0, a1 = _G_TABLE2[1]
-            inv = (a0 - a1 / r) / ((b0 + b1 * math.log(m)) ** 2 * r)
+            inv = (a0 - a1 / r) / ((b0 + b1 * math.log(mf)) ** 2 * r)
         else:
             mp = jmax / r
-            inv = _basic_sum(jmax, jmax, mp, mp, 1) / ((b0 + b1 * math.log(m)) ** 2 * jmax)
+            inv = _basic_sum(jmax, jmax, mp, mp, 1) / ((b0 + b1 * math.log(mf)) ** 2 * jmax)
     else:  # alpha == 2
         a0 = scipy.special.binom(4 * d, 2 * d) / scipy.special.binom(2 * d, d) ** 2
         a1 = d / 2.0

@@ -49,11 +49,11 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
     rel_se = np.sqrt(2.0 / curve.edf[ok] + model_error**2)
     base = np.column_stack([3.0 / t**2, 1.0 / t, np.full(t.size, FLICKER_FACTOR**2), t / 3.0, t**2 / 2.0])
     names = ["Q", "N", "B", "K", "R"]
-    best = None
-    gm_grid = [None]
-    if fit_gauss_markov and t.size >= 4:
-        gm_grid += list(np.geomspace(t[0], t[-1], 25))
-    def solve(tc):
+    best: tuple | None = None
+    gm_taus: list[float] = [float(v) for v in np.geomspace(t[0], t[-1], 25)] if fit_gauss_markov and t.size >= 4 else []
+    gm_grid: list[float | None] = [None, *gm_taus]  # None: no Gauss-Markov term
+
+    def solve(tc: float | None) -> tuple:
         a = base if tc is None else np.column_stack([base, _gm_avar(t, tc)])
         # iteratively reweighted: weights from the model, not from the noisy measured values
         # (weights 1/measured favour the points that happen to be low and bias the fit down)
@@ -71,11 +71,12 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
         cand = solve(tc)
         if best is None or cand[1] < best[1] * (1 - 1e-6):
             best = cand
+    assert best is not None  # gm_grid holds at least the fit without a Gauss-Markov term
     if best[2] is not None:
         # refine the Gauss-Markov correlation time between the neighbouring grid points
-        i = gm_grid.index(best[2])
-        lo_t = gm_grid[max(i - 1, 1)]
-        hi_t = gm_grid[min(i + 1, len(gm_grid) - 1)]
+        i = gm_taus.index(best[2])
+        lo_t = gm_taus[max(i - 1, 0)]
+        hi_t = gm_taus[min(i + 1, len(gm_taus) - 1)]
         if hi_t > lo_t:
             res = scipy.optimize.minimize_scalar(lambda lt: solve(float(np.exp(lt)))[1],
                                                  bounds=(math.log(lo_t), math.log(hi_t)), method="bounded",
