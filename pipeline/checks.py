@@ -5,9 +5,18 @@ import tempfile
 from pathlib import Path
 
 from pipeline.config import load_config
-from pipeline.errors import PdrError
-from pipeline.ingest import connect, ingest_recording
-from pipeline.manifest import CONFIG_FILE, read_manifest
+from pipeline.errors import DataError, PdrError
+from pipeline.ingest import IngestResult, connect, ingest_recording
+from pipeline.manifest import CONFIG_FILE, RecordingSpec, read_manifest, span_problems
+
+
+def check_span(spec: RecordingSpec, info: IngestResult) -> None:
+    """Segments and events against the recording's clock: DataError for what fails the recording,
+    warnings appended to ``info.warnings`` (the same in `check` and `run`)."""
+    errors, warnings = span_problems(spec, info.t_first_s, info.t_first_s + info.duration_s)
+    if errors:
+        raise DataError("; ".join(errors))
+    info.warnings.extend(warnings)
 
 
 def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
@@ -39,7 +48,9 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
                     lines.append(f"FAILED {spec.recording_id}: " + "; ".join(spec.errors))
                     continue
                 try:
-                    info = ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con)
+                    info = ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con,
+                                            processing_rate_hz=config.preprocess.target_rate_hz)
+                    check_span(spec, info)
                 except PdrError as exc:
                     n_errors += 1
                     lines.append(f"FAILED {spec.recording_id}: {exc}")

@@ -74,6 +74,8 @@ def run(
     typer.echo(f"{summary.n_recordings} recordings: {summary.n_ok} ok, {summary.n_failed} failed, "
                f"{summary.n_skipped} unchanged; results in {summary.out_dir / 'results.duckdb'}, "
                f"report {summary.out_dir / 'run.md'}")
+    for note in summary.manifest_notes:
+        typer.echo(f"  {note}", err=True)
     for rid, error in summary.failures:
         typer.echo(f"  failed: {rid}: {error.splitlines()[0] if error else ''}", err=True)
     raise typer.Exit(1 if summary.n_failed else 0)
@@ -91,7 +93,7 @@ def init(
         pdr-batch init my_recordings/
     """
     from pipeline.manifest import RECORDINGS, write_recordings_csv
-    from pipeline.sniff import find_data_files, sniff_file
+    from pipeline.sniff import find_data_files, sniff_folder
 
     if not data_dir.is_dir():
         _fail(f"{data_dir} is not a folder", 2)
@@ -101,7 +103,7 @@ def init(
     files = find_data_files(data_dir)
     if not files:
         _fail(f"no recording files (.csv, .csv.gz, .txt, .tsv, .parquet) found in {data_dir}", 1)
-    rows = [sniff_file(f, data_dir) for f in files]
+    rows = sniff_folder(data_dir)
     write_recordings_csv(target, rows)
     typer.echo(f"wrote {target} with {len(rows)} recordings; check the guesses (see the notes column), then run "
                f"`pdr-batch check {data_dir}`")

@@ -52,6 +52,16 @@ class IngestParams:
         taken to be wrong and the recording fails with a suggested unit.
     max_gyro_rad_s : float
         A 99th-percentile gyro magnitude above this (rad/s) means deg/s was declared as rad/s.
+    max_swap_intervals : float
+        A time stamp that goes back by at most this many median sample intervals is a swapped
+        stamp (sorted, with a warning, while they are at most ``max_out_of_order_fraction``); a
+        larger step back means the clock stepped back or was reset, and the recording fails.
+    flatline_s : float
+        An accelerometer axis exactly constant for longer than this (s) is a flat line (a stuck or
+        disconnected sensor): a warning, and the windows there get no motion-mode label.
+    decimal : str
+        Decimal separator of the text files, ``"."`` or ``","``; the manifest column ``decimal``
+        overrides it per recording.
     """
 
     min_duration_s: float = 2.0
@@ -60,6 +70,17 @@ class IngestParams:
     max_duplicate_fraction: float = 0.01
     acc_norm_range_ms2: tuple[float, float] = (3.0, 40.0)
     max_gyro_rad_s: float = 35.0
+    max_swap_intervals: float = 5.0
+    flatline_s: float = 5.0
+    decimal: str = "."
+
+    def __post_init__(self) -> None:
+        if self.decimal not in (".", ","):
+            raise ValueError(f'decimal must be "." or ",", got {self.decimal!r}')
+        if not self.flatline_s > 0:
+            raise ValueError(f"flatline_s must be > 0 s, got {self.flatline_s}")
+        if not self.max_swap_intervals >= 1:
+            raise ValueError(f"max_swap_intervals must be >= 1, got {self.max_swap_intervals}")
 
 
 @dataclass(frozen=True)

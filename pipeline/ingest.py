@@ -1,25 +1,37 @@
 """Raw recording files -> normalised SI samples in the Parquet warehouse (the only raw-format reader).
 
 DuckDB's readers parse the text or Parquet file, map the manifest's columns (by name or 0-based
-index), convert units to SI once (s, m/s², rad/s), and stream the result to Parquet, so memory
-stays bounded whatever the file size. A second pass over the Parquet computes the checks of
-DESIGN §6; recordings that can be repaired without guessing are rewritten sorted and de-duplicated
-with a warning that says what was done; the others raise :class:`~pipeline.errors.DataError`.
+index), convert units to SI once (s, m/s², rad/s), and write the result to Parquet. Before that,
+the first 64 KiB of a text file are probed (:func:`probe_text`): encoding (UTF-8, UTF-16, latin-1),
+decimal comma, rows shorter than the header (event-style logs, read with null padding), empty
+archives. A second pass over the Parquet computes the checks of DESIGN §6 in numpy: time order
+(a wrapping counter is unwrapped, a few swapped stamps are sorted, a clock that steps back
+fails), units and gravity, flat lines, the input rate. Recordings that can be repaired without
+guessing are rewritten with a warning that says what was done; the others raise
+:class:`~pipeline.errors.DataError`.
 """
 from __future__ import annotations
 
+import errno
+import gzip
+import math
 import os
+import re
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import duckdb
+import numpy as np
 
+from pipeline.columns import find_triples
 from pipeline.config import IngestParams
 from pipeline.errors import DataError
-from pipeline.manifest import TIME_UNITS, RecordingSpec
+from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
 from pipeline.warehouse import SAMPLE_COLUMNS
 
 G0 = 9.80665  # m/s², standard gravity (unit conversions only)
+PROBE_BYTES = 1 << 16
 
 
 @dataclass
@@ -36,6 +48,24 @@ class IngestResult:
     n_gaps: int
     missing_fraction: float
     warnings: list[str] = field(default_factory=list)
+    #: the acceleration has no gravity in it (a "linear acceleration" export): norm ≈ 0 at rest
+    gravity_free: bool = False
+    #: stretches (start_s, end_s) where an axis is exactly constant longer than [ingest] flatline_s
+    flat_intervals_s: list[tuple[float, float]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class TextProbe:
+    """What the first bytes of a text file say about how to read it."""
+
+    encoding: str  # "utf-8", "utf-16" or "latin-1"
+    bom: bool
+    lines: tuple[str, ...]  # the first complete lines, decoded
+    complete: bool  # the whole file was read
+    delimiter: str | None  # the separator that splits the data lines most consistently
+    decimal_comma: bool  # numbers are written 9,81
+    ragged: bool  # data lines have fewer fields than the header (event-style / ragged log)
+    example: str | None = None  # a line that shows the decimal comma or the short rows
 
 
 def _q(name: str) -> str:
@@ -58,26 +88,195 @@ def connect(threads: int | None = None, memory_limit: str = "2GB") -> duckdb.Duc
     return con
 
 
-def source_sql(spec: RecordingSpec, path: Path) -> str:
+def _open_bytes(path: Path, n: int) -> bytes:
+    """The first ``n`` (decompressed) bytes of a file; DataError for a broken archive."""
+    try:
+        if path.name.lower().endswith(".gz"):
+            with gzip.open(path, "rb") as fh:
+                return fh.read(n)
+        with open(path, "rb") as fh:
+            return fh.read(n)
+    except (gzip.BadGzipFile, EOFError, zlib.error) as exc:
+        raise DataError(f"{path.name}: not a readable gzip archive ({exc}); re-compress it or give the plain file") from None
+    except OSError as exc:
+        raise DataError(f"{path.name}: cannot be read: {exc.strerror or exc}") from None
+
+
+_NUM_COMMA = re.compile(r"^[+-]?\d+,\d+(?:[eE][+-]?\d+)?$")
+_CANDIDATE_DELIMS = (";", "\t", "|", ",", " ")
+
+
+def probe_text(path: Path) -> TextProbe:
+    """Encoding, separator, decimal comma and short rows of a text file, from its first 64 KiB.
+
+    Raises DataError for what no reading option can fix: an empty archive, binary content.
+    """
+    raw = _open_bytes(path, PROBE_BYTES + 1)
+    complete = len(raw) <= PROBE_BYTES
+    raw = raw[:PROBE_BYTES]
+    if not raw:
+        what = "the .gz archive holds no data (0 bytes after decompression)" if path.name.lower().endswith(".gz") \
+            else "the file is empty (0 bytes)"
+        raise DataError(f"{path.name}: {what}")
+    bom = False
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        encoding, bom = "utf-16", True
+    elif raw.count(b"\x00") > len(raw) // 4:
+        encoding = "utf-16"
+    else:
+        encoding = "utf-8"
+        if raw[:3] == b"\xef\xbb\xbf":
+            bom, raw = True, raw[3:]
+        body = raw if complete else raw[: raw.rfind(b"\n") + 1] or raw
+        try:
+            body.decode("utf-8")
+        except UnicodeDecodeError:
+            encoding = "latin-1"
+    if encoding == "utf-16":
+        text = raw.decode("utf-16" if bom else "utf-16-le", errors="replace")
+    else:
+        text = raw.decode(encoding, errors="replace").lstrip("\ufeff")
+    control = sum(1 for ch in text[:4096] if ord(ch) < 32 and ch not in "\t\r\n") + text[:4096].count("\ufffd")
+    if control > 0.02 * min(len(text), 4096):
+        raise DataError(f"{path.name}: does not look like a text table (binary content in the first bytes); "
+                        "give a CSV/TXT export or a Parquet file")
+    lines = text.splitlines()
+    if not complete and lines:
+        lines = lines[:-1]
+    lines = [ln for ln in lines[:400]]
+    data = [ln for ln in lines[-200:] if ln.strip()]
+    delim, counts = None, []
+    best = -1.0
+    for d in _CANDIDATE_DELIMS:
+        c = [ln.count(d) for ln in data[-100:]]
+        if not c or max(c) == 0:
+            continue
+        share = float(np.mean(np.array(c) > 0))
+        if share > best + 0.05:  # earlier candidates win ties (; before , so that 9,81;1,2 is ;)
+            best, delim, counts = share, d, c
+    decimal_comma, example, ragged = False, None, False
+    if delim is not None and delim != ",":
+        fields = [f.strip() for ln in data[-100:] for f in ln.split(delim)]
+        commas = [f for f in fields if _NUM_COMMA.match(f)]
+        if commas and len(commas) >= 0.2 * len(fields):
+            decimal_comma = True
+            example = next(ln for ln in data[-100:] if any(_NUM_COMMA.match(f.strip()) for f in ln.split(delim)))
+    if delim is not None and counts:
+        header_fields = max(ln.count(delim) for ln in lines[:50] if ln.strip()) if lines else 0
+        short = [ln for ln, c in zip(data[-100:], counts) if c < header_fields]
+        ragged = delim != " " and len(set(counts)) > 1 and len(short) > 0 and not any('"' in ln for ln in data)
+        if ragged:
+            example = short[0]
+    return TextProbe(encoding, bom, tuple(lines), complete, delim, decimal_comma, ragged, example)
+
+
+def reading_options(spec: RecordingSpec, probe: TextProbe | None, params: IngestParams,
+                    path: Path) -> tuple[dict[str, str], list[str]]:
+    """DuckDB read_csv options for a text file and the warnings they imply.
+
+    Raises DataError when the file needs a manifest option the row does not give (decimal comma).
+    """
+    opts: dict[str, str] = {}
+    warnings: list[str] = []
+    decimal = spec.decimal or params.decimal
+    delim = spec.delimiter
+    if probe is not None:
+        if probe.decimal_comma and decimal != ",":
+            raise DataError(f"{path.name}: numbers are written with a decimal comma (e.g. line {probe.example!r}); "
+                            'set decimal = "," in recordings.csv (column decimal) or [ingest] decimal = "," '
+                            "in pdr-batch.toml")
+        if delim is None and (decimal == "," or probe.ragged) and probe.delimiter:
+            delim = probe.delimiter  # DuckDB's sniffer cannot find it for these files
+        encoding = spec.encoding or probe.encoding
+        if spec.encoding is None and probe.encoding == "latin-1":
+            warnings.append("the file is not UTF-8: read it as latin-1 (set encoding = latin-1 to say so)")
+        if encoding != "utf-8":
+            opts["encoding"] = _lit(encoding)
+        if probe.ragged:
+            opts["null_padding"] = "true"
+    elif spec.encoding and spec.encoding != "utf-8":
+        opts["encoding"] = _lit(spec.encoding)
+    if delim is not None:
+        opts["delim"] = _lit(delim)
+    if decimal == ",":
+        opts["decimal_separator"] = _lit(",")
+    if spec.has_header is not None:
+        opts["header"] = "true" if spec.has_header else "false"
+    if spec.skip_rows is not None:
+        opts["skip"] = str(int(spec.skip_rows))
+    return opts, warnings
+
+
+def source_sql(spec: RecordingSpec, path: Path, opts: dict[str, str] | None = None) -> str:
     """The DuckDB table function that reads the raw file with the manifest's reading options."""
     if path.name.lower().endswith(".parquet"):
         return f"read_parquet({_lit(str(path))})"
-    opts = []
-    if spec.delimiter is not None:
-        opts.append(f"delim = {_lit(spec.delimiter)}")
-    if spec.has_header is not None:
-        opts.append(f"header = {'true' if spec.has_header else 'false'}")
-    if spec.skip_rows is not None:
-        opts.append(f"skip = {int(spec.skip_rows)}")
-    return f"read_csv({_lit(str(path))}{''.join(', ' + o for o in opts)})"
+    if opts is None:
+        opts, _ = reading_options(spec, None, IngestParams(), path)
+    return f"read_csv({_lit(str(path))}{''.join(f', {k} = {v}' for k, v in opts.items())})"
 
 
-def _describe(con: duckdb.DuckDBPyConnection, src: str, path: Path) -> list[tuple[str, str]]:
+def duckdb_message(exc: BaseException) -> str:
+    """The lines of a DuckDB error that matter: the error and its cause, its own solutions.
+
+    Dropped: the echo of the SQL, the caret line, the dump of the parser options and the list of
+    search candidates (our advice replaces them).
+    """
+    keep: list[str] = []
+    skipping = False
+    for ln in str(exc).splitlines():
+        s = ln.strip()
+        if not s:
+            skipping = False
+            continue
+        if s.startswith(("LINE ", "^")) or set(s) <= {"^", " "}:
+            continue
+        if s.startswith(("The search space used was", "Parser options", "file =")) or re.match(r"^\w+ = ", s):
+            skipping = True
+            continue
+        if s.startswith("Possible fixes"):
+            skipping = True
+            continue
+        if skipping and not s.startswith("Possible Solution"):
+            continue
+        keep.append(s)
+    return " ".join(keep) if keep else str(exc).strip()
+
+
+def _count_lines(path: Path) -> int:
+    n = 0
+    opener = gzip.open if path.name.lower().endswith(".gz") else open
+    with opener(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            n += block.count(b"\n")
+    return n
+
+
+def reader_error(exc: BaseException, spec: RecordingSpec, path: Path, probe: TextProbe | None) -> DataError:
+    """A DataError that keeps DuckDB's own words and adds advice that fits the cause."""
+    msg = duckdb_message(exc)
+    low = msg.lower()
+    if "utf-8" in low or "unicode" in low or "encoding" in low and "invalid" in low:
+        enc = probe.encoding if probe and probe.encoding != "utf-8" else "latin-1"
+        advice = f"the file is not UTF-8 encoded: set encoding = {enc} in recordings.csv (column encoding)"
+    elif "expected number of columns" in low or "too many columns" in low or "null_padding" in low and "line" in low:
+        advice = ("rows have different numbers of fields (an event-style log writes each sensor's row only as "
+                  "long as its fields): check delimiter; short rows are padded with empty cells automatically")
+    elif spec.skip_rows and "sniffing" in low and spec.skip_rows >= _count_lines(path):
+        advice = f"skip_rows = {spec.skip_rows} is past the end of the file (it has {_count_lines(path)} lines)"
+    elif "no files found" in low or "could not open" in low:
+        advice = file_problem(path) or "the file cannot be opened"
+    else:
+        advice = "check delimiter, skip_rows, has_header, decimal and encoding"
+    return DataError(f"{path.name}: cannot be read as a table: {advice} (DuckDB: {msg})")
+
+
+def _describe(con: duckdb.DuckDBPyConnection, src: str, path: Path, spec: RecordingSpec,
+              probe: TextProbe | None) -> list[tuple[str, str]]:
     try:
         rows = con.execute(f"describe select * from {src}").fetchall()
     except duckdb.Error as exc:
-        msg = str(exc).splitlines()[0]
-        raise DataError(f"{path.name}: cannot be parsed as a table ({msg}); check delimiter, skip_rows and has_header") from None
+        raise reader_error(exc, spec, path, probe) from None
     return [(r[0], r[1]) for r in rows]
 
 
@@ -99,8 +298,12 @@ def resolve_column(name: str, columns: list[str], role: str, path: Path) -> str:
 
 
 def ingest_recording(spec: RecordingSpec, data_dir: Path, out_path: Path, params: IngestParams,
-                     con: duckdb.DuckDBPyConnection | None = None) -> IngestResult:
+                     con: duckdb.DuckDBPyConnection | None = None,
+                     processing_rate_hz: float | None = None) -> IngestResult:
     """Read one raw file into ``out_path`` (Parquet, columns of the warehouse) and check it.
+
+    ``processing_rate_hz`` (Hz, the preprocess target rate) adds a warning when the input is
+    slower, i.e. would be resampled up.
 
     Raises
     ------
@@ -108,8 +311,9 @@ def ingest_recording(spec: RecordingSpec, data_dir: Path, out_path: Path, params
         When the recording cannot be trusted; the message names the file/column and the fix.
     """
     path = Path(data_dir) / spec.path
-    if not path.exists():
-        raise DataError(f"file {spec.path!r} does not exist")
+    problem = file_problem(path)
+    if problem:
+        raise DataError(problem)
     try:
         size = path.stat().st_size
         with open(path, "rb"):
@@ -121,18 +325,37 @@ def ingest_recording(spec: RecordingSpec, data_dir: Path, out_path: Path, params
     own = con is None
     con = con or connect()
     try:
-        return _ingest(con, spec, path, Path(out_path), params)
+        return _ingest(con, spec, path, Path(out_path), params, processing_rate_hz)
     finally:
         if own:
             con.close()
 
 
-def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: IngestParams) -> IngestResult:
-    src = source_sql(spec, path)
-    described = _describe(con, src, path)
+_NUMERIC = ("DOUBLE", "FLOAT", "BIGINT", "INTEGER", "SMALLINT", "TINYINT", "HUGEINT", "UBIGINT",
+            "UINTEGER", "USMALLINT", "UTINYINT", "DECIMAL")
+
+
+def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: IngestParams,
+            processing_rate_hz: float | None) -> IngestResult:
+    warnings: list[str] = []
+    probe = None
+    if path.name.lower().endswith(".parquet"):
+        src = source_sql(spec, path)
+    else:
+        probe = probe_text(path)
+        opts, warnings = reading_options(spec, probe, params, path)
+        src = source_sql(spec, path, opts)
+    try:
+        described = _describe(con, src, path, spec, probe)
+    except DataError:
+        if probe is None or "null_padding" in src:
+            raise
+        src = src[:-1] + ", null_padding = true)"  # short rows that the probe did not see
+        described = _describe(con, src, path, spec, probe)
     columns = [c for c, _ in described]
     types = dict(described)
-    warnings: list[str] = []
+    if probe is not None and probe.ragged:
+        warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
 
     acc_cols = [resolve_column(c, columns, "acc", path) for c in spec.acc_columns]
     gyro_cols = [resolve_column(c, columns, "gyro", path) for c in spec.gyro_columns]
@@ -141,16 +364,18 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         raise DataError(f"{path.name}: only one column was found; the delimiter is probably wrong (set `delimiter`)")
 
     # Columns that DuckDB did not type as numbers: find the first offending value for the message.
-    numeric = ("DOUBLE", "FLOAT", "BIGINT", "INTEGER", "SMALLINT", "TINYINT", "HUGEINT", "UBIGINT",
-               "UINTEGER", "USMALLINT", "UTINYINT", "DECIMAL")
     for role, cols in (("time", [time_col] if time_col else []), ("acc", acc_cols), ("gyro", gyro_cols)):
         for c in cols:
-            if not types[c].upper().startswith(numeric):
-                bad = con.execute(
-                    f"select {_q(c)} from {src} where {_q(c)} is not null and trim({_q(c)}::varchar) <> '' "
-                    f"and try_cast({_q(c)} as double) is null limit 1").fetchone()
+            if not types[c].upper().startswith(_NUMERIC):
+                try:
+                    bad = con.execute(
+                        f"select {_q(c)} from {src} where {_q(c)} is not null and trim({_q(c)}::varchar) <> '' "
+                        f"and try_cast({_q(c)} as double) is null limit 1").fetchone()
+                except duckdb.Error as exc:
+                    raise reader_error(exc, spec, path, probe) from None
                 if bad is not None:
-                    raise DataError(f"{path.name}: {role} column {c!r} is not numeric (e.g. value {bad[0]!r}); "
+                    hint = ' (a decimal comma? set decimal = ",")' if re.match(r"^[+-]?\d+,\d+$", str(bad[0])) else ""
+                    raise DataError(f"{path.name}: {role} column {c!r} is not numeric (e.g. value {bad[0]!r}){hint}; "
                                     "check the column mapping, delimiter and header row")
 
     def num(c: str) -> str:
@@ -183,133 +408,312 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     out_path.parent.mkdir(parents=True, exist_ok=True)
     base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}"
     try:
-        # One parse of the raw file: everything goes to Parquet as it is; rows without any
-        # accelerometer value (other sensors' rows of an event-style log) are counted and
-        # dropped afterwards from the Parquet file, which is cheap to re-read.
+        # One parse of the raw file: everything goes to Parquet in file order (row i = data row i + 1).
         con.execute(f"copy ({base}) to {_lit(str(tmp))} (format parquet)").fetchall()
-        pq = f"read_parquet({_lit(str(tmp))})"
-        n_total, n_empty = con.execute(
-            f"select count(*), count(*) filter (where ax is null and ay is null and az is null) from {pq}").fetchall()[0]
-        if n_total == 0:
-            raise DataError(f"{path.name}: the file has a header but no data rows")
-        if n_empty == n_total:
-            raise DataError(f"{path.name}: the acc columns {', '.join(acc_cols)} hold no numbers")
-        if n_empty:
-            kept = out_path.with_name(out_path.name + ".kept")
-            con.execute(f"copy (select * from {pq} where not (ax is null and ay is null and az is null)) "
-                        f"to {_lit(str(kept))} (format parquet)").fetchall()
-            os.replace(kept, tmp)
     except duckdb.Error as exc:
         tmp.unlink(missing_ok=True)
-        msg = str(exc).splitlines()[0]
-        raise DataError(f"{path.name}: reading failed: {msg}") from None
+        raise reader_error(exc, spec, path, probe) from None
+    try:
+        return _check_and_finish(tmp, out_path, spec, path, params, warnings, bool(gyro_cols), columns,
+                                 acc_cols, processing_rate_hz, con, src)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _load(tmp: Path) -> dict[str, np.ndarray]:
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp)
+    return {c: table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in SAMPLE_COLUMNS}
+
+
+def _merge_other_rows(cols: dict[str, np.ndarray], has_gyro: bool, warnings: list[str],
+                      path: Path) -> np.ndarray:
+    """Row mask of the accelerometer rows; gyro values of other rows interpolated onto them.
+
+    An event-style log writes each sensor on its own rows: rows without any accelerometer value
+    are dropped; when the gyro sits on rows of its own, it is linearly interpolated in time onto
+    the accelerometer rows (one clock).
+    """
+    acc_ok = ~(np.isnan(cols["ax"]) & np.isnan(cols["ay"]) & np.isnan(cols["az"]))
+    n_total = acc_ok.size
+    if n_total == 0:
+        raise DataError(f"{path.name}: the file has a header but no data rows")
+    if not acc_ok.any():
+        raise DataError(f"{path.name}: the acc columns hold no numbers")
+    if has_gyro:
+        g_ok = ~(np.isnan(cols["gx"]) | np.isnan(cols["gy"]) | np.isnan(cols["gz"]))
+        on_acc = g_ok & acc_ok
+        if on_acc.sum() < 0.5 * acc_ok.sum() and (g_ok & ~acc_ok).sum() >= 2:
+            t = cols["t_s"]
+            src = g_ok & np.isfinite(t)
+            order = np.argsort(t[src], kind="stable")
+            tg = t[src][order]
+            for c in ("gx", "gy", "gz"):
+                cols[c] = np.where(acc_ok, np.interp(t, tg, cols[c][src][order]), cols[c])
+            warnings.append(f"the gyro is logged on rows of its own ({int((g_ok & ~acc_ok).sum())} rows): "
+                            "interpolated onto the accelerometer's time stamps")
+    n_empty = int((~acc_ok).sum())
     if n_empty:
         warnings.append(f"dropped {n_empty} of {n_total} rows without accelerometer values "
                         "(an event-style log interleaves other sensors' rows)")
-    try:
-        result = _check_and_finish(con, tmp, out_path, spec, path, params, warnings, bool(gyro_cols))
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return result
+    return acc_ok
 
 
-def _check_and_finish(con, tmp: Path, out_path: Path, spec: RecordingSpec, path: Path,
-                      params: IngestParams, warnings: list[str], has_gyro: bool) -> IngestResult:
-    pq = f"read_parquet({_lit(str(tmp))})"
+def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.ndarray:
+    """Undo the wrap-around of a fixed-width counter: a jump of about −2^k raw units (k ≥ 8).
+
+    ``t`` in s, ``unit_s`` the seconds per raw unit (1/rate for a counter). A jump counts as a
+    wrap when 2^k + raw jump lies in (0, 1000 median steps] (dropped packets at the wrap allowed).
+    """
+    if t.size < 3:
+        return t
+    raw = t / unit_s
+    d = np.diff(raw)
+    pos = d[d > 0]
+    if not pos.size:
+        return t
+    med = float(np.median(pos))
+    back = np.flatnonzero(d < 0)
+    add = np.zeros_like(raw)
+    wraps = []
+    for i in back:
+        k = int(np.ceil(np.log2(-d[i])))
+        for kk in (k, k + 1):
+            rest = 2.0 ** kk + d[i]
+            if kk >= 8 and 0 < rest <= 1000 * med:
+                add[i + 1] += 2.0 ** kk
+                wraps.append((i, kk))
+                break
+    if not wraps:
+        return t
+    bits = sorted({kk for _, kk in wraps})
+    warnings.append(f"unwrapped {len(wraps)} wrap-around(s) of a {'/'.join(map(str, bits))}-bit time counter "
+                    f"(first at data row {wraps[0][0] + 2})")
+    return (raw + np.cumsum(add)) * unit_s
+
+
+def _window_dc(t: np.ndarray, acc: np.ndarray, window_s: float = 1.0) -> np.ndarray:
+    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc in m/s², t in s)."""
+    idx = np.floor((t - t[0]) / window_s).astype(np.int64)
+    n_w = int(idx[-1]) + 1
+    cnt = np.bincount(idx, minlength=n_w)
+    valid = cnt > 0
+    means = np.column_stack([np.bincount(idx, acc[:, j], n_w) for j in range(3)])[valid] / cnt[valid, None]
+    return np.linalg.norm(means, axis=1)
+
+
+def _flat_intervals(t: np.ndarray, acc: np.ndarray, min_s: float) -> list[tuple[float, float, str]]:
+    """Stretches longer than ``min_s`` s where one accelerometer axis is exactly constant."""
+    out = []
+    for j, name in enumerate("xyz"):
+        same = np.r_[False, np.diff(acc[:, j]) == 0]
+        # runs of consecutive equal samples
+        edges = np.flatnonzero(np.diff(np.r_[0, same.astype(np.int8), 0]))
+        for a, b in zip(edges[::2], edges[1::2]):
+            start, end = float(t[a - 1]), float(t[b - 1])
+            if end - start >= min_s:
+                out.append((start, end, name))
+    return out
+
+
+def _includes_gravity(raw_dc: float) -> str | None:
+    """The unit in which a raw DC norm is about 1 g (0.6–1.6 g), if any."""
+    for unit, factor in (("m/s^2", 1.0), ("g", G0), ("mg", G0 * 1e-3)):
+        if 0.6 * G0 <= raw_dc * factor <= 1.6 * G0:
+            return unit
+    return None
+
+
+def _gravity_columns(con, src: str, columns: list[str], acc_cols: list[str]) -> list[str] | None:
+    """Another acceleration triple of the file whose mean vector is about 1 g in some unit."""
+    for tr in find_triples(columns):
+        if tr.kind != "acc" or set(tr.columns) == set(acc_cols):
+            continue
+        q = ", ".join(f"avg(try_cast({_q(c)} as double))" for c in tr.columns)
+        try:
+            means = con.execute(f"select {q} from (select * from {src} limit 20000)").fetchone()
+        except duckdb.Error:
+            continue
+        if means and all(m is not None for m in means) and _includes_gravity(math.sqrt(sum(m * m for m in means))):
+            return list(tr.columns)
+    return None
+
+
+def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path, params: IngestParams,
+                      warnings: list[str], has_gyro: bool, columns: list[str], acc_cols: list[str],
+                      processing_rate_hz: float | None, con, src: str) -> IngestResult:
+    cols = _load(tmp)
+    keep = _merge_other_rows(cols, has_gyro, warnings, path)
+    rows = np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
     chans = ["t_s", "ax", "ay", "az"] + (["gx", "gy", "gz"] if has_gyro else [])
-    bad_counts = ", ".join(f"count(*) filter (where {c} is null or isnan({c}) or isinf({c}))" for c in chans)
-    gyro_q = "quantile_cont(sqrt(gx*gx + gy*gy + gz*gz), 0.99)" if has_gyro else "null"
-    # one pass over the Parquet file: bad values per channel and the magnitudes for the unit checks
-    row = con.execute(f"select count(*), median(sqrt(ax*ax + ay*ay + az*az)), {gyro_q}, {bad_counts} "
-                      f"from {pq}").fetchall()[0]
-    n, med_norm, p99_gyro = row[0], row[1], row[2]
-    for c, nbad in zip(chans, row[3:], strict=True):
-        if nbad:
-            first = con.execute(
-                f"select rn from (select row_number() over () as rn, {c} as v from {pq}) "
-                f"where v is null or isnan(v) or isinf(v) limit 1").fetchall()[0][0]
+    for c in chans:
+        bad = ~np.isfinite(cols[c][keep])
+        if bad.any():
             what = {"t_s": "time"}.get(c, c)
-            raise DataError(f"{path.name}: {nbad} missing, NaN or infinite {what} value(s) "
-                            f"(first at data row {first}); fix or remove those rows")
+            raise DataError(f"{path.name}: {int(bad.sum())} missing, NaN or infinite {what} value(s) "
+                            f"(first at data row {rows[np.argmax(bad)] + 1}); fix or remove those rows")
+    n = int(keep.sum())
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")
+    t = cols["t_s"][keep]
+    acc = np.column_stack([cols[c][keep] for c in ("ax", "ay", "az")])
+    gyro = np.column_stack([cols[c][keep] for c in ("gx", "gy", "gz")])
 
-    # time stamps in file order: steps backwards, repeated stamps, the typical step
-    t_min, t_max, n_back, n_dup, med_dt = con.execute(f"""
-        with d as (select t_s, t_s - lag(t_s) over () as dt from {pq})
-        select min(t_s), max(t_s), count(*) filter (where dt < 0), count(*) filter (where dt = 0),
-               median(dt) filter (where dt > 0)
-        from d""").fetchall()[0]
-    if n_back:  # after sorting, a repeated stamp need not be adjacent in the file
-        n_dup = con.execute(f"select count(*) - count(distinct t_s) from {pq}").fetchall()[0][0]
-    duration = float(t_max - t_min)
-    if n_back > params.max_out_of_order_fraction * n:
-        raise DataError(f"{path.name}: {n_back} time stamps go backwards ({100 * n_back / n:.1f}% of rows); "
-                        f"the time column {spec.time_column!r} is not a clock, or the file is several logs "
-                        "concatenated; split it or choose another time column")
-    if med_dt is None or duration <= 0:
-        raise DataError(f"{path.name}: all time stamps are equal; check time_column and time_unit")
+    t, order, unwrapped = _time_order(t, rows, spec, path, params, warnings)
+    repaired = order is not None or unwrapped or n != keep.size
+    if order is not None:
+        acc, gyro = acc[order], gyro[order]
+    # duplicate stamps (after sorting they are adjacent): keep the first
+    dup = np.r_[False, np.diff(t) == 0]
+    n_dup = int(dup.sum())
     if n_dup > params.max_duplicate_fraction * n:
         raise DataError(f"{path.name}: {n_dup} duplicate time stamps ({100 * n_dup / n:.1f}% of rows); "
                         f"check time_unit ({spec.time_unit!r}: too coarse a unit makes stamps collide)")
-    repair = n_back > 0 or n_dup > 0
-    if n_back:
-        warnings.append(f"sorted {n_back} out-of-order time stamps")
     if n_dup:
         warnings.append(f"dropped {n_dup} rows with a duplicate time stamp (kept the first)")
-
-    fs = 1.0 / float(med_dt)
+        t, acc, gyro = t[~dup], acc[~dup], gyro[~dup]
+        repaired = True
+    dt = np.diff(t)
+    duration = float(t[-1] - t[0])
+    if duration <= 0 or not dt.size:
+        raise DataError(f"{path.name}: all time stamps are equal; check time_column and time_unit")
+    med_dt = float(np.median(dt))
+    fs = 1.0 / med_dt
     if duration < params.min_duration_s:
         raise DataError(f"{path.name}: only {duration:.2f} s long; at least {params.min_duration_s:g} s are needed")
     nominal = spec.sample_rate_hz
     if nominal and spec.time_column and spec.time_unit != "samples" and abs(fs - nominal) > 0.1 * nominal:
         warnings.append(f"time stamps give {fs:.1f} Hz but sample_rate_hz says {nominal:g} Hz; using the stamps")
+    if processing_rate_hz and fs < processing_rate_hz * 0.98:
+        warnings.append(f"the input rate {fs:.1f} Hz is below the processing rate {processing_rate_hz:g} Hz: "
+                        "the samples are interpolated up, which adds no information (step timing and the "
+                        "step patterns are only as fine as the input)")
 
-    order = "order by t_s" if n_back else ""
-    gaps = con.execute(f"""
-        with d as (select t_s - lag(t_s) over ({order}) as dt from {pq})
-        select count(*) filter (where dt > {1.5 * float(med_dt)!r}),
-               coalesce(sum(dt - {float(med_dt)!r}) filter (where dt > {1.5 * float(med_dt)!r}), 0)
-        from d""").fetchall()[0]
-    n_gaps, gap_s = int(gaps[0]), float(gaps[1])
+    gap = dt > 1.5 * med_dt
+    n_gaps, gap_s = int(gap.sum()), float(np.sum(dt[gap] - med_dt))
     missing = gap_s / duration if duration > 0 else 0.0
     if n_gaps and (spec.time_unit == "samples" or missing > 0.005):
         warnings.append(f"{n_gaps} gap(s) in the time stamps (dropped samples?) totalling {gap_s:.2f} s "
                         f"({100 * missing:.1f}% of the recording)")
 
-    med_norm = float(med_norm)
+    norm = np.linalg.norm(acc, axis=1)
+    med_norm = float(np.median(norm))
+    dc = _window_dc(t, acc)
+    dc_med = float(np.median(dc))
+    raw_dc = dc_med / spec.acc_factor
     lo, hi = params.acc_norm_range_ms2
-    if not lo <= med_norm <= hi:
-        raw = med_norm / spec.acc_factor
-        guess = _suggest_acc_unit(raw)
-        hint = f"; the values look like {guess} (median norm {raw:.4g} in the file's unit)" if guess else ""
+    gravity_free = False
+    if _includes_gravity(raw_dc) is None and dc_med < 0.3 * G0 and float(np.percentile(dc, 90)) < 0.5 * G0:
+        # Never near g at rest or on average: acceleration with gravity removed ("linear acceleration").
+        other = _gravity_columns(con, src, columns, acc_cols)
+        if other:
+            raise DataError(f"{path.name}: the acc columns {', '.join(acc_cols)} hold acceleration without gravity "
+                            f"(mean vector {dc_med:.3g} m/s², never near g); the file also has "
+                            f"{', '.join(other)}, which include gravity: set acc_columns = {','.join(other)}")
+        gravity_free = True
+        warnings.append(f"the acc columns {', '.join(acc_cols)} hold acceleration without gravity (mean vector "
+                        f"{dc_med:.3g} m/s², never near g): accepted as gravity-free (recordings.gravity_free); "
+                        "the unit cannot be checked against g")
+    elif not lo <= med_norm <= hi:
+        guess = _includes_gravity(raw_dc)
+        if guess and guess != spec.acc_unit:
+            hint = f"; the values look like {guess} (mean vector {raw_dc:.4g} in the file's unit): set acc_unit = {guess}"
+        else:
+            hint = ("; no unit of m/s^2, g, mg puts it near 1 g: check acc_columns (they may not be the "
+                    "accelerometer) or convert the values")
         raise DataError(f"{path.name}: median acceleration norm is {med_norm:.4g} m/s² with acc_unit "
-                        f"{spec.acc_unit!r}, expected about 9.8 (gravity){hint}; set acc_unit accordingly")
-    if has_gyro and p99_gyro is not None and p99_gyro > params.max_gyro_rad_s:
-        raise DataError(f"{path.name}: gyro magnitude reaches {p99_gyro:.3g} rad/s (99th percentile) with gyro_unit "
-                        f"{spec.gyro_unit!r}, more than a body can turn; the values look like deg/s: set gyro_unit = deg/s")
+                        f"{spec.acc_unit!r}, expected about 9.8 (gravity){hint}")
+    if has_gyro:
+        p99 = float(np.percentile(np.linalg.norm(gyro, axis=1), 99))
+        if p99 > params.max_gyro_rad_s:
+            raw = p99 / spec.gyro_factor
+            if spec.gyro_unit != "deg/s" and raw * math.pi / 180 <= params.max_gyro_rad_s:
+                hint = "the values look like deg/s: set gyro_unit = deg/s"
+            else:
+                hint = (f"no unit fits (as deg/s it would still be {raw * math.pi / 180:.3g} rad/s): the columns may "
+                        "not be a gyro, or the values are scaled (e.g. ×1e6 or raw counts); check gyro_columns or "
+                        "convert the values to rad/s or deg/s")
+            raise DataError(f"{path.name}: gyro magnitude reaches {p99:.3g} rad/s (99th percentile) with gyro_unit "
+                            f"{spec.gyro_unit!r}, more than a body can turn; {hint}")
 
-    if repair:
-        con.execute(f"""copy (select * from {pq} qualify row_number() over (partition by t_s) = 1 order by t_s)
-                        to {_lit(str(out_path))} (format parquet)""")
-        tmp.unlink()
-        n = con.execute(f"select count(*) from read_parquet({_lit(str(out_path))})").fetchone()[0]
+    flats = _flat_intervals(t, acc, params.flatline_s)
+    flat_iv: list[tuple[float, float]] = []
+    if flats:
+        longest = max(flats, key=lambda f: f[1] - f[0])
+        total = sum(b - a for a, b, _ in flats)
+        warnings.append(f"flat line: the acc {longest[2]} axis is exactly constant for {longest[1] - longest[0]:.1f} s "
+                        f"from {longest[0]:.1f} s ({len(flats)} stretch(es) over {params.flatline_s:g} s, {total:.1f} s "
+                        "in all; a stuck or disconnected sensor): those windows get no label, so they do not "
+                        "train or score the classifier")
+        flat_iv = [(a, b) for a, b, _ in flats]
+
+    if repaired:
+        _write_samples(out_path, t, acc, gyro if has_gyro else None)
     else:
         os.replace(tmp, out_path)
     return IngestResult(
-        n_samples=int(n), duration_s=duration, t_first_s=float(t_min), fs_hz=fs,
+        n_samples=int(t.size), duration_s=duration, t_first_s=float(t[0]), fs_hz=fs,
         fs_nominal_hz=float(nominal) if nominal else None, has_gyro=has_gyro,
         median_norm_ms2=med_norm, n_gaps=n_gaps, missing_fraction=missing, warnings=warnings,
+        gravity_free=gravity_free, flat_intervals_s=flat_iv,
     )
 
 
-def _suggest_acc_unit(raw_median_norm: float) -> str | None:
-    """Which declared unit would put a raw median norm near 1 g."""
-    for unit, factor in (("m/s^2", 1.0), ("g", G0), ("mg", G0 * 1e-3)):
-        if 0.6 * G0 <= raw_median_norm * factor <= 1.6 * G0:
-            return unit
-    return None
+def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path, params: IngestParams,
+                warnings: list[str]) -> tuple[np.ndarray, np.ndarray | None, bool]:
+    """The time stamps in order: unwrap a counter, sort a few swapped stamps, refuse a clock that steps back.
+
+    Returns the (possibly unwrapped and sorted) stamps, s, the sorting order (None = file order)
+    and whether a counter was unwrapped.
+    """
+    unwrapped = False
+    if spec.time_column:
+        unit_s = 1.0 / float(spec.sample_rate_hz) if spec.time_unit == "samples" else TIME_UNITS[spec.time_unit]
+        t2 = _unwrap_counter(t, unit_s, warnings)
+        unwrapped, t = t2 is not t, t2
+    # a sample is "behind" when it is earlier than a sample before it
+    behind = t[1:] < np.maximum.accumulate(t)[:-1]
+    if not behind.any():
+        return t, None, unwrapped
+    n = t.size
+    n_back = int(np.count_nonzero(np.diff(t) < 0))
+    if n_back > params.max_out_of_order_fraction * n:
+        raise DataError(f"{path.name}: {n_back} time stamps go backwards ({100 * n_back / n:.1f}% of rows); "
+                        f"the time column {spec.time_column!r} is not a clock, or the file is several logs "
+                        "concatenated; split it or choose another time column")
+    # runs of consecutive samples behind: a few (swapped or stray stamps) are sorted; a long run
+    # means the clock stepped back and went on from there, overlapping its own past
+    edges = np.flatnonzero(np.diff(np.r_[0, behind.astype(np.int8), 0]))
+    starts, ends = edges[::2], edges[1::2]
+    longest = int(np.argmax(ends - starts))
+    run = int(ends[longest] - starts[longest])
+    if run > params.max_swap_intervals:
+        i = int(starts[longest])  # t[i + 1] is the first sample behind
+        before = float(np.max(t[: i + 1]))
+        step = before - float(t[i + 1])
+        pos = np.diff(t)[np.diff(t) > 0]
+        tol = params.max_swap_intervals * float(np.median(pos)) if pos.size else 0.0
+        row = int(rows[i + 1]) + 1
+        reset = " (reset to its start)" if abs(t[i + 1] - t[0]) <= tol else ""
+        raise DataError(f"{path.name}: clock stepped back {step:.3f} s at data row {row}{reset}, from {before:.3f} s "
+                        f"to {t[i + 1]:.3f} s, and {run} samples overlap the past: the file holds several logs or the "
+                        "clock was reset; split it into one file per log (sorting would interleave them)")
+    order = np.argsort(t, kind="stable")
+    warnings.append(f"sorted {int(behind.sum())} out-of-order time stamps (runs of at most {run} sample(s))")
+    return t[order], order, unwrapped
+
+
+def _write_samples(out_path: Path, t: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    g = gyro if gyro is not None else np.full_like(acc, np.nan)
+    arrays = [t, acc[:, 0], acc[:, 1], acc[:, 2], g[:, 0], g[:, 1], g[:, 2]]
+    table = pa.table({c: pa.array(np.ascontiguousarray(a, dtype=float)) for c, a in zip(SAMPLE_COLUMNS, arrays)})
+    tmp = out_path.with_name(out_path.name + ".w")
+    pq.write_table(table, tmp)
+    os.replace(tmp, out_path)
 
 
 def read_arrays(out_path: Path):

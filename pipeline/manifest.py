@@ -8,9 +8,11 @@ no ``recording_id``/``path`` column) raises :class:`~pipeline.errors.ManifestErr
 from __future__ import annotations
 
 import csv
+import errno
 import hashlib
 import json
 import math
+import os
 import posixpath
 from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
@@ -26,7 +28,7 @@ CONFIG_FILE = "pdr-batch.toml"
 
 #: recordings.csv columns, in the order `init` writes them.
 RECORDING_COLUMNS = (
-    "recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
+    "recording_id", "path", "delimiter", "skip_rows", "has_header", "decimal", "encoding", "time_column", "time_unit",
     "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject",
     "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
     "purpose", "x0_m", "y0_m", "psi0_rad", "notes",
@@ -40,6 +42,10 @@ TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "samples": None}
 ACC_UNITS = {"m/s^2": 1.0, "g": 9.80665, "mg": 9.80665e-3}
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 SPLITS = ("train", "test")
+DECIMALS = {".": ".", ",": ",", "comma": ",", "point": ".", "dot": "."}
+ENCODINGS = {"utf-8": "utf-8", "utf8": "utf-8", "utf-8-sig": "utf-8", "utf-16": "utf-16", "utf16": "utf-16",
+             "latin-1": "latin-1", "latin1": "latin-1", "iso-8859-1": "latin-1", "cp1252": "latin-1",
+             "windows-1252": "latin-1"}
 PURPOSES = ("walk", "static")
 DELIMITERS = {"comma": ",", ",": ",", "tab": "\t", "\\t": "\t", "\t": "\t", "semicolon": ";", ";": ";",
               "space": " ", " ": " ", "whitespace": " ", "|": "|", "pipe": "|"}
@@ -90,6 +96,8 @@ class RecordingSpec:
     delimiter: str | None = None
     skip_rows: int | None = None
     has_header: bool | None = None
+    decimal: str | None = None
+    encoding: str | None = None
     time_column: str | None = None
     time_unit: str | None = None
     sample_rate_hz: float | None = None
@@ -161,28 +169,85 @@ def _text(value: object) -> str | None:
     return None if _blank(value) else str(value).strip()
 
 
+def _excel_cell(value: object) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value)
+
+
+def _read_xlsx(path: Path) -> pd.DataFrame:
+    """The first sheet of an .xlsx manifest as text cells (numbers as Excel shows them)."""
+    try:
+        import openpyxl
+    except ImportError:
+        raise ManifestError(f"{path.name}: reading .xlsx needs openpyxl (pip install openpyxl), or save it as CSV") from None
+    try:
+        book = openpyxl.load_workbook(path, read_only=True, data_only=True)
+    except Exception as exc:  # openpyxl raises many kinds for a damaged file
+        raise ManifestError(f"{path.name}: not a readable .xlsx workbook ({type(exc).__name__}: {exc})") from None
+    try:
+        rows = [[_excel_cell(v) for v in row] for row in book.worksheets[0].iter_rows(values_only=True)]
+    finally:
+        book.close()
+    rows = [r for r in rows if any(c.strip() for c in r)]
+    if not rows:
+        return pd.DataFrame()
+    width = max(len(r) for r in rows)
+    rows = [r + [""] * (width - len(r)) for r in rows]
+    return pd.DataFrame(rows[1:], columns=[str(c) for c in rows[0]])
+
+
+def manifest_file(data_dir: Path, name: str) -> Path:
+    """``name`` (a .csv) in the data folder, or its .xlsx twin when only that exists."""
+    path = Path(data_dir) / name
+    xlsx = path.with_suffix(".xlsx")
+    return xlsx if not path.exists() and xlsx.exists() else path
+
+
 def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
-    """Read one manifest CSV as text, every cell a string; raise ManifestError when unusable."""
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            sample = fh.read(4096)
-    except UnicodeDecodeError:
-        raise ManifestError(f"{path.name}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
-    except OSError as exc:
-        raise ManifestError(f"{path.name}: cannot be read: {exc.strerror}") from None
-    if not sample.strip():
-        raise ManifestError(f"{path.name}: the file is empty; it needs a header row with at least {', '.join(required)}")
-    try:
-        dialect = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t")
-        sep = dialect.delimiter
-    except csv.Error:
-        sep = ","
-    try:
-        df = pd.read_csv(path, sep=sep, dtype=str, keep_default_na=False, encoding="utf-8-sig",
-                         skipinitialspace=True)
-    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
-        raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
+    """Read one manifest table (CSV, or the first sheet of an .xlsx) as text; raise ManifestError when unusable.
+
+    What a spreadsheet leaves behind is ignored: completely empty rows (``;;;;``), columns with
+    an empty header and no values, spaces around cells.
+    """
+    if path.suffix.lower() == ".xlsx":
+        df = _read_xlsx(path)
+        sep = "xlsx"
+        if df.empty and not len(df.columns):
+            raise ManifestError(f"{path.name}: the first sheet is empty; it needs a header row with at least "
+                                f"{', '.join(required)}")
+    else:
+        try:
+            with open(path, newline="", encoding="utf-8-sig") as fh:
+                sample = fh.read(4096)
+        except UnicodeDecodeError:
+            raise ManifestError(f"{path.name}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
+        except OSError as exc:
+            raise ManifestError(f"{path.name}: cannot be read: {exc.strerror}") from None
+        if not sample.strip():
+            raise ManifestError(f"{path.name}: the file is empty; it needs a header row with at least {', '.join(required)}")
+        try:
+            dialect = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t")
+            sep = dialect.delimiter
+        except csv.Error:
+            sep = ","
+        try:
+            df = pd.read_csv(path, sep=sep, dtype=str, keep_default_na=False, encoding="utf-8-sig",
+                             skipinitialspace=True, skip_blank_lines=True)
+        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+            raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
     df.columns = [str(c).strip() for c in df.columns]
+    df = df.fillna("").astype(str)
+    empty_header = [c for c in df.columns if c == "" or c.startswith("Unnamed: ")]
+    unnamed_with_values = [c for c in empty_header if df[c].str.strip().ne("").any()]
+    df = df.drop(columns=[c for c in empty_header if c not in unnamed_with_values])
+    if len(df.columns):
+        blank = df.apply(lambda col: col.str.strip().eq("")).all(axis=1)
+        df = df[~blank]
+    df.attrs["row_numbers"] = [int(i) + 2 for i in df.index]  # spreadsheet rows: header = 1
+    df = df.reset_index(drop=True)
     missing = [c for c in required if c not in df.columns]
     if missing:
         raise ManifestError(
@@ -190,6 +255,27 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
             f"(found: {', '.join(df.columns) or 'none'}; separator used: {sep!r})"
         )
     return df
+
+
+def file_problem(path: Path, shown: str | None = None) -> str | None:
+    """Why a recording's file cannot be opened (missing, a symbolic-link loop, a dangling link,
+    a folder), or None. ``shown`` is the name used in the message (default: the file name)."""
+    path = Path(path)
+    name = shown or path.name
+    try:
+        os.stat(path)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return (f"file {name!r} is a symbolic link loop (following it leads back to itself); "
+                    "point the link at the real file")
+        if path.is_symlink():
+            return f"file {name!r} is a symbolic link to {os.readlink(path)!r}, which does not exist"
+        if exc.errno == errno.ENOENT:
+            return f"file {name!r} does not exist in {path.parent}"
+        return f"file {name!r} cannot be read: {exc.strerror}"
+    if not path.is_file():
+        return f"{name!r} is not a file"
+    return None
 
 
 def _number(value: object, *, integer: bool = False, positive: bool = False,
@@ -290,11 +376,9 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
             lowered = kwargs["path"].lower()
             if not lowered.endswith(FILE_SUFFIXES):
                 bad("path", f"{path_text!r}: unsupported file type; expected {', '.join(FILE_SUFFIXES)}")
-            full = data_dir / kwargs["path"]
-            if not full.exists():
-                bad("path", f"file {kwargs['path']!r} does not exist in {data_dir}")
-            elif not full.is_file():
-                bad("path", f"{kwargs['path']!r} is not a file")
+            problem = file_problem(data_dir / kwargs["path"], kwargs["path"])
+            if problem:
+                bad("path", problem)
 
     delim = _text(row.get("delimiter"))
     if delim is not None:
@@ -304,6 +388,15 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
             bad("delimiter", f"{delim!r} is not a known delimiter; use comma, tab, semicolon, space or |")
         else:
             kwargs["delimiter"] = DELIMITERS[key]
+
+    for column, table, what in (("decimal", DECIMALS, '"." or ","'),
+                                ("encoding", ENCODINGS, "utf-8, utf-16 or latin-1")):
+        text = _text(row.get(column))
+        if text is not None:
+            if text.lower() not in table:
+                bad(column, f"{text!r} is not known; use {what}")
+            else:
+                kwargs[column] = table[text.lower()]
 
     for column, parse, opts in (
         ("skip_rows", _number, {"integer": True, "nonneg": True}),
@@ -381,7 +474,7 @@ def read_manifest(data_dir: Path) -> Manifest:
     data_dir = Path(data_dir)
     if not data_dir.is_dir():
         raise ManifestError(f"data folder {data_dir} does not exist or is not a folder")
-    rec_path = data_dir / RECORDINGS
+    rec_path = manifest_file(data_dir, RECORDINGS)
     if not rec_path.exists():
         raise ManifestError(
             f"{data_dir} has no {RECORDINGS}; run `pdr-batch init {data_dir}` to write a template from the files found"
@@ -396,8 +489,8 @@ def read_manifest(data_dir: Path) -> Manifest:
         raise ManifestError(f"{RECORDINGS}: has a header but no recordings")
 
     parsed: list[tuple[dict, list[Problem]]] = []
-    for i, row in enumerate(df.to_dict("records")):
-        parsed.append(_parse_recording_row(data_dir, i + 2, row))
+    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records")):
+        parsed.append(_parse_recording_row(data_dir, row_no, row))
 
     counts: dict[str, list[int]] = {}
     for kwargs, _ in parsed:
@@ -412,8 +505,8 @@ def read_manifest(data_dir: Path) -> Manifest:
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)
     events, ev_problems = _read_events(data_dir, ids)
-    manifest.has_segments = (data_dir / SEGMENTS).exists()
-    manifest.has_events = (data_dir / EVENTS).exists()
+    manifest.has_segments = manifest_file(data_dir, SEGMENTS).exists()
+    manifest.has_events = manifest_file(data_dir, EVENTS).exists()
 
     for kwargs, problems in parsed:
         rid = kwargs["recording_id"]
@@ -429,19 +522,19 @@ def read_manifest(data_dir: Path) -> Manifest:
 
 
 def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segment]], list[Problem]]:
-    path = data_dir / SEGMENTS
+    path = manifest_file(data_dir, SEGMENTS)
     out: dict[str, list[Segment]] = {}
     problems: list[Problem] = []
     if not path.exists():
         return out, problems
     df = _read_table(path, ("recording_id", "start_s", "end_s"))
+    name = path.name  # the file actually read: .csv or .xlsx
     seen: set[tuple[str, str]] = set()
-    for i, row in enumerate(df.to_dict("records")):
-        row_no = i + 2
+    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records")):
         rid = _text(row.get("recording_id"))
         if rid is None or rid not in ids:
-            problems.append(Problem(SEGMENTS, row_no, "recording_id",
-                                    f"{rid!r} is not a recording_id of {RECORDINGS}", None))
+            problems.append(Problem(name, row_no, "recording_id",
+                                    f"{rid!r} is not a recording_id of {RECORDINGS}; row ignored", None, "warning"))
             continue
         try:
             start = _number(row.get("start_s"))
@@ -449,17 +542,17 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
             dist = _number(row.get("walked_distance_m"), positive=True)
             steps = _number(row.get("true_steps"), integer=True, nonneg=True)
         except ValueError as exc:
-            problems.append(Problem(SEGMENTS, row_no, None, str(exc), rid))
+            problems.append(Problem(name, row_no, None, str(exc), rid))
             continue
         if start is None or end is None:
-            problems.append(Problem(SEGMENTS, row_no, "start_s" if start is None else "end_s", "empty; a segment needs start_s and end_s", rid))
+            problems.append(Problem(name, row_no, "start_s" if start is None else "end_s", "empty; a segment needs start_s and end_s", rid))
             continue
         if end <= start:
-            problems.append(Problem(SEGMENTS, row_no, "end_s", f"end_s {end} is not after start_s {start}", rid))
+            problems.append(Problem(name, row_no, "end_s", f"end_s {end} is not after start_s {start}", rid))
             continue
         sid = _text(row.get("segment_id")) or f"seg{row_no - 1}"
         if (rid, sid) in seen:
-            problems.append(Problem(SEGMENTS, row_no, "segment_id", f"duplicate segment_id {sid!r} for recording {rid!r}", rid))
+            problems.append(Problem(name, row_no, "segment_id", f"duplicate segment_id {sid!r} for recording {rid!r}", rid))
             continue
         seen.add((rid, sid))
         out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _text(row.get("label")), dist,
@@ -468,29 +561,30 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
 
 
 def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]], list[Problem]]:
-    path = data_dir / EVENTS
+    path = manifest_file(data_dir, EVENTS)
     out: dict[str, list[float]] = {}
     problems: list[Problem] = []
     if not path.exists():
         return out, problems
     df = _read_table(path, ("recording_id", "t_s"))
-    for i, row in enumerate(df.to_dict("records")):
-        row_no = i + 2
+    name = path.name  # the file actually read: .csv or .xlsx
+    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records")):
         rid = _text(row.get("recording_id"))
         if rid is None or rid not in ids:
-            problems.append(Problem(EVENTS, row_no, "recording_id", f"{rid!r} is not a recording_id of {RECORDINGS}", None))
+            problems.append(Problem(name, row_no, "recording_id",
+                                    f"{rid!r} is not a recording_id of {RECORDINGS}; row ignored", None, "warning"))
             continue
         kind = (_text(row.get("kind")) or "step").lower()
         if kind != "step":
-            problems.append(Problem(EVENTS, row_no, "kind", f"{kind!r} is not a known event kind (only 'step'); row ignored", rid, "warning"))
+            problems.append(Problem(name, row_no, "kind", f"{kind!r} is not a known event kind (only 'step'); row ignored", rid, "warning"))
             continue
         try:
             t = _number(row.get("t_s"))
         except ValueError as exc:
-            problems.append(Problem(EVENTS, row_no, "t_s", str(exc), rid))
+            problems.append(Problem(name, row_no, "t_s", str(exc), rid))
             continue
         if t is None:
-            problems.append(Problem(EVENTS, row_no, "t_s", "empty", rid))
+            problems.append(Problem(name, row_no, "t_s", "empty", rid))
             continue
         out.setdefault(rid, []).append(float(t))
     for rid in out:
@@ -510,3 +604,36 @@ def write_recordings_csv(path: Path, rows: list[dict[str, object]]) -> None:
 
 def relative_posix(path: Path, root: Path) -> str:
     return PurePosixPath(Path(path).relative_to(root)).as_posix()
+
+
+def span_problems(spec: RecordingSpec, t_first_s: float, t_last_s: float,
+                  tolerance_s: float = 1.0) -> tuple[list[str], list[str]]:
+    """Segments and events of a recording checked against its clock's span [t_first_s, t_last_s] (s).
+
+    The same rule serves `check` and `run`. Returns (errors, warnings): a segment wholly outside
+    the recording, or events of which none lies inside, are errors (the recording fails: the
+    times are on another clock or shifted); a segment that runs more than ``tolerance_s`` past
+    an end, or some events outside, are warnings.
+    """
+    errors: list[str] = []
+    warnings: list[str] = []
+    span = f"the recording's clock runs {t_first_s:.3f}–{t_last_s:.3f} s"
+    clock = ("times in segments/events are on the recording's own clock: its time column in seconds, "
+             "not shifted to 0")
+    for s in spec.segments:
+        if s.end_s <= t_first_s or s.start_s >= t_last_s:
+            errors.append(f"segment {s.segment_id!r} ({s.start_s:g}–{s.end_s:g} s) lies outside the recording: "
+                          f"{span}; {clock}")
+        elif s.start_s < t_first_s - tolerance_s or s.end_s > t_last_s + tolerance_s:
+            warnings.append(f"segment {s.segment_id!r} ({s.start_s:g}–{s.end_s:g} s) runs past the recording "
+                            f"({span}); only the part inside is used")
+    ev = spec.events_t_s
+    if ev:
+        outside = [t for t in ev if t < t_first_s - tolerance_s or t > t_last_s + tolerance_s]
+        if len(outside) == len(ev):
+            errors.append(f"none of the {len(ev)} events lies inside the recording ({span}, events "
+                          f"{min(ev):g}–{max(ev):g} s); {clock}")
+        elif outside:
+            warnings.append(f"{len(outside)} of {len(ev)} events lie outside the recording ({span}); they "
+                            "count as missed by the step detector")
+    return errors, warnings

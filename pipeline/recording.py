@@ -14,6 +14,7 @@ import pandas as pd
 
 from pipeline.config import Config
 from pipeline.errors import DataError
+from pipeline.ingest import IngestResult
 from pipeline.manifest import RecordingSpec
 
 #: A detected step start matches a reference event within this, s, after the constant offset.
@@ -52,16 +53,35 @@ def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.Da
     return pd.DataFrame(rows, columns=["segment_id", "n_samples", "expected_samples", "missing_fraction"])
 
 
+def unlabel_windows(wf: pd.DataFrame, intervals_s: list[tuple[float, float]]) -> pd.DataFrame:
+    """``wf`` with no label on the windows overlapping any (start_s, end_s) interval (s)."""
+    if wf.empty or "label" not in wf:
+        return wf
+    a = wf["window_start_s"].to_numpy(float)
+    b = wf["window_end_s"].to_numpy(float)
+    hit = np.zeros(len(wf), bool)
+    for start, end in intervals_s:
+        hit |= (a < end) & (b > start)
+    wf = wf.copy()
+    wf["label"] = wf["label"].astype(object)
+    wf.loc[hit, "label"] = None
+    return wf
+
+
 def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None, fs_hz: float,
-                      spec: RecordingSpec, config: Config) -> tuple[dict[str, pd.DataFrame], list[str]]:
+                      spec: RecordingSpec, config: Config,
+                      ingest: IngestResult | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
     """Run the numeric stages on one recording.
 
     Parameters
     ----------
     t_s : (n,) s, recording clock, strictly increasing (may be irregular, may have gaps)
-    acc : (n, 3) m/s², including gravity
+    acc : (n, 3) m/s², including gravity (unless ``ingest.gravity_free``)
     gyro : (n, 3) rad/s, or None
     fs_hz : Hz, the rate estimated from the time stamps
+    ingest : what ingest found: ``gravity_free`` is passed on as ``Preprocessed.gravity_free``;
+        windows overlapping ``flat_intervals_s`` (a stuck sensor) lose their label, so that they
+        neither train nor score the classifier
 
     Returns
     -------
@@ -74,12 +94,15 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     tables: dict[str, pd.DataFrame] = {}
     warnings: list[str] = []
     pre = preprocess(t_s, acc, gyro, config.preprocess)
+    pre.gravity_free = bool(ingest.gravity_free) if ingest is not None else False
     warnings += list(pre.warnings)
 
     gyro_norm = np.linalg.norm(pre.gyro, axis=1) if pre.gyro is not None else None
     tables["window_features"] = recording_window_features(
         pre.t_s, pre.norm, pre.fs_hz, config.windows, gyro_norm=gyro_norm, piece=pre.piece,
         segments=_segments_frame(spec), activity=spec.activity)
+    if ingest is not None and ingest.flat_intervals_s:
+        tables["window_features"] = unlabel_windows(tables["window_features"], ingest.flat_intervals_s)
 
     tables["segment_quality"] = segment_quality(t_s, fs_hz, spec)
     if spec.purpose != "static":

@@ -25,6 +25,7 @@ import pandas as pd
 from pipeline import code_version
 from pipeline import db as dbm
 from pipeline.config import Config, load_config
+from pipeline.checks import check_span
 from pipeline.errors import ConfigError, PdrError
 from pipeline.ingest import connect as ingest_connect
 from pipeline.ingest import ingest_recording, read_arrays
@@ -49,6 +50,8 @@ class RunSummary:
     n_skipped: int
     failures: list[tuple[str, str]] = field(default_factory=list)
     reports: list[Path] = field(default_factory=list)
+    #: manifest problems that concern no recording (rows ignored), as `check` prints them
+    manifest_notes: list[str] = field(default_factory=list)
 
 
 def default_out_dir(data_dir: Path) -> Path:
@@ -80,16 +83,18 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
         con = ingest_connect(threads=1)
         try:
             info = ingest_recording(spec, data_dir_p, samples_path(out_dir_p, spec.recording_id),
-                                    config.ingest, con=con)
+                                    config.ingest, con=con, processing_rate_hz=config.preprocess.target_rate_hz)
         finally:
             con.close()
+        check_span(spec, info)
         warnings += info.warnings
         row.update(fs_hz=info.fs_hz, fs_nominal_hz=info.fs_nominal_hz, n_samples=info.n_samples,
                    duration_s=info.duration_s, t_first_s=info.t_first_s, has_gyro=info.has_gyro,
                    median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
-                   missing_fraction=info.missing_fraction)
+                   missing_fraction=info.missing_fraction, gravity_free=info.gravity_free,
+                   flatline=bool(info.flat_intervals_s))
         t, acc, gyro = read_arrays(samples_path(out_dir_p, spec.recording_id))
-        tables, more = process_recording(t, acc, gyro, info.fs_hz, spec, config)
+        tables, more = process_recording(t, acc, gyro, info.fs_hz, spec, config, ingest=info)
         warnings += more
         for table in PER_RECORDING_TABLES:
             path = results_path(out_dir_p, table, key)
@@ -131,7 +136,7 @@ def base_row(spec: RecordingSpec) -> dict:
         "x0_m": spec.x0_m, "y0_m": spec.y0_m, "psi0_rad": spec.psi0_rad,
         "fs_hz": None, "fs_nominal_hz": spec.sample_rate_hz, "n_samples": None, "duration_s": None,
         "t_first_s": None, "has_gyro": bool(spec.gyro_columns), "median_norm_ms2": None, "n_gaps": None,
-        "missing_fraction": None, "status": "failed", "error": None, "warnings": None,
+        "missing_fraction": None, "gravity_free": None, "flatline": None, "status": "failed", "error": None, "warnings": None,
         "processing_s": None, "processed_at": None, "reused": False,
     }
 
@@ -238,7 +243,8 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             Path(str(building) + ".wal").unlink(missing_ok=True)
             raise
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
-    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures, reports)
+    notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
+    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures, reports, notes)
 
 
 def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Config, jobs: int,

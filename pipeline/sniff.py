@@ -1,130 +1,340 @@
-"""`pdr-batch init`: look at the files in a data folder and guess a recordings.csv row for each.
+"""`pdr-batch init`: look at the files in a data folder and draft a recordings.csv row for each.
 
-The guesses are written for a person to correct in a spreadsheet: delimiter, header and skipped
-lines come from DuckDB's CSV sniffer; the time column is the first column that increases
-monotonically; the accelerometer columns are the three whose vector norm is near gravity in some
-unit; gyro columns are found by name (gyr, gyro, rate, omega); units follow from magnitudes.
+The drafts are written for a person to correct in a spreadsheet, and every guess that is not
+sure says so in ``notes``:
+
+- reading options (delimiter, header, skipped lines) come from DuckDB's CSV sniffer after the
+  same probe ingest uses (encoding, decimal comma, short rows of an event-style log);
+- sensor columns are taken as whole triples of one name stem (``m_accG_x/y/z``; never
+  ``m_acc_y, m_acc_z, m_accG_x``), by sensor kind (acc / gyro / other); of two acceleration
+  triples the one that includes gravity is preferred;
+- units follow from the names when they say so, otherwise from magnitudes, pooled over all files
+  with the same header (a standing file alone cannot tell rad/s from deg/s);
+- files with the same header get the same columns and units.
+
+A file that cannot be read gets a row whose ``notes`` say why; the other files are drafted.
 """
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import duckdb
 import numpy as np
+import pandas as pd
 
-from pipeline.ingest import _lit
-from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, relative_posix
+from pipeline.columns import (ACC_UNIT_WORDS, GYRO_UNIT_WORDS, TIME_NAME, TIME_UNIT_WORDS, Triple,
+                              find_triples, unit_from_words)
+from pipeline.config import IngestParams
+from pipeline.errors import PdrError
+from pipeline.ingest import _includes_gravity, _lit, duckdb_message, probe_text, reading_options
+from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, RecordingSpec, relative_posix
 
 G0 = 9.80665
-_GYRO_NAME = re.compile(r"gyr|gyro|rate|omega|angvel|rot", re.I)
-_ACC_NAME = re.compile(r"acc|^a[_-]?[xyz]$|^[xyz]$", re.I)
-_TIME_NAME = re.compile(r"time|^t$|^t[_-]|stamp|^ts|packet|counter|sample", re.I)
+_DELIM_WORDS = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}
 
 
 def find_data_files(data_dir: Path) -> list[Path]:
     skip = {RECORDINGS, SEGMENTS, EVENTS}
     files = []
     for path in sorted(Path(data_dir).rglob("*")):
-        if path.is_file() and path.name not in skip and path.name.lower().endswith(FILE_SUFFIXES):
-            if any(part.startswith(".") for part in path.relative_to(data_dir).parts):
-                continue
+        if path.name in skip or not path.name.lower().endswith(FILE_SUFFIXES):
+            continue
+        if any(part.startswith(".") for part in path.relative_to(data_dir).parts):
+            continue
+        if path.is_file() or path.is_symlink():  # a broken link is listed: its row says why
             files.append(path)
     return files
 
 
-def sniff_file(path: Path, data_dir: Path, n_rows: int = 5000) -> dict[str, object]:
-    """A best-guess recordings.csv row for one file, with a `notes` entry saying what is unsure."""
+@dataclass
+class FileEvidence:
+    """What one file shows: its reading options, columns and the magnitudes of its candidates."""
+
+    path: Path
+    row: dict[str, object]
+    notes: list[str] = field(default_factory=list)
+    columns: list[str] = field(default_factory=list)
+    generic: bool = False
+    time_col: str | None = None
+    time_step: float | None = None  # median positive step of the time column, its own unit
+    triples: list[Triple] = field(default_factory=list)
+    dc: dict[tuple, float] = field(default_factory=dict)  # triple columns -> median |window mean|, raw unit
+    p99: dict[tuple, float] = field(default_factory=dict)  # triple columns -> 99th pct of the norm, raw unit
+    failed: bool = False
+
+
+def sniff_folder(data_dir: Path) -> list[dict[str, object]]:
+    """A draft recordings.csv row for every data file of the folder; never raises for a file."""
+    data_dir = Path(data_dir)
+    evidence = [_evidence_or_note(f, data_dir) for f in find_data_files(data_dir)]
+    groups: dict[tuple, list[FileEvidence]] = {}
+    for ev in evidence:
+        if not ev.failed:
+            groups.setdefault((tuple(ev.columns), ev.row.get("delimiter"), ev.generic), []).append(ev)
+    for members in groups.values():
+        _decide_group(members)
+    rows = []
+    for ev in evidence:
+        ev.row["notes"] = "; ".join(dict.fromkeys(ev.notes))
+        rows.append(ev.row)
+    return rows
+
+
+def sniff_file(path: Path, data_dir: Path) -> dict[str, object]:
+    """The draft row of one file on its own (no pooling with other files)."""
+    ev = _evidence_or_note(Path(path), Path(data_dir))
+    if not ev.failed:
+        _decide_group([ev])
+    ev.row["notes"] = "; ".join(dict.fromkeys(ev.notes))
+    return ev.row
+
+
+def _evidence_or_note(path: Path, data_dir: Path) -> FileEvidence:
     rel = relative_posix(path, data_dir)
     stem = rel.rsplit(".", 2 if rel.lower().endswith(".gz") else 1)[0].replace("/", "_")
-    row: dict[str, object] = {"recording_id": stem, "path": rel}
-    notes: list[str] = []
+    ev = FileEvidence(path, {"recording_id": stem, "path": rel})
+    try:
+        _read_evidence(ev)
+    except PdrError as exc:
+        ev.failed = True
+        ev.notes = [f"could not be read: {exc}"]
+    except duckdb.Error as exc:
+        ev.failed = True
+        ev.notes = [f"could not be read as a table: {duckdb_message(exc)}"]
+    except Exception as exc:  # init never raises for one file: say what happened and go on
+        ev.failed = True
+        ev.notes = [f"could not be drafted ({type(exc).__name__}: {exc}); fill this row by hand"]
+    return ev
+
+
+def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
+    path, row = ev.path, ev.row
+    if not path.exists():
+        from pipeline.manifest import file_problem
+
+        raise PdrError(file_problem(path) or "cannot be opened")
     con = duckdb.connect()
     try:
         if path.name.lower().endswith(".parquet"):
-            rel_sql = f"read_parquet({_lit(str(path))})"
+            src = f"read_parquet({_lit(str(path))})"
+            preamble: tuple[str, ...] = ()
         else:
-            sniff = con.execute(f"select Delimiter, HasHeader, SkipRows from sniff_csv({_lit(str(path))})").fetchone()
-            if sniff is None:
-                row["notes"] = "could not be read as a table: DuckDB found no CSV dialect"
-                return row
-            delim, header, skip = sniff
-            row["delimiter"] = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}.get(delim, delim)
+            probe = probe_text(path)
+            spec = RecordingSpec(recording_id="x", path=path.name, row=0,
+                                 decimal="," if probe.decimal_comma else None,
+                                 encoding=probe.encoding if probe.encoding != "utf-8" else None)
+            opts, _ = reading_options(spec, probe, IngestParams(), path)
+            if probe.decimal_comma:
+                row["decimal"] = ","
+                ev.notes.append("decimal comma detected (decimal = \",\")")
+            if probe.encoding != "utf-8":
+                row["encoding"] = probe.encoding
+                if probe.encoding == "latin-1":
+                    ev.notes.append("not UTF-8: encoding latin-1 is a guess (check names with accents)")
+            sniff_opts = "".join(f", {k} = {v}" for k, v in opts.items())
+            try:
+                sniffed = con.execute(f"select Delimiter, HasHeader, SkipRows from sniff_csv({_lit(str(path))}"
+                                      f"{sniff_opts})").fetchone()
+            except duckdb.Error:
+                if "null_padding" in opts:
+                    raise
+                opts["null_padding"] = "true"
+                sniff_opts = "".join(f", {k} = {v}" for k, v in opts.items())
+                sniffed = con.execute(f"select Delimiter, HasHeader, SkipRows from sniff_csv({_lit(str(path))}"
+                                      f"{sniff_opts})").fetchone()
+            delim, header, skip = sniffed
+            row["delimiter"] = _DELIM_WORDS.get(delim, delim)
             row["has_header"] = "yes" if header else "no"
             row["skip_rows"] = int(skip)
-            rel_sql = f"read_csv({_lit(str(path))})"
-        df = con.execute(f"select * from {rel_sql} limit {n_rows}").fetchdf()
-    except duckdb.Error as exc:
-        row["notes"] = f"could not be read as a table: {str(exc).splitlines()[0]}"
-        return row
+            if "null_padding" in opts:
+                ev.notes.append("rows shorter than the header (event-style log): other sensors' rows are dropped "
+                                "or merged at ingest")
+            opts.update(delim=_lit(delim), header="true" if header else "false", skip=str(int(skip)))
+            src = f"read_csv({_lit(str(path))}{''.join(f', {k} = {v}' for k, v in opts.items())})"
+            preamble = probe.lines[: int(skip)]
+        df = con.execute(f"select * from {src} limit {int(n_rows)}").fetchdf()
     finally:
         con.close()
-    numeric = [c for c in df.columns if np.issubdtype(df[c].dtype, np.number)]
-    names_are_generic = all(re.fullmatch(r"column\d+", str(c)) for c in df.columns)
-    ref = (lambda c: str(list(df.columns).index(c))) if names_are_generic else (lambda c: str(c))
+    if df.empty:
+        raise PdrError("the file has no data rows")
+    ev.columns = [str(c) for c in df.columns]
+    ev.generic = all(re.fullmatch(r"column\d+", c) for c in ev.columns)
+    values = {}
+    for c in df.columns:
+        col = df[c]
+        if not pd.api.types.is_numeric_dtype(col.dtype) or pd.api.types.is_bool_dtype(col.dtype):
+            col = pd.to_numeric(col.astype("string").str.strip(), errors="coerce")
+        arr = col.to_numpy(dtype=float, na_value=np.nan)
+        if np.isfinite(arr).sum() >= 3:
+            values[str(c)] = arr
+    # sample rate written in a preamble line or the file name
+    for text in list(preamble) + [path.name]:
+        m = re.search(r"(\d+(?:\.\d+)?)\s*hz", text, re.I)
+        if m:
+            row["sample_rate_hz"] = float(m.group(1))
+            ev.notes.append(f"sample_rate_hz {m.group(1)} read from {'the file name' if text == path.name else 'the preamble'}")
+            break
+    _time_evidence(ev, values)
+    numeric = [c for c in ev.columns if c in values and c != ev.time_col]
+    if ev.generic:
+        ev.triples = [Triple("", (numeric[i], numeric[i + 1], numeric[i + 2]), "unknown", ())
+                      for i in range(len(numeric) - 2)]
+    else:
+        ev.triples = [tr for tr in find_triples(ev.columns) if tr.kind != "other" and all(c in values for c in tr.columns)]
+    for tr in ev.triples:
+        block = np.column_stack([values[c] for c in tr.columns])
+        block = block[np.isfinite(block).all(axis=1)]
+        if len(block) < 3:
+            continue
+        n_w = max(1, len(block) // 50)  # windows of ~50 rows: the mean vector is gravity, if any
+        means = np.array([w.mean(axis=0) for w in np.array_split(block, n_w)])
+        ev.dc[tr.columns] = float(np.median(np.linalg.norm(means, axis=1)))
+        ev.p99[tr.columns] = float(np.percentile(np.linalg.norm(block, axis=1), 99))
 
-    time_col = None
-    for c in numeric:
-        v = df[c].to_numpy(dtype=float)
+
+def _time_evidence(ev: FileEvidence, values: dict[str, np.ndarray]) -> None:
+    """The time column: a named one that mostly increases (a wrapping counter allowed), else the first such."""
+    best = None
+    for c in ev.columns:
+        if c not in values:
+            continue
+        v = values[c][np.isfinite(values[c])]
+        if len(v) < 10:
+            continue
         d = np.diff(v)
-        if len(v) > 10 and np.all(d >= 0) and np.mean(d > 0) > 0.9:
-            if time_col is None or (_TIME_NAME.search(str(c)) and not _TIME_NAME.search(str(time_col))):
-                time_col = c
-            if _TIME_NAME.search(str(c)) or names_are_generic:
-                break
-    candidates = [c for c in numeric if c != time_col]
-    acc_cols, acc_unit = _guess_acc(df, candidates)
-    if acc_cols:
-        row["acc_columns"] = ",".join(ref(c) for c in acc_cols)
-        row["acc_unit"] = acc_unit
-    else:
-        notes.append("no three columns with a norm near gravity: fill acc_columns and acc_unit")
-    rest = [c for c in candidates if c not in (acc_cols or [])]
-    gyro = [c for c in rest if _GYRO_NAME.search(str(c))][:3]
-    if len(gyro) == 3:
-        row["gyro_columns"] = ",".join(ref(c) for c in gyro)
-        g = np.linalg.norm(df[gyro].to_numpy(dtype=float), axis=1)
-        unit = "deg/s" if ("deg" in " ".join(map(str, gyro)).lower() or "dps" in " ".join(map(str, gyro)).lower()
-                           or np.nanpercentile(g, 99) > 20) else "rad/s"
-        row["gyro_unit"] = unit
-    if time_col is not None:
-        row["time_column"] = ref(time_col)
-        v = df[time_col].to_numpy(dtype=float)
-        d = np.median(np.diff(v)[np.diff(v) > 0])
-        unit, note = _guess_time_unit(d, v)
-        row["time_unit"] = unit
-        if note:
-            notes.append(note)
-    else:
-        notes.append("no time column found: fill sample_rate_hz")
-    m = re.search(r"(\d+(?:\.\d+)?)\s*hz", path.name, re.I)
-    if m and (time_col is None or row.get("time_unit") == "samples"):
-        row["sample_rate_hz"] = float(m.group(1))
-        notes.append(f"sample_rate_hz {m.group(1)} taken from the file name")
-    elif time_col is None or row.get("time_unit") == "samples":
-        notes.append("fill sample_rate_hz")
-    row["notes"] = "; ".join(notes)
-    return row
+        if np.mean(d > 0) < 0.9 or np.mean(d < 0) > 0.01:
+            continue
+        named = bool(TIME_NAME.search(c)) and not ev.generic
+        if best is None or (named and not best[1]):
+            best = (c, named, float(np.median(d[d > 0])))
+        if named or ev.generic:
+            break
+    if best is None:
+        return
+    ev.time_col, _, ev.time_step = best
 
 
-def _guess_acc(df, candidates) -> tuple[list | None, str | None]:
-    named = [c for c in candidates if _ACC_NAME.search(str(c))]
-    orders = [named[:3]] if len(named) >= 3 else []
-    orders += [candidates[i:i + 3] for i in range(len(candidates) - 2)]
-    for cols in orders:
-        norm = np.nanmedian(np.linalg.norm(df[cols].to_numpy(dtype=float), axis=1))
-        for unit, factor in (("m/s^2", 1.0), ("g", G0), ("mg", G0 * 1e-3)):
-            if 0.7 * G0 <= norm * factor <= 1.4 * G0:
-                return list(cols), unit
-    return None, None
-
-
-def _guess_time_unit(median_dt: float, values: np.ndarray) -> tuple[str, str | None]:
-    """Unit of a time column from its median step: which unit gives a rate of 1–2000 Hz."""
-    if np.allclose(values, np.round(values)) and median_dt == 1:
+def _guess_time_unit(median_dt: float, values_are_integer: bool, name: str) -> tuple[str, str | None]:
+    """Unit of a time column from its name or median step; a note when unsure."""
+    m = re.search(r"[\(\[_\s]([µu]?s|ms|ns|sec|msec|usec|nsec)[\)\]]?$", name, re.I)
+    if m and m.group(1).lower() in TIME_UNIT_WORDS:
+        return TIME_UNIT_WORDS[m.group(1).lower()], None
+    if values_are_integer and median_dt == 1:
         return "samples", "time column counts samples: check sample_rate_hz"
-    for unit, factor in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9)):
-        fs = 1.0 / (median_dt * factor)
-        if 1.0 <= fs <= 5000.0:
-            return unit, None
-    return "s", f"time step {median_dt:g} fits no unit well: check time_unit"
+    fits = [(u, f) for u, f in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9))
+            if 1.0 <= 1.0 / (median_dt * f) <= 5000.0]
+    if not fits:
+        return "s", f"time step {median_dt:g} fits no unit well: check time_unit"
+    unit, factor = min(fits, key=lambda uf: abs(np.log10(1.0 / (median_dt * uf[1])) - 2.0))
+    note = None
+    if len(fits) > 1:
+        note = (f"time_unit {unit} gives {1.0 / (median_dt * factor):.3g} Hz; "
+                f"{' or '.join(u for u, _ in fits if u != unit)} would also give a plausible rate: check")
+    return unit, note
+
+
+def _decide_group(members: list[FileEvidence]) -> None:
+    """Columns and units for files with the same header, from the evidence of all of them."""
+    first = members[0]
+    generic = first.generic
+    ref = (lambda c: str(first.columns.index(c))) if generic else (lambda c: c)
+    n = len(members)
+    pooled = f" (pooled over the {n} files with this header)" if n > 1 else ""
+
+    def pool(attr: str, cols: tuple, how=np.median) -> float | None:
+        vals = [getattr(ev, attr)[cols] for ev in members if cols in getattr(ev, attr)]
+        return float(how(vals)) if vals else None
+
+    # acceleration: whole triples; prefer the one that includes gravity (in some unit)
+    acc_cands = [tr for tr in first.triples if tr.kind in ("acc", "unknown")]
+    with_g, without_g = [], []
+    for tr in acc_cands:
+        dc = pool("dc", tr.columns)
+        if dc is None:
+            continue
+        unit = _includes_gravity(dc)
+        (with_g if unit else without_g).append((tr, unit, dc))
+    acc_notes: list[str] = []
+    named_acc_with_g = [x for x in with_g if x[0].kind == "acc"]
+    choice = (named_acc_with_g or with_g or [None])[0]
+    if choice is not None:
+        tr, unit, dc = choice
+        named_unit = unit_from_words(tr.unit_words, ACC_UNIT_WORDS)
+        if named_unit and named_unit != unit:
+            acc_notes.append(f"acc_unit {named_unit} from the column names, but the values look like {unit}: check")
+            unit = named_unit
+        if tr.kind != "acc":
+            acc_notes.append(f"acc_columns chosen by magnitude only (norm near g as {unit}){pooled}: check")
+        others = [x[0] for x in without_g if x[0].kind == "acc"]
+        if others:
+            acc_notes.append(f"acceleration without gravity in {', '.join(others[0].columns)} not used "
+                             "(the columns with gravity are preferred)")
+        for ev in members:
+            own = _includes_gravity(ev.dc.get(tr.columns, dc))
+            if n > 1 and own and own != unit:
+                ev.notes.append(f"this file alone would suggest acc_unit {own}; the {n} files with this header "
+                                f"say {unit}")
+    else:
+        lin = [x for x in without_g if x[0].kind == "acc"]
+        if lin:
+            tr, _, dc = lin[0]
+            unit = unit_from_words(tr.unit_words, ACC_UNIT_WORDS) or "m/s^2"
+            acc_notes.append(f"{', '.join(tr.columns)} hold acceleration without gravity (mean vector {dc:.3g}, "
+                             f"never near g): accepted as gravity-free at ingest; acc_unit {unit} is "
+                             f"{'from the names' if unit_from_words(tr.unit_words, ACC_UNIT_WORDS) else 'a guess'}: check")
+        else:
+            tr, unit = None, None
+            acc_notes.append("no three columns with a norm near gravity: fill acc_columns and acc_unit")
+
+    # gyro: the first triple named like a rate sensor
+    gyro_tr = next((g for g in first.triples if g.kind == "gyro" and (tr is None or g.columns != tr.columns)), None)
+    gyro_unit, gyro_note = None, None
+    if gyro_tr is not None:
+        gyro_unit = unit_from_words(gyro_tr.unit_words, GYRO_UNIT_WORDS)
+        if gyro_unit is None:
+            p99 = pool("p99", gyro_tr.columns, np.max)
+            if p99 is None:
+                gyro_tr = None
+            elif p99 > 20:
+                gyro_unit = "deg/s"
+                if p99 < 50:
+                    gyro_note = f"gyro_unit deg/s from magnitude (99th percentile {p99:.3g}){pooled}: check"
+            else:
+                gyro_unit = "rad/s"
+                if p99 > 10 or p99 < 1:
+                    gyro_note = (f"gyro_unit rad/s is a guess: the rates are small (99th percentile {p99:.3g}"
+                                 f"{pooled}; standing still?), deg/s is possible: check")
+
+    # time: the median step over the files decides the unit
+    time_col = first.time_col if all(ev.time_col == first.time_col for ev in members) else None
+    time_unit, time_note = None, None
+    if time_col is not None:
+        steps = [ev.time_step for ev in members if ev.time_step]
+        med = float(np.median(steps))
+        time_unit, time_note = _guess_time_unit(med, float(med).is_integer(), time_col)
+
+    for ev in members:
+        row = ev.row
+        if tr is not None:
+            row["acc_columns"] = ",".join(ref(c) for c in tr.columns)
+            row["acc_unit"] = unit
+        ev.notes.extend(acc_notes)
+        if gyro_tr is not None:
+            row["gyro_columns"] = ",".join(ref(c) for c in gyro_tr.columns)
+            row["gyro_unit"] = gyro_unit
+            if gyro_note:
+                ev.notes.append(gyro_note)
+        if time_col is not None:
+            row["time_column"] = ref(time_col)
+            row["time_unit"] = time_unit
+            if time_note:
+                ev.notes.append(time_note)
+            if time_unit == "samples" and "sample_rate_hz" not in row:
+                ev.notes.append("fill sample_rate_hz")
+        else:
+            if any(e.time_col for e in members):
+                ev.notes.append("the files with this header disagree on the time column: check time_column")
+            if "sample_rate_hz" not in row:
+                ev.notes.append("no time column found: fill sample_rate_hz")

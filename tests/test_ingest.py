@@ -120,7 +120,7 @@ def test_gaps_are_reported(tmp_path):
     ("empty", "is empty"),
     ("header_only", "no data rows"),
     ("missing_file", "does not exist"),
-    ("corrupt_gz", "reading failed|cannot be parsed"),
+    ("corrupt_gz", "not a readable gzip archive|reading failed|cannot be read"),
     ("wrong_delimiter", "not found|delimiter"),
     ("missing_column", "acc column 'az' not found"),
     ("index_out_of_range", "index 9 is out of range"),

@@ -141,6 +141,9 @@ class Preprocessed:
     norm_pattern: np.ndarray | None = None
     vertical_pattern: np.ndarray | None = None
     gaps_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: ingest found the acceleration without gravity (a "linear acceleration" export): the
+    #: norm is near 0, not g, at rest (set by :func:`pipeline.recording.process_recording`)
+    gravity_free: bool = False
 
     @property
     def n_pieces(self) -> int:

@@ -1,0 +1,117 @@
+"""What a raw file's column names say: sensor triples (name stem + axis), sensor kind, unit hints.
+
+Used by `init` (to draft columns without mixing sensors) and by ingest (to name the columns a
+user should choose instead). Pure string handling, no I/O.
+
+A triple is three columns whose names differ only in the axis token (``x/y/z``,
+``alpha/beta/gamma`` or ``1/2/3``): ``m_accG_x, m_accG_y, m_accG_z`` is one triple of stem
+``m_accG``; ``m_acc_x`` belongs to another (stem ``m_acc``) and is never mixed into it.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+_AXES = {"x": 0, "y": 1, "z": 2, "alpha": 0, "beta": 1, "gamma": 2, "1": 0, "2": 1, "3": 2}
+_UNIT_IN_NAME = re.compile(r"\s*[\(\[]([^)\]]*)[\)\]]\s*")
+_SPLIT = re.compile(r"[\s_\-.:]+")
+_GLUED = re.compile(r"^(?P<stem>.*[A-Za-z])(?P<axis>[XYZxyz123])$")
+
+GYRO_NAME = re.compile(r"gyr|gyro|rotrate|rot_?tate|rotation ?rate|rate|omega|angvel|angular|^w$|^g$|^rot", re.I)
+ACC_NAME = re.compile(r"acc|^a$|^l$|linear|^lin", re.I)
+OTHER_NAME = re.compile(r"mag|orient|euler|quat|angle|roll|pitch|yaw|^o$|lat|lon|gps|pos|vel|light|press|temp",
+                        re.I)
+LINEAR_NAME = re.compile(r"lin|user|without|no_?g|body", re.I)
+TIME_NAME = re.compile(r"time|^t$|^t[_\- (]|stamp|^ts|packet|counter|^sample|^index$", re.I)
+
+#: unit words in names -> manifest units
+ACC_UNIT_WORDS = {"g": "g", "mg": "mg", "m/s^2": "m/s^2", "m/s2": "m/s^2", "m/s²": "m/s^2", "ms2": "m/s^2",
+                  "ms-2": "m/s^2", "mps2": "m/s^2"}
+GYRO_UNIT_WORDS = {"dps": "deg/s", "deg/s": "deg/s", "deg": "deg/s", "°/s": "deg/s", "degs": "deg/s",
+                   "rad/s": "rad/s", "rad": "rad/s", "rads": "rad/s", "radps": "rad/s"}
+TIME_UNIT_WORDS = {"s": "s", "sec": "s", "secs": "s", "ms": "ms", "msec": "ms", "us": "us", "µs": "us",
+                   "usec": "us", "ns": "ns", "nsec": "ns"}
+
+
+@dataclass(frozen=True)
+class Triple:
+    """Three columns of one sensor: their names in axis order, the stem and the unit words."""
+
+    stem: str
+    columns: tuple[str, str, str]
+    kind: str  # "acc", "gyro", "other" or "unknown"
+    unit_words: tuple[str, ...]
+
+    @property
+    def linear_by_name(self) -> bool:
+        """The name says gravity is removed (linear / user acceleration)."""
+        return self.kind == "acc" and bool(LINEAR_NAME.search(self.stem))
+
+
+def split_name(name: str) -> tuple[str, str, tuple[str, ...]] | None:
+    """(stem, axis token, unit words) of a column name, or None when it names no axis.
+
+    ``m_accG_x`` -> (``m_accG``, ``x``, ()); ``acc_x_g`` -> (``acc``, ``x``, (``g``,));
+    ``Linear Acceleration y (m/s^2)`` -> (``Linear Acceleration``, ``y``, (``m/s^2``,));
+    ``ax`` -> (``a``, ``x``, ()); ``Gyr_Z`` -> (``Gyr``, ``z``, ()).
+    """
+    units = tuple(u.strip().lower() for u in _UNIT_IN_NAME.findall(name))
+    bare = _UNIT_IN_NAME.sub(" ", name).strip()
+    tokens = [t for t in _SPLIT.split(bare) if t]
+    if not tokens:
+        return None
+    for i in range(len(tokens) - 1, -1, -1):
+        tok = tokens[i].lower()
+        if tok in _AXES and (i > 0 or len(tokens) == 1) and not tok.isdigit():
+            stem = "_".join(tokens[:i])
+            return stem, tok, units + tuple(t.lower() for t in tokens[i + 1:])
+    last = tokens[-1]
+    m = _GLUED.match(last)
+    if m and len(last) <= 12:
+        stem = "_".join(tokens[:-1] + [m.group("stem")])
+        return stem, m.group("axis").lower(), units
+    return None
+
+
+def sensor_kind(stem: str) -> str:
+    """``acc``, ``gyro``, ``other`` (magnetometer, orientation, gravity, position …) or ``unknown``."""
+    if re.search(r"grav", stem, re.I) and not re.search(r"acc", stem, re.I):
+        return "other"
+    if OTHER_NAME.search(stem):
+        return "other"
+    if ACC_NAME.search(stem):
+        return "acc"
+    if GYRO_NAME.search(stem):
+        return "gyro"
+    return "unknown"
+
+
+def find_triples(columns: list[str]) -> list[Triple]:
+    """Every complete axis triple among ``columns``, in the order of their first column."""
+    groups: dict[str, dict[str, str]] = {}
+    units: dict[str, tuple[str, ...]] = {}
+    for c in columns:
+        parsed = split_name(str(c))
+        if parsed is None:
+            continue
+        stem, axis, words = parsed
+        groups.setdefault(stem, {})
+        key = str(_AXES[axis])
+        if key not in groups[stem]:
+            groups[stem][key] = c
+            units[stem] = units.get(stem, ()) + tuple(w for w in words if w not in units.get(stem, ()))
+    out = []
+    for stem, axes in groups.items():
+        if set(axes) == {"0", "1", "2"}:
+            out.append(Triple(stem, (axes["0"], axes["1"], axes["2"]), sensor_kind(stem), units[stem]))
+    order = {c: i for i, c in enumerate(columns)}
+    return sorted(out, key=lambda tr: order[tr.columns[0]])
+
+
+def unit_from_words(words: tuple[str, ...], table: dict[str, str]) -> str | None:
+    """The manifest unit named by one of a column's unit words, if any."""
+    for w in words:
+        w = w.strip().lower().replace(" ", "")
+        if w in table:
+            return table[w]
+    return None
