@@ -691,9 +691,10 @@ def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path
     if run > params.max_swap_intervals:
         i = int(starts[longest])  # t[i + 1] is the first sample behind
         before = float(np.max(t[: i + 1]))
-        step = before - float(t[i + 1])
         pos = np.diff(t)[np.diff(t) > 0]
-        tol = params.max_swap_intervals * float(np.median(pos)) if pos.size else 0.0
+        med = float(np.median(pos)) if pos.size else 0.0
+        step = before + med - float(t[i + 1])  # where the clock should have been, minus where it is
+        tol = params.max_swap_intervals * med
         row = int(rows[i + 1]) + 1
         reset = " (reset to its start)" if abs(t[i + 1] - t[0]) <= tol else ""
         raise DataError(f"{path.name}: clock stepped back {step:.3f} s at data row {row}{reset}, from {before:.3f} s "

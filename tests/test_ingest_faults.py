@@ -1,0 +1,317 @@
+"""Ingest faults of real files: time (wrapping counters, a clock stepping back or reset, swapped
+stamps), reader errors with DuckDB's own hint and advice per cause, gravity-free acceleration,
+flat lines, up-sampling, and segments/events against the recording's span (check = run)."""
+from __future__ import annotations
+
+import gzip
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from helpers import G0, recording_row, walk_signal, write_csv, write_manifest, write_walk
+from pipeline.checks import check_data_folder
+from pipeline.config import IngestParams
+from pipeline.errors import DataError
+from pipeline.ingest import ingest_recording, read_arrays
+from pipeline.manifest import RecordingSpec
+from pipeline.sniff import sniff_folder
+
+P = IngestParams()
+HEADER = ["t", "ax", "ay", "az", "gx", "gy", "gz"]
+
+
+def spec(path: str, **kw) -> RecordingSpec:
+    base = dict(recording_id="r", path=path, row=2, time_column="t", time_unit="s",
+                acc_columns=("ax", "ay", "az"), gyro_columns=("gx", "gy", "gz"))
+    base.update(kw)
+    return RecordingSpec(**base)
+
+
+def ingest(tmp_path, s, **kw):
+    out = tmp_path / "out" / "x.parquet"
+    info = ingest_recording(s, tmp_path, out, P, **kw)
+    return info, read_arrays(out)
+
+
+def rows_with_time(t, seed=0):
+    _, acc, gyro = walk_signal(len(t) / 100.0, 100.0, seed)
+    return np.column_stack([t, acc[: len(t)], gyro[: len(t)]])
+
+
+# --- time (item 6) ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bits, start", [(16, 65536 - 1500), (12, 4096 - 700), (32, 2**32 - 900)])
+def test_wrapping_counter_of_any_width_is_unwrapped(tmp_path, bits, start):
+    n = 3000
+    counter = (start + np.arange(n)) % 2**bits
+    write_csv(tmp_path / "c.csv", HEADER, rows_with_time(counter).tolist())
+    info, (t, _, _) = ingest(tmp_path, spec("c.csv", time_unit="samples", sample_rate_hz=100.0))
+    np.testing.assert_allclose(t, (start + np.arange(n)) / 100.0)  # in file order, not sorted halves
+    assert info.duration_s == pytest.approx((n - 1) / 100.0) and info.n_gaps == 0
+    assert any(f"{bits}-bit time counter" in w for w in info.warnings)
+
+
+def test_wrap_of_a_millisecond_clock_with_dropped_packets(tmp_path):
+    raw = 2**32 - 1000 + 10 * np.arange(600)
+    raw = np.delete(raw, [99, 100, 101])  # packets lost right at the wrap
+    write_csv(tmp_path / "m.csv", HEADER, rows_with_time(raw % 2**32).tolist())
+    info, (t, _, _) = ingest(tmp_path, spec("m.csv", time_unit="ms"))
+    np.testing.assert_allclose(t, raw * 1e-3)
+    assert info.duration_s == pytest.approx((raw[-1] - raw[0]) * 1e-3)
+
+
+def test_clock_stepping_back_fails_with_size_and_row(tmp_path):
+    t = np.r_[np.arange(0, 20, 0.01), np.arange(14.997, 30, 0.01)]  # steps back 5.003 s at data row 2001
+    write_csv(tmp_path / "b.csv", HEADER, rows_with_time(t).tolist())
+    with pytest.raises(DataError, match=r"clock stepped back 5\.003 s at data row 2001"):
+        ingest(tmp_path, spec("b.csv"))
+
+
+def test_clock_reset_to_zero_does_not_blame_time_unit(tmp_path):
+    t = np.r_[np.arange(0, 15, 0.01), np.arange(0, 15, 0.01)]
+    write_csv(tmp_path / "z.csv", HEADER, rows_with_time(t).tolist())
+    with pytest.raises(DataError) as err:
+        ingest(tmp_path, spec("z.csv"))
+    assert "reset to its start" in str(err.value) and "data row 1501" in str(err.value)
+    assert "time_unit" not in str(err.value)
+
+
+def test_a_few_swapped_stamps_are_sorted_with_a_warning(tmp_path):
+    rows = rows_with_time(np.arange(0, 20, 0.01))
+    rows[[500, 501]] = rows[[501, 500]]
+    rows[[900, 902]] = rows[[902, 900]]
+    write_csv(tmp_path / "s.csv", HEADER, rows.tolist())
+    info, (t, acc, _) = ingest(tmp_path, spec("s.csv"))
+    assert np.all(np.diff(t) > 0)
+    assert acc[500, 2] == pytest.approx(rows[501, 3])  # the sample moved with its stamp
+    assert any("sorted" in w and "out-of-order" in w for w in info.warnings)
+
+
+# --- reader errors (item 2) ---------------------------------------------------------------------
+
+def _walk_text(sep=",", dec="."):
+    t, acc, gyro = walk_signal(10.0, 50.0, 0)
+    lines = [sep.join(HEADER)]
+    for i in range(t.size):
+        lines.append(sep.join(f"{v:.5f}".replace(".", dec) for v in (t[i], *acc[i], *gyro[i])))
+    return "\n".join(lines) + "\n"
+
+
+def test_decimal_comma_says_to_set_decimal_and_then_reads(tmp_path):
+    (tmp_path / "d.csv").write_text(_walk_text(";", ","))
+    with pytest.raises(DataError, match=r'decimal comma.*set decimal = ","'):
+        ingest(tmp_path, spec("d.csv"))
+    info, (_, acc, _) = ingest(tmp_path, spec("d.csv", decimal=","))
+    assert info.n_samples == 500 and abs(np.median(np.linalg.norm(acc, axis=1)) - G0) < 1
+
+
+def test_decimal_comma_from_the_config(tmp_path):
+    (tmp_path / "d.csv").write_text(_walk_text(";", ","))
+    info = ingest_recording(spec("d.csv"), tmp_path, tmp_path / "o.parquet", IngestParams(decimal=","))
+    assert info.n_samples == 500
+
+
+def test_declared_utf8_on_a_latin1_file_keeps_duckdbs_words_and_advises(tmp_path):
+    (tmp_path / "l.csv").write_bytes(_walk_text().replace("ax", "ax_°", 1).encode("latin-1"))
+    with pytest.raises(DataError) as err:
+        ingest(tmp_path, spec("l.csv", encoding="utf-8", acc_columns=("ax_°", "ay", "az")))
+    msg = str(err.value)
+    assert "encoding = latin-1" in msg and "not utf-8 encoded" in msg.lower()  # DuckDB's second line kept
+    info, _ = ingest(tmp_path, spec("l.csv", acc_columns=("ax_°", "ay", "az")))  # undeclared: read as latin-1
+    assert any("latin-1" in w for w in info.warnings)
+
+
+def test_utf16_is_read(tmp_path):
+    (tmp_path / "u.csv").write_bytes(_walk_text("\t").encode("utf-16"))
+    info, _ = ingest(tmp_path, spec("u.csv"))
+    assert info.n_samples == 500
+
+
+@pytest.mark.parametrize("case, words", [
+    ("empty_gz", "archive holds no data"),
+    ("random_bytes", "does not look like a text table"),
+    ("skip_past_end", "skip_rows = 900 is past the end of the file (it has 501 lines)"),
+    ("loop", "symbolic link loop"),
+    ("dangling", "symbolic link to 'gone.csv', which does not exist"),
+    ("gyro_1e6", "no unit fits"),
+])
+def test_reader_and_unit_errors_name_the_cause(tmp_path, case, words):
+    s = spec("x.csv")
+    path = tmp_path / "x.csv"
+    if case == "empty_gz":
+        with gzip.open(tmp_path / "x.csv.gz", "wb"):
+            pass
+        s = spec("x.csv.gz")
+    elif case == "random_bytes":
+        path.write_bytes(np.random.default_rng(0).integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    elif case == "skip_past_end":
+        path.write_text(_walk_text())
+        s = spec("x.csv", skip_rows=900)
+    elif case == "loop":
+        os.symlink("y.csv", tmp_path / "x.csv")
+        os.symlink("x.csv", tmp_path / "y.csv")
+    elif case == "dangling":
+        os.symlink("gone.csv", path)
+    elif case == "gyro_1e6":
+        t, acc, gyro = walk_signal(10.0, 50.0, 0)
+        gyro = gyro * 1e6 + 5e5
+        write_csv(path, HEADER, np.column_stack([t, acc, gyro]).tolist())
+    with pytest.raises(DataError, match=None) as err:
+        ingest(tmp_path, s)
+    assert words in str(err.value), str(err.value)
+    assert "Traceback" not in str(err.value) and "LINE 1" not in str(err.value)
+
+
+# --- gravity (item 4), flat lines and rates (item 5) -----------------------------------------
+
+def _gravity_free(t, acc):
+    return acc - np.array([0.0, 0.0, G0])
+
+
+def test_gravity_free_with_gravity_columns_in_the_file_names_them(tmp_path):
+    t, acc, gyro = walk_signal(10.0, 50.0, 0)
+    df = pd.DataFrame({"t": t, "lin_x": acc[:, 0], "lin_y": acc[:, 1], "lin_z": acc[:, 2] - G0,
+                       "accG_x": acc[:, 0], "accG_y": acc[:, 1], "accG_z": acc[:, 2]})
+    df.to_csv(tmp_path / "g.csv", index=False)
+    s = spec("g.csv", acc_columns=("lin_x", "lin_y", "lin_z"), gyro_columns=())
+    with pytest.raises(DataError, match=r"without gravity.*accG_x, accG_y, accG_z.*set acc_columns = accG_x,accG_y,accG_z"):
+        ingest(tmp_path, s)
+
+
+@pytest.mark.parametrize("standing", [False, True])
+def test_gravity_free_alone_is_accepted_and_flagged(tmp_path, standing):
+    t, acc, _ = walk_signal(10.0, 50.0, 0)
+    if standing:
+        acc = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, G0)])
+        acc += np.random.default_rng(1).normal(0, 0.02, acc.shape)
+    df = pd.DataFrame({"t": t, "x": acc[:, 0], "y": acc[:, 1], "z": acc[:, 2] - G0})
+    df.to_csv(tmp_path / "l.csv", index=False)
+    info, _ = ingest(tmp_path, spec("l.csv", acc_columns=("x", "y", "z"), gyro_columns=()))
+    assert info.gravity_free
+    assert any("without gravity" in w for w in info.warnings)
+
+
+def test_standing_file_in_g_wrongly_declared_gets_the_right_advice(tmp_path):
+    t = np.arange(0, 10, 0.02)
+    acc = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.ones_like(t)])
+    acc += np.random.default_rng(0).normal(0, 0.002, acc.shape)
+    write_csv(tmp_path / "s.csv", ["t", "ax", "ay", "az"], np.column_stack([t, acc]).tolist())
+    info, _ = ingest(tmp_path, spec("s.csv", gyro_columns=(), acc_unit="g"))  # already g: accepted
+    assert not info.gravity_free
+    with pytest.raises(DataError, match="set acc_unit = g"):
+        ingest(tmp_path, spec("s.csv", gyro_columns=(), acc_unit="m/s^2"))
+    with pytest.raises(DataError) as err:
+        ingest(tmp_path, spec("s.csv", gyro_columns=(), acc_unit="mg"))
+    assert "look like g" in str(err.value)
+
+
+def test_flatline_is_flagged_and_its_windows_lose_their_label(tmp_path):
+    from pipeline.config import load_config
+    from pipeline.recording import process_recording
+
+    t, acc, gyro = walk_signal(30.0, 50.0, 0)
+    acc[500:1000] = [0.0, 0.0, 9.81]  # 10 s of a stuck sensor
+    write_csv(tmp_path / "f.csv", HEADER, np.column_stack([t, acc, gyro]).tolist())
+    info, (t2, acc2, gyro2) = ingest(tmp_path, spec("f.csv"))
+    assert info.flat_intervals_s and info.flat_intervals_s[0][1] - info.flat_intervals_s[0][0] >= 9.9
+    assert any("flat line" in w for w in info.warnings)
+    s = spec("f.csv", activity="walking")
+    tables, _ = process_recording(t2, acc2, gyro2, info.fs_hz, s, load_config(None), ingest=info)
+    wf = tables["window_features"]
+    inside = (wf["window_start_s"] < 20.0) & (wf["window_end_s"] > 10.0)
+    assert wf.loc[inside, "label"].isna().all() and (wf.loc[~inside, "label"] == "walking").any()
+
+
+def test_input_slower_than_the_processing_rate_is_warned(tmp_path):
+    t, acc, gyro = walk_signal(20.0, 10.0, 0)
+    write_csv(tmp_path / "r.csv", HEADER, np.column_stack([t, acc, gyro]).tolist())
+    info, _ = ingest(tmp_path, spec("r.csv"), processing_rate_hz=25.0)
+    assert any("10.0 Hz is below the processing rate 25 Hz" in w for w in info.warnings)
+    info, _ = ingest(tmp_path, spec("r.csv"))
+    assert not any("processing rate" in w for w in info.warnings)
+
+
+# --- event-style logs (item 1) ------------------------------------------------------------------
+
+def test_event_style_rows_shorter_than_the_header_are_read(tmp_path):
+    t, acc, gyro = walk_signal(10.0, 50.0, 0)
+    lines = ["time;ax;ay;az;gx;gy;gz;steps;distance"]
+    for i in range(t.size):
+        lines.append(";".join([f"{1000 * t[i]:.0f}"] + [f"{v:.4f}" for v in acc[i]]))  # 4 of 9 fields
+        lines.append(";".join([f"{1000 * t[i] + 5:.0f}", "", "", ""] + [f"{v:.4f}" for v in gyro[i]]))  # 7
+    (tmp_path / "e.csv").write_text("\n".join(lines) + "\n")
+    info, (t2, acc2, gyro2) = ingest(tmp_path, spec("e.csv", time_column="time", time_unit="ms"))
+    assert info.n_samples == t.size
+    np.testing.assert_allclose(acc2, acc, atol=1e-4)
+    np.testing.assert_allclose(gyro2[1:-1], gyro[1:-1], atol=0.02)  # interpolated 5 ms later
+    assert any("padded with empty cells" in w for w in info.warnings)
+    assert any("interpolated onto the accelerometer" in w for w in info.warnings)
+
+
+# --- init never raises (item 3) ---------------------------------------------------------------
+
+def test_init_notes_unreadable_files_and_drafts_the_others(tmp_path):
+    write_walk(tmp_path / "good.csv")
+    (tmp_path / "binary.csv").write_bytes(bytes(range(256)) * 20)
+    with gzip.open(tmp_path / "empty.csv.gz", "wb"):
+        pass
+    (tmp_path / "header_only.csv").write_text("t_s,ax,ay,az\n")
+    os.symlink("loop_b.csv", tmp_path / "loop_a.csv")
+    os.symlink("loop_a.csv", tmp_path / "loop_b.csv")
+    rows = {r["recording_id"]: r for r in sniff_folder(tmp_path)}
+    assert rows["good"]["acc_columns"] == "ax,ay,az" and rows["good"]["gyro_columns"] == "gx,gy,gz"
+    for rid in ("binary", "empty", "header_only", "loop_a", "loop_b"):
+        assert rows[rid]["notes"].startswith("could not be"), rows[rid]
+    assert "symbolic link loop" in rows["loop_a"]["notes"]
+
+
+def test_init_never_mixes_sensors_and_pools_units_over_files(tmp_path):
+    t, acc, gyro = walk_signal(10.0, 50.0, 0)
+    lin = acc - [0, 0, G0]
+    for i, (name, scale) in enumerate([("walk", 1.0), ("stand", 0.0)]):
+        a = np.where(scale, acc.T, np.array([[0], [0], [G0]]) + 0 * acc.T).T
+        g = np.degrees(gyro) * 40 * scale  # a walk turns fast; the standing file barely moves
+        df = pd.DataFrame({"time": t * 1000, "m_acc_x": lin[:, 0] * scale, "m_acc_y": lin[:, 1] * scale,
+                           "m_acc_z": lin[:, 2] * scale, "m_accG_x": a[:, 0], "m_accG_y": a[:, 1],
+                           "m_accG_z": a[:, 2], "m_rotTate_alpha": g[:, 0], "m_rotTate_beta": g[:, 1],
+                           "m_rotTate_gamma": g[:, 2] + 0.01 * i})
+        df.to_csv(tmp_path / f"{name}.csv", sep=";", index=False)
+    rows = {r["recording_id"]: r for r in sniff_folder(tmp_path)}
+    for rid in ("walk", "stand"):
+        assert rows[rid]["acc_columns"] == "m_accG_x,m_accG_y,m_accG_z"
+        assert rows[rid]["gyro_columns"] == "m_rotTate_alpha,m_rotTate_beta,m_rotTate_gamma"
+        assert rows[rid]["gyro_unit"] == "deg/s"  # the standing file alone cannot tell
+        assert rows[rid]["time_unit"] == "ms"
+
+
+# --- segments and events against the span (item 7) ----------------------------------------------
+
+def test_segments_and_events_are_checked_against_the_span_the_same_in_check_and_run(tmp_path):
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    write_walk(tmp_path / "a.csv", duration_s=32.0)
+    write_walk(tmp_path / "b.csv", duration_s=32.0, seed=1)
+    write_manifest(tmp_path, [recording_row("a", "a.csv"), recording_row("b", "b.csv")])
+    (tmp_path / "segments.csv").write_text("recording_id,segment_id,start_s,end_s,label\n"
+                                           "a,w,1000,1030,walking\nb,w,5,40,walking\n")
+    (tmp_path / "events.csv").write_text("recording_id,t_s,kind\nb,6.0,step\nb,90.0,step\nzz,1.0,step\n")
+    lines, n_errors = check_data_folder(tmp_path)
+    text = "\n".join(lines)
+    assert n_errors == 1 and "FAILED a:" in text and "lies outside the recording" in text
+    assert "ok     b:" in text and "runs past the recording" in text and "1 of 2 events" in text
+    assert "warning: events.csv, row 4" in text and "row ignored" in text
+    result = CliRunner().invoke(app, ["run", str(tmp_path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert result.exit_code == 1
+    import duckdb
+
+    with duckdb.connect(str(tmp_path / "out" / "results.duckdb"), read_only=True) as con:
+        got = dict(con.execute("select recording_id, status from recordings").fetchall())
+        err = con.execute("select error from recordings where recording_id = 'a'").fetchone()[0]
+        warn = con.execute("select warnings from recordings where recording_id = 'b'").fetchone()[0]
+    assert got == {"a": "failed", "b": "ok"}
+    assert "lies outside the recording" in err and "runs past the recording" in warn
+    assert "events.csv, row 4" in result.output
