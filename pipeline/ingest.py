@@ -12,7 +12,6 @@ guessing are rewritten with a warning that says what was done; the others raise
 """
 from __future__ import annotations
 
-import errno
 import gzip
 import math
 import os
@@ -163,7 +162,7 @@ def probe_text(path: Path) -> TextProbe:
             example = next(ln for ln in data[-100:] if any(_NUM_COMMA.match(f.strip()) for f in ln.split(delim)))
     if delim is not None and counts:
         header_fields = max(ln.count(delim) for ln in lines[:50] if ln.strip()) if lines else 0
-        short = [ln for ln, c in zip(data[-100:], counts) if c < header_fields]
+        short = [ln for ln, c in zip(data[-100:], counts, strict=False) if c < header_fields]
         ragged = delim != " " and len(set(counts)) > 1 and len(short) > 0 and not any('"' in ln for ln in data)
         if ragged:
             example = short[0]
@@ -510,7 +509,7 @@ def _flat_intervals(t: np.ndarray, acc: np.ndarray, min_s: float) -> list[tuple[
         same = np.r_[False, np.diff(acc[:, j]) == 0]
         # runs of consecutive equal samples
         edges = np.flatnonzero(np.diff(np.r_[0, same.astype(np.int8), 0]))
-        for a, b in zip(edges[::2], edges[1::2]):
+        for a, b in zip(edges[::2], edges[1::2], strict=False):
             start, end = float(t[a - 1]), float(t[b - 1])
             if end - start >= min_s:
                 out.append((start, end, name))
@@ -669,7 +668,12 @@ def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path
     """
     unwrapped = False
     if spec.time_column:
-        unit_s = 1.0 / float(spec.sample_rate_hz) if spec.time_unit == "samples" else TIME_UNITS[spec.time_unit]
+        if spec.time_unit == "samples":
+            assert spec.sample_rate_hz is not None  # the manifest requires it for a counter
+            unit_s = 1.0 / float(spec.sample_rate_hz)
+        else:
+            assert spec.time_unit is not None
+            unit_s = float(TIME_UNITS[spec.time_unit] or 1.0)
         t2 = _unwrap_counter(t, unit_s, warnings)
         unwrapped, t = t2 is not t, t2
     # a sample is "behind" when it is earlier than a sample before it
@@ -711,7 +715,7 @@ def _write_samples(out_path: Path, t: np.ndarray, acc: np.ndarray, gyro: np.ndar
 
     g = gyro if gyro is not None else np.full_like(acc, np.nan)
     arrays = [t, acc[:, 0], acc[:, 1], acc[:, 2], g[:, 0], g[:, 1], g[:, 2]]
-    table = pa.table({c: pa.array(np.ascontiguousarray(a, dtype=float)) for c, a in zip(SAMPLE_COLUMNS, arrays)})
+    table = pa.table({c: pa.array(np.ascontiguousarray(a, dtype=float)) for c, a in zip(SAMPLE_COLUMNS, arrays, strict=False)})
     tmp = out_path.with_name(out_path.name + ".w")
     pq.write_table(table, tmp)
     os.replace(tmp, out_path)

@@ -489,7 +489,7 @@ def read_manifest(data_dir: Path) -> Manifest:
         raise ManifestError(f"{RECORDINGS}: has a header but no recordings")
 
     parsed: list[tuple[dict, list[Problem]]] = []
-    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records")):
+    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
         parsed.append(_parse_recording_row(data_dir, row_no, row))
 
     counts: dict[str, list[int]] = {}
@@ -530,7 +530,7 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
     df = _read_table(path, ("recording_id", "start_s", "end_s"))
     name = path.name  # the file actually read: .csv or .xlsx
     seen: set[tuple[str, str]] = set()
-    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records")):
+    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
         rid = _text(row.get("recording_id"))
         if rid is None or rid not in ids:
             problems.append(Problem(name, row_no, "recording_id",
@@ -568,7 +568,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
         return out, problems
     df = _read_table(path, ("recording_id", "t_s"))
     name = path.name  # the file actually read: .csv or .xlsx
-    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records")):
+    for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
         rid = _text(row.get("recording_id"))
         if rid is None or rid not in ids:
             problems.append(Problem(name, row_no, "recording_id",

@@ -24,8 +24,8 @@ import pandas as pd
 
 from pipeline import code_version
 from pipeline import db as dbm
-from pipeline.config import Config, load_config
 from pipeline.checks import check_span
+from pipeline.config import Config, load_config
 from pipeline.errors import ConfigError, PdrError
 from pipeline.ingest import connect as ingest_connect
 from pipeline.ingest import ingest_recording, read_arrays

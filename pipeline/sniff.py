@@ -24,8 +24,7 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-from pipeline.columns import (ACC_UNIT_WORDS, GYRO_UNIT_WORDS, TIME_NAME, TIME_UNIT_WORDS, Triple,
-                              find_triples, unit_from_words)
+from pipeline.columns import ACC_UNIT_WORDS, GYRO_UNIT_WORDS, TIME_NAME, TIME_UNIT_WORDS, Triple, find_triples, unit_from_words
 from pipeline.config import IngestParams
 from pipeline.errors import PdrError
 from pipeline.ingest import _includes_gravity, _lit, duckdb_message, probe_text, reading_options
@@ -144,6 +143,8 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
                 sniff_opts = "".join(f", {k} = {v}" for k, v in opts.items())
                 sniffed = con.execute(f"select Delimiter, HasHeader, SkipRows from sniff_csv({_lit(str(path))}"
                                       f"{sniff_opts})").fetchone()
+            if sniffed is None:
+                raise PdrError("DuckDB found no CSV dialect")
             delim, header, skip = sniffed
             row["delimiter"] = _DELIM_WORDS.get(delim, delim)
             row["has_header"] = "yes" if header else "no"
@@ -248,17 +249,21 @@ def _decide_group(members: list[FileEvidence]) -> None:
         return float(how(vals)) if vals else None
 
     # acceleration: whole triples; prefer the one that includes gravity (in some unit)
-    acc_cands = [tr for tr in first.triples if tr.kind in ("acc", "unknown")]
-    with_g, without_g = [], []
-    for tr in acc_cands:
-        dc = pool("dc", tr.columns)
-        if dc is None:
+    acc_cands = [c for c in first.triples if c.kind in ("acc", "unknown")]
+    with_g: list[tuple[Triple, str | None, float]] = []
+    without_g: list[tuple[Triple, str | None, float]] = []
+    for cand in acc_cands:
+        cand_dc = pool("dc", cand.columns)
+        if cand_dc is None:
             continue
-        unit = _includes_gravity(dc)
-        (with_g if unit else without_g).append((tr, unit, dc))
+        cand_unit = _includes_gravity(cand_dc)
+        (with_g if cand_unit else without_g).append((cand, cand_unit, cand_dc))
     acc_notes: list[str] = []
     named_acc_with_g = [x for x in with_g if x[0].kind == "acc"]
-    choice = (named_acc_with_g or with_g or [None])[0]
+    ranked = named_acc_with_g or with_g
+    choice = ranked[0] if ranked else None
+    tr: Triple | None = None
+    unit: str | None = None
     if choice is not None:
         tr, unit, dc = choice
         named_unit = unit_from_words(tr.unit_words, ACC_UNIT_WORDS)
@@ -285,7 +290,6 @@ def _decide_group(members: list[FileEvidence]) -> None:
                              f"never near g): accepted as gravity-free at ingest; acc_unit {unit} is "
                              f"{'from the names' if unit_from_words(tr.unit_words, ACC_UNIT_WORDS) else 'a guess'}: check")
         else:
-            tr, unit = None, None
             acc_notes.append("no three columns with a norm near gravity: fill acc_columns and acc_unit")
 
     # gyro: the first triple named like a rate sensor

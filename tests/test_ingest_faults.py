@@ -9,8 +9,8 @@ import os
 import numpy as np
 import pandas as pd
 import pytest
-
 from helpers import G0, recording_row, walk_signal, write_csv, write_manifest, write_walk
+
 from pipeline.checks import check_data_folder
 from pipeline.config import IngestParams
 from pipeline.errors import DataError
