@@ -67,6 +67,13 @@ def _flag(row, name: str) -> bool:
         return False
 
 
+def _col_flag(rows: pd.DataFrame, col: str, i: int) -> bool:
+    """Row i of a boolean column, False when the column is absent or null."""
+    if col not in rows.columns:
+        return False
+    return bool(pd.Series(rows[col]).fillna(False).astype(bool).iloc[i])
+
+
 # ------------------------------------------------------------------ Kalibr
 def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0") -> str:
     """Kalibr-style ``imu.yaml`` text from one recording's ``noise_parameters`` rows.
@@ -75,12 +82,14 @@ def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0")
     accelerometer_noise_density [m/s^2/sqrt(Hz)] and gyroscope_noise_density [rad/s/sqrt(Hz)] are
     the white-noise densities N; accelerometer_random_walk [m/s^3/sqrt(Hz)] and
     gyroscope_random_walk [rad/s^2/sqrt(Hz)] are the rate-random-walk coefficients K (a comment
-    marks them when only an upper bound could be read). A sensor without rows gets ``.nan``.
+    marks them when only an upper bound could be read, and a noise density that is an upper bound or
+    extrapolated to tau = 1 s). A sensor without rows gets ``.nan``.
 
     Parameters
     ----------
     noise_rows : DataFrame
-        Columns sensor, axis, white_noise, rate_random_walk (SI), optionally rate_random_walk_bound.
+        Columns sensor, axis, white_noise, rate_random_walk (SI), optionally white_noise_bound,
+        white_noise_extrapolated, rate_random_walk_bound.
     fs_hz : float
         Sample rate [Hz] (update_rate).
     rostopic : str
@@ -98,7 +107,7 @@ def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0")
     lines = [
         "# Kalibr IMU noise model (continuous time), from the pdr-batch Allan deviation analysis.",
         "# Largest of the three axes. Kalibr's authors advise inflating these values for real use",
-        "# (vibration, temperature); random walks read as upper bounds are marked.",
+        "# (vibration, temperature); values read as upper bounds or extrapolated are marked.",
     ]
 
     def value(sensor: str, col: str) -> tuple[str, str]:
@@ -109,9 +118,10 @@ def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0")
             return ".nan", "  # not measured"
         i = int(np.flatnonzero(finite)[np.argmax(vals[finite])])
         note = ""
-        bound_col = col + "_bound"
-        if bound_col in rows.columns and bool(pd.Series(rows[bound_col]).fillna(False).astype(bool).iloc[i]):
+        if _col_flag(rows, col + "_bound", i):
             note = "  # upper bound: the slope it is read from is not in the record"
+        elif _col_flag(rows, col + "_extrapolated", i):
+            note = "  # extrapolated: the -1/2 slope is seen only away from tau = 1 s"
         return f"{float(vals[i]):.6e}", note
 
     for key, sensor, col, unit in (
@@ -206,18 +216,27 @@ def _terms_table(noise: pd.DataFrame) -> str:
         sensor = str(r["sensor"])
         unit = _SI_UNIT.get(sensor, "")
         bound_k = " (≤)" if _flag(r, "rate_random_walk_bound") else ""
-        bound_n = " (≤)" if _flag(r, "white_noise_bound") else ""
+        bound_n = " (≤)" if _flag(r, "white_noise_bound") else (" (extrap.)" if _flag(r, "white_noise_extrapolated")
+                                                                  else "")
+        bound_b = " (≤)" if _flag(r, "bias_instability_bound") else ""
         rows.append({
             "sensor": sensor, "axis": r["axis"],
             f"N [{unit}/√Hz]": fmt(_num(r, "white_noise")) + bound_n, "N CI": _ci(r, "white_noise"),
             "N datasheet": _datasheet(r, "white_noise"),
-            f"B [{unit}]": fmt(_num(r, "bias_instability")), "B CI": _ci(r, "bias_instability"),
+            f"B [{unit}]": fmt(_num(r, "bias_instability")) + bound_b, "B CI": _ci(r, "bias_instability"),
             "B datasheet": _datasheet(r, "bias_instability"), "τ_min [s]": fmt(_num(r, "tau_bias_instability_s")),
             f"K [{unit}/√s]": fmt(_num(r, "rate_random_walk")) + bound_k, "K CI": _ci(r, "rate_random_walk"),
             "K datasheet": _datasheet(r, "rate_random_walk"),
-            "grade": r.get("grade", ""),
+            "grade": str(r.get("grade", "")) + _basis_mark(r),
         })
     return md_table(pd.DataFrame(rows))
+
+
+def _basis_mark(r) -> str:
+    """" (at least)" / " (extrap.)" beside a grade that rests on a bound or an extrapolation."""
+    basis = str(r.get("grade_basis", "") or "")
+    marks = (["at least"] if "bound" in basis else []) + (["extrap."] if "extrapolation" in basis else [])
+    return f" ({', '.join(marks)})" if marks else ""
 
 
 def _fit_table(noise: pd.DataFrame) -> str:
@@ -311,7 +330,10 @@ def render(con, out_dir: Path) -> str:
         "white noise N as a density (the −½ line at τ = 1 s), bias instability B = flat-region minimum / 0.664, "
         "rate random walk K (the +½ line at τ = 3 s); datasheet units: ARW °/√h and VRW m/s/√h, °/h and mg, "
         "°/h/√h and m/s/h/√h. (≤) marks a value that is only an upper bound because the curve does not show "
-        "the slope it is read from. Gyros are graded by bias instability and ARW against Table 1; Table 1 "
+        "the slope or floor it is read from (a bias instability is a bound when white noise alone explains the "
+        "minimum, or the curve still falls at the longest τ); (extrap.) marks a white noise read from a −½ slope "
+        "that does not include τ = 1 s. A grade computed from a bound is marked (at least): the sensor is this "
+        "grade or better. Gyros are graded by bias instability and ARW against Table 1; Table 1 "
         "gives no accelerometer noise terms, so accelerometers are graded by their bias instability against "
         "the table's pre-calibration bias (a necessary condition only).",
         "",

@@ -1,12 +1,13 @@
 """Allan deviation curves with EDF-based confidence intervals (chapter eq. 1; NIST SP1065 eq. 7)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from pipeline.signal.allan.edf import _G_TABLE2, chi2_interval, edf_greenhall
+from pipeline.errors import DataError
+from pipeline.signal.allan.edf import _G_TABLE2, chi2_interval, edf_greenhall_array
 from pipeline.signal.allan.kernel import (
     _CHUNK,
     _avar_sum_nonoverlapping,
@@ -15,7 +16,11 @@ from pipeline.signal.allan.kernel import (
     centered_cumsum,
     tau_factors,
 )
-from pipeline.signal.allan.noise_id import _NOISE_ID_MAX_POINTS, noise_id_lag1
+from pipeline.signal.allan.noise_id import (
+    _NOISE_ID_MAX_POINTS,
+    lag1_estimate,
+    noise_types,
+)
 from pipeline.signal.allan.params import ONE_SIGMA, _check_confidence
 
 
@@ -24,7 +29,8 @@ class AllanCurve:
     """An Allan deviation curve with its uncertainty (all arrays of one length).
 
     taus [s], adev / adev_lo / adev_hi [unit of the data], n [terms], edf [-], alpha [-]
-    (power-law noise type used for the EDF), overlapping, n_samples, rate [Hz].
+    (power-law noise type used for the EDF), overlapping, n_samples, rate [Hz], confidence,
+    alpha_source (how each alpha was found, see `allan_curve`).
     """
 
     taus: np.ndarray
@@ -38,6 +44,7 @@ class AllanCurve:
     n_samples: int
     rate: float
     confidence: float
+    alpha_source: np.ndarray = field(default_factory=lambda: np.array([], dtype=str))
 
 
 def allan_curve(
@@ -53,9 +60,11 @@ def allan_curve(
     """Allan deviation with EDF-based confidence intervals; see `adev` for the parameters.
 
     ``noise_alpha`` forces one power-law noise type for every tau (default: identified per tau
-    by the lag-1 autocorrelation of the first at most 2^17 cluster averages; where fewer than
-    ``noise_id_min_points`` clusters exist, from the local slope of the curve, or without a curve
-    the type identified at the longest averaging time that has enough clusters).
+    by the lag-1 autocorrelation of the first at most 2^17 cluster averages, a change of type
+    between neighbouring taus only on evidence beyond the estimate's scatter; where fewer than
+    ``noise_id_min_points`` clusters exist, the last identified type is carried, or a redder one
+    when the slope over the span from the last identified tau demands it: `noise_id.noise_types`).
+    ``alpha_source`` says which, per tau.
 
     Returns
     -------
@@ -88,41 +97,38 @@ def allan_curve(
             acc, k = _avar_sum_nonoverlapping(s, int(m))
             nterm[i] = k
             avar[i] = acc / (2.0 * k * float(m) ** 2) if k > 0 else 0.0  # eq. 1
+    if not np.all(np.isfinite(avar)):
+        raise DataError("the squared differences of the samples overflow float64 (differences above ~1e154): "
+                        "rescale the data, e.g. check its unit, before the Allan analysis")
     keep = nterm >= max(int(min_terms), 1)
     ms, avar, nterm = ms[keep], avar[keep], nterm[keep]
     dev = np.sqrt(avar)
-    # noise type per tau: lag-1 ACF of the cluster averages where enough clusters, else slope
-    alpha = np.full(ms.size, 0, dtype=np.int64)
-    identified = np.zeros(ms.size, dtype=bool)
+    # noise type per tau: lag-1 estimate of the cluster averages where enough clusters, kept
+    # stable across taus, carried (or read from the span slope) where too few (noise_id.noise_types)
+    def edf_for(a: np.ndarray) -> np.ndarray:
+        return edf_greenhall_array(a, ms, n, overlapping)
+
     if noise_alpha is not None:
-        alpha[:] = int(noise_alpha)
-        identified[:] = True
+        alpha = np.full(ms.size, int(noise_alpha), dtype=np.int64)
+        source = np.full(ms.size, "given", dtype=object)
     else:
+        est = np.full(ms.size, np.nan)
+        se = np.full(ms.size, np.nan)
         for i, m in enumerate(ms):
             k = n // int(m)
             if k >= noise_id_min_points:
                 k = min(k, _NOISE_ID_MAX_POINTS)  # the first 2^17 clusters identify the type well enough
-                means = np.diff(s[: k * int(m) + 1 : int(m)]) / float(m) + mean
-                alpha[i] = noise_id_lag1(means)
-                identified[i] = True
-        if not identified.all():
-            slope = local_slopes(ms / rate, dev)
-            m_last = n // noise_id_min_points  # the longest averaging factor that can be identified
-            fallback: int | None = None
-            for i in map(int, np.flatnonzero(~identified)):
-                if np.isfinite(slope[i]):
-                    alpha[i] = int(np.clip(np.round(-2.0 * slope[i] - 1.0), -2, 1))
-                    continue
-                if fallback is None:  # no curve to take a slope from: the type at the longest tau possible
-                    k = min(noise_id_min_points, n // max(m_last, 1))
-                    fallback = (noise_id_lag1(np.diff(s[: k * m_last + 1 : m_last]) / float(m_last))
-                                if m_last >= 1 and k >= 8 else 0)
-                alpha[i] = fallback
-    edf = np.array([edf_greenhall(int(a), int(m), n, overlapping) for a, m in zip(alpha, ms, strict=True)])
+                est[i], se[i] = lag1_estimate(np.diff(s[: k * int(m) + 1 : int(m)]) / float(m))
+        fallback = 0
+        if not np.isfinite(est).any() and n >= 8:  # a record shorter than noise_id_min_points samples
+            fallback = int(min(1, max(-2, round(lag1_estimate(np.diff(s))[0]))))
+        alpha, source = noise_types(est, se, ms / rate, dev, edf_for, fallback)
+    edf = edf_for(alpha)
     lo, hi = chi2_interval(dev, edf, confidence)
     return AllanCurve(
         taus=ms / rate, adev=dev, adev_lo=lo, adev_hi=hi, n=nterm, edf=edf, alpha=alpha,
         overlapping=bool(overlapping), n_samples=n, rate=rate, confidence=float(confidence),
+        alpha_source=np.asarray(source, dtype=str),
     )
 
 

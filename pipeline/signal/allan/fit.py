@@ -40,7 +40,8 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
         ``Q`` [u*s], ``N`` [u/sqrt(Hz)], ``B`` [u], ``K`` [u/sqrt(s)], ``R`` [u/s], their
         ``*_lo``/``*_hi`` bounds (normal approximation on the squared coefficient, clipped at 0),
         ``gm_sigma`` [u], ``gm_tau_s`` [s], residuals ``rel_residuals`` (adev_model/adev - 1, every
-        point), ``rel_rms`` and ``max_rel`` over the points with edf >= 10, ``chi2_per_dof``.
+        point), ``rel_rms`` and ``max_rel`` over the points with edf >= 10, ``chi2_per_dof`` and its
+        ``dof``.
         Points of the octave grid are correlated, so the bounds are optimistic.
     """
     ok = np.isfinite(curve.edf) & (curve.adev > 0)
@@ -92,7 +93,7 @@ def fit_noise_model(curve: AllanCurve, fit_gauss_markov: bool = False, confidenc
     rs = rel[sure] if np.any(sure) else rel
     out: dict = {"rel_residuals": rel, "rel_rms": float(np.sqrt(np.mean(rs**2))) if rs.size else float("nan"),
                  "max_rel": float(np.max(np.abs(rs))) if rs.size else float("nan"),
-                 "chi2_per_dof": float(rnorm**2 / dof)}
+                 "chi2_per_dof": float(rnorm**2 / dof), "dof": int(dof)}
     z = float(scipy.stats.norm.ppf(0.5 + confidence / 2.0))
     active = np.flatnonzero(coef > 0)
     cov = np.full((coef.size, coef.size), np.nan)

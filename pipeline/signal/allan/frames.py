@@ -11,7 +11,7 @@ from pipeline.signal.allan.curve import allan_curve
 from pipeline.signal.allan.fit import model_adev
 from pipeline.signal.allan.grade import datasheet_units, grade_sensor
 from pipeline.signal.allan.params import AllanParams
-from pipeline.signal.allan.terms import noise_terms
+from pipeline.signal.allan.terms import NoiseTerms, noise_terms
 
 ALLAN_COLUMNS = ["sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters", "edf", "noise_alpha",
                  "fit_adev"]
@@ -42,7 +42,8 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
         rate_random_walk [rad/s/sqrt(s) | m/s^2/sqrt(s)], grade, warnings ("; "-joined), and
         ``*_lo``/``*_hi``/``*_bound`` columns, datasheet-unit values (``*_datasheet``,
         ``*_unit``), ``fit_*`` model values, ``tau_bias_instability_s`` [s], ``record_length_s``,
-        ``required_record_length_s`` [s], ``grade_reason``.
+        ``required_record_length_s`` [s], ``grade_reason``, ``grade_basis`` (`grade_basis`),
+        ``white_noise_extrapolated``.
     """
     if not (isinstance(fs_hz, (int, float, np.floating, np.integer)) and np.isfinite(fs_hz) and fs_hz > 0):
         raise ValueError(f"fs_hz must be a positive sample rate in Hz, got {fs_hz!r}")
@@ -89,7 +90,10 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
             grade, reason = grade_sensor(sensor, nt.bias_instability, nt.white_noise)
             g_lo, _ = grade_sensor(sensor, nt.bias_instability_lo, nt.white_noise_lo)
             g_hi, _ = grade_sensor(sensor, nt.bias_instability_hi, nt.white_noise_hi)
-            if g_lo != g_hi:
+            basis = grade_basis(sensor, nt)
+            if basis != "measured":
+                reason += "; " + basis_note(sensor, nt)
+            elif g_lo != g_hi:
                 reason += f"; borderline: the confidence interval spans {g_lo} to {g_hi}"
             row = {"sensor": sensor, "axis": axis, "white_noise": nt.white_noise,
                    "bias_instability": nt.bias_instability, "rate_random_walk": nt.rate_random_walk,
@@ -99,6 +103,30 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
                     row[name] = val
             row.update(datasheet_units(sensor, nt.white_noise, nt.bias_instability, nt.rate_random_walk))
             row["grade_reason"] = reason
+            row["grade_basis"] = basis
             noise_rows.append(row)
     allan = pd.concat(allan_rows, ignore_index=True) if allan_rows else pd.DataFrame(columns=ALLAN_COLUMNS)
     return allan, pd.DataFrame(noise_rows)
+
+
+def grade_basis(sensor: str, nt: NoiseTerms) -> str:
+    """What the grade of one axis rests on: ``"measured"``, ``"bound"`` (an upper bound of B, or
+    of N for a gyro), ``"extrapolation"`` (a gyro's N read from a -1/2 line away from tau = 1 s),
+    or ``"bound, extrapolation"``. Accelerometer grades use B only."""
+    bound = nt.bias_instability_bound or (sensor == "gyro" and nt.white_noise_bound)
+    extrap = sensor == "gyro" and nt.white_noise_extrapolated and not nt.white_noise_bound
+    parts = (["bound"] if bound else []) + (["extrapolation"] if extrap else [])
+    return ", ".join(parts) if parts else "measured"
+
+
+def basis_note(sensor: str, nt: NoiseTerms) -> str:
+    """The sentence of ``grade_reason`` that says what an unmeasured grade rests on."""
+    notes = []
+    bounds = [name for name, flag in (("bias instability", nt.bias_instability_bound),
+                                      ("white noise", sensor == "gyro" and nt.white_noise_bound)) if flag]
+    if bounds:
+        notes.append(f"rests on an upper bound of the {' and the '.join(bounds)} (not resolved in this record): "
+                     "the sensor is at least this grade, possibly better")
+    if sensor == "gyro" and nt.white_noise_extrapolated and not nt.white_noise_bound:
+        notes.append("the ARW is extrapolated to tau = 1 s from a -1/2 slope elsewhere on the curve")
+    return "; ".join(notes)

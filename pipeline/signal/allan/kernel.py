@@ -18,9 +18,10 @@ _DOT = 8192  # length of each dot product: below OpenBLAS's threading threshold 
 def _sumsq(w: np.ndarray) -> float:
     """Sum of squares of a cache-resident chunk by single-threaded BLAS dots of <= _DOT elements."""
     acc = 0.0
-    for j in range(0, w.size, _DOT):
-        x = w[j : j + _DOT]
-        acc += float(np.dot(x, x))
+    with np.errstate(over="ignore"):  # an overflow gives inf, reported as a DataError by the caller
+        for j in range(0, w.size, _DOT):
+            x = w[j : j + _DOT]
+            acc += float(np.dot(x, x))
     return acc
 
 
@@ -72,7 +73,7 @@ def centered_cumsum(data: np.ndarray, mean: Optional[float] = None) -> np.ndarra
     s = np.empty(y.size + 1, dtype=np.float64)
     s[0] = 0.0
     mu = np.mean(y, dtype=np.float64) if mean is None else mean
-    np.subtract(y, mu, out=s[1:], casting="unsafe")
+    np.subtract(y, mu, out=s[1:], dtype=np.float64)  # in float64 whatever the input precision
     np.cumsum(s[1:], out=s[1:])  # sequential float64 additions, as allantools' frequency2phase
     return s
 
@@ -118,18 +119,32 @@ def _avar_sum_nonoverlapping(s: np.ndarray, m: int) -> tuple[float, int]:
 
 
 def _validate_data(data: np.ndarray, rate: float) -> tuple[np.ndarray, float]:
-    """The samples as an array and their mean (float64), or ValueError / DataError."""
+    """The samples as an array and their mean (float64), or ValueError / DataError.
+
+    A masked array with masked samples, complex samples, NaN / infinite samples and sums that
+    overflow float64 are DataErrors (a mask without masked samples is dropped).
+    """
     if not (isinstance(rate, (int, float, np.floating, np.integer)) and np.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be a positive sample rate in Hz, got {rate!r}")
+    if isinstance(data, np.ma.MaskedArray):
+        n_masked = int(np.count_nonzero(np.ma.getmaskarray(data)))
+        if n_masked:
+            raise DataError(f"{n_masked} samples are masked; the Allan analysis needs a gap-free record: analyse "
+                            "the unmasked stretches separately (or fill the gaps) and pass a plain array")
+        data = np.ma.getdata(data)
     y = np.asarray(data)
     if y.ndim != 1:
         raise DataError(f"Allan deviation needs a 1-D series of rate samples, got shape {y.shape}")
     if not np.issubdtype(y.dtype, np.number):
         raise DataError(f"Allan deviation needs numeric samples, got dtype {y.dtype}")
+    if np.issubdtype(y.dtype, np.complexfloating):
+        raise DataError(f"Allan deviation needs real samples, got dtype {y.dtype}: analyse the real and imaginary "
+                        "parts (or the magnitude) separately")
     if y.size < 3:
         raise DataError(f"Allan deviation needs at least 3 samples, got {y.size}")
     # the mean is finite exactly when every sample is (barring overflow): one pass instead of two
-    mean = float(np.mean(y, dtype=np.float64))
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean = float(np.mean(y, dtype=np.float64))
     if not np.isfinite(mean):
         bad = int(np.size(y) - np.count_nonzero(np.isfinite(y)))
         if bad:

@@ -5,10 +5,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.stats
 
 from pipeline.errors import DataError
 from pipeline.signal.allan.curve import AllanCurve, local_slopes
-from pipeline.signal.allan.edf import required_record_length_s
+from pipeline.signal.allan.edf import chi2_interval, required_record_length_s
 from pipeline.signal.allan.fit import fit_noise_model
 from pipeline.signal.allan.params import _BI_DIVISOR
 
@@ -34,6 +35,7 @@ class NoiseTerms:
     white_noise_lo: float = _NAN
     white_noise_hi: float = _NAN
     white_noise_bound: bool = False
+    white_noise_extrapolated: bool = False
     bias_instability: float = _NAN
     bias_instability_lo: float = _NAN
     bias_instability_hi: float = _NAN
@@ -89,11 +91,15 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
 
     * N: points before the minimum whose neighbouring segments both have slope -1/2 +-
       ``slope_tolerance``; the -1/2 line through them (weighted by 1 / (2 / edf + model_error^2))
-      read at tau = 1 s. Without such a region N <= min sigma sqrt(tau)
-      (every term adds to the variance) is reported as an upper bound, with a warning.
-    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664; a warning (and
-      upper bound) when the minimum is the longest tau (the curve has not levelled off) or the
-      shortest.
+      read at tau = 1 s; ``white_noise_extrapolated`` when the region does not include 1 s. Without
+      such a region N <= min sigma sqrt(tau) (every term adds to the variance) is reported as an
+      upper bound, with a warning; an extrapolated line more than 25 % away from the curve at
+      tau = 1 s is warned about.
+    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664. An upper bound
+      (``bias_instability_bound``, lower limit 0) when the minimum is the longest tau (the curve
+      has not levelled off) or when white noise alone explains it (the -1/2 line reaches the
+      one-sided 99 % lower limit of the minimum: no flicker floor resolved); a warning when the
+      minimum is the shortest tau.
     * K: points after the minimum on a +1/2 +- tolerance slope (both segments); the +1/2 line read at
       tau = 3 s. Without such a region K <= min sigma sqrt(3 / tau) over tau >= the minimum is an
       upper bound, with a warning (record too short to see the +1/2 slope).
@@ -153,26 +159,44 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         n_w = _weighted_log_mean(vals, wts[cand])
         n_lo, n_hi = _line_interval(n_w, vals, wts[cand], cand, d, lo, hi, edf)
         n_bound = False
-        if not (t[cand].min() <= 1.0 <= t[cand].max()):
+        n_extrap = not (t[cand].min() <= 1.0 <= t[cand].max())
+        if n_extrap:
             warn.append(f"white noise: -1/2 slope seen for tau {t[cand].min():.3g}-{t[cand].max():.3g} s, "
                         "extrapolated to tau = 1 s")
+        if n_extrap and t[0] <= 1.0 <= t[-1]:
+            d1 = float(np.exp(np.interp(0.0, np.log(t), np.log(d))))  # the curve at tau = 1 s
+            if n_w > 1.25 * d1 or n_w < 0.8 * d1:
+                warn.append(f"white noise: the extrapolated -1/2 line is {n_w / d1:.2g}x the curve at tau = 1 s "
+                            "(the output is filtered or correlated at short tau); N describes the noise at the "
+                            "taus it was read from, not at 1 s")
     else:
         vals = d * np.sqrt(t)
         j = int(np.argmin(vals))
-        n_w, n_lo, n_hi, n_bound = float(vals[j]), float(lo[j] * np.sqrt(t[j])), float(hi[j] * np.sqrt(t[j])), True
+        n_w, n_lo, n_hi, n_bound = float(vals[j]), 0.0, float(hi[j] * np.sqrt(t[j])), True
+        n_extrap = False
         warn.append("white noise: no -1/2 slope region; N is an upper bound (min of adev*sqrt(tau))")
     # --- bias instability, minimum / 0.664
     b = d[imin] / _BI_DIVISOR
     b_lo, b_hi = lo[imin] / _BI_DIVISOR, hi[imin] / _BI_DIVISOR
     b_bound = False
+    # a flicker floor is resolved only when the curve at its minimum lies above the white-noise
+    # line significantly (one-sided 99 %): otherwise white noise alone explains the minimum
+    lo99 = float(chi2_interval(d[imin : imin + 1], edf[imin : imin + 1], 0.98)[0][0])
+    white_at_min = n_w / math.sqrt(t[imin])
     if imin == t.size - 1:
         b_bound = True
         warn.append("bias instability: curve still falling at the longest tau (no flat region); B is an "
                     "upper bound, record longer")
+    elif lo99 <= white_at_min:
+        b_bound = True
+        warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is explained by white noise alone "
+                    "(no flicker floor above the -1/2 line, 99 %); B is an upper bound, record longer")
     elif imin == 0:
         warn.append("bias instability: minimum at the shortest tau (no white-noise region); B is not a flicker floor")
     elif abs(slope[imin]) > slope_tolerance:
         warn.append(f"bias instability: flat region not clearly resolved (slope {slope[imin]:+.2f} at the minimum)")
+    if b_bound:
+        b_lo = 0.0  # an upper bound: any smaller value, 0 included, fits the curve
     # --- rate random walk, +1/2 line read at tau = 3 s
     after = np.arange(t.size) > imin
     cand = np.flatnonzero(on_line(0.5) & after)
@@ -192,9 +216,13 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     if t.size >= 3 and slope[-1] > 0.5 + 2 * slope_tolerance:
         warn.append(f"slope {slope[-1]:+.2f} at the longest tau: a rate ramp or drift (e.g. temperature) is present")
     fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
-    if fit["rel_rms"] > 0.1:
-        warn.append(f"model fit: rms relative residual {fit['rel_rms']:.3f} (> 0.10): the power-law model describes "
-                    "the curve only roughly; prefer the slope readings")
+    # a poor fit is one whose residuals exceed both 10 % and what the points' own scatter explains
+    # (chi-squared per degree of freedom above its 99th percentile)
+    chi2_99 = float(scipy.stats.chi2.ppf(0.99, fit["dof"])) / fit["dof"]
+    if fit["rel_rms"] > 0.1 and fit["chi2_per_dof"] > chi2_99:
+        warn.append(f"model fit: rms relative residual {fit['rel_rms']:.3f} (> 0.10) and chi2/dof "
+                    f"{fit['chi2_per_dof']:.2g} (> {chi2_99:.2g}): the power-law model describes the curve only "
+                    "roughly; prefer the slope readings")
     record_s = curve.n_samples / curve.rate
     try:
         need = required_record_length_s(t[imin], curve.rate, rel_accuracy, curve.confidence, curve.overlapping)
@@ -204,7 +232,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         warn.append(f"bias instability: +-{rel_accuracy:.0%} needs {need / 3600:.3g} h of data, record is "
                     f"{record_s / 3600:.3g} h")
     return NoiseTerms(
-        white_noise=float(n_w), white_noise_lo=float(n_lo), white_noise_hi=float(n_hi), white_noise_bound=n_bound,
+        white_noise=float(n_w), white_noise_lo=float(n_lo), white_noise_hi=float(n_hi), white_noise_bound=n_bound, white_noise_extrapolated=bool(n_extrap),
         bias_instability=float(b), bias_instability_lo=float(b_lo), bias_instability_hi=float(b_hi),
         bias_instability_bound=b_bound, tau_bias_instability_s=float(t[imin]),
         rate_random_walk=float(k), rate_random_walk_lo=float(k_lo), rate_random_walk_hi=float(k_hi),

@@ -1,0 +1,200 @@
+"""Allan intervals and bounds that say what they know: coverage, stable noise types, bounds, edge cases."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.errors import DataError
+from pipeline.report import allan as RA
+from pipeline.signal import allan as A
+
+
+def _coverage(kind: str, reps: int, n: int, seed: int, overlapping: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Fraction of realisations whose interval holds the true deviation, per octave tau."""
+    rng = np.random.default_rng(seed)
+    hits = None
+    for _ in range(reps):
+        w = rng.standard_normal(n)
+        y = w if kind == "white" else np.cumsum(w)
+        c = A.allan_curve(y, 1.0, "octave", overlapping)
+        m = c.taus
+        # white: sigma^2 = 1 / m; discrete random walk y_k = sum w: sigma^2 = (2 m^2 + 1) / (6 m)
+        # (hand-derived: the cluster-mean difference weighs w_j by j - 1, then 2m - j + 1)
+        true = 1.0 / np.sqrt(m) if kind == "white" else np.sqrt((2.0 * m**2 + 1.0) / (6.0 * m))
+        h = ((c.adev_lo <= true) & (true <= c.adev_hi)).astype(int)
+        hits = h if hits is None else hits + h
+    return m, hits / reps
+
+
+@pytest.mark.parametrize("kind", ["white", "random_walk"])
+def test_interval_coverage_every_tau_fast(kind):
+    # 60 realisations of 4096 samples: binomial sd 6 % about the nominal 68.3 %, so 50-85 % is
+    # about 3 sd; the slow test below checks 63-73 % with 200 realisations
+    m, cov = _coverage(kind, 60, 4096, seed=101)
+    assert m[-1] >= 1024  # the last octave has 4 clusters: the few-cluster regime is tested
+    assert np.all((cov >= 0.50) & (cov <= 0.85)), dict(zip(m.tolist(), cov.round(2).tolist(), strict=True))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["white", "random_walk"])
+def test_interval_coverage_every_tau_1000_realisations(kind):
+    # 1000 realisations: binomial sd 1.5 %, so 63-73 % is a +-3.4 sd test of the nominal 68.3 %
+    # (with 200 the sd is 3.3 % and the same realisations at neighbouring taus stray together;
+    # bench/allan_coverage.py prints both)
+    m, cov = _coverage(kind, 1000, 4096, seed=2026)
+    shown = dict(zip(m.tolist(), cov.round(3).tolist(), strict=True))
+    # two known, conservative exceptions (wider than nominal), each allowed up to 77 %:
+    # - the last octave has 4 clusters: the EDF is right there (measured 3.9 against 4.0) but the
+    #   estimate is not chi-squared distributed; white noise covers 72-75 %;
+    # - tau = 1 sample of a discrete random walk: its spectrum near Nyquist is flatter than f^-2,
+    #   so the alpha = -2 EDF is 13 % low (measured 16665 against 14563); coverage 71-73 %
+    wide = np.zeros(m.size, bool)
+    wide[-1] = kind == "white"
+    wide[0] = kind == "random_walk"
+    assert np.all((cov[~wide] >= 0.63) & (cov[~wide] <= 0.73)), shown
+    assert np.all((cov[wide] >= 0.63) & (cov[wide] <= 0.77)), shown
+
+
+def test_noise_type_stable_where_clusters_are_few():
+    # the bug: at m = 4096 of 16384 white samples a one-point slope read alpha = +1 (EDF 45.9
+    # instead of 4.0) and an interval [0.0079, 0.0097] around a truth of 0.0156
+    y = np.random.default_rng(15).standard_normal(16384)
+    c = A.allan_curve(y, 1.0)
+    i = int(np.flatnonzero(c.taus == 4096.0)[0])
+    assert c.alpha[i] == 0
+    assert c.alpha_source[i] == "carried"
+    assert c.edf[i] == pytest.approx(A.edf_greenhall(0, 4096, 16384), rel=1e-12)
+    assert c.edf[i] < 5.0
+    assert np.all(c.alpha == 0)
+
+
+def test_noise_type_follows_a_real_change():
+    # white noise at short tau, rate random walk dominating at long tau: the identification moves
+    rng = np.random.default_rng(5)
+    n = 1 << 16
+    y = rng.standard_normal(n) + np.cumsum(0.02 * rng.standard_normal(n))
+    c = A.allan_curve(y, 1.0)
+    assert c.alpha[0] == 0 and c.alpha[-1] == -2
+    assert np.all(np.diff(c.alpha) <= 0)
+
+
+def test_noise_types_hold_and_span_slope():
+    # unit test of the rule itself: a lag-1 estimate within its scatter of the previous type is
+    # held; a carried type gives way only to a span slope that is significantly redder
+    est = np.array([0.05, 0.6, np.nan, np.nan])
+    se = np.array([0.05, 0.4, np.nan, np.nan])
+    taus = np.array([1.0, 2.0, 4.0, 8.0])
+    dev = np.array([1.0, 0.7071, 0.5, 1.0])  # the last point rises: random walk beyond the record
+    alpha, source = A.noise_id.noise_types(est, se, taus, dev, lambda a: np.full(a.size, 1e4))
+    assert list(alpha[:3]) == [0, 0, 0] and list(source[:3]) == ["lag1", "held", "carried"]
+    assert alpha[3] < 0 and source[3] == "span slope"
+    # a significant change is followed
+    alpha, source = A.noise_id.noise_types(np.array([0.0, -1.9]), np.array([0.05, 0.05]), taus[:2], dev[:2],
+                                           lambda a: np.full(a.size, 1e4))
+    assert list(alpha) == [0, -2] and list(source) == ["lag1", "lag1"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pure_white_noise_reports_bias_instability_as_bound(seed):
+    # 6 h at 100 Hz of white noise: no flicker floor exists, so B must be an upper bound
+    y = 1e-3 * np.random.default_rng(seed).standard_normal(2_160_000)
+    nt = A.noise_terms(A.allan_curve(y, 100.0))
+    assert nt.bias_instability_bound
+    assert nt.bias_instability_lo == 0.0
+    assert any("white noise alone" in w or "still falling" in w for w in nt.warnings)
+    assert nt.white_noise == pytest.approx(1e-4, rel=0.02) and not nt.white_noise_bound
+    assert not any(w.startswith("model fit") for w in nt.warnings)
+
+
+@pytest.mark.slow
+def test_pure_white_noise_bias_instability_bound_10_of_10_seeds():
+    flagged = 0
+    for seed in range(1000, 1010):
+        y = 1e-3 * np.random.default_rng(seed).standard_normal(2_160_000)
+        nt = A.noise_terms(A.allan_curve(y, 100.0))
+        flagged += nt.bias_instability_bound
+    assert flagged == 10
+
+
+def test_flicker_floor_is_still_a_measurement():
+    # a flicker floor well above the white line is resolved: B is a measurement, not a bound
+    from test_allan import flicker_noise, white_noise
+    rng = np.random.default_rng(99)
+    fs, n, B = 10.0, 1 << 20, 1e-3
+    y = white_noise(n, fs, 2e-4, rng) + flicker_noise(n, fs, B, rng)
+    nt = A.noise_terms(A.allan_curve(y, fs))
+    assert not nt.bias_instability_bound
+    assert nt.bias_instability == pytest.approx(B, rel=0.05)
+
+
+def _phone_like(seed: int) -> tuple[np.ndarray, float]:
+    """3 h at 10 Hz whose output is smoothed over 3 s: the -1/2 slope appears only at long tau."""
+    rng = np.random.default_rng(seed)
+    fs, n, density = 10.0, 36_000 * 3, 1e-3
+    w = density * math.sqrt(fs) * rng.standard_normal(n + 29)
+    y = np.convolve(w, np.ones(30) / 30.0, mode="valid")
+    return y, fs
+
+
+def test_extrapolated_white_noise_is_flagged_everywhere():
+    y, fs = _phone_like(3)
+    acc = np.column_stack([y, np.roll(y, 1000), np.roll(y, 2000)]) + [0.0, 0.0, 9.81]
+    _, noise = A.characterise(fs, acc, acc - [0.0, 0.0, 9.81])
+    g = noise[noise.sensor == "gyro"]
+    assert g.white_noise_extrapolated.all() and not g.white_noise_bound.any()
+    assert all("extrapolation" in b for b in g.grade_basis)
+    assert all("extrapolated to tau = 1 s" in r for r in g.grade_reason)
+    assert all("x the curve at tau = 1 s" in w for w in g.warnings)
+    text = RA.kalibr_yaml(noise, fs)
+    assert "gyroscope_noise_density" in text and "extrapolated" in text
+    table = RA._terms_table(g)
+    assert "extrap." in table
+
+
+def test_grade_basis_bound_for_white_noise_gyro():
+    rng = np.random.default_rng(8)
+    n, fs = 200_000, 100.0
+    gyro = 1e-4 * math.sqrt(fs) * rng.standard_normal((n, 3))
+    acc = 1e-3 * math.sqrt(fs) * rng.standard_normal((n, 3)) + [0.0, 0.0, 9.81]
+    _, noise = A.characterise(fs, acc, gyro)
+    g = noise[noise.sensor == "gyro"]
+    assert g.bias_instability_bound.all()
+    assert (g.grade_basis == "bound").all()
+    assert all("at least this grade" in r for r in g.grade_reason)
+    assert "at least" in RA._terms_table(g)
+
+
+# ------------------------------------------------------------------ edge cases
+def test_masked_samples_are_refused_and_an_empty_mask_is_dropped():
+    y = np.random.default_rng(0).standard_normal(1000)
+    with pytest.raises(DataError, match="masked"):
+        A.adev(np.ma.masked_array(y, mask=np.arange(y.size) % 50 == 0))
+    d_plain = A.adev(y)[1]
+    d_masked = A.adev(np.ma.masked_array(y, mask=np.zeros(y.size, bool)))[1]
+    np.testing.assert_array_equal(d_plain, d_masked)
+
+
+def test_complex_samples_are_refused():
+    with pytest.raises(DataError, match="real samples"):
+        A.adev(np.ones(100) * (1 + 1j))
+
+
+def test_overflowing_squares_are_a_data_error():
+    y = np.array([1e300, -1e300] * 50)
+    with pytest.raises(DataError, match="overflow"):
+        A.adev(y)
+    with pytest.raises(DataError, match="overflow"):
+        A.adev(np.full(100, 1.7e308))  # the sum overflows
+
+
+@pytest.mark.parametrize("dtype", [np.float16, np.float32])
+def test_mean_removed_in_float64_whatever_the_input_precision(dtype):
+    # a large offset: removing it in the input's precision would round the noise away
+    rng = np.random.default_rng(1)
+    y = (1000.0 + rng.standard_normal(4096)).astype(dtype)
+    np.testing.assert_allclose(A.adev(y)[1], A.adev(y.astype(np.float64))[1], rtol=1e-12)
+    s = A.centered_cumsum(y)
+    assert s.dtype == np.float64
+    np.testing.assert_allclose(s, A.centered_cumsum(y.astype(np.float64)), rtol=0, atol=1e-9)
