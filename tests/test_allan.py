@@ -111,11 +111,27 @@ def test_edf_matches_published_algorithm(alpha, m, n, overlapping):
     from allantools import ci
 
     ours = A.edf_greenhall(alpha, m, n, overlapping)
+    if alpha <= 0 and 3 * m <= 100:
+        pytest.skip("F' = inf for rate data where Greenhall takes F' = m: see test_edf_white_noise_exact")
     try:
         ref = ci.edf_greenhall(alpha, 2, m, n + 1, overlapping=overlapping)
     except NotImplementedError:
         pytest.skip("allantools does not implement this case")
     assert ours == pytest.approx(max(ref, 1.0), rel=1e-9)
+
+
+@pytest.mark.parametrize("m,n", [(1, 1000), (4, 16384), (8, 1000), (33, 100_000), (64, 100_000)])
+def test_edf_white_noise_exact(m, n):
+    # white rate noise, where the EDF is known in closed form:
+    # overlapping: NIST SP1065 Sect. 5.2.3 (Howe, Allan & Barnes), N phase points,
+    #   edf = (3 (N - 1) / (2 m) - 2 (N - 2) / N) * 4 m^2 / (4 m^2 + 5);
+    # non-overlapping: K = floor(n / m) i.i.d. cluster means, sigma^2 a quadratic form z'Az with
+    #   A = D'D (D the first difference), edf = (tr A)^2 / tr(A^2) = 4 (K - 1)^2 / (6 K - 8)
+    N = n + 1
+    sp1065 = (3.0 * (N - 1) / (2.0 * m) - 2.0 * (N - 2) / N) * 4.0 * m**2 / (4.0 * m**2 + 5.0)
+    assert A.edf_greenhall(0, m, n, True) == pytest.approx(sp1065, rel=2e-3)
+    k = n // m
+    assert A.edf_greenhall(0, m, n, False) == pytest.approx(4.0 * (k - 1) ** 2 / (6.0 * k - 8.0), rel=2e-3)
 
 
 def test_edf_white_noise_close_to_independent_terms():
