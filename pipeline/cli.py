@@ -78,7 +78,9 @@ def run(
         typer.echo(f"  {note}", err=True)
     for rid, error in summary.failures:
         typer.echo(f"  failed: {rid}: {error.splitlines()[0] if error else ''}", err=True)
-    raise typer.Exit(1 if summary.n_failed else 0)
+    for check, n, _ in summary.broken_checks:
+        typer.echo(f"  check failed: {check}: {n} rows (see run.md)", err=True)
+    raise typer.Exit(1 if summary.n_failed or summary.broken_checks else 0)
 
 
 @app.command()

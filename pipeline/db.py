@@ -59,30 +59,25 @@ def run_stage(con: duckdb.DuckDBPyConnection, table: str, path: Path, params: di
     return scalar(con, f'select count(*) from "{table}"')
 
 
-def run_checks(con: duckdb.DuckDBPyConnection, folder: Path | None = None) -> list[tuple[str, int, pd.DataFrame]]:
-    """Run every ``sql/checks/*.sql`` (a select of rows breaking a rule): (name, count, first rows)."""
-    folder = folder or sql_dir() / "checks"
-    results = []
-    for path in sorted(folder.glob("*.sql")):
-        df = con.execute(read_sql(path)).fetchdf()
-        results.append((path.stem, len(df), df.head(5)))
-    return results
-
-
 def table_names(con: duckdb.DuckDBPyConnection) -> set[str]:
     return {r[0] for r in con.execute("select table_name from information_schema.tables").fetchall()}
 
 
 def create_from_frame(con: duckdb.DuckDBPyConnection, table: str, df: pd.DataFrame) -> None:
-    """Create (or replace) a table from a DataFrame."""
+    """Create (or replace) a table from a DataFrame; a public table gets the contract's columns and types."""
+    from pipeline import schema
+
     # A cursor of its own: registering a frame is refused while the connection holds a partly
     # fetched result (DuckDB >= 2), which callers need not know about.
     cur = con.cursor()
     try:
         cur.register("_frame", df)
         cur.execute(f'create or replace table "{table}" as select * from _frame').fetchall()
+        cur.unregister("_frame")
     finally:
         cur.close()
+    if table in schema.BY_NAME:
+        schema.conform(con, table)
 
 
 @contextmanager

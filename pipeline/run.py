@@ -22,7 +22,7 @@ from pathlib import Path
 import duckdb
 import pandas as pd
 
-from pipeline import code_version
+from pipeline import code_version, schema
 from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
@@ -52,6 +52,7 @@ class RunSummary:
     reports: list[Path] = field(default_factory=list)
     #: manifest problems that concern no recording (rows ignored), as `check` prints them
     manifest_notes: list[str] = field(default_factory=list)
+    broken_checks: list[tuple[str, int, str]] = field(default_factory=list)  # (check, rows, example)
 
 
 def default_out_dir(data_dir: Path) -> Path:
@@ -233,6 +234,11 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                     "config_source": config.source, "config_json": config.to_json(),
                 })
                 dbm.create_from_frame(con, "runs", runs)
+                schema.write_checks(con)
+                broken = [(str(c), int(n), str(e or "")) for c, n, e in con.execute(
+                    "select rule, n_failing, example from checks where n_failing > 0 order by rule").fetchall()]
+                for check, n, example in broken:
+                    log.error("check failed: %s (%d rows), e.g. %s", check, n, example)
                 con.execute("checkpoint").fetchall()
                 reports = write_reports(con, out_dir)
             finally:
@@ -244,7 +250,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             raise
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
     notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
-    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures, reports, notes)
+    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures, reports, notes, broken)
 
 
 def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Config, jobs: int,
@@ -340,8 +346,9 @@ def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Mani
         if files:
             con.execute(f'create or replace table "{table}" as select * from read_parquet(?, union_by_name = true)',
                         [files]).fetchall()
+            schema.conform(con, table)
         else:
-            con.execute(set_stages.empty_table_sql(table)).fetchall()
+            con.execute(schema.empty_table_sql(table)).fetchall()
     set_stages.run_stages(con, config, out_dir)
 
 

@@ -16,59 +16,10 @@ import duckdb
 import pandas as pd
 
 from pipeline import db as dbm
+from pipeline import schema
 from pipeline.config import Config
 
 log = logging.getLogger("pdr-batch")
-
-#: Columns (and DuckDB types) every per-recording table has even when no recording produced rows,
-#: so that the SQL stages and users' queries work on an empty result.
-SCHEMAS: dict[str, dict[str, str]] = {
-    "steps": {"recording_id": "varchar", "step_index": "integer", "t_start_s": "double", "t_end_s": "double",
-              "p1": "double", "p2": "double", "p3": "double", "p4": "double", "p5": "double", "p6": "double",
-              "heading_rad": "double", "inferred": "boolean", "patterns_imputed": "boolean"},
-    "step_event_scores": {"recording_id": "varchar", "scope": "varchar", "segment_id": "varchar",
-                          "n_reference": "integer", "n_detected": "integer",
-                          "precision": "double", "recall": "double", "timing_error_s": "double",
-                          "tolerance_s": "double"},
-    "allan": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar", "method": "varchar",
-              "tau_s": "double", "adev": "double", "adev_lo": "double", "adev_hi": "double", "n_clusters": "bigint"},
-    "noise_parameters": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar",
-                         "white_noise": "double", "bias_instability": "double", "rate_random_walk": "double",
-                         "grade": "varchar", "warnings": "varchar"},
-    "window_features": {"recording_id": "varchar", "window_start_s": "double", "window_end_s": "double",
-                        "label": "varchar"},
-    "error_model_fits": {"recording_id": "varchar", "sensor": "varchar", "axis": "varchar", "block_s": "double",
-                         "model": "varchar", "parameter": "varchar", "value": "double", "unit": "varchar",
-                         "log_likelihood": "double", "aic": "double", "n": "bigint"},
-    "static_intervals": {"recording_id": "varchar", "start_s": "double", "end_s": "double"},
-    "segment_quality": {"recording_id": "varchar", "segment_id": "varchar", "n_samples": "bigint",
-                        "expected_samples": "double", "missing_fraction": "double"},
-    "noise_budget": {"recording_id": "varchar", "gyro_axis": "varchar", "source": "varchar", "grade": "varchar",
-                     "duration_s": "double", "distance_m": "double", "n_runs": "bigint", "seed": "bigint",
-                     "median_position_error_m": "double", "p95_position_error_m": "double",
-                     "median_relative_error_pct": "double", "p95_relative_error_pct": "double",
-                     "median_heading_error_deg": "double", "p95_heading_error_deg": "double"},
-    "window_predictions": {"recording_id": "varchar", "window_start_s": "double", "window_end_s": "double",
-                           "model": "varchar",
-                           "scheme": "varchar", "true_label": "varchar", "predicted_label": "varchar",
-                           "posterior": "double", "rejected": "boolean"},
-    "classifier_evaluation": {"model": "varchar", "scheme": "varchar", "accuracy": "double",
-                              "balanced_accuracy": "double", "coverage": "double", "reject_threshold": "double"},
-}
-
-
-def empty_table_sql(table: str) -> str:
-    cols = ", ".join(f'"{c}" {t}' for c, t in SCHEMAS[table].items())
-    return f'create or replace table "{table}" ({cols})'
-
-
-def ensure_columns(con: duckdb.DuckDBPyConnection, table: str) -> None:
-    """Add any schema column a table lacks (e.g. heading_rad when no recording had a gyro)."""
-    have = {r[0] for r in con.execute(f'describe "{table}"').fetchall()}
-    for col, typ in SCHEMAS.get(table, {}).items():
-        if col not in have:
-            con.execute(f'alter table "{table}" add column "{col}" {typ}').fetchall()
-
 
 def _stage_classify(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
     """Cross-validated motion-mode classification over every recording's windows (chapter 4)."""
@@ -83,13 +34,8 @@ def _stage_classify(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
         df = results.get(table)
         if df is not None and not df.empty:
             dbm.create_from_frame(con, table, df)
-        elif table in SCHEMAS:
-            con.execute(empty_table_sql(table)).fetchall()
         else:
-            dbm.create_from_frame(con, table, pd.DataFrame(
-                {"model": pd.Series(dtype=str), "scheme": pd.Series(dtype=str), "threshold": pd.Series(dtype=float)}))
-    for table in ("window_predictions", "classifier_evaluation"):
-        ensure_columns(con, table)
+            con.execute(schema.empty_table_sql(table)).fetchall()
 
 
 def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
@@ -148,9 +94,6 @@ def _params_for(sql: str, params: dict) -> dict:
 def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
                only: tuple[str, ...] | None = None) -> list[tuple[str, int | None]]:
     """Run the SQL files and Python stages in number order; returns (stage, rows) pairs."""
-    for table in SCHEMAS:
-        if table in dbm.table_names(con):
-            ensure_columns(con, table)
     stages: list[tuple[int, str, Callable[[], int | None]]] = []
     params = stage_params(config)
     for name, path in dbm.stage_files():

@@ -756,7 +756,7 @@ def monte_carlo_budget(
     dist = params.step_length_m * (k_eval + 1)
     return pd.DataFrame({
         "source": label,
-        "grade": grade_name,
+        "grade": grade_name or None,  # None: measured noise terms, no Table 1 grade
         "duration_s": durations,
         "distance_m": dist,
         "n_runs": n_runs,

@@ -8,6 +8,7 @@ from helpers import recording_row, write_manifest, write_walk
 from typer.testing import CliRunner
 
 from pipeline import run as runmod
+from pipeline import schema
 from pipeline.cli import app
 from pipeline.db import run_lock
 from pipeline.errors import PdrError
@@ -54,9 +55,27 @@ def test_exit_0_and_incremental_rerun(folder):
     con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
     runs = con.execute("select n_recordings, n_ok, n_failed, n_skipped from runs order by started_at").fetchall()
     reused = dict(con.execute("select recording_id, reused from recordings").fetchall())
+    assert schema.schema_problems(con) == []  # the database is the column contract
+    n_checks, n_broken = con.execute("select count(*), count(*) filter (where n_failing > 0) from checks").fetchone()
     con.close()
     assert runs == [(3, 3, 0, 0), (3, 3, 0, 3), (3, 3, 0, 2)]
     assert reused == {"walk 0": True, "walk 1": False, "walk 2": True}
+    assert n_checks > 100 and n_broken == 0
+    assert f"## Checks ({n_checks} rules, 0 broken)" in (out / "run.md").read_text()
+
+
+def test_a_broken_rule_is_an_error_in_run_md_and_exit_1(folder, monkeypatch):
+    data, out = folder
+    rule = ("sql/checks/no_step_before_2s.sql", "select recording_id, t_start_s from steps where t_start_s < 2")
+    real = schema.sql_checks
+    monkeypatch.setattr(schema, "sql_checks", lambda folder=None: [*real(folder), rule])
+    (data / "bad_units.csv").unlink()
+    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv") for i in range(3)])
+    res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    assert res.exit_code == 1
+    assert "check failed: sql/checks/no_step_before_2s.sql" in res.output
+    page = (out / "run.md").read_text()
+    assert "1 broken)" in page and "**Error**: sql/checks/no\\_step\\_before\\_2s.sql" in page
 
 
 def test_config_change_reprocesses_everything(folder):

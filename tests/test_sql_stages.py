@@ -11,9 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline import schema
 from pipeline.config import load_config
 from pipeline.db import create_from_frame
-from pipeline.set_stages import SCHEMAS, empty_table_sql, run_stages
+from pipeline.set_stages import run_stages
 from pipeline.signal.steps import PATTERNS, rank_models
 
 STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
@@ -46,8 +47,8 @@ def _db(walks: dict, missing: dict | None = None, groups: dict | None = None):
     create_from_frame(con, "segments", pd.DataFrame(segs))
     create_from_frame(con, "steps", pd.concat(steps, ignore_index=True))
     create_from_frame(con, "segment_quality", pd.DataFrame(qual))
-    con.execute(empty_table_sql("window_predictions"))
-    con.execute("create table motion_intervals (recording_id varchar, label varchar, start_s double, end_s double)")
+    con.execute(schema.empty_table_sql("window_predictions"))
+    con.execute(schema.empty_table_sql("motion_intervals"))
     return con
 
 
@@ -131,13 +132,8 @@ def test_trajectory_is_the_cumulative_sum_of_eq19(rng):
 
 def test_every_sql_stage_runs_on_empty_tables():
     con = duckdb.connect()
-    for table in SCHEMAS:
-        con.execute(empty_table_sql(table))
-    con.execute("""create table recordings (recording_id varchar, status varchar, activity varchar,
-                   calibration_group varchar, x0_m double, y0_m double)""")
-    con.execute("""create table segments (recording_id varchar, segment_id varchar, start_s double, end_s double,
-                   label varchar, walked_distance_m double, true_steps integer)""")
-    con.execute("create table events (recording_id varchar, t_s double, kind varchar)")
+    for t in schema.TABLES:
+        con.execute(schema.empty_table_sql(t.name))
     done = run_stages(con, load_config(), Path("."), only=STAGES + ("motion_intervals", "confusion", "closure"))
     assert {name for name, _ in done} == set(STAGES) | {"motion_intervals", "confusion", "closure"}
     assert all(rows == 0 for _, rows in done)

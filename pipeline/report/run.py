@@ -29,6 +29,7 @@ def render(con, out_dir: Path) -> str:
             ]
     links = [f"[{title}]({name})" for name, title in PAGES]
     lines += ["Pages: " + " · ".join(links), ""]
+    lines += _checks(con)
     if not table_exists(con, "recordings"):
         return "\n".join(lines + ["No recordings table in this database.", ""])
     recs = con.execute("""
@@ -59,3 +60,19 @@ def render(con, out_dir: Path) -> str:
         lines += [f"- **{md_escape(row.recording_id)}**: {md_escape(row.warnings)}"]
     lines.append("")
     return "\n".join(lines)
+
+
+def _checks(con) -> list[str]:
+    """The section on the contract's checks: every broken rule is an error."""
+    if not table_exists(con, "checks"):
+        return ["## Checks", "", "**Error**: this database has no `checks` table; the checks did not run.", ""]
+    checks = con.execute("select rule, table_name, n_failing, example from checks order by rule").fetchdf()
+    broken = checks[checks["n_failing"] > 0]
+    lines = [f"## Checks ({len(checks)} rules, {len(broken)} broken)", ""]
+    if broken.empty:
+        return lines + [f"Every rule of the column contract (`pipeline/schema.py`) and `sql/checks/` holds "
+                        f"({len(checks)} rules).", ""]
+    for row in broken.itertuples(index=False):
+        lines.append(f"- **Error**: {md_escape(row.rule)}: {int(row.n_failing)} rows break it; "
+                     f"e.g. {md_escape(row.example)}")
+    return lines + [""]
