@@ -244,7 +244,9 @@ TABLES: tuple[Table, ...] = (
                c("white_noise_datasheet", DOUBLE), c("white_noise_unit", VARCHAR),
                c("bias_instability_datasheet", DOUBLE), c("bias_instability_unit", VARCHAR),
                c("rate_random_walk_datasheet", DOUBLE), c("rate_random_walk_unit", VARCHAR),
-               c("grade_reason", VARCHAR))),
+               c("grade_reason", VARCHAR),
+               c("grade_basis", VARCHAR, values=("measured", "bound", "extrapolation", "bound, extrapolation")),
+               c("white_noise_extrapolated", BOOLEAN))),
     Table("error_model_fits", "bias models fitted to a static recording (GM, AR(p), eq. 3–5)", (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
         c("block_s", DOUBLE, "s", gt=0), c("model", VARCHAR, req=True), c("parameter", VARCHAR, req=True),

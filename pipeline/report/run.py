@@ -73,6 +73,5 @@ def _checks(con) -> list[str]:
         return lines + [f"Every rule of the column contract (`pipeline/schema.py`) and `sql/checks/` holds "
                         f"({len(checks)} rules).", ""]
     for row in broken.itertuples(index=False):
-        lines.append(f"- **Error**: {md_escape(row.rule)}: {int(row.n_failing)} rows break it; "
-                     f"e.g. {md_escape(row.example)}")
+        lines.append(f"- **Error**: {md_escape(row.rule)} — {int(row.n_failing)} failing: {md_escape(row.example)}")
     return lines + [""]
