@@ -403,27 +403,18 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         index = num(time_col) if time_col else "(row_number() over () - 1)"
         t_expr = f"{index} / {rate!r}"  # counter or row index / rate -> s
 
-    tmp = out_path.with_name(out_path.name + ".tmp")
     out_path.parent.mkdir(parents=True, exist_ok=True)
     base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}"
     try:
-        # One parse of the raw file: everything goes to Parquet in file order (row i = data row i + 1).
-        con.execute(f"copy ({base}) to {_lit(str(tmp))} (format parquet)").fetchall()
+        # One parse of the raw file, in file order (row i = data row i + 1), straight into arrays.
+        rel = con.sql(base)
+        table = rel.to_arrow_table() if hasattr(rel, "to_arrow_table") else rel.arrow()  # duckdb 2 / 1.x
     except duckdb.Error as exc:
-        tmp.unlink(missing_ok=True)
         raise reader_error(exc, spec, path, probe) from None
-    try:
-        return _check_and_finish(tmp, out_path, spec, path, params, warnings, bool(gyro_cols), columns,
-                                 acc_cols, processing_rate_hz, con, src)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _load(tmp: Path) -> dict[str, np.ndarray]:
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(tmp)
-    return {c: table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in SAMPLE_COLUMNS}
+    arrays = {c: np.asarray(table.column(c).to_numpy(), dtype=float) for c in SAMPLE_COLUMNS}
+    del table
+    return _check_and_finish(arrays, out_path, spec, path, params, warnings, bool(gyro_cols), columns,
+                             acc_cols, processing_rate_hz, con, src)
 
 
 def _merge_other_rows(cols: dict[str, np.ndarray], has_gyro: bool, warnings: list[str],
@@ -492,21 +483,21 @@ def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.nda
     return (raw + np.cumsum(add)) * unit_s
 
 
-def _window_dc(t: np.ndarray, acc: np.ndarray, window_s: float = 1.0) -> np.ndarray:
-    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc in m/s², t in s)."""
+def _window_dc(t: np.ndarray, acc: tuple[np.ndarray, ...], window_s: float = 1.0) -> np.ndarray:
+    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc: 3 axes in m/s², t in s)."""
     idx = np.floor((t - t[0]) / window_s).astype(np.int64)
     n_w = int(idx[-1]) + 1
     cnt = np.bincount(idx, minlength=n_w)
     valid = cnt > 0
-    means = np.column_stack([np.bincount(idx, acc[:, j], n_w) for j in range(3)])[valid] / cnt[valid, None]
+    means = np.column_stack([np.bincount(idx, acc[j], n_w) for j in range(3)])[valid] / cnt[valid, None]
     return np.linalg.norm(means, axis=1)
 
 
-def _flat_intervals(t: np.ndarray, acc: np.ndarray, min_s: float) -> list[tuple[float, float, str]]:
+def _flat_intervals(t: np.ndarray, acc: tuple[np.ndarray, ...], min_s: float) -> list[tuple[float, float, str]]:
     """Stretches longer than ``min_s`` s where one accelerometer axis is exactly constant."""
     out = []
     for j, name in enumerate("xyz"):
-        same = np.r_[False, np.diff(acc[:, j]) == 0]
+        same = np.r_[False, np.diff(acc[j]) == 0]
         # runs of consecutive equal samples
         edges = np.flatnonzero(np.diff(np.r_[0, same.astype(np.int8), 0]))
         for a, b in zip(edges[::2], edges[1::2], strict=False):
@@ -539,10 +530,9 @@ def _gravity_columns(con, src: str, columns: list[str], acc_cols: list[str]) -> 
     return None
 
 
-def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path, params: IngestParams,
-                      warnings: list[str], has_gyro: bool, columns: list[str], acc_cols: list[str],
-                      processing_rate_hz: float | None, con, src: str) -> IngestResult:
-    cols = _load(tmp)
+def _check_and_finish(cols: dict[str, np.ndarray], out_path: Path, spec: RecordingSpec, path: Path,
+                      params: IngestParams, warnings: list[str], has_gyro: bool, columns: list[str],
+                      acc_cols: list[str], processing_rate_hz: float | None, con, src: str) -> IngestResult:
     keep = _merge_other_rows(cols, has_gyro, warnings, path)
     rows = np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
     chans = ["t_s", "ax", "ay", "az"] + (["gx", "gy", "gz"] if has_gyro else [])
@@ -555,14 +545,19 @@ def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path
     n = int(keep.sum())
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")
-    t = cols["t_s"][keep]
-    acc = np.column_stack([cols[c][keep] for c in ("ax", "ay", "az")])
-    gyro = np.column_stack([cols[c][keep] for c in ("gx", "gy", "gz")])
+    every = bool(keep.all())
 
-    t, order, unwrapped = _time_order(t, rows, spec, path, params, warnings)
-    repaired = order is not None or unwrapped or n != keep.size
+    def pick(c: str) -> np.ndarray:
+        return cols[c] if every else cols[c][keep]
+
+    t = pick("t_s")
+    # one 1-D array per axis (no (n, 3) copies): acc m/s², gyro rad/s
+    acc = tuple(pick(c) for c in ("ax", "ay", "az"))
+    gyro = tuple(pick(c) for c in ("gx", "gy", "gz"))
+
+    t, order, _ = _time_order(t, rows, spec, path, params, warnings)
     if order is not None:
-        acc, gyro = acc[order], gyro[order]
+        acc, gyro = tuple(a[order] for a in acc), tuple(g[order] for g in gyro)
     # duplicate stamps (after sorting they are adjacent): keep the first
     dup = np.r_[False, np.diff(t) == 0]
     n_dup = int(dup.sum())
@@ -571,8 +566,7 @@ def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path
                         f"check time_unit ({spec.time_unit!r}: too coarse a unit makes stamps collide)")
     if n_dup:
         warnings.append(f"dropped {n_dup} rows with a duplicate time stamp (kept the first)")
-        t, acc, gyro = t[~dup], acc[~dup], gyro[~dup]
-        repaired = True
+        t, acc, gyro = t[~dup], tuple(a[~dup] for a in acc), tuple(g[~dup] for g in gyro)
     dt = np.diff(t)
     duration = float(t[-1] - t[0])
     if duration <= 0 or not dt.size:
@@ -596,7 +590,7 @@ def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path
         warnings.append(f"{n_gaps} gap(s) in the time stamps (dropped samples?) totalling {gap_s:.2f} s "
                         f"({100 * missing:.1f}% of the recording)")
 
-    norm = np.linalg.norm(acc, axis=1)
+    norm = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
     med_norm = float(np.median(norm))
     dc = _window_dc(t, acc)
     dc_med = float(np.median(dc))
@@ -624,7 +618,7 @@ def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path
         raise DataError(f"{path.name}: median acceleration norm is {med_norm:.4g} m/s² with acc_unit "
                         f"{spec.acc_unit!r}, expected about 9.8 (gravity){hint}")
     if has_gyro:
-        p99 = float(np.percentile(np.linalg.norm(gyro, axis=1), 99))
+        p99 = float(np.percentile(np.sqrt(gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2]), 99))
         if p99 > params.max_gyro_rad_s:
             raw = p99 / spec.gyro_factor
             if spec.gyro_unit != "deg/s" and raw * math.pi / 180 <= params.max_gyro_rad_s:
@@ -647,10 +641,7 @@ def _check_and_finish(tmp: Path, out_path: Path, spec: RecordingSpec, path: Path
                         "train or score the classifier")
         flat_iv = [(a, b) for a, b, _ in flats]
 
-    if repaired:
-        _write_samples(out_path, t, acc, gyro if has_gyro else None)
-    else:
-        os.replace(tmp, out_path)
+    _write_samples(con, out_path, t, acc, gyro if has_gyro else None)
     return IngestResult(
         n_samples=int(t.size), duration_s=duration, t_first_s=float(t[0]), fs_hz=fs,
         fs_nominal_hz=float(nominal) if nominal else None, has_gyro=has_gyro,
@@ -709,15 +700,20 @@ def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path
     return t[order], order, unwrapped
 
 
-def _write_samples(out_path: Path, t: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None) -> None:
+def _write_samples(con, out_path: Path, t: np.ndarray, acc: tuple[np.ndarray, ...],
+                   gyro: tuple[np.ndarray, ...] | None) -> None:
+    """The warehouse Parquet file (columns of SAMPLE_COLUMNS, SI), written by DuckDB (parallel)."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
-    g = gyro if gyro is not None else np.full_like(acc, np.nan)
-    arrays = [t, acc[:, 0], acc[:, 1], acc[:, 2], g[:, 0], g[:, 1], g[:, 2]]
-    table = pa.table({c: pa.array(np.ascontiguousarray(a, dtype=float)) for c, a in zip(SAMPLE_COLUMNS, arrays, strict=False)})
+    g = gyro if gyro is not None else (np.full_like(t, np.nan),) * 3
+    arrays = [t, *acc, *g]
+    table = pa.table({c: pa.array(np.ascontiguousarray(a, dtype=float)) for c, a in zip(SAMPLE_COLUMNS, arrays, strict=True)})
     tmp = out_path.with_name(out_path.name + ".w")
-    pq.write_table(table, tmp)
+    con.register("pdr_samples_out", table)
+    try:
+        con.execute(f"copy pdr_samples_out to {_lit(str(tmp))} (format parquet)").fetchall()
+    finally:
+        con.unregister("pdr_samples_out")
     os.replace(tmp, out_path)
 
 
