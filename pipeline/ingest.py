@@ -407,14 +407,28 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}"
     try:
         # One parse of the raw file, in file order (row i = data row i + 1), straight into arrays.
-        rel = con.sql(base)
-        table = rel.to_arrow_table() if hasattr(rel, "to_arrow_table") else rel.arrow()  # duckdb 2 / 1.x
+        table = _fetch(con, base)
     except duckdb.Error as exc:
-        raise reader_error(exc, spec, path, probe) from None
+        short_rows = "null_padding" in str(exc) or "expected number of columns" in str(exc).lower()
+        if probe is None or "null_padding" in src or not short_rows:
+            raise reader_error(exc, spec, path, probe) from None
+        # rows shorter than the header further down than the probe looked: pad them
+        padded = src[:-1] + ", null_padding = true)"
+        try:
+            table = _fetch(con, base.replace(src, padded))
+        except duckdb.Error as exc2:
+            raise reader_error(exc2, spec, path, probe) from None
+        warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
     arrays = {c: np.asarray(table.column(c).to_numpy(), dtype=float) for c in SAMPLE_COLUMNS}
     del table
     return _check_and_finish(arrays, out_path, spec, path, params, warnings, bool(gyro_cols), columns,
                              acc_cols, processing_rate_hz, con, src)
+
+
+def _fetch(con, query: str):
+    """The result of ``query`` as a pyarrow Table (DuckDB 2: to_arrow_table; 1.x: arrow)."""
+    rel = con.sql(query)
+    return rel.to_arrow_table() if hasattr(rel, "to_arrow_table") else rel.arrow()
 
 
 def _merge_other_rows(cols: dict[str, np.ndarray], has_gyro: bool, warnings: list[str],

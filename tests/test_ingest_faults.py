@@ -315,3 +315,16 @@ def test_segments_and_events_are_checked_against_the_span_the_same_in_check_and_
     assert got == {"a": "failed", "b": "ok"}
     assert "lies outside the recording" in err and "runs past the recording" in warn
     assert "events.csv, row 4" in result.output
+
+
+def test_short_rows_beyond_the_probe_are_padded_too(tmp_path):
+    t, acc, gyro = walk_signal(60.0, 100.0, 0)
+    lines = [",".join(HEADER)]
+    for i in range(t.size):
+        vals = [f"{v:.6f}" for v in (t[i], *acc[i], *gyro[i])]
+        lines.append(",".join(vals if i < 4000 or i % 2 else vals[:4]))  # short rows after ~250 KiB
+    (tmp_path / "late.csv").write_text("\n".join(lines) + "\n")
+    info = ingest_recording(spec("late.csv", gyro_columns=()), tmp_path, tmp_path / "o.parquet", P)
+    assert info.n_samples == t.size  # the accelerometer is in every row
+    with pytest.raises(DataError, match=r"gyro values? .*missing|missing, NaN or infinite gx value\(s\) \(first at data row 4001\)"):
+        ingest_recording(spec("late.csv"), tmp_path, tmp_path / "o.parquet", P)
