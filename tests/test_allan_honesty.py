@@ -87,12 +87,12 @@ def test_noise_types_hold_and_span_slope():
     se = np.array([0.05, 0.4, np.nan, np.nan])
     taus = np.array([1.0, 2.0, 4.0, 8.0])
     dev = np.array([1.0, 0.7071, 0.5, 1.0])  # the last point rises: random walk beyond the record
-    alpha, source = A.noise_id.noise_types(est, se, taus, dev, lambda a: np.full(a.size, 1e4))
+    alpha, source = A.noise_id.noise_types(est, se, taus, dev, lambda a, idx: np.full(idx.size, 1e4))
     assert list(alpha[:3]) == [0, 0, 0] and list(source[:3]) == ["lag1", "held", "carried"]
     assert alpha[3] < 0 and source[3] == "span slope"
     # a significant change is followed
     alpha, source = A.noise_id.noise_types(np.array([0.0, -1.9]), np.array([0.05, 0.05]), taus[:2], dev[:2],
-                                           lambda a: np.full(a.size, 1e4))
+                                           lambda a, idx: np.full(idx.size, 1e4))
     assert list(alpha) == [0, -2] and list(source) == ["lag1", "lag1"]
 
 

@@ -8,14 +8,7 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.signal.allan.edf import _G_TABLE2, chi2_interval, edf_greenhall_array
-from pipeline.signal.allan.kernel import (
-    _CHUNK,
-    _avar_sum_nonoverlapping,
-    _oavar_sum,
-    _validate_data,
-    centered_cumsum,
-    tau_factors,
-)
+from pipeline.signal.allan.kernel import _avar_sum_nonoverlapping, _oavar, _validate_data, centered_cumsum, tau_factors
 from pipeline.signal.allan.noise_id import (
     _NOISE_ID_MAX_POINTS,
     lag1_estimate,
@@ -60,7 +53,7 @@ def allan_curve(
     """Allan deviation with EDF-based confidence intervals; see `adev` for the parameters.
 
     ``noise_alpha`` forces one power-law noise type for every tau (default: identified per tau
-    by the lag-1 autocorrelation of the first at most 2^17 cluster averages, a change of type
+    by the lag-1 autocorrelation of the first at most 2^15 cluster averages, a change of type
     between neighbouring taus only on evidence beyond the estimate's scatter; where fewer than
     ``noise_id_min_points`` clusters exist, the last identified type is carried, or a redder one
     when the slope over the span from the last identified tau demands it: `noise_id.noise_types`).
@@ -85,13 +78,7 @@ def allan_curve(
     avar = np.zeros(ms.size)
     nterm = np.zeros(ms.size, dtype=np.int64)
     if overlapping:
-        c = _CHUNK
-        buf = np.empty(c + int(min(ms.max(initial=1), c)))
-        tmp = np.empty(c)
-        for i, m in enumerate(ms):
-            acc, k = _oavar_sum(s, int(m), buf, tmp)
-            nterm[i] = k
-            avar[i] = acc / (2.0 * k * float(m) ** 2) if k > 0 else 0.0
+        avar, nterm = _oavar(s, ms)
     else:
         for i, m in enumerate(ms):
             acc, k = _avar_sum_nonoverlapping(s, int(m))
@@ -105,8 +92,8 @@ def allan_curve(
     dev = np.sqrt(avar)
     # noise type per tau: lag-1 estimate of the cluster averages where enough clusters, kept
     # stable across taus, carried (or read from the span slope) where too few (noise_id.noise_types)
-    def edf_for(a: np.ndarray) -> np.ndarray:
-        return edf_greenhall_array(a, ms, n, overlapping)
+    def edf_for(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        return edf_greenhall_array(a[idx], ms[idx], n, overlapping)
 
     if noise_alpha is not None:
         alpha = np.full(ms.size, int(noise_alpha), dtype=np.int64)
@@ -117,13 +104,13 @@ def allan_curve(
         for i, m in enumerate(ms):
             k = n // int(m)
             if k >= noise_id_min_points:
-                k = min(k, _NOISE_ID_MAX_POINTS)  # the first 2^17 clusters identify the type well enough
+                k = min(k, _NOISE_ID_MAX_POINTS)  # the first 2^15 clusters identify the type well enough
                 est[i], se[i] = lag1_estimate(np.diff(s[: k * int(m) + 1 : int(m)]) / float(m))
         fallback = 0
         if not np.isfinite(est).any() and n >= 8:  # a record shorter than noise_id_min_points samples
             fallback = int(min(1, max(-2, round(lag1_estimate(np.diff(s))[0]))))
         alpha, source = noise_types(est, se, ms / rate, dev, edf_for, fallback)
-    edf = edf_for(alpha)
+    edf = edf_greenhall_array(alpha, ms, n, overlapping)
     lo, hi = chi2_interval(dev, edf, confidence)
     return AllanCurve(
         taus=ms / rate, adev=dev, adev_lo=lo, adev_hi=hi, n=nterm, edf=edf, alpha=alpha,

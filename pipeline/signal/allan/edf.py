@@ -12,23 +12,23 @@ from pipeline.signal.allan.params import ONE_SIGMA, _check_confidence
 def _sw(t: np.ndarray, alpha: int) -> np.ndarray:
     """Greenhall's generalised autocovariance sw(t) for integer alpha (2003, eq. 7)."""
     t = np.abs(np.asarray(t, dtype=np.float64))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lg = np.where(t > 0, np.log(np.where(t > 0, t, 1.0)), 0.0)
     if alpha == 2:
         return -t
-    if alpha == 1:
-        return t**2 * lg
     if alpha == 0:
         return t**3
-    if alpha == -1:
-        return -(t**4) * lg
     if alpha == -2:
         return -(t**5)
-    if alpha == -3:
-        return t**6 * lg
     if alpha == -4:
         return t**7
-    raise ValueError(f"noise type alpha must be an integer in -4 ... 2, got {alpha}")
+    if alpha not in (1, -1, -3):
+        raise ValueError(f"noise type alpha must be an integer in -4 ... 2, got {alpha}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lg = np.log(np.where(t > 0, t, 1.0))  # t^k log t -> 0 at t = 0
+    if alpha == 1:
+        return t**2 * lg
+    if alpha == -1:
+        return -(t**4) * lg
+    return t**6 * lg
 
 
 def _sx(t: np.ndarray, f: np.ndarray, alpha: int) -> np.ndarray:
@@ -36,6 +36,8 @@ def _sx(t: np.ndarray, f: np.ndarray, alpha: int) -> np.ndarray:
     t = np.asarray(t, dtype=np.float64)
     f = np.broadcast_to(np.asarray(f, dtype=np.float64), np.broadcast_shapes(np.shape(t), np.shape(f)))
     fin = np.isfinite(f)
+    if not fin.any():
+        return _sw(np.broadcast_to(t, f.shape), alpha + 2)
     ff = np.where(fin, f, 1.0)
     out = ff * ff * (2.0 * _sw(t, alpha) - _sw(t - 1.0 / ff, alpha) - _sw(t + 1.0 / ff, alpha))
     if not fin.all():

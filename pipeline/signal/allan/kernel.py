@@ -10,19 +10,7 @@ import numpy as np
 
 from pipeline.errors import DataError
 
-_CHUNK = 32768  # samples per chunk of the overlapping kernel (the chunk's arrays stay in L2 cache)
-_DOT = 8192  # length of each dot product: below OpenBLAS's threading threshold (10000), so no BLAS
-# helper threads spin on a shared machine
-
-
-def _sumsq(w: np.ndarray) -> float:
-    """Sum of squares of a cache-resident chunk by single-threaded BLAS dots of <= _DOT elements."""
-    acc = 0.0
-    with np.errstate(over="ignore"):  # an overflow gives inf, reported as a DataError by the caller
-        for j in range(0, w.size, _DOT):
-            x = w[j : j + _DOT]
-            acc += float(np.dot(x, x))
-    return acc
+_BLOCK = 4096  # start indices per block of the compiled overlapping loop (its three rows of S stay in L2)
 
 
 def tau_factors(n_samples: int, rate: float, taus: Union[str, Sequence[float], np.ndarray] = "octave") -> np.ndarray:
@@ -78,34 +66,34 @@ def centered_cumsum(data: np.ndarray, mean: Optional[float] = None) -> np.ndarra
     return s
 
 
-def _oavar_sum(s: np.ndarray, m: int, buf: np.ndarray, tmp: np.ndarray) -> tuple[float, int]:
-    """Sum over i of (S[i+2m] - 2 S[i+m] + S[i])^2 and the number of terms (overlapping)."""
-    n_terms = s.size - 2 * m
-    if n_terms <= 0:
-        return 0.0, 0
-    acc = 0.0
-    c = tmp.size
-    if m <= c:
-        # D[i] = S[i+m] - S[i] (cluster sums) over the chunk plus m, then v = D[i+m] - D[i]
-        for a in range(0, n_terms, c):
-            b = min(a + c, n_terms)
-            ln = b - a
-            d = buf[: ln + m]
-            w = tmp[:ln]
-            np.subtract(s[a + m : b + 2 * m], s[a : b + m], out=d)
-            np.subtract(d[m:], d[:ln], out=w)
-            acc += _sumsq(w)
-    else:
-        for a in range(0, n_terms, c):
-            b = min(a + c, n_terms)
-            ln = b - a
-            v = buf[:ln]
-            w = tmp[:ln]
-            np.subtract(s[a + 2 * m : b + 2 * m], s[a + m : b + m], out=v)  # D[i+m]
-            np.subtract(s[a + m : b + m], s[a:b], out=w)  # D[i]
-            np.subtract(v, w, out=v)
-            acc += _sumsq(v)
-    return acc, n_terms
+def _oavar(s: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Overlapping Allan variance (NIST SP1065 eq. 7-8) of every averaging factor, and its term count.
+
+    sigma^2(m) = 1 / (2 m^2 (N + 1 - 2m)) * sum_i (S[i+2m] - 2 S[i+m] + S[i])^2, with S the
+    centred cumulative sum (`centered_cumsum`, N + 1 points) and m in samples; the sums come from
+    the compiled, cache-blocked loop of `_jit.oavar_sums`.
+
+    Returns
+    -------
+    avar : ndarray [u^2]
+        0 where fewer than one term.
+    n_terms : ndarray of int64
+        N + 1 - 2m, clipped at 0.
+    """
+    from pipeline.signal.allan._jit import oavar_sums  # numba: compiled (or loaded from cache) on first use
+
+    ms = np.ascontiguousarray(ms, dtype=np.int64)
+    n_terms = np.maximum(s.size - 2 * ms, 0)
+    sums = np.zeros(ms.size)
+    ok = n_terms > 0
+    if ok.any():
+        part = np.empty(int(ok.sum()))
+        with np.errstate(over="ignore"):
+            oavar_sums(np.ascontiguousarray(s, dtype=np.float64), ms[ok], _BLOCK, part)
+        sums[ok] = part
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        avar = np.where(ok, sums / (2.0 * np.maximum(n_terms, 1) * ms.astype(np.float64) ** 2), 0.0)
+    return avar, n_terms.astype(np.int64)
 
 
 def _avar_sum_nonoverlapping(s: np.ndarray, m: int) -> tuple[float, int]:

@@ -15,7 +15,8 @@ from typing import Callable
 
 import numpy as np
 
-_NOISE_ID_MAX_POINTS = 1 << 17  # lag-1 noise identification uses at most this many cluster averages
+_NOISE_ID_MAX_POINTS = 1 << 15  # lag-1 noise identification uses at most this many cluster averages
+# (se of the estimate 2 / sqrt(2^15) = 0.011, far below the 0.5 that separates two types)
 #: A change of noise type between neighbouring taus needs |p - alpha_prev| > max(0.5, Z * se(p)).
 NOISE_CHANGE_Z = 2.0
 
@@ -77,7 +78,7 @@ def noise_id_lag1(cluster_means: np.ndarray, dmax: int = 2) -> int:
 
 
 def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarray,
-                edf_for: Callable[[np.ndarray], np.ndarray], fallback: int = 0,
+                edf_for: Callable[[np.ndarray, np.ndarray], np.ndarray], fallback: int = 0,
                 z: float = NOISE_CHANGE_Z) -> tuple[np.ndarray, np.ndarray]:
     """Noise type alpha of every tau of one curve, stable where clusters are few.
 
@@ -90,7 +91,8 @@ def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarr
     dev : (n,) array
         Allan deviation [any unit].
     edf_for : callable
-        alpha array -> EDF array of the curve's points (for the span slope's uncertainty).
+        (alpha array, index array) -> EDF of the curve's points at those indices (for the span
+        slope's uncertainty).
     fallback : int
         Type used when no tau has enough clusters.
     z : float
@@ -126,7 +128,10 @@ def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarr
     alpha[carried] = a_c
     source[carried] = "carried"
     ref = max(i0, 0)
-    e = np.asarray(edf_for(alpha), dtype=float)
+    e = np.full(n, np.nan)
+    e[carried] = np.asarray(edf_for(alpha, carried), dtype=float)
+    if ref not in set(carried.tolist()):
+        e[ref] = float(np.asarray(edf_for(alpha, np.array([ref])), dtype=float)[0])
     t = np.asarray(taus, dtype=float)
     d = np.asarray(dev, dtype=float)
     for i in map(int, carried):
