@@ -164,16 +164,19 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
             n_w, b, k = _num(r, "white_noise"), _num(r, "bias_instability"), _num(r, "rate_random_walk")
             if np.isfinite(n_w) and n_w > 0:
                 ax.plot(tau, n_w / np.sqrt(tau), ls=":", color=c, lw=0.9)
-                ax.plot([1.0], [n_w], marker="v", color=c, ms=7, ls="none")
+                unsure = _flag(r, "white_noise_bound") or _flag(r, "white_noise_extrapolated")
+                ax.plot([1.0], [n_w], marker="v", color=c, ms=7, ls="none", mfc="none" if unsure else c)
             if np.isfinite(b) and b > 0:
                 tb = _num(r, "tau_bias_instability_s")
                 lo_t, hi_t = (tb / 10, tb * 10) if np.isfinite(tb) else (tmin, tmax)
                 ax.plot([lo_t, hi_t], [_BI_DIVISOR * b] * 2, ls="--", color=c, lw=0.9)
                 if np.isfinite(tb):
-                    ax.plot([tb], [_BI_DIVISOR * b], marker="D", color=c, ms=6, ls="none")
+                    ax.plot([tb], [_BI_DIVISOR * b], marker="D", color=c, ms=6, ls="none",
+                            mfc="none" if _flag(r, "bias_instability_bound") else c)
             if np.isfinite(k) and k > 0:
                 ax.plot(tau, k * np.sqrt(tau / 3.0), ls="-.", color=c, lw=0.9)
-                ax.plot([3.0], [k], marker="^", color=c, ms=7, ls="none")
+                ax.plot([3.0], [k], marker="^", color=c, ms=7, ls="none",
+                        mfc="none" if _flag(r, "rate_random_walk_bound") else c)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(tmin / 1.5, tmax * 1.5)
@@ -189,6 +192,7 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
     ax.plot([], [], ls=":", color="grey", label="−½ slope: N/√τ (▼ N at τ = 1 s)")
     ax.plot([], [], ls="--", color="grey", label="0 slope: 0.664·B (◆ minimum)")
     ax.plot([], [], ls="-.", color="grey", label="+½ slope: K·√(τ/3) (▲ K at τ = 3 s)")
+    ax.plot([], [], marker="D", mfc="none", color="grey", ls="none", label="hollow: a bound or an extrapolation")
     if "fit_adev" in allan.columns:
         ax.plot([], [], color="grey", lw=2.5, alpha=0.35, label="least-squares model fit")
     ax.legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.85)
