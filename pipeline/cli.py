@@ -80,7 +80,9 @@ def run(
         typer.echo(f"  failed: {rid}: {error.splitlines()[0] if error else ''}", err=True)
     for check, n, _ in summary.broken_checks:
         typer.echo(f"  check failed: {check}: {n} rows (see run.md)", err=True)
-    raise typer.Exit(1 if summary.n_failed or summary.broken_checks else 0)
+    for page, error in summary.report_failures:
+        typer.echo(f"  report page {page} could not be rendered: {error}", err=True)
+    raise typer.Exit(1 if summary.n_failed or summary.broken_checks or summary.report_failures else 0)
 
 
 @app.command()
@@ -170,7 +172,10 @@ def report(out: Path = typer.Argument(..., help="Output folder of a run (holds r
         pages = rebuild_reports(out)
     except PdrError as exc:
         _fail(str(exc), 2)
-    typer.echo("wrote " + ", ".join(str(p) for p in pages))
+    typer.echo("wrote " + ", ".join(str(p) for p in pages.written))
+    for page, error in pages.failed:
+        typer.echo(f"pdr-batch: report page {page} could not be rendered: {error}", err=True)
+    raise typer.Exit(1 if pages.failed else 0)
 
 
 @app.command()

@@ -50,6 +50,7 @@ class RunSummary:
     n_skipped: int
     failures: list[tuple[str, str]] = field(default_factory=list)
     reports: list[Path] = field(default_factory=list)
+    report_failures: list[tuple[str, str]] = field(default_factory=list)  # (page, error)
     #: manifest problems that concern no recording (rows ignored), as `check` prints them
     manifest_notes: list[str] = field(default_factory=list)
     broken_checks: list[tuple[str, int, str]] = field(default_factory=list)  # (check, rows, example)
@@ -250,7 +251,9 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             raise
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
     notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
-    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures, reports, notes, broken)
+    return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures=failures,
+                      reports=reports.written, report_failures=reports.failed, manifest_notes=notes,
+                      broken_checks=broken)
 
 
 def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Config, jobs: int,
@@ -399,30 +402,42 @@ REPORT_PAGES = (
 )
 
 
-def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path) -> list[Path]:
-    """Render every report page from the results database into OUT/*.md (and OUT/figures)."""
+@dataclass
+class Reports:
+    """The pages written, and the pages that could not be rendered: (page, error)."""
+    written: list[Path] = field(default_factory=list)
+    failed: list[tuple[str, str]] = field(default_factory=list)
+
+
+def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path) -> Reports:
+    """Render every report page from the results database into OUT/*.md (and OUT/figures).
+
+    A page that cannot be rendered (its module fails to import or ``render`` raises) is not
+    written, and a stale copy of it from an earlier run is removed; it is returned in
+    ``failed`` with the error, and the callers exit 1. The other pages are still written.
+    """
     import importlib
 
-    written = []
+    out = Reports()
     for name, module_name in REPORT_PAGES:
-        try:
-            module = importlib.import_module(module_name)
-        except ImportError:
-            continue
-        try:
-            text = module.render(con, out_dir)
-        except Exception as exc:  # a report bug must not lose the run's results
-            log.error("report %s failed: %s", name, exc)
-            text = f"# {name}\n\nThis page could not be rendered: {type(exc).__name__}: {exc}\n"
         path = out_dir / name
+        try:
+            text = importlib.import_module(module_name).render(con, out_dir)
+        except Exception as exc:  # the run's results stay; the page and the error are reported
+            frame = traceback.extract_tb(exc.__traceback__)[-1]
+            error = f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:{frame.lineno})"
+            log.error("report page %s could not be rendered: %s", name, error)
+            path.unlink(missing_ok=True)
+            out.failed.append((name, error))
+            continue
         tmp = path.with_suffix(".md.tmp")
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
-        written.append(path)
-    return written
+        out.written.append(path)
+    return out
 
 
-def rebuild_reports(out_dir: Path) -> list[Path]:
+def rebuild_reports(out_dir: Path) -> Reports:
     """`pdr-batch report OUT`: re-render the pages from results.duckdb alone."""
     out_dir = Path(out_dir)
     con = dbm.open_results(out_dir, read_only=True)

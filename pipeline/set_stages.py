@@ -43,22 +43,32 @@ def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
 
     The simulation depends only on the code and the [simulate] parameters, so its tables are
     cached in OUT/warehouse/simulate/ under that key and recomputed only when either changes.
+    With the environment variable ``PDR_BATCH_SIMULATE_CACHE`` set to a folder, the cache is
+    there instead, shared by every output folder (the test suite uses this).
     """
     import hashlib
     import json
+    import os
+    import shutil
 
     from pipeline import code_version
     from pipeline.simulate import simulate_tables
 
     key = hashlib.sha256(json.dumps([code_version(), repr(config.simulate)]).encode()).hexdigest()[:16]
-    cache = Path(out_dir) / "warehouse" / "simulate" / key
+    shared = os.environ.get("PDR_BATCH_SIMULATE_CACHE")
+    cache = (Path(shared) if shared else Path(out_dir) / "warehouse" / "simulate") / key
     if cache.is_dir() and any(cache.glob("*.parquet")):
         tables = {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))}
     else:
         tables = simulate_tables(config.simulate)
-        cache.mkdir(parents=True, exist_ok=True)
+        building = cache.with_name(f"{key}.building-{os.getpid()}")  # whole or not at all
+        building.mkdir(parents=True, exist_ok=True)
         for name, df in tables.items():
-            df.to_parquet(cache / f"{name}.parquet", index=False)
+            df.to_parquet(building / f"{name}.parquet", index=False)
+        try:
+            os.replace(building, cache)
+        except OSError:  # another process wrote it meanwhile: the same tables
+            shutil.rmtree(building, ignore_errors=True)
     for table, df in tables.items():
         dbm.create_from_frame(con, table, df)
 

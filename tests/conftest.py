@@ -20,6 +20,16 @@ def shared_set(name: str) -> Path:
     return path
 
 
+def pytest_configure(config):
+    """One simulation cache for the whole session: the sensor-grade tables depend only on the code
+    and the [simulate] parameters, so every end-to-end run shares them (pipeline/set_stages.py)."""
+    import os
+    import tempfile
+
+    if "PDR_BATCH_SIMULATE_CACHE" not in os.environ:
+        os.environ["PDR_BATCH_SIMULATE_CACHE"] = tempfile.mkdtemp(prefix="pdr-batch-simulate-")
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -134,12 +134,26 @@ def test_query_formats_and_read_only(folder):
     assert res.exit_code == 2 and "SQL error" in res.output
 
 
-def test_report_rebuilds_from_database_alone(folder):
+def test_report_rebuilds_from_database_alone(folder, monkeypatch):
     data, out = folder
     runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
     (out / "run.md").unlink()
     res = runner.invoke(app, ["report", str(out)])
     assert res.exit_code == 0 and (out / "run.md").exists()
+
+    # a page that cannot be rendered: exit 1, the page and the error on stderr, no stale page left
+    from pipeline.report import pdr as pdr_page
+
+    def broken(con, out_dir):
+        raise KeyError("closure_rel")
+
+    monkeypatch.setattr(pdr_page, "render", broken)
+    res = runner.invoke(app, ["report", str(out)])
+    assert res.exit_code == 1
+    assert "report page pdr.md could not be rendered: KeyError: 'closure_rel'" in res.stderr
+    assert not (out / "pdr.md").exists() and (out / "run.md").exists()
+    res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    assert res.exit_code == 1 and "report page pdr.md could not be rendered" in res.stderr
 
 
 def test_init_and_check(tmp_path):

@@ -28,25 +28,15 @@ from pipeline.grades import (  # noqa: E402
     GRADES,
     MG_TO_M_S2,
 )
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name, write_figure  # noqa: E402
+from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name, table_frame, write_figure  # noqa: E402
 
 _AXIS_COLOURS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
 _SI_UNIT = {"gyro": "rad/s", "acc": "m/s²"}
 _BI_DIVISOR = 0.664
 
 
-def _table_exists(con, name: str) -> bool:
-    q = "select count(*) from information_schema.tables where table_name = ?"
-    return con.execute(q, [name]).fetchall()[0][0] > 0
-
-
 def _frame(con, name: str) -> pd.DataFrame:
-    if not _table_exists(con, name):
-        return pd.DataFrame()
-    try:
-        return con.execute(f'select * from "{name}"').fetchdf()
-    except Exception:  # a broken table must not break the whole report
-        return pd.DataFrame()
+    return table_frame(con, name)
 
 
 def _num(row, name: str) -> float:

@@ -92,10 +92,12 @@ def table_exists(con, name: str) -> bool:
 
 
 def query_frame(con, sql: str) -> pd.DataFrame:
-    """Run a report query; an empty frame when it fails (e.g. a column missing in an older database)."""
-    import duckdb
+    """Run a report query. Errors propagate: a page that cannot query its table is not rendered."""
+    return con.execute(sql).fetchdf()
 
-    try:
-        return con.execute(sql).fetchdf()
-    except duckdb.Error:
+
+def table_frame(con, name: str) -> pd.DataFrame:
+    """Every row of a public table; an empty frame when the database has no such table."""
+    if not table_exists(con, name):
         return pd.DataFrame()
+    return con.execute(f'select * from "{name}"').fetchdf()

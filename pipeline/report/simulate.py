@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, md_table, table_exists, write_figure  # noqa: E402
+from pipeline.report.common import figures_dir, md_table, table_frame, write_figure  # noqa: E402
 from pipeline.simulate import (  # noqa: E402
     DAY_S,
     HOUR_S,
@@ -33,12 +33,7 @@ from pipeline.simulate import (  # noqa: E402
 
 
 def _frame(con, name: str) -> pd.DataFrame:
-    if not table_exists(con, name):
-        return pd.DataFrame()
-    try:
-        return con.execute(f'select * from "{name}"').fetchdf()
-    except Exception:
-        return pd.DataFrame()
+    return table_frame(con, name)
 
 
 def _rel(got: float, printed: float) -> str:
