@@ -20,6 +20,11 @@ def shared_set(name: str) -> Path:
     return path
 
 
+def pytest_addoption(parser):
+    parser.addoption("--snapshot-update", action="store_true", default=False,
+                     help="rewrite the golden snapshots in tests/snapshots/ instead of comparing with them")
+
+
 def pytest_configure(config):
     """One simulation cache for the whole session: the sensor-grade tables depend only on the code
     and the [simulate] parameters, so every end-to-end run shares them (pipeline/set_stages.py)."""

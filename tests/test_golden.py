@@ -1,0 +1,106 @@
+"""Golden snapshots of the bundled sample (data/sample): the report pages and key tables of a run,
+compared with tests/snapshots/. A deliberate change is recorded with `pytest --snapshot-update`
+(then review the diff of tests/snapshots/). Run-specific text (run id, times, code version, paths)
+is masked; numbers are compared as printed (pages) or to 6 significant digits (tables).
+
+A second run over the same output (every recording unchanged, reused) must give the same pages and
+tables: the outputs depend on the data and the configuration only.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+
+import duckdb
+import pytest
+from conftest import ROOT
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+
+pytestmark = pytest.mark.slow
+
+SNAPSHOTS = ROOT / "tests" / "snapshots"
+PAGES = ("run.md", "steps.md", "pdr.md", "allan.md", "simulate.md", "classify.md")
+TABLES = {
+    "recordings": "select recording_id, status, fs_hz, n_samples, duration_s, has_gyro, n_gaps, missing_fraction, "
+                  "warnings from recordings order by recording_id",
+    "step_count_errors": "select * from step_count_errors order by recording_id, segment_id",
+    "step_event_scores": "select * from step_event_scores order by recording_id, scope, segment_id",
+    "step_length_models": "select * from step_length_models order by calibration_group, rank, pattern, q",
+    "distance_estimates": "select * from distance_estimates where rank = 1 order by recording_id, segment_id",
+    "closure": "select * from closure order by recording_id, segment_id",
+    "noise_parameters": "select recording_id, sensor, axis, white_noise, bias_instability, rate_random_walk, grade, "
+                        "grade_basis from noise_parameters order by recording_id, sensor, axis",
+    "classifier_evaluation": "select model, scheme, accuracy, balanced_accuracy, coverage, n_windows "
+                             "from classifier_evaluation order by model, scheme",
+    "motion_intervals": "select * from motion_intervals order by recording_id, interval_index",
+    "table2_accel_scale_effect": "select * from table2_accel_scale_effect order by q",
+    "table3_gyro_bias_effect": "select * from table3_gyro_bias_effect order by bias_instability_deg_h",
+    "table4_gyro_scale_effect": "select * from table4_gyro_scale_effect order by scale_factor_error_pct",
+    "checks": "select count(*) as rules, count(*) filter (where n_failing > 0) as broken from checks",
+}
+_MASKS = [
+    (re.compile(r"run id: `[^`]*`"), "run id: `<run id>`"),
+    (re.compile(r"started: .*, finished: .*"), "started: <time>, finished: <time>"),
+    (re.compile(r"code version [^\s]+"), "code version <version>"),
+    (re.compile(r"\(hash `[0-9a-f]+`\)"), "(hash `<config hash>`)"),
+    (re.compile(r"data folder: .*"), "data folder: <data>"),
+    (re.compile(r"\d+ unchanged since the last run"), "<n> unchanged since the last run"),
+]
+
+
+def _masked(text: str) -> str:
+    for pattern, repl in _MASKS:
+        text = pattern.sub(repl, text)
+    return text
+
+
+def _tables(out) -> dict[str, str]:
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    try:
+        return {name: con.execute(sql).fetchdf().to_csv(index=False, float_format="%.6g", lineterminator="\n")
+                for name, sql in TABLES.items()}
+    finally:
+        con.close()
+
+
+def _outputs(out) -> dict[str, str]:
+    got = {f"pages/{p}": _masked((out / p).read_text(encoding="utf-8")) for p in PAGES}
+    got.update({f"tables/{name}.csv": text for name, text in _tables(out).items()})
+    return got
+
+
+@pytest.fixture(scope="module")
+def sample_runs(tmp_path_factory):
+    """data/sample run twice into one output folder: (outputs of run 1, outputs of run 2)."""
+    data = tmp_path_factory.mktemp("golden") / "sample"
+    shutil.copytree(ROOT / "data" / "sample", data)
+    out = data.parent / "out"
+    runner = CliRunner()
+    first = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    assert first.exit_code == 0, first.output
+    one = _outputs(out)
+    second = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    assert second.exit_code == 0, second.output
+    return one, _outputs(out)
+
+
+def test_sample_pages_and_tables_match_the_snapshots(sample_runs, request):
+    got, _ = sample_runs
+    if request.config.getoption("--snapshot-update"):
+        for name, text in got.items():
+            path = SNAPSHOTS / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8")
+        return
+    missing = [name for name in got if not (SNAPSHOTS / name).exists()]
+    assert not missing, f"no snapshot for {missing}: run `pytest tests/test_golden.py --snapshot-update`"
+    changed = [name for name, text in got.items() if (SNAPSHOTS / name).read_text(encoding="utf-8") != text]
+    assert not changed, (f"outputs differ from tests/snapshots/ for {changed}; if the change is intended, "
+                         "run `pytest tests/test_golden.py --snapshot-update` and review the diff")
+
+
+def test_a_second_run_gives_the_same_pages_and_tables(sample_runs):
+    one, two = sample_runs
+    assert [k for k in one if one[k] != two[k]] == []
