@@ -24,8 +24,11 @@ Confidence intervals: chi-squared with the equivalent degrees of freedom (EDF) o
 Riley ("Uncertainty of stability variances based on finite differences", PTTI 2003; also
 Riley, "Handbook of frequency stability analysis", NIST SP1065 Sect. 5.3), for the power-law
 noise type alpha (S_y(f) ~ f^alpha) identified at each tau by the lag-1 autocorrelation method
-(Riley & Greenhall 2004) on the cluster averages, or from the local slope of the curve where
-fewer than ``noise_id_min_points`` clusters remain.
+(Riley & Greenhall 2004) on the cluster averages and kept stable across taus; where fewer than
+``noise_id_min_points`` clusters remain the last identified type is carried, or a redder one when
+the slope over the span from the last identified tau demands it (`noise_id.noise_types`). For
+white, flicker and random-walk rate noise Greenhall's filter factor F' is infinite (rate samples
+are exact interval averages; see `edf.edf_greenhall_array`).
 
 IMU naming (IEEE Std 952/1431): alpha = 0 white rate noise (angle/velocity random walk, N),
 alpha = -1 flicker (bias instability, B), alpha = -2 rate random walk (K), alpha = +2 / +1

@@ -33,7 +33,8 @@ class AllanParams:
         Smallest number of difference terms kept at a tau (allantools keeps n > 1, i.e. 2).
     noise_id_min_points : int
         Fewest cluster averages for the lag-1 autocorrelation noise identification (Riley
-        recommends >= 30); below it the noise type comes from the local slope of the curve.
+        recommends >= 30); below it the last identified type is carried, or a redder one when
+        the slope of the curve over the span from the last identified tau demands it.
     slope_tolerance : float
         Tolerance on the local log-log slope when reading the -1/2 (white) and +1/2 (rate random
         walk) lines [dimensionless].
