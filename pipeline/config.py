@@ -106,6 +106,7 @@ SECTIONS: dict[str, str] = {
     "preprocess": "pipeline.signal.preprocess:PreprocessParams",
     "steps": "pipeline.signal.steps:StepParams",
     "heading": "pipeline.signal.heading:HeadingParams",
+    "cadence": "pipeline.signal.cadence:CadenceParams",
     "allan": "pipeline.signal.allan:AllanParams",
     "windows": "pipeline.signal.features:WindowParams",
     "classify": "pipeline.classify:ClassifyParams",

@@ -138,9 +138,42 @@ def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings) -> dict[str, pd.D
             steps["heading_rad"] = res.heading_rad
             warnings += list(res.warnings)
     out["steps"] = steps
+    out["step_cadence"] = _cadence_check(pre, steps, spec, config, warnings)
     if spec.events_t_s:
         out["step_event_scores"] = _event_scores(steps["t_start_s"].to_numpy(), np.asarray(spec.events_t_s, float),
                                                  spec, config)
+    return out
+
+
+def _cadence_check(pre, steps: pd.DataFrame, spec: RecordingSpec, config: Config, warnings: list[str]) -> pd.DataFrame:
+    """The detected count beside the count implied by an independent cadence estimate.
+
+    One row for the whole recording (scope ``recording``, segment_id ``all``: every detected step
+    against the cadence over the periodic time) and one per segment that is labelled walking (a
+    label of ``[classify] pdr_modes``) or has a true step count (scope ``segment``: the steps whose
+    midpoint lies in [start, end), as sql/010_step_segments.sql). A row is flagged, and a warning
+    added, when the two counts differ by more than ``[cadence] max_disagreement`` of the
+    cadence-implied count, or when periodic motion lasts more than ``[cadence] min_silent_s``
+    with no detected step.
+    """
+    from pipeline.signal.cadence import cadence_track, check_counts
+
+    cp = config.cadence
+    track = cadence_track(pre.t_s, pre.norm, pre.fs_hz, pre.piece, cp)
+    ts = steps["t_start_s"].to_numpy(float)
+    mid = (ts + steps["t_end_s"].to_numpy(float)) / 2
+    t0, t1 = float(pre.t_s[0]), float(pre.t_s[-1]) + 1.0 / pre.fs_hz
+    spans = [("recording", "all", t0, t1, ts.size)]
+    for seg in spec.segments:
+        if seg.start_s is None or seg.end_s is None:
+            continue
+        if seg.label in config.classify.pdr_modes or seg.true_steps is not None:
+            n = int(np.count_nonzero((mid >= seg.start_s) & (mid < seg.end_s)))
+            spans.append(("segment", seg.segment_id, seg.start_s, seg.end_s, n))
+    out = check_counts(track, ts, spans, cp)
+    for r in out[out.flagged].itertuples():
+        where = "recording" if r.scope == "recording" else f"segment {r.segment_id}"
+        warnings.append(f"doubtful step count in {where}: {r.reason}")
     return out
 
 
@@ -150,7 +183,8 @@ def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFram
     One row for the whole recording (scope ``recording``) and one per labelled walking segment
     (a label of ``[classify] pdr_modes``; scope ``segment``): the reference events starting inside
     the segment against the detected starts that, corrected by the recording's constant offset,
-    lie in [start − tolerance, end]. The offset (detector start − event, s) is estimated once per
+    lie in [start − tolerance, end + tolerance] (symmetric: a detection just after the last
+    contact still matches it). The offset (detector start − event, s) is estimated once per
     recording.
     """
     from pipeline.signal.steps import estimate_offset, match_events
@@ -161,7 +195,7 @@ def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFram
     scopes = [("recording", None, np.ones(det.size, bool), np.ones(ref.size, bool))]
     for seg in spec.segments:
         if seg.label in config.classify.pdr_modes and seg.start_s is not None and seg.end_s is not None:
-            scopes.append(("segment", seg.segment_id, (det - off >= seg.start_s - tol) & (det - off <= seg.end_s),
+            scopes.append(("segment", seg.segment_id, (det - off >= seg.start_s - tol) & (det - off <= seg.end_s + tol),
                            (ref >= seg.start_s) & (ref <= seg.end_s)))
     rows = []
     for scope, seg_id, d_in, r_in in scopes:

@@ -36,7 +36,7 @@ from pipeline.warehouse import partition_key, samples_path
 log = logging.getLogger("pdr-batch")
 
 #: Per-recording result tables written by the task, one Parquet file per recording.
-PER_RECORDING_TABLES = ("steps", "step_event_scores", "allan", "noise_parameters", "window_features",
+PER_RECORDING_TABLES = ("steps", "step_event_scores", "step_cadence", "allan", "noise_parameters", "window_features",
                         "error_model_fits", "static_intervals", "noise_budget", "segment_quality")
 
 

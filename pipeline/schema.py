@@ -166,8 +166,26 @@ TABLES: tuple[Table, ...] = (
     Table("step_count_errors", "detected against true step counts per segment", (
         _id(), c("segment_id", VARCHAR, req=True), c("label", VARCHAR),
         c("true_steps", BIGINT, req=True, ge=0), c("detected_steps", BIGINT, req=True, ge=0),
-        c("rel_error", DOUBLE, "1", "(detected − true)/true", ge=-1.0)),
+        c("rel_error", DOUBLE, "1", "(detected − true)/true", ge=-1.0),
+        c("cadence_sps", DOUBLE, "steps/s", "independent cadence over the periodic time (step_cadence)", ge=0),
+        c("cadence_steps", DOUBLE, "", "the count that cadence implies", ge=0),
+        c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
+        c("cadence_flagged", BOOLEAN, doc="disagreement > [cadence] max_disagreement, or periodic motion with no step"),
+        c("cadence_reason", VARCHAR)),
         unique=("recording_id", "segment_id"), writer="sql"),
+    Table("step_cadence", "detected counts beside an independent cadence estimate (autocorrelation of the norm)", (
+        _id(), c("scope", VARCHAR, doc="recording (segment_id all: every detected step), or one walking or counted "
+                 "segment (steps by midpoint)", req=True, values=("recording", "segment")),
+        c("segment_id", VARCHAR, req=True), c("start_s", DOUBLE, "s", req=True), c("end_s", DOUBLE, "s", req=True),
+        c("detected_steps", BIGINT, req=True, ge=0),
+        c("cadence_sps", DOUBLE, "steps/s", "mean cadence over the periodic time", ge=0),
+        c("periodic_s", DOUBLE, "s", "time of periodic motion", ge=0),
+        c("cadence_steps", DOUBLE, "", "the count that cadence implies", ge=0),
+        c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
+        c("silent_periodic_s", DOUBLE, "s", "longest periodic stretch over [cadence] min_silent_s with no step", ge=0),
+        c("flagged", BOOLEAN, doc="also a doubtful-step-count warning in recordings.warnings", req=True),
+        c("reason", VARCHAR)),
+        unique=("recording_id", "segment_id"), writer="kernels"),
     Table("step_event_scores", "detected step starts against reference events", (
         _id(), c("scope", VARCHAR, doc="recording, or one labelled walking segment", req=True,
                  values=("recording", "segment")),

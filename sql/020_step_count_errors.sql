@@ -1,5 +1,11 @@
 -- Step-count error of every segment (or whole recording) with a known true step count.
 -- rel_error is a signed fraction: (detected - true) / true; its absolute mean is the MAPE.
+-- A segment with no detected step stays here with detected_steps = 0 (never dropped).
+-- Beside it, the independent cadence check (step_cadence, from the autocorrelation of the norm):
+-- cadence_sps (steps/s over the periodic time), cadence_steps (the count it implies),
+-- cadence_disagreement ((detected - cadence_steps) / cadence_steps, fraction), cadence_flagged
+-- (the counts differ by more than [cadence] max_disagreement, or periodic motion lasts more than
+-- [cadence] min_silent_s with no step) and its reason.
 with truth as (
     select g.recording_id, g.segment_id, g.true_steps, g.label
     from segments g
@@ -11,6 +17,10 @@ detected as (
     from step_segments
     group by recording_id, segment_id
 ),
+cadence as (
+    select recording_id, segment_id, cadence_sps, cadence_steps, cadence_disagreement, flagged, reason
+    from step_cadence
+),
 final as (
     select
         t.recording_id,
@@ -18,9 +28,15 @@ final as (
         t.label,
         t.true_steps,
         coalesce(d.detected_steps, 0) as detected_steps,
-        (coalesce(d.detected_steps, 0) - t.true_steps) / t.true_steps::double as rel_error
+        (coalesce(d.detected_steps, 0) - t.true_steps) / t.true_steps::double as rel_error,
+        c.cadence_sps,
+        c.cadence_steps,
+        c.cadence_disagreement,
+        c.flagged as cadence_flagged,
+        c.reason as cadence_reason
     from truth t
     left join detected d using (recording_id, segment_id)
+    left join cadence c using (recording_id, segment_id)
     order by t.recording_id, t.segment_id
 )
 select * from final

@@ -192,13 +192,32 @@ def render(con, out_dir: Path) -> str:
 
     md.append("## Step-count errors\n")
     if _has_rows(con, "step_count_errors"):
-        e = _df(con, "select recording_id, segment_id, true_steps, detected_steps, rel_error "
+        cols = {r[0] for r in con.execute("describe step_count_errors").fetchall()}
+        extra = (", cadence_steps, cadence_disagreement, case when cadence_flagged then 'DOUBTFUL' else '' end "
+                 "as cadence_check" if "cadence_flagged" in cols else "")
+        e = _df(con, f"select recording_id, segment_id, true_steps, detected_steps, rel_error{extra} "
                      "from step_count_errors order by recording_id, segment_id")
         mape = float(np.nanmean(np.abs(e["rel_error"].to_numpy(float))))
         md.append(f"Mean absolute percentage error over {len(e)} segments: {100 * mape:.2f} %.\n")
+        if extra:
+            md.append("`cadence_steps` is the count implied by an independent cadence estimate (autocorrelation "
+                      "of the norm, `step_cadence`); DOUBTFUL rows disagree with it by more than "
+                      "`[cadence] max_disagreement` or hold periodic motion with no step.\n")
         md.append(md_table(e))
     else:
         md.append("No data: no segment has a known step count.\n")
+
+    if _has_rows(con, "step_cadence"):
+        f = _df(con, "select recording_id, scope, segment_id, detected_steps, cadence_steps, cadence_sps, reason "
+                     "from step_cadence where flagged order by recording_id, scope, segment_id")
+        md.append("## Doubtful step counts\n")
+        if len(f):
+            md.append(f"{len(f)} recordings or segments where the detected count disagrees with the independent "
+                      "cadence estimate, or where periodic motion lasts with no detected step (also in "
+                      "`recordings.warnings`):\n")
+            md.append(md_table(f))
+        else:
+            md.append("Every detected count agrees with the independent cadence estimate.\n")
 
     if _has_rows(con, "step_event_scores"):
         md.append("## Step events against the reference\n")

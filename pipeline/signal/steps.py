@@ -157,6 +157,8 @@ class StepParams:
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
     max_step_duration_s: float = 1.0  # s
+    bout_gap_s: float = 1.0  # s, longest interval inside a walking bout
+    bout_rhythm: float = 2.5  # largest ratio of neighbouring intervals in a slow bout
     bout_end_rel: float = 0.3  # × median peak height of the bout
     min_bout_steps: int = 4  # steps
     bout_regularity: float = 0.0  # max |log(interval ratio)|, 0 = off
@@ -434,11 +436,12 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
                         2 * p.max_step_duration_s)
         keep[kidx[r < p.min_periodicity]] = False
-    keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity)
+    keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity,
+                           p.bout_gap_s, p.bout_rhythm)
     if p.bout_end_rel > 0 and keep.any():
         kidx = np.flatnonzero(keep)
         kt, kh = times[kidx], heights[kidx]
-        bout_id = np.concatenate([[0], np.cumsum(np.diff(kt) > p.max_step_duration_s)])
+        bout_id = np.concatenate([[0], np.cumsum(~bout_links(kt, p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm))])
         for b in np.unique(bout_id):
             members = np.flatnonzero(bout_id == b)
             if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.median(kh[members]):
@@ -452,13 +455,47 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     }
 
 
-def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, regularity: float = 0.0) -> np.ndarray:
+def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhythm: float = 2.5) -> np.ndarray:
+    """Which consecutive step starts belong to one walking bout.
+
+    Starts k and k+1 are linked when their interval I_k is at most ``max_interval_s`` (a step), or
+    when it is at most ``gap_s`` and keeps the rhythm of a neighbouring interval (I_{k−1} or
+    I_{k+1}, itself at most ``gap_s``, within a factor ``rhythm``): slow walking (0.4–1 steps/s)
+    and a placement that shows only every stride keep their bouts, while an isolated crossing of
+    handling the device, seconds away from a fast walk, does not join it.
+
+    Parameters
+    ----------
+    times : (m,) sorted step start times, s
+    max_interval_s : an interval up to this always links, s
+    gap_s : longest interval inside a bout, s (≤ max_interval_s disables the rhythm rule)
+    rhythm : largest ratio between neighbouring intervals that keeps the rhythm, dimensionless
+
+    Returns
+    -------
+    (m − 1,) bool
+    """
+    iv = np.diff(np.asarray(times, float))
+    link = iv <= max_interval_s
+    if gap_s > max_interval_s and iv.size > 1:
+        ok = iv <= gap_s
+        r = np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm)
+        pair = ok[1:] & ok[:-1] & r  # intervals k and k+1 keep one rhythm
+        steady = np.zeros(iv.size, bool)
+        steady[1:] |= pair
+        steady[:-1] |= pair
+        link |= ok & steady
+    return link
+
+
+def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, regularity: float = 0.0,
+              gap_s: float = 0.0, rhythm: float = 2.5) -> np.ndarray:
     """Mask of the step starts that belong to walking bouts of at least ``min_steps`` steps.
 
     Parameters
     ----------
     times : (m,) sorted step start times, s
-    max_interval_s : consecutive starts farther apart than this end a bout, s
+    max_interval_s, gap_s, rhythm : how consecutive starts link into a bout (:func:`bout_links`)
     min_steps : smallest bout kept, steps
     regularity : if > 0, a bout also breaks where |ln(interval_k / interval_{k-1})| > regularity
 
@@ -470,7 +507,7 @@ def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, regulari
     if m == 0 or min_steps <= 1:
         return np.ones(m, bool)
     iv = np.diff(times)
-    link = iv <= max_interval_s  # link[k]: step k and k+1 in the same bout
+    link = bout_links(times, max_interval_s, gap_s, rhythm)  # link[k]: step k and k+1 in the same bout
     if regularity > 0 and iv.size > 1:
         ratio = np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9)))
         # an irregular interval breaks the link it belongs to

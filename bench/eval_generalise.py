@@ -1,0 +1,212 @@
+"""Out-of-sample evaluation of the step detector: parameters chosen on one part, scored on another.
+
+Every detector parameter that the grid below varies is chosen on a training part (lowest mean
+step-count MAPE over the training part's data sets, each set weighted equally), together with the
+constant offset between the detector's step start and the reference event (median over the
+training part), and scored on the held-out part:
+
+- IPOL odd subjects → even subjects, and even → odd;
+- leave one data set out across Oxford / IPOL / mobgap-lab / trundlewheel;
+- leave one participant out on mobgap-lab (trained on every other walk: the other sets and the
+  other participant).
+
+For each held-out part it prints the step MAPE (mean |detected − true| / true over the part's
+segments), the event recall and precision (±tolerance, default 0.25 s; detections whose
+offset-corrected start lies in [segment start − tolerance, segment end + tolerance], a symmetric
+window, against the reference events inside the segment) and the number of reference bouts with
+≥ 5 steps that got 0 detected. The shipped defaults are scored too, labelled in-sample: they were
+chosen while looking at all four sets.
+
+Segments: Oxford = the whole walk (pad recount), IPOL = the 20 m trial, mobgap-lab = each
+reference walking bout (``daily`` = Test11, simulated daily life; ``lab`` = Test5), trundlewheel =
+the 50 m pieces whose "true" count is the PHONE PEDOMETER's, not ground truth. A detected step
+belongs to a segment when its midpoint lies in [start, end) (as sql/010_step_segments.sql).
+
+Usage:
+    python bench/eval_generalise.py [--data ../shared/data] [--tolerance 0.25] [--grid default|none]
+        [--set key=value ...] [--per-segment]
+Preprocessing is cached per recording (bench/walkdata.py); a run takes a few minutes.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+import walkdata as wd  # noqa: E402
+
+from pipeline.signal.steps import StepParams, detect_steps, match_events  # noqa: E402
+
+#: The parameters the training part chooses (every value is tried with every other).
+GRID: dict[str, tuple] = {
+    "level_mode": ("running_mean", "running_median"),
+    "max_step_duration_s": (1.0, 2.0),
+    "bout_gap_s": (1.0, 2.5),
+    "peak_height_rel": (0.1, 0.2),
+}
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """key=value pairs → typed StepParams keyword arguments."""
+    kinds = {f.name: f.type for f in dataclasses.fields(StepParams)}
+    out = {}
+    for kv in items:
+        k, v = kv.split("=", 1)
+        if k not in kinds:
+            raise SystemExit(f"unknown StepParams field {k!r}")
+        t = str(kinds[k])
+        out[k] = v if "str" in t else (v.lower() in ("1", "true", "yes") if "bool" in t else
+                                       int(v) if "int" in t else float(v))
+    return out
+
+
+def segment_rows(walks, pres, params: StepParams) -> pd.DataFrame:
+    """One row per reference segment: counts and the detections / events needed for matching."""
+    rows = []
+    for w, pre in zip(walks, pres, strict=True):
+        st = detect_steps(pre, params)
+        ts = st["t_start_s"].to_numpy(float)
+        mid = (ts + st["t_end_s"].to_numpy(float)) / 2
+        for s in w.segments:
+            n = int(np.sum((mid >= s.start_s) & (mid < s.end_s)))
+            ev = w.events_s[(w.events_s >= s.start_s) & (w.events_s <= s.end_s)] if w.events_s.size else w.events_s
+            rows.append(dict(dataset=w.dataset, participant=w.participant, recording_id=w.recording_id,
+                             segment_id=s.segment_id, kind=s.kind, start_s=s.start_s, end_s=s.end_s,
+                             true_steps=s.true_steps, detected_steps=n,
+                             rel_error=(n - s.true_steps) / s.true_steps, starts=ts, events=ev))
+    return pd.DataFrame(rows)
+
+
+def train_offset(rows: pd.DataFrame, tol: float) -> float:
+    """Median lag of the detector's step start behind the reference event over a part, s."""
+    lags = []
+    for r in rows.itertuples():
+        if r.events.size == 0 or r.starts.size == 0:
+            continue
+        pos = np.clip(np.searchsorted(r.starts, r.events), 1, max(r.starts.size - 1, 1))
+        cand = np.stack([r.starts[np.maximum(pos - 1, 0)], r.starts[np.minimum(pos, r.starts.size - 1)]])
+        d = cand - r.events
+        best = d[np.argmin(np.abs(d), axis=0), np.arange(r.events.size)]
+        lags += list(best[np.abs(best) <= 2 * tol])
+    return float(np.median(lags)) if lags else 0.0
+
+
+def summary(rows: pd.DataFrame, offset: float, tol: float) -> dict:
+    """Step MAPE, pooled event recall / precision (symmetric window), zero-step bouts of a part."""
+    m = n_ref = n_det = 0
+    for r in rows.itertuples():
+        if r.events.size == 0:
+            continue
+        d = r.starts - offset
+        d = d[(d >= r.start_s - tol) & (d <= r.end_s + tol)]
+        sc = match_events(d, r.events, tol)
+        m += sc["n_matched"]
+        n_ref += sc["n_reference"]
+        n_det += sc["n_detected"]
+    big = rows[rows.true_steps >= 5]
+    return dict(n=len(rows), mape=100 * rows.rel_error.abs().mean(), signed=100 * rows.rel_error.mean(),
+                total=100 * (rows.detected_steps.sum() - rows.true_steps.sum()) / rows.true_steps.sum(),
+                recall=m / n_ref if n_ref else np.nan, precision=m / n_det if n_det else np.nan,
+                zero=int((big.detected_steps == 0).sum()), n_big=len(big), offset=offset)
+
+
+def _objective(rows: pd.DataFrame) -> float:
+    """Mean over the part's data sets of each set's step MAPE (each set weighted equally)."""
+    return float(rows.groupby("dataset").rel_error.apply(lambda e: e.abs().mean()).mean())
+
+
+def folds(rows: pd.DataFrame) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, train mask, test mask) of every split."""
+    subj = rows.participant.str.extract(r"ipol:S(\d+)")[0].astype(float)
+    ipol = (rows.dataset == "ipol").to_numpy()
+    odd = ipol & (subj % 2 == 1).to_numpy()
+    even = ipol & (subj % 2 == 0).to_numpy()
+    out = [("IPOL odd → even subjects", odd, even), ("IPOL even → odd subjects", even, odd)]
+    for s in wd.SETS:
+        test = (rows.dataset == s).to_numpy()
+        if test.any():
+            out.append((f"leave {s} out", ~test, test))
+    for p in sorted(rows.loc[rows.dataset == "mobgap", "participant"].unique()):
+        test = (rows.participant == p).to_numpy()
+        out.append((f"leave {p} out", ~test, test))
+    return out
+
+
+def _fmt(name: str, s: dict, extra: str = "") -> str:
+    rec = "" if np.isnan(s["recall"]) else f", recall {s['recall']:.3f} precision {s['precision']:.3f}"
+    return (f"  {name:<36s} {s['n']:3d} segs  MAPE {s['mape']:6.2f}%  (signed {s['signed']:+6.2f}%, "
+            f"total {s['total']:+6.2f}%){rec}, bouts ≥5 steps at 0: {s['zero']}/{s['n_big']}{extra}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, default=wd.DEFAULT_DATA)
+    ap.add_argument("--tolerance", type=float, default=0.25, help="event matching tolerance, s")
+    ap.add_argument("--grid", choices=("default", "none"), default="default",
+                    help="none: score the shipped defaults only (no choice, in-sample)")
+    ap.add_argument("--set", nargs="*", default=[], help="StepParams overrides key=value (applied to every config)")
+    ap.add_argument("--per-segment", action="store_true", help="print every segment of the held-out parts")
+    a = ap.parse_args(argv)
+    t0 = time.time()
+    if not wd.available(a.data):
+        raise SystemExit(f"no data sets found under {a.data} (set --data or PDR_SHARED_DATA)")
+    walks = wd.load_sets(a.data)
+    pres = [wd.preprocessed(w) for w in walks]
+    base = parse_overrides(a.set)
+    default_p = StepParams(**base)
+    grid = [{}] if a.grid == "none" else [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
+    configs = [StepParams(**{**base, **g}) for g in grid]
+    cache: dict[StepParams, pd.DataFrame] = {}
+    results = []
+    for p in configs:  # identical configurations (a rule that another value disables) run once
+        if p not in cache:
+            cache[p] = segment_rows(walks, pres, p)
+        results.append(cache[p])
+    default_rows = results[configs.index(default_p)] if default_p in configs else segment_rows(walks, pres, default_p)
+    print(f"{len(walks)} recordings, {len(default_rows)} segments, {len(configs)} detector configurations "
+          f"({', '.join(f'{k} ∈ {v}' for k, v in GRID.items()) if a.grid != 'none' else 'defaults only'}); "
+          f"tolerance ±{a.tolerance} s")
+    print("\nOUT OF SAMPLE (parameters and offset chosen on the training part, scored on the held-out part):")
+    oos_by_set: dict[str, list] = {}
+    for name, tr, te in folds(default_rows):
+        scores = [_objective(r[tr]) for r in results]
+        k = int(np.argmin(scores))
+        off = train_offset(results[k][tr], a.tolerance)
+        test = results[k][te]
+        chosen = ", ".join(f"{key}={v}" for key, v in grid[k].items()) or "defaults"
+        print(_fmt(name, summary(test, off, a.tolerance), f"  [{chosen}]"))
+        if name.startswith("leave ") and name[6:-4] in wd.SETS:
+            oos_by_set[name[6:-4]] = test
+            if name == "leave mobgap out":
+                for kind in ("daily", "lab"):
+                    print(_fmt(f"  mobgap {kind} bouts", summary(test[test.kind == kind], off, a.tolerance)))
+        if a.per_segment:
+            print(test[["recording_id", "segment_id", "true_steps", "detected_steps", "rel_error"]].to_string(index=False))
+    print("\nIN SAMPLE (the shipped defaults, chosen while looking at every set; offset per set):")
+    for s in wd.SETS:
+        r = default_rows[default_rows.dataset == s]
+        if len(r):
+            off = train_offset(r, a.tolerance)
+            print(_fmt(s, summary(r, off, a.tolerance)))
+            if s == "mobgap":
+                for kind in ("daily", "lab"):
+                    print(_fmt(f"  mobgap {kind} bouts", summary(r[r.kind == kind], off, a.tolerance)))
+    if a.per_segment:
+        r = default_rows[default_rows.dataset.isin(["mobgap", "trundle"])]
+        print(r[["recording_id", "segment_id", "true_steps", "detected_steps", "rel_error"]].to_string(index=False))
+    print(f"elapsed {time.time() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,280 @@
+"""An independent cadence estimate from the autocorrelation of the acceleration norm.
+
+The step detector (:mod:`pipeline.signal.steps`) counts crossings one by one; this module does
+not look at crossings at all. In windows of the norm it finds the step period as the lag of the
+autocorrelation's first strong peak, so that a count it implies (cadence × time) can be set
+beside the detected count, and a disagreement said (a warning, a flagged row) instead of a
+doubtful count passing silently.
+
+Step or stride. Walking repeats itself after one step and after one stride (two steps). A trunk
+sensor shows every step; a phone in a pocket or a hand pushing something may show mostly the
+stride, with a small bump between two large peaks. The first strong autocorrelation peak is then
+at the stride lag L; the window is read as strides when the autocorrelation at L/2 is not
+anti-correlated (r(L/2) > ``half_lag_max_r``): when every step shows, shifting by half a step
+period puts peaks onto troughs (r ≈ −0.9 measured on trunk and phone walks), and when only the
+stride shows, half a stride puts a large peak onto the small one (r ≈ 0).
+
+Pure numpy: no file I/O.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+
+@dataclass(frozen=True)
+class CadenceParams:
+    """Parameters of the cadence estimate (TOML section ``[cadence]``).
+
+    Attributes
+    ----------
+    window_s : float
+        Length of an autocorrelation window, s. Lags up to half of it are searched, so a 6 s
+        window finds steps down to 1/3 step/s and strides down to 2/3 step/s.
+    hop_s : float
+        Step between window centres, s; each window speaks for the ``hop_s`` around its centre.
+    min_cadence_sps, max_cadence_sps : float
+        Range of step frequencies searched, steps/s (lags 1/max … 2/min: a stride of the slowest).
+    min_periodicity : float
+        A window is periodic (walking) when its autocorrelation at the step or stride period is
+        at least this, dimensionless in (0, 1).
+    peak_rel : float
+        The period is the first autocorrelation maximum at least this × the largest one,
+        dimensionless.
+    half_lag_max_r : float
+        A period L is a stride (cadence 2/L) when r(L/2) exceeds this, dimensionless.
+    max_disagreement : float
+        Detected and cadence-implied counts that differ by more than this fraction of the
+        cadence-implied count are flagged.
+    min_silent_s : float
+        Periodic motion lasting longer than this with no detected step is flagged, s.
+    activity_rel : float
+        A window speaks for its centre only where the norm moves: the standard deviation over the
+        ``hop_s`` slot ± 1 s must be at least this × the whole window's, dimensionless (so that
+        the standing just before and after a walk, inside a window that holds the walk, is not
+        counted as walking time).
+    """
+
+    window_s: float = 6.0  # s
+    hop_s: float = 0.5  # s
+    min_cadence_sps: float = 0.4  # steps/s
+    max_cadence_sps: float = 3.5  # steps/s
+    min_periodicity: float = 0.5
+    peak_rel: float = 0.8
+    half_lag_max_r: float = -0.5
+    max_disagreement: float = 0.10
+    min_silent_s: float = 5.0  # s
+    activity_rel: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not (self.window_s > 0 and self.hop_s > 0):
+            raise ValueError("window_s and hop_s must be > 0 s")
+        if not (0 < self.min_cadence_sps < self.max_cadence_sps):
+            raise ValueError(f"need 0 < min_cadence_sps < max_cadence_sps, got {self.min_cadence_sps}, "
+                             f"{self.max_cadence_sps}")
+        if not (0 < self.min_periodicity < 1 and 0 < self.peak_rel <= 1):
+            raise ValueError("min_periodicity must be in (0, 1) and peak_rel in (0, 1]")
+        if not (-1 <= self.half_lag_max_r <= 1):
+            raise ValueError(f"half_lag_max_r must be in [-1, 1], got {self.half_lag_max_r}")
+        if not (0 <= self.activity_rel < 1):
+            raise ValueError(f"activity_rel must be in [0, 1), got {self.activity_rel}")
+        if not (self.max_disagreement > 0 and self.min_silent_s > 0):
+            raise ValueError("max_disagreement and min_silent_s must be > 0")
+
+
+def autocorrelation(x: np.ndarray, max_lag: int) -> np.ndarray:
+    """Normalised autocorrelation r(L), L = 0 … max_lag samples, of a zero-mean signal.
+
+    r(L) = Σ x_i x_{i+L} / sqrt(Σ x_i² · Σ x_{i+L}²) over the overlap (dimensionless, in [−1, 1];
+    0 where the overlap is flat).
+    """
+    x = np.asarray(x, float)
+    n = x.size
+    m = min(max_lag, n - 2)
+    out = np.zeros(max_lag + 1)
+    if m < 0:
+        return out
+    nfft = 1 << int(np.ceil(np.log2(2 * n)))
+    f = np.fft.rfft(x, nfft)
+    num = np.fft.irfft(f * np.conj(f), nfft)[: m + 1]  # Σ x_i x_{i+L}
+    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+    L = np.arange(m + 1)
+    den = np.sqrt(c2[n - L] * (c2[n] - c2[L]))
+    out[: m + 1] = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
+    return out
+
+
+def step_period(x: np.ndarray, fs_hz: float, params: CadenceParams | None = None) -> tuple[float, float]:
+    """Step period of one window of the norm, s, and its periodicity (autocorrelation there).
+
+    Parameters
+    ----------
+    x : (n,) acceleration norm, m/s² (the window's mean is removed here)
+    fs_hz : sampling rate, Hz
+
+    Returns
+    -------
+    (period_s, r): NaN and 0 when no autocorrelation maximum lies in the searched lags.
+    """
+    p = params or CadenceParams()
+    x = np.asarray(x, float) - float(np.mean(x))
+    lo = max(1, int(np.floor(fs_hz / p.max_cadence_sps)))
+    hi = int(np.ceil(2 * fs_hz / p.min_cadence_sps))  # a stride of the slowest walk
+    hi = min(hi, x.size // 2)  # at least half the window overlaps itself
+    if hi <= lo + 1:
+        return float("nan"), 0.0
+    r = autocorrelation(x, hi + 1)
+    k = np.arange(lo, hi + 1)
+    is_max = (r[k] > r[k - 1]) & (r[k] >= r[np.minimum(k + 1, hi + 1)]) & (r[k] > 0)
+    peaks = k[is_max]
+    if peaks.size == 0:
+        return float("nan"), 0.0
+    best = float(r[peaks].max())
+    L = int(peaks[np.argmax(r[peaks] >= p.peak_rel * best)])
+    strength = float(r[L])
+    half = L / 2.0
+    if half >= lo and np.interp(half, np.arange(r.size), r) > p.half_lag_max_r:
+        period = half / fs_hz  # L is a stride: a step takes half of it
+    else:
+        period = L / fs_hz
+    if not (1.0 / p.max_cadence_sps <= period <= 1.0 / p.min_cadence_sps):
+        return float("nan"), strength
+    return period, strength
+
+
+def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.ndarray | None = None,
+                  params: CadenceParams | None = None) -> pd.DataFrame:
+    """Cadence in windows of ``window_s`` every ``hop_s`` over a (piecewise uniform) recording.
+
+    Parameters
+    ----------
+    t_s : (n,) s; norm : (n,) m/s²; fs_hz : Hz (uniform inside a piece)
+    piece : (n,) index of the continuous piece of each sample (windows never span two)
+
+    Returns
+    -------
+    DataFrame t_s (window centre, s), t0_s and t1_s (the slot the row speaks for, s),
+    cadence_sps (steps/s, NaN when not periodic), periodicity (autocorrelation at the period,
+    dimensionless), periodic (bool: periodicity ≥ min_periodicity, a period found, and the norm
+    moving in the slot, see ``activity_rel``).
+    """
+    p = params or CadenceParams()
+    t = np.asarray(t_s, float)
+    x = np.asarray(norm, float)
+    pc = np.zeros(t.size, int) if piece is None else np.asarray(piece)
+    half = int(round(p.window_s * fs_hz / 2))
+    hop = max(1, int(round(p.hop_s * fs_hz)))
+    near = int(round(0.5 * fs_hz))  # 0.5 s either side of a slot
+    rows = []
+    for k in np.unique(pc):
+        sel = np.flatnonzero(pc == k)
+        if sel.size < half:
+            continue
+        for c in range(hop // 2, sel.size, hop):
+            a, b = max(0, c - half), min(sel.size, c + half)
+            if b - a < half:  # less than half a window at a piece edge
+                continue
+            w = x[sel[a:b]]
+            period, r = step_period(w, fs_hz, p)
+            ok = bool(np.isfinite(period) and r >= p.min_periodicity)
+            if ok and p.activity_rel > 0:
+                s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
+                ok = float(np.std(x[sel[s0:s1]])) >= p.activity_rel * float(np.std(w))
+            t0 = float(t[sel[c - hop // 2]])
+            rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, 1.0 / period if ok else np.nan, r, ok))
+    return pd.DataFrame(rows, columns=["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic"])
+
+
+def expected_steps(track: pd.DataFrame, start_s: float, end_s: float) -> tuple[float, float, float]:
+    """Steps implied by the cadence track over [start_s, end_s), and its periodic time and mean cadence.
+
+    Σ cadence × (the part of each row's slot [t0_s, t1_s) inside the span) over the periodic rows.
+
+    Returns
+    -------
+    (expected steps, periodic time s, mean cadence steps/s over the periodic time; NaN if none)
+    """
+    if track.empty:
+        return 0.0, 0.0, float("nan")
+    lo = np.maximum(track["t0_s"].to_numpy(float), start_s)
+    hi = np.minimum(track["t1_s"].to_numpy(float), end_s)
+    w = np.clip(hi - lo, 0.0, None) * track["periodic"].to_numpy(bool)
+    cad = np.nan_to_num(track["cadence_sps"].to_numpy(float))
+    t_per = float(w.sum())
+    n = float(np.sum(w * cad))
+    return n, t_per, (n / t_per if t_per > 0 else float("nan"))
+
+
+def silent_periodic_runs(track: pd.DataFrame, step_starts_s: np.ndarray, min_s: float) -> list[tuple[float, float]]:
+    """Stretches of periodic motion longer than ``min_s`` with no detected step start in them, s."""
+    if track.empty:
+        return []
+    t0 = track["t0_s"].to_numpy(float)
+    t1 = track["t1_s"].to_numpy(float)
+    per = track["periodic"].to_numpy(bool)
+    st = np.sort(np.asarray(step_starts_s, float))
+    out = []
+    i = 0
+    while i < t0.size:
+        if not per[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < t0.size and per[j + 1] and t0[j + 1] - t1[j] < 1e-6:
+            j += 1
+        a, b = t0[i], t1[j]
+        # the longest sub-stretch of [a, b) without a step start
+        cuts = np.concatenate([[a], st[(st > a) & (st < b)], [b]])
+        gaps = np.diff(cuts)
+        g = int(np.argmax(gaps))
+        if gaps[g] > min_s:
+            out.append((float(cuts[g]), float(cuts[g + 1])))
+        i = j + 1
+    return out
+
+
+def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: CadenceParams | None = None) -> pd.DataFrame:
+    """Detected counts beside the cadence-implied ones, flagged where they disagree.
+
+    Parameters
+    ----------
+    track : :func:`cadence_track` of the recording
+    step_starts_s : (m,) detected step starts, s
+    spans : iterable of (scope, segment_id, start_s, end_s, detected steps)
+    params : CadenceParams (max_disagreement, min_silent_s)
+
+    Returns
+    -------
+    DataFrame scope, segment_id, start_s, end_s (s), detected_steps, cadence_sps (steps/s over the
+    periodic time), periodic_s (s), cadence_steps (implied count), cadence_disagreement
+    ((detected − implied) / implied, fraction; NaN when nothing is implied), silent_periodic_s
+    (longest periodic stretch without a step start, s, 0 when none exceeds min_silent_s), flagged,
+    reason. Flagged: |disagreement| > max_disagreement (with at least one implied step), ≥ 3 steps
+    where no periodic motion is found, or periodic motion longer than min_silent_s without a step.
+    """
+    p = params or CadenceParams()
+    ts = np.asarray(step_starts_s, float)
+    rows = []
+    for scope, sid, a, b, n in spans:
+        exp, t_per, cad = expected_steps(track, a, b)
+        inside = track[(track["t_s"] >= a) & (track["t_s"] < b)] if not track.empty else track
+        silent = silent_periodic_runs(inside, ts, p.min_silent_s)
+        dis = (n - exp) / exp if exp > 0 else float("nan")
+        reasons = []
+        if exp >= 1 and abs(dis) > p.max_disagreement:
+            reasons.append(f"{n} steps detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %)")
+        elif exp < 1 and n >= 3:
+            reasons.append(f"{n} steps detected but no periodic motion found")
+        longest = max(silent, key=lambda g: g[1] - g[0]) if silent else None
+        if longest is not None:
+            reasons.append(f"periodic motion with no step for {longest[1] - longest[0]:.1f} s "
+                           f"({longest[0]:.1f}–{longest[1]:.1f} s)")
+        rows.append({"scope": scope, "segment_id": sid, "start_s": a, "end_s": b, "detected_steps": int(n),
+                     "cadence_sps": cad, "periodic_s": t_per, "cadence_steps": exp, "cadence_disagreement": dis,
+                     "silent_periodic_s": (longest[1] - longest[0]) if longest else 0.0,
+                     "flagged": bool(reasons), "reason": "; ".join(reasons) or None})
+    return pd.DataFrame(rows, columns=["scope", "segment_id", "start_s", "end_s", "detected_steps", "cadence_sps",
+                                       "periodic_s", "cadence_steps", "cadence_disagreement", "silent_periodic_s",
+                                       "flagged", "reason"])

@@ -1,0 +1,137 @@
+"""pipeline.signal.cadence: the independent cadence estimate and the count check (synthetic truth)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.signal.cadence import (
+    CadenceParams,
+    autocorrelation,
+    cadence_track,
+    check_counts,
+    expected_steps,
+    step_period,
+)
+
+FS = 25.0
+
+
+def _steps_signal(cadence, duration_s, rng, amp=2.0, noise=0.05):
+    """A trunk-like norm: one cycle per step, m/s²."""
+    t = np.arange(0, duration_s, 1 / FS)
+    return t, 9.81 + amp * np.sin(2 * np.pi * cadence * t) + rng.normal(0, noise, t.size)
+
+
+def _stride_signal(cadence, duration_s, rng):
+    """A norm that shows the stride: a large peak per stride, a small bump per other step."""
+    t = np.arange(0, duration_s, 1 / FS)
+    f = cadence / 2  # strides/s
+    ph = (t * f) % 1.0
+    x = 9.81 + 5.0 * np.exp(-((ph - 0.25) / 0.07) ** 2) + 1.0 * np.exp(-((ph - 0.75) / 0.07) ** 2) - 1.5
+    return t, x + rng.normal(0, 0.05, t.size)
+
+
+def test_autocorrelation_of_a_sine_hand_worked():
+    t = np.arange(200) / FS
+    r = autocorrelation(np.sin(2 * np.pi * 1.0 * t), 30)
+    assert r[0] == pytest.approx(1.0)
+    assert r[25] == pytest.approx(1.0, abs=1e-6)  # one period
+    assert r[12] < -0.99 or r[13] < -0.99  # half a period
+
+
+@pytest.mark.parametrize("cadence", [0.5, 1.0, 1.8, 3.0])
+def test_step_period_of_steps(cadence, rng):
+    _, x = _steps_signal(cadence, 12.0, rng)
+    period, r = step_period(x, FS, CadenceParams())
+    assert 1 / period == pytest.approx(cadence, rel=0.05)
+    assert r > 0.9
+
+
+@pytest.mark.parametrize("cadence", [1.6, 2.0])
+def test_step_period_of_a_stride_showing_placement(cadence, rng):
+    _, x = _stride_signal(cadence, 12.0, rng)
+    period, _ = step_period(x, FS, CadenceParams())
+    assert 1 / period == pytest.approx(cadence, rel=0.05)  # two steps per stride, not one
+
+
+def test_track_counts_a_walk_between_standing(rng):
+    # 4 s standing, 20 s at 1.8 steps/s, 4 s standing: 36 steps
+    t, x = _steps_signal(1.8, 28.0, rng)
+    walk = (t >= 4) & (t < 24)
+    x = np.where(walk, x, 9.81 + rng.normal(0, 0.02, t.size))
+    tr = cadence_track(t, x, FS)
+    n, t_per, cad = expected_steps(tr, 0.0, 28.0)
+    assert n == pytest.approx(36, rel=0.08)
+    assert t_per == pytest.approx(20, rel=0.1)
+    assert cad == pytest.approx(1.8, rel=0.03)
+
+
+def test_check_flags_disagreement_and_silent_walking(rng):
+    t, x = _steps_signal(2.0, 30.0, rng)
+    tr = cadence_track(t, x, FS)
+    true_starts = np.arange(0.0, 30.0, 0.5)
+    ok = check_counts(tr, true_starts, [("segment", "a", 5.0, 25.0, 40)])
+    assert not ok.flagged.iloc[0] and abs(ok.cadence_disagreement.iloc[0]) < 0.05
+    short = check_counts(tr, true_starts, [("segment", "a", 5.0, 25.0, 30)])
+    assert short.flagged.iloc[0] and "cadence implies 40" in short.reason.iloc[0]
+    # no step detected in 12–20 s of clear walking: the silent stretch is named
+    holes = true_starts[(true_starts < 12) | (true_starts > 20)]
+    silent = check_counts(tr, holes, [("segment", "a", 5.0, 25.0, 40)])
+    assert silent.flagged.iloc[0] and silent.silent_periodic_s.iloc[0] == pytest.approx(9.0, abs=0.3)  # 11.5 → 20.5 s
+    assert "no step for" in silent.reason.iloc[0]
+
+
+def test_standing_implies_no_steps(rng):
+    t = np.arange(0, 20, 1 / FS)
+    x = 9.81 + rng.normal(0, 0.02, t.size)
+    tr = cadence_track(t, x, FS)
+    assert expected_steps(tr, 0, 20)[0] < 1
+    out = check_counts(tr, np.zeros(0), [("recording", "all", 0.0, 20.0, 0)])
+    assert not out.flagged.iloc[0]
+
+
+def test_bad_params_raise():
+    with pytest.raises(ValueError):
+        CadenceParams(min_cadence_sps=4.0)
+    with pytest.raises(ValueError):
+        CadenceParams(min_periodicity=1.5)
+
+
+# ----------------------------------------------------------------- in the pipeline's tables
+
+
+def _run(tmp_path, toml: str = ""):
+    import duckdb
+    from helpers import recording_row, write_manifest, write_walk
+
+    from pipeline import run as runmod
+
+    data = tmp_path / "data"
+    write_walk(data / "w.csv", duration_s=30.0)  # 2 steps/s throughout: 60 steps
+    write_manifest(data, [recording_row("w", "w.csv", true_steps="60")])
+    if toml:
+        (data / "pdr-batch.toml").write_text(toml)
+    runmod.run_pipeline(data, tmp_path / "out", progress=False)
+    return duckdb.connect(str(tmp_path / "out" / "results.duckdb"), read_only=True)
+
+
+@pytest.mark.slow
+def test_count_check_in_the_tables(tmp_path):
+    con = _run(tmp_path)
+    cad, n_cad, flagged = con.execute("select cadence_sps, cadence_steps, cadence_flagged from step_count_errors").fetchone()
+    assert cad == pytest.approx(2.0, rel=0.03) and n_cad == pytest.approx(60, rel=0.1) and not flagged
+    assert con.execute("select count(*) from step_cadence where scope = 'recording' and not flagged").fetchone()[0] == 1
+    warnings = con.execute("select warnings from recordings").fetchone()[0] or ""
+    assert "doubtful step count" not in warnings
+
+
+@pytest.mark.slow
+def test_a_walk_with_no_detected_step_is_flagged_and_kept(tmp_path):
+    # a detector that cannot see these steps (peak-height floor far above the 2.5 m/s² amplitude)
+    con = _run(tmp_path, "[steps]\nmin_peak_height_mps2 = 20.0\n")
+    row = con.execute("select true_steps, detected_steps, rel_error, cadence_flagged, cadence_reason "
+                      "from step_count_errors").fetchone()
+    assert row[:3] == (60, 0, -1.0)  # the segment stays, with 0 detected
+    assert row[3] and "periodic motion with no step" in row[4]
+    warnings = con.execute("select warnings from recordings").fetchone()[0]
+    assert "doubtful step count in recording" in warnings
