@@ -35,8 +35,10 @@ class CadenceParams:
         window finds steps down to 1/3 step/s and strides down to 2/3 step/s.
     hop_s : float
         Step between window centres, s; each window speaks for the ``hop_s`` around its centre.
-    min_cadence_sps, max_cadence_sps : float
-        Range of step frequencies searched, steps/s (lags 1/max … 2/min: a stride of the slowest).
+    min_cadence_sps : float
+        Slowest step frequency searched, steps/s (lags up to 2 / min_cadence_sps: its stride).
+    max_cadence_sps : float
+        Fastest step frequency searched, steps/s (lags from 1 / max_cadence_sps).
     min_periodicity : float
         A window is periodic (walking) when its autocorrelation at the step or stride period is
         at least this, dimensionless in (0, 1).

@@ -91,6 +91,14 @@ class StepParams:
         Window over which the local median step interval is taken, s.
     max_step_duration_s : float
         Maximum duration of a step, s (chapter 3.1 step 4).
+    bout_gap_s : float
+        Longest interval between two starts inside one walking bout, s: an interval above
+        ``max_step_duration_s`` still links two starts when it is at most this and keeps the
+        rhythm of a neighbouring interval (:func:`bout_links`), so that slow walking (0.4–1
+        steps/s) and a placement that shows only every stride keep their bouts; a value at or
+        below ``max_step_duration_s`` disables the rule.
+    bout_rhythm : float
+        Largest ratio between neighbouring intervals that keeps one rhythm, dimensionless.
     bout_end_rel : float
         The last step of a walking bout is dropped when its peak height is below this × the
         bout's median peak height, dimensionless: when a walk stops, the norm settles back to
@@ -205,6 +213,8 @@ class StepParams:
                 f"periodicity_min_lag_s must be > 0 and below 2 × max_step_duration_s "
                 f"({2 * self.max_step_duration_s} s), got {self.periodicity_min_lag_s}"
             )
+        if not self.bout_gap_s > 0 or not self.bout_rhythm > 1:
+            raise ValueError(f"bout_gap_s must be > 0 s and bout_rhythm > 1, got {self.bout_gap_s}, {self.bout_rhythm}")
         if self.bout_regularity < 0:
             raise ValueError(f"bout_regularity must be >= 0, got {self.bout_regularity}")
         if not self.bridge_ratio > 1:
