@@ -49,6 +49,7 @@ def _db(walks: dict, missing: dict | None = None, groups: dict | None = None):
     create_from_frame(con, "segment_quality", pd.DataFrame(qual))
     con.execute(schema.empty_table_sql("window_predictions"))
     con.execute(schema.empty_table_sql("motion_intervals"))
+    con.execute(schema.empty_table_sql("step_cadence"))  # the cadence check is per recording, not needed here
     return con
 
 
