@@ -45,6 +45,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import walkdata as wd  # noqa: E402
 
+from pipeline.signal.cadence import CadenceParams, cadence_track, check_counts  # noqa: E402
 from pipeline.signal.steps import StepParams, detect_steps, match_events  # noqa: E402
 
 #: The parameters the training part chooses (every value is tried with every other).
@@ -85,6 +86,29 @@ def segment_rows(walks, pres, params: StepParams) -> pd.DataFrame:
                              true_steps=s.true_steps, detected_steps=n,
                              rel_error=(n - s.true_steps) / s.true_steps, starts=ts, events=ev))
     return pd.DataFrame(rows)
+
+
+def cadence_coverage(walks, pres, rows: pd.DataFrame, params: CadenceParams | None = None) -> pd.DataFrame:
+    """The pipeline's cadence check on every segment of ``rows`` (same detections): flagged, reason."""
+    cp = params or CadenceParams()
+    out = []
+    for w, pre in zip(walks, pres, strict=True):
+        r = rows[rows.recording_id == w.recording_id]
+        if r.empty:
+            continue
+        track = cadence_track(pre.t_s, pre.norm, pre.fs_hz, pre.piece, cp)
+        spans = [("segment", x.segment_id, x.start_s, x.end_s, x.detected_steps) for x in r.itertuples()]
+        chk = check_counts(track, r.starts.iloc[0], spans, cp)
+        chk["recording_id"] = w.recording_id
+        out.append(chk)
+    flags = pd.concat(out, ignore_index=True)[["recording_id", "segment_id", "cadence_steps", "flagged", "reason"]]
+    return rows.merge(flags, on=["recording_id", "segment_id"], how="left")
+
+
+def _coverage_line(df: pd.DataFrame) -> str:
+    off = df.rel_error.abs() > 0.10
+    return (f"{int((off & df.flagged).sum())} of {int(off.sum())} segments off by > 10 % carry the warning; "
+            f"{int((~off & df.flagged).sum())} of {int((~off).sum())} within 10 % are flagged too")
 
 
 def train_offset(rows: pd.DataFrame, tol: float) -> float:
@@ -201,9 +225,18 @@ def main(argv=None) -> int:
             if s == "mobgap":
                 for kind in ("daily", "lab"):
                     print(_fmt(f"  mobgap {kind} bouts", summary(r[r.kind == kind], off, a.tolerance)))
+    print("\nCADENCE CHECK (the pipeline's warning: detected vs the autocorrelation cadence, > 10 % or "
+          "periodic motion > 5 s with no step; shipped defaults, in sample):")
+    cov = cadence_coverage(walks, pres, default_rows)
+    for s in wd.SETS:
+        r = cov[cov.dataset == s]
+        if len(r):
+            print(f"  {s:<10s} {_coverage_line(r)}")
+    print(f"  {'all':<10s} {_coverage_line(cov)}")
     if a.per_segment:
-        r = default_rows[default_rows.dataset.isin(["mobgap", "trundle"])]
-        print(r[["recording_id", "segment_id", "true_steps", "detected_steps", "rel_error"]].to_string(index=False))
+        r = cov[cov.dataset.isin(["mobgap", "trundle"])]
+        print(r[["recording_id", "segment_id", "true_steps", "detected_steps", "rel_error", "cadence_steps",
+                 "flagged"]].to_string(index=False))
     print(f"elapsed {time.time() - t0:.1f} s")
     return 0
 

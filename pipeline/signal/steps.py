@@ -82,6 +82,10 @@ class StepParams:
         A step's norm oscillates: after the upward crossing it must fall back below the level
         within this time, s (rejects the crossing where the norm settles back to g when a walk
         stops; 0 disables).
+    above_rel : float
+        A slow step stays above the level longer: the limit ``max_above_s`` is raised to this ×
+        the time since the previous upward crossing, dimensionless (0 disables; a walk's settling
+        crossing comes soon after its last step, a slow step long after the previous one).
     min_step_interval_s : float
         Absolute minimum time between accepted crossings, s (≈ 0.25 s: 4 steps/s, a sprint).
     cadence_fraction : float
@@ -165,6 +169,7 @@ class StepParams:
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
     max_step_duration_s: float = 1.0  # s
+    above_rel: float = 0.0  # × time since the previous upward crossing, 0 = off
     bout_gap_s: float = 1.0  # s, longest interval inside a walking bout
     bout_rhythm: float = 2.5  # largest ratio of neighbouring intervals in a slow bout
     bout_end_rel: float = 0.3  # × median peak height of the bout
@@ -314,7 +319,8 @@ def _candidates(x, level, amp, fs, p: StepParams):
     for k, i in enumerate(idx):
         if above > 0:
             pos = np.searchsorted(neg, i)
-            returns[k] = pos < neg.size and neg[pos] - i <= above
+            lim = max(above, p.above_rel * (i - idx[k - 1])) if k > 0 and p.above_rel > 0 else above
+            returns[k] = pos < neg.size and neg[pos] - i <= lim
         d0, d1 = d[i - 1], d[i]
         frac[k] = d0 / (d0 - d1) if d1 != d0 else 0.0  # linear interpolation of the crossing
         j_end = min(n, i + search)
@@ -444,7 +450,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     if p.min_periodicity > 0 and keep.any():
         kidx = np.flatnonzero(keep)
         r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
-                        2 * p.max_step_duration_s)
+                        max(2 * p.max_step_duration_s, p.bout_gap_s))  # a stride, or one slow step
         keep[kidx[r < p.min_periodicity]] = False
     keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity,
                            p.bout_gap_s, p.bout_rhythm)
@@ -469,10 +475,10 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     """Which consecutive step starts belong to one walking bout.
 
     Starts k and k+1 are linked when their interval I_k is at most ``max_interval_s`` (a step), or
-    when it is at most ``gap_s`` and keeps the rhythm of a neighbouring interval (I_{k−1} or
-    I_{k+1}, itself at most ``gap_s``, within a factor ``rhythm``): slow walking (0.4–1 steps/s)
+    when I_k lies in a run of at least 3 consecutive intervals, each in (max_interval_s / 2,
+    gap_s], whose neighbours differ by at most a factor ``rhythm``: slow walking (0.4–1 steps/s)
     and a placement that shows only every stride keep their bouts, while an isolated crossing of
-    handling the device, seconds away from a fast walk, does not join it.
+    handling the device, or the one or two long intervals of a walk slowing to a stop, do not.
 
     Parameters
     ----------
@@ -487,14 +493,22 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     """
     iv = np.diff(np.asarray(times, float))
     link = iv <= max_interval_s
-    if gap_s > max_interval_s and iv.size > 1:
-        ok = iv <= gap_s
-        r = np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm)
-        pair = ok[1:] & ok[:-1] & r  # intervals k and k+1 keep one rhythm
-        steady = np.zeros(iv.size, bool)
-        steady[1:] |= pair
-        steady[:-1] |= pair
-        link |= ok & steady
+    if gap_s > max_interval_s and iv.size > 2:
+        ok = (iv <= gap_s) & (iv > max_interval_s / 2)
+        pair = ok[1:] & ok[:-1] & (np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm))
+        # pair k joins intervals k and k+1; a run of m ≥ 2 consecutive pairs keeps one rhythm over
+        # m + 1 ≥ 3 intervals (a walk slowing to a stop gives one or two long intervals, not three)
+        k = 0
+        while k < pair.size:
+            if not pair[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < pair.size and pair[j + 1]:
+                j += 1
+            if j - k + 2 >= 3:
+                link[k:j + 2] = True
+            k = j + 1
     return link
 
 
