@@ -65,6 +65,8 @@ def split_name(name: str) -> tuple[str, str, tuple[str, ...]] | None:
         if tok in _AXES and (i > 0 or len(tokens) == 1) and not tok.isdigit():
             stem = "_".join(tokens[:i])
             return stem, tok, units + tuple(t.lower() for t in tokens[i + 1:])
+    if len(tokens) >= 2 and tokens[0].lower() in _AXES and not tokens[0].isdigit():
+        return "_".join(tokens[1:]), tokens[0].lower(), units  # "X-Axis", "x acceleration"
     last = tokens[-1]
     m = _GLUED.match(last)
     if m and len(last) <= 12:

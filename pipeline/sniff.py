@@ -195,8 +195,12 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
         ev.p99[tr.columns] = float(np.percentile(np.linalg.norm(block, axis=1), 99))
 
 
+_CLOCK_NAME = re.compile(r"time|^t$|^t[_\- (]|stamp|^ts", re.I)
+
+
 def _time_evidence(ev: FileEvidence, values: dict[str, np.ndarray]) -> None:
-    """The time column: a named one that mostly increases (a wrapping counter allowed), else the first such."""
+    """The time column: one that mostly increases (a wrapping counter allowed), a clock by name
+    (time, t_s, timestamp) before a counter by name (sample, packet) before an unnamed one."""
     best = None
     for c in ev.columns:
         if c not in values:
@@ -207,10 +211,10 @@ def _time_evidence(ev: FileEvidence, values: dict[str, np.ndarray]) -> None:
         d = np.diff(v)
         if np.mean(d > 0) < 0.9 or np.mean(d < 0) > 0.01:
             continue
-        named = bool(TIME_NAME.search(c)) and not ev.generic
-        if best is None or (named and not best[1]):
-            best = (c, named, float(np.median(d[d > 0])))
-        if named or ev.generic:
+        score = 0 if ev.generic else 2 if _CLOCK_NAME.search(c) else 1 if TIME_NAME.search(c) else 0
+        if best is None or score > best[1]:
+            best = (c, score, float(np.median(d[d > 0])))
+        if ev.generic:
             break
     if best is None:
         return
