@@ -316,6 +316,29 @@ def lda_projection(X: np.ndarray, y: np.ndarray, feature_names: list[str], param
     return pipe.transform(X if X_all is None else X_all)
 
 
+def lda_projection_frame(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) -> pd.DataFrame:
+    """The Fig. 12 projection of every window with finite features, fitted on the labelled ones.
+
+    Returns recording_id, window_start_s [s], label, ld1, ld2 (dimensionless discriminant units;
+    ld2 NaN with two classes); empty when fewer than two classes are labelled.
+    """
+    cols = select_features(features, params)
+    empty = pd.DataFrame({"recording_id": pd.Series(dtype=str), "window_start_s": pd.Series(dtype=float),
+                          "label": pd.Series(dtype=str), "ld1": pd.Series(dtype=float), "ld2": pd.Series(dtype=float)})
+    if not cols:
+        return empty
+    ok = np.all(np.isfinite(features[cols].to_numpy(float)), axis=1)
+    lab = features[ok & features["label"].notna().to_numpy()]
+    if lab["label"].nunique() < 2:
+        return empty
+    z = lda_projection(lab[cols].to_numpy(float), lab["label"].astype(str).to_numpy(), cols, params,
+                       X_all=features.loc[ok, cols].to_numpy(float))
+    out = features.loc[ok, ["recording_id", "window_start_s", "label"]].reset_index(drop=True)
+    out["ld1"] = z[:, 0]
+    out["ld2"] = z[:, 1] if z.shape[1] > 1 else np.nan
+    return out
+
+
 def select_features(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) -> list[str]:
     """Feature columns used: ``params.features`` or every known feature finite in all labelled windows."""
     lab = features[features["label"].notna()]

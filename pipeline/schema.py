@@ -328,6 +328,12 @@ TABLES: tuple[Table, ...] = (
         _frac("threshold", req=True), _frac("coverage"), c("n_accepted", BIGINT, ge=0),
         _frac("accuracy_accepted"), _frac("balanced_accuracy_accepted")),
         unique=("model", "scheme", "threshold"), writer="classify"),
+    Table("lda_projection", "windows projected on the two best linear discriminant directions (Fig. 12), "
+          "fitted on the labelled windows with the run's [classify] parameters", (
+        _id(), c("window_start_s", DOUBLE, "s", req=True), c("label", VARCHAR),
+        c("ld1", DOUBLE, "1", "first discriminant (standardised units)", req=True),
+        c("ld2", DOUBLE, "1", "second discriminant; NaN with two classes")),
+        unique=("recording_id", "window_start_s"), writer="classify"),
     Table("confusion", "confusion matrices of the out-of-sample predictions", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
         c("true_label", VARCHAR, req=True), c("predicted_label", VARCHAR, req=True), c("n", BIGINT, req=True, gt=0)),

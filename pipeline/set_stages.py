@@ -21,16 +21,62 @@ from pipeline.config import Config
 
 log = logging.getLogger("pdr-batch")
 
+def _cached(cache: Path, compute: Callable[[], dict[str, pd.DataFrame]]) -> dict[str, pd.DataFrame]:
+    """The tables stored in folder ``cache`` (one Parquet file each), or ``compute()`` stored there.
+
+    The folder's name is the cache key; it is written whole under another name and renamed, so a
+    folder that exists is complete.
+    """
+    import os
+    import shutil
+
+    if cache.is_dir():
+        return {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))}
+    tables = compute()
+    building = cache.with_name(f"{cache.name}.building-{os.getpid()}")
+    building.mkdir(parents=True, exist_ok=True)
+    for name, df in tables.items():
+        df.to_parquet(building / f"{name}.parquet", index=False)
+    try:
+        os.replace(building, cache)
+    except OSError:  # another process wrote it meanwhile: the same tables
+        shutil.rmtree(building, ignore_errors=True)
+    return tables
+
+
+def _key(*parts: object) -> str:
+    import hashlib
+    import json
+
+    from pipeline import code_version
+
+    return hashlib.sha256(json.dumps([code_version(), *map(str, parts)]).encode()).hexdigest()[:16]
+
+
 def _stage_classify(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
-    """Cross-validated motion-mode classification over every recording's windows (chapter 4)."""
-    from pipeline.classify import evaluate
+    """Cross-validated motion-mode classification over every recording's windows (chapter 4).
+
+    Cached in OUT/warehouse/classify/ by the code, the [classify] parameters and the feature rows
+    (with subject and split): an unchanged input is not cross-validated again.
+    """
+    from pipeline.classify import evaluate, lda_projection_frame
 
     feats = con.execute("""
         select w.*, r.subject, r.split
         from window_features w join recordings r using (recording_id)
         order by w.recording_id, w.window_start_s""").fetchdf()
-    results = evaluate(feats, config.classify) if not feats.empty else {}
-    for table in ("window_predictions", "classifier_evaluation", "reject_curve"):
+    rows_hash = pd.util.hash_pandas_object(feats, index=False).sum() if not feats.empty else 0
+    key = _key(repr(config.classify), list(feats.columns), int(rows_hash), len(feats))
+
+    def compute() -> dict[str, pd.DataFrame]:
+        if feats.empty:
+            return {}
+        results = dict(evaluate(feats, config.classify))
+        results["lda_projection"] = lda_projection_frame(feats, config.classify)
+        return results
+
+    results = _cached(Path(out_dir) / "warehouse" / "classify" / key, compute)
+    for table in ("window_predictions", "classifier_evaluation", "reject_curve", "lda_projection"):
         df = results.get(table)
         if df is not None and not df.empty:
             dbm.create_from_frame(con, table, df)
@@ -46,29 +92,13 @@ def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
     With the environment variable ``PDR_BATCH_SIMULATE_CACHE`` set to a folder, the cache is
     there instead, shared by every output folder (the test suite uses this).
     """
-    import hashlib
-    import json
     import os
-    import shutil
 
-    from pipeline import code_version
     from pipeline.simulate import simulate_tables
 
-    key = hashlib.sha256(json.dumps([code_version(), repr(config.simulate)]).encode()).hexdigest()[:16]
     shared = os.environ.get("PDR_BATCH_SIMULATE_CACHE")
-    cache = (Path(shared) if shared else Path(out_dir) / "warehouse" / "simulate") / key
-    if cache.is_dir() and any(cache.glob("*.parquet")):
-        tables = {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))}
-    else:
-        tables = simulate_tables(config.simulate)
-        building = cache.with_name(f"{key}.building-{os.getpid()}")  # whole or not at all
-        building.mkdir(parents=True, exist_ok=True)
-        for name, df in tables.items():
-            df.to_parquet(building / f"{name}.parquet", index=False)
-        try:
-            os.replace(building, cache)
-        except OSError:  # another process wrote it meanwhile: the same tables
-            shutil.rmtree(building, ignore_errors=True)
+    root = Path(shared) if shared else Path(out_dir) / "warehouse" / "simulate"
+    tables = _cached(root / _key(repr(config.simulate)), lambda: simulate_tables(config.simulate))
     for table, df in tables.items():
         dbm.create_from_frame(con, table, df)
 

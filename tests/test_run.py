@@ -227,3 +227,18 @@ def test_version_option_prints_release_and_source_digest():
     assert res.exit_code == 0
     assert res.output.strip() == f"pdr-batch {pipeline.code_version()}"
     assert pipeline.code_version().startswith(pipeline.__version__ + "+")
+
+
+def test_classification_is_cached_by_its_feature_rows_and_configuration(folder, monkeypatch):
+    import pipeline.classify as classify
+
+    data, out = folder
+    calls = []
+    real = classify.evaluate
+    monkeypatch.setattr(classify, "evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])  # nothing changed: from the cache
+    assert len(calls) == 1
+    (data / "pdr-batch.toml").write_text("[classify]\nreject_threshold = 0.7\n")
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])  # another configuration: evaluated again
+    assert len(calls) == 2

@@ -169,21 +169,12 @@ def _feature_figures(con, fig_dir: Path) -> str:
     ax.set_title("σ and peak frequency per window (Fig. 11 style)")
     ax.legend(fontsize=8)
     out += [save_figure(fig, fig_dir, "classify_fig11_std_peak.png", "std vs peak frequency", dpi=110), ""]
-    if len(labels) >= 2:
-        from pipeline.classify import ClassifyParams, lda_projection, select_features
-
-        cols = select_features(wf)
-        lab = wf[wf["label"].notna()]
-        ok_all = np.all(np.isfinite(wf[cols].to_numpy(float)), axis=1) if cols else np.zeros(len(wf), bool)
-        try:
-            z = lda_projection(lab[cols].to_numpy(float), lab["label"].astype(str).to_numpy(), cols,
-                               ClassifyParams(), X_all=wf.loc[ok_all, cols].to_numpy(float))
-        except ValueError as exc:
-            out += [f"No LDA projection: {md_escape(exc)}.", ""]
-            return "\n".join(out) + "\n"
-        proj = wf.loc[ok_all, ["label"]].copy()
-        proj["ld1"] = z[:, 0]
-        proj["ld2"] = z[:, 1] if z.shape[1] > 1 else np.nan
+    proj = query_frame(con, "select label, ld1, ld2 from lda_projection order by recording_id, window_start_s")
+    if len(labels) >= 2 and proj.empty:
+        out += ["No LDA projection: the labelled windows have no finite feature in common.", ""]
+    elif len(labels) >= 2:
+        z = proj[["ld1", "ld2"]].to_numpy(float)
+        z = z if np.isfinite(z[:, 1]).any() else z[:, :1]
         fig, ax = plt.subplots(figsize=(6, 4.5))
         if z.shape[1] > 1:
             _scatter_by_label(ax, proj, "ld1", "ld2", labels, colors)
@@ -199,6 +190,8 @@ def _feature_figures(con, fig_dir: Path) -> str:
         ax.set_title("features projected on the best discriminant directions (Fig. 12 style)")
         ax.legend(fontsize=8)
         figure = save_figure(fig, fig_dir, "classify_fig12_lda.png", "LDA projection", dpi=110)
+        used = query_frame(con, "select distinct features from classifier_evaluation")["features"].tolist()
+        cols = used[0].split(",") if len(used) == 1 and used[0] else []
         out += [f"LDA over the {len(cols)} features used by the classifiers "
                 f"({md_escape(', '.join(cols))}; scale features as log10, standardised):", "",
                 figure, ""]
