@@ -10,7 +10,7 @@ import pytest
 from conftest import shared_set
 from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 
-from pipeline.classify import ClassifyParams, GaussianBayes, _folds, evaluate, lda_projection, reject_table
+from pipeline.classify import ClassifyParams, GaussianBayes, _folds, evaluate, lda_projection, lda_projection_frame, reject_table
 from pipeline.db import create_from_frame
 from pipeline.signal.features import window_features
 
@@ -275,6 +275,7 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
     create_from_frame(con, "window_features", feats.drop(columns=["subject", "split"]))
     for name, table in res.items():
         create_from_frame(con, name, table)
+    create_from_frame(con, "lda_projection", lda_projection_frame(feats, ClassifyParams()))
     con.execute("""create table confusion as select model, scheme, true_label, predicted_label, count(*) as n
                    from window_predictions where true_label is not null and not rejected group by all""")
     con.execute("""create table recordings as select distinct recording_id,

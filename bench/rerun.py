@@ -1,0 +1,144 @@
+#!/usr/bin/env python3
+"""The cost of a re-run, in one run: full run, no-op re-run, one recording changed.
+
+1. full: ``run_pipeline`` into a fresh output folder;
+2. no-op: the same again into the same folder (nothing changed);
+3. one changed: one recording's file rewritten with other content, then a run.
+
+Prints the seconds of each and the ratios no-op / full and one-changed / full, and whether the
+no-op re-run left every table identical (content digests of every table except ``runs``, which
+keeps the history, and the per-run columns of ``recordings``: reused, processed_at, processing_s).
+
+Data: ``--files N --hours H`` synthetic recordings at 100 Hz (a static stretch, then walking bouts
+and standing, labelled as segments; every stage runs), or ``--data DIR`` an existing data folder
+(copied to a scratch folder first, so that the changed recording does not touch the original).
+
+Targets (issue 14): no-op <= 2 % of full, byte-identical tables. Usage:
+``nice python bench/rerun.py --files 4 --hours 1`` and ``nice python bench/rerun.py --data DIR``.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipeline.manifest import read_manifest  # noqa: E402
+from pipeline.run import run_pipeline  # noqa: E402
+from pipeline.synthetic import synthetic_session  # noqa: E402
+
+FS_HZ = 100.0
+PER_RUN_COLUMNS = {"recordings": ("reused", "processed_at", "processing_s")}
+
+
+def _plan(hours: float, rng: np.random.Generator) -> list[tuple[str, float]]:
+    bouts: list[tuple[str, float]] = [("stationary", min(900.0, 0.25 * hours * 3600.0))]
+    total = bouts[0][1]
+    while total < hours * 3600.0 - 200.0:
+        steps, stand = int(rng.integers(60, 400)), float(rng.uniform(20.0, 120.0))
+        bouts += [("walking", steps), ("stationary", stand)]
+        total += steps / 1.8 + stand
+    return bouts
+
+
+def write_recording(path: Path, hours: float, seed: int) -> pd.DataFrame:
+    """One synthetic recording as CSV; returns its bouts."""
+    rng = np.random.default_rng(seed)
+    w = synthetic_session(_plan(hours, rng), fs_hz=FS_HZ, seed=seed)
+    frame = pd.DataFrame({"t_s": w["t_s"], **{a: w["acc"][:, i] for i, a in enumerate(("ax", "ay", "az"))},
+                          **{g: w["gyro"][:, i] for i, g in enumerate(("gx", "gy", "gz"))}})
+    frame.round(6).to_csv(path, index=False)
+    return w["bouts"]
+
+
+def make_folder(folder: Path, n_files: int, hours: float) -> list[Path]:
+    recs, segs, files = [], [], []
+    for i in range(n_files):
+        rid = f"day{i + 1:02d}"
+        path = folder / f"{rid}.csv"
+        bouts = write_recording(path, hours, seed=i + 1)
+        files.append(path)
+        recs.append({"recording_id": rid, "path": path.name, "time_column": "t_s", "time_unit": "s",
+                     "acc_columns": "ax,ay,az", "acc_unit": "m/s^2", "gyro_columns": "gx,gy,gz",
+                     "gyro_unit": "rad/s", "subject": f"s{i % 2 + 1}", "calibration_group": "all"})
+        for j, b in enumerate(bouts.itertuples(index=False)):
+            segs.append({"recording_id": rid, "segment_id": f"b{j:03d}", "start_s": b.start_s, "end_s": b.end_s,
+                         "label": b.mode, "true_steps": int(b.n_steps),
+                         "walked_distance_m": round(b.distance_m, 4) if b.mode == "walking" else None})
+    pd.DataFrame(recs).to_csv(folder / "recordings.csv", index=False)
+    pd.DataFrame(segs).astype({"true_steps": "Int64"}).to_csv(folder / "segments.csv", index=False)
+    return files
+
+
+def table_digests(out: Path) -> dict[str, str]:
+    """A digest of every table's rows (in a fixed order), per-run columns left out."""
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    try:
+        digests = {}
+        for (name,) in con.execute("select table_name from information_schema.tables order by 1").fetchall():
+            if name == "runs":
+                continue
+            df = con.execute(f'select * from "{name}"').fetchdf()
+            df = df.drop(columns=[c for c in PER_RUN_COLUMNS.get(name, ()) if c in df.columns])
+            df = df.sort_values(list(df.columns), ignore_index=True) if len(df) else df
+            digests[name] = hashlib.sha256(df.to_csv(index=False).encode()).hexdigest()
+        return digests
+    finally:
+        con.close()
+
+
+def timed_run(data: Path, out: Path, jobs: int) -> float:
+    t0 = time.perf_counter()
+    summary = run_pipeline(data, out, jobs=jobs, progress=False)
+    seconds = time.perf_counter() - t0
+    if summary.n_failed or summary.broken_checks or summary.report_failures:
+        raise SystemExit(f"bench: the run did not succeed: {summary}")
+    return seconds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--files", type=int, default=4)
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--data", type=Path, help="an existing data folder instead of synthetic recordings")
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args()
+
+    with tempfile.TemporaryDirectory(prefix="pdr-rerun-") as tmp:
+        data, out = Path(tmp) / "data", Path(tmp) / "out"
+        if a.data:
+            shutil.copytree(a.data, data)
+            changed = data / read_manifest(data).recordings[0].path
+        else:
+            data.mkdir()
+            changed = make_folder(data, a.files, a.hours)[0]
+        n = len(read_manifest(data).recordings)
+        full = timed_run(data, out, a.jobs)
+        before = table_digests(out)
+        noop = timed_run(data, out, a.jobs)
+        after = table_digests(out)
+        differ = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
+        if a.data:  # other content: the file's first data row dropped
+            lines = changed.read_bytes().splitlines(keepends=True)
+            changed.write_bytes(b"".join(lines[:1] + lines[2:]))
+        else:
+            write_recording(changed, a.hours, seed=99)
+        one = timed_run(data, out, a.jobs)
+    print(f"{n} recordings ({a.data or f'{a.files} synthetic x {a.hours:g} h'}), --jobs {a.jobs}")
+    print(f"full run            {full:8.2f} s")
+    print(f"no-op re-run        {noop:8.2f} s   ratio {noop / full:6.1%}   (target <= 2 %)")
+    print(f"one of {n} changed  {one:8.2f} s   ratio {one / full:6.1%}")
+    print("no-op tables identical" if not differ else f"no-op tables DIFFER: {differ}")
+
+
+if __name__ == "__main__":
+    main()
