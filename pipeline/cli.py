@@ -53,7 +53,9 @@ def run(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default reports/<name of DATA_DIR>)."),
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="pdr-batch.toml (default DATA_DIR/pdr-batch.toml if present)."),
     jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Worker processes (0 = all cores)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run the per-recording work on Dask: 'local' or 'local:N' "
+                                     "(a LocalCluster of N workers, default --jobs) or a scheduler address such as "
+                                     "tcp://host:8786."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run the whole pipeline over DATA_DIR, incrementally.

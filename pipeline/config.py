@@ -93,10 +93,19 @@ class RunParams:
         Worker processes for the per-recording stage; 0 = number of CPU cores.
     report_sample_recordings : int
         How many recordings get a per-recording figure in the reports.
+    memory_per_worker_mb : float
+        Memory (MB) one per-recording task may use; a recording whose estimated peak exceeds it
+        fails alone, before it is loaded, with a message (0 = the machine's physical memory
+        divided by the number of workers; on Dask, the worker's memory limit).
     """
 
     jobs: int = 0
     report_sample_recordings: int = 6
+    memory_per_worker_mb: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.memory_per_worker_mb < 0:
+            raise ValueError(f"memory_per_worker_mb must be >= 0 MB (0 = automatic), got {self.memory_per_worker_mb}")
 
 
 #: TOML table name -> "module:DataclassName". The stage modules own their parameter classes.

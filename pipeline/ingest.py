@@ -736,10 +736,24 @@ def read_arrays(out_path: Path):
     import numpy as np
     import pyarrow.parquet as pq
 
-    table = pq.read_table(out_path, columns=list(SAMPLE_COLUMNS))
-    t = table.column("t_s").to_numpy()
-    acc = np.column_stack([table.column(c).to_numpy() for c in ("ax", "ay", "az")])
-    gyro = np.column_stack([table.column(c).to_numpy() for c in ("gx", "gy", "gz")])
-    if np.isnan(gyro[: min(len(gyro), 1000)]).all():
+    # One column at a time into the final arrays: the peak is the arrays plus one column, not
+    # the whole Arrow table plus its copy.
+    f = pq.ParquetFile(out_path)
+    n = f.metadata.num_rows
+
+    def column(name: str) -> np.ndarray:
+        return f.read(columns=[name]).column(0).to_numpy()
+
+    t = column("t_s")
+    acc = np.empty((n, 3))
+    for j, c in enumerate(("ax", "ay", "az")):
+        acc[:, j] = column(c)
+    first = column("gx")
+    if n == 0 or np.isnan(first[: min(n, 1000)]).all():
         return t, acc, None
+    gyro = np.empty((n, 3))
+    gyro[:, 0] = first
+    del first
+    for j, c in enumerate(("gy", "gz"), start=1):
+        gyro[:, j] = column(c)
     return t, acc, gyro

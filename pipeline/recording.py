@@ -16,6 +16,7 @@ from pipeline.config import Config
 from pipeline.errors import DataError
 from pipeline.ingest import IngestResult
 from pipeline.manifest import RecordingSpec
+from pipeline.timing import StageTimer
 
 #: A detected step start matches a reference event within this, s, after the constant offset.
 EVENT_TOLERANCE_S = 0.25
@@ -70,7 +71,8 @@ def unlabel_windows(wf: pd.DataFrame, intervals_s: list[tuple[float, float]]) ->
 
 def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None, fs_hz: float,
                       spec: RecordingSpec, config: Config,
-                      ingest: IngestResult | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
+                      ingest: IngestResult | None = None,
+                      timer: StageTimer | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
     """Run the numeric stages on one recording.
 
     Parameters
@@ -82,6 +84,7 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     ingest : what ingest found: ``gravity_free`` is passed on as ``Preprocessed.gravity_free``;
         windows overlapping ``flat_intervals_s`` (a stuck sensor) lose their label, so that they
         neither train nor score the classifier
+    timer : records the wall-clock time of each stage (``stage_timings``), optional
 
     Returns
     -------
@@ -91,36 +94,40 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     from pipeline.signal.features import recording_window_features
     from pipeline.signal.preprocess import preprocess
 
+    timer = timer or StageTimer()
     tables: dict[str, pd.DataFrame] = {}
     warnings: list[str] = []
-    pre = preprocess(t_s, acc, gyro, config.preprocess)
+    with timer("preprocess"):
+        pre = preprocess(t_s, acc, gyro, config.preprocess)
     pre.gravity_free = bool(ingest.gravity_free) if ingest is not None else False
     warnings += list(pre.warnings)
 
-    gyro_norm = np.linalg.norm(pre.gyro, axis=1) if pre.gyro is not None else None
-    tables["window_features"] = recording_window_features(
-        pre.t_s, pre.norm, pre.fs_hz, config.windows, gyro_norm=gyro_norm, piece=pre.piece,
-        segments=_segments_frame(spec), activity=spec.activity)
-    if ingest is not None and ingest.flat_intervals_s:
-        tables["window_features"] = unlabel_windows(tables["window_features"], ingest.flat_intervals_s)
+    with timer("window_features"):
+        gyro_norm = np.linalg.norm(pre.gyro, axis=1) if pre.gyro is not None else None
+        tables["window_features"] = recording_window_features(
+            pre.t_s, pre.norm, pre.fs_hz, config.windows, gyro_norm=gyro_norm, piece=pre.piece,
+            segments=_segments_frame(spec), activity=spec.activity)
+        if ingest is not None and ingest.flat_intervals_s:
+            tables["window_features"] = unlabel_windows(tables["window_features"], ingest.flat_intervals_s)
+        tables["segment_quality"] = segment_quality(t_s, fs_hz, spec)
 
-    tables["segment_quality"] = segment_quality(t_s, fs_hz, spec)
     if spec.purpose != "static":
-        tables.update(_steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings))
+        tables.update(_steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings, timer))
 
     if spec.purpose == "static":
-        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, whole=True))
+        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True))
     elif spec.purpose is None:
-        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, whole=False))
+        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=False))
     return tables, warnings
 
 
-def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings) -> dict[str, pd.DataFrame]:
+def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings, timer: StageTimer) -> dict[str, pd.DataFrame]:
     """Steps (3.1), patterns (eq. 7–12), step headings (eq. 17–18) and event scores."""
     from pipeline.signal.steps import detect_steps
 
     out: dict[str, pd.DataFrame] = {}
-    steps = detect_steps(pre, config.steps)
+    with timer("steps"):
+        steps = detect_steps(pre, config.steps)
     steps["heading_rad"] = np.nan
     if gyro is None:
         warnings.append("no gyro: steps are counted but no heading or PDR track can be computed "
@@ -130,8 +137,9 @@ def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings) -> dict[str, pd.D
 
         try:
             # The raw-rate signal: the heading filters work best on it (measured on IPOL).
-            res = step_headings(t_s, acc, gyro, fs_hz, steps["t_start_s"].to_numpy(), steps["t_end_s"].to_numpy(),
-                                spec.psi0_rad, config.heading)
+            with timer("heading"):
+                res = step_headings(t_s, acc, gyro, fs_hz, steps["t_start_s"].to_numpy(),
+                                    steps["t_end_s"].to_numpy(), spec.psi0_rad, config.heading)
         except DataError as exc:
             warnings.append(f"no PDR track: {exc}")
         else:
@@ -206,7 +214,7 @@ def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFram
     return pd.DataFrame(rows)
 
 
-def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, whole: bool) -> dict[str, pd.DataFrame]:
+def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, whole: bool) -> dict[str, pd.DataFrame]:
     """Allan deviation (eq. 1), noise terms, grade, error-model fits (eq. 2–5), implied PDR budget."""
     from pipeline.signal.allan import characterise, find_static_intervals
 
@@ -215,7 +223,8 @@ def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, whole: bool) -> dict[
         sel = slice(None)
         intervals = [(float(t_s[0]), float(t_s[-1]))]
     else:
-        intervals = find_static_intervals(t_s, acc, gyro, params=config.allan)
+        with timer("static_intervals"):
+            intervals = find_static_intervals(t_s, acc, gyro, params=config.allan)
         if not intervals:
             return out
         start, end = max(intervals, key=lambda iv: iv[1] - iv[0])
@@ -227,16 +236,19 @@ def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, whole: bool) -> dict[
         warnings.append("the static log has gaps (dropped samples): the Allan analysis treats the samples as "
                         "contiguous, which biases long-τ values")
     g = gyro[sel] if gyro is not None else None
-    allan, noise = characterise(fs_hz, acc[sel], g, config.allan)
+    with timer("allan"):
+        allan, noise = characterise(fs_hz, acc[sel], g, config.allan)
     out["allan"], out["noise_parameters"] = allan, noise
     if g is not None:
         from pipeline.signal.error_models import fit_static_recording
 
         try:
-            out["error_model_fits"] = fit_static_recording(g, fs_hz, config.error_models)
+            with timer("error_models"):
+                out["error_model_fits"] = fit_static_recording(g, fs_hz, config.error_models)
         except DataError as exc:
             warnings.append(f"no error-model fit: {exc}")
-        out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id)
+        with timer("noise_budget"):
+            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id)
     return out
 
 

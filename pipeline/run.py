@@ -8,7 +8,6 @@ and swaps the database into place atomically.
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
 import datetime as dt
 import logging
 import os
@@ -18,19 +17,23 @@ import traceback
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import duckdb
+import numpy as np
 import pandas as pd
 
-from pipeline import code_version, schema
+from pipeline import code_version, schema, set_stages
 from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
-from pipeline.errors import ConfigError, PdrError
+from pipeline.errors import ConfigError, DataError, PdrError
 from pipeline.ingest import connect as ingest_connect
 from pipeline.ingest import ingest_recording, read_arrays
 from pipeline.manifest import CONFIG_FILE, Manifest, RecordingSpec, read_manifest
+from pipeline.parallel import run_tasks
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
+from pipeline.timing import StageTimer, max_rss_mb
 from pipeline.warehouse import partition_key, samples_path
 
 log = logging.getLogger("pdr-batch")
@@ -69,9 +72,14 @@ def results_path(out_dir: Path, table: str, key: str) -> Path:
 # The per-recording task (runs in a worker process or on a Dask worker)
 # ---------------------------------------------------------------------------------------------
 
-def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Config, fp: dict) -> dict:
+def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Config, fp: dict,
+                   on_stage: Callable[[str], None] | None = None, memory_budget_mb: float | None = None) -> dict:
     """Ingest and process one recording; write its warehouse files and state; return its row.
 
+    The row carries ``stage_timings``, [(stage, seconds, max_rss_mb)], which the caller moves to
+    the `stage_timings` table; ``on_stage`` (in-process runs only) is told each stage as it starts.
+    A recording whose estimated peak memory exceeds ``memory_budget_mb`` (MB; None = this
+    worker's share, :func:`memory_budget`) fails before its samples are loaded.
     Never raises for a data problem: a failure is returned as ``status = 'failed'`` with the error.
     """
     from pipeline.recording import process_recording
@@ -81,13 +89,16 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     row = base_row(spec)
     started = time.perf_counter()
     warnings = list(spec.warnings)
+    rid = spec.recording_id[:30]
+    timer = StageTimer(on_start=(lambda stage: on_stage(f"{rid}: {stage}")) if on_stage else None)
     try:
-        con = ingest_connect(threads=1)
-        try:
-            info = ingest_recording(spec, data_dir_p, samples_path(out_dir_p, spec.recording_id),
-                                    config.ingest, con=con, processing_rate_hz=config.preprocess.target_rate_hz)
-        finally:
-            con.close()
+        with timer("ingest"):
+            con = ingest_connect(threads=1)
+            try:
+                info = ingest_recording(spec, data_dir_p, samples_path(out_dir_p, spec.recording_id),
+                                        config.ingest, con=con, processing_rate_hz=config.preprocess.target_rate_hz)
+            finally:
+                con.close()
         check_span(spec, info)
         warnings += info.warnings
         row.update(fs_hz=info.fs_hz, fs_nominal_hz=info.fs_nominal_hz, n_samples=info.n_samples,
@@ -95,21 +106,14 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
                    median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
                    missing_fraction=info.missing_fraction, gravity_free=info.gravity_free,
                    flatline=bool(info.flat_intervals_s))
-        t, acc, gyro = read_arrays(samples_path(out_dir_p, spec.recording_id))
-        tables, more = process_recording(t, acc, gyro, info.fs_hz, spec, config, ingest=info)
+        check_memory(info.n_samples, info.fs_hz, memory_budget_mb)
+        with timer("read_samples"):
+            t, acc, gyro = read_arrays(samples_path(out_dir_p, spec.recording_id))
+        tables, more = process_recording(t, acc, gyro, info.fs_hz, spec, config, ingest=info, timer=timer)
+        del t, acc, gyro
         warnings += more
-        for table in PER_RECORDING_TABLES:
-            path = results_path(out_dir_p, table, key)
-            df = tables.get(table)
-            if df is None or df.empty:
-                path.unlink(missing_ok=True)
-                continue
-            df = df.copy()
-            df.insert(0, "recording_id", spec.recording_id)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".parquet.tmp")
-            df.to_parquet(tmp, index=False)
-            os.replace(tmp, path)
+        with timer("write_results"):
+            _write_results(tables, out_dir_p, key, spec.recording_id)
         row.update(status="ok", error=None)
     except PdrError as exc:
         row.update(status="failed", error=str(exc))
@@ -125,7 +129,84 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
         for table in PER_RECORDING_TABLES:
             results_path(out_dir_p, table, key).unlink(missing_ok=True)
     save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
-    return row
+    return dict(row, stage_timings=timer.records)
+
+
+def _write_results(tables: dict[str, pd.DataFrame], out_dir: Path, key: str, recording_id: str) -> None:
+    """Each per-recording table to its Parquet file (replaced atomically; an empty table removes it)."""
+    for table in PER_RECORDING_TABLES:
+        path = results_path(out_dir, table, key)
+        df = tables.get(table)
+        if df is None or df.empty:
+            path.unlink(missing_ok=True)
+            continue
+        df = df.copy()
+        df.insert(0, "recording_id", recording_id)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".parquet.tmp")
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+
+
+#: Peak resident memory of a per-recording task: a fixed part (the interpreter, numpy, scipy,
+#: pandas, DuckDB, MB) plus a part per raw sample (bytes), measured on bench/memory.py's
+#: recordings (acc + gyro at 100 Hz, 1 h and 24 h; the stages keep several float64 copies of
+#: the raw (n, 3) arrays and of the 25 Hz preprocessed signals).
+TASK_BASE_MB = 350.0
+TASK_BYTES_PER_SAMPLE = 400.0
+
+
+def estimated_peak_mb(n_samples: int) -> float:
+    """Estimated peak memory (MB) of the per-recording task for ``n_samples`` raw samples."""
+    return TASK_BASE_MB + TASK_BYTES_PER_SAMPLE * n_samples / 2**20
+
+
+def memory_budget(config: Config, jobs: int) -> float:
+    """MB a per-recording task may use: ``[run] memory_per_worker_mb``, else physical memory / jobs."""
+    if config.run.memory_per_worker_mb > 0:
+        return float(config.run.memory_per_worker_mb)
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    except (ValueError, OSError, AttributeError):  # not POSIX: no check
+        return float("inf")
+    return phys / max(1, jobs)
+
+
+def _dask_worker_budget() -> float | None:
+    """The memory limit (MB) of the Dask worker running this task, if any."""
+    distributed = sys.modules.get("distributed")  # loaded in a Dask worker; never imported here
+    if distributed is None:
+        return None
+    try:
+        limit = distributed.get_worker().memory_manager.memory_limit
+    except (ValueError, AttributeError):
+        return None
+    return limit / 2**20 if limit else None
+
+
+def check_memory(n_samples: int, fs_hz: float, budget_mb: float | None) -> None:
+    """Fail (DataError) a recording too long to process in ``budget_mb`` before it is loaded.
+
+    The numeric stages hold the whole recording in memory (the filters and the Allan analysis run
+    over all of it), so a recording longer than a worker's memory allows fails alone with what to do.
+    """
+    budget = _dask_worker_budget() or budget_mb
+    if budget is None or not np.isfinite(budget):
+        return
+    need = estimated_peak_mb(n_samples)
+    if need > budget:
+        hours = n_samples / fs_hz / 3600 if fs_hz > 0 else float("nan")
+        raise DataError(
+            f"too long to process in memory: {n_samples} samples ({hours:.1f} h at {fs_hz:.0f} Hz) need about "
+            f"{need / 1024:.1f} GB, more than the {budget / 1024:.1f} GB one worker may use; split the file into "
+            "shorter recordings (e.g. one per day), run with fewer --jobs, or raise [run] memory_per_worker_mb")
+
+
+def _task(kind: str, *args):
+    """What a worker runs: ``recording_task(*args)`` or the simulation (``compute_simulation``)."""
+    if kind == "simulate":
+        return set_stages.compute_simulation(*args)
+    return recording_task(*args)
 
 
 def base_row(spec: RecordingSpec) -> dict:
@@ -144,47 +225,39 @@ def base_row(spec: RecordingSpec) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# Executors
+# Progress
 # ---------------------------------------------------------------------------------------------
 
-def _executor(jobs: int, scheduler: str | None):
-    """A concurrent.futures-style executor: a process pool, or a Dask distributed client."""
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'") from None
-        try:
-            return Client(scheduler, timeout="10s").get_executor()
-        except OSError as exc:
-            raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-    if jobs <= 1:
-        return None
-    return cf.ProcessPoolExecutor(max_workers=jobs)
-
-
 class _Progress:
-    """A rich progress bar on a terminal; on a pipe (cron) a log line per failure only."""
+    """A rich progress bar on a terminal (recordings done / to do, and the current stage); on a
+    pipe (cron) a log line per failure only."""
 
     def __init__(self, total: int, enabled: bool):
         self.bar = None
-        if enabled and total:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+        self.done = 0
+        if enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
             self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TimeRemainingColumn(), transient=False)
+                                TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
             self.bar.start()
-            self.task = self.bar.add_task("processing recordings", total=total)
+            self.task = self.bar.add_task("recordings", total=total or 1, completed=0 if total else 1)
+
+    def stage(self, text: str) -> None:
+        """Show the current stage (``recording: stage`` or a set stage or report page)."""
+        if self.bar is not None:
+            self.bar.update(self.task, description=text[:60])
 
     def advance(self, row: dict) -> None:
+        self.done += 1
         if self.bar is not None:
-            self.bar.update(self.task, advance=1, description=f"processing {row['recording_id'][:40]}")
+            self.bar.update(self.task, advance=1, description=f"recordings (last: {row['recording_id'][:30]})")
         if row["status"] == "failed":
             log.warning("recording %s failed: %s", row["recording_id"], (row["error"] or "").splitlines()[0])
 
     def close(self) -> None:
         if self.bar is not None:
-            self.bar.update(self.task, description="processing recordings")
+            self.bar.update(self.task, description="done")
             self.bar.stop()
 
 
@@ -219,36 +292,45 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     with dbm.run_lock(out_dir):
         started_at = dt.datetime.now(dt.timezone.utc)
         run_id = started_at.strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
-        rows, n_skipped = _process_all(manifest, data_dir, out_dir, config, jobs, scheduler, progress)
-        building = dbm.new_database_path(out_dir)
+        bar = _Progress(0, progress)
         try:
-            con = duckdb.connect(str(building))
+            t0 = time.perf_counter()
+            rows, n_skipped, timings = _process_all(manifest, data_dir, out_dir, config, jobs, scheduler, bar)
+            timings.append(("run", "per-recording stages (wall clock)", None, time.perf_counter() - t0, max_rss_mb()))
+            building = dbm.new_database_path(out_dir)
             try:
-                build_database(con, out_dir, manifest, rows, config)
-                n_ok = sum(r["status"] == "ok" for r in rows)
-                n_failed = len(rows) - n_ok
-                runs = _runs_table(out_dir, {
-                    "run_id": run_id, "started_at": started_at,
-                    "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": config.hash,
-                    "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
-                    "n_failed": n_failed, "n_skipped": n_skipped, "data_dir": str(data_dir.resolve()),
-                    "config_source": config.source, "config_json": config.to_json(),
-                })
-                dbm.create_from_frame(con, "runs", runs)
-                schema.write_checks(con)
-                broken = [(str(c), int(n), str(e or "")) for c, n, e in con.execute(
-                    "select rule, n_failing, example from checks where n_failing > 0 order by rule").fetchall()]
-                for check, n, example in broken:
-                    log.error("check failed: %s (%d rows), e.g. %s", check, n, example)
-                con.execute("checkpoint").fetchall()
-                reports = write_reports(con, out_dir)
-            finally:
-                con.close()
-            dbm.swap_into_place(building, out_dir)
-        except BaseException:
-            building.unlink(missing_ok=True)
-            Path(str(building) + ".wal").unlink(missing_ok=True)
-            raise
+                con = duckdb.connect(str(building))
+                try:
+                    set_timer = StageTimer(on_start=lambda stage: bar.stage(f"set stage: {stage}"))
+                    build_database(con, out_dir, manifest, rows, config, timer=set_timer)
+                    timings += [("set", stage, None, sec, rss) for stage, sec, rss in set_timer.records]
+                    n_ok = sum(r["status"] == "ok" for r in rows)
+                    n_failed = len(rows) - n_ok
+                    runs = _runs_table(out_dir, {
+                        "run_id": run_id, "started_at": started_at,
+                        "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": config.hash,
+                        "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
+                        "n_failed": n_failed, "n_skipped": n_skipped, "data_dir": str(data_dir.resolve()),
+                        "config_source": config.source, "config_json": config.to_json(),
+                    })
+                    dbm.create_from_frame(con, "runs", runs)
+                    dbm.create_from_frame(con, "stage_timings", stage_timings_frame(run_id, timings))
+                    schema.write_checks(con)
+                    broken = [(str(c), int(n), str(e or "")) for c, n, e in con.execute(
+                        "select rule, n_failing, example from checks where n_failing > 0 order by rule").fetchall()]
+                    for check, n, example in broken:
+                        log.error("check failed: %s (%d rows), e.g. %s", check, n, example)
+                    reports = write_reports(con, out_dir, timings=(run_id, timings), progress=bar)
+                    con.execute("checkpoint").fetchall()
+                finally:
+                    con.close()
+                dbm.swap_into_place(building, out_dir)
+            except BaseException:
+                building.unlink(missing_ok=True)
+                Path(str(building) + ".wal").unlink(missing_ok=True)
+                raise
+        finally:
+            bar.close()
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
     notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
     return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures=failures,
@@ -256,9 +338,14 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                       broken_checks=broken)
 
 
+#: (phase, stage, recording_id or None, seconds, max_rss_mb) rows of the `stage_timings` table.
+Timing = tuple[str, str, "str | None", float, float]
+
+
 def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Config, jobs: int,
-                 scheduler: str | None, progress: bool) -> tuple[list[dict], int]:
-    """Plan and run the per-recording tasks; returns every recording's row and the skip count."""
+                 scheduler: str | None, bar: _Progress) -> tuple[list[dict], int, list[Timing]]:
+    """Plan and run the per-recording tasks; returns every recording's row, the skip count and
+    the per-recording stage timings."""
     rows: dict[int, dict] = {}
     todo: list[tuple[int, RecordingSpec, dict]] = []
     n_skipped = 0
@@ -290,29 +377,35 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
             continue
         todo.append((i, spec, fpd))
 
-    bar = _Progress(len(todo), progress)
-    try:
-        executor = _executor(jobs, scheduler) if len(todo) > 1 else None
-        if executor is None:
-            for i, spec, fpd in todo:
-                rows[i] = recording_task(spec, str(data_dir), str(out_dir), config, fpd)
-                bar.advance(rows[i])
-        else:
-            with executor:
-                futures = {executor.submit(recording_task, spec, str(data_dir), str(out_dir), config, fpd): (i, spec)
-                           for i, spec, fpd in todo}
-                for fut in cf.as_completed(futures):
-                    i, spec = futures[fut]
-                    try:
-                        rows[i] = fut.result()
-                    except Exception as exc:  # a worker died (killed, out of memory)
-                        row = base_row(spec)
-                        row.update(status="failed", error=f"worker process failed: {type(exc).__name__}: {exc}")
-                        rows[i] = row
-                    bar.advance(rows[i])
-    finally:
-        bar.close()
-    return [rows[i] for i in sorted(rows)], n_skipped
+    timings: list[Timing] = []
+    if bar.bar is not None:
+        bar.bar.update(bar.task, total=max(len(todo), 1), completed=0 if todo else 1)
+
+    def done(k: int, result: dict | None, error: str | None) -> None:
+        if k == len(todo):  # the simulation task: its tables are in the cache now (or recomputed later)
+            if error:
+                log.warning("the simulation task failed (%s); the simulate stage computes it", error)
+            timings.extend(("set", stage, None, sec, rss) for stage, sec, rss in (result or {}).get("stage_timings", []))
+            return
+        i, spec, fpd = todo[k]
+        if result is None:
+            result = base_row(spec)
+            result.update(status="failed", error=error)
+            save_state(out_dir, partition_key(spec.recording_id), {"fingerprint": fpd, "row": result})
+        timings.extend(("recording", stage, spec.recording_id, sec, rss)
+                       for stage, sec, rss in result.pop("stage_timings", []))
+        rows[i] = result
+        bar.advance(result)
+
+    in_process = not scheduler and (jobs <= 1 or len(todo) <= 1)
+    budget = None if scheduler else memory_budget(config, 1 if in_process else min(jobs, len(todo)))
+    args: list[tuple] = [("recording", spec, str(data_dir), str(out_dir), config, fpd,
+                          bar.stage if in_process else None, budget) for i, spec, fpd in todo]
+    if not in_process and not set_stages.simulate_cached(out_dir, config):
+        # The simulation needs no recording: a worker computes it beside them (cached for the set stage).
+        args.append(("simulate", str(out_dir), config))
+    run_tasks(_task, args, jobs, scheduler, done)
+    return [rows[i] for i in sorted(rows)], n_skipped, timings
 
 
 def _runs_table(out_dir: Path, this_run: dict) -> pd.DataFrame:
@@ -334,7 +427,7 @@ def _runs_table(out_dir: Path, this_run: dict) -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 
 def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Manifest, rows: list[dict],
-                   config: Config) -> None:
+                   config: Config, timer: StageTimer | None = None) -> None:
     """Create the public tables from the warehouse and run the set-based stages in order."""
     from pipeline import set_stages
 
@@ -352,7 +445,7 @@ def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Mani
             schema.conform(con, table)
         else:
             con.execute(schema.empty_table_sql(table)).fetchall()
-    set_stages.run_stages(con, config, out_dir)
+    set_stages.run_stages(con, config, out_dir, timer=timer)
 
 
 def segments_frame(manifest: Manifest, recordings: pd.DataFrame) -> pd.DataFrame:
@@ -409,17 +502,26 @@ class Reports:
     failed: list[tuple[str, str]] = field(default_factory=list)
 
 
-def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path) -> Reports:
+def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path,
+                  timings: tuple[str, list[Timing]] | None = None, progress: _Progress | None = None) -> Reports:
     """Render every report page from the results database into OUT/*.md (and OUT/figures).
 
     A page that cannot be rendered (its module fails to import or ``render`` raises) is not
     written, and a stale copy of it from an earlier run is removed; it is returned in
     ``failed`` with the error, and the callers exit 1. The other pages are still written.
+    With ``timings`` = (run_id, rows), the pages are timed and the `stage_timings` table (the
+    rows, plus one per page) is rewritten before run.md, which is rendered last and shows it.
     """
     import importlib
 
     out = Reports()
-    for name, module_name in REPORT_PAGES:
+    pages = [p for p in REPORT_PAGES if p[0] != "run.md"] + [p for p in REPORT_PAGES if p[0] == "run.md"]
+    for name, module_name in pages:
+        if name == "run.md" and timings is not None:
+            dbm.create_from_frame(con, "stage_timings", stage_timings_frame(*timings))
+        if progress is not None:
+            progress.stage(f"report: {name}")
+        started = time.perf_counter()
         path = out_dir / name
         try:
             text = importlib.import_module(module_name).render(con, out_dir)
@@ -434,7 +536,21 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path) -> Reports:
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
         out.written.append(path)
+        if timings is not None:
+            timings[1].append(("report", name, None, time.perf_counter() - started, max_rss_mb()))
+    order = [out_dir / name for name, _ in REPORT_PAGES]
+    out.written.sort(key=order.index)
     return out
+
+
+def stage_timings_frame(run_id: str, rows: list[Timing]) -> pd.DataFrame:
+    """The `stage_timings` table: run_id, phase (`run`, `recording`, `set`, `report`), stage,
+    recording_id (null outside the per-recording phase), seconds (wall clock, s), max_rss_mb (peak
+    resident memory of the process that ran the stage, so far, when it ended, MB)."""
+    df = pd.DataFrame(rows, columns=["phase", "stage", "recording_id", "seconds", "max_rss_mb"])
+    df.insert(0, "run_id", run_id)
+    return df.astype({"run_id": "object", "phase": "object", "stage": "object", "recording_id": "object",
+                      "seconds": "float64", "max_rss_mb": "float64"})
 
 
 def rebuild_reports(out_dir: Path) -> Reports:

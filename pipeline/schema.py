@@ -338,6 +338,12 @@ TABLES: tuple[Table, ...] = (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
         c("true_label", VARCHAR, req=True), c("predicted_label", VARCHAR, req=True), c("n", BIGINT, req=True, gt=0)),
         unique=("model", "scheme", "true_label", "predicted_label"), writer="sql"),
+    Table("stage_timings", "wall-clock time and peak memory of every stage of the latest run", (
+        c("run_id", VARCHAR, req=True), c("phase", VARCHAR, req=True, values=("run", "recording", "set", "report")),
+        c("stage", VARCHAR, req=True), c("recording_id", VARCHAR, doc="null outside the per-recording phase"),
+        c("seconds", DOUBLE, "s", "wall clock", req=True, ge=0),
+        c("max_rss_mb", DOUBLE, "MB", "peak resident memory of the process that ran the stage, up to its end", ge=0)),
+        writer="run"),
     Table("checks", "the contract's rules and sql/checks/*.sql, evaluated at the end of the run", (
         c("rule", VARCHAR, doc="rule name", req=True), c("table_name", VARCHAR),
         c("n_failing", BIGINT, doc="rows that break the rule", req=True, ge=0),

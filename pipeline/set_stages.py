@@ -18,6 +18,7 @@ import pandas as pd
 from pipeline import db as dbm
 from pipeline import schema
 from pipeline.config import Config
+from pipeline.timing import StageTimer
 
 log = logging.getLogger("pdr-batch")
 
@@ -84,21 +85,43 @@ def _stage_classify(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Pat
             con.execute(schema.empty_table_sql(table)).fetchall()
 
 
+def simulate_cache(out_dir: Path | str, config: Config) -> Path:
+    """The folder of the simulation tables for this code and [simulate]: OUT/warehouse/simulate/<key>,
+    or <key> in the folder ``PDR_BATCH_SIMULATE_CACHE`` names (shared by every output folder; the
+    test suite uses it)."""
+    import os
+
+    shared = os.environ.get("PDR_BATCH_SIMULATE_CACHE")
+    return (Path(shared) if shared else Path(out_dir) / "warehouse" / "simulate") / _key(repr(config.simulate))
+
+
+def simulate_cached(out_dir: Path | str, config: Config) -> bool:
+    cache = simulate_cache(out_dir, config)
+    return cache.is_dir() and any(cache.glob("*.parquet"))
+
+
+def compute_simulation(out_dir: str, config: Config) -> dict:
+    """Run the simulation into its cache (a task the run gives a worker beside the recordings,
+    since it needs none); returns {"stage_timings": [...]}."""
+    from pipeline.simulate import simulate_tables
+    from pipeline.timing import StageTimer
+
+    timer = StageTimer()
+    with timer("simulate (worker)"):
+        _cached(simulate_cache(out_dir, config), lambda: simulate_tables(config.simulate))
+    return {"stage_timings": timer.records}
+
+
 def _stage_simulate(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path) -> None:
     """The sensor-grade error budgets of Tables 2–4 (and the Monte Carlo budget), by simulation.
 
     The simulation depends only on the code and the [simulate] parameters, so its tables are
-    cached in OUT/warehouse/simulate/ under that key and recomputed only when either changes.
-    With the environment variable ``PDR_BATCH_SIMULATE_CACHE`` set to a folder, the cache is
-    there instead, shared by every output folder (the test suite uses this).
+    cached (:func:`simulate_cache`) and recomputed only when either changes; a run computes them
+    in a worker beside the recordings when they are missing.
     """
-    import os
-
     from pipeline.simulate import simulate_tables
 
-    shared = os.environ.get("PDR_BATCH_SIMULATE_CACHE")
-    root = Path(shared) if shared else Path(out_dir) / "warehouse" / "simulate"
-    tables = _cached(root / _key(repr(config.simulate)), lambda: simulate_tables(config.simulate))
+    tables = _cached(simulate_cache(out_dir, config), lambda: simulate_tables(config.simulate))
     for table, df in tables.items():
         dbm.create_from_frame(con, table, df)
 
@@ -132,8 +155,11 @@ def _params_for(sql: str, params: dict) -> dict:
 
 
 def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
-               only: tuple[str, ...] | None = None) -> list[tuple[str, int | None]]:
-    """Run the SQL files and Python stages in number order; returns (stage, rows) pairs."""
+               only: tuple[str, ...] | None = None, timer: StageTimer | None = None) -> list[tuple[str, int | None]]:
+    """Run the SQL files and Python stages in number order; returns (stage, rows) pairs.
+
+    ``timer`` (optional) records each stage's wall-clock time."""
+    timer = timer or StageTimer()
     stages: list[tuple[int, str, Callable[[], int | None]]] = []
     params = stage_params(config)
     for name, path in dbm.stage_files():
@@ -146,5 +172,6 @@ def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
     for _, name, call in sorted(stages, key=lambda s: s[0]):
         if only is not None and name not in only:
             continue
-        done.append((name, call()))
+        with timer(name):
+            done.append((name, call()))
     return done

@@ -59,6 +59,7 @@ def render(con, out_dir: Path) -> str:
     for row in warned.itertuples(index=False):
         lines += [f"- **{md_escape(row.recording_id)}**: {md_escape(row.warnings)}"]
     lines.append("")
+    lines += _timings(con)
     return "\n".join(lines)
 
 
@@ -75,3 +76,35 @@ def _checks(con) -> list[str]:
     for row in broken.itertuples(index=False):
         lines.append(f"- **Error**: {md_escape(row.rule)} — {int(row.n_failing)} failing: {md_escape(row.example)}")
     return lines + [""]
+
+
+def _timings(con) -> list[str]:
+    """The `stage_timings` of the run, summed per stage (per-recording stages: also median and
+    slowest recording)."""
+    if not table_exists(con, "stage_timings"):
+        return []
+    df = con.execute("""
+        select phase, stage, sum(seconds) as total_s, count(recording_id) as recordings,
+               median(seconds) filter (where recording_id is not null) as median_s,
+               max(seconds) as max_s, arg_max(recording_id, seconds) as slowest,
+               max(max_rss_mb) as rss_mb
+        from stage_timings
+        where run_id = (select max(run_id) from stage_timings)
+        group by phase, stage
+        order by case phase when 'run' then 0 when 'recording' then 1 when 'set' then 2 else 3 end,
+                 total_s desc""").fetchdf()
+    if df.empty:
+        return []
+    work = df.loc[df["phase"] != "run", "total_s"].sum()
+    df["share (%)"] = [100 * t / work if p != "run" and work > 0 else float("nan")
+                       for p, t in zip(df["phase"], df["total_s"], strict=True)]
+    shown = df[["phase", "stage", "total_s", "share (%)", "recordings", "median_s", "max_s", "slowest",
+                "rss_mb"]].rename(
+        columns={"total_s": "total (s)", "median_s": "median per recording (s)", "max_s": "max (s)",
+                 "slowest": "slowest recording", "rss_mb": "peak memory (MB)"})
+    return ["## Time per stage", "",
+            "Wall-clock seconds of this run (`stage_timings`); per-recording stages are summed over the "
+            "recordings processed in this run (in parallel workers, so the sum can exceed the wall clock); "
+            "share is of the summed stage time; peak memory is the largest resident set of a process that ran "
+            "the stage, up to the stage's end.", "",
+            md_table(shown, digits=3), ""]

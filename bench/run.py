@@ -1,0 +1,181 @@
+#!/usr/bin/env python3
+"""A full `pdr-batch run` against DuckDB's bare CSV -> Parquet copy of the same files, in one run.
+
+Writes N recordings of ``--hours`` hours each at 100 Hz (t_s, ax..az m/s², gx..gz rad/s): a long
+static stretch (the device on a table, for the Allan analysis), then walking bouts of 60–400
+steps separated by standing (:func:`pipeline.synthetic.synthetic_session`), with the bouts as
+labelled segments (walking ones with their walked distance) and two subjects, so that every stage
+runs: ingest, preprocess, steps, headings, window features, Allan and error models on the static
+stretch, classification, the SQL stages, the simulation and the reports. Then, interleaved and
+``--repeat`` times in this process,
+
+- baseline: ``COPY (SELECT * FROM read_csv(f)) TO 'x.parquet' (FORMAT parquet)`` of every file
+  (DuckDB's own thread count);
+- ours: ``run_pipeline`` (``pdr-batch run``) into a fresh output folder, ``--jobs`` workers;
+
+and prints the best of each, the ratio ours / baseline, samples/s per core and the time per stage
+from the run's ``stage_timings`` table. ``--compare-jobs`` also times ``--jobs 1`` against
+``--jobs 2`` (``uptime``'s load average beside it: the cores may be shared).
+
+Targets (issue 15): ours <= 3x baseline on 4 h of data; --jobs 2 >= 1.7x faster than --jobs 1 on
+8 recordings. Usage: ``nice python bench/run.py --files 4`` and
+``nice python bench/run.py --files 8 --compare-jobs``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipeline.run import run_pipeline  # noqa: E402
+from pipeline.synthetic import synthetic_session  # noqa: E402
+
+FS_HZ = 100.0
+
+
+def day_plan(hours: float, rng: np.random.Generator, static_s: float = 900.0) -> list[tuple[str, float]]:
+    """Bouts of one recording: a static stretch (s), then walking bouts (steps) and standing (s)."""
+    bouts: list[tuple[str, float]] = [("stationary", min(static_s, 0.25 * hours * 3600.0))]
+    total = bouts[0][1]
+    while total < hours * 3600.0 - 200.0:
+        steps = int(rng.integers(60, 400))
+        stand = float(rng.uniform(20.0, 120.0))
+        bouts += [("walking", steps), ("stationary", stand)]
+        total += steps / 1.8 + stand
+    return bouts
+
+
+def write_recording(path: Path, hours: float, seed: int) -> tuple[int, pd.DataFrame]:
+    """Write one recording as CSV; returns its sample count and its bouts (mode, start_s, end_s, …)."""
+    rng = np.random.default_rng(seed)
+    w = synthetic_session(day_plan(hours, rng), fs_hz=FS_HZ, seed=seed,
+                          tilt_rad=(float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))))
+    frame = pd.DataFrame({"t_s": w["t_s"], "ax": w["acc"][:, 0], "ay": w["acc"][:, 1], "az": w["acc"][:, 2],
+                          "gx": w["gyro"][:, 0], "gy": w["gyro"][:, 1], "gz": w["gyro"][:, 2]})
+    con = duckdb.connect()
+    con.execute("set enable_progress_bar = false")
+    con.register("frame", frame)
+    cols = ", ".join(f"round({c}, 6) as {c}" for c in frame.columns)
+    con.execute(f"copy (select {cols} from frame) to '{path}' (header, delimiter ',')").fetchall()
+    con.close()
+    return len(frame), w["bouts"]
+
+
+def make_folder(folder: Path, n_files: int, hours: float, seed: int = 1) -> int:
+    """A data folder of ``n_files`` recordings with manifest and segments; returns the sample count."""
+    (folder / "imu").mkdir(parents=True, exist_ok=True)
+    recs, segs, total = [], [], 0
+    for i in range(n_files):
+        rid = f"day{i + 1:02d}"
+        n, bouts = write_recording(folder / "imu" / f"{rid}.csv", hours, seed + i)
+        total += n
+        subject = f"s{i % 2 + 1}"
+        recs.append({"recording_id": rid, "path": f"imu/{rid}.csv", "time_column": "t_s", "time_unit": "s",
+                     "acc_columns": "ax,ay,az", "acc_unit": "m/s^2", "gyro_columns": "gx,gy,gz",
+                     "gyro_unit": "rad/s", "subject": subject, "placement": "lower_back",
+                     "calibration_group": "all"})
+        for j, b in enumerate(bouts.itertuples(index=False)):
+            segs.append({"recording_id": rid, "segment_id": f"b{j:03d}", "start_s": b.start_s, "end_s": b.end_s,
+                         "label": b.mode, "walked_distance_m": round(b.distance_m, 4) if b.mode == "walking" else None,
+                         "true_steps": int(b.n_steps)})
+    pd.DataFrame(recs).to_csv(folder / "recordings.csv", index=False)
+    segments = pd.DataFrame(segs)
+    segments["true_steps"] = segments["true_steps"].astype("Int64")
+    segments.to_csv(folder / "segments.csv", index=False)
+    return total
+
+
+def bare_copy(files: list[Path], scratch: Path) -> float:
+    """Seconds for DuckDB's bare CSV -> Parquet copy of every file."""
+    con = duckdb.connect()
+    t0 = time.perf_counter()
+    for f in files:
+        con.execute(f"copy (select * from read_csv('{f}')) to '{scratch / 'bare.parquet'}' (format parquet)").fetchall()
+    seconds = time.perf_counter() - t0
+    con.close()
+    return seconds
+
+
+def full_run(data: Path, out: Path, jobs: int) -> tuple[float, pd.DataFrame]:
+    """Seconds for a full `pdr-batch run` into a fresh OUT, and the run's stage_timings."""
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    summary = run_pipeline(data, out, jobs=jobs, progress=False)
+    seconds = time.perf_counter() - t0
+    if summary.n_failed:
+        raise SystemExit(f"bench: {summary.n_failed} recordings failed: {summary.failures}")
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    timings = con.execute("select * from stage_timings").fetchdf()
+    con.close()
+    return seconds, timings
+
+
+def stage_summary(timings: pd.DataFrame) -> pd.DataFrame:
+    """Seconds per stage (summed over recordings) and their share of the summed stage time."""
+    g = timings.groupby(["phase", "stage"], sort=False)["seconds"].agg(["sum", "count"]).reset_index()
+    g["share"] = g["sum"] / g["sum"].sum()
+    return g.sort_values("sum", ascending=False)
+
+
+def load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--files", type=int, default=4, help="recordings to generate")
+    ap.add_argument("--hours", type=float, default=1.0, help="length of each recording, h")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes of the full run")
+    ap.add_argument("--repeat", type=int, default=2, help="interleaved repetitions; the best of each counts")
+    ap.add_argument("--compare-jobs", action="store_true", help="also time --jobs 1 against --jobs 2")
+    ap.add_argument("--keep", type=Path, default=None, help="write the data folder here and keep it")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="pdr-bench-run-"))
+    try:
+        data = args.keep or tmp / "data"
+        t0 = time.perf_counter()
+        n_samples = make_folder(data, args.files, args.hours)
+        files = sorted((data / "imu").glob("*.csv"))
+        size = sum(f.stat().st_size for f in files) / 1e6
+        print(f"{len(files)} recordings x {args.hours:g} h at {FS_HZ:g} Hz: {n_samples} samples, {size:.0f} MB of CSV "
+              f"(written in {time.perf_counter() - t0:.0f} s); DuckDB {duckdb.__version__}, {os.cpu_count()} cores, {load()}")
+        best_base = best_ours = float("inf")
+        best_timings = pd.DataFrame()
+        for _ in range(args.repeat):
+            base = bare_copy(files, tmp)
+            ours, timings = full_run(data, tmp / "out", args.jobs)
+            print(f"  baseline {base:.2f} s, pdr-batch run --jobs {args.jobs} {ours:.2f} s, ratio {ours / base:.2f}")
+            best_base = min(best_base, base)
+            if ours < best_ours:
+                best_ours, best_timings = ours, timings
+        cores = min(args.jobs, os.cpu_count() or 1)
+        print(f"best: baseline COPY {best_base:.2f} s, pdr-batch run {best_ours:.2f} s; "
+              f"ratio run / bare copy = {best_ours / best_base:.2f} (target <= 3); "
+              f"{n_samples / best_ours / cores:,.0f} samples/s per core ({cores} cores)")
+        summary = stage_summary(best_timings)
+        print("time per stage (best run; per-recording stages summed over recordings and workers):")
+        for r in summary.itertuples(index=False):
+            print(f"  {r.phase:<14} {r.stage:<24} {r.sum:8.2f} s  {100 * r.share:5.1f} %  (x{r.count})")
+        if args.compare_jobs:
+            print(f"--jobs 1 against --jobs 2 ({load()} before):")
+            one = min(full_run(data, tmp / "out", 1)[0] for _ in range(args.repeat))
+            two = min(full_run(data, tmp / "out", 2)[0] for _ in range(args.repeat))
+            print(f"  --jobs 1 {one:.2f} s, --jobs 2 {two:.2f} s: speed-up {one / two:.2f} (target >= 1.7); {load()} after")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,159 @@
+"""Where the per-recording tasks run: this process, a process pool, or a Dask cluster.
+
+``run_tasks(func, args_list, jobs, scheduler, on_done)`` calls ``func(*args)`` for every entry
+and reports each outcome to ``on_done(index, result, error)`` in the calling process as it
+arrives (``error`` is a message when the worker itself died or the task raised; the per-recording
+task never raises for a data problem). One task that kills its worker (the system's out-of-memory
+killer, a crash in native code) fails alone:
+
+- process pool: a dead worker breaks the whole pool, so the unfinished tasks are run again in a
+  fresh pool; tasks unfinished at a second break run one at a time, each in a pool of its own,
+  so only the one that kills its worker fails;
+- Dask: the scheduler re-runs a task whose worker died on another worker and gives up after
+  ``distributed.scheduler.allowed-failures`` deaths (``KilledWorker``); such tasks (a task queued
+  on the dying worker counts too) are run once more one at a time, and the one that still kills
+  its worker fails.
+
+Scheduler addresses: ``local`` or ``local:N`` start a ``distributed.LocalCluster`` of N worker
+processes (N = jobs by default) for the run; anything else (``tcp://host:8786``) connects to a
+running scheduler.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Callable, Sequence
+
+from pipeline.errors import ConfigError
+
+log = logging.getLogger("pdr-batch")
+
+OnDone = Callable[[int, Any, "str | None"], None]
+
+WORKER_DIED = ("the worker process died while processing this recording (killed by the system, "
+               "e.g. for memory, or crashed in native code); the other recordings were processed")
+
+
+def parse_scheduler(scheduler: str, jobs: int) -> tuple[str, int | str]:
+    """``("local", n_workers)`` for ``local`` / ``local:N``, else ``("remote", address)``."""
+    text = scheduler.strip()
+    if text == "local":
+        return "local", max(1, jobs)
+    if text.startswith("local:"):
+        n = text.split(":", 1)[1]
+        if not n.isdigit() or int(n) < 1:
+            raise ConfigError(f"--scheduler local:N needs a number of workers >= 1, got {scheduler!r}")
+        return "local", int(n)
+    if "://" not in text and ":" not in text:
+        raise ConfigError(f"--scheduler must be 'local', 'local:N' or a Dask scheduler address such as "
+                          f"tcp://host:8786, got {scheduler!r}")
+    return "remote", text
+
+
+def run_tasks(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str | None,
+              on_done: OnDone) -> None:
+    """Run ``func(*args)`` for every ``args`` and report each outcome to ``on_done`` (see module doc)."""
+    if not args_list:
+        return
+    if scheduler:
+        _run_dask(func, args_list, jobs, scheduler, on_done)
+    elif jobs <= 1 or len(args_list) == 1:
+        for i, args in enumerate(args_list):
+            on_done(i, func(*args), None)
+    else:
+        _run_pool(func, args_list, jobs, on_done)
+
+
+def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: OnDone) -> None:
+    pending = list(range(len(args_list)))
+    for attempt in (1, 2):
+        if not pending:
+            return
+        broken: list[int] = []
+        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
+            futures = {pool.submit(func, *args_list[i]): i for i in pending}
+            for fut in cf.as_completed(futures):
+                i = futures[fut]
+                try:
+                    result = fut.result()
+                except BrokenProcessPool:
+                    broken.append(i)
+                    continue
+                except Exception as exc:  # the task raised (it should not): fail it alone
+                    on_done(i, None, f"worker task failed: {type(exc).__name__}: {exc}")
+                    continue
+                on_done(i, result, None)
+        if broken:
+            log.warning("a worker process died; re-running %d unfinished recording(s)%s", len(broken),
+                        " one at a time" if attempt == 2 else "")
+        pending = sorted(broken)
+    for i in pending:  # after two broken pools: one task per pool pins the one that kills its worker
+        with cf.ProcessPoolExecutor(max_workers=1) as pool:
+            try:
+                result = pool.submit(func, *args_list[i]).result()
+            except BrokenProcessPool:
+                on_done(i, None, WORKER_DIED)
+                continue
+            except Exception as exc:
+                on_done(i, None, f"worker task failed: {type(exc).__name__}: {exc}")
+                continue
+        on_done(i, result, None)
+
+
+def dask_client(scheduler: str, jobs: int):
+    """A ``distributed.Client``: of a LocalCluster started here, or connected to ``scheduler``."""
+    kind, value = parse_scheduler(scheduler, jobs)
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'") from None
+    if kind == "local":
+        cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        return Client(cluster, set_as_default=False)
+    try:
+        return Client(str(value), timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError(f"cannot reach the Dask scheduler at {value}: {exc}; start one with "
+                          "`dask scheduler` and workers with `dask worker ADDRESS`, or use --scheduler local") from None
+
+
+def _run_dask(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str, on_done: OnDone) -> None:
+    from distributed import as_completed
+
+    client = dask_client(scheduler, jobs)
+
+    def outcome(fut) -> tuple[Any, str | None, bool]:
+        """(result, error, killed) of a finished future, which is then released."""
+        try:
+            return fut.result(), None, False
+        except Exception as exc:
+            if type(exc).__name__ == "KilledWorker":
+                return None, WORKER_DIED, True
+            return None, f"worker task failed: {type(exc).__name__}: {exc}", False
+        finally:
+            fut.release()
+
+    try:
+        futures = {client.submit(func, *args, pure=False): i for i, args in enumerate(args_list)}
+        killed: list[int] = []
+        for fut in as_completed(list(futures), loop=client.loop):
+            i = futures.pop(fut)
+            result, error, was_killed = outcome(fut)
+            if was_killed:
+                killed.append(i)
+            else:
+                on_done(i, result, error)
+        if killed:
+            log.warning("Dask workers died; re-running %d recording(s) one at a time", len(killed))
+        # A task queued on a worker that another task killed counts as suspect too: alone, it
+        # either succeeds or is the one that kills its worker.
+        for i in sorted(killed):
+            result, error, _ = outcome(client.submit(func, *args_list[i], pure=False))
+            on_done(i, result, error)
+    finally:
+        cluster = client.cluster
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -1,0 +1,124 @@
+"""Where the per-recording tasks run: a process pool and a Dask LocalCluster give the same
+tables, and a task that kills its worker fails alone."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import duckdb
+import pandas as pd
+import pytest
+
+from pipeline.errors import ConfigError
+from pipeline.parallel import WORKER_DIED, parse_scheduler, run_tasks
+from pipeline.run import run_pipeline
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _double_or_die(x: int) -> int:
+    """2·x, except that x = 3 kills the worker process at once (as the out-of-memory killer would)."""
+    if x == 3:
+        os._exit(9)
+    return 2 * x
+
+
+def _collect(jobs: int, scheduler: str | None, n: int = 6) -> dict[int, tuple]:
+    got: dict[int, tuple] = {}
+    run_tasks(_double_or_die, [(i,) for i in range(n)], jobs, scheduler,
+              lambda i, result, error: got.__setitem__(i, (result, error)))
+    return got
+
+
+def test_parse_scheduler():
+    assert parse_scheduler("local", 3) == ("local", 3)
+    assert parse_scheduler("local:2", 1) == ("local", 2)
+    assert parse_scheduler("tcp://10.0.0.5:8786", 1) == ("remote", "tcp://10.0.0.5:8786")
+    for bad in ("local:0", "local:x", "cluster"):
+        with pytest.raises(ConfigError):
+            parse_scheduler(bad, 1)
+
+
+def test_a_task_that_kills_its_pool_worker_fails_alone():
+    got = _collect(jobs=2, scheduler=None)
+    assert got[3] == (None, WORKER_DIED)
+    assert {i: r for i, (r, e) in got.items() if i != 3} == {0: 0, 1: 2, 2: 4, 4: 8, 5: 10}
+
+
+def test_a_task_that_kills_its_dask_worker_fails_alone():
+    pytest.importorskip("distributed")
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        got = _collect(jobs=2, scheduler="local:2")
+    assert got[3] == (None, WORKER_DIED)
+    assert {i: r for i, (r, e) in got.items() if i != 3} == {0: 0, 1: 2, 2: 4, 4: 8, 5: 10}
+
+
+def _tables(out: Path) -> dict[str, pd.DataFrame]:
+    """Every result table, rows sorted, without the columns that record when and how long."""
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    try:
+        names = [r[0] for r in con.execute("select table_name from information_schema.tables").fetchall()]
+        out_tables = {}
+        for name in sorted(set(names) - {"runs", "stage_timings"}):
+            df = con.execute(f'select * from "{name}"').fetchdf()
+            df = df.drop(columns=[c for c in ("processing_s", "processed_at") if c in df.columns])
+            out_tables[name] = df.sort_values(list(df.columns)).reset_index(drop=True) if len(df) else df
+        return out_tables
+    finally:
+        con.close()
+
+
+@pytest.mark.slow
+def test_local_cluster_gives_the_same_tables_as_the_process_pool(tmp_path):
+    pytest.importorskip("distributed")
+    sample = ROOT / "data" / "sample"
+    pool = run_pipeline(sample, tmp_path / "pool", jobs=2, progress=False)
+    dask_run = run_pipeline(sample, tmp_path / "dask", jobs=2, scheduler="local:2", progress=False)
+    assert (pool.n_ok, pool.n_failed) == (dask_run.n_ok, dask_run.n_failed) and pool.n_ok > 0
+    a, b = _tables(tmp_path / "pool"), _tables(tmp_path / "dask")
+    assert a.keys() == b.keys()
+    for name in a:
+        pd.testing.assert_frame_equal(a[name], b[name], check_exact=True, obj=name)
+
+
+def test_stage_timings_are_recorded_and_shown(tmp_path):
+    from helpers import recording_row, write_manifest, write_walk
+
+    data = tmp_path / "data"
+    for i in range(2):
+        write_walk(data / f"w{i}.csv", seed=i)
+    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv") for i in range(2)])
+    summary = run_pipeline(data, tmp_path / "out", jobs=1, progress=False)
+    con = duckdb.connect(str(tmp_path / "out" / "results.duckdb"), read_only=True)
+    t = con.execute("select * from stage_timings").fetchdf()
+    con.close()
+    assert set(t["run_id"]) == {summary.run_id}
+    per_rec = t[t["phase"] == "recording"]
+    assert set(per_rec["recording_id"]) == {"walk 0", "walk 1"}
+    assert {"ingest", "preprocess", "steps", "window_features"} <= set(per_rec["stage"])
+    assert t.loc[t["phase"] == "set", "recording_id"].isna().all()
+    assert {"classify", "step_length_models"} <= set(t.loc[t["phase"] == "set", "stage"])
+    assert {"steps.md", "allan.md"} <= set(t.loc[t["phase"] == "report", "stage"])
+    assert (t["seconds"] >= 0).all()
+    page = (tmp_path / "out" / "run.md").read_text()
+    assert "## Time per stage" in page and "window\\_features" in page
+
+
+def test_a_recording_too_long_for_the_memory_budget_fails_alone_before_loading(tmp_path):
+    from helpers import recording_row, write_manifest, write_walk
+
+    from pipeline.run import estimated_peak_mb
+
+    data = tmp_path / "data"
+    write_walk(data / "short.csv", seed=1, duration_s=20.0)  # 1000 samples at 50 Hz
+    write_walk(data / "long.csv", seed=2, duration_s=600.0)  # 30000 samples
+    write_manifest(data, [recording_row("short", "short.csv"), recording_row("long", "long.csv")])
+    budget = (estimated_peak_mb(1000) + estimated_peak_mb(30000)) / 2
+    (data / "pdr-batch.toml").write_text(f"[run]\nmemory_per_worker_mb = {budget}\n")
+    summary = run_pipeline(data, tmp_path / "out", jobs=1, progress=False)
+    assert (summary.n_ok, summary.n_failed) == (1, 1)
+    [(rid, error)] = summary.failures
+    assert rid == "long" and "too long to process in memory: 30000 samples" in error
+    assert "memory_per_worker_mb" in error
