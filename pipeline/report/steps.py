@@ -30,10 +30,15 @@ def _has_rows(con, name: str) -> bool:
     return con.execute(f'select count(*) from "{name}"').fetchall()[0][0] > 0
 
 
+#: Samples read on each side of the step figure's window, s: the 0.3 Hz gravity filter's edge
+#: transient has decayed far below the plot's resolution after it.
+FIG4_MARGIN_S = 60.0
+
+
 def _fig4(con, out_dir: Path, figs: Path) -> list[str]:
     """Norm with detected step starts (and reference events) for a sample of recordings."""
     from pipeline.signal.preprocess import preprocess
-    from pipeline.warehouse import read_samples
+    from pipeline.warehouse import samples_path
 
     lines = []
     ids = _df(con, "select recording_id, min(t_start_s) as t0 from steps group by recording_id "
@@ -43,15 +48,18 @@ def _fig4(con, out_dir: Path, figs: Path) -> list[str]:
     sample = ids.iloc[np.linspace(0, len(ids) - 1, min(N_SAMPLE_RECORDINGS, len(ids))).astype(int)]
     have_events = _has_rows(con, "events")
     for rec in sample.itertuples():
+        t0 = float(rec.t0) - 1.0
+        t1 = t0 + PLOT_WINDOW_S
         try:
-            s = read_samples(out_dir, rec.recording_id)
+            # Only the plotted window and a margin that the filters' edge effects do not cross
+            # (a day-long recording is not read, nor filtered, whole for one figure).
+            s = pd.read_parquet(samples_path(out_dir, rec.recording_id),
+                                filters=[("t_s", ">=", t0 - FIG4_MARGIN_S), ("t_s", "<=", t1 + FIG4_MARGIN_S)])
             gyro = s[["gx", "gy", "gz"]].to_numpy() if "gx" in s else None
             pre = preprocess(s["t_s"].to_numpy(), s[["ax", "ay", "az"]].to_numpy(), gyro)
         except Exception as exc:  # a missing warehouse file must not break the page
             lines.append(f"Could not plot {md_escape(rec.recording_id)}: {md_escape(exc)}.\n")
             continue
-        t0 = float(rec.t0) - 1.0
-        t1 = t0 + PLOT_WINDOW_S
         m = (pre.t_s >= t0) & (pre.t_s <= t1)
         st = con.execute("select t_start_s from steps where recording_id = ? and t_start_s between ? and ? "
                          "order by t_start_s", [rec.recording_id, t0, t1]).fetchdf()["t_start_s"].to_numpy()
@@ -99,7 +107,7 @@ MODE_COLORS = {"walking": "tab:green", "running": "tab:orange", "stationary": "t
 def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
     """Steps kept for PDR in recordings without labels (4.4): table and norm-with-modes figures."""
     from pipeline.signal.preprocess import preprocess
-    from pipeline.warehouse import read_samples
+    from pipeline.warehouse import samples_path
 
     head = ["## Walking in recordings without labels (4.4)\n"]
     if not (_has_rows(con, "pdr_steps") or _has_rows(con, "motion_intervals")):
