@@ -107,7 +107,7 @@ MODE_COLORS = {"walking": "tab:green", "running": "tab:orange", "stationary": "t
 def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
     """Steps kept for PDR in recordings without labels (4.4): table and norm-with-modes figures."""
     from pipeline.signal.preprocess import preprocess
-    from pipeline.warehouse import samples_path
+    from pipeline.warehouse import read_samples
 
     head = ["## Walking in recordings without labels (4.4)\n"]
     if not (_has_rows(con, "pdr_steps") or _has_rows(con, "motion_intervals")):
