@@ -47,6 +47,7 @@ _MASKS = [
     (re.compile(r"\(hash `[0-9a-f]+`\)"), "(hash `<config hash>`)"),
     (re.compile(r"data folder: .*"), "data folder: <data>"),
     (re.compile(r"\d+ unchanged since the last run"), "<n> unchanged since the last run"),
+    (re.compile(r"## Time per stage\n.*", re.S), "## Time per stage\n\n<stage_timings of the run>\n"),
 ]
 
 
