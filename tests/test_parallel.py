@@ -3,7 +3,6 @@ tables, and a task that kills its worker fails alone."""
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import duckdb
@@ -76,8 +75,6 @@ def test_local_cluster_gives_the_same_tables_as_the_process_pool(tmp_path):
     pytest.importorskip("distributed")
     sample = ROOT / "data" / "sample"
     pool = run_pipeline(sample, tmp_path / "pool", jobs=2, progress=False)
-    # the simulation needs no recording and is cached by code and parameters: reuse it
-    shutil.copytree(tmp_path / "pool" / "warehouse" / "simulate", tmp_path / "dask" / "warehouse" / "simulate")
     dask_run = run_pipeline(sample, tmp_path / "dask", jobs=2, scheduler="local:2", progress=False)
     assert (pool.n_ok, pool.n_failed) == (dask_run.n_ok, dask_run.n_failed) and pool.n_ok > 0
     a, b = _tables(tmp_path / "pool"), _tables(tmp_path / "dask")
