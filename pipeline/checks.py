@@ -7,7 +7,7 @@ from pathlib import Path
 from pipeline.config import load_config
 from pipeline.errors import DataError, PdrError
 from pipeline.ingest import IngestResult, connect, ingest_recording
-from pipeline.manifest import CONFIG_FILE, RecordingSpec, read_manifest, span_problems
+from pipeline.manifest import RecordingSpec, default_config_path, read_manifest, span_problems
 
 
 def check_span(spec: RecordingSpec, info: IngestResult) -> None:
@@ -30,8 +30,7 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
     n_errors : how many recordings would fail (plus manifest-level errors)
     """
     data_dir = Path(data_dir)
-    config_path = data_dir / CONFIG_FILE
-    config = load_config(config_path if config_path.exists() else None)
+    config = load_config(default_config_path(data_dir))
     manifest = read_manifest(data_dir)
     lines: list[str] = [f"configuration: {config.source} (hash {config.hash})"]
     n_errors = 0

@@ -42,6 +42,11 @@ def _options(
     """Batch pipeline for IMU recordings."""
 
 
+def _os_message(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc}"
+
+
 def _setup_logging() -> None:
     logging.basicConfig(level=logging.INFO if sys.stderr.isatty() else logging.WARNING,
                         format="%(levelname)s %(message)s", stream=sys.stderr)
@@ -55,6 +60,8 @@ def run(
     jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Worker processes (0 = all cores)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    force: bool = typer.Option(False, "--force", help="Write into a non-empty OUT that pdr-batch did not create "
+                                                      "(its results.duckdb, *.md, figures/ are replaced)."),
 ) -> None:
     """Run the whole pipeline over DATA_DIR, incrementally.
 
@@ -66,11 +73,14 @@ def run(
 
     _setup_logging()
     try:
-        summary = run_pipeline(data_dir, out, config, jobs, scheduler, progress=None if not quiet else False)
+        summary = run_pipeline(data_dir, out, config, jobs, scheduler, progress=None if not quiet else False,
+                               force=force)
     except (ManifestError, ConfigError) as exc:
         _fail(str(exc), 2)
     except PdrError as exc:
         _fail(str(exc), 2)
+    except OSError as exc:  # a file system problem nobody anticipated: still a message, not a traceback
+        _fail(_os_message(exc), 2)
     typer.echo(f"{summary.n_recordings} recordings: {summary.n_ok} ok, {summary.n_failed} failed, "
                f"{summary.n_skipped} unchanged; results in {summary.out_dir / 'results.duckdb'}, "
                f"report {summary.out_dir / 'run.md'}")
@@ -147,9 +157,9 @@ def show_config(
         pdr-batch config my_data/ > my_data/pdr-batch.toml
     """
     from pipeline.config import load_config
-    from pipeline.run import CONFIG_FILE
+    from pipeline.manifest import default_config_path
 
-    path = data_dir / CONFIG_FILE if data_dir is not None and (data_dir / CONFIG_FILE).exists() else None
+    path = default_config_path(data_dir) if data_dir is not None else None
     try:
         cfg = load_config(path)
     except PdrError as exc:
@@ -168,10 +178,13 @@ def report(out: Path = typer.Argument(..., help="Output folder of a run (holds r
     """
     from pipeline.run import rebuild_reports
 
+    _setup_logging()
     try:
         pages = rebuild_reports(out)
     except PdrError as exc:
         _fail(str(exc), 2)
+    except OSError as exc:
+        _fail(_os_message(exc), 2)
     typer.echo("wrote " + ", ".join(str(p) for p in pages.written))
     for page, error in pages.failed:
         typer.echo(f"pdr-batch: report page {page} could not be rendered: {error}", err=True)
@@ -203,6 +216,7 @@ def query(
 def simulate(
     ctx: typer.Context,
     out: Path = typer.Option(Path("reports/simulate"), "--out", "-o", help="Output folder."),
+    force: bool = typer.Option(False, "--force", help="Write into a non-empty OUT that pdr-batch did not create."),
 ) -> None:
     """Sensor-grade error budgets (chapter Tables 2–4, Monte Carlo) into OUT/results.duckdb.
 
@@ -214,10 +228,13 @@ def simulate(
         return
     from pipeline.run import simulate_only
 
+    _setup_logging()
     try:
-        path = simulate_only(out)
+        path = simulate_only(out, force=force)
     except PdrError as exc:
         _fail(str(exc), 2)
+    except OSError as exc:
+        _fail(_os_message(exc), 2)
     typer.echo(f"wrote the sensor-grade tables into {out / 'results.duckdb'} and {path}")
 
 

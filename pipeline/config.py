@@ -22,6 +22,7 @@ import hashlib
 import importlib
 import inspect
 import json
+import math
 import re
 import textwrap
 import tomllib
@@ -30,6 +31,25 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import ConfigError
+from pipeline.files import describe_os_error, read_bytes
+
+
+def check_range(name: str, value: float, lo: float | None = None, hi: float | None = None, *,
+                lo_open: bool = False, hi_open: bool = False, unit: str = "") -> None:
+    """Raise ValueError naming the key and its allowed range when ``value`` is outside it.
+
+    ``lo``/``hi`` of None mean unbounded; ``lo_open``/``hi_open`` exclude the bound itself.
+    """
+    ok = not (isinstance(value, float) and math.isnan(value))
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo
+    if ok and hi is not None:
+        ok = value < hi if hi_open else value <= hi
+    if not ok:
+        left = "(" if lo_open else "["
+        right = ")" if hi_open else "]"
+        span = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+        raise ValueError(f"{name} must be in {span}{' ' + unit if unit else ''}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -81,6 +101,16 @@ class IngestParams:
             raise ValueError(f"flatline_s must be > 0 s, got {self.flatline_s}")
         if not self.max_swap_intervals >= 1:
             raise ValueError(f"max_swap_intervals must be >= 1, got {self.max_swap_intervals}")
+        check_range("min_duration_s", self.min_duration_s, 0.0, unit="s")
+        check_range("min_samples", self.min_samples, 2)
+        check_range("max_out_of_order_fraction", self.max_out_of_order_fraction, 0.0, 1.0)
+        check_range("max_duplicate_fraction", self.max_duplicate_fraction, 0.0, 1.0)
+        if len(self.acc_norm_range_ms2) != 2:
+            raise ValueError(f"acc_norm_range_ms2 must be two numbers [low, high] in m/s², got {list(self.acc_norm_range_ms2)}")
+        lo, hi = self.acc_norm_range_ms2
+        check_range("acc_norm_range_ms2 low", lo, 0.0, unit="m/s²")
+        check_range("acc_norm_range_ms2 high", hi, lo, lo_open=True, unit="m/s² (above low)")
+        check_range("max_gyro_rad_s", self.max_gyro_rad_s, 0.0, lo_open=True, unit="rad/s")
 
 
 @dataclass(frozen=True)
@@ -97,6 +127,14 @@ class RunParams:
 
     jobs: int = 0
     report_sample_recordings: int = 6
+
+    def __post_init__(self) -> None:
+        check_range("jobs", self.jobs, 0, MAX_JOBS, unit="(0 = all cores)")
+        check_range("report_sample_recordings", self.report_sample_recordings, 0, 1000)
+
+
+#: The most worker processes a run starts (more would exhaust the machine, not speed it up).
+MAX_JOBS = 512
 
 
 #: TOML table name -> "module:DataclassName". The stage modules own their parameter classes.
@@ -137,15 +175,21 @@ def _coerce(section: str, f: dataclasses.Field, value: Any) -> Any:
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where} must be a number, got {value!r}")
+        if math.isnan(value):
+            raise ConfigError(f"{where} must be a number, got nan")
         return float(value)
     if isinstance(default, tuple):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where} must be a list, got {value!r}")
-        if default and isinstance(default[0], float):
-            try:
-                return tuple(float(v) for v in value)
-            except (TypeError, ValueError):
-                raise ConfigError(f"{where} must be a list of numbers, got {value!r}") from None
+        if default and isinstance(default[0], (int, float)) and not isinstance(default[0], bool):
+            if any(isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) for v in value):
+                raise ConfigError(f"{where} must be a list of numbers, got {value!r}")
+            if len(default) == 2 and len(value) != 2:
+                raise ConfigError(f"{where} must be a list of two numbers [low, high] like {list(default)}, "
+                                  f"got {list(value)}")
+            return tuple(float(v) for v in value)
+        if default and isinstance(default[0], str) and not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{where} must be a list of names (text), got {value!r}")
         return tuple(value)
     if isinstance(default, str):
         if not isinstance(value, str):
@@ -266,9 +310,13 @@ def load_config(path: Path | None = None, overrides: dict[str, dict[str, Any]] |
     if path is not None:
         path = Path(path)
         try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
+            raw = tomllib.loads(read_bytes(path).decode("utf-8"))
         except FileNotFoundError:
             raise ConfigError(f"configuration file {path} does not exist") from None
+        except OSError as exc:
+            raise ConfigError(f"configuration file {path} cannot be read: {describe_os_error(exc)}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{path}: not a UTF-8 text file (byte {exc.start}); save it as UTF-8") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML: {exc}") from None
         source = str(path)
@@ -292,9 +340,12 @@ def load_config(path: Path | None = None, overrides: dict[str, dict[str, Any]] |
             raise ConfigError(
                 f"{source}: unknown key(s) {', '.join(bad)} in [{name}]; known keys: {', '.join(by_name)}"
             )
-        kwargs = {k: _coerce(name, by_name[k], v) for k, v in given.items()}
+        try:
+            kwargs = {k: _coerce(name, by_name[k], v) for k, v in given.items()}
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
         try:
             sections[name] = cls(**kwargs)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, ArithmeticError) as exc:
             raise ConfigError(f"{source}: [{name}]: {exc}") from None
     return Config(sections=sections, source=source)

@@ -3,8 +3,11 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import logging
 import os
 import re
+import threading
+import time
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
@@ -13,10 +16,12 @@ from typing import Iterator
 import duckdb
 import pandas as pd
 
-from pipeline.errors import PdrError
+from pipeline.errors import DiskFullError, PdrError
+from pipeline.files import path_state
 
 DB_NAME = "results.duckdb"
 LOCK_NAME = ".pdr-batch.lock"
+log = logging.getLogger("pdr-batch")
 _STAGE_RE = re.compile(r"^(\d{3})_([a-z0-9_]+)\.sql$")
 
 
@@ -80,33 +85,218 @@ def create_from_frame(con: duckdb.DuckDBPyConnection, table: str, df: pd.DataFra
         schema.conform(con, table)
 
 
+#: A file that marks a folder as a pdr-batch output folder (written by the first run on it).
+MARKER_NAME = ".pdr-batch"
+MARKER_TEXT = ("This folder is written by pdr-batch (results.duckdb, *.md, figures/, warehouse/).\n"
+               "pdr-batch replaces what it wrote here on every run; keep your own files elsewhere.\n")
+BUILDING_GLOB = f".{DB_NAME}.building-*"
+
+#: Locks this process holds (POSIX locks do not exclude the process holding them).
+_HELD: set[str] = set()
+_HELD_GUARD = threading.Lock()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _out_error(out_dir: Path, exc: OSError) -> PdrError:
+    """A user's message for an output folder that cannot be created or written."""
+    state = path_state(out_dir)
+    if isinstance(exc, (FileExistsError, NotADirectoryError)) or state == "file":
+        return PdrError(f"output folder {out_dir} is a file, not a folder; give a folder with --out")
+    if isinstance(exc, PermissionError):
+        return PdrError(f"output folder {out_dir} cannot be written (permission denied); "
+                        "give a folder you may write with --out")
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return PdrError(f"the disk holding {out_dir} is full ({exc.strerror}); free some space and run again")
+    return PdrError(f"output folder {out_dir} cannot be written: {exc.strerror or exc}")
+
+
 @contextmanager
-def run_lock(out_dir: Path) -> Iterator[Path]:
-    """Hold an exclusive lock on OUT for the duration of a run (another run on OUT fails at once)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+def run_lock(out_dir: Path, wait_s: float = 0.0) -> Iterator[Path]:
+    """Hold the exclusive write lock of OUT for the duration of a run, ``simulate`` or ``report``.
+
+    The lock is a POSIX record lock (``fcntl.lockf``) on ``OUT/.pdr-batch.lock``: it belongs to
+    this process alone — forked worker processes do not hold it — and the kernel releases it when
+    the process dies, however it dies. The file holds the holder's pid; finding a pid there when
+    the lock is free means a previous run was killed: that is said in a warning, and the dead
+    run's leftover build files are removed (:func:`remove_leftovers`).
+
+    Parameters
+    ----------
+    wait_s : how long (s) to wait for another holder to finish before giving up; 0 = fail at once.
+
+    Raises
+    ------
+    PdrError
+        Another process holds the lock, or OUT cannot be created or written.
+    """
+    out_dir = Path(out_dir)
     path = out_dir / LOCK_NAME
-    fh = open(path, "a+")
     try:
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        fh.seek(0)
-        holder = fh.read().strip() or "unknown"
-        fh.close()
-        if exc.errno in (errno.EAGAIN, errno.EACCES):
-            raise PdrError(f"another pdr-batch run is writing {out_dir} (lock {path}, pid {holder}); "
-                           "wait for it to finish") from None
-        raise
+        raise _out_error(out_dir, exc) from None
+    key = str(path.resolve())
+    deadline = time.monotonic() + max(wait_s, 0.0)
+    while True:
+        # A POSIX lock is dropped when its process closes *any* descriptor of the file: so the
+        # file is opened only when this process does not hold the lock already.
+        with _HELD_GUARD:
+            if key in _HELD:
+                holder = "this process"
+            else:
+                try:
+                    fh = os.fdopen(os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644), "r+")
+                except OSError as exc:
+                    raise _out_error(out_dir, exc) from None
+                try:
+                    fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    _HELD.add(key)
+                    break
+                except OSError as exc:
+                    fh.seek(0)
+                    holder = "pid " + (fh.read().strip() or "unknown")
+                    fh.close()
+                    if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                        raise _out_error(out_dir, exc) from None
+        if time.monotonic() >= deadline:
+            raise PdrError(f"another pdr-batch run is writing {out_dir} (lock {path}, {holder}); "
+                           "wait for it to finish")
+        time.sleep(0.2)
     try:
         fh.seek(0)
-        fh.truncate()
-        fh.write(str(os.getpid()))
-        fh.flush()
+        previous = fh.read().strip()
+        if previous and previous != str(os.getpid()):
+            alive = previous.isdigit() and _pid_alive(int(previous))
+            log.warning("a previous pdr-batch run on %s (pid %s) did not finish (%s); its lock is taken over "
+                        "and its leftover files removed; the results of the last finished run are kept",
+                        out_dir, previous, "killed?" if not alive else "it no longer holds the lock")
+        removed = remove_leftovers(out_dir)
+        if removed:
+            log.info("removed %d leftover build file(s) of an interrupted run in %s", len(removed), out_dir)
+        try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(str(os.getpid()))
+            fh.flush()
+        except OSError as exc:
+            raise _out_error(out_dir, exc) from None
         yield path
     finally:
-        fh.seek(0)
-        fh.truncate()
-        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
-        fh.close()
+        try:
+            fh.seek(0)
+            fh.truncate()
+            fh.flush()
+        except OSError:
+            pass
+        with _HELD_GUARD:
+            _HELD.discard(key)
+            fh.close()  # closing the descriptor releases the POSIX lock
+
+
+def remove_leftovers(out_dir: Path) -> list[Path]:
+    """Remove the build files of runs that were killed (call only while holding the lock).
+
+    Those are ``.results.duckdb.building-<pid>`` and its ``.wal``, page files being written
+    (``.*.md.tmp-*``) and the warehouse's half-written ``*.tmp`` files: while the lock is held no
+    other run is writing them.
+    """
+    out_dir = Path(out_dir)
+    found = list(out_dir.glob(BUILDING_GLOB)) + list(out_dir.glob(".*.tmp-*"))
+    warehouse = out_dir / "warehouse"
+    if warehouse.is_dir():
+        found += [p for p in warehouse.rglob("*.tmp") if p.is_file()]
+    removed = []
+    for p in found:
+        try:
+            p.unlink()
+            removed.append(p)
+        except FileNotFoundError:
+            pass
+        except OSError as exc:
+            log.warning("cannot remove the leftover file %s: %s", p, exc.strerror)
+    return removed
+
+
+def is_output_folder(out_dir: Path) -> bool:
+    """Whether OUT is a pdr-batch output folder, or empty but for a lock file.
+
+    A pdr-batch output folder has the marker file ``OUT/.pdr-batch``, or (written before the
+    marker existed) both the lock file and ``warehouse/state``.
+    """
+    out_dir = Path(out_dir)
+    if (out_dir / MARKER_NAME).is_file():
+        return True
+    if (out_dir / LOCK_NAME).is_file() and (out_dir / "warehouse" / "state").is_dir():
+        return True
+    return all(p.name in (LOCK_NAME, MARKER_NAME) for p in out_dir.iterdir())
+
+
+def claim_output_folder(out_dir: Path, force: bool = False) -> None:
+    """Refuse an OUT that holds files which are not pdr-batch's own, unless ``force``.
+
+    Raises
+    ------
+    PdrError
+        OUT is a file, cannot be read, or is a non-empty folder without the pdr-batch marker.
+    """
+    out_dir = Path(out_dir)
+    state = path_state(out_dir)
+    if state == "missing":
+        return
+    if state != "a folder":
+        if state == "file" or not state.startswith("not accessible"):
+            raise PdrError(f"output folder {out_dir} is {'a file' if state == 'file' else state}, not a folder; "
+                           "give a folder with --out")
+        raise PdrError(f"output folder {out_dir} is {state}; give a folder you may write with --out")
+    try:
+        ours = is_output_folder(out_dir)
+        some = [] if ours else sorted(p.name for p in out_dir.iterdir())[:5]
+    except OSError as exc:
+        raise _out_error(out_dir, exc) from None
+    if not ours and not force:
+        raise PdrError(f"output folder {out_dir} is not empty and was not written by pdr-batch "
+                       f"(it holds {', '.join(some)}{', ...' if len(some) == 5 else ''}; no {MARKER_NAME} marker); "
+                       "give an empty or new folder with --out, or add --force to let pdr-batch replace "
+                       "its own files (results.duckdb, *.md, figures/, warehouse/) there")
+
+
+def write_marker(out_dir: Path) -> None:
+    """Mark OUT as a pdr-batch output folder (idempotent)."""
+    path = Path(out_dir) / MARKER_NAME
+    if not path.is_file():
+        try:
+            path.write_text(MARKER_TEXT, encoding="utf-8")
+        except OSError as exc:
+            raise _out_error(Path(out_dir), exc) from None
+
+
+@contextmanager
+def building_database(out_dir: Path) -> Iterator[Path]:
+    """The path where a new results database is built; removed (with its WAL) when the build fails.
+
+    A full disk becomes :class:`DiskFullError` (the previous database is untouched), another
+    DuckDB I/O error a :class:`PdrError`.
+    """
+    building = new_database_path(out_dir)
+    try:
+        yield building
+    except BaseException as exc:
+        remove_building(building)
+        if isinstance(exc, (OSError, duckdb.Error)) and is_disk_full(exc):
+            raise disk_full(out_dir, exc) from None
+        if isinstance(exc, duckdb.IOException):
+            raise PdrError(f"cannot build the new results database in {out_dir}: {str(exc).splitlines()[0]} "
+                           "(the previous results are kept)") from None
+        raise
 
 
 def new_database_path(out_dir: Path) -> Path:
@@ -117,6 +307,30 @@ def new_database_path(out_dir: Path) -> Path:
     return path
 
 
+def remove_building(building: Path) -> None:
+    """Remove a build database and its WAL (after a failed or interrupted build)."""
+    for p in (Path(building), Path(str(building) + ".wal")):
+        try:
+            p.unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """Whether a DuckDB or OS error says the disk (or quota) is full."""
+    if isinstance(exc, OSError):
+        return exc.errno in (errno.ENOSPC, errno.EDQUOT)
+    text = str(exc).lower()
+    return "no space left" in text or "disk quota" in text or "disk is full" in text
+
+
+def disk_full(out_dir: Path | str, exc: BaseException) -> DiskFullError:
+    """The user's message for a full disk (not the recordings' fault; nothing is lost)."""
+    reason = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
+    return DiskFullError(f"the disk holding {out_dir} is full ({reason}); free some space and run again "
+                         "(the previous results are kept; recordings already processed are not redone)")
+
+
 def swap_into_place(building: Path, out_dir: Path) -> Path:
     """Atomically replace OUT/results.duckdb by the freshly built database."""
     final = out_dir / DB_NAME
@@ -125,12 +339,26 @@ def swap_into_place(building: Path, out_dir: Path) -> Path:
     return final
 
 
-def open_results(out_dir: Path, read_only: bool = True) -> duckdb.DuckDBPyConnection:
-    """Open OUT/results.duckdb (read-only by default), with a clear error when it is absent."""
+#: DuckDB settings of a sandboxed connection: no file system, no extensions, settings locked.
+SANDBOX_CONFIG = {
+    "enable_external_access": False,
+    "autoinstall_known_extensions": False,
+    "autoload_known_extensions": False,
+    "allow_community_extensions": False,
+    "lock_configuration": True,
+}
+
+
+def open_results(out_dir: Path, read_only: bool = True, sandbox: bool = False) -> duckdb.DuckDBPyConnection:
+    """Open OUT/results.duckdb (read-only by default), with a clear error when it is absent.
+
+    With ``sandbox`` the connection cannot touch any other file nor change its own settings
+    (:data:`SANDBOX_CONFIG`): what ``pdr-batch query`` runs a user's SQL on.
+    """
     path = Path(out_dir) / DB_NAME
-    if not path.exists():
+    if not path.is_file():
         raise PdrError(f"{path} does not exist; run `pdr-batch run DATA_DIR --out {out_dir}` first")
     try:
-        return duckdb.connect(str(path), read_only=read_only)
+        return duckdb.connect(str(path), read_only=read_only, config=dict(SANDBOX_CONFIG) if sandbox else {})
     except duckdb.Error as exc:
         raise PdrError(f"{path}: cannot be opened: {str(exc).splitlines()[0]}") from None

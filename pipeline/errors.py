@@ -19,3 +19,7 @@ class ManifestError(PdrError):
 
 class DataError(PdrError):
     """A recording that cannot be trusted: the message says what is wrong and what to change."""
+
+
+class DiskFullError(PdrError):
+    """The disk holding OUT is full: the run stops, the previous results stay in place."""

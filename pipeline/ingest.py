@@ -25,7 +25,9 @@ import numpy as np
 
 from pipeline.columns import find_triples
 from pipeline.config import IngestParams
+from pipeline.db import disk_full, is_disk_full
 from pipeline.errors import DataError
+from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
 from pipeline.warehouse import SAMPLE_COLUMNS
 
@@ -314,11 +316,12 @@ def ingest_recording(spec: RecordingSpec, data_dir: Path, out_path: Path, params
     if problem:
         raise DataError(problem)
     try:
-        size = path.stat().st_size
-        with open(path, "rb"):
-            pass
+        with open_regular(path) as fh:
+            size = os.fstat(fh.fileno()).st_size
+    except FileNotFoundError:
+        raise DataError(f"file {spec.path!r} does not exist") from None
     except OSError as exc:
-        raise DataError(f"file {spec.path!r} cannot be read: {exc.strerror}") from None
+        raise DataError(f"file {spec.path!r} cannot be read: {describe_os_error(exc)}") from None
     if size == 0:
         raise DataError(f"file {spec.path!r} is empty (0 bytes)")
     own = con is None

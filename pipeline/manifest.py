@@ -10,16 +10,19 @@ from __future__ import annotations
 import csv
 import errno
 import hashlib
+import io
 import json
 import math
 import os
 import posixpath
+import stat
 from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 
 import pandas as pd
 
 from pipeline.errors import ManifestError
+from pipeline.files import describe_os_error, kind_of, path_state, read_bytes
 
 RECORDINGS = "recordings.csv"
 SEGMENTS = "segments.csv"
@@ -184,7 +187,7 @@ def _read_xlsx(path: Path) -> pd.DataFrame:
     except ImportError:
         raise ManifestError(f"{path.name}: reading .xlsx needs openpyxl (pip install openpyxl), or save it as CSV") from None
     try:
-        book = openpyxl.load_workbook(path, read_only=True, data_only=True)
+        book = openpyxl.load_workbook(io.BytesIO(read_bytes(path)), read_only=True, data_only=True)
     except Exception as exc:  # openpyxl raises many kinds for a damaged file
         raise ManifestError(f"{path.name}: not a readable .xlsx workbook ({type(exc).__name__}: {exc})") from None
     try:
@@ -203,7 +206,7 @@ def manifest_file(data_dir: Path, name: str) -> Path:
     """``name`` (a .csv) in the data folder, or its .xlsx twin when only that exists."""
     path = Path(data_dir) / name
     xlsx = path.with_suffix(".xlsx")
-    return xlsx if not path.exists() and xlsx.exists() else path
+    return xlsx if path_state(path) == "missing" and path_state(xlsx) != "missing" else path
 
 
 def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
@@ -212,6 +215,10 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
     What a spreadsheet leaves behind is ignored: completely empty rows (``;;;;``), columns with
     an empty header and no values, spaces around cells.
     """
+    state = path_state(path)
+    if state != "file":
+        raise ManifestError(f"{path.name}: {'does not exist' if state == 'missing' else 'is ' + state}; "
+                            "it must be a regular file")
     if path.suffix.lower() == ".xlsx":
         df = _read_xlsx(path)
         sep = "xlsx"
@@ -219,22 +226,22 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
             raise ManifestError(f"{path.name}: the first sheet is empty; it needs a header row with at least "
                                 f"{', '.join(required)}")
     else:
-        try:
-            with open(path, newline="", encoding="utf-8-sig") as fh:
-                sample = fh.read(4096)
+        try:  # only a regular file is read: a FIFO or device is refused, never waited on
+            text = read_bytes(path).decode("utf-8-sig")
         except UnicodeDecodeError:
             raise ManifestError(f"{path.name}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
         except OSError as exc:
-            raise ManifestError(f"{path.name}: cannot be read: {exc.strerror}") from None
+            raise ManifestError(f"{path.name}: cannot be read: {describe_os_error(exc)}") from None
+        sample = text[:4096]
         if not sample.strip():
             raise ManifestError(f"{path.name}: the file is empty; it needs a header row with at least {', '.join(required)}")
         try:
-            dialect = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t")
+            dialect = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;	")
             sep = dialect.delimiter
         except csv.Error:
             sep = ","
         try:
-            df = pd.read_csv(path, sep=sep, dtype=str, keep_default_na=False, encoding="utf-8-sig",
+            df = pd.read_csv(io.StringIO(text), sep=sep, dtype=str, keep_default_na=False,
                              skipinitialspace=True, skip_blank_lines=True)
         except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
             raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
@@ -259,22 +266,27 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
 
 def file_problem(path: Path, shown: str | None = None) -> str | None:
     """Why a recording's file cannot be opened (missing, a symbolic-link loop, a dangling link,
-    a folder), or None. ``shown`` is the name used in the message (default: the file name)."""
+    a folder, a FIFO, socket or device, a folder on its path that may not be entered), or None.
+    ``shown`` is the name used in the message (default: the file name)."""
     path = Path(path)
     name = shown or path.name
     try:
-        os.stat(path)
+        st = os.stat(path)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             return (f"file {name!r} is a symbolic link loop (following it leads back to itself); "
                     "point the link at the real file")
-        if path.is_symlink():
+        if exc.errno in (errno.EACCES, errno.EPERM):
+            return (f"file {name!r} is not accessible (permission denied): a folder on its path or the "
+                    "file itself may not be read")
+        state = path_state(path)
+        if state.startswith("a broken symbolic link"):
             return f"file {name!r} is a symbolic link to {os.readlink(path)!r}, which does not exist"
-        if exc.errno == errno.ENOENT:
+        if exc.errno in (errno.ENOENT, errno.ENOTDIR):
             return f"file {name!r} does not exist in {path.parent}"
         return f"file {name!r} cannot be read: {exc.strerror}"
-    if not path.is_file():
-        return f"{name!r} is not a file"
+    if not stat.S_ISREG(st.st_mode):
+        return f"{name!r} is {kind_of(st.st_mode)}; only a regular file can be read"
     return None
 
 
@@ -472,10 +484,12 @@ def read_manifest(data_dir: Path) -> Manifest:
         When recordings.csv is missing or unusable as a whole.
     """
     data_dir = Path(data_dir)
-    if not data_dir.is_dir():
-        raise ManifestError(f"data folder {data_dir} does not exist or is not a folder")
+    state = path_state(data_dir)
+    if state != "a folder":
+        what = "does not exist" if state == "missing" else f"is {state}" if state != "file" else "is a file"
+        raise ManifestError(f"data folder {data_dir} {what}; give the folder that holds {RECORDINGS}")
     rec_path = manifest_file(data_dir, RECORDINGS)
-    if not rec_path.exists():
+    if path_state(rec_path) == "missing":
         raise ManifestError(
             f"{data_dir} has no {RECORDINGS}; run `pdr-batch init {data_dir}` to write a template from the files found"
         )
@@ -505,8 +519,8 @@ def read_manifest(data_dir: Path) -> Manifest:
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)
     events, ev_problems = _read_events(data_dir, ids)
-    manifest.has_segments = manifest_file(data_dir, SEGMENTS).exists()
-    manifest.has_events = manifest_file(data_dir, EVENTS).exists()
+    manifest.has_segments = path_state(manifest_file(data_dir, SEGMENTS)) != "missing"
+    manifest.has_events = path_state(manifest_file(data_dir, EVENTS)) != "missing"
 
     for kwargs, problems in parsed:
         rid = kwargs["recording_id"]
@@ -521,11 +535,17 @@ def read_manifest(data_dir: Path) -> Manifest:
     return manifest
 
 
+def default_config_path(data_dir: Path) -> Path | None:
+    """``DATA_DIR/pdr-batch.toml`` when something is there (a FIFO too: reading it then says why not)."""
+    path = Path(data_dir) / CONFIG_FILE
+    return None if path_state(path) == "missing" else path
+
+
 def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segment]], list[Problem]]:
     path = manifest_file(data_dir, SEGMENTS)
     out: dict[str, list[Segment]] = {}
     problems: list[Problem] = []
-    if not path.exists():
+    if path_state(path) == "missing":
         return out, problems
     df = _read_table(path, ("recording_id", "start_s", "end_s"))
     name = path.name  # the file actually read: .csv or .xlsx
@@ -564,7 +584,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
     path = manifest_file(data_dir, EVENTS)
     out: dict[str, list[float]] = {}
     problems: list[Problem] = []
-    if not path.exists():
+    if path_state(path) == "missing":
         return out, problems
     df = _read_table(path, ("recording_id", "t_s"))
     name = path.name  # the file actually read: .csv or .xlsx

@@ -14,7 +14,11 @@ FORMATS = ("table", "csv", "json", "markdown")
 
 
 def run_query(out_dir: Path, sql: str, fmt: str = "table") -> str:
-    """Run `sql` on OUT/results.duckdb opened read-only and format the result.
+    """Run `sql` on OUT/results.duckdb opened read-only, in a sandbox, and format the result.
+
+    The connection is read-only and cannot reach the file system (DuckDB's
+    ``enable_external_access = false``: no COPY, EXPORT, ATTACH, read_csv, INSTALL or LOAD) and
+    its settings are locked (``lock_configuration``), so a query can only read the tables.
 
     Raises
     ------
@@ -23,14 +27,20 @@ def run_query(out_dir: Path, sql: str, fmt: str = "table") -> str:
     """
     if fmt not in FORMATS:
         raise PdrError(f"unknown --format {fmt!r}; use one of {', '.join(FORMATS)}")
-    con = dbm.open_results(out_dir, read_only=True)
+    con = dbm.open_results(out_dir, read_only=True, sandbox=True)
     try:
         try:
             df = con.execute(sql).fetchdf()
+        except duckdb.PermissionException as exc:
+            msg = str(exc).splitlines()[0]
+            raise PdrError(f"query cannot read or write files, attach databases or load extensions; "
+                           f"it only reads the tables of results.duckdb ({msg})") from None
         except duckdb.Error as exc:
             msg = str(exc).splitlines()[0]
             if "read-only" in msg.lower() or "read only" in msg.lower():
                 raise PdrError(f"query is read-only: the results database cannot be changed ({msg})") from None
+            if "configuration has been locked" in msg:
+                raise PdrError(f"query cannot change DuckDB's settings ({msg})") from None
             raise PdrError(f"SQL error: {msg}") from None
     finally:
         con.close()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import datetime as dt
+import errno
 import logging
 import os
 import sys
@@ -26,10 +27,10 @@ from pipeline import code_version, schema
 from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
-from pipeline.errors import ConfigError, PdrError
+from pipeline.errors import ConfigError, DiskFullError, PdrError
 from pipeline.ingest import connect as ingest_connect
 from pipeline.ingest import ingest_recording, read_arrays
-from pipeline.manifest import CONFIG_FILE, Manifest, RecordingSpec, read_manifest
+from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.warehouse import partition_key, samples_path
 
@@ -111,8 +112,20 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
             df.to_parquet(tmp, index=False)
             os.replace(tmp, path)
         row.update(status="ok", error=None)
+    except DiskFullError:
+        raise  # the run stops: it is not this recording's fault
     except PdrError as exc:
         row.update(status="failed", error=str(exc))
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise dbm.disk_full(out_dir_p, exc) from None
+        tb = traceback.format_exc(limit=6)
+        row.update(status="failed", error=f"internal error ({type(exc).__name__}: {exc}); please report it. {tb}")
+    except duckdb.IOException as exc:
+        if dbm.is_disk_full(exc):
+            raise dbm.disk_full(out_dir_p, exc) from None
+        tb = traceback.format_exc(limit=6)
+        row.update(status="failed", error=f"internal error ({type(exc).__name__}: {exc}); please report it. {tb}")
     except MemoryError:
         row.update(status="failed", error="ran out of memory processing this recording")
     except Exception as exc:  # a bug, not a data problem: keep the traceback for the maintainers
@@ -124,8 +137,66 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     if row["status"] == "failed":
         for table in PER_RECORDING_TABLES:
             results_path(out_dir_p, table, key).unlink(missing_ok=True)
-    save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
+    fault_point("task")
+    try:
+        save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise dbm.disk_full(out_dir_p, exc) from None
+        raise
     return row
+
+
+def fault_point(phase: str) -> None:
+    """A named point of a run where the fault-injection tests stop or kill the process.
+
+    ``PDR_BATCH_FAULT=kill:<phase>`` SIGKILLs the process there, ``stop:<phase>`` sends it SIGSTOP
+    (the test then kills it); phases: ``workers`` (the parent, after the first recording is done,
+    with the worker pids on stderr), ``task`` (a worker, before it saves its state), ``build``
+    (the database is built, not yet checkpointed), ``swap`` (the new database is in place, the
+    pages are not), ``pages`` (the first page is written). Unset, it does nothing.
+    """
+    spec = os.environ.get("PDR_BATCH_FAULT")
+    if not spec or ":" not in spec:
+        return
+    action, _, where = spec.partition(":")
+    if where != phase:
+        return
+    import multiprocessing
+    import signal
+
+    children = " ".join(str(c.pid) for c in multiprocessing.active_children())
+    sys.stderr.write(f"pdr-batch fault point {phase}: pid {os.getpid()} children {children}\n")
+    sys.stderr.flush()
+    os.kill(os.getpid(), signal.SIGSTOP if action == "stop" else signal.SIGKILL)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: the worker exits when the run that started it dies (even by SIGKILL).
+
+    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``); a
+    watchdog thread that polls the parent pid covers the other systems.
+    """
+    import signal
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="pdr-batch-parent-watchdog", daemon=True).start()
 
 
 def base_row(spec: RecordingSpec) -> dict:
@@ -160,7 +231,7 @@ def _executor(jobs: int, scheduler: str | None):
             raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
     if jobs <= 1:
         return None
-    return cf.ProcessPoolExecutor(max_workers=jobs)
+    return cf.ProcessPoolExecutor(max_workers=jobs, initializer=_die_with_parent, initargs=(os.getpid(),))
 
 
 class _Progress:
@@ -194,19 +265,26 @@ class _Progress:
 
 def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path | None = None,
                  jobs: int | None = None, scheduler: str | None = None,
-                 progress: bool | None = None) -> RunSummary:
+                 progress: bool | None = None, force: bool = False) -> RunSummary:
     """Run the whole pipeline over a data folder; see DESIGN §3–§5.
+
+    The new database is built beside the old one and swapped in atomically; the pages are
+    written after the swap, from the new database. A non-empty OUT without the pdr-batch marker
+    is refused unless ``force``.
 
     Raises
     ------
     ManifestError, ConfigError
         When the manifest or configuration is unusable as a whole (nothing is processed).
+    PdrError
+        OUT is not usable (another run holds it, not ours, not writable, the disk is full, its
+        run history cannot be read).
     """
     data_dir = Path(data_dir)
     out_dir = Path(out_dir) if out_dir else default_out_dir(data_dir)
     manifest = read_manifest(data_dir)
-    if config_path is None and (data_dir / CONFIG_FILE).exists():
-        config_path = data_dir / CONFIG_FILE
+    if config_path is None:
+        config_path = default_config_path(data_dir)
     config = load_config(config_path)
     if jobs is None:
         jobs = config.run.jobs
@@ -216,18 +294,21 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     if progress is None:
         progress = sys.stderr.isatty()
 
+    dbm.claim_output_folder(out_dir, force)
     with dbm.run_lock(out_dir):
+        dbm.write_marker(out_dir)
+        history = read_history(out_dir)
         started_at = dt.datetime.now(dt.timezone.utc)
         run_id = started_at.strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
         rows, n_skipped = _process_all(manifest, data_dir, out_dir, config, jobs, scheduler, progress)
-        building = dbm.new_database_path(out_dir)
-        try:
+        with dbm.building_database(out_dir) as building:
             con = duckdb.connect(str(building))
             try:
                 build_database(con, out_dir, manifest, rows, config)
+                fault_point("build")
                 n_ok = sum(r["status"] == "ok" for r in rows)
                 n_failed = len(rows) - n_ok
-                runs = _runs_table(out_dir, {
+                runs = _runs_table(history, {
                     "run_id": run_id, "started_at": started_at,
                     "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": config.hash,
                     "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
@@ -241,14 +322,11 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                 for check, n, example in broken:
                     log.error("check failed: %s (%d rows), e.g. %s", check, n, example)
                 con.execute("checkpoint").fetchall()
-                reports = write_reports(con, out_dir)
             finally:
                 con.close()
             dbm.swap_into_place(building, out_dir)
-        except BaseException:
-            building.unlink(missing_ok=True)
-            Path(str(building) + ".wal").unlink(missing_ok=True)
-            raise
+        fault_point("swap")
+        reports = rebuild_reports(out_dir, locked=True)
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
     notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
     return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures=failures,
@@ -305,26 +383,46 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
                     i, spec = futures[fut]
                     try:
                         rows[i] = fut.result()
+                    except DiskFullError:
+                        for other in futures:
+                            other.cancel()
+                        raise
                     except Exception as exc:  # a worker died (killed, out of memory)
                         row = base_row(spec)
                         row.update(status="failed", error=f"worker process failed: {type(exc).__name__}: {exc}")
                         rows[i] = row
                     bar.advance(rows[i])
+                    fault_point("workers")
     finally:
         bar.close()
     return [rows[i] for i in sorted(rows)], n_skipped
 
 
-def _runs_table(out_dir: Path, this_run: dict) -> pd.DataFrame:
-    """The previous runs' history (from the current results.duckdb) plus this run."""
-    history = pd.DataFrame()
+def read_history(out_dir: Path) -> pd.DataFrame:
+    """The previous runs (table `runs` of the current OUT/results.duckdb); empty when there is none.
+
+    Raises
+    ------
+    PdrError
+        When results.duckdb exists but cannot be read (held read-write by another program, not a
+        DuckDB file): the run stops rather than lose the history.
+    """
     path = out_dir / dbm.DB_NAME
-    if path.exists():
-        try:
-            with duckdb.connect(str(path), read_only=True) as old:
-                history = old.execute("select * from runs").fetchdf()
-        except duckdb.Error:
-            history = pd.DataFrame()
+    if not path.exists():
+        return pd.DataFrame()
+    try:
+        with duckdb.connect(str(path), read_only=True) as old:
+            if "runs" not in dbm.table_names(old):
+                return pd.DataFrame()  # e.g. written by `pdr-batch simulate` alone
+            return old.execute("select * from runs").fetchdf()
+    except duckdb.Error as exc:
+        raise PdrError(f"cannot read the run history in {path}: {str(exc).splitlines()[0]}; "
+                       "if another program has it open for writing, close it and run again "
+                       "(nothing was changed)") from None
+
+
+def _runs_table(history: pd.DataFrame, this_run: dict) -> pd.DataFrame:
+    """The previous runs' history plus this run."""
     now = pd.DataFrame([this_run])
     return pd.concat([history, now], ignore_index=True) if not history.empty else now
 
@@ -430,16 +528,44 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path) -> Reports:
             path.unlink(missing_ok=True)
             out.failed.append((name, error))
             continue
-        tmp = path.with_suffix(".md.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-        out.written.append(path)
+        out.written.append(write_page(path, text))
+        if len(out.written) == 1:
+            fault_point("pages")
     return out
 
 
-def rebuild_reports(out_dir: Path) -> Reports:
-    """`pdr-batch report OUT`: re-render the pages from results.duckdb alone."""
+def write_page(path: Path, text: str) -> Path:
+    """Write one page atomically, through a temporary name of this process alone."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:6]}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise PdrError(f"the disk holding {path.parent} is full ({exc.strerror}): the page {path.name} "
+                           f"could not be written; the results are in {path.parent / dbm.DB_NAME}; "
+                           f"free some space, then `pdr-batch report {path.parent}`") from None
+        raise
+    return path
+
+
+#: How long (s) `pdr-batch report` waits for a run on the same OUT to finish.
+REPORT_WAIT_S = 600.0
+
+
+def rebuild_reports(out_dir: Path, locked: bool = False) -> Reports:
+    """`pdr-batch report OUT`: re-render the pages from results.duckdb alone.
+
+    Takes the lock of OUT (waiting up to ``REPORT_WAIT_S`` for a run to finish) unless the caller
+    holds it already (``locked``), so the pages always describe the database in place.
+    """
     out_dir = Path(out_dir)
+    if not locked:
+        dbm.open_results(out_dir, read_only=True).close()  # a clear error when there is none
+        dbm.claim_output_folder(out_dir)
+        with dbm.run_lock(out_dir, wait_s=REPORT_WAIT_S):
+            return rebuild_reports(out_dir, locked=True)
     con = dbm.open_results(out_dir, read_only=True)
     try:
         return write_reports(con, out_dir)
@@ -447,7 +573,7 @@ def rebuild_reports(out_dir: Path) -> Reports:
         con.close()
 
 
-def simulate_only(out_dir: Path) -> Path:
+def simulate_only(out_dir: Path, force: bool = False) -> Path:
     """`pdr-batch simulate --out OUT`: the sensor-grade tables into OUT/results.duckdb and a report.
 
     An existing results database is copied, given the new tables and swapped in atomically, so the
@@ -459,23 +585,23 @@ def simulate_only(out_dir: Path) -> Path:
     from pipeline.report import simulate as simulate_report
 
     out_dir = Path(out_dir)
+    dbm.claim_output_folder(out_dir, force)
     with dbm.run_lock(out_dir):
-        building = dbm.new_database_path(out_dir)
+        dbm.write_marker(out_dir)
         final = out_dir / dbm.DB_NAME
-        if final.exists():
-            shutil.copyfile(final, building)
-        try:
+        with dbm.building_database(out_dir) as building:
+            if final.exists():
+                shutil.copyfile(final, building)
             con = duckdb.connect(str(building))
             try:
                 set_stages.run_stages(con, load_config(), out_dir, only=("simulate",))
                 con.execute("checkpoint").fetchall()
-                text = simulate_report.render(con, out_dir)
             finally:
                 con.close()
             dbm.swap_into_place(building, out_dir)
-        except BaseException:
-            building.unlink(missing_ok=True)
-            raise
-    page = out_dir / "simulate.md"
-    page.write_text(text, encoding="utf-8")
-    return page
+        con = dbm.open_results(out_dir, read_only=True)
+        try:
+            text = simulate_report.render(con, out_dir)
+        finally:
+            con.close()
+        return write_page(out_dir / "simulate.md", text)

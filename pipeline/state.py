@@ -13,6 +13,8 @@ import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from pipeline.files import open_regular
+
 STATE_DIR = ("warehouse", "state")
 
 
@@ -33,7 +35,7 @@ class Fingerprint:
 def file_hash(path: Path, chunk: int = 1 << 22) -> str:
     """SHA-256 of a file's content (first 16 hex digits), read in 4 MiB chunks."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with open_regular(path) as fh:
         while block := fh.read(chunk):
             h.update(block)
     return h.hexdigest()[:16]

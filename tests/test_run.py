@@ -102,10 +102,13 @@ def test_a_crash_leaves_the_previous_database_intact(folder, monkeypatch):
     runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
     before = (out / "results.duckdb").read_bytes()
 
-    def boom(*a, **k):
+    real_build = runmod.build_database
+
+    def boom(*a, **k):  # the database is built, not yet swapped in
+        real_build(*a, **k)
         raise KeyboardInterrupt("killed")
 
-    monkeypatch.setattr(runmod, "write_reports", boom)
+    monkeypatch.setattr(runmod, "build_database", boom)
     with pytest.raises(KeyboardInterrupt):
         runmod.run_pipeline(data, out, progress=False)
     assert (out / "results.duckdb").read_bytes() == before
