@@ -214,6 +214,12 @@ def base_row(spec: RecordingSpec) -> dict:
     }
 
 
+#: The `recordings` table's columns in their documented order: the keys of :func:`base_row`
+#: (a reused row, read back from its JSON state, has its keys sorted; the table must not change
+#: shape for that).
+RECORDINGS_COLUMNS = tuple(base_row(RecordingSpec(recording_id="", path="", row=0)))
+
+
 # ---------------------------------------------------------------------------------------------
 # Executors
 # ---------------------------------------------------------------------------------------------
@@ -375,6 +381,7 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
             for i, spec, fpd in todo:
                 rows[i] = recording_task(spec, str(data_dir), str(out_dir), config, fpd)
                 bar.advance(rows[i])
+                fault_point("workers")
         else:
             with executor:
                 futures = {executor.submit(recording_task, spec, str(data_dir), str(out_dir), config, fpd): (i, spec)

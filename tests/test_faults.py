@@ -133,30 +133,6 @@ def test_a_fifo_in_place_of_a_manifest_file_is_refused_at_once(tmp_path, name, c
     assert res.exception is None or isinstance(res.exception, SystemExit)
 
 
-@pytest.mark.parametrize("kind", ["fifo", "socket", "device"])
-def test_a_special_recording_file_fails_alone(tmp_path, kind):
-    data = make_folder(tmp_path / "data")
-    special = data / "x.csv"
-    if kind == "fifo":
-        os.mkfifo(special)
-    elif kind == "socket":
-        sock = socket.socket(socket.AF_UNIX)
-        sock.bind(str(special))
-    else:
-        special.symlink_to("/dev/zero")
-    rows = [recording_row(f"walk {i}", f"w{i}.csv") for i in range(2)] + [recording_row("special", "x.csv")]
-    write_manifest(data, rows)
-    with no_hang(120):
-        res = runner.invoke(app, ["run", str(data), "--out", str(tmp_path / "out"), "-q", "-j", "1"])
-    assert res.exit_code == 1, res.output
-    con = duckdb.connect(str(tmp_path / "out" / "results.duckdb"), read_only=True)
-    status = dict(con.execute("select recording_id, status from recordings").fetchall())
-    error = con.execute("select error from recordings where recording_id = 'special'").fetchone()[0]
-    con.close()
-    assert status == {"walk 0": "ok", "walk 1": "ok", "special": "failed"}
-    assert "only a regular file" in error
-
-
 # ---------------------------------------------------------------------------------------------
 # query is a sandbox
 # ---------------------------------------------------------------------------------------------
@@ -207,6 +183,34 @@ def test_query_still_reads_the_tables(done_run):
     _, out = done_run
     res = runner.invoke(app, ["query", str(out), "select count(*) as n from recordings", "-f", "csv"])
     assert res.exit_code == 0 and res.output.split() == ["n", "2"]
+
+
+@pytest.mark.parametrize("kind", ["fifo", "socket", "device"])
+def test_a_special_recording_file_fails_alone(done_run, tmp_path, kind):
+    data_done, done = done_run
+    data = tmp_path / "data"
+    shutil.copytree(data_done, data)
+    out = tmp_path / "out"
+    shutil.copytree(done, out)
+    special = data / "x.csv"
+    if kind == "fifo":
+        os.mkfifo(special)
+    elif kind == "socket":
+        sock = socket.socket(socket.AF_UNIX)
+        sock.bind(str(special))
+    else:
+        special.symlink_to("/dev/zero")
+    rows = [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)] + [recording_row("special", "x.csv")]
+    write_manifest(data, rows)
+    with no_hang(120):
+        res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q", "-j", "1"])
+    assert res.exit_code == 1, res.output
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    status = dict(con.execute("select recording_id, status from recordings").fetchall())
+    error = con.execute("select error from recordings where recording_id = 'special'").fetchone()[0]
+    con.close()
+    assert status == {"walk 0": "ok", "walk 1": "ok", "special": "failed"}
+    assert "only a regular file" in error
 
 
 # ---------------------------------------------------------------------------------------------
@@ -445,7 +449,7 @@ def test_a_non_utf8_configuration_is_a_message(tmp_path):
 _TOML_VALUES = st.recursive(
     st.one_of(st.booleans(), st.integers(-10**20, 10**20), st.floats(allow_nan=True, allow_infinity=True),
               st.text(max_size=8)),
-    lambda inner: st.lists(inner, max_size=4), max_leaves=6)
+    lambda children: st.lists(children, max_size=4), max_leaves=6)
 
 
 def _known_keys() -> list[tuple[str, str]]:
