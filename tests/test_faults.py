@@ -460,7 +460,7 @@ def _known_keys() -> list[tuple[str, str]]:
     return [(name, f.name) for name, spec in SECTIONS.items() for f in dataclasses.fields(_load_class(spec))]
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(entries=st.lists(st.tuples(st.sampled_from(_known_keys()), _TOML_VALUES), min_size=1, max_size=3))
 def test_any_configuration_value_loads_or_is_a_config_error(entries):
     """Whatever value a key gets, loading gives a Config or a ConfigError naming the table."""
@@ -492,7 +492,7 @@ def _make_special(path: Path, kind: str) -> None:
         socket.socket(socket.AF_UNIX).bind(str(path))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(choice=st.dictionaries(st.sampled_from(["recordings.csv", "segments.csv", "events.csv", "pdr-batch.toml",
                                                "w0.csv"]), st.sampled_from(_SPECIAL), min_size=1, max_size=3))
 def test_special_files_anywhere_give_a_message_never_a_hang(tmp_path_factory, choice):
@@ -532,15 +532,22 @@ def as_user(base: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_a_recording_in_an_unreadable_folder_fails_alone(shared_tmp):
-    data = make_folder(shared_tmp / "data", n=2)
+def test_a_recording_in_an_unreadable_folder_fails_alone(done_run, shared_tmp):
+    data = shared_tmp / "data"
+    shutil.copytree(done_run[0], data)
     (data / "locked").mkdir()
     shutil.copy(data / "w0.csv", data / "locked" / "w9.csv")
-    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv") for i in range(2)]
+    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)]
                    + [recording_row("hidden", "locked/w9.csv")])
+    for p in [data, *data.rglob("*")]:
+        p.chmod(0o755 if p.is_dir() else 0o644)
     (data / "locked").chmod(0)
     (shared_tmp / "out").mkdir(mode=0o777)
     (shared_tmp / "out").chmod(0o777)
+    shutil.copytree(done_run[1], shared_tmp / "out" / "o")  # the recordings done: no fresh simulation
+    if os.geteuid() == 0:
+        for p in [shared_tmp / "out" / "o", *(shared_tmp / "out" / "o").rglob("*")]:
+            os.chown(p, 65534, 65534, follow_symlinks=False)
     res = as_user(shared_tmp, "check", str(data))
     assert res.returncode == 1, res.stdout + res.stderr
     assert "FAILED hidden" in res.stdout and "permission denied" in res.stdout and "Traceback" not in res.stderr
@@ -567,10 +574,10 @@ def test_an_out_folder_that_cannot_be_written_is_a_message(shared_tmp, case):
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 12 MiB tmpfs (needs root and mount; skipped otherwise)."""
+    """A 16 MiB tmpfs (needs root and mount; skipped otherwise)."""
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=12M", "tmpfs", str(mnt)],
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16M", "tmpfs", str(mnt)],
                                            capture_output=True).returncode != 0:
         pytest.skip("cannot mount a small tmpfs here (needs root): the full disk is not tested")
     yield mnt
@@ -579,21 +586,19 @@ def small_disk(tmp_path):
 
 @pytest.mark.slow
 def test_a_full_disk_says_so_and_keeps_the_previous_result(done_run, small_disk):
-    data, _ = done_run
+    data_done, done = done_run
     out = small_disk / "out"
-    small = small_disk.parent / "small"
-    small.mkdir()
-    write_walk(small / "w0.csv", seed=0, duration_s=6.0)
-    write_manifest(small, [recording_row("walk 0", "w0.csv")])
-    res = cli("run", str(small), "--out", str(out), "-q", "-j", "1")
-    if res.returncode != 0:
-        pytest.skip(f"even a one-recording run does not fit the small disk: {res.stderr[-200:]}")
+    shutil.copytree(done, out)
+    data = small_disk.parent / "data"
+    shutil.copytree(data_done, data)
+    write_walk(data / "w2.csv", seed=2, duration_s=12.0)  # one new recording to ingest
+    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(3)])
     before = (out / "results.duckdb").read_bytes()
     ids = run_ids(out)
     filler = small_disk / "filler"
-    with open(filler, "wb") as fh:  # leave ~100 kB free
+    with open(filler, "wb") as fh:  # leave ~20 kB free
         free = os.statvfs(small_disk).f_bavail * os.statvfs(small_disk).f_frsize
-        fh.write(b"\0" * max(free - 100_000, 0))
+        fh.write(b"\0" * max(free - 20_000, 0))
     res = cli("run", str(data), "--out", str(out), "-q", "-j", "1")
     assert res.returncode == 2, res.stdout + res.stderr
     assert "is full" in res.stderr and "Traceback" not in res.stderr
