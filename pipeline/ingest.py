@@ -25,7 +25,6 @@ import numpy as np
 
 from pipeline.columns import find_triples
 from pipeline.config import IngestParams
-from pipeline.db import disk_full, is_disk_full
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem

@@ -214,12 +214,6 @@ def base_row(spec: RecordingSpec) -> dict:
     }
 
 
-#: The `recordings` table's columns in their documented order: the keys of :func:`base_row`
-#: (a reused row, read back from its JSON state, has its keys sorted; the table must not change
-#: shape for that).
-RECORDINGS_COLUMNS = tuple(base_row(RecordingSpec(recording_id="", path="", row=0)))
-
-
 # ---------------------------------------------------------------------------------------------
 # Executors
 # ---------------------------------------------------------------------------------------------
