@@ -519,6 +519,13 @@ def shared_tmp():
     base.chmod(0o755)
     (base / "mpl").mkdir(mode=0o777)
     (base / "mpl").chmod(0o777)
+    sim = base / "simulate-cache"  # the session's simulation cache, readable by that user
+    shared = os.environ.get("PDR_BATCH_SIMULATE_CACHE")
+    if shared and Path(shared).is_dir():
+        shutil.copytree(shared, sim)
+    sim.mkdir(exist_ok=True)
+    for p in [sim, *sim.rglob("*")]:
+        p.chmod(0o777 if p.is_dir() else 0o644)
     yield base
     for p in base.rglob("*"):
         if p.is_dir() and not p.is_symlink():
@@ -528,7 +535,8 @@ def shared_tmp():
 
 def as_user(base: Path, *args: str) -> subprocess.CompletedProcess:
     user = "nobody" if os.geteuid() == 0 else None
-    return cli(*args, user=user, env={"MPLCONFIGDIR": str(base / "mpl")})
+    return cli(*args, user=user, env={"MPLCONFIGDIR": str(base / "mpl"),
+                                      "PDR_BATCH_SIMULATE_CACHE": str(base / "simulate-cache")})
 
 
 @pytest.mark.slow
