@@ -50,10 +50,11 @@ from pipeline.signal.steps import StepParams, detect_steps, match_events  # noqa
 
 #: The parameters the training part chooses (every value is tried with every other).
 GRID: dict[str, tuple] = {
-    "level_mode": ("running_mean", "running_median"),
+    "min_periodicity": (0.3, 0.5),
+    "peak_height_rel": (0.1, 0.2),
     "max_step_duration_s": (1.0, 2.0),
     "bout_gap_s": (1.0, 2.5),
-    "peak_height_rel": (0.1, 0.2),
+    "level_mode": ("running_mean", "running_median"),
 }
 
 

@@ -72,7 +72,7 @@ def test_fast_cadence():
 
 #: the slow-walking and stride rules with a median crossing level (bench/eval_generalise.py scores
 #: every such choice out of sample)
-WALKING = StepParams(bout_gap_s=2.5, level_mode="running_median")
+WALKING = StepParams(bout_gap_s=2.5, level_mode="running_median", peak_height_rel=0.1)
 
 
 def _trundle():
@@ -125,5 +125,5 @@ def test_mobgap_lab_daily_life_bouts():
                                                                            s.end_s, n)])
                     if not chk.flagged.iloc[0]:
                         flags_missing.append((rid, s.segment_id))
-    assert np.mean(errs) < 0.15, errs  # 12.7 % measured (the default detector: 16.4 %, one bout at 0)
+    assert np.mean(errs) < 0.15, errs  # bench/eval_generalise.py, these parameters with a gyro: 12.2 %; defaults 16.4 %
     assert not flags_missing  # every bout the default detector gets wrong by > 10 % is flagged

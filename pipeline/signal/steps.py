@@ -171,7 +171,7 @@ class StepParams:
     max_step_duration_s: float = 1.0  # s
     above_rel: float = 0.0  # × time since the previous upward crossing, 0 = off
     bout_gap_s: float = 1.0  # s, longest interval inside a walking bout
-    bout_rhythm: float = 2.5  # largest ratio of neighbouring intervals in a slow bout
+    bout_rhythm: float = 1.5  # largest ratio of neighbouring intervals in a slow bout
     bout_end_rel: float = 0.3  # × median peak height of the bout
     min_bout_steps: int = 4  # steps
     bout_regularity: float = 0.0  # max |log(interval ratio)|, 0 = off
