@@ -61,6 +61,7 @@ class FileEvidence:
     triples: list[Triple] = field(default_factory=list)
     dc: dict[tuple, float] = field(default_factory=dict)  # triple columns -> median |window mean|, raw unit
     p99: dict[tuple, float] = field(default_factory=dict)  # triple columns -> 99th pct of the norm, raw unit
+    constant: set[str] = field(default_factory=set)  # numeric columns with one value in every row read
     failed: bool = False
 
 
@@ -178,6 +179,7 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
             ev.notes.append(f"sample_rate_hz {m.group(1)} read from {'the file name' if text == path.name else 'the preamble'}")
             break
     _time_evidence(ev, values)
+    ev.constant = {c for c, arr in values.items() if np.nanmin(arr) == np.nanmax(arr)}
     numeric = [c for c in ev.columns if c in values and c != ev.time_col]
     if ev.generic:
         ev.triples = [Triple("", (numeric[i], numeric[i + 1], numeric[i + 2]), "unknown", ())
@@ -264,7 +266,11 @@ def _decide_group(members: list[FileEvidence]) -> None:
         (with_g if cand_unit else without_g).append((cand, cand_unit, cand_dc))
     acc_notes: list[str] = []
     named_acc_with_g = [x for x in with_g if x[0].kind == "acc"]
-    ranked = named_acc_with_g or with_g
+    # a column with one value in every row (an Android accuracy flag, a sensor id) is no axis: a triple
+    # holding one comes after those that do not (a stuck axis of a real triple still ranks it first
+    # when nothing else has a norm near g)
+    ranked = sorted(named_acc_with_g or with_g,
+                    key=lambda x: sum(any(c in ev.constant for c in x[0].columns) for ev in members))
     choice = ranked[0] if ranked else None
     tr: Triple | None = None
     unit: str | None = None

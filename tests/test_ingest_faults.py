@@ -286,6 +286,20 @@ def test_init_never_mixes_sensors_and_pools_units_over_files(tmp_path):
         assert rows[rid]["time_unit"] == "ms"
 
 
+def test_init_skips_a_constant_column_next_to_the_axes(tmp_path):
+    """An Android log `t_ns, accuracy, ax, ay, az` held tilted: (accuracy, ax, ay) = (3, 3.9, 9.0) also
+    has a norm near g (Oxford FrontPocket walk); the constant accuracy column is no axis."""
+    t, acc, _ = walk_signal(10.0, 100.0, 0)
+    tilt = np.array([[1, 0, 0], [0, 0.41, -0.91], [0, 0.91, 0.41]])  # gravity mostly on y
+    a = acc @ tilt.T
+    rows = [f"{int(1e12 + s * 1e9)},3,{x:.5f},{y:.5f},{z:.5f}" for s, (x, y, z) in zip(t, a, strict=True)]
+    (tmp_path / "phone.csv").write_text("\n".join(rows) + "\n")
+    assert 9.0 < np.linalg.norm([3.0, a[:, 0].mean(), a[:, 1].mean()]) < 10.6  # the wrong triple looks like g
+    row = sniff_folder(tmp_path)[0]
+    assert row["acc_columns"] == "2,3,4", row
+    assert row["time_column"] == "0" and row["time_unit"] == "ns"
+
+
 # --- segments and events against the span (item 7) ----------------------------------------------
 
 def test_segments_and_events_are_checked_against_the_span_the_same_in_check_and_run(tmp_path):
