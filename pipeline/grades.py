@@ -128,3 +128,19 @@ G0_M_S2 = 9.80665  # m/s^2 per g (standard gravity)
 DEG_H_TO_RAD_S = 3.141592653589793 / 180.0 / 3600.0  # rad/s per deg/h
 DEG_SQRT_H_TO_RAD_SQRT_S = 3.141592653589793 / 180.0 / 60.0  # rad/sqrt(s) per deg/sqrt(h)
 MG_TO_M_S2 = G0_M_S2 * 1e-3  # m/s^2 per mg
+
+#: Time units used by the printed tables [s].
+DAY_S, HOUR_S, MIN_S = 86400.0, 3600.0, 60.0
+
+#: The chapter's printed Tables 2–4, to compare the simulated ones with.
+PRINTED_TABLE2 = {1.0: 1.00, 0.5: 0.50, 1 / 3: 0.33, 0.25: 0.25}  # q -> step length error %
+PRINTED_TABLE3 = {  # grade -> (time to 2 %, time to 3 %, time to 3 deg) [s]
+    "navigation": (27 * DAY_S, 41 * DAY_S, 35 * DAY_S),
+    "tactical": (2.3 * HOUR_S, 3.4 * HOUR_S, 3.0 * HOUR_S),
+    "consumer": (5.5 * MIN_S, 8.3 * MIN_S, 7.2 * MIN_S),
+}
+PRINTED_TABLE4 = {  # grade -> (heading error deg, relative position error %)
+    "navigation": (0.0018, 0.00314),
+    "tactical": (0.027, 0.047),
+    "consumer": (1.8, 3.14),
+}

@@ -295,6 +295,25 @@ TABLES: tuple[Table, ...] = (
     Table("pdr_error_budget", "Monte Carlo PDR error budget per grade", (
         c("source", VARCHAR, req=True), c("grade", VARCHAR, req=True, values=GRADES), *_BUDGET),
         unique=("source", "grade", "duration_s"), writer="simulate"),
+    Table("fig3_series", "Fig. 3 data: white noise, random walk (eq. 4) and Gauss–Markov (eq. 3) from one driving noise", (
+        c("sample", BIGINT, req=True, ge=0), c("white_noise", DOUBLE, "σ_η", req=True),
+        c("random_walk", DOUBLE, "σ_η", req=True), c("gauss_markov", DOUBLE, "σ_η", req=True)),
+        unique=("sample",), writer="simulate"),
+    Table("fig8_series", "Fig. 8 data: consumer gyro bias, walking along +x, per step", (
+        c("t_s", DOUBLE, "s", "step end", req=True), c("heading_error_deg", DOUBLE, "°", req=True),
+        c("x_true_m", DOUBLE, "m", req=True), c("y_true_m", DOUBLE, "m", req=True),
+        c("x_est_m", DOUBLE, "m", req=True), c("y_est_m", DOUBLE, "m", req=True),
+        c("relative_position_error_pct", DOUBLE, "%", req=True, ge=0)),
+          unique=("t_s",), writer="simulate"),
+    Table("fig9_series", "Fig. 9 data: 1 % gyro scale factor error, 180° turn then walking, per step", (
+        c("t_s", DOUBLE, "s", "step end", req=True), c("heading_error_deg", DOUBLE, "°", req=True),
+        c("x_true_m", DOUBLE, "m", req=True), c("y_true_m", DOUBLE, "m", req=True),
+        c("x_est_m", DOUBLE, "m", req=True), c("y_est_m", DOUBLE, "m", req=True),
+        c("relative_position_error_pct", DOUBLE, "%", req=True, ge=0)),
+          unique=("t_s",), writer="simulate"),
+    Table("fig9_heading", "Fig. 9a data: heading error at every gyro sample", (
+        c("t_s", DOUBLE, "s", req=True), c("heading_error_deg", DOUBLE, "°", req=True)),
+        unique=("t_s",), writer="simulate"),
     Table("window_features", "features of chapter 4.2 per analysis window", (
         _id(), c("window_start_s", DOUBLE, "s", req=True), c("window_end_s", DOUBLE, "s", req=True),
         c("label", VARCHAR, doc="from the manifest; NULL when unlabelled or mixed"),

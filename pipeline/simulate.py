@@ -33,24 +33,19 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import DataError
-from pipeline.grades import DEG_H_TO_RAD_S, DEG_SQRT_H_TO_RAD_SQRT_S, G0_M_S2, GRADE_ORDER, GRADES, MG_TO_M_S2, GradeSpec
+from pipeline.grades import (
+    DEG_H_TO_RAD_S,
+    DEG_SQRT_H_TO_RAD_SQRT_S,
+    G0_M_S2,
+    GRADE_ORDER,
+    GRADES,
+    MG_TO_M_S2,
+    GradeSpec,
+)
 from pipeline.signal import error_models as em
 from pipeline.signal.allan.terms import NoiseTerms
 from pipeline.signal.heading import integrate_heading, propagate, step_mean_heading
 
-#: The chapter's printed values (Tables 2-4), for the report and the tests.
-PRINTED_TABLE2 = {1.0: 1.00, 0.5: 0.50, 1 / 3: 0.33, 0.25: 0.25}  # q -> step length error %
-DAY_S, HOUR_S, MIN_S = 86400.0, 3600.0, 60.0
-PRINTED_TABLE3 = {  # grade -> (time to 2 %, time to 3 %, time to 3 deg) [s]
-    "navigation": (27 * DAY_S, 41 * DAY_S, 35 * DAY_S),
-    "tactical": (2.3 * HOUR_S, 3.4 * HOUR_S, 3.0 * HOUR_S),
-    "consumer": (5.5 * MIN_S, 8.3 * MIN_S, 7.2 * MIN_S),
-}
-PRINTED_TABLE4 = {  # grade -> (heading error deg, relative position error %)
-    "navigation": (0.0018, 0.00314),
-    "tactical": (0.027, 0.047),
-    "consumer": (1.8, 3.14),
-}
 TABLE2_FUNCTIONS = (("raw", 1.0), ("square root", 0.5), ("cube root", 1 / 3), ("fourth root", 0.25))
 
 
@@ -820,7 +815,9 @@ def simulate_tables(params: SimulationParams = SimulationParams(), n_runs: int =
     """Every sensor-grade table for ``pdr-batch simulate``: name -> DataFrame.
 
     Tables ``table2_accel_scale_effect``, ``table2_by_pattern``, ``table3_gyro_bias_effect``,
-    ``table4_gyro_scale_effect`` and ``pdr_error_budget`` (all three grades).
+    ``table4_gyro_scale_effect`` and ``pdr_error_budget`` (all three grades), and the data of the
+    report's figures: ``fig3_series`` (Fig. 3), ``fig8_series`` (Fig. 8, consumer gyro bias),
+    ``fig9_series`` and ``fig9_heading`` (Fig. 9, consumer gyro scale factor).
     """
     budget = pd.concat([monte_carlo_budget(g, n_runs, seed + i, params=params) for i, g in enumerate(GRADE_ORDER)],
                        ignore_index=True)
@@ -830,4 +827,9 @@ def simulate_tables(params: SimulationParams = SimulationParams(), n_runs: int =
         "table3_gyro_bias_effect": table3_gyro_bias_effect(params),
         "table4_gyro_scale_effect": table4_gyro_scale_effect(params),
         "pdr_error_budget": budget,
+        # the data of the figures of simulate.md
+        "fig3_series": fig3_realisations(1000, 300.0, seed=3),
+        "fig8_series": table3_series("consumer", 600.0, params),
+        "fig9_series": table4_series("consumer", params),
+        "fig9_heading": table4_heading_samples("consumer", params),
     }

@@ -5,11 +5,8 @@ import numpy as np
 import pytest
 
 from pipeline.db import create_from_frame
-from pipeline.grades import DEG_H_TO_RAD_S, GRADES
+from pipeline.grades import DEG_H_TO_RAD_S, GRADES, PRINTED_TABLE2, PRINTED_TABLE3, PRINTED_TABLE4
 from pipeline.simulate import (
-    PRINTED_TABLE2,
-    PRINTED_TABLE3,
-    PRINTED_TABLE4,
     ImuErrors,
     SimulationParams,
     budget_from_noise_terms,
@@ -129,7 +126,11 @@ def test_report_pages_render_with_and_without_tables(tmp_path):
 
     con = duckdb.connect()
     text = rs.render(con, tmp_path)  # no tables: "no data" sentences, never a crash
-    assert "No Table 2 data" in text and (tmp_path / "figures" / "sim_fig3_error_models.png").exists()
+    assert "No Table 2 data" in text and "No Fig. 3 data" in text
+    assert not (tmp_path / "figures" / "sim_fig3_error_models.png").exists()
+    create_from_frame(con, "fig3_series", fig3_realisations(200, 50.0, seed=1))
+    rs.render(con, tmp_path)  # the figure is drawn from the table
+    assert (tmp_path / "figures" / "sim_fig3_error_models.png").exists()
     assert "No tracks" in pdr.render(con, tmp_path)
     t4 = table4_gyro_scale_effect(SimulationParams(table4_walk_s=5.0))
     create_from_frame(con, "table4_gyro_scale_effect", t4)

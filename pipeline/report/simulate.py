@@ -17,19 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, md_table, table_frame, write_figure  # noqa: E402
-from pipeline.simulate import (  # noqa: E402
-    DAY_S,
-    HOUR_S,
-    MIN_S,
-    PRINTED_TABLE2,
-    PRINTED_TABLE3,
-    PRINTED_TABLE4,
-    fig3_realisations,
-    table3_series,
-    table4_heading_samples,
-    table4_series,
-)
+from pipeline.grades import DAY_S, HOUR_S, MIN_S, PRINTED_TABLE2, PRINTED_TABLE3, PRINTED_TABLE4  # noqa: E402
+from pipeline.report.common import figures_dir, md_table, table_exists, table_frame, write_figure  # noqa: E402
 
 
 def _frame(con, name: str) -> pd.DataFrame:
@@ -147,8 +136,7 @@ def _fits(con) -> str:
     return "\n".join(["## Error-model fits of static recordings (eq. 2–5)", "", md_table(df[cols], digits=4), ""])
 
 
-def _fig3(path: Path) -> None:
-    df = fig3_realisations(1000, 300.0, seed=3)
+def _fig3(df: pd.DataFrame, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(df["sample"], df["white_noise"], lw=0.6, label="white noise (driving noise η)")
     ax.plot(df["sample"], df["random_walk"], lw=1.2, label="random walk (eq. 4)")
@@ -189,17 +177,25 @@ def _fig_track(s: pd.DataFrame, path: Path, title: str, heading: pd.DataFrame | 
 def render(con, out_dir: Path) -> str:
     """Markdown of the sensor-grade section; figures into out_dir/figures."""
     figs = figures_dir(out_dir)
-    _fig3(figs / "sim_fig3_error_models.png")
-    _fig_track(table3_series("consumer", 600.0), figs / "sim_fig8_gyro_bias.png",
-               "Fig. 8 style: consumer gyro bias 25 °/h, walking along +x")
-    _fig_track(table4_series("consumer"), figs / "sim_fig9_gyro_scale.png",
-               "Fig. 9 style: 1 % gyro scale-factor error, 180° turn from −180°, then along +x",
-               heading=table4_heading_samples("consumer"))
+    series = {name: table_frame(con, name).sort_values(key, ignore_index=True) if table_exists(con, name)
+              else pd.DataFrame() for name, key in (("fig3_series", "sample"), ("fig8_series", "t_s"),
+                                                    ("fig9_series", "t_s"), ("fig9_heading", "t_s"))}
+    fig3 = "No Fig. 3 data: the table `fig3_series` is missing (run `pdr-batch simulate`)."
+    if not series["fig3_series"].empty:
+        _fig3(series["fig3_series"], figs / "sim_fig3_error_models.png")
+        fig3 = "![Fig. 3 style](figures/sim_fig3_error_models.png)"
+    if not series["fig8_series"].empty:
+        _fig_track(series["fig8_series"], figs / "sim_fig8_gyro_bias.png",
+                   "Fig. 8 style: consumer gyro bias 25 °/h, walking along +x")
+    if not series["fig9_series"].empty:
+        _fig_track(series["fig9_series"], figs / "sim_fig9_gyro_scale.png",
+                   "Fig. 9 style: 1 % gyro scale-factor error, 180° turn from −180°, then along +x",
+                   heading=series["fig9_heading"])
     parts = [
         "# Sensor grade and PDR error budget", "",
         "Tables 2–4 of the chapter reproduced by running the pipeline's own code (step patterns, eq. 17–19) on "
         "simulated sensor data with the Table 1 presets; every cell beside the chapter's printed value.", "",
-        "## Error models (2.1.3)", "", "![Fig. 3 style](figures/sim_fig3_error_models.png)", "",
+        "## Error models (2.1.3)", "", fig3, "",
         _table2(con), _table3(con), _table4(con), _budget(con), _fits(con),
     ]
     return "\n".join(p for p in parts if p is not None)
