@@ -19,6 +19,7 @@ Targets (issue 14): no-op <= 2 % of full, byte-identical tables. Usage:
 from __future__ import annotations
 
 import argparse
+import gzip
 import hashlib
 import shutil
 import sys
@@ -127,9 +128,12 @@ def main() -> None:
         noop = timed_run(data, out, a.jobs)
         after = table_digests(out)
         differ = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
-        if a.data:  # other content: the file's first data row dropped
-            lines = changed.read_bytes().splitlines(keepends=True)
-            changed.write_bytes(b"".join(lines[:1] + lines[2:]))
+        if a.data:  # other content: the file's second line dropped
+            opener = gzip.open if changed.name.endswith(".gz") else open
+            with opener(changed, "rb") as f:
+                lines = f.read().splitlines(keepends=True)
+            with opener(changed, "wb") as f:
+                f.write(b"".join(lines[:1] + lines[2:]))
         else:
             write_recording(changed, a.hours, seed=99)
         one = timed_run(data, out, a.jobs)
