@@ -130,3 +130,21 @@ def test_pattern_signal_keeps_the_band_the_detection_filter_removes():
 def test_bad_pattern_cutoff_raises(bad):
     with pytest.raises(ValueError, match="pattern_cutoff_hz"):
         PreprocessParams(pattern_cutoff_hz=bad)
+
+
+def test_long_pieces_filtered_in_blocks_agree_with_the_whole_piece(monkeypatch, rng):
+    """Bounded memory: a piece longer than the block is filtered in blocks with margins; the
+    result equals filtering it whole (the edge transients die out inside the margin)."""
+    import pipeline.signal.preprocess as pp
+    from pipeline.synthetic import synthetic_session
+
+    w = synthetic_session([("stationary", 100.0), ("walking", 500), ("stationary", 200.0), ("walking", 300)],
+                          seed=3)
+    t = w["t_s"] + 1e-4 * rng.standard_normal(w["t_s"].size)  # irregular stamps
+    t.sort()
+    whole = preprocess(t, w["acc"], w["gyro"])
+    monkeypatch.setattr(pp, "_BLOCK", 1 << 14)  # 164 s at 100 Hz: ~5 blocks
+    blocks = preprocess(t, w["acc"], w["gyro"])
+    assert whole.t_s.size > 4 * (1 << 14) / 4  # more than four blocks' worth of output
+    for name in ("acc", "gyro", "norm", "vertical", "norm_pattern", "vertical_pattern", "gravity"):
+        np.testing.assert_allclose(getattr(blocks, name), getattr(whole, name), rtol=0, atol=1e-9, err_msg=name)

@@ -185,6 +185,42 @@ def _zero_phase_lowpass(x: np.ndarray, fs_hz: float, cutoff_hz: float, order: in
     return sps.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=max(padlen, 0))
 
 
+#: Above this many fine-grid samples (≈ 2.9 h at 100 Hz) a piece is filtered in blocks of
+#: ``_BLOCK`` samples with ``_MARGIN_S`` of signal on each side, so that memory stays bounded by
+#: the block, not the recording; the margins are discarded. The filters' edge transients decay
+#: by many orders of magnitude within the margin (3 Hz, order 4: a few tenths of a second), so
+#: the blocks agree with filtering the whole piece to ~1e-12 m/s² (tests/test_preprocess.py).
+_BLOCK = 1 << 20
+_MARGIN_S = 30.0
+
+
+def _lowpass_on_grid(tp: np.ndarray, xp: np.ndarray, fine_fs: float, n_fine: int, t_out: np.ndarray,
+                     cutoff_hz: float, order: int) -> np.ndarray:
+    """Raw samples ``xp`` (m, 3) at stamps ``tp`` (s), interpolated to the uniform fine grid
+    tp[0] + i / fine_fs (i < n_fine), zero-phase low-passed at ``cutoff_hz`` (Hz) and sampled at
+    ``t_out`` (s); returns (len(t_out), 3) in the unit of ``xp``. Long grids go in blocks."""
+    def fine(i0: int, i1: int) -> tuple[np.ndarray, np.ndarray]:
+        t_f = tp[0] + np.arange(i0, i1) / fine_fs
+        x_f = np.column_stack([np.interp(t_f, tp, xp[:, j]) for j in range(3)])
+        return t_f, _zero_phase_lowpass(x_f, fine_fs, cutoff_hz, order)
+
+    if n_fine <= _BLOCK:
+        t_f, x_f = fine(0, n_fine)
+        return np.column_stack([np.interp(t_out, t_f, x_f[:, j]) for j in range(3)])
+    out = np.empty((t_out.size, 3))
+    margin = int(np.ceil(_MARGIN_S * fine_fs))
+    for f0 in range(0, n_fine, _BLOCK):
+        f1 = min(n_fine, f0 + _BLOCK)
+        lo = np.searchsorted(t_out, tp[0] + f0 / fine_fs) if f0 else 0
+        hi = np.searchsorted(t_out, tp[0] + f1 / fine_fs) if f1 < n_fine else t_out.size
+        if hi <= lo:
+            continue
+        t_f, x_f = fine(max(0, f0 - margin), min(n_fine, f1 + margin))
+        for j in range(3):
+            out[lo:hi, j] = np.interp(t_out[lo:hi], t_f, x_f[:, j])
+    return out
+
+
 def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> Preprocessed:
     """Low-pass, resample to a uniform grid, acceleration norm and vertical acceleration.
 
@@ -246,15 +282,11 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
             dropped += 1
             continue
         n_fine = int(np.floor((tp[-1] - tp[0]) * fine_fs)) + 1
-        t_fine = tp[0] + np.arange(n_fine) / fine_fs
-        a_fine = np.column_stack([np.interp(t_fine, tp, a[i0:i1, j]) for j in range(3)])
-        a_filt = _zero_phase_lowpass(a_fine, fine_fs, p.lowpass_cutoff_hz, p.lowpass_order)
         n_out = int(np.floor((tp[-1] - tp[0]) * p.target_rate_hz + 1e-9)) + 1
         t_out = tp[0] + np.arange(n_out) / p.target_rate_hz
-        a_out = np.column_stack([np.interp(t_out, t_fine, a_filt[:, j]) for j in range(3)])
+        a_out = _lowpass_on_grid(tp, a[i0:i1], fine_fs, n_fine, t_out, p.lowpass_cutoff_hz, p.lowpass_order)
         if p.pattern_cutoff_hz > p.lowpass_cutoff_hz:
-            a_wide = _zero_phase_lowpass(a_fine, fine_fs, p.pattern_cutoff_hz, p.lowpass_order)
-            w_out = np.column_stack([np.interp(t_out, t_fine, a_wide[:, j]) for j in range(3)])
+            w_out = _lowpass_on_grid(tp, a[i0:i1], fine_fs, n_fine, t_out, p.pattern_cutoff_hz, p.lowpass_order)
         else:
             w_out = a_out
         grav = _zero_phase_lowpass(a_out, p.target_rate_hz, p.gravity_cutoff_hz, 2)
@@ -264,9 +296,7 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
         out_grav.append(grav)
         out_piece.append(np.full(n_out, k, dtype=int))
         if g is not None:
-            g_fine = np.column_stack([np.interp(t_fine, tp, g[i0:i1, j]) for j in range(3)])
-            g_filt = _zero_phase_lowpass(g_fine, fine_fs, p.lowpass_cutoff_hz, p.lowpass_order)
-            out_g.append(np.column_stack([np.interp(t_out, t_fine, g_filt[:, j]) for j in range(3)]))
+            out_g.append(_lowpass_on_grid(tp, g[i0:i1], fine_fs, n_fine, t_out, p.lowpass_cutoff_hz, p.lowpass_order))
         k += 1
     if dropped:
         warnings.append(f"dropped {dropped} pieces shorter than {p.min_piece_s} s between long gaps")

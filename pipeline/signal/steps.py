@@ -33,6 +33,7 @@ Pure numpy/scipy: no file I/O.
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -391,16 +392,20 @@ def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, m
     half = max(1, int(round(window_s * fs_hz / 2)))
     lags = np.arange(max(1, int(round(min_lag_s * fs_hz))), max(2, int(round(max_lag_s * fs_hz))) + 1)
     out = np.zeros(idx.size)
+    views: dict[int, np.ndarray] = {}
     for k, i in enumerate(idx):
         a0, a1 = max(0, i - half), min(n, i + half)
         w = d[a0:a1]
+        if w.size not in views:  # every window of this length, as a view (no copy)
+            views[w.size] = np.lib.stride_tricks.sliding_window_view(d, w.size)
+        windows = views[w.size]
         best = 0.0
         for sign in (1, -1):
             ok = (a0 + sign * lags >= 0) & (a1 + sign * lags <= n)
             if not ok.any():
                 continue
             L = sign * lags[ok]
-            seg = np.stack([d[a0 + lag : a1 + lag] for lag in L])  # (nl, len(w))
+            seg = windows[a0 + L]  # (nl, len(w)): d[a0 + lag : a1 + lag] for each lag
             num = seg @ w
             den = np.sqrt(np.sum(seg * seg, axis=1) * np.dot(w, w))
             r = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
@@ -551,8 +556,8 @@ def _select_best(times: np.ndarray, heights: np.ndarray, min_interval: np.ndarra
     keep = np.zeros(times.size, bool)
     kept_t: list[float] = []
     for k in order:
-        t = times[k]
-        pos = np.searchsorted(kept_t, t)
+        t = float(times[k])
+        pos = bisect.bisect_left(kept_t, t)  # = np.searchsorted(kept_t, t), without converting the list
         if pos > 0 and t - kept_t[pos - 1] < min_interval[k]:
             continue
         if pos < len(kept_t) and kept_t[pos] - t < min_interval[k]:
