@@ -22,10 +22,13 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import os
+import sys
+import time
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Sequence
 
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, DiskFullError
 
 log = logging.getLogger("pdr-batch")
 
@@ -51,6 +54,34 @@ def parse_scheduler(scheduler: str, jobs: int) -> tuple[str, int | str]:
     return "remote", text
 
 
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: the worker exits when the run that started it dies (even by SIGKILL).
+
+    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``); a
+    watchdog thread that polls the parent pid covers the other systems.
+    """
+    import signal
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="pdr-batch-parent-watchdog", daemon=True).start()
+
+
 def run_tasks(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str | None,
               on_done: OnDone) -> None:
     """Run ``func(*args)`` for every ``args`` and report each outcome to ``on_done`` (see module doc)."""
@@ -71,7 +102,8 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
         if not pending:
             return
         broken: list[int] = []
-        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
+        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_die_with_parent,
+                                    initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(func, *args_list[i]): i for i in pending}
             for fut in cf.as_completed(futures):
                 i = futures[fut]
@@ -80,6 +112,9 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
                 except BrokenProcessPool:
                     broken.append(i)
                     continue
+                except DiskFullError:  # the output disk is full: no other recording can be saved either
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
                 except Exception as exc:  # the task raised (it should not): fail it alone
                     on_done(i, None, f"worker task failed: {type(exc).__name__}: {exc}")
                     continue
@@ -89,12 +124,14 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
                         " one at a time" if attempt == 2 else "")
         pending = sorted(broken)
     for i in pending:  # after two broken pools: one task per pool pins the one that kills its worker
-        with cf.ProcessPoolExecutor(max_workers=1) as pool:
+        with cf.ProcessPoolExecutor(max_workers=1, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
             try:
                 result = pool.submit(func, *args_list[i]).result()
             except BrokenProcessPool:
                 on_done(i, None, WORKER_DIED)
                 continue
+            except DiskFullError:
+                raise
             except Exception as exc:
                 on_done(i, None, f"worker task failed: {type(exc).__name__}: {exc}")
                 continue

@@ -100,7 +100,8 @@ def test_stage_timings_are_recorded_and_shown(tmp_path):
     assert {"ingest", "preprocess", "steps", "window_features"} <= set(per_rec["stage"])
     assert t.loc[t["phase"] == "set", "recording_id"].isna().all()
     assert {"classify", "step_length_models"} <= set(t.loc[t["phase"] == "set", "stage"])
-    assert {"steps.md", "allan.md"} <= set(t.loc[t["phase"] == "report", "stage"])
+    # The pages are rendered after the swap, from the read-only database: they are not timed there.
+    assert set(t["phase"]) == {"recording", "set", "run"}
     assert (t["seconds"] >= 0).all()
     page = (tmp_path / "out" / "run.md").read_text()
     assert "## Time per stage" in page and "window\\_features" in page
