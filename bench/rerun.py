@@ -6,7 +6,7 @@
 3. one changed: one recording's file rewritten with other content, then a run.
 
 Prints the seconds of each and the ratios no-op / full and one-changed / full, and whether the
-no-op re-run left every table identical (content digests of every table except ``runs``, which
+no-op re-run left every table identical (content digests of every table except ``runs`` and ``stage_timings``, which
 keeps the history, and the per-run columns of ``recordings``: reused, processed_at, processing_s).
 
 Data: ``--files N --hours H`` synthetic recordings at 100 Hz (a static stretch, then walking bouts
@@ -86,7 +86,7 @@ def table_digests(out: Path) -> dict[str, str]:
     try:
         digests = {}
         for (name,) in con.execute("select table_name from information_schema.tables order by 1").fetchall():
-            if name == "runs":
+            if name in ("runs", "stage_timings"):  # the record of how each run went, not its results
                 continue
             df = con.execute(f'select * from "{name}"').fetchdf()
             df = df.drop(columns=[c for c in PER_RUN_COLUMNS.get(name, ()) if c in df.columns])

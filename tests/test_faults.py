@@ -76,7 +76,7 @@ def public_tables(out: Path) -> dict[str, list]:
     con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
     try:
         out_rows = {}
-        for table in sorted(dbm.table_names(con) - {"runs"}):
+        for table in sorted(dbm.table_names(con) - {"runs", "stage_timings"}):
             cols = [r[0] for r in con.execute(f'describe "{table}"').fetchall() if r[0] not in volatile]
             sel = ", ".join(f'"{c}"' for c in cols)
             out_rows[table] = (cols, con.execute(f'select {sel} from "{table}" order by all').fetchall())
