@@ -7,8 +7,7 @@ preprocess + detect_steps, and prints:
   filled (the pads' own errors), with the score a perfect detector would get on the official counts;
 - IPOL lower-back trials: step-count MAPE on the trial segment ([TrialBoundaries]; true steps =
   foot events starting inside it), step-event precision/recall/timing against the foot-event
-  starts, and the leave-one-walk-out distance error of the (pattern, q) models, per subject and
-  for one group of all subjects (20 m per trial).
+  starts. (Distances: bench/eval_distance.py scores the pipeline's own step-length tables.)
 
 Usage:
     python bench/eval_steps.py [--data ../shared/data] [--n-oxford 48] [--n-ipol all]
@@ -32,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pipeline.signal.preprocess import PreprocessParams, preprocess  # noqa: E402
-from pipeline.signal.steps import StepParams, detect_steps, estimate_offset, match_events, rank_models  # noqa: E402
+from pipeline.signal.steps import StepParams, detect_steps, estimate_offset, match_events  # noqa: E402
 
 # ----------------------------------------------------------------------------- tiny readers
 
@@ -162,15 +161,7 @@ def eval_ipol(data: Path, n: int, pp, sp, tol: float, subjects: str, quiet: bool
                                      "precision", "recall", "abs_timing_s", "had_gaps"])
     if not quiet:
         print(df.to_string(index=False))
-    dist = {w: 20.0 for w in walk_steps}
-    per_subj = rank_models(walk_steps, dist, {r["name"]: f"s{r['subject']}" for r in recs})
-    single = rank_models(walk_steps, dist, None)
-    # calibration walks only: trials that lost at most max_missing_calibration of their packets
-    good = {r["name"] for r in recs if r["missing"] <= sp.max_missing_calibration}
-    per_subj_cal = rank_models({w: s for w, s in walk_steps.items() if w in good}, dist,
-                               {r["name"]: f"s{r['subject']}" for r in recs if r["name"] in good})
-    per_subj_cal.attrs["n_walks"] = len(good)
-    return df, offset, per_subj, single, per_subj_cal
+    return df, offset
 
 
 def main(argv=None) -> int:
@@ -208,29 +199,12 @@ def main(argv=None) -> int:
               f"strikes filled): MAPE {100 * ox.rel_error_cleaned.abs().mean():.2f}%; a detector that counted "
               f"exactly the cleaned truth would score {100 * floor:.2f}% against the official counts")
     if a.n_ipol > 0:
-        ip, off, per_subj, single, per_subj_cal = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
+        ip, off = eval_ipol(data, a.n_ipol, pp, sp, a.tolerance, a.subjects, a.quiet)
         print(f"IPOL: {len(ip)} trials, trial-segment step-count MAPE {100 * ip.rel_error.abs().mean():.2f}% "
               f"(max {100 * ip.rel_error.abs().max():.1f}%, signed {100 * ip.rel_error.mean():+.2f}%)")
         print(f"IPOL events: tolerance ±{a.tolerance} s, detector offset (step start − foot-event start) "
               f"{off:+.3f} s; precision {ip.precision.mean():.4f} recall {ip.recall.mean():.4f} "
               f"(means over trials), mean |timing error| after offset {ip.abs_timing_s.mean():.3f} s")
-        best = per_subj[per_subj["rank"] == 1]
-        mean_by_model = per_subj.groupby(["pattern", "q"])["rel_error_loo"].mean().sort_values()
-        (bp, bq), bv = mean_by_model.index[0], mean_by_model.iloc[0]
-        print(f"IPOL distance, one group per subject, leave-one-walk-out: best single model over all subjects "
-              f"{bp} q={bq:.3g}: mean {100 * bv:.2f}%; per-subject best models: mean {100 * best.rel_error_loo.mean():.2f}%")
-        print("  top models (mean LOO over subjects, in-sample): " + ", ".join(
-            f"{p} q={q:.3g} {100 * v:.2f}% ({100 * per_subj[(per_subj.pattern == p) & (per_subj.q == q)].rel_error_in_sample.mean():.2f}%)"
-            for (p, q), v in mean_by_model.head(6).items()))
-        bc = per_subj_cal[per_subj_cal["rank"] == 1]
-        mc = per_subj_cal.groupby(["pattern", "q"])["rel_error_loo"].mean().sort_values()
-        print(f"IPOL distance, calibration walks only ({per_subj_cal.attrs['n_walks']} trials with at most "
-              f"{100 * sp.max_missing_calibration:.0f}% of packets lost): per-subject best models: mean "
-              f"{100 * bc.rel_error_loo.mean():.2f}%; best single model {mc.index[0][0]} q={mc.index[0][1]:.3g}: "
-              f"{100 * mc.iloc[0]:.2f}%")
-        s1 = single.iloc[0]
-        print(f"IPOL distance, single group: best {s1.pattern} q={s1.q:.3g}: LOO {100 * s1.rel_error_loo:.2f}% "
-              f"(in-sample {100 * s1.rel_error_in_sample:.2f}%)")
     print(f"elapsed {time.time() - t0:.1f} s")
     return 0
 

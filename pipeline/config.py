@@ -137,12 +137,47 @@ class RunParams:
 MAX_JOBS = 512
 
 
+@dataclass(frozen=True)
+class StepLengthParams:
+    """How the step-length model (eq. 13–16) of each calibration group is chosen (sql/040–046).
+
+    Attributes
+    ----------
+    min_group_walks : int
+        A calibration group with fewer calibration walks than this uses the model pooled over
+        all groups ('(pooled)': one K over every calibration walk) for its distances and tracks.
+        At least 3: choosing a model without the walk it predicts needs two other walks. A group
+        with fewer than 3 walks is always flagged and warned about.
+    model_scope : str
+        ``"group"``: each group ranks the 24 models (p1…p6 × q) by its own leave-one-walk-out
+        error; ``"shared"``: one ranking of the model forms for all groups (every group's
+        leave-one-walk-out error with its own K, pooled), K still fitted per group.
+    model_average : int
+        Number of best-ranked models whose distance estimates are averaged (1 = the best model
+        only). Chosen on IPOL (bench/eval_distance.py: odd vs even subjects).
+    """
+
+    min_group_walks: int = 3
+    model_scope: str = "group"
+    model_average: int = 8
+
+    def __post_init__(self) -> None:
+        if self.min_group_walks < 3:
+            raise ValueError(f"min_group_walks must be >= 3 (a model chosen without the walk it predicts "
+                             f"needs two other walks), got {self.min_group_walks}")
+        if self.model_scope not in ("group", "shared"):
+            raise ValueError(f"model_scope must be 'group' or 'shared', got {self.model_scope!r}")
+        if not 1 <= self.model_average <= 24:
+            raise ValueError(f"model_average must be between 1 and 24 (the number of models), got {self.model_average}")
+
+
 #: TOML table name -> "module:DataclassName". The stage modules own their parameter classes.
 SECTIONS: dict[str, str] = {
     "ingest": "pipeline.config:IngestParams",
     "run": "pipeline.config:RunParams",
     "preprocess": "pipeline.signal.preprocess:PreprocessParams",
     "steps": "pipeline.signal.steps:StepParams",
+    "step_length": "pipeline.config:StepLengthParams",
     "heading": "pipeline.signal.heading:HeadingParams",
     "cadence": "pipeline.signal.cadence:CadenceParams",
     "allan": "pipeline.signal.allan:AllanParams",

@@ -205,14 +205,37 @@ TABLES: tuple[Table, ...] = (
         c("calibration", BOOLEAN, doc="false when more than [steps] max_missing_calibration of the samples are missing",
           req=True)),
         unique=("recording_id", "segment_id", "pattern", "q"), writer="sql"),
-    Table("step_length_models", "K per calibration group, pattern and q (eq. 14–16)", (
+    Table("step_length_models", "K per calibration group (and `(pooled)`: every calibration walk, one K), pattern "
+          "and q (eq. 14–16); the best of 24 on the same walks is optimistic: see step_length_groups", (
         c("calibration_group", VARCHAR, req=True), c("pattern", VARCHAR, req=True, values=PATTERNS),
         c("q", DOUBLE, "1", req=True, gt=0), c("K", DOUBLE, "m per unit of p^q", "eq. 14", req=True, gt=0),
         c("rel_error_in_sample", DOUBLE, "1", "eq. 16", ge=0), c("rel_error_loo", DOUBLE, "1", "leave-one-walk-out", ge=0),
         c("mean_rel_error_loo", DOUBLE, "1", ge=0), c("n_walks", BIGINT, doc="calibration walks", req=True, gt=0),
         c("n_walks_excluded", BIGINT, req=True, ge=0), c("total_m", DOUBLE, "m", req=True, gt=0),
-        c("rank", BIGINT, doc="by rel_error_loo", req=True, ge=1)),
+        c("rank", BIGINT, doc="by rel_error_loo", req=True, ge=1),
+        c("shared_rank", BIGINT, doc="the form's rank by every group's leave-one-out error, pooled", ge=1),
+        c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length])", req=True),
+        c("few_walks", BOOLEAN, doc="fewer than 3 calibration walks", req=True)),
         unique=("calibration_group", "pattern", "q"), writer="sql"),
+    Table("step_length_honest", "selection-honest distance of every walk of known length (nested leave-one-walk-out)", (
+        c("recording_id", VARCHAR, req=True), c("segment_id", VARCHAR, req=True), c("calibration_group", VARCHAR, req=True),
+        c("model_group", VARCHAR, doc="the group, or (pooled) below [step_length] min_group_walks", req=True),
+        c("calibration", BOOLEAN, req=True), c("n_group_walks", BIGINT, doc="calibration walks of the group", ge=0),
+        c("true_m", DOUBLE, "m", req=True, gt=0),
+        c("estimated_m_selection_honest", DOUBLE, "m", "models chosen and K fitted without this walk", ge=0),
+        c("rel_error_selection_honest", DOUBLE, "1", "estimated / true − 1", ge=-1),
+        c("models", VARCHAR, doc="the p^q models averaged"), c("few_walks", BOOLEAN, req=True), c("note", VARCHAR)),
+        unique=("recording_id", "segment_id"), writer="sql"),
+    Table("step_length_groups", "distance error to expect on a new walk, per calibration group", (
+        c("calibration_group", VARCHAR, req=True), c("model_group", VARCHAR), c("models", VARCHAR),
+        c("n_walks", BIGINT, doc="calibration walks", req=True, ge=0), c("n_walks_excluded", BIGINT, req=True, ge=0),
+        c("rel_error_selection_honest", DOUBLE, "1", "Σ|ŝ − s| / Σ s of the nested estimates (eq. 16)", ge=0),
+        c("mean_rel_error_selection_honest", DOUBLE, "1", "mean |estimated/true − 1|", ge=0),
+        c("max_rel_error_selection_honest", DOUBLE, "1", ge=0),
+        c("rel_error_loo_best", DOUBLE, "1", "leave-one-walk-out of the rank-1 model: optimistic", ge=0),
+        c("rel_error_in_sample_best", DOUBLE, "1", ge=0), c("n_walks_not_estimated", BIGINT, req=True, ge=0),
+        c("few_walks", BOOLEAN, req=True), c("warning", VARCHAR, doc="fewer than 3 calibration walks: errors not measurable")),
+        unique=("calibration_group",), writer="sql"),
     Table("distance_estimates", "walked distance estimated by every model (eq. 15)", (
         _id(), c("segment_id", VARCHAR, req=True), c("calibration_group", VARCHAR, req=True),
         c("pattern", VARCHAR, req=True, values=PATTERNS), c("q", DOUBLE, "1", req=True, gt=0),
@@ -221,11 +244,12 @@ TABLES: tuple[Table, ...] = (
         c("estimated_m_loo", DOUBLE, "m", "K fitted without this walk", ge=0),
         c("calibration", BOOLEAN, req=True), _frac("missing_fraction"), c("rank", BIGINT, ge=1)),
         unique=("recording_id", "segment_id", "pattern", "q"), writer="sql"),
-    Table("trajectory", "PDR track per step with the best model of the group (eq. 19)", (
+    Table("trajectory", "PDR track per step (eq. 19), step length the mean of the group's selected models", (
         _id(), c("step_index", BIGINT, req=True, ge=0), c("t_s", DOUBLE, "s", req=True),
         c("heading_rad", DOUBLE, "rad", req=True), c("step_length_m", DOUBLE, "m", req=True, ge=0),
         c("x_m", DOUBLE, "m", req=True), c("y_m", DOUBLE, "m", req=True),
-        c("model_pattern", VARCHAR, req=True, values=PATTERNS), c("model_q", DOUBLE, "1", req=True, gt=0)),
+        c("model_pattern", VARCHAR, doc="p of one model, or the p^q models averaged", req=True),
+        c("model_q", DOUBLE, "1", "NULL when several models are averaged", gt=0)),
         unique=("recording_id", "step_index"), writer="sql"),
     Table("closure", "loop closure error of each track", (
         _id(), c("segment_id", VARCHAR, req=True), c("n_steps", BIGINT, req=True, gt=0),

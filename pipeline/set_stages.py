@@ -118,6 +118,9 @@ def stage_params(config: Config) -> dict:
         "pdr_modes": list(config.classify.pdr_modes),  # [classify] pdr_modes
         "merge_gap_s": config.classify.merge_gap_s,    # [classify] merge_gap_s, s
         "max_missing": config.steps.max_missing_calibration,  # [steps] max_missing_calibration
+        "min_group_walks": config.step_length.min_group_walks,  # [step_length] min_group_walks
+        "model_scope": config.step_length.model_scope,          # [step_length] model_scope
+        "model_average": config.step_length.model_average,      # [step_length] model_average
     }
 
 

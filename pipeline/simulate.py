@@ -9,7 +9,7 @@ closed-form formula:
   (:data:`pipeline.grades.GRADES`);
 * Table 2 runs :func:`pipeline.signal.preprocess.preprocess` and
   :func:`pipeline.signal.steps.step_patterns` (eq. 7-12) on a simulated walking accelerometer
-  with and without a 1 % scale-factor error, K from eq. 14 (:func:`pipeline.signal.steps.fit_K`)
+  with and without a 1 % scale-factor error, K from eq. 14
   on the error-free sensor;
 * Tables 3-4 and the Monte Carlo budget run the PDR mechanization of
   :mod:`pipeline.signal.heading`: ``integrate_heading`` (eq. 17), ``step_mean_heading`` (eq. 18),
@@ -573,8 +573,6 @@ def table2_by_pattern(params: SimulationParams = SimulationParams(), seed: int =
     DataFrame
         ``pattern, function, q, step_length_error_pct``.
     """
-    from pipeline.signal.steps import fit_K
-
     rng = np.random.default_rng(seed)
     t, acc, starts, ends, true_len = _walking_acc(params.table2_n_steps, params.table2_raw_rate_hz, rng, params.step_rate_hz)
     s = params.table2_scale_factor_pct / 100.0
@@ -588,7 +586,7 @@ def table2_by_pattern(params: SimulationParams = SimulationParams(), seed: int =
         for fname, q in TABLE2_FUNCTIONS:
             a, b = p_ok[:, j], p_sf[:, j]
             good = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
-            k = fit_K([np.sum(a[good] ** q)], [np.sum(true_len[good])])  # eq. 14
+            k = np.sum(true_len[good]) / np.sum(a[good] ** q)  # eq. 14
             est_ok = k * np.sum(a[good] ** q)  # eq. 15
             est_sf = k * np.sum(b[good] ** q)
             rows.append((f"p{j + 1}", fname, q, 100.0 * (est_sf / est_ok - 1.0)))

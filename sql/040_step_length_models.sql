@@ -1,16 +1,30 @@
--- Step-length models Δs = K·p^q (eq. 13), one per calibration group, pattern and exponent.
+-- Step-length models Δs = K·p^q (eq. 13), one per calibration group, pattern and exponent, plus
+-- the pseudo-group '(pooled)': every calibration walk of every group with one K.
 -- K = Σ_i s_i / Σ_i Σ_k p_j(k_i)^q (eq. 14, generalised to walks of unequal length);
 -- in-sample error ε = Σ_i |ŝ_i − s_i| / Σ_i s_i (eq. 16; equals the chapter's form for equal s_i);
 -- leave-one-walk-out: walk i is predicted with K fitted on the other walks of its group.
 -- Errors are fractions. Models are ranked by the leave-one-out error (ties: in-sample error).
 -- Only calibration walks (step_length_walks.calibration) fit K and rank the models.
+-- selected: the models the group's distances and tracks use ([step_length]): the $model_average
+-- best by the group's own rank (model_scope 'group'; '(pooled)' always) or by shared_rank (model_scope
+-- 'shared': the forms ranked by the leave-one-out error of every group with its own K, pooled).
+-- The best of 24 models on the same few walks flatters rel_error_loo: the selection-honest error
+-- is in step_length_honest / step_length_groups.
 with walks as (
-    select * from step_length_walks where calibration
+    select calibration_group, recording_id, segment_id, pattern, q, walked_distance_m, sum_pq
+    from step_length_walks where calibration
+    union all
+    select '(pooled)', recording_id, segment_id, pattern, q, walked_distance_m, sum_pq
+    from step_length_walks where calibration
 ),
 excluded as (
     select calibration_group, pattern, q, count(*) as n_walks_excluded
     from step_length_walks where not calibration
     group by calibration_group, pattern, q
+    union all
+    select '(pooled)', pattern, q, count(*)
+    from step_length_walks where not calibration
+    group by pattern, q
 ),
 totals as (
     select calibration_group, pattern, q,
@@ -40,7 +54,16 @@ errors as (
     from per_walk
     group by calibration_group, pattern, q
 ),
-final as (
+shared as (
+    select pattern, q,
+           sum(abs(estimated_m_loo - walked_distance_m)) / sum(walked_distance_m) as rel_error_shared,
+           rank() over (order by sum(abs(estimated_m_loo - walked_distance_m)) / sum(walked_distance_m) asc,
+                        pattern, q desc) as shared_rank
+    from per_walk
+    where calibration_group <> '(pooled)' and estimated_m_loo is not null
+    group by pattern, q
+),
+ranked as (
     select
         t.calibration_group,
         t.pattern,
@@ -53,10 +76,20 @@ final as (
         coalesce(x.n_walks_excluded, 0) as n_walks_excluded,
         t.total_m,
         rank() over (partition by t.calibration_group
-                     order by e.rel_error_loo asc nulls last, e.rel_error_in_sample asc, t.pattern, t.q desc) as rank
+                     order by e.rel_error_loo asc nulls last, e.rel_error_in_sample asc, t.pattern, t.q desc) as rank,
+        s.shared_rank
     from totals t
     join errors e using (calibration_group, pattern, q)
     left join excluded x using (calibration_group, pattern, q)
-    order by t.calibration_group, rank
+    left join shared s using (pattern, q)
+),
+final as (
+    select
+        *,
+        case when calibration_group = '(pooled)' or $model_scope = 'group' then rank
+             else coalesce(shared_rank, rank) end <= $model_average as selected,
+        n_walks < 3 as few_walks
+    from ranked
+    order by calibration_group, rank
 )
 select * from final

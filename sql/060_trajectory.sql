@@ -1,7 +1,8 @@
 -- PDR track of every recording with a gyro (eq. 19): x_k = x_{k-1} + Δs_k cos ψ̄_k,
--- y_k = y_{k-1} + Δs_k sin ψ̄_k, from x0_m, y0_m. Δs_k = K·p^q of the best leave-one-out model
--- (rank 1) of the recording's calibration group, or of the best model over all groups when the
--- recording's group has none. Only the steps of pdr_steps (walking, 4.4) move the track.
+-- y_k = y_{k-1} + Δs_k sin ψ̄_k, from x0_m, y0_m. Δs_k = K·p^q (eq. 13), the mean over the selected
+-- models (step_length_models.selected) of the recording's model group: its calibration group when
+-- that group has at least [step_length] min_group_walks calibration walks, else '(pooled)'.
+-- Only the steps of pdr_steps (walking, 4.4) move the track.
 -- ψ̄_k (rad) is the step-averaged heading of eq. 18 (steps.heading_rad).
 with recs as (
     select recording_id, coalesce(calibration_group, 'all') as calibration_group,
@@ -9,34 +10,31 @@ with recs as (
     from recordings
     where status = 'ok'
 ),
-best as (
-    select calibration_group, pattern, q, K
-    from step_length_models
-    where rank = 1 and K is not null
-),
-fallback as (
-    select pattern, q, K from step_length_models
-    where K is not null
-    order by rel_error_loo asc nulls last, rel_error_in_sample asc
-    limit 1
+groups as (
+    select distinct calibration_group, n_walks from step_length_models where calibration_group <> '(pooled)'
 ),
 model as (
-    select r.recording_id, r.x0_m, r.y0_m,
-           coalesce(b.pattern, f.pattern) as pattern,
-           coalesce(b.q, f.q) as q,
-           coalesce(b.K, f.K) as K
+    select r.recording_id, r.x0_m, r.y0_m, m.pattern, m.q, m.K
     from recs r
-    left join best b using (calibration_group)
-    cross join fallback f
+    left join groups g using (calibration_group)
+    join step_length_models m
+      on m.calibration_group = case when coalesce(g.n_walks, 0) >= $min_group_walks then r.calibration_group
+                                    else '(pooled)' end
+    where m.selected and m.K is not null
 ),
 step_lengths as (
     select
-        s.recording_id, s.step_index, s.t_start_s, s.t_end_s, s.heading_rad, m.x0_m, m.y0_m, m.pattern, m.q,
-        m.K * pow(case m.pattern when 'p1' then s.p1 when 'p2' then s.p2 when 'p3' then s.p3
-                                 when 'p4' then s.p4 when 'p5' then s.p5 else s.p6 end, m.q) as step_length_m  -- eq. 13
+        s.recording_id, s.step_index, any_value(s.t_end_s) as t_end_s, any_value(s.heading_rad) as heading_rad,
+        any_value(m.x0_m) as x0_m, any_value(m.y0_m) as y0_m,
+        case when count(*) = 1 then any_value(m.pattern)
+             else string_agg(m.pattern || '^' || round(m.q, 4)::varchar, ' ' order by m.pattern, m.q desc) end as pattern,
+        case when count(*) = 1 then any_value(m.q) end as q,
+        avg(m.K * pow(case m.pattern when 'p1' then s.p1 when 'p2' then s.p2 when 'p3' then s.p3
+                                     when 'p4' then s.p4 when 'p5' then s.p5 else s.p6 end, m.q)) as step_length_m  -- eq. 13
     from pdr_steps s
     join model m using (recording_id)
     where s.heading_rad is not null
+    group by s.recording_id, s.step_index
 ),
 final as (
     select

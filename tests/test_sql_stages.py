@@ -10,15 +10,16 @@ import duckdb
 import numpy as np
 import pandas as pd
 import pytest
+from step_length_oracle import rank_models, selection_honest
 
 from pipeline import schema
 from pipeline.config import load_config
 from pipeline.db import create_from_frame
 from pipeline.set_stages import run_stages
-from pipeline.signal.steps import PATTERNS, rank_models
+from pipeline.signal.steps import PATTERNS
 
 STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
-          "step_length_models", "distance_estimates", "trajectory")
+          "step_length_models", "step_length_honest", "step_length_groups", "distance_estimates", "trajectory")
 
 
 def _walk_steps(rng, n, t0=0.0, length=0.7):
@@ -59,7 +60,7 @@ def test_step_length_stages_match_the_numpy_oracle(rng):
     con = _db(walks, groups=groups)
     run_stages(con, load_config(), Path("."), only=STAGES)
     sql = con.execute("select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo, rank "
-                      "from step_length_models order by calibration_group, pattern, q").fetchdf()
+                      "from step_length_models where calibration_group <> '(pooled)' order by calibration_group, pattern, q").fetchdf()
     oracle = rank_models({w: s for w, (s, _) in walks.items()}, {w: d for w, (_, d) in walks.items()}, groups)
     oracle = oracle.sort_values(["calibration_group", "pattern", "q"]).reset_index(drop=True)
     assert len(sql) == len(oracle) == 2 * 6 * 4
@@ -118,10 +119,11 @@ def test_walks_with_dropped_packets_do_not_calibrate():
 
 
 def test_trajectory_is_the_cumulative_sum_of_eq19(rng):
-    walks = {"w0": (_walk_steps(rng, 20), 14.0), "w1": (_walk_steps(rng, 24), 17.0)}
+    walks = {"w0": (_walk_steps(rng, 20), 14.0), "w1": (_walk_steps(rng, 24), 17.0), "w2": (_walk_steps(rng, 22), 16.0)}
     con = _db(walks)
-    run_stages(con, load_config(), Path("."), only=STAGES)
-    pat, q, K = con.execute("select pattern, q, K from step_length_models where rank = 1").fetchall()[0]
+    run_stages(con, load_config(overrides={"step_length": {"model_average": 1}}), Path("."), only=STAGES)
+    pat, q, K = con.execute("select pattern, q, K from step_length_models where rank = 1 "
+                            "and calibration_group = 'all'").fetchall()[0]
     tr = con.execute("select step_index, step_length_m, x_m, y_m from trajectory where recording_id = 'w0' "
                      "order by step_index").fetchdf()
     st = walks["w0"][0]
@@ -152,3 +154,79 @@ def test_segment_quality_counts_the_missing_samples():
     assert got["stand"] == pytest.approx(0.0, abs=1e-9) and got["walk"] == pytest.approx(0.1, abs=1e-3)
     whole = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2))
     assert whole["segment_id"].tolist() == ["all"] and whole["missing_fraction"].iloc[0] == pytest.approx(0.05, abs=1e-3)
+
+
+def _three_groups(rng):
+    """Groups A (5 walks), B (4 walks), C (2 walks: below min_group_walks, pooled)."""
+    sizes = {"A": [(30, 20.0), (36, 25.0), (28, 19.0), (40, 27.5), (33, 23.0)],
+             "B": [(31, 20.0), (35, 21.5), (29, 18.0), (38, 24.0)], "C": [(30, 22.0), (34, 24.5)]}
+    walks, groups = {}, {}
+    for g, rows in sizes.items():
+        for i, (n, d) in enumerate(rows):
+            walks[f"{g}{i}"] = (_walk_steps(rng, n), d)
+            groups[f"{g}{i}"] = g
+    return walks, groups
+
+
+@pytest.mark.parametrize("model_average,model_scope", [(1, "group"), (3, "group"), (1, "shared"), (8, "shared")])
+def test_selection_honest_matches_the_nested_oracle(rng, model_average, model_scope):
+    walks, groups = _three_groups(rng)
+    con = _db(walks, groups=groups)
+    cfg = load_config(overrides={"step_length": {"model_average": model_average, "model_scope": model_scope}})
+    run_stages(con, cfg, Path("."), only=STAGES)
+    got = {r: (g, e) for r, g, e in con.execute(
+        "select recording_id, model_group, estimated_m_selection_honest from step_length_honest").fetchall()}
+    oracle = selection_honest({w: s for w, (s, _) in walks.items()}, {w: d for w, (_, d) in walks.items()}, groups,
+                              model_average=model_average, model_scope=model_scope)
+    assert set(got) == set(oracle)
+    for w, (g, e) in oracle.items():
+        assert got[w][0] == g
+        assert got[w][1] == pytest.approx(e, rel=1e-10)
+    # the group summary: Σ|ŝ − s| / Σ s of the nested estimates (eq. 16)
+    honest = dict(con.execute("select calibration_group, rel_error_selection_honest from step_length_groups").fetchall())
+    for g in ("A", "B", "C"):
+        ws = [w for w in walks if groups[w] == g]
+        want = sum(abs(oracle[w][1] - walks[w][1]) for w in ws) / sum(walks[w][1] for w in ws)
+        assert honest[g] == pytest.approx(want, rel=1e-10)
+
+
+def test_small_group_is_pooled_flagged_and_warned(rng):
+    walks, groups = _three_groups(rng)
+    con = _db(walks, groups=groups)
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    rows = {g: (mg, few, warn) for g, mg, few, warn in con.execute(
+        "select calibration_group, model_group, few_walks, warning from step_length_groups").fetchall()}
+    assert rows["C"][:2] == ("(pooled)", True) and "only 2 calibration walk(s)" in rows["C"][2]
+    assert rows["A"] == ("A", False, None) and rows["B"] == ("B", False, None)
+    # C's track uses the pooled model's selected models (mean of their eq. 13 step lengths)
+    sel = con.execute("select pattern, q, K from step_length_models where calibration_group = '(pooled)' "
+                      "and selected").fetchall()
+    assert len(sel) == load_config().step_length.model_average
+    st = walks["C0"][0]
+    want = np.mean([K * st[p].to_numpy() ** q for p, q, K in sel], axis=0)
+    got = con.execute("select step_length_m from trajectory where recording_id = 'C0' order by step_index").fetchdf()
+    np.testing.assert_allclose(got["step_length_m"], want, rtol=1e-12)
+    # a larger minimum pools B as well
+    run_stages(con, load_config(overrides={"step_length": {"min_group_walks": 5}}), Path("."), only=STAGES)
+    mg = dict(con.execute("select calibration_group, model_group from step_length_groups").fetchall())
+    assert mg == {"A": "A", "B": "(pooled)", "C": "(pooled)"}
+
+
+def test_selection_honest_is_zero_for_an_exact_model_and_the_loo_flatters_noise(rng):
+    # every walk's distance is exactly 0.45·Σ p5^0.25: the nested estimate recovers it
+    walks = {}
+    for i in range(5):
+        st = _walk_steps(rng, 30 + i)
+        walks[f"w{i}"] = (st, float(np.sum(0.45 * st["p5"].to_numpy() ** 0.25)))
+    con = _db(walks)
+    run_stages(con, load_config(overrides={"step_length": {"model_average": 1}}), Path("."), only=STAGES)
+    err = con.execute("select max(abs(rel_error_selection_honest)) from step_length_honest").fetchall()[0][0]
+    assert err == pytest.approx(0.0, abs=1e-12)
+    # distances unrelated to the patterns: choosing the best of 24 on the same walks reads lower
+    # than the honest error
+    for i, (st, _) in list(walks.items()):
+        walks[i] = (st, float(rng.uniform(15, 30)))
+    con = _db(walks)
+    run_stages(con, load_config(overrides={"step_length": {"model_average": 1}}), Path("."), only=STAGES)
+    honest, best = con.execute("select rel_error_selection_honest, rel_error_loo_best from step_length_groups").fetchall()[0]
+    assert honest > best

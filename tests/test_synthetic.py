@@ -4,9 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from step_length_oracle import estimate_distance, fit_K, relative_error, step_sums
 
 from pipeline.signal.preprocess import preprocess
-from pipeline.signal.steps import detect_steps, estimate_distance, fit_K, match_events, relative_error, step_sums
+from pipeline.signal.steps import detect_steps, match_events
 from pipeline.synthetic import synthetic_walk, write_walks_folder
 
 

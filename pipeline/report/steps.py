@@ -239,10 +239,21 @@ def render(con, out_dir: Path) -> str:
     md.append("## Step-length models\n")
     if _has_rows(con, "step_length_models"):
         md += _fig5(con, figs)
-        best = _df(con, "select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo "
+        if _has_rows(con, "step_length_groups"):
+            groups = _df(con, "select * from step_length_groups order by calibration_group")
+            for w in groups["warning"].dropna():
+                md.append(f"**Warning:** {md_escape(str(w))}.\n")
+            md.append("Distance error per calibration group (fractions). **rel_error_selection_honest** is the "
+                      "error to expect on a new walk: each walk is predicted by models chosen and fitted without "
+                      "it (nested leave-one-walk-out). rel_error_loo_best is the leave-one-walk-out error of the "
+                      "group's best model, whose choice saw every walk: optimistic. model_group `(pooled)`: the "
+                      "group has fewer than `[step_length] min_group_walks` calibration walks and uses the model "
+                      "pooled over all groups; few_walks: fewer than 3 walks, its errors cannot be measured.\n")
+            md.append(md_table(groups.drop(columns=["warning"])))
+        best = _df(con, "select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo, n_walks "
                         "from step_length_models where rank = 1 order by calibration_group")
-        md.append("Best model (lowest leave-one-walk-out error) and its K per calibration group "
-                  "(K in m per unit of p^q):\n")
+        md.append("Best single model (lowest leave-one-walk-out error) and its K per calibration group "
+                  "(K in m per unit of p^q; in-sample choice):\n")
         md.append(md_table(best))
         if _has_rows(con, "distance_estimates"):
             left = _df(con, "select recording_id, segment_id, missing_fraction, true_m, estimated_m_loo, "
