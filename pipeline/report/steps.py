@@ -250,7 +250,7 @@ def render(con, out_dir: Path) -> str:
                       "group has fewer than `[step_length] min_group_walks` calibration walks and uses the model "
                       "pooled over all groups; few_walks: fewer than 3 walks, its errors cannot be measured.\n")
             md.append(md_table(groups.drop(columns=["warning"])))
-        best = _df(con, "select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo, n_walks "
+        best = _df(con, "select calibration_group, pattern, q, K, rel_error_in_sample, rel_error_loo "
                         "from step_length_models where rank = 1 order by calibration_group")
         md.append("Best single model (lowest leave-one-walk-out error) and its K per calibration group "
                   "(K in m per unit of p^q; in-sample choice):\n")
