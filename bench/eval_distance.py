@@ -1,0 +1,224 @@
+"""Distance, closure and turn of the pipeline's own tables, with every parameter chosen out of sample.
+
+The pipeline is run (pipeline.run.run_pipeline) on data folders written by
+data/manifests/make_manifests.py; the figures are read from its tables (step_length_groups /
+step_length_honest: the selection-honest nested leave-one-walk-out distance; closure: the PDR
+closure and turn of the 20 m out-and-back walks). Candidates:
+
+- step-length selection (``[step_length]`` model_scope × model_average): only the set-based stages
+  change, so the stages are re-run on a copy of the results database restricted to a subject half;
+- heading (``[heading]``, e.g. bias_mode): the per-recording stage changes, so the pipeline is run
+  once per candidate.
+
+IPOL: the parameters are chosen on the odd subjects and scored on the even ones, and the other way
+round; the out-of-sample figure pools the two scored halves (distance: mean over subjects of the
+per-subject mean |error| of the selection-honest estimates; closure: median over trials).
+trundlewheel (50 m pieces of one walk, one calibration group) and mobgap-lab (reference walking
+bouts, one group per participant) are scored with the step-length parameters chosen on all of IPOL
+(leave one data set out); their selection-honest distance is leave-one-piece-out / leave-one-bout-out
+with nested model choice. In-sample figures (chosen and scored on the same data) are labelled.
+
+Usage: python bench/eval_distance.py [--shared ../shared/data] [--work /tmp/eval_distance]
+           [--jobs 2] [--sets ipol trundlewheel mobgap-lab] [--heading KEY=V1,V2 ...]
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "data" / "manifests"))
+
+import make_manifests  # noqa: E402
+
+from pipeline import db as dbm  # noqa: E402
+from pipeline.config import load_config  # noqa: E402
+from pipeline.run import run_pipeline  # noqa: E402
+from pipeline.set_stages import run_stages  # noqa: E402
+
+STEP_LENGTH_CANDIDATES = [{"model_scope": s, "model_average": k} for s in ("group", "shared") for k in (1, 2, 3, 5, 8)]
+DEFAULT_SHARED = ROOT.parent / "shared" / "data"
+
+
+def _toml(overrides: dict) -> str:
+    lines = []
+    for section, values in overrides.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+def run_set(data_dir: Path, out_dir: Path, heading: dict, jobs: int) -> Path:
+    """Run the pipeline on one data folder with a [heading] override; returns results.duckdb."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cfg = out_dir / "pdr-batch.toml"
+    cfg.write_text(_toml({"heading": heading}) if heading else "")
+    summary = run_pipeline(data_dir, out_dir, config_path=cfg, jobs=jobs, progress=False)
+    if summary.n_failed:
+        print(f"note: {summary.n_failed} recordings failed in {data_dir.name}", file=sys.stderr)
+    return out_dir / dbm.DB_NAME
+
+
+def restage(db: Path, work: Path, step_length: dict, subjects: list[str] | None) -> dict[str, pd.DataFrame]:
+    """Re-run the SQL stages on a copy of ``db`` (only ``subjects`` kept) with a [step_length] override."""
+    tmp = work / "restage.duckdb"
+    shutil.copy(db, tmp)
+    con = duckdb.connect(str(tmp))
+    try:
+        if subjects is not None:
+            keep = "select recording_id from recordings where subject in (select unnest($s))"
+            for table in ("segments", "steps", "segment_quality"):
+                con.execute(f"delete from {table} where recording_id not in ({keep})", {"s": subjects}).fetchall()
+            con.execute("delete from recordings where subject not in (select unnest($s))", {"s": subjects}).fetchall()
+        names = tuple(name for name, _ in dbm.stage_files())
+        run_stages(con, load_config(overrides={"step_length": step_length}), work, only=names)
+    finally:
+        con.close()
+    con = duckdb.connect(str(tmp), read_only=True)
+    try:
+        out = {t: con.execute(f"select * from {t}").fetchdf() for t in ("step_length_groups", "step_length_honest", "closure")}
+        out["subjects"] = con.execute("select recording_id, subject from recordings").fetchdf()
+    finally:
+        con.close()
+    tmp.unlink()
+    return out
+
+
+def distance_score(t: dict[str, pd.DataFrame]) -> dict:
+    """Per-group mean |selection-honest error| (fractions) and the pooled figures."""
+    h = t["step_length_honest"]
+    h = h[h["calibration"]]
+    per_group = h.groupby("calibration_group")["rel_error_selection_honest"].apply(lambda e: e.abs().mean())
+    return {"per_group": per_group, "mean": float(per_group.mean()), "max_walk": float(h["rel_error_selection_honest"].abs().max()),
+            "n_walks": int(len(h)), "n_missing": int(h["estimated_m_selection_honest"].isna().sum())}
+
+
+def closure_score(t: dict[str, pd.DataFrame]) -> dict:
+    c = t["closure"]
+    c = c[c["closure_rel"].notna()]
+    return {"closure": c["closure_rel"].to_numpy(float), "turn_err": np.abs(np.abs(c["turn_deg"].to_numpy(float)) - 180.0)}
+
+
+def ipol(args, work: Path, headings: list[dict]) -> dict:
+    data = work / "manifests" / "ipol"
+    dbs = {json.dumps(h): run_set(data, work / "runs" / f"ipol_{i}", h, args.jobs) for i, h in enumerate(headings)}
+    con = duckdb.connect(str(next(iter(dbs.values()))), read_only=True)
+    subjects = sorted(con.execute("select distinct subject from recordings where subject is not null").fetchdf()["subject"])
+    con.close()
+    halves = {"odd": [s for s in subjects if int("".join(c for c in s if c.isdigit())) % 2 == 1]}
+    halves["even"] = [s for s in subjects if s not in halves["odd"]]
+    # every candidate scored on each half (and on all subjects: in-sample)
+    table = {}
+    for (hk, db), sl in itertools.product(dbs.items(), STEP_LENGTH_CANDIDATES):
+        for half, subj in list(halves.items()) + [("all", None)]:
+            t = restage(db, work, sl, subj)
+            table[(hk, json.dumps(sl), half)] = (distance_score(t), closure_score(t))
+    res = {"halves": halves, "table": table, "directions": []}
+    for tune, score in (("odd", "even"), ("even", "odd")):
+        sl_best = min(STEP_LENGTH_CANDIDATES, key=lambda sl: table[(json.dumps(headings[0]), json.dumps(sl), tune)][0]["mean"])
+        h_best = min(headings, key=lambda h: np.median(table[(json.dumps(h), json.dumps(sl_best), tune)][1]["closure"]))
+        d, c = table[(json.dumps(h_best), json.dumps(sl_best), score)]
+        res["directions"].append({"tune": tune, "score": score, "step_length": sl_best, "heading": h_best,
+                                  "distance": d, "closure": c})
+    sl_all = min(STEP_LENGTH_CANDIDATES, key=lambda sl: table[(json.dumps(headings[0]), json.dumps(sl), "all")][0]["mean"])
+    h_all = min(headings, key=lambda h: np.median(table[(json.dumps(h), json.dumps(sl_all), "all")][1]["closure"]))
+    res["in_sample"] = {"step_length": sl_all, "heading": h_all, "distance": table[(json.dumps(h_all), json.dumps(sl_all), "all")][0],
+                        "closure": table[(json.dumps(h_all), json.dumps(sl_all), "all")][1]}
+    default = load_config()
+    dflt_sl = {"model_scope": default.step_length.model_scope, "model_average": default.step_length.model_average}
+    res["default"] = {"step_length": dflt_sl, "distance": table[(json.dumps(headings[0]), json.dumps(dflt_sl), "all")][0],
+                      "closure": table[(json.dumps(headings[0]), json.dumps(dflt_sl), "all")][1]}
+    return res
+
+
+def other_set(name: str, work: Path, step_length: dict, heading: dict, jobs: int) -> dict:
+    db = run_set(work / "manifests" / name, work / "runs" / name, heading, jobs)
+    t = restage(db, work, step_length, None)
+    d = distance_score(t)
+    g = t["step_length_groups"]
+    return {"distance": d, "groups": g, "loo_best": g.set_index("calibration_group")["rel_error_loo_best"]}
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:.2f} %"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--shared", type=Path, default=DEFAULT_SHARED)
+    ap.add_argument("--work", type=Path, default=Path("/tmp/eval_distance"))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--sets", nargs="+", default=["ipol", "trundlewheel", "mobgap-lab"],
+                    choices=["ipol", "trundlewheel", "mobgap-lab"])
+    ap.add_argument("--heading", nargs="*", default=[],
+                    help="heading candidates as KEY=V1,V2 (e.g. bias_mode=interpolate,mean); default: the defaults only")
+    a = ap.parse_args(argv)
+    if not a.shared.is_dir():
+        raise SystemExit(f"shared data folder {a.shared} not found (--shared)")
+    t0 = time.time()
+    a.work.mkdir(parents=True, exist_ok=True)
+    make_manifests.main([str(a.work / "manifests"), "--shared", str(a.shared), "--sets", *a.sets])
+    headings = [{}]
+    for kv in a.heading:
+        k, vs = kv.split("=", 1)
+        headings = [dict(h, **{k: json.loads(v) if v[:1] in "0123456789-[" else v}) for h in headings for v in vs.split(",")]
+    sl_for_others = {"model_scope": load_config().step_length.model_scope,
+                     "model_average": load_config().step_length.model_average}
+    heading_for_others: dict = {}
+    if "ipol" in a.sets:
+        r = ipol(a, a.work, headings)
+        print("IPOL (subjects odd: " + " ".join(r["halves"]["odd"]) + "; even: " + " ".join(r["halves"]["even"]) + ")")
+        per_subject, closures, turns = [], [], []
+        for d in r["directions"]:
+            dist, clo = d["distance"], d["closure"]
+            per_subject.append(dist["per_group"])
+            closures.append(clo["closure"])
+            turns.append(clo["turn_err"])
+            print(f"  chosen on {d['tune']}: step_length {d['step_length']}, heading {d['heading'] or 'defaults'}; "
+                  f"scored on {d['score']}: per-subject selection-honest distance {pct(dist['mean'])} "
+                  f"(max walk {pct(dist['max_walk'])}, {dist['n_walks']} walks), closure median {pct(np.median(clo['closure']))}, "
+                  f"|turn − 180°| median {np.median(clo['turn_err']):.2f}°")
+        ps = pd.concat(per_subject)
+        print(f"  OUT OF SAMPLE (both scored halves): per-subject selection-honest distance error {pct(ps.mean())} "
+              f"(worst subject {pct(ps.max())}); closure median {pct(np.median(np.concatenate(closures)))}; "
+              f"|turn − 180°| median {np.median(np.concatenate(turns)):.2f}°")
+        ins = r["in_sample"]
+        print(f"  in-sample (chosen and scored on all subjects: {ins['step_length']}, heading {ins['heading'] or 'defaults'}): "
+              f"distance {pct(ins['distance']['mean'])}, closure median {pct(np.median(ins['closure']['closure']))}, "
+              f"|turn − 180°| median {np.median(ins['closure']['turn_err']):.2f}°")
+        dd = r["default"]
+        print(f"  shipped defaults {dd['step_length']} on all subjects (chosen on all of IPOL, so in-sample here): "
+              f"distance {pct(dd['distance']['mean'])}, closure median {pct(np.median(dd['closure']['closure']))}")
+        print("  every candidate, per-subject selection-honest distance (odd / even / all): " + "; ".join(
+            f"{sl['model_scope']}×{sl['model_average']} "
+            + "/".join(f"{100 * r['table'][(json.dumps(headings[0]), json.dumps(sl), h)][0]['mean']:.2f}" for h in ("odd", "even", "all"))
+            for sl in STEP_LENGTH_CANDIDATES))
+        sl_for_others, heading_for_others = ins["step_length"], ins["heading"]
+    for name in ("trundlewheel", "mobgap-lab"):
+        if name not in a.sets:
+            continue
+        o = other_set(name, a.work, sl_for_others, heading_for_others, a.jobs)
+        d = o["distance"]
+        what = "50 m pieces, leave-one-piece-out" if name == "trundlewheel" else "reference bouts, leave-one-bout-out per participant"
+        print(f"{name} ({what}; step_length {sl_for_others} chosen on IPOL): selection-honest distance error "
+              f"{pct(d['mean'])} mean over groups (max piece {pct(d['max_walk'])}, {d['n_walks']} walks, "
+              f"{d['n_missing']} without an estimate); best-model leave-one-out (choice in-sample): "
+              + ", ".join(f"{g} {pct(v)}" for g, v in o["loo_best"].items() if pd.notna(v)))
+        for w in o["groups"]["warning"].dropna():
+            print(f"  warning: {w}")
+    print(f"elapsed {time.time() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
