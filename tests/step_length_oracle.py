@@ -11,7 +11,6 @@ import pandas as pd
 from pipeline.signal.steps import PATTERNS, Q_VALUES
 
 
-
 def fit_K(sum_pq_per_walk, distance_per_walk) -> float:
     """Scaling factor of the step-length model (eq. 14, for walks of unequal length).
 

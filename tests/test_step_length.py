@@ -4,9 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
 from step_length_oracle import estimate_distance, fit_K, loo_estimates, rank_models, relative_error
-
 
 # ----------------------------------------------------------------- eq. 14-16, worked by hand
 

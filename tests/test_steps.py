@@ -290,10 +290,10 @@ def test_ipol_trials_step_count_and_events():
 
 def test_report_renders_with_and_without_data(tmp_path):
     import duckdb
+    from step_length_oracle import rank_models
 
     from pipeline.report.steps import render
     from pipeline.warehouse import samples_path
-    from step_length_oracle import rank_models
 
     con = duckdb.connect()
     text = render(con, tmp_path)
