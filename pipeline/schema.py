@@ -214,8 +214,8 @@ TABLES: tuple[Table, ...] = (
         c("n_walks_excluded", BIGINT, req=True, ge=0), c("total_m", DOUBLE, "m", req=True, gt=0),
         c("rank", BIGINT, doc="by rel_error_loo", req=True, ge=1),
         c("shared_rank", BIGINT, doc="the form's rank by every group's leave-one-out error, pooled", ge=1),
-        c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length])", req=True),
-        c("few_walks", BOOLEAN, doc="fewer than 3 calibration walks", req=True)),
+        c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length])"),
+        c("few_walks", BOOLEAN, doc="fewer than 3 calibration walks")),
         unique=("calibration_group", "pattern", "q"), writer="sql"),
     Table("step_length_honest", "selection-honest distance of every walk of known length (nested leave-one-walk-out)", (
         c("recording_id", VARCHAR, req=True), c("segment_id", VARCHAR, req=True), c("calibration_group", VARCHAR, req=True),
