@@ -72,6 +72,7 @@ def run_set(data_dir: Path, out_dir: Path, heading: dict, jobs: int) -> Path:
 def restage(db: Path, work: Path, step_length: dict, subjects: list[str] | None) -> dict[str, pd.DataFrame]:
     """Re-run the SQL stages on a copy of ``db`` (only ``subjects`` kept) with a [step_length] override."""
     tmp = work / "restage.duckdb"
+    Path(str(tmp) + ".wal").unlink(missing_ok=True)  # a stale WAL of an interrupted run
     shutil.copy(db, tmp)
     con = duckdb.connect(str(tmp))
     try:

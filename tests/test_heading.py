@@ -161,3 +161,116 @@ def test_ipol_walks_turn_and_closure():
         closures.append(closure_error(x, y, 20.0))
     assert abs(np.median(np.abs(turns)) - 180.0) < 5.0
     assert np.median(closures) < 0.10  # fixed step length; ~5 % median over all trials
+
+
+# ----------------------------------------------------------------- a known U-turn under each cause
+
+
+def _rot_x(a: np.ndarray) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) about x by the angles a [rad]."""
+    c, s = np.cos(a), np.sin(a)
+    r = np.zeros(a.shape + (3, 3))
+    r[..., 0, 0] = 1.0
+    r[..., 1, 1], r[..., 1, 2], r[..., 2, 1], r[..., 2, 2] = c, -s, s, c
+    return r
+
+
+def _u_turn(speed_m_s=1.0, lean_deg=0.0, mount_pitch_deg=0.0, bias=(0.0, 0.0, 0.0), after_rotation_deg=0.0,
+            gap=None, fs=100.0):
+    """Stand 4 s, walk 8 s, a 180° left turn in 2 s, walk 8 s, stand 4 s: (t, acc, gyro, step starts, ends).
+
+    The body frame: x forward, y left, z up when upright. During the turn the body accelerates toward
+    the centre by v·ω (centripetal) and rolls into the turn by lean_deg·ω/ω_max; the sensor is
+    mounted pitched by mount_pitch_deg (the lower back: its axes are not the body's); a constant
+    gyro bias [rad/s] is added; after_rotation_deg of slow rotation happens during the last stand;
+    ``gap`` = (t0, t1) drops the samples in between.
+    """
+    t = np.arange(0, 26.0, 1 / fs)
+    yaw_rate = np.where(np.abs(t - 13.0) < 1.0, np.pi / 2 * (1 + np.cos(np.pi * (t - 13.0))), 0.0)
+    yaw_rate = yaw_rate + np.where((t > 23.0) & (t < 25.0), np.radians(after_rotation_deg) / 2.0, 0.0)
+    walking = (t > 4) & (t < 22)
+    roll = np.radians(lean_deg) * yaw_rate / np.pi
+    roll_rate = np.gradient(roll, t)
+    level = np.column_stack([np.zeros_like(t), np.where(walking, speed_m_s * yaw_rate, 0.0),
+                             G + np.where(walking, 1.5 * np.sin(2 * np.pi * 1.8 * (t - 4)), 0.0)])
+    r = _rot_x(roll)                                        # body = R(roll)^T · level
+    acc = np.einsum("nji,nj->ni", r, level)
+    gyro = np.einsum("nji,nj->ni", r, np.column_stack([np.zeros_like(t), np.zeros_like(t), yaw_rate]))
+    gyro[:, 0] += roll_rate
+    p = np.radians(mount_pitch_deg)
+    mount = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    acc, gyro = acc @ mount, gyro @ mount + np.asarray(bias)
+    keep = np.ones(t.size, bool) if gap is None else ~((t >= gap[0]) & (t < gap[1]))
+    starts = np.arange(4.0, 22.0, 1 / 1.8)
+    return t[keep], acc[keep], gyro[keep], starts[:-1], starts[1:]
+
+
+def _turn_deg(walk, **params) -> tuple[float, tuple]:
+    t, acc, gyro, ts, te = walk
+    res = step_headings(t, acc, gyro, 100.0, ts, te, 0.0, HeadingParams(**params))
+    return float(np.degrees(turn_angle(res.heading_rad))), res.warnings
+
+
+def test_turn_centripetal_and_lean_gyro_aided_up():
+    # cause: tilt of the estimated vertical in the turn. The low-passed accelerometer leans toward the
+    # turn's centre (v·ω) and lags the trunk's roll: the projected rate reads the turn short.
+    walk = _u_turn(speed_m_s=1.2, lean_deg=15.0, mount_pitch_deg=70.0)
+    lowpass, _ = _turn_deg(walk, up_estimate="lowpass")
+    gyro_up, _ = _turn_deg(walk, up_estimate="gyro")
+    assert lowpass < 178.5                              # the cause, measured
+    assert gyro_up == pytest.approx(180.0, abs=0.5)     # the fix: the gyro keeps the vertical
+    # centripetal acceleration alone
+    walk = _u_turn(speed_m_s=1.2)
+    assert _turn_deg(walk, up_estimate="lowpass")[0] < 177.5
+    assert _turn_deg(walk, up_estimate="gyro")[0] == pytest.approx(180.0, abs=0.2)
+    # a longer low-pass of the accelerometer dilutes the centripetal pull, a shorter one reads shorter
+    assert _turn_deg(walk, gravity_lowpass_hz=1.0)[0] < _turn_deg(walk, gravity_lowpass_hz=0.3)[0] \
+        < _turn_deg(walk, gravity_lowpass_hz=0.1)[0]
+
+
+def test_turn_mount_tilt_uses_the_vertical_not_the_sensor_axis():
+    # cause: the lower-back sensor's z axis is not vertical; its z rate alone reads 180°·cos(tilt)
+    walk = _u_turn(speed_m_s=0.0, mount_pitch_deg=80.0)
+    t, _, gyro, _, _ = walk
+    assert np.degrees(integrate_heading(t, gyro[:, 2])[-1]) == pytest.approx(180.0 * np.cos(np.radians(80.0)), abs=0.5)
+    for up in ("gyro", "lowpass"):
+        assert _turn_deg(walk, up_estimate=up)[0] == pytest.approx(180.0, abs=0.2)
+
+
+def test_turn_with_gyro_bias_removed_on_the_stands():
+    # cause: gyro bias. A constant bias is measured on both stands and removed: the turn stays 180°
+    walk = _u_turn(speed_m_s=0.0, bias=(0.004, -0.003, 0.01))
+    assert _turn_deg(walk, bias_mode="none")[0] > 182.0
+    for mode in ("interpolate", "mean"):
+        assert _turn_deg(walk, bias_mode=mode)[0] == pytest.approx(180.0, abs=0.2)
+
+
+def test_turn_with_a_rotation_during_a_stand_is_misread_by_the_bias():
+    # cause: a stand that is not still (the subject turns slowly after stopping) passes the stillness
+    # test and its mean rate is taken for bias. Interpolated across the walk, it shortens the turn.
+    walk = _u_turn(speed_m_s=0.0, after_rotation_deg=4.0)
+    interp, _ = _turn_deg(walk, bias_mode="interpolate")
+    first, _ = _turn_deg(walk, bias_mode="first")
+    assert interp < 178.0
+    assert first == pytest.approx(180.0, abs=0.2)
+
+
+def test_turn_with_gyro_low_pass_keeps_its_angle():
+    # cause examined: a low-pass on the gyro (e.g. the 25 Hz preprocessed signal) spreads the rate in
+    # time but keeps its integral: the turn between the legs is unchanged
+    from scipy import signal as sps
+
+    t, acc, gyro, ts, te = _u_turn(speed_m_s=0.0)
+    sos = sps.butter(4, 2.0 / 50.0, output="sos")
+    low = sps.sosfiltfilt(sos, gyro, axis=0)
+    assert _turn_deg((t, acc, low, ts, te))[0] == pytest.approx(180.0, abs=0.2)
+
+
+def test_turn_with_dropped_packets_is_warned():
+    # cause: a gap at the turn's peak is bridged linearly and the turn reads short; short gaps (as in
+    # IPOL, ≤ 0.1 s) cost little, a long one inside the turn is reported
+    short, warn = _turn_deg(_u_turn(speed_m_s=0.0, gap=(12.95, 13.05)))
+    assert short == pytest.approx(180.0, abs=0.2) and not warn
+    long_gap, warn = _turn_deg(_u_turn(speed_m_s=0.0, gap=(12.7, 13.3)))
+    assert long_gap < 170.0
+    assert any("inside a turn" in w and "12.69 s" in w for w in warn)

@@ -12,6 +12,16 @@ Conventions
   sign of ψ above. The projection makes a tilted unit work (the chapter's closing remark on tilt:
   an axis tilted by θ from vertical would otherwise scale the rate by cos θ and mix in other axes).
   The sensor frame must be right-handed.
+* The up direction through a turn: the low-passed accelerometer is pulled toward the turn's centre
+  by the centripetal acceleration v·ω (≈ 1 m/s² at 1 m/s and 1 rad/s) and lags the trunk's lean
+  into the turn; projecting on that tilted axis reads every turn short by 1–3° (|ω|·cos of the
+  error). ``up_estimate = "gyro"`` propagates the up vector with the gyro and lets the
+  accelerometer correct only its slow drift (time constant ``up_time_constant_s``), forward and
+  backward in time, averaged.
+* Dropped packets: eq. 17 integrates across a gap with the rates at its two ends. Inside a turn
+  that misses the rate's peak; no interpolation recovers it reliably (the trunk's step
+  oscillation dominates the curvature), so a gap longer than ``turn_gap_warn_s`` where the rate
+  exceeds ``turn_rate_warn_rad_s`` is reported in the warnings.
 * Gyro bias: "calibrate whenever the IMU is stationary" (Sect. 2.2). The 3-axis gyro bias vector is
   the mean gyro output over each stationary interval; between intervals it is interpolated
   linearly, before the first / after the last interval it is held constant. It is removed before
@@ -21,6 +31,7 @@ All functions are pure numpy/scipy; no I/O. Units: s, m, m/s^2, rad, rad/s.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -30,6 +41,7 @@ from scipy import signal as sps
 from pipeline.errors import DataError
 
 BIAS_MODES = ("interpolate", "first", "mean", "none")
+UP_ESTIMATES = ("gyro", "lowpass")
 
 
 @dataclass(frozen=True)
@@ -64,6 +76,16 @@ class HeadingParams:
     integration : str
         ``"rectangle"`` (eq. 17 as printed: ψ_λ = ψ_{λ-1} + ω_λ Δt_λ) or ``"trapezoid"`` (mean
         of ω_{λ-1}, ω_λ; better across dropped samples). Δt_λ always comes from the time stamps.
+    up_estimate : str
+        ``"gyro"``: the up direction propagated by the gyro and corrected by the accelerometer
+        (complementary filter, forward and backward); ``"lowpass"``: the low-passed accelerometer
+        alone (pulled off vertical by the centripetal acceleration of a turn).
+    up_time_constant_s : float
+        Time constant [s] of the accelerometer's correction of the gyro-propagated up direction.
+    turn_gap_warn_s : float
+        A gap of dropped samples at least this long [s] inside a turn is reported in the warnings.
+    turn_rate_warn_rad_s : float
+        Vertical rate [rad/s] at a gap's edges above which the gap counts as inside a turn.
     """
 
     gravity_lowpass_hz: float = 0.3
@@ -76,6 +98,10 @@ class HeadingParams:
     bias_edge_trim_s: float = 0.1
     bias_mode: str = "interpolate"
     integration: str = "trapezoid"
+    up_estimate: str = "lowpass"
+    up_time_constant_s: float = 10.0
+    turn_gap_warn_s: float = 0.25
+    turn_rate_warn_rad_s: float = 0.5
 
     def __post_init__(self) -> None:
         positive = (
@@ -84,6 +110,9 @@ class HeadingParams:
             "stationary_gyro_std_max_rad_s",
             "stationary_gyro_mean_max_rad_s",
             "stationary_acc_std_max_m_s2",
+            "up_time_constant_s",
+            "turn_gap_warn_s",
+            "turn_rate_warn_rad_s",
         )
         for name in positive:
             if not getattr(self, name) > 0:
@@ -94,6 +123,8 @@ class HeadingParams:
             raise ValueError("HeadingParams.stationary_min_duration_s and bias_edge_trim_s must be >= 0")
         if self.bias_mode not in BIAS_MODES:
             raise ValueError(f"HeadingParams.bias_mode must be one of {BIAS_MODES}, got {self.bias_mode!r}")
+        if self.up_estimate not in UP_ESTIMATES:
+            raise ValueError(f"HeadingParams.up_estimate must be one of {UP_ESTIMATES}, got {self.up_estimate!r}")
         if self.integration not in ("rectangle", "trapezoid"):
             raise ValueError(f"HeadingParams.integration must be 'rectangle' or 'trapezoid', got {self.integration!r}")
 
@@ -185,6 +216,90 @@ def gravity_direction(acc: np.ndarray, fs_hz: float, params: HeadingParams = Hea
     if np.any(norm < 1e-6):
         raise DataError("low-passed acceleration is zero somewhere: the gravity direction is undefined (free fall?)")
     return low / norm
+
+
+def _complementary_pass(t_s: np.ndarray, a_unit: np.ndarray, gyro: np.ndarray, order: np.ndarray,
+                        time_constant_s: float) -> np.ndarray:
+    """One pass (in the sample order ``order``) of the gyro-propagated, accelerometer-corrected up vector."""
+    out = np.empty_like(a_unit)
+    k0 = int(order[0])
+    near = np.abs(t_s - t_s[k0]) <= time_constant_s
+    ux, uy, uz = (float(v) for v in a_unit[near].mean(axis=0))
+    r = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / r, uy / r, uz / r
+    out[k0] = (ux, uy, uz)
+    tl, al, gl, ol = t_s.tolist(), a_unit.tolist(), gyro.tolist(), order.tolist()
+    for j in range(1, len(ol)):
+        k, kp = ol[j], ol[j - 1]
+        h = tl[k] - tl[kp]                       # < 0 on the backward pass
+        gk, gp = gl[k], gl[kp]
+        wx, wy, wz = 0.5 * (gk[0] + gp[0]), 0.5 * (gk[1] + gp[1]), 0.5 * (gk[2] + gp[2])
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if wn > 0.0:
+            # a world-fixed vector seen from the sensor turns by −ω·h (Rodrigues' rotation)
+            c, s = math.cos(-wn * h), math.sin(-wn * h)
+            ex, ey, ez = wx / wn, wy / wn, wz / wn
+            d = (ex * ux + ey * uy + ez * uz) * (1.0 - c)
+            cx, cy, cz = ey * uz - ez * uy, ez * ux - ex * uz, ex * uy - ey * ux
+            ux, uy, uz = ux * c + cx * s + ex * d, uy * c + cy * s + ey * d, uz * c + cz * s + ez * d
+        alpha = min(abs(h) / time_constant_s, 1.0)
+        ak = al[k]
+        ux, uy, uz = ux + alpha * (ak[0] - ux), uy + alpha * (ak[1] - uy), uz + alpha * (ak[2] - uz)
+        r = math.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / r, uy / r, uz / r
+        out[k] = (ux, uy, uz)
+    return out
+
+
+def gyro_aided_up(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray, time_constant_s: float) -> np.ndarray:
+    """Unit up vector in the sensor frame, propagated by the gyro and corrected by the accelerometer.
+
+    A complementary filter, run forward and backward in time and averaged (no lag either way):
+    u_λ = normalise(R(−ω Δt_λ) u_{λ−1} + (Δt_λ/τ)(a_λ/|a_λ| − R(−ω Δt_λ) u_{λ−1})). Through a turn the
+    gyro keeps the vertical, where the accelerometer alone is pulled toward the turn's centre by
+    the centripetal acceleration and lags the trunk's lean.
+
+    Parameters
+    ----------
+    t_s : ndarray (n,)
+        Sample times [s], strictly increasing (gaps allowed).
+    acc : ndarray (n, 3)
+        Accelerometer output [m/s^2] including gravity (+g along up at rest).
+    gyro : ndarray (n, 3)
+        Gyro output [rad/s], bias removed.
+    time_constant_s : float
+        τ [s] of the accelerometer correction.
+
+    Returns
+    -------
+    ndarray (n, 3)
+        Unit vectors [-] along up.
+    """
+    t_s = np.asarray(t_s, float)
+    acc, gyro = _check_imu(acc, gyro, 1.0)
+    if acc.shape[0] == 0:
+        return acc.copy()
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    if np.any(norm < 1e-6):
+        raise DataError("acceleration is zero somewhere: the gravity direction is undefined (free fall?)")
+    a_unit = acc / norm
+    idx = np.arange(acc.shape[0])
+    u = _complementary_pass(t_s, a_unit, gyro, idx, time_constant_s) + \
+        _complementary_pass(t_s, a_unit, gyro, idx[::-1], time_constant_s)
+    n = np.linalg.norm(u, axis=1, keepdims=True)
+    return u / np.where(n > 0, n, 1.0)
+
+
+def turn_gaps(t_s: np.ndarray, omega: np.ndarray, fs_hz: float, min_gap_s: float, min_rate_rad_s: float) -> list[tuple[float, float]]:
+    """Gaps of dropped samples inside a turn: (start time [s], length [s]) of each interval between
+    consecutive samples that is at least ``min_gap_s`` long and where |ω| at either end is at least
+    ``min_rate_rad_s`` [rad/s]. Eq. 17 bridges such a gap linearly and misses the turn's peak rate."""
+    t_s = np.asarray(t_s, float)
+    omega = np.asarray(omega, float)
+    dt = np.diff(t_s)
+    i = np.flatnonzero((dt >= max(min_gap_s, 1.5 / fs_hz))
+                       & (np.maximum(np.abs(omega[:-1]), np.abs(omega[1:])) >= min_rate_rad_s))
+    return [(float(t_s[k]), float(dt[k])) for k in i]
 
 
 def vertical_rate(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()) -> np.ndarray:
@@ -484,8 +599,16 @@ def step_headings(
     bias, n_int = gyro_bias(t_s, gyro, mask, fs_hz, params)
     if n_int == 0 and params.bias_mode != "none":
         warnings.append("no stationary interval found: gyro bias not removed")
-    up = gravity_direction(acc, fs_hz, params)
+    if params.up_estimate == "gyro":
+        up = gyro_aided_up(t_s, acc, gyro - bias, params.up_time_constant_s)
+    else:
+        up = gravity_direction(acc, fs_hz, params)
     omega = np.einsum("ij,ij->i", gyro - bias, up)
+    gaps = turn_gaps(t_s, omega, fs_hz, params.turn_gap_warn_s, params.turn_rate_warn_rad_s)
+    if gaps:
+        where = ", ".join(f"{g:.2f} s at t = {t0:.2f} s" for t0, g in gaps[:5]) + (" …" if len(gaps) > 5 else "")
+        warnings.append(f"{len(gaps)} gap(s) of dropped samples inside a turn ({where}): the heading is bridged "
+                        "linearly across them and the turn may read short")
     psi = integrate_heading(t_s, omega, psi0_rad, params.integration)
     heading = step_mean_heading(t_s, psi, t_start_s, t_end_s)
     tilt = float(np.degrees(np.median(np.arccos(np.clip(up[:, 2], -1.0, 1.0)))))
