@@ -340,6 +340,11 @@ def swap_into_place(building: Path, out_dir: Path) -> Path:
 
 
 #: DuckDB settings of a sandboxed connection: no file system, no extensions, settings locked.
+#: The connection that builds results.duckdb runs on one thread: DuckDB's parallel aggregates add
+#: floating-point numbers in an order that varies from run to run, so equal inputs would give
+#: tables that differ in the last bits (sums of eq. 14 over walks). The set stages are small.
+BUILD_CONFIG: dict[str, str | bool | int | float | list[str]] = {"threads": 1}
+
 SANDBOX_CONFIG = {
     "enable_external_access": False,
     "autoinstall_known_extensions": False,

@@ -351,7 +351,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             rows, n_skipped, timings = _process_all(manifest, data_dir, out_dir, config, jobs, scheduler, bar)
             timings.append(("run", "per-recording stages (wall clock)", None, time.perf_counter() - t0, max_rss_mb()))
             with dbm.building_database(out_dir) as building:
-                con = duckdb.connect(str(building))
+                con = duckdb.connect(str(building), config=dbm.BUILD_CONFIG)
                 try:
                     set_timer = StageTimer(on_start=lambda stage: bar.stage(f"set stage: {stage}"))
                     build_database(con, out_dir, manifest, rows, config, timer=set_timer)
