@@ -20,7 +20,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import fcntl
 import os
 import random
 import re
@@ -55,7 +54,7 @@ def tables(out: Path) -> dict:
     con = duckdb.connect(str(out / dbm.DB_NAME), read_only=True)
     try:
         res = {}
-        for t in sorted(dbm.table_names(con) - {"runs"}):
+        for t in sorted(dbm.table_names(con) - {"runs", "stage_timings"}):
             cols = [r[0] for r in con.execute(f'describe "{t}"').fetchall() if r[0] not in VOLATILE]
             res[t] = (cols, con.execute(f'select {", ".join(chr(34) + c + chr(34) for c in cols)} from "{t}" order by all').fetchall())
         return res
@@ -90,15 +89,6 @@ def dead(pid: int) -> bool:
     except FileNotFoundError:
         return True
 
-
-def lock_free(out: Path) -> bool:
-    with open(out / dbm.LOCK_NAME, "r+") as fh:
-        try:
-            fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            return False
-        fcntl.lockf(fh.fileno(), fcntl.LOCK_UN)
-        return True
 
 
 def setup(work: Path, n: int) -> tuple[Path, Path, Path, float]:
@@ -164,7 +154,7 @@ def trial(k: int, how: str, data: Path, previous: Path, clean: Path, work: Path,
         problems.append(f"workers alive: {alive}")
         for p in alive:
             os.kill(p, signal.SIGKILL)
-    if not lock_free(out):
+    if not dbm.lock_is_free(out):
         problems.append("lock held")
     try:
         ids = run_ids(out)

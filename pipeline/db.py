@@ -119,6 +119,25 @@ def _out_error(out_dir: Path, exc: OSError) -> PdrError:
     return PdrError(f"output folder {out_dir} cannot be written: {exc.strerror or exc}")
 
 
+def lock_is_free(out_dir: Path) -> bool:
+    """Whether a run could take OUT's lock now: probed with a non-blocking POSIX lock, released at once.
+
+    For tools that watch a run from outside (the kill bench, the fault tests); True when there is
+    no lock file yet.
+    """
+    try:
+        fh = open(Path(out_dir) / LOCK_NAME, "r+")
+    except FileNotFoundError:
+        return True
+    with fh:
+        try:
+            fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return False
+        fcntl.lockf(fh.fileno(), fcntl.LOCK_UN)
+        return True
+
+
 @contextmanager
 def run_lock(out_dir: Path, wait_s: float = 0.0) -> Iterator[Path]:
     """Hold the exclusive write lock of OUT for the duration of a run, ``simulate`` or ``report``.

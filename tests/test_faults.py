@@ -93,18 +93,6 @@ def run_ids(out: Path) -> list[str]:
         con.close()
 
 
-def lock_is_free(out: Path) -> bool:
-    """Whether another process could take OUT's lock now (probed without touching the lock file)."""
-    import fcntl
-
-    with open(out / dbm.LOCK_NAME, "r+") as fh:
-        try:
-            fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            return False
-        fcntl.lockf(fh.fileno(), fcntl.LOCK_UN)
-        return True
-
 
 def dead(pid: int) -> bool:
     try:
@@ -396,7 +384,7 @@ def test_a_kill_at_any_phase_is_recovered_by_the_next_run(kill_setup, tmp_path, 
     while not all(dead(p) for p in children) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert all(dead(p) for p in children), "worker processes outlived the killed run"
-    assert lock_is_free(out)
+    assert dbm.lock_is_free(out)
     if phase in ("workers", "build"):  # killed before the swap: the previous results, untouched
         assert (out / "results.duckdb").read_bytes() == before_db
     else:  # killed after the swap: the new database; the page describes a run that is in it
