@@ -137,7 +137,7 @@ TABLES: tuple[Table, ...] = (
         _id(), c("t_s", DOUBLE, "s", req=True), c("kind", VARCHAR, req=True, values=("step",))),
         writer="ingest"),
     Table("steps", "detected steps with their patterns", (
-        *_STEP, c("piece", BIGINT, doc="continuous piece of the recording", ge=0),
+        *_STEP, c("piece", BIGINT, doc="continuous piece of the recording; -1: an inferred step in a hole between pieces", ge=-1),
         c("level_mps2", DOUBLE, "m/s²", "the norm's crossing level (adaptive g)"),
         c("peak_height_mps2", DOUBLE, "m/s²"), c("rise_rate_mps3", DOUBLE, "m/s³"),
         c("inferred", BOOLEAN, doc="a step the norm cannot show, added in a dropped-packet gap or a turn", req=True),
@@ -153,7 +153,7 @@ TABLES: tuple[Table, ...] = (
         _frac("mean_posterior", req=True)),
         unique=("recording_id", "interval_index"), writer="sql"),
     Table("pdr_steps", "the steps that feed counts, models, distances and tracks (chapter 4.4)", (
-        *_STEP, c("piece", BIGINT, ge=0), c("level_mps2", DOUBLE, "m/s²"), c("peak_height_mps2", DOUBLE, "m/s²"),
+        *_STEP, c("piece", BIGINT, doc="-1: an inferred step in a hole between pieces", ge=-1), c("level_mps2", DOUBLE, "m/s²"), c("peak_height_mps2", DOUBLE, "m/s²"),
         c("rise_rate_mps3", DOUBLE, "m/s³"), c("inferred", BOOLEAN, req=True), c("patterns_imputed", BOOLEAN, req=True),
         c("heading_rad", DOUBLE, "rad"),
         c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "

@@ -117,6 +117,10 @@ def test_steps_never_span_pieces():
     # the steps lost in the hole are inferred there, and the count is whole again
     assert st["inferred"].sum() >= 1 and abs(len(st) - 40) <= 1
     assert st.loc[st["inferred"], "t_start_s"].between(11.0, 14.0).all()
+    # every step, inferred or not, ends after it starts (an inferred step is not given the end of
+    # the step it was copied from), and its piece is a piece or -1 (in the hole)
+    assert (st["t_end_s"] > st["t_start_s"]).all()
+    assert st["piece"].between(-1, pre.n_pieces - 1).all()
 
 
 # ----------------------------------------------------------------- steps the norm cannot show

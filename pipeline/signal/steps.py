@@ -768,10 +768,11 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.D
     ts = df["t_start_s"].to_numpy(float)
     inferred = df["inferred"].to_numpy(bool)
     if inferred.any():
-        # the next start ends a step in the same piece (3.1 step 4); an inferred step in a hole
-        # between pieces (piece −1) ends at the next start; a detected step never leaves its piece
+        # the next start ends a step in the same piece (3.1 step 4); an inferred step (in a hole
+        # between pieces, piece −1, or not) ends at the next start or after max_step_duration_s:
+        # the end it was copied with is its predecessor's; a detected step never leaves its piece
         piece = df["piece"].to_numpy()
-        link = np.append((piece[1:] == piece[:-1]) | (piece[:-1] < 0), False)
+        link = np.append((piece[1:] == piece[:-1]) | (piece[:-1] < 0), False) | inferred
         nxt = np.append(ts[1:], np.inf)
         te_old = df["t_end_s"].to_numpy(float)
         te = np.where(link, np.minimum(nxt, ts + p.max_step_duration_s), te_old)
