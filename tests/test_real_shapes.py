@@ -35,7 +35,7 @@ EXPECTED = {
     "phyphox_linear_standing": ({"acc_columns": LIN, "acc_unit": "m/s^2"}, ["gravity-free"]),
     "android_ns": ({"delimiter": "comma", "has_header": "no", "time_column": "0", "time_unit": "ns",
                     "acc_columns": "2,3,4", "acc_unit": "m/s^2"}, ["by magnitude only"]),
-    "xsens_lb": ({"delimiter": "tab", "skip_rows": "1", "has_header": "yes", "time_column": "PacketCounter",
+    "xsens_synthetic": ({"delimiter": "tab", "skip_rows": "1", "has_header": "yes", "time_column": "PacketCounter",
                   "time_unit": "samples", "sample_rate_hz": "100.0", "acc_columns": "Acc_X,Acc_Y,Acc_Z",
                   "acc_unit": "m/s^2", "gyro_columns": "Gyr_X,Gyr_Y,Gyr_Z", "gyro_unit": "rad/s"},
                  ["from the preamble", "rad/s is a guess"]),
@@ -58,7 +58,7 @@ CHECK_WORDS = {
     "event_style": ["event-style", "interpolated onto the accelerometer", "dropped"],
     "phyphox_linear": ["without gravity", "gravity_free"],
     "phyphox_linear_standing": ["without gravity"],
-    "xsens_lb": ["unwrapped 1 wrap-around(s) of a 16-bit time counter", "1 gap(s)"],
+    "xsens_synthetic": ["unwrapped 1 wrap-around(s) of a 16-bit time counter", "1 gap(s)"],
 }
 
 

@@ -164,7 +164,7 @@ def main() -> None:
     phyphox(FILES / "phyphox_linear.csv", "linear", seed=2)
     phyphox(FILES / "phyphox_linear_standing.csv", "linear", seed=9, standing=True)
     android_ns(FILES / "android_ns.csv")
-    xsens(FILES / "xsens_lb.txt")
+    xsens(FILES / "xsens_synthetic.txt")
     decimal_comma(FILES / "decimal_comma.csv")
     bom(FILES / "bom.csv")
     latin1(FILES / "latin1.csv")
