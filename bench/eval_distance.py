@@ -44,7 +44,7 @@ import make_manifests  # noqa: E402
 from pipeline import db as dbm  # noqa: E402
 from pipeline.config import load_config  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
-from pipeline.set_stages import run_stages  # noqa: E402
+from pipeline.stages import run_stages  # noqa: E402
 
 STEP_LENGTH_CANDIDATES = [{"model_scope": s, "model_average": k} for s in ("group", "shared") for k in (1, 2, 3, 5, 8)]
 DEFAULT_SHARED = ROOT.parent / "shared" / "data"

@@ -22,7 +22,7 @@ from pipeline.files import path_state
 DB_NAME = "results.duckdb"
 LOCK_NAME = ".pdr-batch.lock"
 log = logging.getLogger("pdr-batch")
-_STAGE_RE = re.compile(r"^(\d{3})_([a-z0-9_]+)\.sql$")
+STAGE_RE = re.compile(r"^(\d{3})_([a-z0-9_]+)\.sql$")
 
 
 def sql_dir() -> Path:
@@ -38,7 +38,7 @@ def stage_files(folder: Path | None = None) -> list[tuple[str, Path]]:
     folder = folder or sql_dir()
     out = []
     for path in sorted(folder.glob("*.sql")):
-        m = _STAGE_RE.match(path.name)
+        m = STAGE_RE.match(path.name)
         if m:
             out.append((m.group(2), path))
     return out

@@ -24,13 +24,13 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-from pipeline import code_version, schema, set_stages
+from pipeline import code_version, set_stages, stages
 from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
 from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
+from pipeline.ingest import IngestResult, ingest_recording, read_arrays
 from pipeline.ingest import connect as ingest_connect
-from pipeline.ingest import ingest_recording, read_arrays
 from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
 from pipeline.parallel import run_tasks
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
@@ -39,9 +39,8 @@ from pipeline.warehouse import partition_key, samples_path
 
 log = logging.getLogger("pdr-batch")
 
-#: Per-recording result tables written by the task, one Parquet file per recording.
-PER_RECORDING_TABLES = ("steps", "step_event_scores", "step_cadence", "allan", "noise_parameters", "window_features",
-                        "error_model_fits", "static_intervals", "noise_budget", "segment_quality")
+#: Per-recording result tables written by the kernels stage, one Parquet file per recording.
+PER_RECORDING_TABLES = stages.PER_RECORDING_TABLES
 
 
 @dataclass
@@ -73,9 +72,62 @@ def results_path(out_dir: Path, table: str, key: str) -> Path:
 # The per-recording task (runs in a worker process or on a Dask worker)
 # ---------------------------------------------------------------------------------------------
 
+@dataclass
+class RecordingWork:
+    """The state of one per-recording task, handed from stage to stage (pipeline/stages.py)."""
+    spec: RecordingSpec
+    data_dir: Path
+    out_dir: Path
+    config: Config
+    row: dict
+    timer: StageTimer
+    memory_budget_mb: float | None
+    warnings: list[str] = field(default_factory=list)
+    info: IngestResult | None = None  # once ingested
+
+
+def ingest_stage(w: RecordingWork) -> None:
+    """The recording's file into its warehouse samples (SI units, sorted time stamps); what ingest
+    found goes into its `recordings` row. Fails a recording too long for a worker's memory."""
+    spec = w.spec
+    with w.timer("ingest"):
+        con = ingest_connect(threads=1)
+        try:
+            info = ingest_recording(spec, w.data_dir, samples_path(w.out_dir, spec.recording_id),
+                                    w.config.ingest, con=con, processing_rate_hz=w.config.preprocess.target_rate_hz)
+        finally:
+            con.close()
+    check_span(spec, info)
+    w.info = info
+    w.warnings += info.warnings
+    w.row.update(fs_hz=info.fs_hz, fs_nominal_hz=info.fs_nominal_hz, n_samples=info.n_samples,
+                 duration_s=info.duration_s, t_first_s=info.t_first_s, has_gyro=info.has_gyro,
+                 median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
+                 missing_fraction=info.missing_fraction, gravity_free=info.gravity_free,
+                 flatline=bool(info.flat_intervals_s))
+    check_memory(info.n_samples, info.fs_hz, w.memory_budget_mb)
+
+
+def kernels_stage(w: RecordingWork) -> None:
+    """The numeric kernels (pipeline.recording) on the warehouse samples; their tables into the
+    recording's warehouse results."""
+    from pipeline.recording import process_recording
+
+    info = w.info
+    assert info is not None, "the ingest stage runs first"
+    with w.timer("read_samples"):
+        t, acc, gyro = read_arrays(samples_path(w.out_dir, w.spec.recording_id))
+    tables, more = process_recording(t, acc, gyro, info.fs_hz, w.spec, w.config, ingest=info, timer=w.timer)
+    del t, acc, gyro
+    w.warnings += more
+    with w.timer("write_results"):
+        _write_results(tables, w.out_dir, partition_key(w.spec.recording_id), w.spec.recording_id)
+
+
 def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Config, fp: dict,
                    on_stage: Callable[[str], None] | None = None, memory_budget_mb: float | None = None) -> dict:
-    """Ingest and process one recording; write its warehouse files and state; return its row.
+    """Walk the recording stages of pipeline/stages.py for one recording; write its warehouse
+    files and state; return its row.
 
     The row carries ``stage_timings``, [(stage, seconds, max_rss_mb)], which the caller moves to
     the `stage_timings` table; ``on_stage`` (in-process runs only) is told each stage as it starts.
@@ -83,38 +135,17 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     worker's share, :func:`memory_budget`) fails before its samples are loaded.
     Never raises for a data problem: a failure is returned as ``status = 'failed'`` with the error.
     """
-    from pipeline.recording import process_recording
-
-    data_dir_p, out_dir_p = Path(data_dir), Path(out_dir)
+    out_dir_p = Path(out_dir)
     key = partition_key(spec.recording_id)
     row = base_row(spec)
     started = time.perf_counter()
-    warnings = list(spec.warnings)
     rid = spec.recording_id[:30]
     timer = StageTimer(on_start=(lambda stage: on_stage(f"{rid}: {stage}")) if on_stage else None)
+    work = RecordingWork(spec, Path(data_dir), out_dir_p, config, row, timer, memory_budget_mb,
+                         warnings=list(spec.warnings))
     try:
-        with timer("ingest"):
-            con = ingest_connect(threads=1)
-            try:
-                info = ingest_recording(spec, data_dir_p, samples_path(out_dir_p, spec.recording_id),
-                                        config.ingest, con=con, processing_rate_hz=config.preprocess.target_rate_hz)
-            finally:
-                con.close()
-        check_span(spec, info)
-        warnings += info.warnings
-        row.update(fs_hz=info.fs_hz, fs_nominal_hz=info.fs_nominal_hz, n_samples=info.n_samples,
-                   duration_s=info.duration_s, t_first_s=info.t_first_s, has_gyro=info.has_gyro,
-                   median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
-                   missing_fraction=info.missing_fraction, gravity_free=info.gravity_free,
-                   flatline=bool(info.flat_intervals_s))
-        check_memory(info.n_samples, info.fs_hz, memory_budget_mb)
-        with timer("read_samples"):
-            t, acc, gyro = read_arrays(samples_path(out_dir_p, spec.recording_id))
-        tables, more = process_recording(t, acc, gyro, info.fs_hz, spec, config, ingest=info, timer=timer)
-        del t, acc, gyro
-        warnings += more
-        with timer("write_results"):
-            _write_results(tables, out_dir_p, key, spec.recording_id)
+        for stage in stages.recording_stages():
+            stage.function()(work)
         row.update(status="ok", error=None)
     except DiskFullError:
         raise  # the run stops: it is not this recording's fault
@@ -135,6 +166,7 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     except Exception as exc:  # a bug, not a data problem: keep the traceback for the maintainers
         tb = traceback.format_exc(limit=6)
         row.update(status="failed", error=f"internal error ({type(exc).__name__}: {exc}); please report it. {tb}")
+    warnings = work.warnings
     row["warnings"] = "; ".join(warnings) if warnings else None
     row["processing_s"] = time.perf_counter() - started
     row["processed_at"] = dt.datetime.now(dt.timezone.utc).isoformat()
@@ -354,21 +386,13 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                 con = duckdb.connect(str(building), config=dbm.BUILD_CONFIG)
                 try:
                     set_timer = StageTimer(on_start=lambda stage: bar.stage(f"set stage: {stage}"))
-                    build_database(con, out_dir, manifest, rows, config, timer=set_timer)
-                    timings += [("set", stage, None, sec, rss) for stage, sec, rss in set_timer.records]
+                    build = stages.Build(con, config, out_dir, manifest=manifest, rows=rows, timer=set_timer, run={
+                        "run_id": run_id, "started_at": started_at, "history": history,
+                        "data_dir": str(data_dir.resolve()), "n_skipped": n_skipped, "timings": timings})
+                    build_database(build)
                     fault_point("build")
                     n_ok = sum(r["status"] == "ok" for r in rows)
                     n_failed = len(rows) - n_ok
-                    runs = _runs_table(history, {
-                        "run_id": run_id, "started_at": started_at,
-                        "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": config.hash,
-                        "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
-                        "n_failed": n_failed, "n_skipped": n_skipped, "data_dir": str(data_dir.resolve()),
-                        "config_source": config.source, "config_json": config.to_json(),
-                    })
-                    dbm.create_from_frame(con, "runs", runs)
-                    dbm.create_from_frame(con, "stage_timings", stage_timings_frame(run_id, timings))
-                    schema.write_checks(con)
                     broken = [(str(c), int(n), str(e or "")) for c, n, e in con.execute(
                         "select rule, n_failing, example from checks where n_failing > 0 order by rule").fetchall()]
                     for check, n, example in broken:
@@ -492,15 +516,22 @@ def _runs_table(history: pd.DataFrame, this_run: dict) -> pd.DataFrame:
 # Set-based stages
 # ---------------------------------------------------------------------------------------------
 
-def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Manifest, rows: list[dict],
-                   config: Config, timer: StageTimer | None = None) -> None:
-    """Create the public tables from the warehouse and run the set-based stages in order."""
-    from pipeline import set_stages
+def build_database(build: stages.Build) -> None:
+    """Walk the set stages of pipeline/stages.py on the new database: the public tables from the
+    warehouse, classification, the SQL files, simulation, the run history and the checks."""
+    stages.run_stages(build.con, build.config, build.out_dir, build=build)
 
-    recordings = pd.DataFrame(rows)
+
+def warehouse_stage(build: stages.Build) -> None:
+    """The `recordings`, `segments` and `events` tables from the manifest and the recordings'
+    rows, and every per-recording table from the warehouse files of the recordings that are ok."""
+    from pipeline import schema
+
+    con, out_dir = build.con, build.out_dir
+    recordings = pd.DataFrame(build.rows)
     dbm.create_from_frame(con, "recordings", recordings)
-    dbm.create_from_frame(con, "segments", segments_frame(manifest, recordings))
-    dbm.create_from_frame(con, "events", events_frame(manifest))
+    dbm.create_from_frame(con, "segments", segments_frame(build.manifest, recordings))
+    dbm.create_from_frame(con, "events", events_frame(build.manifest))
     ok = recordings.loc[recordings["status"] == "ok", "recording_id"].tolist()
     for table in PER_RECORDING_TABLES:
         paths = [results_path(out_dir, table, partition_key(r)) for r in ok]
@@ -511,7 +542,25 @@ def build_database(con: duckdb.DuckDBPyConnection, out_dir: Path, manifest: Mani
             schema.conform(con, table)
         else:
             con.execute(schema.empty_table_sql(table)).fetchall()
-    set_stages.run_stages(con, config, out_dir, timer=timer)
+
+
+def runs_stage(build: stages.Build) -> None:
+    """The `runs` table (the previous runs' history plus this run) and `stage_timings` (this run's
+    per-recording stages and the set stages so far)."""
+    run, rows = build.run, build.rows
+    if run is None or rows is None:
+        raise ValueError("the runs stage needs the run's record and the recordings' rows")
+    n_ok = sum(r["status"] == "ok" for r in rows)
+    runs = _runs_table(run["history"], {
+        "run_id": run["run_id"], "started_at": run["started_at"],
+        "finished_at": dt.datetime.now(dt.timezone.utc), "config_hash": build.config.hash,
+        "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
+        "n_failed": len(rows) - n_ok, "n_skipped": run["n_skipped"], "data_dir": run["data_dir"],
+        "config_source": build.config.source, "config_json": build.config.to_json(),
+    })
+    dbm.create_from_frame(build.con, "runs", runs)
+    timings = run["timings"] + [("set", stage, None, sec, rss) for stage, sec, rss in build.timer.records]
+    dbm.create_from_frame(build.con, "stage_timings", stage_timings_frame(run["run_id"], timings))
 
 
 def segments_frame(manifest: Manifest, recordings: pd.DataFrame) -> pd.DataFrame:
@@ -658,7 +707,6 @@ def simulate_only(out_dir: Path, force: bool = False) -> Path:
     """
     import shutil
 
-    from pipeline import set_stages
     from pipeline.report import simulate as simulate_report
 
     out_dir = Path(out_dir)
@@ -671,7 +719,7 @@ def simulate_only(out_dir: Path, force: bool = False) -> Path:
                 shutil.copyfile(final, building)
             con = duckdb.connect(str(building))
             try:
-                set_stages.run_stages(con, load_config(), out_dir, only=("simulate",))
+                stages.run_stages(con, load_config(), out_dir, only=("simulate",))
                 con.execute("checkpoint").fetchall()
             finally:
                 con.close()

@@ -27,7 +27,7 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     """One simulation cache for the whole session: the sensor-grade tables depend only on the code
-    and the [simulate] parameters, so every end-to-end run shares them (pipeline/set_stages.py)."""
+    and the [simulate] parameters, so every end-to-end run shares them (pipeline/stages.py, pipeline/set_stages.py)."""
     import os
     import tempfile
 

@@ -216,7 +216,7 @@ def _applied(rid, labels, rejected=None, model="gauss_bayes"):
 
 def test_motion_intervals_merge_runs_and_rejected_windows_break_them():
     from pipeline.config import load_config
-    from pipeline.set_stages import run_stages
+    from pipeline.stages import run_stages
 
     p = pd.concat([
         _applied("u", ["walking", "walking", "stationary", "walking", "walking", "walking"],
@@ -238,7 +238,7 @@ def test_motion_intervals_merge_runs_and_rejected_windows_break_them():
 
 def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
     from pipeline.config import load_config
-    from pipeline.set_stages import run_stages
+    from pipeline.stages import run_stages
 
     p = pd.concat([_applied("u", ["stationary", "walking", "running", "walking"]),
                    _applied("seg", ["stationary"] * 4), _applied("act", ["stationary"] * 4)], ignore_index=True)

@@ -15,8 +15,8 @@ from step_length_oracle import rank_models, selection_honest
 from pipeline import schema
 from pipeline.config import load_config
 from pipeline.db import create_from_frame
-from pipeline.set_stages import run_stages
 from pipeline.signal.steps import PATTERNS
+from pipeline.stages import run_stages
 
 STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
           "step_length_models", "step_length_honest", "step_length_groups", "distance_estimates", "trajectory")
