@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import shared_set
+from conftest import ROOT, shared_set
 
 from pipeline.db import create_from_frame
 from pipeline.errors import DataError
@@ -472,3 +473,25 @@ def test_find_static_intervals_noisy_sensor_at_rest():
     rng = np.random.default_rng(0)
     walk = acc + 2.0 * rng.standard_normal(acc.shape)
     assert A.find_static_intervals(t, walk, None, min_duration_s=60.0) == []
+
+
+def test_compiled_kernel_cache_is_kept_outside_the_package(tmp_path):
+    """numba's cache goes to the user's cache dir: files it wrote inside an installed
+    site-packages/pipeline were not in pip's RECORD, and the empty tree they left behind after
+    `pip install -e .` shadowed the editable install (every pdr-batch command then failed)."""
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+    code = (
+        "import numpy as np\n"
+        "from pipeline.signal.allan.kernel import _oavar, centered_cumsum\n"
+        "s = centered_cumsum(np.random.default_rng(0).normal(size=256))\n"
+        "_oavar(s, np.array([1, 2, 4]))\n"
+        "import numba; print(numba.config.CACHE_DIR)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == str(tmp_path / "pdr-batch" / "numba")
+    assert list((tmp_path / "pdr-batch" / "numba").rglob("*.nbi")), "the compiled kernel was not cached there"

@@ -10,8 +10,27 @@ error grows with block + n / block terms, not with n.
 """
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numba
 import numpy as np
+
+
+def _user_cache_dir() -> str:
+    """Where numba keeps the compiled kernel: the user's cache, never inside the installed package.
+
+    numba's default writes ``__pycache__/*.nbi|nbc`` next to this file. In an installed
+    ``site-packages/pipeline`` those files are not in pip's RECORD, so a later ``pip install -e .``
+    leaves an empty ``pipeline/`` tree behind that shadows the editable install (``pdr-batch``
+    then fails with ImportError). A user-set ``NUMBA_CACHE_DIR`` is respected.
+    """
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "pdr-batch" / "numba")
+
+
+if not numba.config.CACHE_DIR:  # type: ignore[attr-defined]  # numba.config is built at import
+    numba.config.CACHE_DIR = _user_cache_dir()  # type: ignore[attr-defined]
 
 
 @numba.njit(cache=True, fastmath={"reassoc", "nsz", "contract"}, nogil=True)
