@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -48,19 +49,34 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument("--n", type=int, default=16384)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, default=1, help="number of seeds, from --seed on")
     ap.add_argument("--white-seeds", type=int, default=10)
     args = ap.parse_args()
     t0 = time.perf_counter()
-    sd = 100 * np.sqrt(0.683 * 0.317 / args.reps)
+    p = 0.6827
+    sd = 100 * np.sqrt(p * (1 - p) / args.reps)
+    k_lo, k_hi = int(np.ceil(0.63 * args.reps - 1e-9)), int(np.floor(0.73 * args.reps + 1e-9))
+    p_out = 1.0 - (scipy.stats.binom.cdf(k_hi, args.reps, p) - scipy.stats.binom.cdf(k_lo - 1, args.reps, p))
     print(f"coverage of the nominal 68.3 % intervals, {args.reps} realisations of {args.n} samples "
-          f"(binomial sd {sd:.1f} %), seed {args.seed}")
+          f"(binomial sd {sd:.2f} %; exact intervals leave a tau outside 63-73 % with probability {p_out:.4f})")
     for kind in ("white", "random_walk"):
         for ov in (True, False):
-            m, cov = coverage(kind, args.reps, args.n, args.seed, ov)
-            inside = np.count_nonzero((cov >= 0.63) & (cov <= 0.73))
-            print(f"  {kind:11s} {'overlapping' if ov else 'non-overlap'}: "
-                  + " ".join(f"{int(a)}:{100 * c:.1f}" for a, c in zip(m, cov, strict=True))
-                  + f"  [{100 * cov.min():.1f}-{100 * cov.max():.1f} %, {inside}/{m.size} taus in 63-73 %]")
+            name = f"{kind:11s} {'overlapping' if ov else 'non-overlap'}"
+            covs, outs = [], []
+            for seed in range(args.seed, args.seed + args.seeds):
+                m, cov = coverage(kind, args.reps, args.n, seed, ov)
+                out = int(np.count_nonzero((cov < 0.63) | (cov > 0.73)))
+                covs.append(cov)
+                outs.append(out)
+                print(f"  {name} seed {seed}: "
+                      + " ".join(f"{int(a)}:{100 * c:.1f}" for a, c in zip(m, cov, strict=True))
+                      + f"  [{100 * cov.min():.1f}-{100 * cov.max():.1f} %, {m.size - out}/{m.size} taus in 63-73 %]")
+            if args.seeds > 1:
+                pooled = np.mean(covs, axis=0)
+                print(f"  {name}: taus outside 63-73 % per seed {outs}, total {sum(outs)} of {m.size * args.seeds} "
+                      f"(binomial expectation {p_out * m.size * args.seeds:.1f}); pooled over "
+                      f"{args.reps * args.seeds} realisations: "
+                      + " ".join(f"{int(a)}:{100 * c:.1f}" for a, c in zip(m, pooled, strict=True)))
     bound = fitwarn = 0
     for seed in range(1000, 1000 + args.white_seeds):
         y = 1e-3 * np.random.default_rng(seed).standard_normal(2_160_000)

@@ -37,24 +37,125 @@ def test_interval_coverage_every_tau_fast(kind):
     assert np.all((cov >= 0.50) & (cov <= 0.85)), dict(zip(m.tolist(), cov.round(2).tolist(), strict=True))
 
 
+# binomial scatter of a coverage measured on n realisations, p = 0.6827: sd = sqrt(p (1 - p) / n),
+# 3.29 % at n = 200 and 1.47 % at n = 1000. The target window 63-73 % is -1.6 / +1.4 sd at n = 200:
+# exact intervals leave a tau outside it with probability 0.112 (scipy.stats.binom), 2.5 of the
+# 22 taus of the two noises on average, and all 22 inside in only ~7 % of seeds. At n = 1000 the
+# window is -3.6 / +3.2 sd (0.07 % per tau), so that is where 63-73 % is asserted at every tau.
+@pytest.mark.slow
+def test_interval_coverage_every_tau_200_realisations():
+    outside = 0
+    for kind in ("white", "random_walk"):
+        m, cov = _coverage(kind, 200, 4096, seed=2027)
+        shown = dict(zip(m.tolist(), cov.round(3).tolist(), strict=True))
+        # +-3.6 sd at every tau (all 22 inside for exact intervals with probability 0.996)
+        assert np.all((cov >= 0.56) & (cov <= 0.80)), (kind, shown)
+        outside += int(np.count_nonzero((cov < 0.63) | (cov > 0.73)))
+    # exact intervals: more than 7 of 22 outside 63-73 % with probability 0.002 (binomial 22, 0.112)
+    assert outside <= 7, outside
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["white", "random_walk"])
 def test_interval_coverage_every_tau_1000_realisations(kind):
-    # 1000 realisations: binomial sd 1.5 %, so 63-73 % is a +-3.4 sd test of the nominal 68.3 %
-    # (with 200 the sd is 3.3 % and the same realisations at neighbouring taus stray together;
-    # bench/allan_coverage.py prints both)
+    # 1000 realisations: 63-73 % at every tau, no exception: before the three-cumulant interval
+    # white noise at 4 clusters covered 72-75 % (exactly 73.1 %) and before the measured EDF the
+    # point-sampled random walk at tau = 1 covered 71-73 % (exactly 71.1 %)
     m, cov = _coverage(kind, 1000, 4096, seed=2026)
     shown = dict(zip(m.tolist(), cov.round(3).tolist(), strict=True))
-    # two known, conservative exceptions (wider than nominal), each allowed up to 77 %:
-    # - the last octave has 4 clusters: the EDF is right there (measured 3.9 against 4.0) but the
-    #   estimate is not chi-squared distributed; white noise covers 72-75 %;
-    # - tau = 1 sample of a discrete random walk: its spectrum near Nyquist is flatter than f^-2,
-    #   so the alpha = -2 EDF is 13 % low (measured 16665 against 14563); coverage 71-73 %
-    wide = np.zeros(m.size, bool)
-    wide[-1] = kind == "white"
-    wide[0] = kind == "random_walk"
-    assert np.all((cov[~wide] >= 0.63) & (cov[~wide] <= 0.73)), shown
-    assert np.all((cov[wide] >= 0.63) & (cov[wide] <= 0.77)), shown
+    assert np.all((cov >= 0.63) & (cov <= 0.73)), shown
+
+
+def _difference_matrix(n: int, m: int, overlapping: bool, kind: str) -> np.ndarray:
+    """D with the estimate = |D w|^2 for i.i.d. N(0, 1) w: rate samples y = w (white) or cumsum(w).
+
+    Row k: (mean of y[k+m : k+2m] - mean of y[k : k+m]) / sqrt(2 K), K rows (hand-derived from
+    the definition; y = L w with L the lower triangle of ones turns the columns into suffix sums).
+    """
+    ks = np.arange(0, n - 2 * m + 1) if overlapping else np.arange(0, (n // m - 1) * m, m)
+    d = np.zeros((ks.size, n))
+    for r, k in enumerate(ks):
+        d[r, k : k + m] = -1.0 / m
+        d[r, k + m : k + 2 * m] = 1.0 / m
+    if kind == "random_walk":
+        d = np.cumsum(d[:, ::-1], axis=1)[:, ::-1]
+    return d / math.sqrt(2.0 * ks.size)
+
+
+def _weighted_chi2_cdf(lam: np.ndarray, x: float) -> float:
+    """P(sum lam_i chi2_1 <= x) by Imhof's (1961) inversion of the characteristic function."""
+    import scipy.integrate
+
+    def f(u: float) -> float:
+        th = 0.5 * float(np.sum(np.arctan(lam * u))) - 0.5 * x * u
+        return math.sin(th) / (u * math.exp(0.25 * float(np.sum(np.log1p((lam * u) ** 2)))))
+
+    # integrate to where the tail, at most int 1 / (u rho(u)) <= 4 / (rank rho(top)), is below
+    # ~1e-4, in pieces of 8 periods of the x u / 2 oscillation (a rank-3 form decays like u^-2.5)
+    top = 1.0 / lam.max()
+    while 0.25 * float(np.sum(np.log1p((lam * top) ** 2))) < 10.0:
+        top *= 2.0
+    edges = np.append(np.arange(0.0, top, 32.0 * math.pi / x), top)
+    v = sum(scipy.integrate.quad(f, a, b, limit=200)[0] for a, b in zip(edges[:-1], edges[1:], strict=True))
+    return 0.5 - v / math.pi
+
+
+@pytest.mark.parametrize("overlapping", [True, False])
+@pytest.mark.parametrize("kind", ["white", "random_walk"])
+def test_interval_exact_coverage_of_the_quadratic_form(kind, overlapping):
+    # exact coverage, no Monte Carlo: the estimate is a quadratic form sum lam_i chi2_1 in i.i.d.
+    # normals (lam: eigenvalues of D D'), so P(lo <= sigma <= hi) = F(1 / lo^2) - F(1 / hi^2) for the
+    # interval of an estimate 1 and a truth scaled to 1. Model EDF and skew factor for the noise
+    # (the random walk from m = 8, where the f^-2 model holds for a point-sampled walk; m < 8 is
+    # the measured EDF's, test_measured_edf_of_a_point_sampled_random_walk)
+    import scipy.linalg
+
+    n, alpha = 256, 0 if kind == "white" else -2
+    m = A.tau_factors(n, 1.0, "octave")
+    m = m[(n - 2 * m + 1 if overlapping else n // m - 1) >= 2]
+    m = m[m >= (1 if kind == "white" else 8)]
+    edf = A.edf_greenhall_array(np.full(m.size, alpha), m, n, overlapping)
+    skew = A.skew_factor_array(np.full(m.size, alpha), m, n, overlapping)
+    lo, hi = A.chi2_interval(np.ones(m.size), edf, A.ONE_SIGMA, skew)
+    lo1, hi1 = A.chi2_interval(np.ones(m.size), edf, A.ONE_SIGMA)  # chi-squared alone
+    for i, mi in enumerate(m):
+        d = _difference_matrix(n, int(mi), overlapping, kind)
+        lam = scipy.linalg.eigvalsh(d @ d.T if d.shape[0] <= d.shape[1] else d.T @ d)
+        lam = lam[lam > lam.max() * 1e-12]
+        lam = lam / lam.sum()
+        assert 1.0 / np.sum(lam**2) == pytest.approx(edf[i], rel=0.02)  # Greenhall's EDF is exact here
+        exact = _weighted_chi2_cdf(lam, 1.0 / lo[i] ** 2) - _weighted_chi2_cdf(lam, 1.0 / hi[i] ** 2)
+        assert abs(exact - A.ONE_SIGMA) <= 0.01, (int(mi), edf[i], exact)
+        if overlapping and kind == "white" and i == m.size - 1:  # 4 clusters: chi-squared alone is too wide
+            chi2_only = _weighted_chi2_cdf(lam, 1.0 / lo1[i] ** 2) - _weighted_chi2_cdf(lam, 1.0 / hi1[i] ** 2)
+            assert chi2_only > 0.725 and edf[i] < 5.0
+
+
+def test_measured_edf_of_a_point_sampled_random_walk():
+    # y = cumsum(w): at m = 1 the terms y[k+1] - y[k] = w[k+1] are independent, edf = M exactly;
+    # Greenhall's f^-2 model gives 0.89 M (F' = inf, interval averages) and allantools' published
+    # F' = m 0.76 M: both too few, an interval too wide (exactly 71.1 % at N = 1024). White noise:
+    # measured and model agree (2 M / 3 at m = 1)
+    from allantools import ci
+
+    n = 1 << 15
+    rng = np.random.default_rng(3)
+    y = np.cumsum(rng.standard_normal(n))
+    c = A.allan_curve(y, 1.0)
+    assert c.edf_source[0] == "measured" and c.alpha[0] == -2
+    assert c.edf[0] == pytest.approx(n - 1, rel=0.03)
+    assert A.edf_greenhall(-2, 1, n) == pytest.approx(0.89 * (n - 1), rel=0.01)
+    assert ci.edf_greenhall(-2, 2, 1, n + 1, overlapping=True) < 0.8 * (n - 1)
+    assert c.skew[0] == pytest.approx(1.0, abs=0.02)  # independent terms: chi-squared
+    w = A.allan_curve(rng.standard_normal(n), 1.0)
+    for i in range(4):  # m = 1, 2, 4, 8: measured within its scatter of the exact model
+        assert w.edf_source[i] == "measured"
+        assert w.edf[i] == pytest.approx(A.edf_greenhall(0, int(w.taus[i]), n), rel=0.05)
+        assert w.skew[i] == pytest.approx(float(A.skew_factor_array(np.array([0]), w.taus[i : i + 1], n)[0]), rel=0.05)
+    # too few terms per lag: the model is used
+    short = A.allan_curve(rng.standard_normal(500), 1.0)
+    assert np.all(short.edf_source == "model")
+    assert short.edf[0] == pytest.approx(A.edf_greenhall(0, 1, 500), rel=1e-12)
 
 
 def test_noise_type_stable_where_clusters_are_few():

@@ -28,7 +28,11 @@ noise type alpha (S_y(f) ~ f^alpha) identified at each tau by the lag-1 autocorr
 ``noise_id_min_points`` clusters remain the last identified type is carried, or a redder one when
 the slope over the span from the last identified tau demands it (`noise_id.noise_types`). For
 white, flicker and random-walk rate noise Greenhall's filter factor F' is infinite (rate samples
-are exact interval averages; see `edf.edf_greenhall_array`).
+as interval averages; see `edf.edf_greenhall_array`); at m <= 33 samples, where the published
+algorithm's F' = m models the sampling, the EDF is measured from the correlations of the
+estimate's own terms when the record has enough of them (`edf.edf_measured`). The intervals match
+the estimate's first three cumulants (a shifted, scaled chi-squared; `edf.chi2_interval`), which
+corrects the chi-squared interval's over-coverage where the EDF is small (73.1 % at 4 clusters).
 
 IMU naming (IEEE Std 952/1431): alpha = 0 white rate noise (angle/velocity random walk, N),
 alpha = -1 flicker (bias instability, B), alpha = -2 rate random walk (K), alpha = +2 / +1
@@ -44,7 +48,10 @@ from pipeline.signal.allan.curve import AllanCurve, adev, allan_curve, local_slo
 from pipeline.signal.allan.edf import (
     chi2_interval,
     edf_greenhall,
+    edf_greenhall_array,
+    edf_measured,
     required_record_length_s,
+    skew_factor_array,
 )
 from pipeline.signal.allan.fit import fit_noise_model, model_adev
 from pipeline.signal.allan.frames import ALLAN_COLUMNS, characterise
@@ -63,6 +70,6 @@ from pipeline.signal.allan.terms import NoiseTerms, noise_terms
 __all__ = [
     "ALLAN_COLUMNS", "FLICKER_FACTOR", "ONE_SIGMA", "RAD_SQRT_S_TO_DEG_SQRT_H", "RAD_S_TO_DEG_H", "AllanCurve",
     "AllanParams", "NoiseTerms", "adev", "allan_curve", "centered_cumsum", "characterise", "chi2_interval",
-    "datasheet_units", "edf_greenhall", "find_static_intervals", "fit_noise_model", "grade_sensor", "local_slopes",
-    "model_adev", "noise_id_lag1", "noise_terms", "required_record_length_s", "tau_factors",
+    "datasheet_units", "edf_greenhall", "edf_greenhall_array", "edf_measured", "find_static_intervals", "fit_noise_model", "grade_sensor", "local_slopes",
+    "model_adev", "noise_id_lag1", "noise_terms", "required_record_length_s", "skew_factor_array", "tau_factors",
 ]

@@ -7,7 +7,14 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from pipeline.errors import DataError
-from pipeline.signal.allan.edf import _G_TABLE2, chi2_interval, edf_greenhall_array
+from pipeline.signal.allan.edf import (
+    _G_TABLE2,
+    MEASURED_EDF_MAX_M,
+    chi2_interval,
+    edf_greenhall_array,
+    edf_measured,
+    skew_factor_array,
+)
 from pipeline.signal.allan.kernel import _avar_sum_nonoverlapping, _oavar, _validate_data, centered_cumsum, tau_factors
 from pipeline.signal.allan.noise_id import (
     _NOISE_ID_MAX_POINTS,
@@ -22,8 +29,10 @@ class AllanCurve:
     """An Allan deviation curve with its uncertainty (all arrays of one length).
 
     taus [s], adev / adev_lo / adev_hi [unit of the data], n [terms], edf [-], alpha [-]
-    (power-law noise type used for the EDF), overlapping, n_samples, rate [Hz], confidence,
-    alpha_source (how each alpha was found, see `allan_curve`).
+    (power-law noise type of the point), overlapping, n_samples, rate [Hz], confidence,
+    alpha_source (how each alpha was found, see `allan_curve`), skew [-] (third-cumulant factor
+    of the interval, `edf.chi2_interval`), edf_source (``"measured"``: EDF and skew from the data's
+    own terms, `edf.edf_measured`; ``"model"``: Greenhall's EDF for alpha).
     """
 
     taus: np.ndarray
@@ -38,6 +47,8 @@ class AllanCurve:
     rate: float
     confidence: float
     alpha_source: np.ndarray = field(default_factory=lambda: np.array([], dtype=str))
+    skew: np.ndarray = field(default_factory=lambda: np.array([], dtype=float))
+    edf_source: np.ndarray = field(default_factory=lambda: np.array([], dtype=str))
 
 
 def allan_curve(
@@ -58,6 +69,13 @@ def allan_curve(
     ``noise_id_min_points`` clusters exist, the last identified type is carried, or a redder one
     when the slope over the span from the last identified tau demands it: `noise_id.noise_types`).
     ``alpha_source`` says which, per tau.
+
+    The EDF is Greenhall's for that alpha, except at m <= 33 samples with enough terms, where it
+    is measured from the correlations of the estimate's own terms (`edf.edf_measured`: the
+    sampling and mixtures of noise types near the sample rate, which the published algorithm
+    models with its filter factor F'). The interval matches the estimate's first three
+    cumulants (`edf.chi2_interval` with the skew factor), not only its EDF: where the EDF is small
+    the chi-squared interval is too wide.
 
     Returns
     -------
@@ -111,11 +129,17 @@ def allan_curve(
             fallback = int(min(1, max(-2, round(lag1_estimate(np.diff(s))[0]))))
         alpha, source = noise_types(est, se, ms / rate, dev, edf_for, fallback)
     edf = edf_greenhall_array(alpha, ms, n, overlapping)
-    lo, hi = chi2_interval(dev, edf, confidence)
+    skew = skew_factor_array(alpha, ms, n, overlapping)
+    edf_source = np.full(ms.size, "model", dtype=object)
+    for j in map(int, np.flatnonzero(ms <= MEASURED_EDF_MAX_M)):
+        e, c = edf_measured(s, int(ms[j]), overlapping)
+        if np.isfinite(e):
+            edf[j], skew[j], edf_source[j] = e, c, "measured"
+    lo, hi = chi2_interval(dev, edf, confidence, skew)
     return AllanCurve(
         taus=ms / rate, adev=dev, adev_lo=lo, adev_hi=hi, n=nterm, edf=edf, alpha=alpha,
         overlapping=bool(overlapping), n_samples=n, rate=rate, confidence=float(confidence),
-        alpha_source=np.asarray(source, dtype=str),
+        alpha_source=np.asarray(source, dtype=str), skew=skew, edf_source=np.asarray(edf_source, dtype=str),
     )
 
 

@@ -129,7 +129,8 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         raise DataError("the signal is constant (Allan deviation 0 at every tau): a stuck or saturated sensor axis?")
     if np.count_nonzero(good) < 3:
         raise DataError("Allan curve has fewer than 3 usable points; the record is too short for noise terms")
-    t, d, lo, hi, edf = t[good], d[good], lo[good], hi[good], edf[good]
+    skew = curve.skew if curve.skew.size == curve.taus.size else np.ones(curve.taus.size)
+    t, d, lo, hi, edf, skew = t[good], d[good], lo[good], hi[good], edf[good], skew[good]
     slope = local_slopes(t, d)
     # the minimum among the points known well enough: the global minimum of a noisy flat region
     # sits on a low-EDF point that happens to be low (biased low)
@@ -181,7 +182,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     b_bound = False
     # a flicker floor is resolved only when the curve at its minimum lies above the white-noise
     # line significantly (one-sided 99 %): otherwise white noise alone explains the minimum
-    lo99 = float(chi2_interval(d[imin : imin + 1], edf[imin : imin + 1], 0.98)[0][0])
+    lo99 = float(chi2_interval(d[imin : imin + 1], edf[imin : imin + 1], 0.98, skew[imin : imin + 1])[0][0])
     white_at_min = n_w / math.sqrt(t[imin])
     if imin == t.size - 1:
         b_bound = True
