@@ -63,3 +63,26 @@ def test_phase_dat_oadev_matches_stable32_table():
     printed = np.array([float(f"{v:.4e}") for v in dev])
     bad = np.flatnonzero(np.abs(printed - sigma) > 1e-9 * sigma)
     assert bad.size == 0, [(af[i], dev[i], sigma[i]) for i in bad]
+
+
+def test_cs5071a_intervals_match_stable32():
+    # Stable32's 68.3 % interval of every decade tau of the Cs5071A record, rebuilt from its printed
+    # sigma, noise type, m and record length: our Greenhall EDF with the plain chi-squared (skew
+    # 1) is Stable32's interval to its printed digits (<= 3e-4 relative; m = 1e5: EDF 6.23,
+    # [2.1069, 3.8333]e-14). The interval we report also matches the third cumulant; it differs
+    # from Stable32's only where the EDF is small: at m = 1e5 the upper bound is 2.5 % lower
+    # (the chi-squared interval covers 73 % there, not 68.3 %: test_allan_honesty)
+    table = np.loadtxt(DATA / "cs5071a_oadev_stable32.txt", comments="#")
+    af, n_terms, alpha = table[:, 0].astype(int), table[:, 2].astype(int), table[:, 3].astype(int)
+    lo32, sigma, hi32 = table[:, 4], table[:, 5], table[:, 6]
+    n = 556989  # rate samples between the 556990 phase points
+    np.testing.assert_array_equal(n + 1 - 2 * af, n_terms)
+    edf = np.array([A.edf_greenhall(int(a), int(m), n) for a, m in zip(alpha, af, strict=True)])
+    lo, hi = A.chi2_interval(sigma, edf)
+    np.testing.assert_allclose(lo, lo32, rtol=3e-4)
+    np.testing.assert_allclose(hi, hi32, rtol=3e-4)
+    assert edf[-1] == pytest.approx(6.23, abs=0.01)
+    skew = A.skew_factor_array(alpha, af, n)
+    lo3, hi3 = A.chi2_interval(sigma, edf, skew=skew)
+    np.testing.assert_allclose(lo3[:4], lo32[:4], rtol=3e-4)  # EDF ~ 3e5: the same interval
+    assert hi3[-1] == pytest.approx(0.975 * hi32[-1], rel=0.005) and lo3[-1] > lo32[-1]
