@@ -182,6 +182,8 @@ TABLES: tuple[Table, ...] = (
         c("periodic_s", DOUBLE, "s", "time of periodic motion", ge=0),
         c("cadence_steps", DOUBLE, "", "the count that cadence implies", ge=0),
         c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
+        c("count_resolution_steps", DOUBLE, "", "smallest count difference the cadence estimate resolves over the "
+          "span (ends of periodic motion, lag resolution); a smaller one is not flagged", ge=0),
         c("silent_periodic_s", DOUBLE, "s", "longest periodic stretch over [cadence] min_silent_s with no step", ge=0),
         c("flagged", BOOLEAN, doc="also a doubtful-step-count warning in recordings.warnings", req=True),
         c("reason", VARCHAR)),

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pipeline.signal.cadence import (
@@ -9,6 +10,7 @@ from pipeline.signal.cadence import (
     autocorrelation,
     cadence_track,
     check_counts,
+    count_resolution,
     expected_steps,
     step_period,
 )
@@ -135,3 +137,39 @@ def test_a_walk_with_no_detected_step_is_flagged_and_kept(tmp_path):
     assert row[3] and "periodic motion with no step" in row[4]
     warnings = con.execute("select warnings from recordings").fetchone()[0]
     assert "doubtful step count in recording" in warnings
+    page = (tmp_path / "out" / "steps.md").read_text()
+    doubtful = page[page.index("## Doubtful step counts"):]
+    rows = [ln for ln in doubtful.splitlines() if ln.startswith("| w |")]
+    assert rows and all("periodic motion with no step for" in ln for ln in rows)  # the flagged rows of steps.md
+
+
+def test_count_resolution_hand_worked():
+    # 10 slots of 0.5 s: 4 periodic at 2 steps/s, then 6 not; fs 25 Hz
+    t0 = np.arange(10) * 0.5
+    per = np.arange(10) < 4
+    tr = pd.DataFrame({"t_s": t0 + 0.25, "t0_s": t0, "t1_s": t0 + 0.5, "cadence_sps": np.where(per, 2.0, np.nan),
+                       "periodicity": 0.9, "periodic": per,
+                       "cadence_resolution_sps": np.where(per, 2.0 ** 2 / (2 * FS), np.nan)})
+    # one end inside [0, 5): 2 steps/s × (0.25 + 0.5) s; lag: 0.08 steps/s × 2 s periodic
+    assert count_resolution(tr, 0.0, 5.0) == pytest.approx(2.0 * 0.75 + 0.08 * 2.0)
+    # a span inside the periodic stretch has no end of its own: only the lag term
+    assert count_resolution(tr, 0.0, 1.5) == pytest.approx(0.08 * 1.5)
+    assert count_resolution(tr, 1.5, 5.0) == pytest.approx(2.0 * 0.75 + 0.08 * 0.5)
+    assert count_resolution(tr, 3.0, 5.0) == 0.0  # nothing periodic
+
+
+def test_standing_beside_a_walk_is_not_doubtful_but_a_short_count_is(rng):
+    # 20 s at 1.6 steps/s between 6 s of standing: the standing segments get ~1 implied step from
+    # the walk's edge, which the estimate cannot resolve; 5 steps missing in the walk can be
+    t, x = _steps_signal(1.6, 32.0, rng)
+    walk = (t >= 6) & (t < 26)
+    x = np.where(walk, x, 9.81 + rng.normal(0, 0.02, t.size))
+    tr = cadence_track(t, x, FS)
+    starts = np.arange(6.0, 26.0, 1 / 1.6)
+    spans = [("segment", "before", 0.0, 6.0, 0), ("segment", "walk", 6.0, 26.0, 32), ("segment", "after", 26.0, 32.0, 0)]
+    out = check_counts(tr, starts, spans).set_index("segment_id")
+    assert out.loc["before", "cadence_steps"] > 0.3 or out.loc["after", "cadence_steps"] > 0.3  # the edge effect is there
+    assert not out.loc["before", "flagged"] and not out.loc["after", "flagged"]
+    assert not out.loc["walk", "flagged"]
+    short = check_counts(tr, starts[5:], [("segment", "walk", 6.0, 26.0, 27)]).iloc[0]
+    assert short.count_resolution_steps < 5 and short.flagged and "27 steps detected" in short.reason

@@ -23,6 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+#: The activity test of a slot looks this far beyond each side of it, s (:func:`cadence_track`):
+#: a standing slot this close to walking still counts as periodic, which places each end of a
+#: periodic stretch only to within hop_s / 2 + this (:func:`count_resolution`).
+ACTIVITY_MARGIN_S = 0.5
+
 
 @dataclass(frozen=True)
 class CadenceParams:
@@ -54,7 +59,7 @@ class CadenceParams:
         Periodic motion lasting longer than this with no detected step is flagged, s.
     activity_rel : float
         A window speaks for its centre only where the norm moves: the standard deviation over the
-        ``hop_s`` slot ± 1 s must be at least this × the whole window's, dimensionless (so that
+        ``hop_s`` slot ± ``ACTIVITY_MARGIN_S`` must be at least this × the whole window's, dimensionless (so that
         the standing just before and after a walk, inside a window that holds the walk, is not
         counted as walking time).
     """
@@ -160,7 +165,8 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
     DataFrame t_s (window centre, s), t0_s and t1_s (the slot the row speaks for, s),
     cadence_sps (steps/s, NaN when not periodic), periodicity (autocorrelation at the period,
     dimensionless), periodic (bool: periodicity ≥ min_periodicity, a period found, and the norm
-    moving in the slot, see ``activity_rel``).
+    moving in the slot, see ``activity_rel``), cadence_resolution_sps (half a lag sample of the
+    period, c² / (2 fs), steps/s: the cadence cannot be read finer, NaN when not periodic).
     """
     p = params or CadenceParams()
     t = np.asarray(t_s, float)
@@ -168,7 +174,7 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
     pc = np.zeros(t.size, int) if piece is None else np.asarray(piece)
     half = int(round(p.window_s * fs_hz / 2))
     hop = max(1, int(round(p.hop_s * fs_hz)))
-    near = int(round(0.5 * fs_hz))  # 0.5 s either side of a slot
+    near = int(round(ACTIVITY_MARGIN_S * fs_hz))  # either side of a slot
     rows = []
     for k in np.unique(pc):
         sel = np.flatnonzero(pc == k)
@@ -185,8 +191,10 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
                 s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
                 ok = float(np.std(x[sel[s0:s1]])) >= p.activity_rel * float(np.std(w))
             t0 = float(t[sel[c - hop // 2]])
-            rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, 1.0 / period if ok else np.nan, r, ok))
-    return pd.DataFrame(rows, columns=["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic"])
+            cad = 1.0 / period if ok else np.nan
+            rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, cad, r, ok, cad * cad / (2 * fs_hz)))
+    return pd.DataFrame(rows, columns=["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic",
+                                       "cadence_resolution_sps"])
 
 
 def expected_steps(track: pd.DataFrame, start_s: float, end_s: float) -> tuple[float, float, float]:
@@ -207,6 +215,42 @@ def expected_steps(track: pd.DataFrame, start_s: float, end_s: float) -> tuple[f
     t_per = float(w.sum())
     n = float(np.sum(w * cad))
     return n, t_per, (n / t_per if t_per > 0 else float("nan"))
+
+
+def count_resolution(track: pd.DataFrame, start_s: float, end_s: float) -> float:
+    """The smallest count difference over [start_s, end_s) the cadence estimate can resolve, steps.
+
+    The implied count N = Σ c · (periodic time) (:func:`expected_steps`) is uncertain for two
+    reasons of the estimate's own making, not of the walk:
+
+    - the ends of periodic motion: a slot of ``hop_s`` counts whole or not at all, and its
+      activity test looks ``ACTIVITY_MARGIN_S`` beyond it, so each change between periodic and
+      not periodic inside the span is placed only to within e = hop_s / 2 + ACTIVITY_MARGIN_S;
+      it moves N by up to c · e (the 1–2 steps a standing segment next to a walk is given);
+    - the period: it is read at an integer lag, ± half a sample, so the cadence is known to
+      δc = c² / (2 fs) (``cadence_resolution_sps``), which moves N by δc × the periodic time.
+
+        δN = n_ends · c · e + Σ δc · (periodic time of each slot)      [steps]
+
+    with c the mean cadence over the span's periodic time and n_ends the number of changes
+    between periodic and not periodic among the slots inside the span (a span that lies inside
+    one walk has none: its ends are the span's own, exact ones). 0 when nothing is periodic.
+    """
+    if track.empty:
+        return 0.0
+    n, t_per, cad = expected_steps(track, start_s, end_s)
+    if t_per <= 0:
+        return 0.0
+    t0 = track["t0_s"].to_numpy(float)
+    t1 = track["t1_s"].to_numpy(float)
+    inside = (t1 > start_s) & (t0 < end_s)
+    per = track["periodic"].to_numpy(bool)[inside]
+    n_ends = int(np.count_nonzero(per[1:] != per[:-1]))
+    hop = float(np.median(t1 - t0))
+    w = np.clip(np.minimum(t1, end_s) - np.maximum(t0, start_s), 0.0, None)[inside] * per
+    res = np.nan_to_num(track["cadence_resolution_sps"].to_numpy(float)[inside]) if "cadence_resolution_sps" in track \
+        else np.zeros(per.size)
+    return float(n_ends * cad * (hop / 2 + ACTIVITY_MARGIN_S) + np.sum(w * res))
 
 
 def silent_periodic_runs(track: pd.DataFrame, step_starts_s: np.ndarray, min_s: float) -> list[tuple[float, float]]:
@@ -251,10 +295,12 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     -------
     DataFrame scope, segment_id, start_s, end_s (s), detected_steps, cadence_sps (steps/s over the
     periodic time), periodic_s (s), cadence_steps (implied count), cadence_disagreement
-    ((detected − implied) / implied, fraction; NaN when nothing is implied), silent_periodic_s
-    (longest periodic stretch without a step start, s, 0 when none exceeds min_silent_s), flagged,
-    reason. Flagged: |disagreement| > max_disagreement (with at least one implied step), ≥ 3 steps
-    where no periodic motion is found, or periodic motion longer than min_silent_s without a step.
+    ((detected − implied) / implied, fraction; NaN when nothing is implied), count_resolution_steps
+    (:func:`count_resolution`, steps), silent_periodic_s (longest periodic stretch without a step
+    start, s, 0 when none exceeds min_silent_s), flagged, reason. Flagged: |disagreement| >
+    max_disagreement and |detected − implied| > count_resolution_steps (a difference the estimate
+    cannot resolve is no disagreement: standing beside a walk is given 1–2 steps), ≥ 3 steps where
+    no periodic motion is found, or periodic motion longer than min_silent_s without a step.
     """
     p = params or CadenceParams()
     ts = np.asarray(step_starts_s, float)
@@ -264,8 +310,9 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         inside = track[(track["t_s"] >= a) & (track["t_s"] < b)] if not track.empty else track
         silent = silent_periodic_runs(inside, ts, p.min_silent_s)
         dis = (n - exp) / exp if exp > 0 else float("nan")
+        res = count_resolution(track, a, b)
         reasons = []
-        if exp >= 1 and abs(dis) > p.max_disagreement:
+        if exp >= 1 and abs(dis) > p.max_disagreement and abs(n - exp) > res:
             reasons.append(f"{n} steps detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %)")
         elif exp < 1 and n >= 3:
             reasons.append(f"{n} steps detected but no periodic motion found")
@@ -275,8 +322,9 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
                            f"({longest[0]:.1f}–{longest[1]:.1f} s)")
         rows.append({"scope": scope, "segment_id": sid, "start_s": a, "end_s": b, "detected_steps": int(n),
                      "cadence_sps": cad, "periodic_s": t_per, "cadence_steps": exp, "cadence_disagreement": dis,
-                     "silent_periodic_s": (longest[1] - longest[0]) if longest else 0.0,
+                     "count_resolution_steps": res, "silent_periodic_s": (longest[1] - longest[0]) if longest else 0.0,
                      "flagged": bool(reasons), "reason": "; ".join(reasons) or None})
     return pd.DataFrame(rows, columns=["scope", "segment_id", "start_s", "end_s", "detected_steps", "cadence_sps",
-                                       "periodic_s", "cadence_steps", "cadence_disagreement", "silent_periodic_s",
+                                       "periodic_s", "cadence_steps", "cadence_disagreement", "count_resolution_steps",
+                                       "silent_periodic_s",
                                        "flagged", "reason"])
