@@ -97,9 +97,18 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     timer = timer or StageTimer()
     tables: dict[str, pd.DataFrame] = {}
     warnings: list[str] = []
+    gravity_free = bool(ingest.gravity_free) if ingest is not None else False
     with timer("preprocess"):
+        if gravity_free:
+            from pipeline.signal.preprocess import restore_gravity
+
+            acc = restore_gravity(t_s, acc, config.preprocess.up_window_s)
+            warnings.append(f"gravity-free acceleration: g was put back along the axis of largest acceleration "
+                            f"variance over {config.preprocess.up_window_s:g} s windows (the vertical of a walking "
+                            "trunk), and steps, heading and features use that signal; the count is refused when "
+                            "it disagrees with the independent cadence estimate")
         pre = preprocess(t_s, acc, gyro, config.preprocess)
-    pre.gravity_free = bool(ingest.gravity_free) if ingest is not None else False
+    pre.gravity_free = gravity_free
     warnings += list(pre.warnings)
 
     with timer("window_features"):
@@ -147,6 +156,8 @@ def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings, timer: StageTimer
             warnings += list(res.warnings)
     out["steps"] = steps
     out["step_cadence"] = _cadence_check(pre, steps, spec, config, warnings)
+    if pre.gravity_free:
+        _refuse_doubtful_gravity_free(out["step_cadence"])
     if spec.events_t_s:
         out["step_event_scores"] = _event_scores(steps["t_start_s"].to_numpy(), np.asarray(spec.events_t_s, float),
                                                  spec, config)
@@ -183,6 +194,27 @@ def _cadence_check(pre, steps: pd.DataFrame, spec: RecordingSpec, config: Config
         where = "recording" if r.scope == "recording" else f"segment {r.segment_id}"
         warnings.append(f"doubtful step count in {where}: {r.reason}")
     return out
+
+
+#: What to export instead of a gravity-free acceleration, for the message that refuses one.
+WITH_GRAVITY_HINT = ("export the accelerometer WITH gravity instead (phyphox: \"Acceleration (with g)\", "
+                     "not \"Linear Acceleration\"; Android: TYPE_ACCELEROMETER, not TYPE_LINEAR_ACCELERATION; "
+                     "a logger's accG/acc_with_gravity columns) and set acc_columns to those three columns")
+
+
+def _refuse_doubtful_gravity_free(cadence: pd.DataFrame) -> None:
+    """Fail a gravity-free recording whose count the cadence check doubts (DataError, with what to export).
+
+    Without gravity the vertical is only a guess (the axis of largest variance, see
+    :func:`pipeline.signal.preprocess.dominant_axis`); where the count on it disagrees with the
+    independent cadence estimate of the same signal (the recording-scope row of ``step_cadence``
+    flagged), the guess failed, and a count would be a number nobody can trust.
+    """
+    rec = cadence[cadence["scope"] == "recording"]
+    if rec.empty or not bool(rec["flagged"].iloc[0]):
+        return
+    raise DataError(f"acceleration without gravity: steps counted on the axis of largest variance are not reliable "
+                    f"here ({rec['reason'].iloc[0]}); {WITH_GRAVITY_HINT}")
 
 
 def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFrame:

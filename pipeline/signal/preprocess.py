@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 from scipy import signal as sps
 
 from pipeline.errors import DataError
@@ -55,6 +56,11 @@ class PreprocessParams:
         samples), reported in the warnings when it is interpolated.
     min_piece_s : float
         Pieces shorter than this are dropped (with a warning), s.
+    up_window_s : float
+        Gravity-free input only (:func:`restore_gravity`): length of the centred window of the
+        local covariance whose dominant axis is taken as the vertical, s (several strides;
+        10 s was the best of 2, 4, 10 s and the whole recording on the odd IPOL subjects with
+        gravity removed, and on the even ones).
     """
 
     target_rate_hz: float = 25.0  # Hz
@@ -65,6 +71,7 @@ class PreprocessParams:
     max_gap_s: float = 0.5  # s
     gap_factor: float = 1.5  # × median raw interval
     min_piece_s: float = 2.0  # s
+    up_window_s: float = 10.0  # s, gravity-free input: window of the dominant-axis vertical
 
     def __post_init__(self) -> None:
         if not (20.0 <= self.target_rate_hz <= 25.0):
@@ -92,6 +99,8 @@ class PreprocessParams:
             raise ValueError(f"gap_factor must be > 1, got {self.gap_factor}")
         if not self.min_piece_s > 0:
             raise ValueError(f"min_piece_s must be > 0 s, got {self.min_piece_s}")
+        if not self.up_window_s > 0:
+            raise ValueError(f"up_window_s must be > 0 s, got {self.up_window_s}")
 
 
 @dataclass
@@ -329,3 +338,58 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
         vertical_pattern=vertical_w,
         gaps_s=gaps_s,
     )
+
+
+G0 = 9.80665  # m/s², standard gravity
+
+
+def dominant_axis(t_s, acc, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit axis of the largest local variance of a gravity-free acceleration, and its share.
+
+    The covariance of the acceleration over a centred window of ``window_s`` (moving means of the
+    products, over samples: the raw rate is taken as the median one) is decomposed at every
+    sample; its leading eigenvector is the axis along which the body's acceleration varies most —
+    the vertical for a walking trunk, where each step lifts and drops the body. The eigenvector's
+    sign is made continuous in time (each one points the way of the one before), then chosen for
+    the whole recording so that the projection is positively skewed: the vertical specific force
+    of walking has sharp upward peaks at foot contact and flat troughs.
+
+    Parameters
+    ----------
+    t_s : (n,) s, increasing; acc : (n, 3) m/s², without gravity; window_s : s
+
+    Returns
+    -------
+    up : (n, 3) unit vectors (dimensionless); share : (n,) the leading eigenvalue over the trace
+    (dimensionless, 1/3 … 1; 1/3 when the variance has no preferred axis)
+    """
+    t = np.asarray(t_s, float)
+    a = np.asarray(acc, float)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    n = max(3, min(a.shape[0], int(round(window_s * fs))))
+    m = ndimage.uniform_filter1d(a, n, axis=0, mode="reflect")
+    c = np.empty((a.shape[0], 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            c[:, i, j] = c[:, j, i] = ndimage.uniform_filter1d(a[:, i] * a[:, j], n, mode="reflect") - m[:, i] * m[:, j]
+    w, v = np.linalg.eigh(c)
+    up = v[:, :, 2]
+    flip = np.sign(np.sum(up[1:] * up[:-1], axis=1))
+    flip[flip == 0] = 1.0
+    up = up * np.concatenate([[1.0], np.cumprod(flip)])[:, None]
+    d = np.sum((a - m) * up, axis=1)
+    if float(np.mean(d ** 3)) < 0:
+        up = -up
+    share = w[:, 2] / np.maximum(w.sum(axis=1), 1e-12)
+    return up, share
+
+
+def restore_gravity(t_s, acc, window_s: float) -> np.ndarray:
+    """A gravity-free ("linear") acceleration with g put back along the dominant axis, m/s².
+
+    a_g = a + G0 · û, û from :func:`dominant_axis`. Its norm (eq. 6) is then, to first order,
+    g + a·û, the vertical specific force the detector counts on with-gravity input
+    (|g ĝ + a| ≈ g + a·ĝ). Inputs as :func:`dominant_axis`; returns (n, 3) m/s².
+    """
+    up, _ = dominant_axis(t_s, acc, window_s)
+    return np.asarray(acc, float) + G0 * up
