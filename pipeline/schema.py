@@ -171,7 +171,7 @@ TABLES: tuple[Table, ...] = (
         c("cadence_steps", DOUBLE, "", "the count that cadence implies", ge=0),
         c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
         c("cadence_flagged", BOOLEAN, doc="disagreement > [cadence] max_disagreement, or periodic motion with no step"),
-        c("cadence_reason", VARCHAR)),
+        c("cadence_reason", VARCHAR), c("reason", VARCHAR, doc="no step detected in the segment (kept, never dropped)")),
         unique=("recording_id", "segment_id"), writer="sql"),
     Table("step_cadence", "detected counts beside an independent cadence estimate (autocorrelation of the norm)", (
         _id(), c("scope", VARCHAR, doc="recording (segment_id all: every detected step), or one walking or counted "
@@ -202,10 +202,12 @@ TABLES: tuple[Table, ...] = (
     Table("step_length_walks", "one row per walk of known length, pattern and q", (
         c("calibration_group", VARCHAR, req=True), _id(), c("segment_id", VARCHAR, req=True),
         c("pattern", VARCHAR, req=True, values=PATTERNS), c("q", DOUBLE, "1", req=True, gt=0),
-        c("walked_distance_m", DOUBLE, "m", req=True, gt=0), c("sum_pq", DOUBLE, doc="Σ p^q (eq. 14–15)", req=True),
-        c("n_steps", BIGINT, req=True, gt=0), _frac("missing_fraction"),
-        c("calibration", BOOLEAN, doc="false when more than [steps] max_missing_calibration of the samples are missing",
-          req=True)),
+        c("walked_distance_m", DOUBLE, "m", req=True, gt=0),
+        c("sum_pq", DOUBLE, doc="Σ p^q (eq. 14–15); NULL when no step was detected in the walk", gt=0),
+        c("n_steps", BIGINT, req=True, ge=0), _frac("missing_fraction"),
+        c("calibration", BOOLEAN, doc="false when more than [steps] max_missing_calibration of the samples are missing, "
+          "or no step was detected", req=True),
+        c("reason", VARCHAR, doc="why the walk does not calibrate (dropped packets, no step detected)")),
         unique=("recording_id", "segment_id", "pattern", "q"), writer="sql"),
     Table("step_length_models", "K per calibration group (and `(pooled)`: every calibration walk, one K), pattern "
           "and q (eq. 14–16); the best of 24 on the same walks is optimistic: see step_length_groups", (
@@ -213,7 +215,8 @@ TABLES: tuple[Table, ...] = (
         c("q", DOUBLE, "1", req=True, gt=0), c("K", DOUBLE, "m per unit of p^q", "eq. 14", req=True, gt=0),
         c("rel_error_in_sample", DOUBLE, "1", "eq. 16", ge=0), c("rel_error_loo", DOUBLE, "1", "leave-one-walk-out", ge=0),
         c("mean_rel_error_loo", DOUBLE, "1", ge=0), c("n_walks", BIGINT, doc="calibration walks", req=True, gt=0),
-        c("n_walks_excluded", BIGINT, req=True, ge=0), c("total_m", DOUBLE, "m", req=True, gt=0),
+        c("n_walks_excluded", BIGINT, doc="walks that do not calibrate: dropped packets, no step detected", req=True,
+          ge=0), c("total_m", DOUBLE, "m", req=True, gt=0),
         c("rank", BIGINT, doc="by rel_error_loo", req=True, ge=1),
         c("shared_rank", BIGINT, doc="the form's rank by every group's leave-one-out error, pooled", ge=1),
         c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length])"),
@@ -230,7 +233,8 @@ TABLES: tuple[Table, ...] = (
         unique=("recording_id", "segment_id"), writer="sql"),
     Table("step_length_groups", "distance error to expect on a new walk, per calibration group", (
         c("calibration_group", VARCHAR, req=True), c("model_group", VARCHAR), c("models", VARCHAR),
-        c("n_walks", BIGINT, doc="calibration walks", req=True, ge=0), c("n_walks_excluded", BIGINT, req=True, ge=0),
+        c("n_walks", BIGINT, doc="calibration walks", req=True, ge=0),
+        c("n_walks_excluded", BIGINT, doc="walks that do not calibrate: dropped packets, no step detected", req=True, ge=0),
         c("rel_error_selection_honest", DOUBLE, "1", "Σ|ŝ − s| / Σ s of the nested estimates (eq. 16)", ge=0),
         c("mean_rel_error_selection_honest", DOUBLE, "1", "mean |estimated/true − 1|", ge=0),
         c("max_rel_error_selection_honest", DOUBLE, "1", ge=0),
@@ -244,7 +248,9 @@ TABLES: tuple[Table, ...] = (
         c("n_steps", BIGINT, req=True, ge=0), c("true_m", DOUBLE, "m", req=True, gt=0),
         c("estimated_m", DOUBLE, "m", "eq. 15", ge=0),
         c("estimated_m_loo", DOUBLE, "m", "K fitted without this walk", ge=0),
-        c("calibration", BOOLEAN, req=True), _frac("missing_fraction"), c("rank", BIGINT, ge=1)),
+        c("calibration", BOOLEAN, req=True), _frac("missing_fraction"), c("rank", BIGINT, ge=1),
+        c("reason", VARCHAR, doc="why the walk does not calibrate, or why there is no estimate (no step detected, "
+          "no calibration walk in the group)")),
         unique=("recording_id", "segment_id", "pattern", "q"), writer="sql"),
     Table("trajectory", "PDR track per step (eq. 19), step length the mean of the group's selected models", (
         _id(), c("step_index", BIGINT, req=True, ge=0), c("t_s", DOUBLE, "s", req=True),

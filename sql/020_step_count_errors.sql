@@ -1,6 +1,7 @@
 -- Step-count error of every segment (or whole recording) with a known true step count.
 -- rel_error is a signed fraction: (detected - true) / true; its absolute mean is the MAPE.
--- A segment with no detected step stays here with detected_steps = 0 (never dropped).
+-- A segment with no detected step stays here with detected_steps = 0 (never dropped), and reason
+-- says so.
 -- Beside it, the independent cadence check (step_cadence, from the autocorrelation of the norm):
 -- cadence_sps (steps/s over the periodic time), cadence_steps (the count it implies),
 -- cadence_disagreement ((detected - cadence_steps) / cadence_steps, fraction), cadence_flagged
@@ -33,7 +34,8 @@ final as (
         c.cadence_steps,
         c.cadence_disagreement,
         c.flagged as cadence_flagged,
-        c.reason as cadence_reason
+        c.reason as cadence_reason,
+        case when d.detected_steps is null then 'no step detected in the segment' end as reason
     from truth t
     left join detected d using (recording_id, segment_id)
     left join cadence c using (recording_id, segment_id)

@@ -4,6 +4,9 @@
 -- raw samples are missing for more than [steps] max_missing_calibration of its duration
 -- (segment_quality) has calibration = false: its step patterns are biased by the dropped
 -- packets, so it is estimated but neither fits K nor ranks the models.
+-- A walk with no detected step stays (never dropped): one row per pattern and q with sum_pq and
+-- the estimates downstream NULL, n_steps 0, calibration false and reason 'no step detected in
+-- the walk', so that it counts in step_length_models.n_walks_excluded and step_length_groups.
 with walks as (
     select
         g.recording_id,
@@ -25,6 +28,14 @@ patterns as (
 exponents as (
     select * from (values (1.0), (1.0 / 2), (1.0 / 3), (1.0 / 4)) as e(q)
 ),
+forms as (
+    select p.pattern, e.q
+    from (values ('p1'), ('p2'), ('p3'), ('p4'), ('p5'), ('p6')) as p(pattern)
+    cross join exponents e
+),
+stepped as (
+    select distinct recording_id, segment_id from step_segments
+),
 sums as (
     select
         pt.recording_id,
@@ -38,7 +49,7 @@ sums as (
     where pt.p is not null and pt.p >= 0 and isfinite(pt.p)
     group by pt.recording_id, pt.segment_id, pt.pattern, e.q
 ),
-final as (
+with_steps as (
     select
         w.calibration_group,
         w.recording_id,
@@ -49,9 +60,36 @@ final as (
         s.sum_pq,
         s.n_steps,
         w.missing_fraction,
-        w.calibration
+        w.calibration,
+        case when not w.calibration
+             then 'raw samples missing for ' || round(100 * w.missing_fraction, 1)::varchar
+                  || ' % of the walk (dropped packets), above [steps] max_missing_calibration = '
+                  || round(100 * $max_missing, 1)::varchar || ' %: estimated, not calibrating'
+        end as reason
     from walks w
     join sums s using (recording_id, segment_id)
     where s.sum_pq > 0
+),
+without_steps as (
+    select
+        w.calibration_group,
+        w.recording_id,
+        w.segment_id,
+        f.pattern,
+        f.q,
+        w.walked_distance_m,
+        null::double as sum_pq,
+        0::bigint as n_steps,
+        w.missing_fraction,
+        false as calibration,
+        'no step detected in the walk' as reason
+    from walks w
+    cross join forms f
+    anti join stepped x using (recording_id, segment_id)
+),
+final as (
+    select * from with_steps
+    union all
+    select * from without_steps
 )
 select * from final

@@ -10,6 +10,7 @@
 -- calibration walks, else '(pooled)' (one K over the calibration walks of every group).
 -- model_scope 'shared': the inner ranking of a group's walk also counts the other groups'
 -- leave-one-out errors (one model form for all groups, K per group). Distances m, errors fractions.
+-- A walk with no detected step (step_length_walks.reason) stays, with a NULL estimate and that reason.
 with w as (
     select * from step_length_walks
 ),
@@ -22,7 +23,7 @@ gsize as (
 ),
 walk_groups as (
     select distinct w.calibration_group, w.recording_id, w.segment_id, w.walked_distance_m, w.calibration,
-           coalesce(g.n_cal, 0) as n_group_walks,
+           w.n_steps = 0 as no_steps, coalesce(g.n_cal, 0) as n_group_walks,
            case when coalesce(g.n_cal, 0) >= $min_group_walks then w.calibration_group else '(pooled)' end as model_group
     from w left join gsize g using (calibration_group)
 ),
@@ -98,7 +99,7 @@ uncalibrated as (
     from w x
     join walk_groups g using (calibration_group, recording_id, segment_id)
     join step_length_models m on m.calibration_group = g.model_group and m.pattern = x.pattern and m.q = x.q
-    where not x.calibration and m.selected
+    where not x.calibration and m.selected and x.sum_pq is not null
     group by x.recording_id, x.segment_id
 ),
 estimates as (
@@ -119,7 +120,8 @@ final as (
         e.estimated_m / g.walked_distance_m - 1 as rel_error_selection_honest,
         e.models,
         g.n_group_walks < 3 as few_walks,
-        case when e.estimated_m is null then 'too few calibration walks to choose a model without this walk'
+        case when g.no_steps then 'no step detected in the walk'
+             when e.estimated_m is null then 'too few calibration walks to choose a model without this walk'
              when g.model_group = '(pooled)'
              then 'group has ' || g.n_group_walks || ' calibration walk(s), fewer than [step_length] min_group_walks = '
                   || $min_group_walks || ': model pooled over all groups'

@@ -2,6 +2,8 @@
 -- leave-one-walk-out (K fitted without the walk it predicts: the honest figure). Metres.
 -- K comes from the calibration walks; a walk left out of calibration (too many dropped packets)
 -- is predicted out of sample by that K, so its estimated_m_loo equals its estimated_m.
+-- A walk with no detected step (step_length_walks.sum_pq NULL) or in a group without a
+-- calibration walk stays, with NULL estimates and the reason.
 with walks as (
     select * from step_length_walks
 ),
@@ -28,10 +30,11 @@ final as (
         end as estimated_m_loo,
         w.calibration,
         w.missing_fraction,
-        m.rank
+        m.rank,
+        coalesce(w.reason, case when t.total_pq is null then 'no calibration walk in the group' end) as reason
     from walks w
-    join totals t using (calibration_group, pattern, q)
-    join step_length_models m using (calibration_group, pattern, q)
-    order by w.recording_id, w.segment_id, m.rank
+    left join totals t using (calibration_group, pattern, q)
+    left join step_length_models m using (calibration_group, pattern, q)
+    order by w.recording_id, w.segment_id, m.rank nulls last, w.pattern, w.q desc
 )
 select * from final

@@ -230,3 +230,37 @@ def test_selection_honest_is_zero_for_an_exact_model_and_the_loo_flatters_noise(
     run_stages(con, load_config(overrides={"step_length": {"model_average": 1}}), Path("."), only=STAGES)
     honest, best = con.execute("select rel_error_selection_honest, rel_error_loo_best from step_length_groups").fetchall()[0]
     assert honest > best
+
+
+def test_a_walk_with_no_detected_step_stays_with_a_reason_and_no_estimate():
+    # walks a, b, c calibrate; d is a walk of known length in which the detector found no step
+    walks = {}
+    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0), "d": (5, 12.0)}.items():
+        st = _walk_steps(np.random.default_rng(0), n)
+        st["p1"] = 1.0
+        walks[rid] = (st, dist)
+    con = _db(walks)
+    con.execute("update segments set start_s = 100.0, end_s = 110.0 where recording_id = 'd'")  # no step in it
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    det, rel, reason = con.execute("select detected_steps, rel_error, reason from step_count_errors "
+                                   "where recording_id = 'd'").fetchone()
+    assert (det, rel) == (0, -1.0) and reason == "no step detected in the segment"
+    rows = con.execute("select sum_pq, n_steps, calibration, reason from step_length_walks where recording_id = 'd'").fetchall()
+    assert len(rows) == 24 and all(r == (None, 0, False, "no step detected in the walk") for r in rows)
+    # K, ranks and errors as without d; d counts as excluded
+    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
+                            "where calibration_group = 'all' and pattern = 'p1' and q = 1").fetchone()
+    assert (K, n, n_x) == (pytest.approx(59 / 60), 3, 1)
+    est = con.execute("select estimated_m, estimated_m_loo, reason from distance_estimates "
+                      "where recording_id = 'd'").fetchall()
+    assert len(est) == 24 and all(r == (None, None, "no step detected in the walk") for r in est)
+    h = con.execute("select estimated_m_selection_honest, note from step_length_honest where recording_id = 'd'").fetchone()
+    assert h == (None, "no step detected in the walk")
+    g = con.execute("select n_walks, n_walks_excluded, rel_error_selection_honest from step_length_groups "
+                    "where calibration_group = 'all'").fetchone()
+    assert g[:2] == (3, 1) and g[2] is not None
+    # the row rules of the contract hold with the NULL rows
+    for t in ("step_count_errors", "step_length_walks", "step_length_models", "step_length_honest",
+              "step_length_groups", "distance_estimates"):
+        for name, sql in schema.row_checks(schema.table(t)):
+            assert con.execute(f"select count(*) from ({sql})").fetchone()[0] == 0, name

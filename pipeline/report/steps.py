@@ -264,13 +264,17 @@ def render(con, out_dir: Path) -> str:
                   "(K in m per unit of p^q; in-sample choice):\n")
         md.append(md_table(best))
         if _has_rows(con, "distance_estimates"):
+            cols = {r[0] for r in con.execute("describe distance_estimates").fetchall()}
+            why = ", reason" if "reason" in cols else ""
             left = _df(con, "select recording_id, segment_id, missing_fraction, true_m, estimated_m_loo, "
-                            "estimated_m_loo / true_m - 1 as rel_error from distance_estimates "
+                            f"estimated_m_loo / true_m - 1 as rel_error{why} from distance_estimates "
                             "where rank = 1 and not calibration order by recording_id, segment_id")
             if len(left):
-                md.append(f"{len(left)} walks lost more than `[steps] max_missing_calibration` of their raw "
-                          "samples to dropped packets; their step patterns are biased, so they did not fit K or "
-                          "rank the models. Their out-of-sample estimates with the best model of their group:\n")
+                md.append(f"{len(left)} walks did not calibrate: they lost more than `[steps] "
+                          "max_missing_calibration` of their raw samples to dropped packets (their step patterns "
+                          "are biased), or no step was detected in them (no estimate); they did not fit K or "
+                          "rank the models (`n_walks_excluded`). Their out-of-sample estimates with the best "
+                          "model of their group:\n")
                 md.append(md_table(left))
     else:
         md.append("No data: no calibration group has walks of known length.\n")
