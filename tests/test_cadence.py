@@ -154,7 +154,11 @@ def test_count_resolution_hand_worked():
     assert count_resolution(tr, 0.0, 5.0) == pytest.approx(2.0 * 0.75 + 0.08 * 2.0)
     # a span inside the periodic stretch has no end of its own: only the lag term
     assert count_resolution(tr, 0.0, 1.5) == pytest.approx(0.08 * 1.5)
-    assert count_resolution(tr, 1.5, 5.0) == pytest.approx(2.0 * 0.75 + 0.08 * 0.5)
+    # a run of 0.5 s inside the span cannot be wrong by more than itself: 2 steps/s × 0.5 s
+    assert count_resolution(tr, 1.5, 5.0) == pytest.approx(2.0 * 0.5 + 0.08 * 0.5)
+    # flickering: isolated periodic slots are each uncertain by at most their own length
+    flick = tr.assign(periodic=np.arange(10) % 3 == 0, cadence_sps=2.0, cadence_resolution_sps=0.08)
+    assert count_resolution(flick, 0.25, 5.0) == pytest.approx(2.0 * (0.25 + 0.5 + 0.5 + 0.5) + 0.08 * 1.75)
     assert count_resolution(tr, 3.0, 5.0) == 0.0  # nothing periodic
 
 

@@ -224,33 +224,43 @@ def count_resolution(track: pd.DataFrame, start_s: float, end_s: float) -> float
     reasons of the estimate's own making, not of the walk:
 
     - the ends of periodic motion: a slot of ``hop_s`` counts whole or not at all, and its
-      activity test looks ``ACTIVITY_MARGIN_S`` beyond it, so each change between periodic and
-      not periodic inside the span is placed only to within e = hop_s / 2 + ACTIVITY_MARGIN_S;
-      it moves N by up to c · e (the 1–2 steps a standing segment next to a walk is given);
+      activity test looks ``ACTIVITY_MARGIN_S`` beyond it, so each end of a run of periodic
+      slots that lies inside the span (not on the span's own, exact, ends) is placed only to
+      within e = hop_s / 2 + ACTIVITY_MARGIN_S; a run cannot be wrong by more than its own length
+      L inside the span, so it moves N by up to c_run · min(k · e, L), k ∈ {0, 1, 2} its ends
+      inside the span (the 1–2 steps a standing segment next to a walk is given are all of this);
     - the period: it is read at an integer lag, ± half a sample, so the cadence is known to
       δc = c² / (2 fs) (``cadence_resolution_sps``), which moves N by δc × the periodic time.
 
-        δN = n_ends · c · e + Σ δc · (periodic time of each slot)      [steps]
+        δN = Σ_runs c_run · min(k · e, L) + Σ_slots δc · (periodic time of the slot)   [steps]
 
-    with c the mean cadence over the span's periodic time and n_ends the number of changes
-    between periodic and not periodic among the slots inside the span (a span that lies inside
-    one walk has none: its ends are the span's own, exact ones). 0 when nothing is periodic.
+    0 when nothing is periodic.
     """
     if track.empty:
         return 0.0
-    n, t_per, cad = expected_steps(track, start_s, end_s)
-    if t_per <= 0:
-        return 0.0
     t0 = track["t0_s"].to_numpy(float)
     t1 = track["t1_s"].to_numpy(float)
-    inside = (t1 > start_s) & (t0 < end_s)
-    per = track["periodic"].to_numpy(bool)[inside]
-    n_ends = int(np.count_nonzero(per[1:] != per[:-1]))
-    hop = float(np.median(t1 - t0))
-    w = np.clip(np.minimum(t1, end_s) - np.maximum(t0, start_s), 0.0, None)[inside] * per
-    res = np.nan_to_num(track["cadence_resolution_sps"].to_numpy(float)[inside]) if "cadence_resolution_sps" in track \
-        else np.zeros(per.size)
-    return float(n_ends * cad * (hop / 2 + ACTIVITY_MARGIN_S) + np.sum(w * res))
+    inside = np.flatnonzero((t1 > start_s) & (t0 < end_s) & track["periodic"].to_numpy(bool))
+    if inside.size == 0:
+        return 0.0
+    e = float(np.median(t1 - t0)) / 2 + ACTIVITY_MARGIN_S
+    a = np.maximum(t0[inside], start_s)
+    b = np.minimum(t1[inside], end_s)
+    cad = np.nan_to_num(track["cadence_sps"].to_numpy(float)[inside])
+    res = (np.nan_to_num(track["cadence_resolution_sps"].to_numpy(float)[inside])
+           if "cadence_resolution_sps" in track else np.zeros(inside.size))
+    lag_term = float(np.sum((b - a) * res))
+    # runs of contiguous periodic slots
+    new_run = np.concatenate([[True], (np.diff(inside) != 1) | (t0[inside][1:] - t1[inside][:-1] > 1e-6)])
+    run = np.cumsum(new_run) - 1
+    edge_term = 0.0
+    for r in range(int(run[-1]) + 1):
+        sel = run == r
+        length = float(np.sum(b[sel] - a[sel]))
+        k = int(t0[inside][sel][0] > start_s) + int(t1[inside][sel][-1] < end_s)
+        c_run = float(np.sum(cad[sel] * (b[sel] - a[sel])) / length) if length > 0 else 0.0
+        edge_term += c_run * min(k * e, length)
+    return edge_term + lag_term
 
 
 def silent_periodic_runs(track: pd.DataFrame, step_starts_s: np.ndarray, min_s: float) -> list[tuple[float, float]]:
