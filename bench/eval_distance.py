@@ -60,8 +60,8 @@ def _toml(overrides: dict) -> str:
 
 def run_set(data_dir: Path, out_dir: Path, heading: dict, jobs: int) -> Path:
     """Run the pipeline on one data folder with a [heading] override; returns results.duckdb."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    cfg = out_dir / "pdr-batch.toml"
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    cfg = out_dir.parent / f"{out_dir.name}.toml"  # beside, not in, the output folder (it must be pdr-batch's own)
     cfg.write_text(_toml({"heading": heading}) if heading else "")
     summary = run_pipeline(data_dir, out_dir, config_path=cfg, jobs=jobs, progress=False)
     if summary.n_failed:
