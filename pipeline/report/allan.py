@@ -318,9 +318,11 @@ def render(con, out_dir: Path) -> str:
     parts = [
         "# Allan deviation and sensor noise terms",
         "",
-        "Chapter Sect. 2.1.2 (eq. 1) and 2.2 (Table 1). Overlapping Allan deviation with chi-squared "
-        "confidence intervals from the equivalent degrees of freedom (Greenhall & Riley, noise type "
-        "identified per τ), the chapter's non-overlapping estimator (eq. 1) beside it. Noise terms in SI: "
+        "Chapter Sect. 2.1.2 (eq. 1) and 2.2 (Table 1). Overlapping Allan deviation with confidence "
+        "intervals from the equivalent degrees of freedom (Greenhall & Riley, noise type identified per τ; "
+        "measured from the data at τ ≤ 33 samples) and the estimate's skewness (a shifted chi-squared, which "
+        "keeps the nominal coverage where clusters are few), the chapter's non-overlapping estimator (eq. 1) "
+        "beside it. Noise terms in SI: "
         "white noise N as a density (the −½ line at τ = 1 s), bias instability B = flat-region minimum / 0.664, "
         "rate random walk K (the +½ line at τ = 3 s); datasheet units: ARW °/√h and VRW m/s/√h, °/h and mg, "
         "°/h/√h and m/s/h/√h. (≤) marks a value that is only an upper bound because the curve does not show "
