@@ -87,7 +87,8 @@ def restage(db: Path, work: Path, step_length: dict, subjects: list[str] | None)
         con.close()
     con = duckdb.connect(str(tmp), read_only=True)
     try:
-        out = {t: con.execute(f"select * from {t}").fetchdf() for t in ("step_length_groups", "step_length_honest", "closure")}
+        out = {t: con.execute(f"select * from {t}").fetchdf()
+               for t in ("step_length_groups", "step_length_honest", "closure", "step_count_errors", "segment_quality")}
         out["subjects"] = con.execute("select recording_id, subject from recordings").fetchdf()
     finally:
         con.close()
@@ -102,6 +103,23 @@ def distance_score(t: dict[str, pd.DataFrame]) -> dict:
     per_group = h.groupby("calibration_group")["rel_error_selection_honest"].apply(lambda e: e.abs().mean())
     return {"per_group": per_group, "mean": float(per_group.mean()), "max_walk": float(h["rel_error_selection_honest"].abs().max()),
             "n_walks": int(len(h)), "n_missing": int(h["estimated_m_selection_honest"].isna().sum())}
+
+
+def error_sources(t: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Mean |selection-honest error| of the calibration walks by step count (exact or not) and dropped packets.
+
+    Says where the distance error comes from: a walk whose count is off, or whose raw samples
+    were partly lost (segment_quality.missing_fraction > 0.1 %), against the walks with neither.
+    """
+    h = t["step_length_honest"]
+    h = h[h["calibration"]]
+    e = t["step_count_errors"][["recording_id", "segment_id", "true_steps", "detected_steps"]]
+    q = t["segment_quality"][["recording_id", "segment_id", "missing_fraction"]]
+    m = h.merge(e, on=["recording_id", "segment_id"], how="left").merge(q, on=["recording_id", "segment_id"], how="left")
+    m["count"] = np.where(m["detected_steps"] == m["true_steps"], "exact", "off")
+    m["packets"] = np.where(m["missing_fraction"].fillna(0) > 0.001, "dropped", "none")
+    m["abs_error"] = m["rel_error_selection_honest"].abs()
+    return m.groupby(["count", "packets"]).agg(walks=("abs_error", "size"), mean_abs_error=("abs_error", "mean")).reset_index()
 
 
 def closure_score(t: dict[str, pd.DataFrame]) -> dict:
@@ -138,7 +156,8 @@ def ipol(args, work: Path, headings: list[dict]) -> dict:
     default = load_config()
     dflt_sl = {"model_scope": default.step_length.model_scope, "model_average": default.step_length.model_average}
     res["default"] = {"step_length": dflt_sl, "distance": table[(json.dumps(headings[0]), json.dumps(dflt_sl), "all")][0],
-                      "closure": table[(json.dumps(headings[0]), json.dumps(dflt_sl), "all")][1]}
+                      "closure": table[(json.dumps(headings[0]), json.dumps(dflt_sl), "all")][1],
+                      "sources": error_sources(restage(dbs[json.dumps(headings[0])], work, dflt_sl, None))}
     return res
 
 
@@ -200,6 +219,10 @@ def main(argv=None) -> int:
         dd = r["default"]
         print(f"  shipped defaults {dd['step_length']} on all subjects (chosen on all of IPOL, so in-sample here): "
               f"distance {pct(dd['distance']['mean'])}, closure median {pct(np.median(dd['closure']['closure']))}")
+        print("  where the error comes from (shipped defaults, all subjects; mean |selection-honest error| of the "
+              "calibration walks): " + "; ".join(
+                  f"count {r.count}, dropped packets {r.packets}: {r.walks} walks, {pct(r.mean_abs_error)}"
+                  for r in dd["sources"].itertuples()))
         print("  every candidate, per-subject selection-honest distance (odd / even / all): " + "; ".join(
             f"{sl['model_scope']}×{sl['model_average']} "
             + "/".join(f"{100 * r['table'][(json.dumps(headings[0]), json.dumps(sl), h)][0]['mean']:.2f}" for h in ("odd", "even", "all"))
