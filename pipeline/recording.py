@@ -98,16 +98,17 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     tables: dict[str, pd.DataFrame] = {}
     warnings: list[str] = []
     gravity_free = bool(ingest.gravity_free) if ingest is not None else False
+    acc_walk = acc  # what steps, heading and features see; the static (Allan) stages keep the input
     with timer("preprocess"):
         if gravity_free:
             from pipeline.signal.preprocess import restore_gravity
 
-            acc = restore_gravity(t_s, acc, config.preprocess.up_window_s)
+            acc_walk = restore_gravity(t_s, acc, config.preprocess.up_window_s)
             warnings.append(f"gravity-free acceleration: g was put back along the axis of largest acceleration "
                             f"variance over {config.preprocess.up_window_s:g} s windows (the vertical of a walking "
                             "trunk), and steps, heading and features use that signal; the count is refused when "
                             "it disagrees with the independent cadence estimate")
-        pre = preprocess(t_s, acc, gyro, config.preprocess)
+        pre = preprocess(t_s, acc_walk, gyro, config.preprocess)
     pre.gravity_free = gravity_free
     warnings += list(pre.warnings)
 
@@ -121,7 +122,7 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         tables["segment_quality"] = segment_quality(t_s, fs_hz, spec)
 
     if spec.purpose != "static":
-        tables.update(_steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings, timer))
+        tables.update(_steps(t_s, acc_walk, gyro, fs_hz, pre, spec, config, warnings, timer))
 
     if spec.purpose == "static":
         tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True))

@@ -165,3 +165,30 @@ def test_a_real_gravity_free_phone_walk_is_refused_with_what_to_export(tmp_path)
     assert status == "failed"
     assert "acceleration without gravity" in error and "Acceleration (with g)" in error
     assert "TYPE_ACCELEROMETER" in error
+
+
+def test_a_static_gravity_free_log_keeps_its_own_samples_for_allan(rng):
+    # g is put back only for the walking stages: the Allan analysis of a still, gravity-free log
+    # must see the input noise, not a g along a direction that wanders with the noise
+    from pipeline.config import load_config
+    from pipeline.ingest import IngestResult
+    from pipeline.manifest import RecordingSpec
+    from pipeline.recording import process_recording
+    from pipeline.signal.allan import characterise
+
+    fs = 50.0
+    t = np.arange(0.0, 600.0, 1 / fs)
+    lin = rng.normal(0.0, 0.02, (t.size, 3))
+    gyro = rng.normal(0.0, 0.001, (t.size, 3))
+    info = IngestResult(n_samples=t.size, duration_s=float(t[-1]), t_first_s=0.0, fs_hz=fs, fs_nominal_hz=None,
+                        has_gyro=True, median_norm_ms2=0.03, n_gaps=0, missing_fraction=0.0, warnings=[],
+                        gravity_free=True)
+    spec = RecordingSpec(recording_id="s", path="s.csv", row=2, time_column="t", time_unit="s",
+                         acc_columns=("ax", "ay", "az"), gyro_columns=("gx", "gy", "gz"), purpose="static")
+    cfg = load_config(None)
+    tables, _ = process_recording(t, lin, gyro, fs, spec, cfg, ingest=info)
+    expected, _ = characterise(fs, lin, gyro, cfg.allan)
+    got = tables["allan"]
+    acc_rows = got["sensor"] == "acc"
+    np.testing.assert_allclose(got.loc[acc_rows, "adev"].to_numpy(float),
+                               expected.loc[expected["sensor"] == "acc", "adev"].to_numpy(float), rtol=1e-12)
