@@ -23,15 +23,19 @@ the 50 m pieces whose "true" count is the PHONE PEDOMETER's, not ground truth. A
 belongs to a segment when its midpoint lies in [start, end) (as sql/010_step_segments.sql).
 
 Usage:
-    python bench/eval_generalise.py [--data ../shared/data] [--tolerance 0.25] [--grid default|none]
-        [--set key=value ...] [--per-segment]
-Preprocessing is cached per recording (bench/walkdata.py); a run takes a few minutes.
+    python bench/eval_generalise.py [--data ../shared/data] [--tolerance 0.25] [--grid default|reduced|none]
+        [--sets oxford ipol mobgap trundle] [--set key=value ...] [--per-segment]
+The loaded walks and their preprocessing are cached on disk (bench/walkdata.py). The full grid (32
+configurations) takes about 3 min on an idle core, ``--grid reduced`` (4) well under one.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import itertools
+import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -56,6 +60,11 @@ GRID: dict[str, tuple] = {
     "bout_gap_s": (1.0, 2.5),
     "level_mode": ("running_mean", "running_median"),
 }
+#: A quick grid for iterating (``--grid reduced``, 4 configurations); the full grid is the one reported.
+REDUCED_GRID: dict[str, tuple] = {
+    "min_periodicity": (0.3, 0.5),
+    "bout_gap_s": (1.0, 2.5),
+}
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -70,6 +79,33 @@ def parse_overrides(items: list[str]) -> dict:
         out[k] = v if "str" in t else (v.lower() in ("1", "true", "yes") if "bool" in t else
                                        int(v) if "int" in t else float(v))
     return out
+
+
+def _detector_stamp() -> str:
+    """Changes whenever the detector's or the cadence's code changes (read once, at import, so that
+    results computed by the imported code are never stored under the key of an edited file)."""
+    sig = ROOT / "pipeline" / "signal"
+    files = sorted(sig.glob("steps/*.py")) + sorted(sig.glob("steps.py")) + [sig / "cadence.py"]
+    return hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:16]
+
+
+DETECTOR_STAMP = _detector_stamp()
+
+
+def cached_segment_rows(walks, pres, params: StepParams) -> pd.DataFrame:
+    """:func:`segment_rows`, kept on disk beside the walk cache, keyed by the walks, the parameters
+    and the detector's code (so that a repeated evaluation of one configuration costs nothing)."""
+    key = hashlib.sha1(json.dumps([[(w.recording_id, w.source, os.stat(w.source).st_mtime, len(w.segments)) for w in walks],
+                                   repr(params),
+                                   DETECTOR_STAMP, wd.preprocessed_stamp()]).encode()).hexdigest()[:20]
+    path = wd.cache_dir() / f"rows-{key}.pkl"
+    if path.exists():
+        return pd.read_pickle(path)
+    rows = segment_rows(walks, pres, params)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    rows.to_pickle(tmp)
+    os.replace(tmp, path)
+    return rows
 
 
 def segment_rows(walks, pres, params: StepParams) -> pd.DataFrame:
@@ -177,29 +213,33 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=wd.DEFAULT_DATA)
     ap.add_argument("--tolerance", type=float, default=0.25, help="event matching tolerance, s")
-    ap.add_argument("--grid", choices=("default", "none"), default="default",
-                    help="none: score the shipped defaults only (no choice, in-sample)")
+    ap.add_argument("--grid", choices=("default", "reduced", "none"), default="default",
+                    help="reduced: a 4-configuration grid for iterating; none: score the shipped defaults only "
+                         "(no choice, in-sample)")
+    ap.add_argument("--sets", nargs="*", default=list(wd.SETS), choices=wd.SETS, help="data sets to load")
     ap.add_argument("--set", nargs="*", default=[], help="StepParams overrides key=value (applied to every config)")
     ap.add_argument("--per-segment", action="store_true", help="print every segment of the held-out parts")
     a = ap.parse_args(argv)
     t0 = time.time()
     if not wd.available(a.data):
         raise SystemExit(f"no data sets found under {a.data} (set --data or PDR_SHARED_DATA)")
-    walks = wd.load_sets(a.data)
+    walks = wd.load_sets(a.data, a.sets)
     pres = [wd.preprocessed(w) for w in walks]
     base = parse_overrides(a.set)
     default_p = StepParams(**base)
-    grid = [{}] if a.grid == "none" else [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
+    g = REDUCED_GRID if a.grid == "reduced" else GRID
+    grid = [{}] if a.grid == "none" else [dict(zip(g, v, strict=True)) for v in itertools.product(*g.values())]
     configs = [StepParams(**{**base, **g}) for g in grid]
     cache: dict[StepParams, pd.DataFrame] = {}
     results = []
     for p in configs:  # identical configurations (a rule that another value disables) run once
         if p not in cache:
-            cache[p] = segment_rows(walks, pres, p)
+            cache[p] = cached_segment_rows(walks, pres, p)
         results.append(cache[p])
-    default_rows = results[configs.index(default_p)] if default_p in configs else segment_rows(walks, pres, default_p)
+    default_rows = (results[configs.index(default_p)] if default_p in configs
+                    else cached_segment_rows(walks, pres, default_p))
     print(f"{len(walks)} recordings, {len(default_rows)} segments, {len(configs)} detector configurations "
-          f"({', '.join(f'{k} ∈ {v}' for k, v in GRID.items()) if a.grid != 'none' else 'defaults only'}); "
+          f"({', '.join(f'{k} ∈ {v}' for k, v in g.items()) if a.grid != 'none' else 'defaults only'}); "
           f"tolerance ±{a.tolerance} s")
     print("\nOUT OF SAMPLE (parameters and offset chosen on the training part, scored on the held-out part):")
     oos_by_set: dict[str, list] = {}

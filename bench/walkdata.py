@@ -15,9 +15,10 @@ in the benchmark), and follow the same rules as data/manifests/make_manifests.py
 - ``trundle``: the 50 m pieces cut at the wheel's metre ticks; their true steps are the PHONE
   PEDOMETER's count (``truth = "pedometer"``), not ground truth; no events.
 
-``load_sets(data, names)`` returns the walks of the named sets; ``preprocessed(walk)`` caches
-:func:`pipeline.signal.preprocess.preprocess` per walk and parameter set (on disk under
-/tmp/<user>-walkdata-cache, keyed by the file, its size and mtime and the parameters).
+``load_sets(data, names)`` returns the walks of the named sets (cached per set on disk);
+``preprocessed(walk)`` caches :func:`pipeline.signal.preprocess.preprocess` per walk and
+parameter set. Both caches live under $WALKDATA_CACHE (default /tmp/<user>-walkdata-cache), keyed
+by the files, their sizes and mtimes, the parameters and the code that made them.
 The step-length bench can reuse both.
 """
 from __future__ import annotations
@@ -172,16 +173,39 @@ def available(data: Path = DEFAULT_DATA) -> list[str]:
     return [s for s in SETS if (Path(data) / _FOLDERS[s]).is_dir()]
 
 
-def load_sets(data: Path = DEFAULT_DATA, names=SETS) -> list[Walk]:
-    """The walks of the named sets (those present), in a fixed order."""
+def load_sets(data: Path = DEFAULT_DATA, names=SETS, cache: bool = True) -> list[Walk]:
+    """The walks of the named sets (those present), in a fixed order.
+
+    With ``cache`` each set's walks are kept on disk (one pickle per set, keyed by the set's
+    files, their sizes and mtimes, and this module's code): a second load reads no CSV.
+    """
     out: list[Walk] = []
     for s in names:
-        if (Path(data) / _FOLDERS[s]).is_dir():
+        folder = Path(data) / _FOLDERS[s]
+        if not folder.is_dir():
+            continue
+        if not cache:
             out += _READERS[s](Path(data))
+            continue
+        files = sorted(str(p) for p in folder.rglob("*") if p.is_file())
+        stamp = [(f, os.stat(f).st_size, os.stat(f).st_mtime) for f in files]
+        key = hashlib.sha1(json.dumps([s, str(folder.resolve()), stamp, _code_stamp(Path(__file__)),
+                                   _code_stamp(ROOT / "data" / "manifests" / "make_manifests.py")]).encode()).hexdigest()[:20]
+        path = cache_dir() / f"walks-{s}-{key}.pkl"
+        if path.exists():
+            with open(path, "rb") as fh:
+                out += pickle.load(fh)
+            continue
+        walks = _READERS[s](Path(data))
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            pickle.dump(walks, fh)
+        os.replace(tmp, path)
+        out += walks
     return out
 
 
-def _cache_dir() -> Path:
+def cache_dir() -> Path:
     d = Path(os.environ.get("WALKDATA_CACHE", f"/tmp/{os.environ.get('USER', 'pdr')}-walkdata-cache"))
     d.mkdir(parents=True, exist_ok=True)
     return d
@@ -192,18 +216,27 @@ def preprocessed(walk: Walk, params: PreprocessParams | None = None) -> Preproce
     p = params or PreprocessParams()
     st = os.stat(walk.source)
     key = hashlib.sha1(json.dumps([walk.recording_id, walk.source, st.st_size, st.st_mtime,
-                                   dataclasses.asdict(p), _code_stamp()]).encode()).hexdigest()[:20]
-    path = _cache_dir() / f"{key}.pkl"
+                                   dataclasses.asdict(p), _code_stamp(PREPROCESS_PY)]).encode()).hexdigest()[:20]
+    path = cache_dir() / f"{key}.pkl"
     if path.exists():
         with open(path, "rb") as fh:
             return pickle.load(fh)
     pre = preprocess(walk.t_s, walk.acc, walk.gyro, p)
-    with open(path, "wb") as fh:
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
         pickle.dump(pre, fh)
+    os.replace(tmp, path)
     return pre
 
 
-def _code_stamp() -> str:
-    """Changes whenever preprocess.py changes, so that a cached result is never stale."""
-    f = ROOT / "pipeline" / "signal" / "preprocess.py"
-    return hashlib.sha1(f.read_bytes()).hexdigest()[:12]
+PREPROCESS_PY = ROOT / "pipeline" / "signal" / "preprocess.py"
+
+
+def preprocessed_stamp(params: PreprocessParams | None = None) -> str:
+    """What the preprocessed walks depend on besides the raw files: the parameters and the code."""
+    return json.dumps([dataclasses.asdict(params or PreprocessParams()), _code_stamp(PREPROCESS_PY)])
+
+
+def _code_stamp(f: Path) -> str:
+    """Changes whenever the code in ``f`` changes, so that a cached result is never stale."""
+    return hashlib.sha1(Path(f).read_bytes()).hexdigest()[:12]

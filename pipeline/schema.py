@@ -140,7 +140,7 @@ TABLES: tuple[Table, ...] = (
         *_STEP, c("piece", BIGINT, doc="continuous piece of the recording; -1: an inferred step in a hole between pieces", ge=-1),
         c("level_mps2", DOUBLE, "m/s²", "the norm's crossing level (adaptive g)"),
         c("peak_height_mps2", DOUBLE, "m/s²"), c("rise_rate_mps3", DOUBLE, "m/s³"),
-        c("inferred", BOOLEAN, doc="a step the norm cannot show, added in a dropped-packet gap or a turn", req=True),
+        c("inferred", BOOLEAN, doc="a step the norm cannot show, added in a dropped-packet gap, a turn, or between the crossings of a placement that shows only the stride", req=True),
         c("patterns_imputed", BOOLEAN, doc="p2…p6 taken from neighbouring steps (samples missing)", req=True),
         c("heading_rad", DOUBLE, "rad", "eq. 18; NULL without a gyro")),
         unique=("recording_id", "step_index"), writer="kernels"),

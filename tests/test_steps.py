@@ -158,9 +158,11 @@ def test_dropped_packets_inside_a_walk_are_bridged():
     k = 20
     t0 = w["step_starts_s"][k] - 0.05
     pre = preprocess(*_drop(w, t0, t0 + 0.45))
-    plain = detect_steps(pre, StepParams(bridge_lost_steps=False))
+    plain = detect_steps(pre, StepParams(bridge_lost_steps=False, stride_fill_max_sps=0.0))
     st = detect_steps(pre)
     assert len(plain) < 40 and len(st) == 40
+    # the local cadence alone fills the hole too (periodic walking on both sides of it)
+    assert len(detect_steps(pre, StepParams(bridge_lost_steps=False))) == 40
     assert st["inferred"].sum() == 40 - len(plain)
     m = match_events(st["t_start_s"], w["step_starts_s"], tolerance_s=0.15)
     assert m["recall"] == 1.0
@@ -337,7 +339,8 @@ def test_irregular_but_active_stretch_inside_a_walk_is_bridged(rng):
     noise -= noise.mean(axis=0)
     acc[m] = acc[m].mean(axis=0) + noise / noise.std() * acc[:, 2].std() * 0.8
     pre = preprocess(w["t_s"], acc, None)
-    off = detect_steps(pre, StepParams(bridge_activity_rel=0.0))
-    on = detect_steps(pre)
+    off = detect_steps(pre, StepParams(bridge_activity_rel=0.0, stride_fill_max_sps=0.0))
+    on = detect_steps(pre, StepParams(stride_fill_max_sps=0.0))
+    assert abs(len(detect_steps(pre)) - 40) <= 1  # the local cadence fills it as well
     assert len(off) < len(on) and abs(len(on) - 40) <= 1
     assert on.loc[on["inferred"], "t_start_s"].between(a - 0.6, b + 0.6).all()

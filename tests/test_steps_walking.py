@@ -5,7 +5,15 @@ import numpy as np
 import pytest
 
 from pipeline.signal.preprocess import preprocess
-from pipeline.signal.steps import StepParams, bout_links, detect_steps, match_events
+from pipeline.signal.steps import (
+    StepParams,
+    bout_links,
+    cadence_fill,
+    detect_step_starts,
+    detect_steps,
+    local_step_period,
+    match_events,
+)
 from pipeline.synthetic import synthetic_walk
 
 #: the slow-walking rules switched on: slow bouts link by rhythm, a slow step may stay above the
@@ -68,11 +76,66 @@ def test_fast_cadence():
     assert n == 40 and m["recall"] == 1.0
 
 
-# ----------------------------------------------------------------- real data (skipped when absent)
+def test_a_placement_that_shows_the_stride():
+    # every other step has a tenth of the amplitude: one crossing per stride (a phone in the pocket
+    # of the strong leg, or a hand pushing a wheel); the local cadence reads the stride as two steps
+    lengths = np.tile([0.8, 0.3], 20)
+    w = synthetic_walk(n_steps=40, step_freq_hz=1.8, step_lengths_m=lengths, fs_hz=100.0)
+    pre = preprocess(w["t_s"], w["acc"], w["gyro"])
+    plain = detect_steps(pre, StepParams(stride_fill_max_sps=0.0))
+    st = detect_steps(pre)
+    assert len(plain) < 25 and abs(len(st) - 40) <= 1
+    assert match_events(st["t_start_s"], w["step_starts_s"], 0.25)["recall"] >= 0.95
+    assert st["inferred"].sum() >= 15
 
-#: the slow-walking and stride rules with a median crossing level (bench/eval_generalise.py scores
-#: every such choice out of sample)
-WALKING = StepParams(bout_gap_s=2.5, level_mode="running_median", peak_height_rel=0.1)
+
+def test_local_step_period_reads_stride_and_step():
+    fs = 25.0
+    t = np.arange(0, 30, 1 / fs)
+    # a step every 0.55 s (1.8 steps/s): big-small alternation over a 1.1 s stride, and every step equal
+    stride = 9.81 + 1.0 * np.sin(2 * np.pi * t / 1.1) + 2.0 * np.sin(2 * np.pi * t / 0.55)
+    steps = 9.81 + 2.0 * np.sin(2 * np.pi * t / 0.55)
+    for x in (stride, steps):
+        T = local_step_period(x, fs, 2.2)
+        assert np.nanmedian(T) == pytest.approx(0.55, abs=0.04)
+    # a 0.75 s period with a second hump (a phone in the hand at 1.33 steps/s; r(L/2) = −0.28) is a step:
+    # as a stride it would be 2.7 steps/s, faster than walking
+    hand = 9.81 + 2.0 * np.sin(2 * np.pi * t / 0.75) + 1.5 * np.sin(2 * np.pi * t / 0.375)
+    assert np.nanmedian(local_step_period(hand, fs, 2.2)) == pytest.approx(0.75, abs=0.04)
+    assert np.nanmedian(local_step_period(hand, fs, 3.5)) == pytest.approx(0.375, abs=0.04)  # no limit
+
+
+def test_cadence_fill_hand_worked():
+    T = np.full(1000, 0.5)  # 0.5 s steps everywhere (fs 100 Hz, 10 s)
+    starts = np.array([1.0, 1.5, 2.5, 3.0, 4.6, 5.1])  # holes of 1.0 s (2 T) and 1.6 s (3.2 T)
+    assert cadence_fill(starts, T, 100.0, 4.0).tolist() == pytest.approx([2.0, 3.533333, 4.066667], abs=1e-5)
+    T[300:350] = np.nan  # not periodic inside the second hole: left alone
+    assert cadence_fill(starts, T, 100.0, 4.0).tolist() == pytest.approx([2.0])
+    assert cadence_fill(starts, T, 100.0, 0.9).size == 0  # holes longer than max_bridge_s
+
+
+def test_steps_in_a_turn_need_not_be_periodic():
+    """Shuffling round on the spot: irregular intervals and step shapes fail the periodicity rule."""
+    fs = 25.0
+    err_plain = err_turn = 0
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        iv = rng.uniform(0.55, 1.0, 24)
+        starts = 3 + np.concatenate([[0], np.cumsum(iv)[:-1]])
+        t = np.arange(0, starts[-1] + 4, 1 / fs)
+        x = np.full(t.size, 9.81)
+        for s, d in zip(starts, iv, strict=True):
+            m = (t >= s) & (t < s + d)
+            ph = (t[m] - s) / d
+            x[m] += (rng.uniform(0.6, 1.5) * np.sin(2 * np.pi * ph) * np.exp(-rng.uniform(0, 3) * ph)
+                     + rng.normal(0, 0.15) * np.sin(6 * np.pi * ph))
+        err_plain += abs(len(detect_step_starts(x, fs)["t_offset_s"]) - 24)
+        err_turn += abs(len(detect_step_starts(x, fs, turning=np.ones(x.size, bool))["t_offset_s"]) - 24)
+    # measured: 32 steps wrong over the 8 shuffles without the exemption, 10 with it (of 192)
+    assert err_turn <= 12 and err_plain >= 24
+
+
+# ----------------------------------------------------------------- real data (skipped when absent)
 
 
 def _trundle():
@@ -91,7 +154,9 @@ def test_trundlewheel_against_the_phone_pedometer():
     from pipeline.signal.cadence import cadence_track, expected_steps
 
     pre, pedometer = _trundle()  # 1068 steps by the phone's own pedometer (not ground truth)
-    n = len(detect_steps(pre, WALKING))
+    # after about 450 m the phone shows the stride: one crossing per stride, filled from the cadence
+    assert len(detect_steps(pre, StepParams(stride_fill_max_sps=0.0))) < 0.7 * pedometer
+    n = len(detect_steps(pre))
     assert abs(n - pedometer) / pedometer < 0.05, (n, pedometer)
     # the independent cadence estimate agrees with the pedometer too
     implied, _, cad = expected_steps(cadence_track(pre.t_s, pre.norm, pre.fs_hz, pre.piece), pre.t_s[0], pre.t_s[-1])
@@ -110,20 +175,21 @@ def test_mobgap_lab_daily_life_bouts():
     errs, flags_missing = [], []
     for rid in ("HA001_Test11_Trial1", "HA002_Test11_Trial1"):
         d = pd.read_csv(root / "raw" / f"{rid}.csv")
-        pre = preprocess(d["t_s"].to_numpy(float), d[["acc_x_g", "acc_y_g", "acc_z_g"]].to_numpy(float) * 9.80665)
+        pre = preprocess(d["t_s"].to_numpy(float), d[["acc_x_g", "acc_y_g", "acc_z_g"]].to_numpy(float) * 9.80665,
+                         np.deg2rad(d[["gyr_x_dps", "gyr_y_dps", "gyr_z_dps"]].to_numpy(float)))
         track = cadence_track(pre.t_s, pre.norm, pre.fs_hz, pre.piece)
-        for params in (WALKING, StepParams()):
-            st = detect_steps(pre, params)
-            mid = ((st["t_start_s"] + st["t_end_s"]) / 2).to_numpy()
-            for s in segs[segs.recording_id == rid].itertuples():
-                n = int(np.sum((mid >= s.start_s) & (mid < s.end_s)))
-                if params is WALKING:
-                    errs.append(abs(n - s.true_steps) / s.true_steps)
-                    assert n > 0 or s.true_steps < 5, (rid, s.segment_id)  # no walked bout at 0
-                elif abs(n - s.true_steps) / s.true_steps > 0.10:
-                    chk = check_counts(track, st["t_start_s"].to_numpy(), [("segment", s.segment_id, s.start_s,
-                                                                           s.end_s, n)])
-                    if not chk.flagged.iloc[0]:
-                        flags_missing.append((rid, s.segment_id))
-    assert np.mean(errs) < 0.15, errs  # bench/eval_generalise.py, these parameters with a gyro: 12.2 %; defaults 16.4 %
-    assert not flags_missing  # every bout the default detector gets wrong by > 10 % is flagged
+        st = detect_steps(pre)
+        mid = ((st["t_start_s"] + st["t_end_s"]) / 2).to_numpy()
+        for s in segs[segs.recording_id == rid].itertuples():
+            n = int(np.sum((mid >= s.start_s) & (mid < s.end_s)))
+            errs.append(abs(n - s.true_steps) / s.true_steps)
+            assert n > 0 or s.true_steps < 5, (rid, s.segment_id)  # no walked bout at 0
+            # the cadence check cannot resolve a step or two at the ends of a bout
+            # (step_cadence.count_resolution_steps): a 7-step bout one step off is not flagged
+            if errs[-1] > 0.10 and abs(n - s.true_steps) > 2:
+                chk = check_counts(track, st["t_start_s"].to_numpy(), [("segment", s.segment_id, s.start_s, s.end_s, n)])
+                if not chk.flagged.iloc[0]:
+                    flags_missing.append((rid, s.segment_id))
+    # bench/eval_generalise.py, defaults (in sample): 7.8 %; without a gyro the turn exemption is off
+    assert np.mean(errs) < 0.10, errs
+    assert not flags_missing  # every bout the default detector gets wrong by > 10 % and > 2 steps is flagged

@@ -4,7 +4,10 @@ The step detector (:mod:`pipeline.signal.steps`) counts crossings one by one; th
 not look at crossings at all. In windows of the norm it finds the step period as the lag of the
 autocorrelation's first strong peak, so that a count it implies (cadence × time) can be set
 beside the detected count, and a disagreement said (a warning, a flagged row) instead of a
-doubtful count passing silently.
+doubtful count passing silently. The detector also reads this local period to add the steps that
+a stride-showing placement hides between two crossings; the check stays independent where the
+crossings show every step, and where they are filled, detector and cadence agree by
+construction (the check then rests on the cadence alone).
 
 Step or stride. Walking repeats itself after one step and after one stride (two steps). A trunk
 sensor shows every step; a phone in a pocket or a hand pushing something may show mostly the
@@ -12,7 +15,11 @@ stride, with a small bump between two large peaks. The first strong autocorrelat
 at the stride lag L; the window is read as strides when the autocorrelation at L/2 is not
 anti-correlated (r(L/2) > ``half_lag_max_r``): when every step shows, shifting by half a step
 period puts peaks onto troughs (r ≈ −0.9 measured on trunk and phone walks), and when only the
-stride shows, half a stride puts a large peak onto the small one (r ≈ 0).
+stride shows, half a stride puts a large peak onto the small one (r ≈ 0). The test is not
+always clear: a phone in the hand shows each step as a large and a small hump (heel strike,
+push-off), and at 1.3 steps/s r(L/2) scatters around −0.5 (Oxford Pixel_Jamie_Carpet_InHand_1),
+so that a window may read the step as a stride of 2.7 steps/s. ``max_stride_cadence_sps`` limits
+the stride reading to a cadence range.
 
 Pure numpy: no file I/O.
 """
@@ -52,6 +59,10 @@ class CadenceParams:
         dimensionless.
     half_lag_max_r : float
         A period L is a stride (cadence 2/L) when r(L/2) exceeds this, dimensionless.
+    max_stride_cadence_sps : float
+        ... and when 2/L is at most this, steps/s. The check keeps the whole range (a wrist while
+        running shows the arm's stride at 2.8 steps/s); the step detector, which adds steps from
+        this reading, limits it to walking (``[steps] stride_fill_max_sps``).
     max_disagreement : float
         Detected and cadence-implied counts that differ by more than this fraction of the
         cadence-implied count are flagged.
@@ -74,6 +85,7 @@ class CadenceParams:
     max_disagreement: float = 0.10
     min_silent_s: float = 5.0  # s
     activity_rel: float = 0.3
+    max_stride_cadence_sps: float = 3.5  # steps/s (= max_cadence_sps: no limit)
 
     def __post_init__(self) -> None:
         if not (self.window_s > 0 and self.hop_s > 0):
@@ -87,6 +99,8 @@ class CadenceParams:
             raise ValueError(f"half_lag_max_r must be in [-1, 1], got {self.half_lag_max_r}")
         if not (0 <= self.activity_rel < 1):
             raise ValueError(f"activity_rel must be in [0, 1), got {self.activity_rel}")
+        if not self.max_stride_cadence_sps > 0:
+            raise ValueError(f"max_stride_cadence_sps must be > 0 steps/s, got {self.max_stride_cadence_sps}")
         if not (self.max_disagreement > 0 and self.min_silent_s > 0):
             raise ValueError("max_disagreement and min_silent_s must be > 0")
 
@@ -125,30 +139,37 @@ def step_period(x: np.ndarray, fs_hz: float, params: CadenceParams | None = None
     -------
     (period_s, r): NaN and 0 when no autocorrelation maximum lies in the searched lags.
     """
+    period, r, _ = _step_period(x, fs_hz, params)
+    return period, r
+
+
+def _step_period(x: np.ndarray, fs_hz: float, params: CadenceParams | None = None) -> tuple[float, float, bool]:
+    """:func:`step_period` and whether the period found was read as a stride (halved)."""
     p = params or CadenceParams()
     x = np.asarray(x, float) - float(np.mean(x))
     lo = max(1, int(np.floor(fs_hz / p.max_cadence_sps)))
     hi = int(np.ceil(2 * fs_hz / p.min_cadence_sps))  # a stride of the slowest walk
     hi = min(hi, x.size // 2)  # at least half the window overlaps itself
     if hi <= lo + 1:
-        return float("nan"), 0.0
+        return float("nan"), 0.0, False
     r = autocorrelation(x, hi + 1)
     k = np.arange(lo, hi + 1)
     is_max = (r[k] > r[k - 1]) & (r[k] >= r[np.minimum(k + 1, hi + 1)]) & (r[k] > 0)
     peaks = k[is_max]
     if peaks.size == 0:
-        return float("nan"), 0.0
+        return float("nan"), 0.0, False
     best = float(r[peaks].max())
     L = int(peaks[np.argmax(r[peaks] >= p.peak_rel * best)])
     strength = float(r[L])
     half = L / 2.0
-    if half >= lo and np.interp(half, np.arange(r.size), r) > p.half_lag_max_r:
-        period = half / fs_hz  # L is a stride: a step takes half of it
-    else:
-        period = L / fs_hz
+    # a stride must be one of walking: two steps at most max_stride_cadence_sps (a shorter period
+    # with a weak second peak is one step with two humps: a phone in the hand)
+    stride = bool(half >= lo and 2.0 * fs_hz / L <= p.max_stride_cadence_sps
+                  and np.interp(half, np.arange(r.size), r) > p.half_lag_max_r)
+    period = (half if stride else L) / fs_hz  # a stride: a step takes half of it
     if not (1.0 / p.max_cadence_sps <= period <= 1.0 / p.min_cadence_sps):
-        return float("nan"), strength
-    return period, strength
+        return float("nan"), strength, stride
+    return period, strength, stride
 
 
 def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.ndarray | None = None,
@@ -166,7 +187,8 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
     cadence_sps (steps/s, NaN when not periodic), periodicity (autocorrelation at the period,
     dimensionless), periodic (bool: periodicity ≥ min_periodicity, a period found, and the norm
     moving in the slot, see ``activity_rel``), cadence_resolution_sps (half a lag sample of the
-    period, c² / (2 fs), steps/s: the cadence cannot be read finer, NaN when not periodic).
+    period, c² / (2 fs), steps/s: the cadence cannot be read finer, NaN when not periodic), stride
+    (bool: the autocorrelation period was read as a stride and halved).
     """
     p = params or CadenceParams()
     t = np.asarray(t_s, float)
@@ -185,16 +207,16 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
             if b - a < half:  # less than half a window at a piece edge
                 continue
             w = x[sel[a:b]]
-            period, r = step_period(w, fs_hz, p)
+            period, r, stride = _step_period(w, fs_hz, p)
             ok = bool(np.isfinite(period) and r >= p.min_periodicity)
             if ok and p.activity_rel > 0:
                 s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
                 ok = float(np.std(x[sel[s0:s1]])) >= p.activity_rel * float(np.std(w))
             t0 = float(t[sel[c - hop // 2]])
             cad = 1.0 / period if ok else np.nan
-            rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, cad, r, ok, cad * cad / (2 * fs_hz)))
+            rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, cad, r, ok, cad * cad / (2 * fs_hz), stride))
     return pd.DataFrame(rows, columns=["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic",
-                                       "cadence_resolution_sps"])
+                                       "cadence_resolution_sps", "stride"])
 
 
 def expected_steps(track: pd.DataFrame, start_s: float, end_s: float) -> tuple[float, float, float]:

@@ -127,6 +127,19 @@ class StepParams:
     periodicity_min_lag_s : float
         Shortest lag tried, s (above the correlation time of the low-passed norm, so that a
         smooth but aperiodic signal does not pass; a stride of two fast steps is still tried).
+    stride_fill_max_sps : float
+        A placement that shows the stride (pocket, hand, pushing something) gives one crossing per
+        stride: the other foot's step is a bump below the crossing level. Where the local
+        autocorrelation cadence (:func:`local_step_period`) says that an interval between two
+        starts spans two or more step periods, the steps the crossings skipped are added
+        (:func:`cadence_fill`, ``inferred``). The cadence reads a period as a stride only when
+        that gives at most this many steps/s: walking, not a run, because a phone in the hand
+        shows a step as a large and a small hump that would read as a stride at 2.5 steps/s and
+        more, steps/s (2.2: the fast end of walking cadence; not tuned on the data); 0 disables.
+    turn_steps : bool
+        Steps in a turn are not periodic (a walker pivots or shuffles round): a start where the
+        heading turns by ``bridge_turn_deg`` within ``periodicity_window_s`` (:func:`turning_mask`,
+        needs a gyro) is exempt from ``min_periodicity``.
     bridge_lost_steps : bool
         Infer the steps the norm cannot show (see :func:`lost_steps`): where two detected starts
         are more than ``bridge_ratio`` local step intervals apart and raw data are missing
@@ -179,6 +192,8 @@ class StepParams:
     min_periodicity: float = 0.5  # normalised autocorrelation at a step or stride lag, 0 = off
     periodicity_window_s: float = 3.0  # s
     periodicity_min_lag_s: float = 0.5  # s
+    stride_fill_max_sps: float = 2.2  # steps/s, fastest walking a stride reading may give; 0 = off
+    turn_steps: bool = True
     bridge_lost_steps: bool = True
     bridge_ratio: float = 1.5  # × local step interval
     bridge_min_gap_fraction: float = 0.25  # × local step interval
@@ -223,6 +238,8 @@ class StepParams:
             raise ValueError(f"bout_gap_s must be > 0 s and bout_rhythm > 1, got {self.bout_gap_s}, {self.bout_rhythm}")
         if self.bout_regularity < 0:
             raise ValueError(f"bout_regularity must be >= 0, got {self.bout_regularity}")
+        if self.stride_fill_max_sps < 0:
+            raise ValueError(f"stride_fill_max_sps must be >= 0 steps/s (0: off), got {self.stride_fill_max_sps}")
         if not self.bridge_ratio > 1:
             raise ValueError(f"bridge_ratio must be > 1, got {self.bridge_ratio}")
         if not (0.0 < self.bridge_min_gap_fraction <= 1.0):
@@ -414,10 +431,81 @@ def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, m
     return out
 
 
+def local_step_period(norm: np.ndarray, fs_hz: float, max_stride_sps: float) -> np.ndarray:
+    """Step period of the walking around each sample of one piece, s; NaN where the norm is not periodic.
+
+    The autocorrelation cadence of :func:`pipeline.signal.cadence.cadence_track` (windows of a
+    few seconds; a period L is read as a stride when r(L / 2) is not anti-correlated and 2 / L is
+    at most ``max_stride_sps``), one value per sample of the slot each window speaks for.
+
+    Parameters
+    ----------
+    norm : (n,) acceleration norm, m/s², uniform at fs_hz
+    fs_hz : sampling rate, Hz
+    max_stride_sps : fastest cadence a stride reading may give, steps/s
+
+    Returns
+    -------
+    (n,) s
+    """
+    from pipeline.signal.cadence import CadenceParams, cadence_track
+
+    x = np.asarray(norm, float)
+    out = np.full(x.size, np.nan)
+    tr = cadence_track(np.arange(x.size) / fs_hz, x, fs_hz, None, CadenceParams(max_stride_cadence_sps=max_stride_sps))
+    tr = tr[tr["periodic"]]
+    i0 = np.clip(np.round(tr["t0_s"].to_numpy(float) * fs_hz).astype(int), 0, x.size)
+    i1 = np.clip(np.round(tr["t1_s"].to_numpy(float) * fs_hz).astype(int), 0, x.size)
+    for a, b, c in zip(i0, i1, tr["cadence_sps"].to_numpy(float), strict=True):
+        out[a:b] = 1.0 / c
+    return out
+
+
+def cadence_fill(starts_s: np.ndarray, period_s: np.ndarray, fs_hz: float, max_bridge_s: float,
+                 tolerance: float = 0.3) -> np.ndarray:
+    """Start times of the steps the crossings skip inside periodic walking, s.
+
+    A placement that shows the stride (a phone in a pocket or hand, pushing something) gives one
+    upward crossing per stride: the other foot's step is a bump below the crossing level. The
+    autocorrelation cadence reads the stride as two steps (:func:`local_step_period`); an interval
+    I between consecutive starts that spans n = round(I / T) ≥ 2 step periods T, with
+    |I / T − n| ≤ ``tolerance`` and the norm periodic all through it, holds n − 1 more steps, placed
+    evenly.
+
+    Parameters
+    ----------
+    starts_s : (m,) sorted step starts, s from the piece's first sample
+    period_s : (n,) local step period per sample, s (NaN: not periodic)
+    fs_hz : sampling rate, Hz
+    max_bridge_s : longest interval filled, s
+    tolerance : largest distance of I / T from a whole number, dimensionless
+
+    Returns
+    -------
+    (r,) sorted start times, s
+    """
+    t = np.asarray(starts_s, float)
+    out: list[float] = []
+    for a, b in zip(t[:-1], t[1:], strict=True):
+        iv = b - a
+        if iv > max_bridge_s:
+            continue
+        i0, i1 = int(np.ceil(a * fs_hz)), int(np.floor(b * fs_hz)) + 1
+        T = period_s[max(i0, 0):min(i1, period_s.size)]
+        if T.size == 0 or not np.all(np.isfinite(T)):
+            continue
+        ratio = iv / float(np.median(T))
+        n = int(round(ratio))
+        if n >= 2 and abs(ratio - n) <= tolerance:
+            out.extend(a + iv * np.arange(1, n) / n)
+    return np.asarray(out)
+
+
 # --------------------------------------------------------------------------- detection
 
 
-def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None = None):
+def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None = None,
+                       turning: np.ndarray | None = None):
     """Step starts in one continuous, uniformly sampled piece of the acceleration norm.
 
     Parameters
@@ -425,6 +513,8 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     norm : (n,) acceleration norm, m/s² (eq. 6), uniform at fs_hz
     fs_hz : sampling rate, Hz
     params : StepParams
+    turning : (n,) bool or None, samples inside a turn (:func:`turning_mask`): steps on the spot
+        are not periodic, so a start there is exempt from the periodicity rule
 
     Returns
     -------
@@ -436,6 +526,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     x = np.asarray(norm, float)
     empty = {k: np.zeros(0) for k in ("t_offset_s", "level_mps2", "peak_height_mps2", "rise_rate_mps3")}
     empty["index"] = np.zeros(0, int)
+    empty["filled"] = np.zeros(0, bool)
     if x.size < 3:
         return empty
     level = crossing_level(x, fs_hz, p)
@@ -452,11 +543,28 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
                           p.min_step_interval_s)
         # where several candidates compete inside one interval, prefer the one with the larger peak:
         keep = _select_best(times, heights, min_iv)
+    filled = np.zeros(times.size, bool)
+    if p.stride_fill_max_sps > 0 and keep.sum() >= 2:
+        period = local_step_period(x, fs_hz, p.stride_fill_max_sps)
+        add_t = cadence_fill(times[keep], period, fs_hz, p.bridge_max_s)
+        if add_t.size:
+            add_i = np.clip(np.floor(add_t * fs_hz).astype(int) + 1, 1, x.size - 1)
+            times = np.concatenate([times, add_t])
+            idx = np.concatenate([idx, add_i])
+            heights = np.concatenate([heights, (x - level)[add_i]])
+            rises = np.concatenate([rises, np.full(add_t.size, np.nan)])
+            keep = np.concatenate([keep, np.ones(add_t.size, bool)])
+            filled = np.concatenate([filled, np.ones(add_t.size, bool)])
+            order = np.argsort(times, kind="stable")
+            times, idx, heights, rises, keep, filled = (a[order] for a in (times, idx, heights, rises, keep, filled))
     if p.min_periodicity > 0 and keep.any():
         kidx = np.flatnonzero(keep)
         r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
                         max(2 * p.max_step_duration_s, p.bout_gap_s))  # a stride, or one slow step
-        keep[kidx[r < p.min_periodicity]] = False
+        aperiodic = r < p.min_periodicity
+        if turning is not None:
+            aperiodic &= ~turning[idx[kidx]]
+        keep[kidx[aperiodic]] = False
     keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_regularity,
                            p.bout_gap_s, p.bout_rhythm)
     if p.bout_end_rel > 0 and keep.any():
@@ -465,7 +573,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         bout_id = np.concatenate([[0], np.cumsum(~bout_links(kt, p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm))])
         for b in np.unique(bout_id):
             members = np.flatnonzero(bout_id == b)
-            if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.median(kh[members]):
+            if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.nanmedian(kh[members]):
                 keep[kidx[members[-1]]] = False
     return {
         "t_offset_s": times[keep],
@@ -473,6 +581,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         "level_mps2": level[idx[keep]],
         "peak_height_mps2": heights[keep],
         "rise_rate_mps3": rises[keep],
+        "filled": filled[keep],
     }
 
 
@@ -632,6 +741,26 @@ def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray) -> np.ndarra
     omega = np.sum(pre.gyro * g, axis=1)  # vertical rate, rad/s
     psi = integrate_heading(pre.t_s, omega)  # eq. 17, rad
     return np.interp(np.asarray(b_s, float), pre.t_s, psi) - np.interp(a, pre.t_s, psi)
+
+
+def turning_mask(pre: Preprocessed, window_s: float, min_turn_rad: float) -> np.ndarray | None:
+    """Samples around which the heading changes by at least ``min_turn_rad`` within ``window_s``.
+
+    The heading change over the centred window [t − window_s / 2, t + window_s / 2] of the
+    vertical gyro rate (:func:`turn_angle`, eq. 17); None without a gyro.
+
+    Parameters
+    ----------
+    pre : Preprocessed
+    window_s : s; min_turn_rad : rad
+
+    Returns
+    -------
+    (n,) bool or None
+    """
+    if pre.gyro is None:
+        return None
+    return np.abs(turn_angle(pre, pre.t_s - window_s / 2, pre.t_s + window_s / 2)) >= min_turn_rad
 
 
 def interval_activity(pre: Preprocessed, starts_s: np.ndarray) -> np.ndarray:
@@ -834,6 +963,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     of eq. 10), peak_height_mps2 (above the level), rise_rate_mps3.
     """
     p = params or StepParams()
+    turning = turning_mask(pre, p.periodicity_window_s, np.deg2rad(p.bridge_turn_deg)) if p.turn_steps else None
     rows = []
     for k in np.unique(pre.piece):
         sel = np.flatnonzero(pre.piece == k)
@@ -843,7 +973,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
         v = (pre.vertical_pattern if pre.vertical_pattern is not None else pre.vertical)[sel]
         t = pre.t_s[sel]
         fs = pre.fs_hz
-        found = detect_step_starts(x, fs, p)
+        found = detect_step_starts(x, fs, p, None if turning is None else turning[sel])
         starts = t[0] + found["t_offset_s"]
         piece_end = t[-1] + 1.0 / fs
         for j in range(starts.size):
@@ -856,7 +986,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
             g_level = float(found["level_mps2"][j])
             pats = step_patterns(xp, v, fs, i0, min(i1, x.size), ts, te, g_level)
             rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_mps2"][j]),
-                         float(found["rise_rate_mps3"][j]), False, False))
+                         float(found["rise_rate_mps3"][j]), bool(found["filled"][j]), False))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
     if p.bridge_lost_steps and len(df) >= 3:
         df = _with_lost_steps(df, pre, p)
