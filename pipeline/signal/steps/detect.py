@@ -1,0 +1,425 @@
+"""Step detection from the acceleration norm (chapter 3.1, steps 3–4).
+
+Detection (3.1 step 3): a step starts at an upward crossing of the norm through the crossing
+level ("g-crossing") that is followed by a rise rate and a peak height above limits, and that comes
+long enough after the previous accepted crossing. Step 4: the step ends at the next start, or
+``max_step_duration_s`` after its start, whichever is first; steps never span two pieces.
+
+The crossing level. A phone's static norm is rarely 9.81 m/s² (scale-factor and offset errors
+of a few percent, local gravity), and a fixed 9.81 then sits high or low on the step waveform,
+where it misses or doubles crossings. The default level is therefore the recording's own: a
+centred running mean of the norm (``level_mode = "running_mean"``), which follows both the sensor's
+static norm and the walk's own mean (the norm's mean while walking exceeds the static norm a
+little). ``"stationary"`` uses the median norm of the recording's stationary parts (falls back
+to the piece mean), ``"mean"`` the mean norm of each piece, ``"fixed"`` a constant.
+
+The thresholds follow the signal, not the recording: the peak height must exceed an absolute
+floor (m/s²) and a fraction of the local amplitude (standard deviation of the norm over a few
+seconds around the step), so that it scales with placement (hand, pocket, belt), with sensor
+scale and with a quiet stretch inside a loud walk; the rise rate has an absolute floor (m/s³).
+The minimum time between crossings is cadence-aware: an absolute floor, raised to a fraction of
+the local median step interval measured in a first pass.
+
+The local cadence. Where the norm is periodic, its autocorrelation
+(:mod:`pipeline.signal.cadence`) gives the local step period, read as a stride when half the
+period is not anti-correlated and two steps in it are a walking cadence. A placement that shows
+the stride gives one crossing per stride; the steps the crossings skip are added
+(:mod:`pipeline.signal.steps.bridging`, ``inferred``).
+
+Walking is periodic, handling a phone is not: a crossing is kept only when the norm around it
+repeats itself after one step or one stride (normalised autocorrelation ≥ ``min_periodicity``),
+which rejects the crossings made while a phone is taken out of or put into a pocket or purse
+before and after a walk; a crossing inside a turn (gyro) is exempt, since shuffling round on the
+spot is not periodic. Runs of fewer than ``min_bout_steps`` steps are then dropped.
+
+Pure numpy/scipy: no file I/O.
+"""
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+import pandas as pd
+from scipy import ndimage
+
+from pipeline.signal.preprocess import Preprocessed
+from pipeline.signal.steps.bridging import _with_lost_steps, cadence_fill, local_step_period, turning_mask
+from pipeline.signal.steps.params import STEP_COLUMNS, StepParams
+from pipeline.signal.steps.patterns import step_patterns
+
+
+def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean over n samples, edges by reflection."""
+    n = max(1, min(int(n), x.size))
+    return ndimage.uniform_filter1d(x, size=n, mode="reflect")
+
+
+def _moving_std(x: np.ndarray, n: int) -> np.ndarray:
+    m = _moving_mean(x, n)
+    m2 = _moving_mean(x * x, n)
+    return np.sqrt(np.maximum(m2 - m * m, 0.0))
+
+
+def stationary_mask(norm: np.ndarray, fs_hz: float, std_thresh_mps2: float, window_s: float = 1.0) -> np.ndarray:
+    """Samples whose surrounding ``window_s`` of norm has a standard deviation below the threshold.
+
+    Parameters
+    ----------
+    norm : (n,) acceleration norm, m/s²
+    fs_hz : sampling rate, Hz
+    std_thresh_mps2 : threshold on the moving standard deviation, m/s²
+    window_s : window length, s
+
+    Returns
+    -------
+    (n,) bool
+    """
+    return _moving_std(np.asarray(norm, float), int(round(window_s * fs_hz))) < std_thresh_mps2
+
+
+def crossing_level(norm: np.ndarray, fs_hz: float, params: StepParams) -> np.ndarray:
+    """Crossing level of one continuous piece, m/s², per sample (see the module docstring)."""
+    x = np.asarray(norm, float)
+    if params.level_mode == "fixed":
+        return np.full(x.size, params.level_fixed_mps2)
+    if params.level_mode == "mean":
+        return np.full(x.size, float(np.mean(x)))
+    if params.level_mode == "stationary":
+        still = stationary_mask(x, fs_hz, params.stationary_std_mps2)
+        if still.sum() >= fs_hz:  # at least 1 s of standing
+            return np.full(x.size, float(np.median(x[still])))
+        return np.full(x.size, float(np.mean(x)))
+    n = max(1, min(int(round(params.level_window_s * fs_hz)), x.size))
+    if params.level_mode == "running_median":
+        return ndimage.median_filter(x, size=n, mode="reflect")
+    return _moving_mean(x, n)
+
+
+def _upward_crossings(x: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """Indices i with x[i-1] < level[i-1] and x[i] >= level[i]."""
+    d = x - level
+    return np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0)) + 1
+
+
+def _candidates(x, level, amp, fs, p: StepParams):
+    """Upward crossings with their sub-sample time offset, peak height and rise rate."""
+    d = x - level
+    idx = _upward_crossings(x, level)
+    n = x.size
+    search = max(2, int(round(p.peak_search_s * fs)))
+    slope = np.gradient(x) * fs  # m/s³
+    frac = np.zeros(idx.size)
+    heights = np.zeros(idx.size)
+    rises = np.zeros(idx.size)
+    returns = np.ones(idx.size, bool)
+    above = int(round(p.max_above_s * fs))
+    neg = np.flatnonzero(d < 0)
+    for k, i in enumerate(idx):
+        if above > 0:
+            pos = np.searchsorted(neg, i)
+            lim = max(above, p.above_rel * (i - idx[k - 1])) if k > 0 and p.above_rel > 0 else above
+            returns[k] = pos < neg.size and neg[pos] - i <= lim
+        d0, d1 = d[i - 1], d[i]
+        frac[k] = d0 / (d0 - d1) if d1 != d0 else 0.0  # linear interpolation of the crossing
+        j_end = min(n, i + search)
+        seg = d[i:j_end]
+        below = np.flatnonzero(seg < 0)
+        stop = below[0] if below.size else seg.size
+        stop = max(stop, 1)
+        j_peak = int(np.argmax(seg[:stop]))
+        heights[k] = seg[j_peak]
+        rises[k] = float(np.max(slope[i - 1 : i + j_peak + 1]))
+    ok = returns & (heights >= np.maximum(p.min_peak_height_mps2, p.peak_height_rel * amp[idx])) & (
+        rises >= p.min_rise_rate_mps3
+    )
+    return idx, frac, heights, rises, ok
+
+
+def _select(times: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
+    """Greedy selection: keep a crossing when it is at least min_interval after the last kept one."""
+    keep = np.zeros(times.size, bool)
+    last = -np.inf
+    for k, t in enumerate(times):
+        if t - last >= min_interval[k]:
+            keep[k] = True
+            last = t
+    return keep
+
+
+def _local_median_interval(t_kept: np.ndarray, t_query: np.ndarray, window_s: float, max_s: float) -> np.ndarray:
+    """Median of the step intervals (shorter than max_s) whose midpoints lie within ±window/2."""
+    if t_kept.size < 3:
+        return np.full(t_query.size, np.nan)
+    iv = np.diff(t_kept)
+    mid = t_kept[:-1] + iv / 2
+    good = iv < max_s
+    iv, mid = iv[good], mid[good]
+    out = np.full(t_query.size, np.nan)
+    if iv.size == 0:
+        return out
+    lo = np.searchsorted(mid, t_query - window_s / 2)
+    hi = np.searchsorted(mid, t_query + window_s / 2)
+    for k in range(t_query.size):
+        if hi[k] - lo[k] >= 3:
+            out[k] = np.median(iv[lo[k] : hi[k]])
+    return out
+
+
+def _select_best(times: np.ndarray, heights: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
+    """Keep crossings at least min_interval apart, resolving conflicts in favour of higher peaks.
+
+    Candidates are visited from the highest peak down; one is kept when no already kept
+    crossing lies within its minimum interval on either side.
+    """
+    order = np.argsort(-heights, kind="stable")
+    keep = np.zeros(times.size, bool)
+    kept_t: list[float] = []
+    for k in order:
+        t = float(times[k])
+        pos = bisect.bisect_left(kept_t, t)  # = np.searchsorted(kept_t, t), without converting the list
+        if pos > 0 and t - kept_t[pos - 1] < min_interval[k]:
+            continue
+        if pos < len(kept_t) and kept_t[pos] - t < min_interval[k]:
+            continue
+        kept_t.insert(pos, t)
+        keep[k] = True
+    return keep
+
+
+def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, min_lag_s: float,
+                max_lag_s: float) -> np.ndarray:
+    """Largest normalised autocorrelation of ``d`` around each index over a range of lags.
+
+    For a window w of ``window_s`` centred on sample i, r(L) = Σ w·w_L / sqrt(Σ w² Σ w_L²) where
+    w_L is the same window shifted by L samples forward or backward (each direction where it
+    stays inside the signal); the result is the max over both directions and over L in
+    [min_lag_s, max_lag_s] of r(L). Cost: O(m · lags · window) per piece.
+
+    Parameters
+    ----------
+    d : (n,) norm minus its crossing level, m/s²
+    fs_hz : sampling rate, Hz
+    idx : (m,) sample indices of the candidate step starts
+    window_s, min_lag_s, max_lag_s : window length and lag range, s
+
+    Returns
+    -------
+    (m,) float in [-1, 1] (0 where the signal is too short or flat)
+    """
+    n = d.size
+    half = max(1, int(round(window_s * fs_hz / 2)))
+    lags = np.arange(max(1, int(round(min_lag_s * fs_hz))), max(2, int(round(max_lag_s * fs_hz))) + 1)
+    out = np.zeros(idx.size)
+    views: dict[int, np.ndarray] = {}
+    for k, i in enumerate(idx):
+        a0, a1 = max(0, i - half), min(n, i + half)
+        w = d[a0:a1]
+        if w.size not in views:  # every window of this length, as a view (no copy)
+            views[w.size] = np.lib.stride_tricks.sliding_window_view(d, w.size)
+        windows = views[w.size]
+        best = 0.0
+        for sign in (1, -1):
+            ok = (a0 + sign * lags >= 0) & (a1 + sign * lags <= n)
+            if not ok.any():
+                continue
+            L = sign * lags[ok]
+            seg = windows[a0 + L]  # (nl, len(w)): d[a0 + lag : a1 + lag] for each lag
+            num = seg @ w
+            den = np.sqrt(np.sum(seg * seg, axis=1) * np.dot(w, w))
+            r = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
+            best = max(best, float(r.max()))
+        out[k] = best
+    return out
+
+
+def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None = None,
+                       turning: np.ndarray | None = None):
+    """Step starts in one continuous, uniformly sampled piece of the acceleration norm.
+
+    Parameters
+    ----------
+    norm : (n,) acceleration norm, m/s² (eq. 6), uniform at fs_hz
+    fs_hz : sampling rate, Hz
+    params : StepParams
+    turning : (n,) bool or None, samples inside a turn (:func:`turning_mask`): steps on the spot
+        are not periodic, so a start there is exempt from the periodicity rule
+
+    Returns
+    -------
+    dict of arrays (one entry per step): ``t_offset_s`` start time from the first sample, s
+    (sub-sample, linear interpolation of the crossing); ``index`` sample index at or just after the
+    crossing; ``level_mps2``; ``peak_height_mps2``; ``rise_rate_mps3``.
+    """
+    p = params or StepParams()
+    x = np.asarray(norm, float)
+    empty = {k: np.zeros(0) for k in ("t_offset_s", "level_mps2", "peak_height_mps2", "rise_rate_mps3")}
+    empty["index"] = np.zeros(0, int)
+    empty["filled"] = np.zeros(0, bool)
+    if x.size < 3:
+        return empty
+    level = crossing_level(x, fs_hz, p)
+    amp = _moving_std(x, int(round(p.amplitude_window_s * fs_hz)))
+    idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, p)
+    idx, frac, heights, rises = idx[ok], frac[ok], heights[ok], rises[ok]
+    times = (idx - 1 + frac) / fs_hz
+    # pass 1: absolute minimum interval (3.1 step 3)
+    keep = _select(times, np.full(times.size, p.min_step_interval_s))
+    if p.cadence_fraction > 0 and keep.sum() >= 3:
+        # pass 2: cadence-aware minimum interval
+        med = _local_median_interval(times[keep], times, p.cadence_window_s, p.max_step_duration_s)
+        min_iv = np.where(np.isfinite(med), np.maximum(p.min_step_interval_s, p.cadence_fraction * med),
+                          p.min_step_interval_s)
+        # where several candidates compete inside one interval, prefer the one with the larger peak:
+        keep = _select_best(times, heights, min_iv)
+    filled = np.zeros(times.size, bool)
+    if p.stride_fill_max_sps > 0 and keep.sum() >= 2:
+        period = local_step_period(x, fs_hz, p.stride_fill_max_sps)
+        add_t = cadence_fill(times[keep], period, fs_hz, p.bridge_max_s)
+        if add_t.size:
+            add_i = np.clip(np.floor(add_t * fs_hz).astype(int) + 1, 1, x.size - 1)
+            times = np.concatenate([times, add_t])
+            idx = np.concatenate([idx, add_i])
+            heights = np.concatenate([heights, (x - level)[add_i]])
+            rises = np.concatenate([rises, np.full(add_t.size, np.nan)])
+            keep = np.concatenate([keep, np.ones(add_t.size, bool)])
+            filled = np.concatenate([filled, np.ones(add_t.size, bool)])
+            order = np.argsort(times, kind="stable")
+            times, idx, heights, rises, keep, filled = (a[order] for a in (times, idx, heights, rises, keep, filled))
+    if p.min_periodicity > 0 and keep.any():
+        kidx = np.flatnonzero(keep)
+        r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
+                        max(2 * p.max_step_duration_s, p.bout_gap_s))  # a stride, or one slow step
+        aperiodic = r < p.min_periodicity
+        if turning is not None:
+            aperiodic &= ~turning[idx[kidx]]
+        keep[kidx[aperiodic]] = False
+    keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_gap_s, p.bout_rhythm)
+    if p.bout_end_rel > 0 and keep.any():
+        kidx = np.flatnonzero(keep)
+        kt, kh = times[kidx], heights[kidx]
+        bout_id = np.concatenate([[0], np.cumsum(~bout_links(kt, p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm))])
+        for b in np.unique(bout_id):
+            members = np.flatnonzero(bout_id == b)
+            if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.nanmedian(kh[members]):
+                keep[kidx[members[-1]]] = False
+    return {
+        "t_offset_s": times[keep],
+        "index": idx[keep],
+        "level_mps2": level[idx[keep]],
+        "peak_height_mps2": heights[keep],
+        "rise_rate_mps3": rises[keep],
+        "filled": filled[keep],
+    }
+
+
+def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhythm: float = 2.5) -> np.ndarray:
+    """Which consecutive step starts belong to one walking bout.
+
+    Starts k and k+1 are linked when their interval I_k is at most ``max_interval_s`` (a step), or
+    when I_k lies in a run of at least 3 consecutive intervals, each in (max_interval_s / 2,
+    gap_s], whose neighbours differ by at most a factor ``rhythm``: slow walking (0.4–1 steps/s)
+    and a placement that shows only every stride keep their bouts, while an isolated crossing of
+    handling the device, or the one or two long intervals of a walk slowing to a stop, do not.
+
+    Parameters
+    ----------
+    times : (m,) sorted step start times, s
+    max_interval_s : an interval up to this always links, s
+    gap_s : longest interval inside a bout, s (≤ max_interval_s disables the rhythm rule)
+    rhythm : largest ratio between neighbouring intervals that keeps the rhythm, dimensionless
+
+    Returns
+    -------
+    (m − 1,) bool
+    """
+    iv = np.diff(np.asarray(times, float))
+    link = iv <= max_interval_s
+    if gap_s > max_interval_s and iv.size > 2:
+        ok = (iv <= gap_s) & (iv > max_interval_s / 2)
+        pair = ok[1:] & ok[:-1] & (np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm))
+        # pair k joins intervals k and k+1; a run of m ≥ 2 consecutive pairs keeps one rhythm over
+        # m + 1 ≥ 3 intervals (a walk slowing to a stop gives one or two long intervals, not three)
+        k = 0
+        while k < pair.size:
+            if not pair[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < pair.size and pair[j + 1]:
+                j += 1
+            if j - k + 2 >= 3:
+                link[k:j + 2] = True
+            k = j + 1
+    return link
+
+
+def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, gap_s: float = 0.0,
+              rhythm: float = 2.5) -> np.ndarray:
+    """Mask of the step starts that belong to walking bouts of at least ``min_steps`` steps.
+
+    Parameters
+    ----------
+    times : (m,) sorted step start times, s
+    max_interval_s, gap_s, rhythm : how consecutive starts link into a bout (:func:`bout_links`)
+    min_steps : smallest bout kept, steps
+
+    Returns
+    -------
+    (m,) bool
+    """
+    m = times.size
+    if m == 0 or min_steps <= 1:
+        return np.ones(m, bool)
+    link = bout_links(times, max_interval_s, gap_s, rhythm)  # link[k]: step k and k+1 in the same bout
+    bout_id = np.concatenate([[0], np.cumsum(~link)])
+    sizes = np.bincount(bout_id)
+    return sizes[bout_id] >= min_steps
+
+
+def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.DataFrame:
+    """Detect steps and compute their patterns p1…p6 over a whole pre-processed recording.
+
+    Parameters
+    ----------
+    pre : Preprocessed
+        Output of :func:`pipeline.signal.preprocess.preprocess`.
+    params : StepParams
+
+    Returns
+    -------
+    DataFrame, one row per step, columns:
+    step_index (0-based, over the recording), t_start_s and t_end_s (s, recording clock; end =
+    next start or start + max_step_duration_s, never beyond the piece), p1 (1/s), p2 and p3
+    ((m/s²)²), p4 (m/s), p5 and p6 (m/s²), piece, level_mps2 (crossing level used, also the g
+    of eq. 10), peak_height_mps2 (above the level), rise_rate_mps3.
+    """
+    p = params or StepParams()
+    turning = turning_mask(pre, p.periodicity_window_s, np.deg2rad(p.bridge_turn_deg)) if p.turn_steps else None
+    rows = []
+    for k in np.unique(pre.piece):
+        sel = np.flatnonzero(pre.piece == k)
+        x = pre.norm[sel]
+        # patterns (eq. 8–12) on the wider-band signal when preprocess provides it
+        xp = (pre.norm_pattern if pre.norm_pattern is not None else pre.norm)[sel]
+        v = (pre.vertical_pattern if pre.vertical_pattern is not None else pre.vertical)[sel]
+        t = pre.t_s[sel]
+        fs = pre.fs_hz
+        found = detect_step_starts(x, fs, p, None if turning is None else turning[sel])
+        starts = t[0] + found["t_offset_s"]
+        piece_end = t[-1] + 1.0 / fs
+        for j in range(starts.size):
+            ts = float(starts[j])
+            nxt = float(starts[j + 1]) if j + 1 < starts.size else np.inf
+            te = min(nxt, ts + p.max_step_duration_s, piece_end)  # 3.1 step 4
+            i0 = int(np.ceil((ts - t[0]) * fs - 1e-9))
+            i1 = int(np.ceil((te - t[0]) * fs - 1e-9))
+            i1 = max(i1, i0 + 1)
+            g_level = float(found["level_mps2"][j])
+            pats = step_patterns(xp, v, fs, i0, min(i1, x.size), ts, te, g_level)
+            rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_mps2"][j]),
+                         float(found["rise_rate_mps3"][j]), bool(found["filled"][j]), False))
+    df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
+    if p.bridge_lost_steps and len(df) >= 3:
+        df = _with_lost_steps(df, pre, p)
+    df.insert(0, "step_index", np.arange(len(df), dtype=int))
+    return df
