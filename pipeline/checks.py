@@ -8,6 +8,7 @@ from pipeline.config import load_config
 from pipeline.errors import DataError, PdrError
 from pipeline.ingest import IngestResult, connect, ingest_recording
 from pipeline.manifest import RecordingSpec, default_config_path, read_manifest, span_problems
+from pipeline.text import plural
 
 
 def check_span(spec: RecordingSpec, info: IngestResult) -> None:
@@ -63,5 +64,5 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
     finally:
         con.close()
     n_ok = sum(1 for line in lines if line.startswith("ok "))
-    lines.append(f"{len(manifest.recordings)} recordings: {n_ok} ok, {n_errors} with errors")
+    lines.append(f"{plural(len(manifest.recordings), 'recording')}: {n_ok} ok, {n_errors} with errors")
     return lines, n_errors

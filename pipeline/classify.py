@@ -33,7 +33,11 @@ Evaluation schemes (``scheme`` column):
 * ``per_subject`` — the chapter's "individual training": for each subject with ≥ 2 recordings,
   recording-grouped k-fold inside that subject's own recordings.
 * ``in_sample`` — trained and tested on the same windows; for reference only (optimistic).
-* ``applied`` — trained on every labelled window, predicting the unlabelled windows.
+* ``applied`` — trained on every labelled window, predicting the unlabelled windows. A window
+  unlike every trained class (``outside_classes``: its Mahalanobis distance to each class model of
+  eq. 20 beyond what the class's own training windows reach, see :func:`outside_trained_classes`)
+  is rejected: the classifier can only choose among the classes it was trained on, so a standing
+  window of a folder labelled only walking and running would otherwise come out "walking".
 """
 from __future__ import annotations
 
@@ -85,6 +89,11 @@ class ClassifyParams:
         inside intervals classified as one of these feed step counts, step-length models,
         distances and tracks (table ``pdr_steps``).
     merge_gap_s : accepted windows of one mode closer than this (s) form one interval.
+    novelty_level : an unlabelled window is outside the trained classes when, for every class,
+        its squared Mahalanobis distance (eq. 20's exponent, log-scaled standardised features)
+        exceeds both this quantile of the chi-squared distribution with as many degrees of freedom
+        as features and this quantile of the class's own training windows' distances; such a
+        window is rejected (no motion mode). In (0, 1]; 1 switches the test off.
     """
 
     models: tuple[str, ...] = MODELS
@@ -102,6 +111,7 @@ class ClassifyParams:
     applied_model: str = ""
     pdr_modes: tuple[str, ...] = ("walking",)
     merge_gap_s: float = 0.5
+    novelty_level: float = 0.999
 
     def __post_init__(self) -> None:
         bad = [m for m in self.models if m not in MODELS]
@@ -128,6 +138,8 @@ class ClassifyParams:
             raise ValueError(f"applied_model must be one of models {self.models!r}, got {self.applied_model!r}")
         if not (self.merge_gap_s >= 0):
             raise ValueError(f"merge_gap_s must be >= 0 s, got {self.merge_gap_s!r}")
+        if not (0.0 < self.novelty_level <= 1.0):
+            raise ValueError(f"novelty_level must be in (0, 1], got {self.novelty_level!r}")
 
     @property
     def mode_model(self) -> str:
@@ -215,16 +227,20 @@ class GaussianBayes(ClassifierMixin, BaseEstimator):
             self._logdet[j] = 2.0 * np.sum(np.log(np.diag(L)))
         return self
 
-    def class_log_density(self, X) -> np.ndarray:
-        """log p_{z|j}: log of the normal density of eq. 20 for every class, (n, r)."""
+    def class_mahalanobis(self, X) -> np.ndarray:
+        """(z − μ_j)ᵀ Σ_j⁻¹ (z − μ_j), the squared Mahalanobis distance in eq. 20's exponent, (n, r)."""
         X = np.asarray(X, dtype=float)
-        n, q = X.shape
-        out = np.empty((n, len(self.classes_)))
+        out = np.empty((X.shape[0], len(self.classes_)))
         for j, L in enumerate(self._chol):
             d = np.linalg.solve(L, (X - self.means_[j]).T)  # L⁻¹ (z − μ_j)
-            maha = np.sum(d * d, axis=0)
-            out[:, j] = -0.5 * (maha + self._logdet[j] + q * np.log(2.0 * np.pi))  # eq. 20
+            out[:, j] = np.sum(d * d, axis=0)
         return out
+
+    def class_log_density(self, X) -> np.ndarray:
+        """log p_{z|j}: log of the normal density of eq. 20 for every class, (n, r)."""
+        q = np.asarray(X).shape[1]
+        maha = self.class_mahalanobis(X)
+        return -0.5 * (maha + self._logdet[None, :] + q * np.log(2.0 * np.pi))  # eq. 20
 
     def predict_log_proba(self, X) -> np.ndarray:
         """log P(C = j | z) by eq. 21–22 in log space."""
@@ -290,6 +306,43 @@ def _fit_predict(name, feature_names, params, Xtr, ytr, Xte) -> tuple[np.ndarray
     proba = model.predict_proba(Xte)
     k = np.argmax(proba, axis=1)
     return model.classes_[k].astype(object), proba[np.arange(len(Xte)), k]
+
+
+def outside_trained_classes(X: np.ndarray, y: np.ndarray, Xu: np.ndarray, feature_names: list[str],
+                            params: ClassifyParams = ClassifyParams()) -> np.ndarray:
+    """Which windows of ``Xu`` resemble none of the classes trained on (X, y): a boolean per row.
+
+    The classifier of eq. 21–22 always returns one of the trained classes, with a posterior near 1
+    for a window far from all of them (the least unlikely class wins), so the posterior cannot
+    reveal a mode nobody labelled. This test uses the class models of eq. 20 themselves, fitted
+    as the ``gauss_bayes`` pipeline fits them (log-scaled, standardised features, shrunk
+    covariances): a window is outside when, for every class j, its squared Mahalanobis distance
+    d²_j exceeds the threshold of that class, the larger of the ``novelty_level`` quantile of
+    χ² with as many degrees of freedom as features (d² of a window of the class, were the model
+    exact) and the same quantile of d²_j over class j's own training windows (real features are
+    heavier-tailed than normal). ``novelty_level = 1`` returns all False.
+
+    Parameters
+    ----------
+    X, y : labelled training windows (n, q) and their labels (at least two classes).
+    Xu : windows to test (m, q), finite.
+    feature_names : names of the q columns (which are scale features, log-scaled).
+    """
+    from scipy.stats import chi2
+
+    Xu = np.asarray(Xu, dtype=float)
+    if params.novelty_level >= 1.0 or len(Xu) == 0:
+        return np.zeros(len(Xu), dtype=bool)
+    model = make_model("gauss_bayes", feature_names, params).fit(X, y)
+    transform, gb = model[:-1], model[-1]
+    d2_train = gb.class_mahalanobis(transform.transform(X))
+    own = np.searchsorted(gb.classes_, np.asarray(y))
+    q = X.shape[1]
+    limit = np.array([max(float(chi2.ppf(params.novelty_level, q)),
+                          float(np.quantile(d2_train[own == j, j], params.novelty_level)))
+                      for j in range(len(gb.classes_))])
+    d2 = gb.class_mahalanobis(transform.transform(Xu))
+    return np.all(d2 > limit[None, :], axis=1)
 
 
 def lda_projection(X: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams = ClassifyParams(),
@@ -453,7 +506,9 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
     dict with
     ``window_predictions`` — recording_id, window_start_s, window_end_s, model, scheme, fold,
     true_label (null for ``applied``), predicted_label, posterior (maximum posterior, 0–1),
-    rejected (posterior < reject_threshold); out-of-sample schemes give each window the
+    rejected (posterior < reject_threshold, or outside the trained classes), outside_classes
+    (``applied`` rows: the window resembles none of the trained classes,
+    :func:`outside_trained_classes`; null for the other schemes); out-of-sample schemes give each window the
     prediction of the fold in which it was tested.
     ``classifier_evaluation`` — model, scheme, accuracy, balanced_accuracy (all windows, no
     rejection), coverage, reject_threshold, accuracy_accepted, balanced_accuracy_accepted,
@@ -472,7 +527,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
         df["split"] = None
     cols = select_features(df, params)
     pred_cols = ["recording_id", "window_start_s", "window_end_s", "model", "scheme", "fold", "true_label",
-                 "predicted_label", "posterior", "rejected"]
+                 "predicted_label", "posterior", "rejected", "outside_classes"]
     eval_cols = ["model", "scheme", "accuracy", "balanced_accuracy", "coverage", "reject_threshold",
                  "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds", "features"]
     lab = df[df["label"].notna()].reset_index(drop=True)
@@ -500,6 +555,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
             w["predicted_label"] = pr["predicted_label"].to_numpy()
             w["posterior"] = pr["posterior"].to_numpy(float)
             w["rejected"] = w["posterior"] < params.reject_threshold
+            w["outside_classes"] = pd.array([pd.NA] * len(w), dtype="boolean")
             out_pred.append(w[pred_cols])
             t, p = w["true_label"].to_numpy(str), w["predicted_label"].to_numpy(str)
             acc, bal = _metrics(t, p)
@@ -517,6 +573,9 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
     if len(unl):
         Xu = unl[cols].to_numpy(float)
         ok = np.all(np.isfinite(Xu), axis=1)
+        outside = np.zeros(len(unl), dtype=bool)
+        if ok.any():
+            outside[ok] = outside_trained_classes(X, y, Xu[ok], cols, params)
         for model in params.models:
             w = unl[["recording_id", "window_start_s", "window_end_s"]].copy()
             w["model"], w["scheme"], w["fold"], w["true_label"] = model, "applied", 0, None
@@ -525,7 +584,8 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
             if ok.any():
                 p[ok], post[ok] = _fit_predict(model, cols, params, X, y, Xu[ok])
             w["predicted_label"], w["posterior"] = p, post
-            w["rejected"] = ~(post >= params.reject_threshold)
+            w["rejected"] = ~(post >= params.reject_threshold) | outside
+            w["outside_classes"] = pd.array(outside, dtype="boolean")
             pred = pd.concat([pred, w[pred_cols]], ignore_index=True)
     return {"window_predictions": pred, "classifier_evaluation": pd.DataFrame(evals, columns=eval_cols),
             "reject_curve": curve}

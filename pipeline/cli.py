@@ -13,8 +13,9 @@ from typing import Optional
 import typer
 
 from pipeline.errors import ConfigError, ManifestError, PdrError
+from pipeline.text import plural
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_show_locals=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_show_locals=False, rich_markup_mode=None,
                   help="Batch pipeline for IMU recordings: steps, step length, PDR, Allan deviation, "
                        "motion-mode classification -> DuckDB tables and markdown reports.")
 simulate_app = typer.Typer(no_args_is_help=False, invoke_without_command=True)
@@ -54,7 +55,7 @@ def _setup_logging() -> None:
 
 @app.command()
 def run(
-    data_dir: Path = typer.Argument(..., help="Folder with recordings.csv and the raw files."),
+    data_dir: Path = typer.Argument(..., metavar="DATA_DIR", help="Folder with recordings.csv and the raw files."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default reports/<name of DATA_DIR>)."),
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="pdr-batch.toml (default DATA_DIR/pdr-batch.toml if present)."),
     jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Worker processes (0 = all cores)."),
@@ -83,7 +84,7 @@ def run(
         _fail(str(exc), 2)
     except OSError as exc:  # a file system problem nobody anticipated: still a message, not a traceback
         _fail(_os_message(exc), 2)
-    typer.echo(f"{summary.n_recordings} recordings: {summary.n_ok} ok, {summary.n_failed} failed, "
+    typer.echo(f"{plural(summary.n_recordings, 'recording')}: {summary.n_ok} ok, {summary.n_failed} failed, "
                f"{summary.n_skipped} unchanged; results in {summary.out_dir / 'results.duckdb'}, "
                f"report {summary.out_dir / 'run.md'}")
     for note in summary.manifest_notes:
@@ -91,7 +92,7 @@ def run(
     for rid, error in summary.failures:
         typer.echo(f"  failed: {rid}: {error.splitlines()[0] if error else ''}", err=True)
     for check, n, _ in summary.broken_checks:
-        typer.echo(f"  check failed: {check}: {n} rows (see run.md)", err=True)
+        typer.echo(f"  check failed: {check}: {plural(n, 'row')} (see run.md)", err=True)
     for page, error in summary.report_failures:
         typer.echo(f"  report page {page} could not be rendered: {error}", err=True)
     raise typer.Exit(1 if summary.n_failed or summary.broken_checks or summary.report_failures else 0)
@@ -99,7 +100,7 @@ def run(
 
 @app.command()
 def init(
-    data_dir: Path = typer.Argument(..., help="Folder of raw recording files."),
+    data_dir: Path = typer.Argument(..., metavar="DATA_DIR", help="Folder of raw recording files."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing recordings.csv."),
 ) -> None:
     """Scan DATA_DIR and write a recordings.csv template with sniffed columns and units.
@@ -121,7 +122,7 @@ def init(
         _fail(f"no recording files (.csv, .csv.gz, .txt, .tsv, .parquet) found in {data_dir}", 1)
     rows = sniff_folder(data_dir)
     write_recordings_csv(target, rows)
-    typer.echo(f"wrote {target} with {len(rows)} recordings; check the guesses (see the notes column), then run "
+    typer.echo(f"wrote {target} with {plural(len(rows), 'recording')}; check the guesses (see the notes column), then run "
                f"`pdr-batch check {data_dir}`")
     for r in rows:
         if r.get("notes"):
@@ -129,7 +130,7 @@ def init(
 
 
 @app.command()
-def check(data_dir: Path = typer.Argument(..., help="Folder with recordings.csv.")) -> None:
+def check(data_dir: Path = typer.Argument(..., metavar="DATA_DIR", help="Folder with recordings.csv.")) -> None:
     """Validate the manifest and read every file; print every problem; change nothing.
 
     Example:
@@ -149,7 +150,7 @@ def check(data_dir: Path = typer.Argument(..., help="Folder with recordings.csv.
 
 @app.command("config")
 def show_config(
-    data_dir: Optional[Path] = typer.Argument(None, help="Data folder whose pdr-batch.toml to apply (optional)."),
+    data_dir: Optional[Path] = typer.Argument(None, metavar="DATA_DIR", help="Data folder whose pdr-batch.toml to apply (optional)."),
 ) -> None:
     """Print the effective configuration as a commented pdr-batch.toml: every parameter, its unit
     and its value (the default unless DATA_DIR/pdr-batch.toml sets it).
@@ -171,7 +172,7 @@ def show_config(
 
 
 @app.command()
-def report(out: Path = typer.Argument(..., help="Output folder of a run (holds results.duckdb).")) -> None:
+def report(out: Path = typer.Argument(..., metavar="OUT", help="Output folder of a run (holds results.duckdb).")) -> None:
     """Rebuild the markdown reports and figures from OUT/results.duckdb alone (for scheduled jobs).
 
     Example:
@@ -195,8 +196,8 @@ def report(out: Path = typer.Argument(..., help="Output folder of a run (holds r
 
 @app.command()
 def query(
-    out: Path = typer.Argument(..., help="Output folder of a run (holds results.duckdb)."),
-    sql: str = typer.Argument(..., help="A read-only SQL query."),
+    out: Path = typer.Argument(..., metavar="OUT", help="Output folder of a run (holds results.duckdb)."),
+    sql: str = typer.Argument(..., metavar="SQL", help="A read-only SQL query."),
     fmt: str = typer.Option("table", "--format", "-f", help="table, csv, json or markdown."),
 ) -> None:
     """Run a read-only SQL query on OUT/results.duckdb.
@@ -242,7 +243,7 @@ def simulate(
 
 @simulate_app.command("walks")
 def simulate_walks(
-    data_dir: Path = typer.Argument(..., help="Folder to write (raw files + manifest)."),
+    data_dir: Path = typer.Argument(..., metavar="DATA_DIR", help="Folder to write (raw files + manifest)."),
     n_walks: int = typer.Option(8, "--walks", help="Number of walks."),
     seed: int = typer.Option(7, "--seed", help="Random seed."),
     noise: float = typer.Option(0.05, "--noise", help="Accelerometer noise standard deviation (m/s²)."),
@@ -262,8 +263,9 @@ def simulate_walks(
                            n_sessions=n_sessions)
     except (ValueError, PdrError) as exc:
         _fail(str(exc), 2)
-    extra = f", {n_runs} runs and {n_sessions} unlabelled sessions" if n_runs or n_sessions else ""
-    typer.echo(f"wrote {n_walks} synthetic walks{extra} and their manifest into {data_dir}")
+    extra = (f", {plural(n_runs, 'run')} and {plural(n_sessions, 'unlabelled session')}"
+             if n_runs or n_sessions else "")
+    typer.echo(f"wrote {plural(n_walks, 'synthetic walk')}{extra} and their manifest into {data_dir}")
 
 
 def main() -> None:  # pragma: no cover

@@ -366,7 +366,10 @@ TABLES: tuple[Table, ...] = (
         c("scheme", VARCHAR, doc="applied: trained on every labelled window, predicting unlabelled ones", req=True,
           values=SCHEMES),
         c("fold", BIGINT), c("true_label", VARCHAR), c("predicted_label", VARCHAR), _frac("posterior"),
-        c("rejected", BOOLEAN, req=True)),
+        c("rejected", BOOLEAN, doc="maximum posterior below [classify] reject_threshold, or outside_classes",
+          req=True),
+        c("outside_classes", BOOLEAN, doc="applied: the window resembles none of the trained classes "
+          "([classify] novelty_level), so it gets no motion mode; null for the evaluation schemes")),
         unique=("recording_id", "window_start_s", "model", "scheme"), writer="classify"),
     Table("classifier_evaluation", "accuracy per model and scheme", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),

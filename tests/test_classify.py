@@ -284,8 +284,8 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
     con.execute("create table recording_labels as select recording_id, activity is not null as has_labels "
                 "from recordings")
     md = render(con, tmp_path)
-    for text in ("## Evaluation", "wins with balanced accuracy", "gauss\\_bayes — loso", "figures/classify_fig12_lda.png",
-                 "new\\_walk"):
+    for text in ("## Evaluation", "wins with balanced accuracy", "gauss_bayes — loso", "figures/classify_fig12_lda.png",
+                 "new_walk"):
         assert text in md
     for png in ("classify_reject_curve.png", "classify_fig11_std_peak.png", "classify_fig12_lda.png",
                 "classify_timeline.png"):
@@ -307,3 +307,97 @@ def test_metrics_match_scikit_learn(rng):
         assert acc == pytest.approx(accuracy_score(t, p))
         assert bal == pytest.approx(balanced_accuracy_score(t, p))
     assert _metrics(np.array(["a", "a"]), np.array(["a", "b"])) == (0.5, 0.5)  # one class: no warning, no error
+
+
+def _gaussian_classes(rng, n, centres):
+    X = np.vstack([rng.normal(c, 1.0, (n, len(c))) for c in centres])
+    y = np.repeat([f"c{i}" for i in range(len(centres))], n)
+    return X, y
+
+
+def test_outside_trained_classes_flags_an_unseen_mode_and_spares_the_trained_ones():
+    from pipeline.classify import outside_trained_classes
+
+    rng = np.random.default_rng(3)
+    names = ["f1", "f2", "f3", "f4"]  # not scale features: no log
+    centres = [np.zeros(4), np.full(4, 6.0)]
+    X, y = _gaussian_classes(rng, 300, centres)
+    fresh, _ = _gaussian_classes(rng, 500, centres)  # new windows of the trained classes
+    unseen = rng.normal(-8.0, 1.0, (500, 4))          # a mode nobody labelled
+    params = ClassifyParams(features=tuple(names))
+    assert outside_trained_classes(X, y, fresh, names, params).mean() < 0.01
+    assert outside_trained_classes(X, y, unseen, names, params).mean() > 0.99
+    # halfway between the two classes is far from both
+    assert outside_trained_classes(X, y, np.full((1, 4), 3.0), names, params).all()
+    assert not outside_trained_classes(X, y, unseen, names, ClassifyParams(novelty_level=1.0)).any()
+    with pytest.raises(ValueError, match="novelty_level"):
+        ClassifyParams(novelty_level=0.0)
+
+
+def test_applied_windows_of_an_unseen_mode_are_rejected_not_labelled():
+    df = _synthetic_windows()
+    walk = df[df["label"] == "walking"].copy()
+    run = walk.copy()
+    run["recording_id"] = run["recording_id"] + "-run"
+    run["label"] = "running"
+    run["acc_std_ms2"] *= 4.0
+    run["peak_freq_hz"] += 0.9
+    # an unlabelled stationary recording: the classifier was trained on walking and running only
+    still = df[df["label"] == "stationary"].iloc[:6].copy()
+    still["recording_id"], still["label"] = "still", None
+    feats = pd.concat([walk, run, still], ignore_index=True)
+    res = evaluate(feats, ClassifyParams(models=("gauss_bayes",), schemes=("in_sample",)))
+    wp = res["window_predictions"]
+    applied = wp[wp["scheme"] == "applied"]
+    assert len(applied) == 6 and applied["outside_classes"].all() and applied["rejected"].all()
+    assert wp.loc[wp["scheme"] == "in_sample", "outside_classes"].isna().all()
+    # the same windows are labelled normally once stationary is a trained class
+    feats2 = pd.concat([df, still], ignore_index=True)
+    wp2 = evaluate(feats2, ClassifyParams(models=("gauss_bayes",), schemes=("in_sample",)))["window_predictions"]
+    applied2 = wp2[wp2["scheme"] == "applied"]
+    assert not applied2["outside_classes"].any()
+    assert (applied2["predicted_label"] == "stationary").all()
+
+
+def test_timeline_gives_each_recording_its_own_time_axis():
+    import matplotlib.pyplot as plt
+
+    from pipeline.report.classify import _timeline_figure
+
+    rows = [("short", 5.0 * k, "walking") for k in range(8)] + [("long", 5.0 * k, "stationary") for k in range(2000)]
+    wp = pd.DataFrame(rows, columns=["recording_id", "window_start_s", "mode"])
+    wp["window_end_s"] = wp["window_start_s"] + 5.0
+    colors = {"walking": "g", "stationary": "b"}
+    fig = _timeline_figure(wp, ["long", "short"], ["stationary", "walking"], colors, "gauss_bayes")
+    try:
+        axes = fig.get_axes()
+        assert len(axes) == 2
+        assert axes[0].get_xlim()[1] == pytest.approx(10000.0)
+        assert axes[1].get_xlim()[1] == pytest.approx(40.0)  # not squeezed onto the 10000 s axis
+    finally:
+        plt.close(fig)
+
+
+def test_pages_warn_about_motion_outside_the_trained_classes():
+    import duckdb
+
+    from pipeline.report.common import outside_classes_lines
+
+    df = _synthetic_windows()
+    walk = df[df["label"] == "walking"].copy()
+    run = walk.copy()
+    run["recording_id"], run["label"] = run["recording_id"] + "-run", "running"
+    run["acc_std_ms2"] *= 4.0
+    run["peak_freq_hz"] += 0.9
+    still = df[df["label"] == "stationary"].iloc[:6].copy()
+    still["recording_id"], still["label"] = "still", None
+    feats = pd.concat([walk, run, still], ignore_index=True)
+    res = evaluate(feats, ClassifyParams(models=("gauss_bayes",), schemes=("in_sample",)))
+    con = duckdb.connect()
+    create_from_frame(con, "window_features", feats.drop(columns=["subject", "split"]))
+    create_from_frame(con, "window_predictions", res["window_predictions"])
+    con.execute("create table recording_labels as select distinct recording_id, label is not null as has_labels "
+                "from window_features")
+    lines = outside_classes_lines(con, isolated=False)
+    assert len(lines) == 1 and lines[0].startswith("- **still**: 6 of 6 windows (30 s)")
+    assert "(running, walking)" in lines[0]

@@ -104,7 +104,7 @@ def test_stage_timings_are_recorded_and_shown(tmp_path):
     assert set(t["phase"]) == {"recording", "set", "run"}
     assert (t["seconds"] >= 0).all()
     page = (tmp_path / "out" / "run.md").read_text()
-    assert "## Time per stage" in page and "window\\_features" in page
+    assert "## Time per stage" in page and "window_features" in page
 
 
 def test_a_recording_too_long_for_the_memory_budget_fails_alone_before_loading(tmp_path):

@@ -75,7 +75,7 @@ def test_a_broken_rule_is_an_error_in_run_md_and_exit_1(folder, monkeypatch):
     assert res.exit_code == 1
     assert "check failed: sql/checks/no_step_before_2s.sql" in res.output
     page = (out / "run.md").read_text()
-    assert "1 broken)" in page and "**Error**: sql/checks/no\\_step\\_before\\_2s.sql" in page
+    assert "1 broken)" in page and "**Error**: sql/checks/no_step_before_2s.sql" in page
 
 
 def test_config_change_reprocesses_everything(folder):

@@ -19,10 +19,12 @@ from pipeline.report.common import (  # noqa: E402
     fmt,
     md_escape,
     md_table,
+    outside_classes_lines,
     query_frame,
     save_figure,
     table_exists,
 )
+from pipeline.text import plural
 
 SCHEME_TEXT = {
     "loso": "leave-one-subject-out (the test person is never in training)",
@@ -157,7 +159,7 @@ def _feature_figures(con, fig_dir: Path) -> str:
     if wf.empty or "acc_std_ms2" not in wf or "peak_freq_hz" not in wf:
         return "## Features\n\nNo data: no windows with features.\n"
     out = ["## Features (4.2)", "",
-           f"{len(wf)} windows over {wf['recording_id'].nunique()} recordings "
+           f"{plural(len(wf), 'window')} over {plural(int(wf['recording_id'].nunique()), 'recording')} "
            f"({int(wf['label'].notna().sum())} labelled).", ""]
     labels = sorted(wf["label"].dropna().astype(str).unique())
     colors = _label_colors(labels)
@@ -198,6 +200,35 @@ def _feature_figures(con, fig_dir: Path) -> str:
     return "\n".join(out) + "\n"
 
 
+OUTSIDE = "outside the trained classes"
+
+
+def _timeline_figure(wp: pd.DataFrame, shown: list, labels: list[str], colors: dict, model: str):
+    """One row per recording, each on its own time axis (s from its first window), so a 40 s
+    recording stays readable beside a 3 h one; returns the matplotlib figure."""
+    extra = [m for m in ("unclassified", OUTSIDE) if (wp["mode"] == m).any()]
+    fig, axes = plt.subplots(len(shown), 1, figsize=(9, 0.75 * len(shown) + 1.3), squeeze=False)
+    for ax, rid in zip(axes[:, 0], shown, strict=True):
+        g = wp[wp["recording_id"] == rid].sort_values("window_start_s")
+        t0 = float(g["window_start_s"].min())
+        end = g["window_end_s"].where(g["window_end_s"].notna(), g["window_start_s"] + 5.0)
+        for s, e, m in zip(g["window_start_s"] - t0, end - t0, g["mode"], strict=True):
+            ax.barh(0, e - s, left=s, color=colors[m], edgecolor="none", height=0.8)
+        ax.set_xlim(0, float((end - t0).max()))
+        ax.set_yticks([0])
+        ax.set_yticklabels([str(rid)[:40]], fontsize=7)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_ylim(-0.5, 0.5)
+    axes[-1, 0].set_xlabel("time from the recording's first window (s; each row has its own scale)")
+    names = [*labels, *extra]
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colors[m]) for m in names]
+    text = {"unclassified": "unclassified (rejected)", OUTSIDE: OUTSIDE}
+    axes[0, 0].legend(handles, [text.get(m, m) for m in names], fontsize=8, loc="lower center",
+                      ncol=min(len(names), 5), bbox_to_anchor=(0.5, 1.05), frameon=False, title_fontsize=9,
+                      title=f"predicted motion mode per window ({model}, trained on all labelled windows)")
+    return fig
+
+
 def _timeline_section(con, fig_dir: Path) -> str:
     head = "## Motion modes of unlabelled recordings"
     if not table_exists(con, "window_predictions"):
@@ -218,39 +249,34 @@ def _timeline_section(con, fig_dir: Path) -> str:
     if "window_end_s" not in wp:
         wp["window_end_s"] = np.nan
     wp["rejected"] = wp["rejected"].fillna(True).astype(bool)
+    outside = (wp["outside_classes"].fillna(False).astype(bool) if "outside_classes" in wp
+               else pd.Series(False, index=wp.index))
     wp["mode"] = np.where(wp["rejected"] | wp["predicted_label"].isna(), "unclassified",
                           wp["predicted_label"].astype(str))
+    wp.loc[outside.to_numpy(), "mode"] = OUTSIDE
     recs = sorted(wp["recording_id"].unique())
     shown = recs[:MAX_TIMELINES]
-    labels = sorted(set(wp["mode"]) - {"unclassified"})
+    labels = sorted(set(wp["mode"]) - {"unclassified", OUTSIDE})
     colors = _label_colors(labels)
     colors["unclassified"] = (0.85, 0.85, 0.85, 1.0)
-    fig, ax = plt.subplots(figsize=(9, 0.4 * len(shown) + 1.5))
-    for i, rid in enumerate(shown):
-        g = wp[wp["recording_id"] == rid].sort_values("window_start_s")
-        t0 = g["window_start_s"].min()
-        end = g["window_end_s"].where(g["window_end_s"].notna(), g["window_start_s"] + 5.0)
-        for s, e, m in zip(g["window_start_s"] - t0, end - t0, g["mode"], strict=True):
-            ax.barh(i, e - s, left=s, color=colors[m], edgecolor="none", height=0.7)
-    ax.set_yticks(range(len(shown)))
-    ax.set_yticklabels([str(r)[:30] for r in shown], fontsize=7)
-    ax.set_xlabel("time from the first window (s)")
-    ax.set_title(f"predicted motion mode per window ({model}, trained on all labelled windows)")
-    handles = [plt.Rectangle((0, 0), 1, 1, color=colors[m]) for m in [*labels, "unclassified"]]
-    ax.legend(handles, [*labels, "unclassified (rejected)"], fontsize=8, loc="upper center",
-              bbox_to_anchor=(0.5, -0.18), ncol=len(handles))
-    ax.invert_yaxis()
-    figure = save_figure(fig, fig_dir, "classify_timeline.png", "motion-mode timeline", dpi=110, bbox_inches="tight")
+    colors[OUTSIDE] = (0.35, 0.35, 0.35, 1.0)
+    figure = save_figure(_timeline_figure(wp, shown, labels, colors, model), fig_dir, "classify_timeline.png",
+                         "motion-mode timeline", dpi=110, bbox_inches="tight")
     wp["dur"] = wp["window_end_s"].fillna(wp["window_start_s"] + 5.0) - wp["window_start_s"]
     summ = wp.pivot_table(index="recording_id", columns="mode", values="dur", aggfunc="sum", fill_value=0.0)
     summ = summ.div(summ.sum(axis=1), axis=0).reset_index()
     summ.columns = ["recording_id", *[f"{c} (fraction of time)" for c in summ.columns[1:]]]
     more = f" (the first {MAX_TIMELINES} of {len(recs)} shown)" if len(recs) > MAX_TIMELINES else ""
+    outside_lines = outside_classes_lines(con)
+    if outside_lines:
+        outside_lines = ["**Warning:** motion outside the trained classes:", "", *outside_lines, ""]
     return "\n".join([
         head, "",
         f"Windows without a label are classified by `{md_escape(model)}` trained on every labelled window; a "
-        f"window below the reject threshold is left unclassified (4.4: walking windows enable PDR){more}.", "",
-        figure, "",
+        f"window below the reject threshold is left unclassified, and so is a window unlike every trained "
+        f"class ({OUTSIDE}: `window_predictions.outside_classes`, `[classify] novelty_level`); 4.4: walking "
+        f"windows enable PDR{more}.", "",
+        figure, "", *outside_lines,
         md_table(summ, digits=3), ""])
 
 

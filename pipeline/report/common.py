@@ -7,18 +7,53 @@ from pathlib import Path
 
 import pandas as pd
 
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-!|<>~])")
+from pipeline.text import plural
+
+# Characters that start markup anywhere in a line (code, emphasis, table cells, strikethrough); the
+# others are left alone so raw pages and `query --format markdown` stay readable.
+_MD_ALWAYS = re.compile(r"([\\`*|~])")
+# A link or image needs "](" or "][" (or a "]:" definition): escaping that "]" is enough.
+_MD_LINK = re.compile(r"\](?=[(\[:])")
+# "<" starts HTML only before a letter, "/", "!" or "?" ("<= 25" stays as it is).
+_MD_TAG = re.compile(r"<(?=[A-Za-z/!?])")
+# "_" makes emphasis only at a word's edge (GitHub markdown ignores it inside a word: recording_id).
+_MD_EDGE_UNDERSCORE = re.compile(r"(?<![A-Za-z0-9])_|_(?![A-Za-z0-9])")
+# Characters that start a block (heading, list, quote) only at the start of a line.
+_MD_LINE_START = re.compile(r"^([#+\->])")
+_MD_ENTITY = re.compile(r"&(?=#?[A-Za-z0-9]+;)")
 
 
 def md_escape(value: object) -> str:
     """Escape a value taken from the data so it renders as literal text in markdown.
 
-    Backslash-escapes markdown punctuation, replaces newlines by spaces and HTML-escapes ``&``.
+    Only what would start markup is backslash-escaped: backslash, backtick, ``*``, ``|``, ``~``,
+    a ``]`` that would close a link text (before ``(``, ``[`` or ``:``), a ``<`` that would open an
+    HTML tag, an underscore at the edge of a word (not inside ``recording_id``) and a ``#``, ``+``,
+    ``-`` or ``>`` that starts the text. Newlines become spaces; an ``&`` that would
+    read as an HTML entity becomes ``&amp;``.
     """
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return ""
-    text = str(value).replace("&", "&amp;").replace("\r", " ").replace("\n", " ")
-    return _MD_SPECIAL.sub(r"\\\1", text)
+    text = str(value).replace("\r", " ").replace("\n", " ")
+    text = _MD_ENTITY.sub("&amp;", text)
+    text = _MD_ALWAYS.sub(r"\\\1", text)
+    text = _MD_LINK.sub(r"\\]", text)
+    text = _MD_TAG.sub(r"\\<", text)
+    text = _MD_EDGE_UNDERSCORE.sub(r"\\_", text)
+    return _MD_LINE_START.sub(r"\\\1", text)
+
+
+def fmt_number(value: float, digits: int = 3) -> str:
+    """A number with `digits` significant digits, never in exponent form from 1e-4 up to 1e15.
+
+    Values of 10**digits and more are rounded to whole numbers (1062.4 -> ``1062``, not
+    ``1.06e+03``); smaller ones keep `digits` significant digits (0.00328, 0.0163, 98.4).
+    """
+    if math.isnan(value):
+        return "–"
+    if value != 0 and 10.0**digits <= abs(value) < 1e15:
+        return f"{value:.0f}"
+    return f"{value:.{digits}g}"
 
 
 def fmt(value: object, digits: int = 3) -> str:
@@ -30,9 +65,7 @@ def fmt(value: object, digits: int = 3) -> str:
     if isinstance(value, (int,)) and not isinstance(value, bool):
         return str(value)
     if isinstance(value, float):
-        if math.isnan(value):
-            return "–"
-        return f"{value:.{digits}g}"
+        return fmt_number(value, digits)
     try:
         import numpy as np
 
@@ -101,3 +134,70 @@ def table_frame(con, name: str) -> pd.DataFrame:
     if not table_exists(con, name):
         return pd.DataFrame()
     return con.execute(f'select * from "{name}"').fetchdf()
+
+
+def outside_classes_frame(con) -> pd.DataFrame:
+    """Per recording without labels, the windows the classifier found unlike every trained class.
+
+    Columns recording_id, n_windows, n_outside, outside_s (s), longest_run (most consecutive such
+    windows), trained (the labels trained on, comma separated); only recordings with at least one
+    such window. Empty when the database predates `window_predictions.outside_classes`.
+    """
+    need = ("window_predictions", "recording_labels", "window_features")
+    if not all(table_exists(con, t) for t in need):
+        return pd.DataFrame()
+    cols = {r[0] for r in con.execute("describe window_predictions").fetchall()}
+    if "outside_classes" not in cols:
+        return pd.DataFrame()
+    return query_frame(con, """
+        with w as (
+            select p.recording_id, p.window_start_s, any_value(p.window_end_s) as window_end_s,
+                   bool_or(coalesce(p.outside_classes, false)) as outside
+            from window_predictions p join recording_labels l using (recording_id)
+            where p.scheme = 'applied' and not l.has_labels
+            group by all
+        ),
+        numbered as (
+            select *, row_number() over (partition by recording_id order by window_start_s)
+                      - row_number() over (partition by recording_id, outside order by window_start_s) as island
+            from w
+        ),
+        runs as (
+            select recording_id, count(*) as n from numbered where outside group by recording_id, island
+        ),
+        trained as (
+            select string_agg(distinct label, ', ' order by label) as trained
+            from window_features where label is not null
+        )
+        select recording_id, count(*) as n_windows, count(*) filter (where outside) as n_outside,
+               coalesce(sum(window_end_s - window_start_s) filter (where outside), 0) as outside_s,
+               (select max(n) from runs r where r.recording_id = w.recording_id) as longest_run,
+               any_value(trained) as trained
+        from w, trained
+        group by recording_id
+        having count(*) filter (where outside) > 0
+        order by recording_id""")
+
+
+def outside_classes_lines(con, isolated: bool = True) -> list[str]:
+    """One markdown warning per recording whose motion lies outside the classes trained on.
+
+    ``isolated = False`` leaves out recordings where no two consecutive windows are outside (single
+    windows between two modes are mostly transitions, a mixture of both).
+    """
+    df = outside_classes_frame(con)
+    lines = []
+    for r in df.itertuples(index=False):
+        if int(r.longest_run) < 2:
+            if isolated:
+                lines.append(
+                    f"- **{md_escape(r.recording_id)}**: {plural(int(r.n_outside), 'isolated window')} of "
+                    f"{int(r.n_windows)} ({fmt(float(r.outside_s))} s) resemble none of the trained modes "
+                    f"({md_escape(r.trained)}), probably transitions between two modes; they get no mode.")
+            continue
+        lines.append(
+            f"- **{md_escape(r.recording_id)}**: {int(r.n_outside)} of {plural(int(r.n_windows), 'window')} "
+            f"({fmt(float(r.outside_s))} s) resemble none of the motion modes the classifier was trained on "
+            f"({md_escape(r.trained)}): they get no mode and their steps do not feed PDR. Label this recording "
+            "(`activity` or segments), or add labelled recordings of its kind of motion.")
+    return lines

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.report.common import md_escape, md_table, table_exists
+from pipeline.report.common import md_escape, md_table, outside_classes_lines, table_exists
+from pipeline.text import plural
 
 PAGES = (("steps.md", "Steps and step-length models"), ("pdr.md", "PDR tracks"),
          ("allan.md", "Allan deviation and noise terms"), ("simulate.md", "Sensor grade and PDR error budget"),
@@ -53,12 +54,17 @@ def render(con, out_dir: Path) -> str:
             lines += [f"  - warnings: {md_escape(row.warnings)}"]
     lines.append("")
     warned = recs[(recs["status"] == "ok") & recs["warnings"].notna()]
-    lines += [f"## Warnings ({len(warned)} recordings)", ""]
+    lines += [f"## Warnings ({plural(len(warned), 'recording')})", ""]
     if warned.empty:
         lines += ["No warnings.", ""]
     for row in warned.itertuples(index=False):
         lines += [f"- **{md_escape(row.recording_id)}**: {md_escape(row.warnings)}"]
     lines.append("")
+    outside = outside_classes_lines(con, isolated=False)
+    if outside:
+        lines += [f"## Motion outside the trained classes ({plural(len(outside), 'recording')})", "",
+                  "Recordings without labels are classified window by window (classify.md), and a classifier "
+                  "can only choose among the modes it was trained on:", "", *outside, ""]
     lines += _timings(con)
     return "\n".join(lines)
 

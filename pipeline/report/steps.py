@@ -11,7 +11,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name, save_figure  # noqa: E402
+from pipeline.report.common import (  # noqa: E402
+    figures_dir,
+    fmt,
+    md_escape,
+    md_table,
+    outside_classes_lines,
+    safe_name,
+    save_figure,
+)
+from pipeline.text import plural
 
 N_SAMPLE_RECORDINGS = 3
 PLOT_WINDOW_S = 10.0
@@ -110,8 +119,11 @@ def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
     from pipeline.warehouse import read_samples
 
     head = ["## Walking in recordings without labels (4.4)\n"]
+    outside = outside_classes_lines(con, isolated=False)
+    warn = ["**Warning:** motion outside the trained classes:\n", "\n".join(outside) + "\n"] if outside else []
     if not (_has_rows(con, "pdr_steps") or _has_rows(con, "motion_intervals")):
-        return head + ["Every recording with steps has labels (activity or segments), so all its steps are used.\n"]
+        return head + (warn or ["Every recording with steps has labels (activity or segments), so all its steps "
+                                "are used.\n"])
     summary = _df(con, """
         with unl as (
             select distinct recording_id from motion_intervals
@@ -129,13 +141,14 @@ def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
         from unl u left join det using (recording_id) left join used using (recording_id)
         order by u.recording_id""")
     if summary.empty:
-        return head + ["Every recording with steps has labels (activity or segments), so all its steps are used.\n"]
+        return head + (warn or ["Every recording with steps has labels (activity or segments), so all its steps "
+                                "are used.\n"])
     lines = head + [
         "A recording without labels is classified window by window (classify.md); only its steps whose "
         "midpoint lies in an interval of a PDR mode (`[classify] pdr_modes`, default walking) feed the "
         "step counts, step-length models, distances and tracks (table `pdr_steps`). `unclassified` "
         "means nothing was labelled to train on, so every step is kept.\n",
-        md_table(summary)]
+        md_table(summary), *warn]
     for rid in summary["recording_id"].iloc[:N_SAMPLE_RECORDINGS]:
         try:
             smp = read_samples(out_dir, rid)
@@ -191,7 +204,7 @@ def render(con, out_dir: Path) -> str:
                      "from steps")
         extra = (f" ({int(n.n_inf[0])} of them inferred where the norm cannot show a step: dropped-packet gaps, "
                  "turns on the spot, irregular stretches inside a walk; `steps.inferred`)") if int(n.n_inf[0] or 0) else ""
-        md.append(f"{int(n.n_steps[0])} steps detected in {int(n.n_recordings[0])} recordings{extra}.\n")
+        md.append(f"{plural(int(n.n_steps[0]), 'step')} detected in {plural(int(n.n_recordings[0]), 'recording')}{extra}.\n")
         md += _fig4(con, out_dir, figs)
     else:
         md.append("No data: the `steps` table is missing or empty.\n")
@@ -206,7 +219,7 @@ def render(con, out_dir: Path) -> str:
         e = _df(con, f"select recording_id, segment_id, true_steps, detected_steps, rel_error{extra} "
                      "from step_count_errors order by recording_id, segment_id")
         mape = float(np.nanmean(np.abs(e["rel_error"].to_numpy(float))))
-        md.append(f"Mean absolute percentage error over {len(e)} segments: {100 * mape:.2f} %.\n")
+        md.append(f"Mean absolute percentage error over {plural(len(e), 'segment')}: {100 * mape:.2f} %.\n")
         if extra:
             md.append("`cadence_steps` is the count implied by an independent cadence estimate (autocorrelation "
                       "of the norm, `step_cadence`); DOUBTFUL rows disagree with it by more than "
@@ -220,7 +233,7 @@ def render(con, out_dir: Path) -> str:
                      "from step_cadence where flagged order by recording_id, scope, segment_id")
         md.append("## Doubtful step counts\n")
         if len(f):
-            md.append(f"{len(f)} recordings or segments where the detected count disagrees with the independent "
+            md.append(f"{len(f)} {'recording or segment' if len(f) == 1 else 'recordings or segments'} where the detected count disagrees with the independent "
                       "cadence estimate, or where periodic motion lasts with no detected step (also in "
                       "`recordings.warnings`):\n")
             md.append(md_table(f))

@@ -22,6 +22,7 @@ from scipy import ndimage
 from scipy import signal as sps
 
 from pipeline.errors import DataError
+from pipeline.text import plural
 
 
 @dataclass(frozen=True)
@@ -269,7 +270,7 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     if short_gap.any():
         missing = float(np.sum(dt[short_gap] - dt_med))
         warnings.append(
-            f"interpolated {int(short_gap.sum())} short gaps (longest {dt[short_gap].max():.3f} s, "
+            f"interpolated {plural(int(short_gap.sum()), 'short gap')} (longest {dt[short_gap].max():.3f} s, "
             f"about {missing:.2f} s of missing samples in total)"
         )
     cuts = np.flatnonzero(long_gap) + 1
@@ -278,7 +279,7 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     bounds = np.concatenate([[0], cuts, [t.size]])
     if cuts.size:
         warnings.append(
-            f"split the recording at {cuts.size} gaps longer than {p.max_gap_s} s "
+            f"split the recording at {plural(int(cuts.size), 'gap')} longer than {p.max_gap_s} s "
             f"(longest {dt[long_gap].max():.2f} s); not interpolated across"
         )
 
@@ -308,11 +309,11 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
             out_g.append(_lowpass_on_grid(tp, g[i0:i1], fine_fs, n_fine, t_out, p.lowpass_cutoff_hz, p.lowpass_order))
         k += 1
     if dropped:
-        warnings.append(f"dropped {dropped} pieces shorter than {p.min_piece_s} s between long gaps")
+        warnings.append(f"dropped {plural(dropped, 'piece')} shorter than {p.min_piece_s} s between long gaps")
     if k == 0:
         raise DataError(
             f"no continuous piece of at least {p.min_piece_s} s (recording spans {t[-1] - t[0]:.2f} s "
-            f"with {cuts.size} gaps longer than {p.max_gap_s} s)"
+            f"with {plural(int(cuts.size), 'gap')} longer than {p.max_gap_s} s)"
         )
     t_all = np.concatenate(out_t)
     a_all = np.vstack(out_a)
