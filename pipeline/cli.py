@@ -84,9 +84,10 @@ def run(
         _fail(str(exc), 2)
     except OSError as exc:  # a file system problem nobody anticipated: still a message, not a traceback
         _fail(_os_message(exc), 2)
-    typer.echo(f"{plural(summary.n_recordings, 'recording')}: {summary.n_ok} ok, {summary.n_failed} failed, "
-               f"{summary.n_skipped} unchanged; results in {summary.out_dir / 'results.duckdb'}, "
-               f"report {summary.out_dir / 'run.md'}")
+    reused = (f" ({summary.n_skipped} of the {summary.n_ok} ok unchanged since the last run, reused)"
+              if summary.n_skipped else "")
+    typer.echo(f"{plural(summary.n_recordings, 'recording')}: {summary.n_ok} ok, {summary.n_failed} failed{reused}; "
+               f"results in {summary.out_dir / 'results.duckdb'}, report {summary.out_dir / 'run.md'}")
     for note in summary.manifest_notes:
         typer.echo(f"  {note}", err=True)
     for rid, error in summary.failures:

@@ -70,8 +70,8 @@ def test_short_gaps_interpolated_with_warning_long_gaps_split():
     keep[1500:1600] = False  # 1 s missing: split
     pre = preprocess(t[keep], acc[keep])
     assert pre.n_pieces == 2
-    assert any("interpolated 1 short gaps" in w for w in pre.warnings)
-    assert any("split the recording at 1 gaps" in w for w in pre.warnings)
+    assert any("interpolated 1 short gap (" in w for w in pre.warnings)
+    assert any("split the recording at 1 gap longer" in w for w in pre.warnings)
     # nothing on the grid inside the long gap
     assert not np.any((pre.t_s > 15.0 + 1e-9) & (pre.t_s < 16.0 - 1e-9))
 

@@ -320,7 +320,7 @@ def test_report_renders_with_and_without_data(tmp_path):
     for name, df in (("steps", st), ("events", events), ("step_count_errors", sce), ("step_length_models", models)):
         create_from_frame(con, name, df)
     text = render(con, tmp_path)
-    assert "30 steps detected in 1 recordings" in text
+    assert "30 steps detected in 1 recording" in text
     assert "walk\\|1" in text
     figs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
     assert any(f.startswith("steps_walk") for f in figs) and "step_models_all.png" in figs

@@ -24,8 +24,8 @@ def render(con, out_dir: Path) -> str:
                 f"- data folder: {md_escape(r.get('data_dir', ''))}",
                 f"- configuration: {md_escape(r.get('config_source', ''))} (hash `{r['config_hash']}`), "
                 f"code version {md_escape(r['code_version'])}",
-                f"- recordings: {int(r['n_recordings'])} — {int(r['n_ok'])} ok, {int(r['n_failed'])} failed, "
-                f"{int(r['n_skipped'])} unchanged since the last run (reused)",
+                f"- recordings: {int(r['n_recordings'])} — {int(r['n_ok'])} ok, {int(r['n_failed'])} failed; "
+                f"of the ok, {int(r['n_skipped'])} unchanged since the last run (reused)",
                 "",
             ]
     links = [f"[{title}]({name})" for name, title in PAGES]

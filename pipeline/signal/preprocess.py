@@ -270,7 +270,8 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     if short_gap.any():
         missing = float(np.sum(dt[short_gap] - dt_med))
         warnings.append(
-            f"interpolated {plural(int(short_gap.sum()), 'short gap')} (longest {dt[short_gap].max():.3f} s, "
+            f"interpolated {plural(int(short_gap.sum()), 'short gap')} (> {gap_thresh:.3g} s; longest "
+            f"{dt[short_gap].max():.3f} s, "
             f"about {missing:.2f} s of missing samples in total)"
         )
     cuts = np.flatnonzero(long_gap) + 1
