@@ -172,6 +172,13 @@ def _text(value: object) -> str | None:
     return None if _blank(value) else str(value).strip()
 
 
+def _label(value: object) -> str | None:
+    """A motion-mode label (activity, segment label) in lower case: "Walking" from a spreadsheet
+    is the mode `walking` of [classify] pdr_modes, not a class of its own."""
+    text = _text(value)
+    return text.lower() if text is not None else None
+
+
 def _excel_cell(value: object) -> str:
     if value is None:
         return ""
@@ -462,8 +469,9 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
         bad("time_unit", f"empty; say the unit of time column {kwargs['time_column']!r} "
                          f"({', '.join(TIME_UNITS)})")
 
-    for column in ("subject", "placement", "activity", "calibration_group"):
+    for column in ("subject", "placement", "calibration_group"):
         kwargs[column] = _text(row.get(column))
+    kwargs["activity"] = _label(row.get("activity"))
     split = _text(row.get("split"))
     if split is not None and split.lower() not in SPLITS:
         bad("split", f"{split!r}: expected train, test or empty")
@@ -575,7 +583,7 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
             problems.append(Problem(name, row_no, "segment_id", f"duplicate segment_id {sid!r} for recording {rid!r}", rid))
             continue
         seen.add((rid, sid))
-        out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _text(row.get("label")), dist,
+        out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _label(row.get("label")), dist,
                                           None if steps is None else int(steps)))
     return out, problems
 

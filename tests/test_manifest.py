@@ -102,3 +102,14 @@ def test_manifest_hash_changes_with_row_and_segments(tmp_path):
     (tmp_path / "segments.csv").write_text("recording_id,segment_id,start_s,end_s\na,s,0,5\n")
     h3 = read_manifest(tmp_path).recordings[0].manifest_hash()
     assert len({h1, h2, h3}) == 3
+
+
+def test_motion_mode_labels_are_read_in_lower_case(tmp_path):
+    """"Walking" typed in a spreadsheet is the mode walking ([classify] pdr_modes), not a class of its own."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [{**recording_row("a", "a.csv"), "activity": " Walking "}])
+    (tmp_path / "segments.csv").write_text(
+        "recording_id,segment_id,start_s,end_s,label,walked_distance_m,true_steps\na,w,1,10,STATIONARY,,\n")
+    (spec,) = read_manifest(tmp_path).recordings
+    assert spec.activity == "walking"
+    assert [s.label for s in spec.segments] == ["stationary"]

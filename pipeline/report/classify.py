@@ -269,7 +269,10 @@ def _timeline_section(con, fig_dir: Path) -> str:
     more = f" (the first {MAX_TIMELINES} of {len(recs)} shown)" if len(recs) > MAX_TIMELINES else ""
     outside_lines = outside_classes_lines(con)
     if outside_lines:
-        outside_lines = ["**Warning:** motion outside the trained classes:", "", *outside_lines, ""]
+        serious = bool(outside_classes_lines(con, isolated=False))
+        head_line = ("**Warning:** motion outside the trained classes:" if serious
+                     else "**Note:** single windows unlike every trained class:")
+        outside_lines = [head_line, "", *outside_lines, ""]
     return "\n".join([
         head, "",
         f"Windows without a label are classified by `{md_escape(model)}` trained on every labelled window; a "

@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pipeline.report.common import figures_dir, md_escape, md_table, query_frame, save_figure, table_exists  # noqa: E402
+from pipeline.text import plural
 
 TRACKS_PER_FIGURE = 12
 
@@ -83,7 +84,9 @@ def render(con, out_dir: Path) -> str:
              "Heading from the gyro rate about the vertical (the gyro vector projected on the low-passed "
              "accelerometer's up direction, so a tilted unit works), gyro bias estimated on stationary intervals and "
              "interpolated between them, integrated by eq. 17, averaged over each step (eq. 18); positions by eq. 19 "
-             "from x0, y0, ψ0 with the step lengths of the best leave-one-out step-length model. x is east, y north, "
+             "from x0, y0, ψ0 with step lengths Δs = K·p^q (eq. 13) averaged over the selected models of the "
+             "recording's model group (`[step_length] model_average` best-ranked, `step_length_models.selected`). "
+             "x is east, y north, "
              "ψ from +x counter-clockwise.", ""]
     if not table_exists(con, "trajectory"):
         parts.append("No tracks: the table `trajectory` is missing.")
@@ -95,11 +98,11 @@ def render(con, out_dir: Path) -> str:
         parts.append("No tracks: no recording has both a gyro and detected steps with a step-length model.")
     else:
         n = tr["recording_id"].nunique()
-        parts += [f"Tracks of {n} recording(s).", "", *_track_figures(tr, figs), ""]
+        parts += [f"Tracks of {plural(n, 'recording')}.", "", *_track_figures(tr, figs), ""]
     if not no_gyro.empty:
         names = ", ".join(md_escape(r) for r in no_gyro["recording_id"].head(30))
         more = f" and {len(no_gyro) - 30} more" if len(no_gyro) > 30 else ""
-        parts += ["", f"No track for {len(no_gyro)} recording(s) without a gyro (heading needs an angular rate "
+        parts += ["", f"No track for {plural(len(no_gyro), 'recording')} without a gyro (heading needs an angular rate "
                   f"sensor): {names}{more}.", ""]
     parts.append(_closure_section(con))
     return "\n".join(parts) + "\n"

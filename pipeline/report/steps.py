@@ -147,7 +147,8 @@ def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
         "A recording without labels is classified window by window (classify.md); only its steps whose "
         "midpoint lies in an interval of a PDR mode (`[classify] pdr_modes`, default walking) feed the "
         "step counts, step-length models, distances and tracks (table `pdr_steps`). `unclassified` "
-        "means nothing was labelled to train on, so every step is kept.\n",
+        "means the folder's labels name fewer than two motion modes, so no classifier could be trained and "
+        "every step is kept.\n",
         md_table(summary), *warn]
     for rid in summary["recording_id"].iloc[:N_SAMPLE_RECORDINGS]:
         try:
