@@ -1,7 +1,8 @@
 """The classifier's outside-the-trained-classes test on real windows (a results.duckdb of a labelled run).
 
 A: every third recording of each class held out, the rest trained (three rotations): the share of
-held-out windows of trained classes flagged outside (false alarms). B: each class left out of
+held-out windows of trained classes flagged outside (false alarms); A2 the same with each subject
+held out in turn (when the manifest names subjects). B: each class left out of
 training entirely: the share of its windows flagged (detections).
 
     python bench/eval_novelty.py reports/st-har/results.duckdb
@@ -39,6 +40,19 @@ for k in range(3):
     fa += int(out.sum())
     n += out.size
 print(f"A held-out recordings of trained classes: {fa}/{n} windows outside = {fa / n:.3f}")
+# A2: leave one subject out (when the recordings name subjects): the test person is never trained on
+subjects = sorted(wf["subject"].dropna().unique())
+if len(subjects) >= 2:
+    fa, n = 0, 0
+    for subj in subjects:
+        te = (wf["subject"] == subj).to_numpy()
+        if len(set(wf.label[~te])) < 2:
+            continue
+        out = outside_trained_classes(wf[cols].to_numpy(float)[~te], wf.label.to_numpy(str)[~te],
+                                      wf[cols].to_numpy(float)[te], cols, p)
+        fa += int(out.sum())
+        n += out.size
+    print(f"A2 leave-one-subject-out ({len(subjects)} subjects): {fa}/{n} windows outside = {fa / max(n, 1):.3f}")
 # B: leave one class out entirely
 for c in classes:
     te = (wf.label == c).to_numpy()
