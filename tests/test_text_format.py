@@ -64,6 +64,8 @@ def test_md_table_of_query_output_is_plain():
     text = md_table(df, digits=6)
     assert "\\_" not in text
     assert "| synth1_walk01 | 1062 | -0.0113 |" in text
+    signed = md_table(pd.DataFrame({"difference": ["+1.1 %", "-0.2 %"], "text": ["# not a heading", "a|b"]}))
+    assert "| +1.1 % | # not a heading |" in signed and "| -0.2 % | a\\|b |" in signed
 
 
 def test_help_shows_no_type_for_flags():

@@ -23,13 +23,14 @@ _MD_LINE_START = re.compile(r"^([#+\->])")
 _MD_ENTITY = re.compile(r"&(?=#?[A-Za-z0-9]+;)")
 
 
-def md_escape(value: object) -> str:
+def md_escape(value: object, line_start: bool = True) -> str:
     """Escape a value taken from the data so it renders as literal text in markdown.
 
     Only what would start markup is backslash-escaped: backslash, backtick, ``*``, ``|``, ``~``,
     a ``]`` that would close a link text (before ``(``, ``[`` or ``:``), a ``<`` that would open an
     HTML tag, an underscore at the edge of a word (not inside ``recording_id``) and a ``#``, ``+``,
-    ``-`` or ``>`` that starts the text. Newlines become spaces; an ``&`` that would
+    ``-`` or ``>`` that starts the text (unless ``line_start`` is false: a table cell, where they
+    start nothing). Newlines become spaces; an ``&`` that would
     read as an HTML entity becomes ``&amp;``.
     """
     if value is None or (isinstance(value, float) and math.isnan(value)):
@@ -40,7 +41,7 @@ def md_escape(value: object) -> str:
     text = _MD_LINK.sub(r"\\]", text)
     text = _MD_TAG.sub(r"\\<", text)
     text = _MD_EDGE_UNDERSCORE.sub(r"\\_", text)
-    return _MD_LINE_START.sub(r"\\\1", text)
+    return _MD_LINE_START.sub(r"\\\1", text) if line_start else text
 
 
 def fmt_number(value: float, digits: int = 3) -> str:
@@ -56,8 +57,11 @@ def fmt_number(value: float, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
-def fmt(value: object, digits: int = 3) -> str:
-    """Format a number for a table cell (significant digits), text escaped, missing as an en dash."""
+def fmt(value: object, digits: int = 3, cell: bool = False) -> str:
+    """Format a number (significant digits), text escaped, missing as an en dash.
+
+    ``cell``: the text goes into a table cell, not at the start of a line (see :func:`md_escape`).
+    """
     if value is None:
         return "–"
     if isinstance(value, bool):
@@ -75,16 +79,16 @@ def fmt(value: object, digits: int = 3) -> str:
             return fmt(float(value), digits)
     except ImportError:  # pragma: no cover
         pass
-    return md_escape(value)
+    return md_escape(value, line_start=not cell)
 
 
 def md_table(df: pd.DataFrame, digits: int = 3) -> str:
     """Render a DataFrame as a GitHub markdown table; cells escaped, numbers formatted."""
     if df.empty:
         return "_(no rows)_\n"
-    header = "| " + " | ".join(md_escape(c) for c in df.columns) + " |"
+    header = "| " + " | ".join(md_escape(c, line_start=False) for c in df.columns) + " |"
     sep = "|" + "|".join("---" for _ in df.columns) + "|"
-    rows = ["| " + " | ".join(fmt(v, digits) for v in row) + " |" for row in df.itertuples(index=False)]
+    rows = ["| " + " | ".join(fmt(v, digits, cell=True) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join([header, sep, *rows]) + "\n"
 
 
