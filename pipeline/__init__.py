@@ -7,21 +7,9 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import os
 from pathlib import Path
 
 __version__ = "0.1.0"
-
-# numba caches the compiled Allan kernel (signal/allan/_jit.py, cache=True) beside its source by
-# default, i.e. inside an installed package. pip does not know those files, so `pip uninstall` (or
-# `pip install -e .` after `pip install .`) leaves site-packages/pipeline/ behind as an empty
-# namespace folder that then shadows the new install ("cannot import name 'code_version' from
-# 'pipeline' (unknown location)"). The cache goes to the user's cache folder instead (numba falls
-# back to its other locations when that one is not writable); NUMBA_CACHE_DIR set by the user wins.
-os.environ.setdefault(
-    "NUMBA_CACHE_DIR",
-    str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pdr-batch" / "numba"),
-)
 
 
 @functools.lru_cache(maxsize=1)

@@ -77,25 +77,3 @@ def test_help_shows_no_type_for_flags():
     res = runner.invoke(app, ["run", "--help"])
     assert "DATA_DIR" in res.output
 
-
-def test_numba_cache_is_written_outside_the_package(tmp_path):
-    """A compiled-kernel cache inside site-packages/pipeline outlives `pip uninstall` and then
-    shadows a later editable install; the cache must land in the user's cache folder."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    import pipeline
-
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["XDG_CACHE_HOME"] = str(tmp_path)
-    code = ("import numpy as np, os; from pipeline.signal.allan.kernel import _oavar, centered_cumsum; "
-            "_oavar(centered_cumsum(np.random.default_rng(0).normal(size=4000)), np.array([1, 2, 4])); "
-            "print(os.environ['NUMBA_CACHE_DIR'])")
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         cwd=Path(pipeline.__file__).resolve().parents[1], timeout=300)
-    assert res.returncode == 0, res.stderr
-    cache = Path(res.stdout.strip().splitlines()[-1])
-    assert cache == tmp_path / "pdr-batch" / "numba"
-    assert list(cache.rglob("*.nbi")), "numba wrote no cache index in the user cache folder"
