@@ -111,13 +111,15 @@ def init(
         pdr-batch init my_recordings/
     """
     from pipeline.manifest import RECORDINGS, write_recordings_csv
-    from pipeline.sniff import find_data_files, sniff_folder
+    from pipeline.sniff import find_data_files, output_folders, sniff_folder
 
     if not data_dir.is_dir():
         _fail(f"{data_dir} is not a folder", 2)
     target = data_dir / RECORDINGS
     if target.exists() and not force:
         _fail(f"{target} exists; use --force to overwrite it", 2)
+    for folder in output_folders(data_dir):
+        typer.echo(f"  skipped {folder}: a pdr-batch output folder (results, not recordings)")
     files = find_data_files(data_dir)
     if not files:
         _fail(f"no recording files (.csv, .csv.gz, .txt, .tsv, .parquet) found in {data_dir}", 1)

@@ -26,6 +26,7 @@ import pandas as pd
 
 from pipeline.columns import ACC_UNIT_WORDS, GYRO_UNIT_WORDS, TIME_NAME, TIME_UNIT_WORDS, Triple, find_triples, unit_from_words
 from pipeline.config import IngestParams
+from pipeline.db import MARKER_NAME
 from pipeline.errors import PdrError
 from pipeline.ingest import _includes_gravity, _lit, duckdb_message, probe_text, reading_options
 from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, RecordingSpec, relative_posix
@@ -34,13 +35,27 @@ G0 = 9.80665
 _DELIM_WORDS = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}
 
 
+def output_folders(data_dir: Path) -> list[Path]:
+    """Folders under ``data_dir`` that pdr-batch wrote (a run's OUT: the ``.pdr-batch`` marker, or
+    an older version's results.duckdb beside warehouse/): their Parquet and CSV files are results,
+    not recordings."""
+    found = {p.parent for p in Path(data_dir).rglob(MARKER_NAME)}
+    found |= {p.parent for p in Path(data_dir).rglob("results.duckdb") if (p.parent / "warehouse").is_dir()}
+    return sorted(found)
+
+
 def find_data_files(data_dir: Path) -> list[Path]:
+    """The recording files under ``data_dir``: known suffixes, not the manifest, nothing hidden and
+    nothing inside a pdr-batch output folder (:func:`output_folders`)."""
     skip = {RECORDINGS, SEGMENTS, EVENTS}
+    outputs = output_folders(data_dir)
     files = []
     for path in sorted(Path(data_dir).rglob("*")):
         if path.name in skip or not path.name.lower().endswith(FILE_SUFFIXES):
             continue
         if any(part.startswith(".") for part in path.relative_to(data_dir).parts):
+            continue
+        if any(out in path.parents for out in outputs):
             continue
         if path.is_file() or path.is_symlink():  # a broken link is listed: its row says why
             files.append(path)

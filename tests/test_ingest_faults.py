@@ -342,3 +342,21 @@ def test_short_rows_beyond_the_probe_are_padded_too(tmp_path):
     assert info.n_samples == t.size  # the accelerometer is in every row
     with pytest.raises(DataError, match=r"gyro values? .*missing|missing, NaN or infinite gx value\(s\) \(first at data row 4001\)"):
         ingest_recording(spec("late.csv"), tmp_path, tmp_path / "o.parquet", P)
+
+
+def test_init_leaves_out_a_pdr_batch_output_folder_inside_the_data_folder(tmp_path):
+    """`cd my_data && pdr-batch run .` puts reports/ inside the data folder: its Parquet and CSV
+    results must not be drafted as recordings by a later `pdr-batch init`."""
+    from pipeline.db import MARKER_NAME
+
+    write_walk(tmp_path / "walk.csv")
+    out = tmp_path / "reports" / "out"  # marked as pdr-batch marks a run's OUT
+    (out / "warehouse" / "samples").mkdir(parents=True)
+    (out / MARKER_NAME).write_text("written by pdr-batch\n")
+    write_walk(out / "warehouse" / "samples" / "walk.csv")  # a readable table, in an output folder
+    (tmp_path / "old").mkdir()  # an output folder of an older version: results.duckdb beside warehouse/
+    (tmp_path / "old" / "results.duckdb").write_bytes(b"")
+    (tmp_path / "old" / "warehouse").mkdir()
+    (tmp_path / "old" / "warehouse" / "x.parquet").write_bytes(b"")
+    rows = sniff_folder(tmp_path)
+    assert [r["recording_id"] for r in rows] == ["walk"]
