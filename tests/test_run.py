@@ -2,6 +2,8 @@
 read-only queries, report escaping — through the CLI runner as a user would."""
 from __future__ import annotations
 
+import re
+
 import duckdb
 import pytest
 from helpers import recording_row, write_manifest, write_walk
@@ -39,7 +41,8 @@ def test_run_exit_1_when_one_fails_and_the_rest_is_processed(folder):
     assert st == {"walk 0": "ok", "walk 1": "ok", "walk 2": "ok", "<b>units|bad</b>": "failed"}
     assert "look like g" in err
     page = (out / "run.md").read_text()
-    assert "\\<b\\>units\\|bad\\</b\\>" in page and "<b>" not in page  # names from the data are escaped
+    # names from the data are escaped: no HTML tag can open, the | cannot split a table cell
+    assert "\\<b>units\\|bad\\</b>" in page and not re.search(r"(?<!\\)<b>", page)
     assert (out / "warehouse" / "samples").is_dir()
 
 
