@@ -25,6 +25,7 @@ p = ClassifyParams()
 cols = select_features(wf, p)
 wf = wf[np.all(np.isfinite(wf[cols].to_numpy(float)), axis=1)].reset_index(drop=True)
 recs = sorted(wf.recording_id.unique())
+rec = wf["recording_id"].astype(str).to_numpy()
 classes = sorted(wf.label.unique())
 print(db, len(wf), "windows", len(recs), "recordings", classes)
 # A: held-out recordings of trained classes (every 3rd recording of each class held out, 3 rotations)
@@ -36,7 +37,7 @@ for k in range(3):
         test |= set(rc[k::3])
     te = wf.recording_id.isin(test).to_numpy()
     out = outside_trained_classes(wf[cols].to_numpy(float)[~te], wf.label.to_numpy(str)[~te],
-                                  wf[cols].to_numpy(float)[te], cols, p)
+                                  wf[cols].to_numpy(float)[te], cols, p, groups=rec[~te])
     fa += int(out.sum())
     n += out.size
 print(f"A held-out recordings of trained classes: {fa}/{n} windows outside = {fa / n:.3f}")
@@ -49,7 +50,7 @@ if len(subjects) >= 2:
         if len(set(wf.label[~te])) < 2:
             continue
         out = outside_trained_classes(wf[cols].to_numpy(float)[~te], wf.label.to_numpy(str)[~te],
-                                      wf[cols].to_numpy(float)[te], cols, p)
+                                      wf[cols].to_numpy(float)[te], cols, p, groups=rec[~te])
         fa += int(out.sum())
         n += out.size
     print(f"A2 leave-one-subject-out ({len(subjects)} subjects): {fa}/{n} windows outside = {fa / max(n, 1):.3f}")
@@ -59,5 +60,5 @@ for c in classes:
     if len(set(wf.label[~te])) < 2:
         continue
     out = outside_trained_classes(wf[cols].to_numpy(float)[~te], wf.label.to_numpy(str)[~te],
-                                  wf[cols].to_numpy(float)[te], cols, p)
+                                  wf[cols].to_numpy(float)[te], cols, p, groups=rec[~te])
     print(f"B class {c} unseen (trained on {sorted(set(wf.label[~te]))}): {out.sum()}/{out.size} outside = {out.mean():.3f}")

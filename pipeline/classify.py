@@ -36,8 +36,10 @@ Evaluation schemes (``scheme`` column):
 * ``applied`` — trained on every labelled window, predicting the unlabelled windows. A window
   unlike every trained class (``outside_classes``: its Mahalanobis distance to each class model of
   eq. 20 beyond what the class's own training windows reach, see :func:`outside_trained_classes`)
-  is rejected: the classifier can only choose among the classes it was trained on, so a standing
-  window of a folder labelled only walking and running would otherwise come out "walking".
+  is flagged, and rejected when it lies in a sustained stretch (``SUSTAINED_OUTSIDE_WINDOWS``
+  consecutive windows, or the whole recording; shorter runs are transitions, mixtures of two modes,
+  and keep their mode): the classifier can only choose among the classes it was trained on, so a
+  standing log of a folder labelled only walking and running would otherwise come out "walking".
 """
 from __future__ import annotations
 
@@ -92,8 +94,9 @@ class ClassifyParams:
     novelty_level : an unlabelled window is outside the trained classes when, for every class,
         its squared Mahalanobis distance (eq. 20's exponent, log-scaled standardised features)
         exceeds both this quantile of the chi-squared distribution with as many degrees of freedom
-        as features and this quantile of the class's own training windows' distances; such a
-        window is rejected (no motion mode). In (0, 1]; 1 switches the test off.
+        as features and this quantile of the class's training windows' distances, each to the
+        class model fitted without the window's recording; such windows are rejected (no mode)
+        where SUSTAINED_OUTSIDE_WINDOWS of them follow each other or they fill the recording. In (0, 1]; 1 switches the test off.
     """
 
     models: tuple[str, ...] = MODELS
@@ -308,8 +311,64 @@ def _fit_predict(name, feature_names, params, Xtr, ytr, Xte) -> tuple[np.ndarray
     return model.classes_[k].astype(object), proba[np.arange(len(Xte)), k]
 
 
+#: Consecutive outside windows that make a sustained stretch of motion unlike every trained class.
+#: A window is a mixture of at most two modes, and a bout shorter than a window makes at most two
+#: consecutive mixtures (A|B, B|C), so shorter runs are taken for transitions and keep their mode.
+SUSTAINED_OUTSIDE_WINDOWS = 3
+
+
+def sustained_outside(outside: np.ndarray, recording_ids: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Which outside windows lie in a run of at least SUSTAINED_OUTSIDE_WINDOWS consecutive outside
+    windows of their recording (ordered by start, s), or in a recording that is outside throughout."""
+    outside = np.asarray(outside, dtype=bool)
+    out = np.zeros(outside.size, dtype=bool)
+    rec = np.asarray(recording_ids).astype(str)
+    for r in np.unique(rec):
+        idx = np.flatnonzero(rec == r)
+        idx = idx[np.argsort(np.asarray(starts, dtype=float)[idx], kind="stable")]
+        flags = outside[idx]
+        if flags.all():
+            out[idx] = True
+            continue
+        k = 0
+        while k < flags.size:
+            if not flags[k]:
+                k += 1
+                continue
+            e = k
+            while e < flags.size and flags[e]:
+                e += 1
+            if e - k >= SUSTAINED_OUTSIDE_WINDOWS:
+                out[idx[k:e]] = True
+            k = e
+    return out
+
+
+def _held_out_distances(X: np.ndarray, y: np.ndarray, groups: np.ndarray, feature_names: list[str],
+                        params: ClassifyParams, classes: np.ndarray) -> list[np.ndarray]:
+    """Per class, the squared Mahalanobis distances of its training windows to their own class model
+    fitted without their recording (group); in-sample for a class with one recording only."""
+    out: list[list[np.ndarray]] = [[] for _ in classes]
+    seen = [False] * len(classes)
+    for g in np.unique(groups):
+        te = groups == g
+        tr_labels = np.unique(y[~te])
+        if tr_labels.size < 2:
+            continue
+        model = make_model("gauss_bayes", feature_names, params).fit(X[~te], y[~te])
+        d2 = model[-1].class_mahalanobis(model[:-1].transform(X[te]))
+        for j, c in enumerate(classes):
+            mine = y[te] == c
+            k = np.searchsorted(model[-1].classes_, c)
+            if mine.any() and k < len(model[-1].classes_) and model[-1].classes_[k] == c:
+                out[j].append(d2[mine, k])
+                seen[j] = True
+    return [np.concatenate(v) if seen[j] else np.zeros(0) for j, v in enumerate(out)]
+
+
 def outside_trained_classes(X: np.ndarray, y: np.ndarray, Xu: np.ndarray, feature_names: list[str],
-                            params: ClassifyParams = ClassifyParams()) -> np.ndarray:
+                            params: ClassifyParams = ClassifyParams(),
+                            groups: np.ndarray | None = None) -> np.ndarray:
     """Which windows of ``Xu`` resemble none of the classes trained on (X, y): a boolean per row.
 
     The classifier of eq. 21–22 always returns one of the trained classes, with a posterior near 1
@@ -319,27 +378,35 @@ def outside_trained_classes(X: np.ndarray, y: np.ndarray, Xu: np.ndarray, featur
     covariances): a window is outside when, for every class j, its squared Mahalanobis distance
     d²_j exceeds the threshold of that class, the larger of the ``novelty_level`` quantile of
     χ² with as many degrees of freedom as features (d² of a window of the class, were the model
-    exact) and the same quantile of d²_j over class j's own training windows (real features are
-    heavier-tailed than normal). ``novelty_level = 1`` returns all False.
+    exact) and the same quantile of d²_j over class j's training windows, each measured with the
+    class model fitted without the window's own recording (``groups``; a new recording of a
+    trained class is farther from the model than the windows it was fitted on, and real features
+    are heavier-tailed than normal). Without ``groups``, or for a class with one recording, the
+    in-sample distances are used. ``novelty_level = 1`` returns all False.
 
     Parameters
     ----------
     X, y : labelled training windows (n, q) and their labels (at least two classes).
     Xu : windows to test (m, q), finite.
     feature_names : names of the q columns (which are scale features, log-scaled).
+    groups : (n,) recording of each training window.
     """
     from scipy.stats import chi2
 
     Xu = np.asarray(Xu, dtype=float)
+    y = np.asarray(y)
     if params.novelty_level >= 1.0 or len(Xu) == 0:
         return np.zeros(len(Xu), dtype=bool)
     model = make_model("gauss_bayes", feature_names, params).fit(X, y)
     transform, gb = model[:-1], model[-1]
     d2_train = gb.class_mahalanobis(transform.transform(X))
-    own = np.searchsorted(gb.classes_, np.asarray(y))
+    own = np.searchsorted(gb.classes_, y)
+    held = (_held_out_distances(X, y, np.asarray(groups), feature_names, params, gb.classes_)
+            if groups is not None else [np.zeros(0)] * len(gb.classes_))
     q = X.shape[1]
     limit = np.array([max(float(chi2.ppf(params.novelty_level, q)),
-                          float(np.quantile(d2_train[own == j, j], params.novelty_level)))
+                          float(np.quantile(held[j] if held[j].size else d2_train[own == j, j],
+                                            params.novelty_level)))
                       for j in range(len(gb.classes_))])
     d2 = gb.class_mahalanobis(transform.transform(Xu))
     return np.all(d2 > limit[None, :], axis=1)
@@ -506,7 +573,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
     dict with
     ``window_predictions`` — recording_id, window_start_s, window_end_s, model, scheme, fold,
     true_label (null for ``applied``), predicted_label, posterior (maximum posterior, 0–1),
-    rejected (posterior < reject_threshold, or outside the trained classes), outside_classes
+    rejected (posterior < reject_threshold, or in a sustained stretch outside the trained classes), outside_classes
     (``applied`` rows: the window resembles none of the trained classes,
     :func:`outside_trained_classes`; null for the other schemes); out-of-sample schemes give each window the
     prediction of the fold in which it was tested.
@@ -575,7 +642,9 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
         ok = np.all(np.isfinite(Xu), axis=1)
         outside = np.zeros(len(unl), dtype=bool)
         if ok.any():
-            outside[ok] = outside_trained_classes(X, y, Xu[ok], cols, params)
+            outside[ok] = outside_trained_classes(X, y, Xu[ok], cols, params,
+                                                  groups=lab["recording_id"].astype(str).to_numpy())
+        sustained = sustained_outside(outside, unl["recording_id"].to_numpy(), unl["window_start_s"].to_numpy())
         for model in params.models:
             w = unl[["recording_id", "window_start_s", "window_end_s"]].copy()
             w["model"], w["scheme"], w["fold"], w["true_label"] = model, "applied", 0, None
@@ -584,7 +653,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
             if ok.any():
                 p[ok], post[ok] = _fit_predict(model, cols, params, X, y, Xu[ok])
             w["predicted_label"], w["posterior"] = p, post
-            w["rejected"] = ~(post >= params.reject_threshold) | outside
+            w["rejected"] = ~(post >= params.reject_threshold) | sustained
             w["outside_classes"] = pd.array(outside, dtype="boolean")
             pred = pd.concat([pred, w[pred_cols]], ignore_index=True)
     return {"window_predictions": pred, "classifier_evaluation": pd.DataFrame(evals, columns=eval_cols),

@@ -401,3 +401,18 @@ def test_pages_warn_about_motion_outside_the_trained_classes():
     lines = outside_classes_lines(con, isolated=False)
     assert len(lines) == 1 and lines[0].startswith("- **still**: 6 of 6 windows (30 s)")
     assert "(running, walking)" in lines[0]
+
+
+def test_short_runs_of_outside_windows_are_transitions_and_keep_their_mode():
+    from pipeline.classify import SUSTAINED_OUTSIDE_WINDOWS, sustained_outside
+
+    assert SUSTAINED_OUTSIDE_WINDOWS == 3
+    rec = np.array(["a"] * 10 + ["b"] * 2)
+    starts = np.r_[np.arange(10) * 5.0, 0.0, 5.0]
+    outside = np.array([0, 1, 0, 1, 1, 0, 1, 1, 1, 0, 1, 1], dtype=bool)
+    got = sustained_outside(outside, rec, starts)
+    # a: single and double runs are transitions; the run of three is sustained; b: outside throughout
+    np.testing.assert_array_equal(got, [0, 0, 0, 0, 0, 0, 1, 1, 1, 0, 1, 1])
+    # the order of the rows does not matter, the window starts do
+    perm = np.random.default_rng(0).permutation(rec.size)
+    np.testing.assert_array_equal(sustained_outside(outside[perm], rec[perm], starts[perm]), got[perm])

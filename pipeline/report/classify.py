@@ -253,7 +253,7 @@ def _timeline_section(con, fig_dir: Path) -> str:
                else pd.Series(False, index=wp.index))
     wp["mode"] = np.where(wp["rejected"] | wp["predicted_label"].isna(), "unclassified",
                           wp["predicted_label"].astype(str))
-    wp.loc[outside.to_numpy(), "mode"] = OUTSIDE
+    wp.loc[(outside & wp["rejected"]).to_numpy(), "mode"] = OUTSIDE  # a sustained stretch: no mode
     recs = sorted(wp["recording_id"].unique())
     shown = recs[:MAX_TIMELINES]
     labels = sorted(set(wp["mode"]) - {"unclassified", OUTSIDE})

@@ -143,9 +143,9 @@ def table_frame(con, name: str) -> pd.DataFrame:
 def outside_classes_frame(con) -> pd.DataFrame:
     """Per recording without labels, the windows the classifier found unlike every trained class.
 
-    Columns recording_id, n_windows, n_outside, outside_s (s), longest_run (most consecutive such
-    windows), trained (the labels trained on, comma separated); only recordings with at least one
-    such window. Empty when the database predates `window_predictions.outside_classes`.
+    Columns recording_id, n_windows, n_outside, n_dropped (outside and rejected: no mode),
+    dropped_s (s), trained (the labels trained on, comma separated); only recordings with at least
+    one outside window. Empty when the database predates `window_predictions.outside_classes`.
     """
     need = ("window_predictions", "recording_labels", "window_features")
     if not all(table_exists(con, t) for t in need):
@@ -156,26 +156,19 @@ def outside_classes_frame(con) -> pd.DataFrame:
     return query_frame(con, """
         with w as (
             select p.recording_id, p.window_start_s, any_value(p.window_end_s) as window_end_s,
-                   bool_or(coalesce(p.outside_classes, false)) as outside
+                   bool_or(coalesce(p.outside_classes, false)) as outside,
+                   bool_or(coalesce(p.outside_classes, false) and p.rejected) as dropped
             from window_predictions p join recording_labels l using (recording_id)
             where p.scheme = 'applied' and not l.has_labels
             group by all
-        ),
-        numbered as (
-            select *, row_number() over (partition by recording_id order by window_start_s)
-                      - row_number() over (partition by recording_id, outside order by window_start_s) as island
-            from w
-        ),
-        runs as (
-            select recording_id, count(*) as n from numbered where outside group by recording_id, island
         ),
         trained as (
             select string_agg(distinct label, ', ' order by label) as trained
             from window_features where label is not null
         )
         select recording_id, count(*) as n_windows, count(*) filter (where outside) as n_outside,
-               coalesce(sum(window_end_s - window_start_s) filter (where outside), 0) as outside_s,
-               (select max(n) from runs r where r.recording_id = w.recording_id) as longest_run,
+               count(*) filter (where dropped) as n_dropped,
+               coalesce(sum(window_end_s - window_start_s) filter (where dropped), 0) as dropped_s,
                any_value(trained) as trained
         from w, trained
         group by recording_id
@@ -186,22 +179,22 @@ def outside_classes_frame(con) -> pd.DataFrame:
 def outside_classes_lines(con, isolated: bool = True) -> list[str]:
     """One markdown warning per recording whose motion lies outside the classes trained on.
 
-    ``isolated = False`` leaves out recordings where no two consecutive windows are outside (single
-    windows between two modes are mostly transitions, a mixture of both).
+    ``isolated = False`` leaves out recordings whose outside windows all kept their mode (short
+    runs between two modes: transitions, a mixture of both; pipeline.classify.sustained_outside).
     """
     df = outside_classes_frame(con)
     lines = []
     for r in df.itertuples(index=False):
-        if int(r.longest_run) < 2:
+        if int(r.n_dropped) == 0:
             if isolated:
                 lines.append(
-                    f"- **{md_escape(r.recording_id)}**: {plural(int(r.n_outside), 'isolated window')} of "
-                    f"{int(r.n_windows)} ({fmt(float(r.outside_s))} s) resemble none of the trained modes "
-                    f"({md_escape(r.trained)}), probably transitions between two modes; they get no mode.")
+                    f"- **{md_escape(r.recording_id)}**: {int(r.n_outside)} of {int(r.n_windows)} windows "
+                    f"resemble none of the trained modes ({md_escape(r.trained)}), in runs too short to be a "
+                    "motion of their own: transitions between two modes, probably; they keep their mode.")
             continue
         lines.append(
-            f"- **{md_escape(r.recording_id)}**: {int(r.n_outside)} of {plural(int(r.n_windows), 'window')} "
-            f"({fmt(float(r.outside_s))} s) resemble none of the motion modes the classifier was trained on "
+            f"- **{md_escape(r.recording_id)}**: {int(r.n_dropped)} of {plural(int(r.n_windows), 'window')} "
+            f"({fmt(float(r.dropped_s))} s) resemble none of the motion modes the classifier was trained on "
             f"({md_escape(r.trained)}): they get no mode and their steps do not feed PDR. Label this recording "
             "(`activity` or segments), or add labelled recordings of its kind of motion.")
     return lines
