@@ -28,7 +28,7 @@ from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
-from pipeline.warehouse import SAMPLE_COLUMNS
+from pipeline.warehouse import SAMPLE_COLUMNS, SAMPLE_DTYPE
 
 G0 = 9.80665  # m/s², standard gravity (unit conversions only)
 PROBE_BYTES = 1 << 16
@@ -310,6 +310,18 @@ def ingest_recording(spec: RecordingSpec, data_dir: Path, out_path: Path, params
     DataError
         When the recording cannot be trusted; the message names the file/column and the fix.
     """
+    return ingest_samples(spec, data_dir, out_path, params, con, processing_rate_hz)[0]
+
+
+def ingest_samples(spec: RecordingSpec, data_dir: Path, out_path: Path, params: IngestParams,
+                   con: duckdb.DuckDBPyConnection | None = None, processing_rate_hz: float | None = None,
+                   max_samples: int | None = None) -> tuple[IngestResult, Samples]:
+    """:func:`ingest_recording` that also returns the checked samples as written (no re-read).
+
+    A file with more than ``max_samples`` rows is not read further: TooLongError (a DataError),
+    so that a recording too long for the memory a worker may use fails alone, before the memory
+    is used.
+    """
     path = Path(data_dir) / spec.path
     problem = file_problem(path)
     if problem:
@@ -326,7 +338,7 @@ def ingest_recording(spec: RecordingSpec, data_dir: Path, out_path: Path, params
     own = con is None
     con = con or connect()
     try:
-        return _ingest(con, spec, path, Path(out_path), params, processing_rate_hz)
+        return _ingest(con, spec, path, Path(out_path), params, processing_rate_hz, max_samples)
     finally:
         if own:
             con.close()
@@ -337,7 +349,7 @@ _NUMERIC = ("DOUBLE", "FLOAT", "BIGINT", "INTEGER", "SMALLINT", "TINYINT", "HUGE
 
 
 def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: IngestParams,
-            processing_rate_hz: float | None) -> IngestResult:
+            processing_rate_hz: float | None, max_samples: int | None) -> tuple[IngestResult, Samples]:
     warnings: list[str] = []
     probe = None
     if path.name.lower().endswith(".parquet"):
@@ -386,13 +398,11 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     gyro_f = spec.gyro_factor if gyro_cols else 1.0
     sel = []
     # Unit conversion to SI happens here, once: acc × factor -> m/s², gyro × factor -> rad/s.
+    # Stored as float32 (SAMPLE_DTYPE): the product is taken in double and rounded once.
     for out, c in zip(("ax", "ay", "az"), acc_cols, strict=True):
-        sel.append(f"{num(c)} * {acc_f!r} as {out}")
-    if gyro_cols:
-        for out, c in zip(("gx", "gy", "gz"), gyro_cols, strict=True):
-            sel.append(f"{num(c)} * {gyro_f!r} as {out}")
-    else:
-        sel.extend(f"cast('NaN' as double) as {g}" for g in ("gx", "gy", "gz"))
+        sel.append(f"cast({num(c)} * {acc_f!r} as float) as {out}")
+    for out, c in zip(("gx", "gy", "gz")[:len(gyro_cols)], gyro_cols, strict=True):
+        sel.append(f"cast({num(c)} * {gyro_f!r} as float) as {out}")
 
     # The manifest guarantees a rate for counters and for files without a time column, and a
     # time unit for a time column.
@@ -409,54 +419,121 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}"
     try:
         # One parse of the raw file, in file order (row i = data row i + 1), straight into arrays.
-        table = _fetch(con, base)
-    except duckdb.Error as exc:
+        samples = _fetch_samples(con, base, bool(gyro_cols), max_samples, path)
+    except _ReadFailed as exc:
         short_rows = "null_padding" in str(exc) or "expected number of columns" in str(exc).lower()
         if probe is None or "null_padding" in src or not short_rows:
             raise reader_error(exc, spec, path, probe) from None
         # rows shorter than the header further down than the probe looked: pad them
         padded = src[:-1] + ", null_padding = true)"
         try:
-            table = _fetch(con, base.replace(src, padded))
-        except duckdb.Error as exc2:
+            samples = _fetch_samples(con, base.replace(src, padded), bool(gyro_cols), max_samples, path)
+        except _ReadFailed as exc2:
             raise reader_error(exc2, spec, path, probe) from None
         warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
-    arrays = {c: np.asarray(table.column(c).to_numpy(), dtype=float) for c in SAMPLE_COLUMNS}
-    del table
-    return _check_and_finish(arrays, out_path, spec, path, params, warnings, bool(gyro_cols), columns,
+    return _check_and_finish(samples, out_path, spec, path, params, warnings, columns,
                              acc_cols, processing_rate_hz, con, src)
 
 
-def _fetch(con, query: str):
-    """The result of ``query`` as a pyarrow Table (DuckDB 2: to_arrow_table; 1.x: arrow)."""
-    rel = con.sql(query)
-    return rel.to_arrow_table() if hasattr(rel, "to_arrow_table") else rel.arrow()
+#: Rows per batch streamed from DuckDB, and per block of the chunked checks and of the Parquet writer.
+BLOCK_ROWS = 1 << 20
 
 
-def _merge_other_rows(cols: dict[str, np.ndarray], has_gyro: bool, warnings: list[str],
-                      path: Path) -> np.ndarray:
+class _ReadFailed(Exception):
+    """DuckDB could not read the file (its message); raised while the rows stream in."""
+
+
+class TooLongError(DataError):
+    """The recording has more samples than the memory budget allows (it is not read further)."""
+
+    def __init__(self, n_samples: int, max_samples: int, path: Path):
+        self.n_samples = n_samples
+        super().__init__(f"{path.name}: more than {max_samples} samples (stopped reading at {n_samples})")
+
+
+@dataclass
+class Samples:
+    """A recording's samples in memory: t_s (n,) float64 s; acc (n, 3) m/s² and gyro (n, 3) rad/s
+    (None without a gyro) as ``SAMPLE_DTYPE`` (float32, see :data:`pipeline.warehouse.SAMPLE_DTYPE`)."""
+
+    t_s: np.ndarray
+    acc: np.ndarray
+    gyro: np.ndarray | None
+
+
+def _fetch_samples(con, query: str, has_gyro: bool, max_samples: int | None, path: Path) -> Samples:
+    """Stream the rows of ``query`` (t_s, ax, ay, az[, gx, gy, gz]) into arrays, a batch at a time.
+
+    Peak memory is the final arrays plus one batch (the batches of one channel are joined, then
+    freed, before the next). More than ``max_samples`` rows stop the read (TooLongError).
+    """
+    names = ["t_s", "ax", "ay", "az"] + (["gx", "gy", "gz"] if has_gyro else [])
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in names}
+    n = 0
+    try:
+        reader = con.sql(query).to_arrow_reader(BLOCK_ROWS)
+        for batch in reader:
+            n += batch.num_rows
+            if max_samples is not None and n > max_samples:
+                raise TooLongError(n, max_samples, path)
+            for j, c in enumerate(names):
+                parts[c].append(batch.column(j).to_numpy(zero_copy_only=False))
+    except (duckdb.Error, OSError) as exc:  # pyarrow re-raises DuckDB's errors as OSError
+        raise _ReadFailed(str(exc)) from None
+    t = np.concatenate(parts.pop("t_s")).astype(float, copy=False) if n else np.zeros(0)
+
+    def triple(cols: list[str]) -> np.ndarray:
+        out = np.empty((n, 3), dtype=SAMPLE_DTYPE)
+        for j, c in enumerate(cols):
+            i = 0
+            for part in parts.pop(c):
+                out[i:i + part.size, j] = part
+                i += part.size
+        return out
+
+    acc = triple(["ax", "ay", "az"])
+    gyro = triple(["gx", "gy", "gz"]) if has_gyro else None
+    return Samples(t, acc, gyro)
+
+
+def _blocks(n: int, size: int = BLOCK_ROWS):
+    """Slices of [0, n) of at most ``size`` rows."""
+    for i in range(0, n, size):
+        yield slice(i, min(n, i + size))
+
+
+def row_norm(x: np.ndarray) -> np.ndarray:
+    """|x| of every row of ``x`` (n, 3), in blocks (no (n, 3) temporaries), in x's dtype; unit of x."""
+    out = np.empty(x.shape[0], dtype=x.dtype)
+    for b in _blocks(x.shape[0]):
+        out[b] = np.sqrt(np.einsum("ij,ij->i", x[b], x[b]))
+    return out
+
+
+def _merge_other_rows(smp: Samples, warnings: list[str], path: Path) -> np.ndarray:
     """Row mask of the accelerometer rows; gyro values of other rows interpolated onto them.
 
     An event-style log writes each sensor on its own rows: rows without any accelerometer value
     are dropped; when the gyro sits on rows of its own, it is linearly interpolated in time onto
     the accelerometer rows (one clock).
     """
-    acc_ok = ~(np.isnan(cols["ax"]) & np.isnan(cols["ay"]) & np.isnan(cols["az"]))
+    acc, gyro = smp.acc, smp.gyro
+    acc_ok = ~(np.isnan(acc[:, 0]) & np.isnan(acc[:, 1]) & np.isnan(acc[:, 2]))
     n_total = acc_ok.size
     if n_total == 0:
         raise DataError(f"{path.name}: the file has a header but no data rows")
     if not acc_ok.any():
         raise DataError(f"{path.name}: the acc columns hold no numbers")
-    if has_gyro:
-        g_ok = ~(np.isnan(cols["gx"]) | np.isnan(cols["gy"]) | np.isnan(cols["gz"]))
+    if gyro is not None:
+        g_ok = ~(np.isnan(gyro[:, 0]) | np.isnan(gyro[:, 1]) | np.isnan(gyro[:, 2]))
         on_acc = g_ok & acc_ok
         if on_acc.sum() < 0.5 * acc_ok.sum() and (g_ok & ~acc_ok).sum() >= 2:
-            t = cols["t_s"]
+            t = smp.t_s
             src = g_ok & np.isfinite(t)
             order = np.argsort(t[src], kind="stable")
             tg = t[src][order]
-            for c in ("gx", "gy", "gz"):
-                cols[c] = np.where(acc_ok, np.interp(t, tg, cols[c][src][order]), cols[c])
+            for j in range(3):
+                gyro[:, j] = np.where(acc_ok, np.interp(t, tg, gyro[src, j][order]), gyro[:, j])
             warnings.append(f"the gyro is logged on rows of its own ({int((g_ok & ~acc_ok).sum())} rows): "
                             "interpolated onto the accelerometer's time stamps")
     n_empty = int((~acc_ok).sum())
@@ -474,13 +551,16 @@ def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.nda
     """
     if t.size < 3:
         return t
-    raw = t / unit_s
+    raw = t / unit_s if unit_s != 1.0 else t
     d = np.diff(raw)
+    back = np.flatnonzero(d < 0)
+    if not back.size:  # nothing goes back: no wrap (and no temporaries for the median)
+        return t
     pos = d[d > 0]
     if not pos.size:
         return t
     med = float(np.median(pos))
-    back = np.flatnonzero(d < 0)
+    del pos
     add = np.zeros_like(raw)
     wraps = []
     for i in back:
@@ -499,21 +579,31 @@ def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.nda
     return (raw + np.cumsum(add)) * unit_s
 
 
-def _window_dc(t: np.ndarray, acc: tuple[np.ndarray, ...], window_s: float = 1.0) -> np.ndarray:
-    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc: 3 axes in m/s², t in s)."""
-    idx = np.floor((t - t[0]) / window_s).astype(np.int64)
-    n_w = int(idx[-1]) + 1
-    cnt = np.bincount(idx, minlength=n_w)
+def _window_dc(t: np.ndarray, acc: np.ndarray, window_s: float = 1.0) -> np.ndarray:
+    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc (n, 3) in m/s², t in s).
+
+    Summed in float64, a block of samples at a time."""
+    n_w = int(np.floor((t[-1] - t[0]) / window_s)) + 1
+    cnt = np.zeros(n_w)
+    sums = np.zeros((n_w, 3))
+    for b in _blocks(t.size):
+        idx = np.floor((t[b] - t[0]) / window_s).astype(np.int64)
+        cnt += np.bincount(idx, minlength=n_w)
+        for j in range(3):
+            sums[:, j] += np.bincount(idx, acc[b, j].astype(float), n_w)
     valid = cnt > 0
-    means = np.column_stack([np.bincount(idx, acc[j], n_w) for j in range(3)])[valid] / cnt[valid, None]
-    return np.linalg.norm(means, axis=1)
+    return np.linalg.norm(sums[valid] / cnt[valid, None], axis=1)
 
 
-def _flat_intervals(t: np.ndarray, acc: tuple[np.ndarray, ...], min_s: float) -> list[tuple[float, float, str]]:
-    """Stretches longer than ``min_s`` s where one accelerometer axis is exactly constant."""
+def _flat_intervals(t: np.ndarray, acc: np.ndarray, min_s: float) -> list[tuple[float, float, str]]:
+    """Stretches longer than ``min_s`` s where one accelerometer axis is exactly constant (acc (n, 3)).
+
+    The values compared are the stored float32 ones: two readings that differ by less than
+    float32's resolution (6e-8 relative, 1e-6 m/s² at 9.8 m/s²; about the 6th decimal of a CSV)
+    count as equal; a flat line needs ``min_s`` seconds of them."""
     out = []
     for j, name in enumerate("xyz"):
-        same = np.r_[False, np.diff(acc[j]) == 0]
+        same = np.r_[False, np.diff(acc[:, j]) == 0]
         # runs of consecutive equal samples
         edges = np.flatnonzero(np.diff(np.r_[0, same.astype(np.int8), 0]))
         for a, b in zip(edges[::2], edges[1::2], strict=False):
@@ -546,34 +636,41 @@ def _gravity_columns(con, src: str, columns: list[str], acc_cols: list[str]) -> 
     return None
 
 
-def _check_and_finish(cols: dict[str, np.ndarray], out_path: Path, spec: RecordingSpec, path: Path,
-                      params: IngestParams, warnings: list[str], has_gyro: bool, columns: list[str],
-                      acc_cols: list[str], processing_rate_hz: float | None, con, src: str) -> IngestResult:
-    keep = _merge_other_rows(cols, has_gyro, warnings, path)
-    rows = np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
-    chans = ["t_s", "ax", "ay", "az"] + (["gx", "gy", "gz"] if has_gyro else [])
-    for c in chans:
-        bad = ~np.isfinite(cols[c][keep])
+def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: Path,
+                      params: IngestParams, warnings: list[str], columns: list[str],
+                      acc_cols: list[str], processing_rate_hz: float | None, con,
+                      src: str) -> tuple[IngestResult, Samples]:
+    """The checks of DESIGN §6 on the streamed samples, the repairs, and the warehouse file.
+
+    Large temporaries are taken a block at a time (:data:`BLOCK_ROWS` rows), so the peak stays
+    near the samples themselves: t_s float64, acc/gyro float32.
+    """
+    has_gyro = smp.gyro is not None
+    keep = _merge_other_rows(smp, warnings, path)
+    every = bool(keep.all())
+    rows = None if every else np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
+    chans = [("time", smp.t_s)] + [("a" + "xyz"[j], smp.acc[:, j]) for j in range(3)]
+    if smp.gyro is not None:
+        chans += [("g" + "xyz"[j], smp.gyro[:, j]) for j in range(3)]
+    for what, x in chans:
+        bad = ~np.isfinite(x if every else x[keep])
         if bad.any():
-            what = {"t_s": "time"}.get(c, c)
+            first = int(np.argmax(bad)) if rows is None else int(rows[np.argmax(bad)])
             raise DataError(f"{path.name}: {int(bad.sum())} missing, NaN or infinite {what} value(s) "
-                            f"(first at data row {rows[np.argmax(bad)] + 1}); fix or remove those rows")
+                            f"(first at data row {first + 1}); fix or remove those rows")
     n = int(keep.sum())
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")
-    every = bool(keep.all())
+    if not every:
+        smp = Samples(smp.t_s[keep], smp.acc[keep], smp.gyro[keep] if smp.gyro is not None else None)
+    del keep
 
-    def pick(c: str) -> np.ndarray:
-        return cols[c] if every else cols[c][keep]
-
-    t = pick("t_s")
-    # one 1-D array per axis (no (n, 3) copies): acc m/s², gyro rad/s
-    acc = tuple(pick(c) for c in ("ax", "ay", "az"))
-    gyro = tuple(pick(c) for c in ("gx", "gy", "gz"))
-
-    t, order, _ = _time_order(t, rows, spec, path, params, warnings)
+    t, order, _ = _time_order(smp.t_s, rows, spec, path, params, warnings)
+    del rows
     if order is not None:
-        acc, gyro = tuple(a[order] for a in acc), tuple(g[order] for g in gyro)
+        smp = Samples(t, smp.acc[order], smp.gyro[order] if smp.gyro is not None else None)
+    else:
+        smp.t_s = t
     # duplicate stamps (after sorting they are adjacent): keep the first
     dup = np.r_[False, np.diff(t) == 0]
     n_dup = int(dup.sum())
@@ -582,7 +679,10 @@ def _check_and_finish(cols: dict[str, np.ndarray], out_path: Path, spec: Recordi
                         f"check time_unit ({spec.time_unit!r}: too coarse a unit makes stamps collide)")
     if n_dup:
         warnings.append(f"dropped {n_dup} rows with a duplicate time stamp (kept the first)")
-        t, acc, gyro = t[~dup], tuple(a[~dup] for a in acc), tuple(g[~dup] for g in gyro)
+        smp = Samples(t[~dup], smp.acc[~dup], smp.gyro[~dup] if smp.gyro is not None else None)
+        t = smp.t_s
+    del dup
+    acc, gyro = smp.acc, smp.gyro
     dt = np.diff(t)
     duration = float(t[-1] - t[0])
     if duration <= 0 or not dt.size:
@@ -601,13 +701,13 @@ def _check_and_finish(cols: dict[str, np.ndarray], out_path: Path, spec: Recordi
 
     gap = dt > 1.5 * med_dt
     n_gaps, gap_s = int(gap.sum()), float(np.sum(dt[gap] - med_dt))
+    del dt, gap
     missing = gap_s / duration if duration > 0 else 0.0
     if n_gaps and (spec.time_unit == "samples" or missing > 0.005):
         warnings.append(f"{n_gaps} gap(s) in the time stamps (dropped samples?) totalling {gap_s:.2f} s "
                         f"({100 * missing:.1f}% of the recording)")
 
-    norm = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
-    med_norm = float(np.median(norm))
+    med_norm = float(np.median(row_norm(acc)))
     dc = _window_dc(t, acc)
     dc_med = float(np.median(dc))
     raw_dc = dc_med / spec.acc_factor
@@ -634,7 +734,8 @@ def _check_and_finish(cols: dict[str, np.ndarray], out_path: Path, spec: Recordi
         raise DataError(f"{path.name}: median acceleration norm is {med_norm:.4g} m/s² with acc_unit "
                         f"{spec.acc_unit!r}, expected about 9.8 (gravity){hint}")
     if has_gyro:
-        p99 = float(np.percentile(np.sqrt(gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2]), 99))
+        assert gyro is not None
+        p99 = float(np.percentile(row_norm(gyro), 99))
         if p99 > params.max_gyro_rad_s:
             raw = p99 / spec.gyro_factor
             if spec.gyro_unit != "deg/s" and raw * math.pi / 180 <= params.max_gyro_rad_s:
@@ -657,19 +758,20 @@ def _check_and_finish(cols: dict[str, np.ndarray], out_path: Path, spec: Recordi
                         "train or score the classifier")
         flat_iv = [(a, b) for a, b, _ in flats]
 
-    _write_samples(con, out_path, t, acc, gyro if has_gyro else None)
+    write_samples(out_path, smp)
     return IngestResult(
         n_samples=int(t.size), duration_s=duration, t_first_s=float(t[0]), fs_hz=fs,
         fs_nominal_hz=float(nominal) if nominal else None, has_gyro=has_gyro,
         median_norm_ms2=med_norm, n_gaps=n_gaps, missing_fraction=missing, warnings=warnings,
         gravity_free=gravity_free, flat_intervals_s=flat_iv,
-    )
+    ), smp
 
 
-def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path, params: IngestParams,
+def _time_order(t: np.ndarray, rows: np.ndarray | None, spec: RecordingSpec, path: Path, params: IngestParams,
                 warnings: list[str]) -> tuple[np.ndarray, np.ndarray | None, bool]:
     """The time stamps in order: unwrap a counter, sort a few swapped stamps, refuse a clock that steps back.
 
+    ``rows``: the file's data row (0-based) of every stamp, None when they are all the rows.
     Returns the (possibly unwrapped and sorted) stamps, s, the sorting order (None = file order)
     and whether a counter was unwrapped.
     """
@@ -683,6 +785,8 @@ def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path
             unit_s = float(TIME_UNITS[spec.time_unit] or 1.0)
         t2 = _unwrap_counter(t, unit_s, warnings)
         unwrapped, t = t2 is not t, t2
+    if not (np.diff(t) < 0).any():  # in order: no temporaries for the running maximum
+        return t, None, unwrapped
     # a sample is "behind" when it is earlier than a sample before it
     behind = t[1:] < np.maximum.accumulate(t)[:-1]
     if not behind.any():
@@ -706,7 +810,7 @@ def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path
         med = float(np.median(pos)) if pos.size else 0.0
         step = before + med - float(t[i + 1])  # where the clock should have been, minus where it is
         tol = params.max_swap_intervals * med
-        row = int(rows[i + 1]) + 1
+        row = (int(rows[i + 1]) if rows is not None else i + 1) + 1
         reset = " (reset to its start)" if abs(t[i + 1] - t[0]) <= tol else ""
         raise DataError(f"{path.name}: clock stepped back {step:.3f} s at data row {row}{reset}, from {before:.3f} s "
                         f"to {t[i + 1]:.3f} s, and {run} samples overlap the past: the file holds several logs or the "
@@ -716,25 +820,28 @@ def _time_order(t: np.ndarray, rows: np.ndarray, spec: RecordingSpec, path: Path
     return t[order], order, unwrapped
 
 
-def _write_samples(con, out_path: Path, t: np.ndarray, acc: tuple[np.ndarray, ...],
-                   gyro: tuple[np.ndarray, ...] | None) -> None:
-    """The warehouse Parquet file (columns of SAMPLE_COLUMNS, SI), written by DuckDB (parallel)."""
+def write_samples(out_path: Path, smp: Samples) -> None:
+    """The warehouse Parquet file (columns of SAMPLE_COLUMNS, SI; t_s double, the others float32),
+    written a row group of :data:`BLOCK_ROWS` rows at a time, then moved into place."""
     import pyarrow as pa
+    import pyarrow.parquet as pq
 
-    g = gyro if gyro is not None else (np.full_like(t, np.nan),) * 3
-    arrays = [t, *acc, *g]
-    table = pa.table({c: pa.array(np.ascontiguousarray(a, dtype=float)) for c, a in zip(SAMPLE_COLUMNS, arrays, strict=True)})
+    schema = pa.schema([("t_s", pa.float64())] + [(c, pa.float32()) for c in SAMPLE_COLUMNS[1:]])
     tmp = out_path.with_name(out_path.name + ".w")
-    con.register("pdr_samples_out", table)
-    try:
-        con.execute(f"copy pdr_samples_out to {_lit(str(tmp))} (format parquet)").fetchall()
-    finally:
-        con.unregister("pdr_samples_out")
+    n = smp.t_s.size
+    with pq.ParquetWriter(tmp, schema, compression="snappy") as writer:
+        for b in _blocks(n):
+            m = b.stop - b.start
+            nan = np.full(m, np.nan, dtype=SAMPLE_DTYPE)
+            cols = [smp.t_s[b]] + [np.ascontiguousarray(smp.acc[b, j]) for j in range(3)]
+            cols += [np.ascontiguousarray(smp.gyro[b, j]) if smp.gyro is not None else nan for j in range(3)]
+            writer.write_batch(pa.record_batch(cols, schema=schema), row_group_size=BLOCK_ROWS)
     os.replace(tmp, out_path)
 
 
 def read_arrays(out_path: Path):
-    """Load a warehouse Parquet file as numpy arrays: t_s (s), acc (n,3) m/s², gyro (n,3) rad/s or None."""
+    """Load a warehouse Parquet file as numpy arrays: t_s (n,) float64 s, acc (n, 3) m/s² and gyro
+    (n, 3) rad/s (or None) as float32 (``SAMPLE_DTYPE``)."""
     import numpy as np
     import pyarrow.parquet as pq
 
@@ -746,14 +853,14 @@ def read_arrays(out_path: Path):
     def column(name: str) -> np.ndarray:
         return f.read(columns=[name]).column(0).to_numpy()
 
-    t = column("t_s")
-    acc = np.empty((n, 3))
+    t = column("t_s").astype(float, copy=False)
+    acc = np.empty((n, 3), dtype=SAMPLE_DTYPE)
     for j, c in enumerate(("ax", "ay", "az")):
         acc[:, j] = column(c)
     first = column("gx")
     if n == 0 or np.isnan(first[: min(n, 1000)]).all():
         return t, acc, None
-    gyro = np.empty((n, 3))
+    gyro = np.empty((n, 3), dtype=SAMPLE_DTYPE)
     gyro[:, 0] = first
     del first
     for j, c in enumerate(("gy", "gz"), start=1):

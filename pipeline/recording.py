@@ -9,6 +9,8 @@ Every recording gets the motion-mode window features (4.2).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pandas as pd
 
@@ -18,8 +20,28 @@ from pipeline.ingest import IngestResult
 from pipeline.manifest import RecordingSpec
 from pipeline.timing import StageTimer
 
+if TYPE_CHECKING:
+    from typing import Protocol
+else:
+    Protocol = object
+
 #: A detected step start matches a reference event within this, s, after the constant offset.
 EVENT_TOLERANCE_S = 0.25
+
+#: A recording with more raw samples than this (11.6 h at 100 Hz) lets go of them while the 25 Hz
+#: stages run and has them read back for the heading and the Allan analysis (``raw_store``).
+RELEASE_ABOVE = 1 << 22
+
+
+class RawStore(Protocol):
+    """Where the raw samples of a recording can be dropped and read back from (the warehouse)."""
+
+    def release(self) -> None:
+        """Drop the caller's references to the raw arrays."""
+
+    def reload(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The raw samples again: t_s (s), acc (m/s²), gyro (rad/s) or None."""
+        ...
 
 
 def _segments_frame(spec: RecordingSpec) -> pd.DataFrame:
@@ -72,7 +94,8 @@ def unlabel_windows(wf: pd.DataFrame, intervals_s: list[tuple[float, float]]) ->
 def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None, fs_hz: float,
                       spec: RecordingSpec, config: Config,
                       ingest: IngestResult | None = None,
-                      timer: StageTimer | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
+                      timer: StageTimer | None = None,
+                      raw_store: RawStore | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
     """Run the numeric stages on one recording.
 
     Parameters
@@ -85,6 +108,10 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         windows overlapping ``flat_intervals_s`` (a stuck sensor) lose their label, so that they
         neither train nor score the classifier
     timer : records the wall-clock time of each stage (``stage_timings``), optional
+    raw_store : for a recording longer than ``RELEASE_ABOVE`` samples the raw arrays are let go
+        (``raw_store.release()``, and this function's own references) while the 25 Hz stages run,
+        and read back (``raw_store.reload()``) for the heading and the Allan analysis: the peak
+        memory holds either the raw or the 25 Hz signals with their stage, not both
 
     Returns
     -------
@@ -121,8 +148,32 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
             tables["window_features"] = unlabel_windows(tables["window_features"], ingest.flat_intervals_s)
         tables["segment_quality"] = segment_quality(t_s, fs_hz, spec)
 
+    # (not a gravity-free one: its heading needs the restored acceleration, not the stored one)
+    released = raw_store is not None and t_s.size > RELEASE_ABOVE and not gravity_free
+    if released:
+        assert raw_store is not None
+        del t_s, acc, acc_walk, gyro
+        raw_store.release()
     if spec.purpose != "static":
-        tables.update(_steps(t_s, acc_walk, gyro, fs_hz, pre, spec, config, warnings, timer))
+        with timer("steps"):
+            steps = _detect(pre, config)
+        with timer("cadence"):
+            step_tables, cadence_warnings = _cadence_and_events(pre, steps, spec, config)
+        del pre  # the 25 Hz signals are done with: the heading and the Allan analysis use the raw samples
+        if released:
+            assert raw_store is not None
+            with timer("read_samples"):
+                t_s, acc, gyro = raw_store.reload()
+            acc_walk = acc
+        tables.update(_headings(t_s, acc_walk, gyro, fs_hz, steps, spec, config, warnings, timer))
+        tables.update(step_tables)
+        warnings += cadence_warnings
+    else:
+        del pre
+        if released:
+            assert raw_store is not None
+            with timer("read_samples"):
+                t_s, acc, gyro = raw_store.reload()
 
     if spec.purpose == "static":
         tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True))
@@ -131,13 +182,30 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     return tables, warnings
 
 
-def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings, timer: StageTimer) -> dict[str, pd.DataFrame]:
-    """Steps (3.1), patterns (eq. 7–12), step headings (eq. 17–18) and event scores."""
+def _detect(pre, config: Config) -> pd.DataFrame:
+    """Steps (3.1) and their patterns (eq. 7–12) on the preprocessed signals."""
     from pipeline.signal.steps import detect_steps
 
+    return detect_steps(pre, config.steps)
+
+
+def _cadence_and_events(pre, steps: pd.DataFrame, spec: RecordingSpec,
+                        config: Config) -> tuple[dict[str, pd.DataFrame], list[str]]:
+    """The cadence check and the event scores of the detected steps, and the cadence warnings."""
+    warnings: list[str] = []
+    out = {"step_cadence": _cadence_check(pre, steps, spec, config, warnings)}
+    if pre.gravity_free:
+        _refuse_doubtful_gravity_free(out["step_cadence"])
+    if spec.events_t_s:
+        out["step_event_scores"] = _event_scores(steps["t_start_s"].to_numpy(), np.asarray(spec.events_t_s, float),
+                                                 spec, config)
+    return out, warnings
+
+
+def _headings(t_s, acc, gyro, fs_hz, steps: pd.DataFrame, spec, config, warnings,
+              timer: StageTimer) -> dict[str, pd.DataFrame]:
+    """Step headings (eq. 17–18) from the raw samples; returns the steps table with them."""
     out: dict[str, pd.DataFrame] = {}
-    with timer("steps"):
-        steps = detect_steps(pre, config.steps)
     steps["heading_rad"] = np.nan
     if gyro is None:
         warnings.append("no gyro: steps are counted but no heading or PDR track can be computed "
@@ -156,12 +224,6 @@ def _steps(t_s, acc, gyro, fs_hz, pre, spec, config, warnings, timer: StageTimer
             steps["heading_rad"] = res.heading_rad
             warnings += list(res.warnings)
     out["steps"] = steps
-    out["step_cadence"] = _cadence_check(pre, steps, spec, config, warnings)
-    if pre.gravity_free:
-        _refuse_doubtful_gravity_free(out["step_cadence"])
-    if spec.events_t_s:
-        out["step_event_scores"] = _event_scores(steps["t_start_s"].to_numpy(), np.asarray(spec.events_t_s, float),
-                                                 spec, config)
     return out
 
 

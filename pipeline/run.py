@@ -29,7 +29,7 @@ from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
 from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
-from pipeline.ingest import IngestResult, ingest_recording, read_arrays
+from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
 from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
 from pipeline.parallel import run_tasks
@@ -84,17 +84,24 @@ class RecordingWork:
     memory_budget_mb: float | None
     warnings: list[str] = field(default_factory=list)
     info: IngestResult | None = None  # once ingested
+    samples: Samples | None = None  # the ingested samples, until the kernels take them
 
 
 def ingest_stage(w: RecordingWork) -> None:
     """The recording's file into its warehouse samples (SI units, sorted time stamps); what ingest
     found goes into its `recordings` row. Fails a recording too long for a worker's memory."""
     spec = w.spec
+    budget = _dask_worker_budget() or w.memory_budget_mb
     with w.timer("ingest"):
         con = ingest_connect(threads=1)
         try:
-            info = ingest_recording(spec, w.data_dir, samples_path(w.out_dir, spec.recording_id),
-                                    w.config.ingest, con=con, processing_rate_hz=w.config.preprocess.target_rate_hz)
+            info, w.samples = ingest_samples(spec, w.data_dir, samples_path(w.out_dir, spec.recording_id),
+                                             w.config.ingest, con=con,
+                                             processing_rate_hz=w.config.preprocess.target_rate_hz,
+                                             max_samples=max_samples(budget))
+        except TooLongError as exc:  # stopped reading at the budget: fails alone, with the advice
+            check_memory(exc.n_samples, None, budget)
+            raise
         finally:
             con.close()
     check_span(spec, info)
@@ -105,7 +112,7 @@ def ingest_stage(w: RecordingWork) -> None:
                  median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
                  missing_fraction=info.missing_fraction, gravity_free=info.gravity_free,
                  flatline=bool(info.flat_intervals_s))
-    check_memory(info.n_samples, info.fs_hz, w.memory_budget_mb)
+    check_memory(info.n_samples, info.fs_hz, budget)
 
 
 def kernels_stage(w: RecordingWork) -> None:
@@ -115,10 +122,18 @@ def kernels_stage(w: RecordingWork) -> None:
 
     info = w.info
     assert info is not None, "the ingest stage runs first"
-    with w.timer("read_samples"):
-        t, acc, gyro = read_arrays(samples_path(w.out_dir, w.spec.recording_id))
-    tables, more = process_recording(t, acc, gyro, info.fs_hz, w.spec, w.config, ingest=info, timer=w.timer)
-    del t, acc, gyro
+    path = samples_path(w.out_dir, w.spec.recording_id)
+    if w.samples is None:
+        with w.timer("read_samples"):
+            w.samples = Samples(*read_arrays(path))
+    # the samples as written to the warehouse: t_s float64, acc/gyro float32; the store is their
+    # only holder, so that a long recording can let go of them (pipeline.recording.RELEASE_ABOVE)
+    store = _WarehouseSamples(w.samples, path)
+    w.samples = None
+    assert store.smp is not None
+    tables, more = process_recording(store.smp.t_s, store.smp.acc, store.smp.gyro, info.fs_hz, w.spec, w.config,
+                                     ingest=info, timer=w.timer, raw_store=store)
+    del store
     w.warnings += more
     with w.timer("write_results"):
         _write_results(tables, w.out_dir, partition_key(w.spec.recording_id), w.spec.recording_id)
@@ -183,6 +198,21 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     return dict(row, stage_timings=timer.records)
 
 
+class _WarehouseSamples:
+    """The raw samples of the task, dropped and read back from the warehouse file on request
+    (:class:`pipeline.recording.RawStore`)."""
+
+    def __init__(self, smp: Samples, path: Path):
+        self.smp: Samples | None = smp
+        self.path = path
+
+    def release(self) -> None:
+        self.smp = None
+
+    def reload(self):
+        return read_arrays(self.path)
+
+
 def _write_results(tables: dict[str, pd.DataFrame], out_dir: Path, key: str, recording_id: str) -> None:
     """Each per-recording table to its Parquet file (replaced atomically; an empty table removes it)."""
     for table in PER_RECORDING_TABLES:
@@ -199,17 +229,26 @@ def _write_results(tables: dict[str, pd.DataFrame], out_dir: Path, key: str, rec
         os.replace(tmp, path)
 
 
-#: Peak resident memory of a per-recording task: a fixed part (the interpreter, numpy, scipy,
-#: pandas, DuckDB, MB) plus a part per raw sample (bytes), measured on bench/memory.py's
-#: recordings (acc + gyro at 100 Hz, 1 h and 24 h; the stages keep several float64 copies of
-#: the raw (n, 3) arrays and of the 25 Hz preprocessed signals).
-TASK_BASE_MB = 350.0
-TASK_BYTES_PER_SAMPLE = 400.0
+#: Peak resident memory of a per-recording task: a fixed part (the interpreter and its libraries,
+#: about 410 MB resident once numba has compiled the Allan kernel, MB) plus a part per raw sample
+#: (bytes): the float32 samples with float64 time (28 bytes), the 25 Hz signals (about 30 bytes of
+#: float64 per raw sample at 100 Hz) or the heading's float64 rate and angle, whichever stage is
+#: running, and its blocks. bench/memory.py --hours 24 (8.64 M samples, acc + gyro at 100 Hz):
+#: 941 MB peak for the whole run, i.e. about 60 bytes per sample over the fixed part.
+TASK_BASE_MB = 450.0
+TASK_BYTES_PER_SAMPLE = 64.0
 
 
 def estimated_peak_mb(n_samples: int) -> float:
     """Estimated peak memory (MB) of the per-recording task for ``n_samples`` raw samples."""
     return TASK_BASE_MB + TASK_BYTES_PER_SAMPLE * n_samples / 2**20
+
+
+def max_samples(budget_mb: float | None) -> int | None:
+    """The most raw samples a task may read within ``budget_mb`` (MB; None or inf: no limit)."""
+    if budget_mb is None or not np.isfinite(budget_mb):
+        return None
+    return max(0, int((budget_mb - TASK_BASE_MB) * 2**20 / TASK_BYTES_PER_SAMPLE))
 
 
 def memory_budget(config: Config, jobs: int) -> float:
@@ -235,22 +274,26 @@ def _dask_worker_budget() -> float | None:
     return limit / 2**20 if limit else None
 
 
-def check_memory(n_samples: int, fs_hz: float, budget_mb: float | None) -> None:
-    """Fail (DataError) a recording too long to process in ``budget_mb`` before it is loaded.
+def check_memory(n_samples: int, fs_hz: float | None, budget_mb: float | None) -> None:
+    """Fail (DataError) a recording too long to process in ``budget_mb`` (MB).
 
     The numeric stages hold the whole recording in memory (the filters and the Allan analysis run
-    over all of it), so a recording longer than a worker's memory allows fails alone with what to do.
+    over all of it), so a recording longer than a worker's memory allows fails alone with what to
+    do. Ingest stops reading such a file once it has read more rows than :func:`max_samples`
+    (then ``fs_hz`` is None and ``n_samples`` is the rows read so far).
     """
-    budget = _dask_worker_budget() or budget_mb
-    if budget is None or not np.isfinite(budget):
+    if budget_mb is None or not np.isfinite(budget_mb):
         return
     need = estimated_peak_mb(n_samples)
-    if need > budget:
-        hours = n_samples / fs_hz / 3600 if fs_hz > 0 else float("nan")
+    if need > budget_mb:
+        if fs_hz:
+            size = f"{n_samples} samples ({n_samples / fs_hz / 3600:.1f} h at {fs_hz:.0f} Hz) need about"
+        else:
+            size = f"more than {n_samples} samples (the file was not read further) need over"
         raise DataError(
-            f"too long to process in memory: {n_samples} samples ({hours:.1f} h at {fs_hz:.0f} Hz) need about "
-            f"{need / 1024:.1f} GB, more than the {budget / 1024:.1f} GB one worker may use; split the file into "
-            "shorter recordings (e.g. one per day), run with fewer --jobs, or raise [run] memory_per_worker_mb")
+            f"too long to process in memory: {size} {need / 1024:.1f} GB, more than the {budget_mb / 1024:.1f} GB "
+            "one worker may use; split the file into shorter recordings (e.g. one per day), run with fewer "
+            "--jobs, or raise [run] memory_per_worker_mb")
 
 
 def _task(kind: str, *args):

@@ -11,7 +11,7 @@ import resource
 import sys
 import time
 from contextlib import contextmanager
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 
 class StageTimer:
@@ -30,6 +30,32 @@ class StageTimer:
             yield
         finally:
             self.records.append((stage, time.perf_counter() - t0, max_rss_mb()))
+            release_memory()
+
+
+def release_memory() -> None:
+    """Give the memory freed by a stage back to the system (per-stage release).
+
+    NumPy's blocks of a few MB come from the C heap once glibc has raised its mmap threshold, and
+    glibc keeps freed heap pages; ``malloc_trim`` returns them, and Arrow's pool returns its
+    unused memory, so the next stage of a long recording starts from the live arrays only. A few
+    ms; no-op where glibc is absent."""
+    global _libc
+    if _libc is None:
+        try:
+            import ctypes
+
+            _libc = ctypes.CDLL("libc.so.6") if sys.platform.startswith("linux") else False
+        except OSError:
+            _libc = False
+    if _libc:
+        _libc.malloc_trim(0)
+    pa = sys.modules.get("pyarrow")
+    if pa is not None:
+        pa.default_memory_pool().release_unused()
+
+
+_libc: Any = None
 
 
 def max_rss_mb() -> float:

@@ -1,7 +1,7 @@
 """The Parquet warehouse of normalised samples: OUT/warehouse/samples/recording=<key>/part.parquet.
 
-One file per recording, columns t_s (s, the recording's own clock), ax, ay, az (m/s²), gx, gy, gz
-(rad/s, NaN where the recording has no gyro), sorted by t_s. The partition key is a file-name-safe
+One file per recording, columns t_s (s, the recording's own clock; double), ax, ay, az (m/s²), gx,
+gy, gz (rad/s, NaN where the recording has no gyro; float32, :data:`SAMPLE_DTYPE`), sorted by t_s. The partition key is a file-name-safe
 form of the recording id plus a short hash so that different ids never collide.
 """
 from __future__ import annotations
@@ -10,9 +10,18 @@ import hashlib
 import re
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 SAMPLE_COLUMNS = ("t_s", "ax", "ay", "az", "gx", "gy", "gz")
+
+#: Storage and in-memory type of the acc and gyro samples (t_s stays float64). float32 resolves
+#: 6e-8 of a value: 1e-6 m/s² at 9.8 m/s², about the 6th decimal a CSV export writes, and far
+#: below any MEMS sensor's noise; it halves the memory of a recording (a 24 h 100 Hz 6-channel
+#: recording: 276 MB instead of 484 MB). Not enough for: time stamps (86 400 s has a float32 step
+#: of 8 ms), and sums over many samples (the filters' states, the Allan cluster sums, the heading
+#: integral, window means), which the stages keep in float64.
+SAMPLE_DTYPE = np.float32
 
 
 def partition_key(recording_id: str) -> str:

@@ -274,3 +274,25 @@ def test_turn_with_dropped_packets_is_warned():
     long_gap, warn = _turn_deg(_u_turn(speed_m_s=0.0, gap=(12.7, 13.3)))
     assert long_gap < 170.0
     assert any("inside a turn" in w and "12.69 s" in w for w in warn)
+
+
+def test_long_recordings_in_blocks_agree_with_one_pass(monkeypatch, rng):
+    """Bounded memory: step_headings runs its filters and windows in blocks with 30 s margins on a
+    long recording (float32 samples, as ingest gives them); the headings equal one pass over it."""
+    import pipeline.signal.heading as hd
+    from pipeline.synthetic import synthetic_session
+
+    w = synthetic_session([("stationary", 60.0), ("walking", 300), ("stationary", 30.0), ("walking", 200)],
+                          seed=5)
+    t, acc, gyro = w["t_s"], w["acc"].astype(np.float32), w["gyro"].astype(np.float32)
+    ts = np.arange(70.0, t[-1] - 5, 0.55)
+    whole = step_headings(t, acc, gyro, 100.0, ts, ts + 0.5, 0.3)
+    monkeypatch.setattr(hd, "_BLOCK", 1 << 13)  # 82 s at 100 Hz: several blocks
+    blocks = step_headings(t, acc, gyro, 100.0, ts, ts + 0.5, 0.3)
+    assert t.size > 4 * (1 << 13)
+    np.testing.assert_allclose(blocks.omega_rad_s, whole.omega_rad_s, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(blocks.heading_rad, whole.heading_rad, rtol=0, atol=1e-9)
+    assert blocks.n_stationary_intervals == whole.n_stationary_intervals
+    assert blocks.stationary_fraction == whole.stationary_fraction
+    assert abs(blocks.bias_vertical_rad_s - whole.bias_vertical_rad_s) < 1e-12
+    assert abs(blocks.tilt_deg - whole.tilt_deg) < 1e-9

@@ -14,8 +14,11 @@ from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.ingest import ingest_recording, read_arrays
 from pipeline.manifest import RecordingSpec
+from pipeline.warehouse import SAMPLE_DTYPE
 
 P = IngestParams()
+#: acc and gyro are stored as float32: one rounding of the SI value, half an ulp relative
+F32_RTOL = float(np.finfo(SAMPLE_DTYPE).eps) / 2 + 1e-12
 
 
 def spec(path: str, **kw) -> RecordingSpec:
@@ -41,9 +44,40 @@ def test_csv_by_name_round_trip(tmp_path):
     write_csv(tmp_path / "a.csv", ["t_s", "ax", "ay", "az", "gx", "gy", "gz"], rows.tolist())
     info, (t2, acc2, gyro2) = ingest(tmp_path, spec("a.csv"))
     assert info.n_samples == len(t) and info.fs_hz == pytest.approx(50, rel=1e-6)
-    np.testing.assert_allclose(acc2, acc, rtol=1e-12)
-    np.testing.assert_allclose(gyro2, gyro, rtol=1e-12)
+    np.testing.assert_allclose(acc2, acc, rtol=F32_RTOL)
+    np.testing.assert_allclose(gyro2, gyro, rtol=F32_RTOL)
+    assert t2.dtype == np.float64 and acc2.dtype == gyro2.dtype == SAMPLE_DTYPE
     assert info.warnings == []
+
+
+def test_samples_returned_equal_the_warehouse_file_and_blocks_do_not_matter(tmp_path, monkeypatch):
+    """ingest_samples hands the samples it wrote to the caller (no re-read); streaming the file in
+    small batches and writing small row groups gives the same samples."""
+    import pipeline.ingest as ing
+
+    t, acc, gyro, rows = walk_rows(duration=30.0)
+    write_csv(tmp_path / "a.csv", ["t_s", "ax", "ay", "az", "gx", "gy", "gz"], rows.tolist())
+    out = tmp_path / "out" / "x.parquet"
+    _, smp = ing.ingest_samples(spec("a.csv"), tmp_path, out, P)
+    t2, acc2, gyro2 = read_arrays(out)
+    assert np.array_equal(smp.t_s, t2) and np.array_equal(smp.acc, acc2) and np.array_equal(smp.gyro, gyro2)
+    monkeypatch.setattr(ing, "BLOCK_ROWS", 256)
+    _, small = ing.ingest_samples(spec("a.csv"), tmp_path, tmp_path / "out" / "y.parquet", P)
+    assert np.array_equal(small.acc, smp.acc) and np.array_equal(small.gyro, smp.gyro)
+    assert np.array_equal(read_arrays(tmp_path / "out" / "y.parquet")[1], acc2)
+
+
+def test_a_file_longer_than_max_samples_is_not_read_further(tmp_path, monkeypatch):
+    """Bounded memory: ingest stops once more than max_samples rows have streamed in."""
+    import pipeline.ingest as ing
+
+    t, acc, gyro, rows = walk_rows(duration=60.0)  # 3000 rows
+    write_csv(tmp_path / "a.csv", ["t_s", "ax", "ay", "az", "gx", "gy", "gz"], rows.tolist())
+    monkeypatch.setattr(ing, "BLOCK_ROWS", 256)
+    with pytest.raises(ing.TooLongError, match="more than 1000 samples") as err:
+        ing.ingest_samples(spec("a.csv"), tmp_path, tmp_path / "out" / "x.parquet", P, max_samples=1000)
+    assert 1000 < err.value.n_samples <= 1000 + 256
+    assert not (tmp_path / "out" / "x.parquet").exists()
 
 
 def test_tsv_gz_by_index_units_and_preamble(tmp_path):
@@ -223,6 +257,6 @@ def test_round_trip_any_units(tmp_path_factory, unit, time_unit, fs, delimiter, 
               delimiter=delimiter)
     s = spec("r.csv", time_column="t", time_unit=t_unit, acc_unit=acc_unit, delimiter=delimiter)
     info, (t2, acc2, gyro2) = ingest(tmp, s)
-    np.testing.assert_allclose(acc2, acc, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(acc2, acc, rtol=F32_RTOL, atol=1e-12)
     np.testing.assert_allclose(t2, stamps * t_f, rtol=1e-12)
     assert info.n_samples == len(t)

@@ -121,5 +121,6 @@ def test_a_recording_too_long_for_the_memory_budget_fails_alone_before_loading(t
     summary = run_pipeline(data, tmp_path / "out", jobs=1, progress=False)
     assert (summary.n_ok, summary.n_failed) == (1, 1)
     [(rid, error)] = summary.failures
-    assert rid == "long" and "too long to process in memory: 30000 samples" in error
-    assert "memory_per_worker_mb" in error
+    # ingest stops reading at the budget's sample count (here after its first batch of rows)
+    assert rid == "long" and "too long to process in memory: more than 30000 samples" in error
+    assert "not read further" in error and "memory_per_worker_mb" in error

@@ -39,6 +39,7 @@ import numpy as np
 from scipy import signal as sps
 
 from pipeline.errors import DataError
+from pipeline.signal import block_spans, floats
 
 BIAS_MODES = ("interpolate", "first", "mean", "none")
 UP_ESTIMATES = ("gyro", "lowpass")
@@ -163,7 +164,7 @@ class StepHeadingResult(NamedTuple):
 
 
 def _check_acc(acc: np.ndarray, fs_hz: float) -> np.ndarray:
-    acc = np.asarray(acc, dtype=float)
+    acc = floats(acc)
     if acc.ndim != 2 or acc.shape[1] != 3:
         raise DataError(f"accelerometer array must have shape (n, 3), got {acc.shape}")
     if not np.all(np.isfinite(acc)):
@@ -175,7 +176,7 @@ def _check_acc(acc: np.ndarray, fs_hz: float) -> np.ndarray:
 
 def _check_imu(acc: np.ndarray, gyro: np.ndarray, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
     acc = _check_acc(acc, fs_hz)
-    gyro = np.asarray(gyro, dtype=float)
+    gyro = floats(gyro)
     if gyro.shape != acc.shape:
         raise DataError(f"gyro array shape {gyro.shape} differs from accelerometer shape {acc.shape}")
     if not np.all(np.isfinite(gyro)):
@@ -297,8 +298,8 @@ def turn_gaps(t_s: np.ndarray, omega: np.ndarray, fs_hz: float, min_gap_s: float
     t_s = np.asarray(t_s, float)
     omega = np.asarray(omega, float)
     dt = np.diff(t_s)
-    i = np.flatnonzero((dt >= max(min_gap_s, 1.5 / fs_hz))
-                       & (np.maximum(np.abs(omega[:-1]), np.abs(omega[1:])) >= min_rate_rad_s))
+    i = np.flatnonzero(dt >= max(min_gap_s, 1.5 / fs_hz))  # the (few) gaps first: no full-length temporaries
+    i = i[np.maximum(np.abs(omega[i]), np.abs(omega[i + 1])) >= min_rate_rad_s]
     return [(float(t_s[k]), float(dt[k])) for k in i]
 
 
@@ -323,6 +324,12 @@ def vertical_rate(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: Headi
     acc, gyro = _check_imu(acc, gyro, fs_hz)
     up = gravity_direction(acc, fs_hz, params)
     return np.einsum("ij,ij->i", gyro, up)
+
+
+#: Above this many samples step_headings runs its filters and windows in blocks of this size with
+#: ``_MARGIN_S`` of context on each side (the results agree with one pass to ~1e-12).
+_BLOCK = 1 << 18
+_MARGIN_S = 30.0
 
 
 def _moving_mean(x: np.ndarray, w: int) -> np.ndarray:
@@ -369,17 +376,29 @@ def stationary_mask(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: Hea
     n = acc.shape[0]
     if n == 0:
         return np.zeros(0, bool)
+    return _min_duration(_still(acc, gyro, fs_hz, params), fs_hz, params)
+
+
+def _still(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParams) -> np.ndarray:
+    """The window criteria of :func:`stationary_mask` at every sample (no minimum duration), bool (n,);
+    acc [m/s^2] and gyro [rad/s] (n, 3), computed in float64."""
+    acc, gyro = acc.astype(float, copy=False), gyro.astype(float, copy=False)
     w = max(int(round(params.stationary_window_s * fs_hz)), 2)
     g_mean = _moving_mean(gyro, w)
     g_var = np.maximum(_moving_mean(gyro**2, w) - g_mean**2, 0.0)
     a_norm = np.linalg.norm(acc, axis=1)
     a_mean = _moving_mean(a_norm, w)
     a_var = np.maximum(_moving_mean(a_norm**2, w) - a_mean**2, 0.0)
-    still = (
+    return (
         (np.sqrt(g_var).max(axis=1) < params.stationary_gyro_std_max_rad_s)
         & (np.linalg.norm(g_mean, axis=1) < params.stationary_gyro_mean_max_rad_s)
         & (np.sqrt(a_var) < params.stationary_acc_std_max_m_s2)
     )
+
+
+def _min_duration(still: np.ndarray, fs_hz: float, params: HeadingParams) -> np.ndarray:
+    """``still`` (bool (n,)) without its runs shorter than ``stationary_min_duration_s``."""
+    n = still.size
     min_len = int(np.ceil(params.stationary_min_duration_s * fs_hz))
     out = np.zeros(n, bool)
     for a, b in _intervals(still):
@@ -414,36 +433,59 @@ def gyro_bias(
         Number of stationary intervals used.
     """
     t_s = np.asarray(t_s, float)
-    gyro = np.asarray(gyro, float)
-    n = gyro.shape[0]
-    bias = np.zeros((n, 3))
-    if params.bias_mode == "none" or n == 0:
-        return bias, 0
+    knots = _bias_knots(t_s, floats(gyro), mask, fs_hz, params)
+    return _bias_at(t_s, knots), knots.n_intervals
+
+
+class _BiasKnots(NamedTuple):
+    """The gyro bias of :func:`gyro_bias` as knots: times kt [s] (k,), bias kb [rad/s] (k, 3), and
+    how it is evaluated (``mode``: "interpolate" linear between knots, "hold" kb[0] everywhere)."""
+
+    kt: np.ndarray
+    kb: np.ndarray
+    mode: str
+    n_intervals: int
+
+
+def _bias_knots(t_s: np.ndarray, gyro: np.ndarray, mask: np.ndarray, fs_hz: float,
+                params: HeadingParams) -> _BiasKnots:
+    """The stationary-interval means of ``gyro`` [rad/s] as :class:`_BiasKnots` (see :func:`gyro_bias`)."""
+    none = _BiasKnots(np.zeros(0), np.zeros((0, 3)), "hold", 0)
+    if params.bias_mode == "none" or gyro.shape[0] == 0:
+        return none
     trim = int(round(params.bias_edge_trim_s * fs_hz))
     knots_t, knots_b, weights = [], [], []
     for a, b in _intervals(mask):
         a2, b2 = a + trim, b - trim
         if b2 - a2 < 2:
             a2, b2 = a, b
-        mean = gyro[a2:b2].mean(axis=0)
+        mean = gyro[a2:b2].astype(float).mean(axis=0)
         knots_t += [t_s[a], t_s[b - 1]]
         knots_b += [mean, mean]
         weights.append(t_s[b - 1] - t_s[a] + 1.0 / fs_hz)
     n_int = len(weights)
     if n_int == 0:
-        return bias, 0
+        return none
     kb = np.asarray(knots_b)
     if params.bias_mode == "first":
-        bias[:] = kb[0]
-        return bias, 1
+        return _BiasKnots(np.zeros(1), kb[:1], "hold", 1)
     if params.bias_mode == "mean":
         w = np.repeat(np.asarray(weights), 2)
-        bias[:] = (kb * w[:, None]).sum(axis=0) / w.sum()
-        return bias, n_int
-    kt = np.asarray(knots_t)
+        return _BiasKnots(np.zeros(1), ((kb * w[:, None]).sum(axis=0) / w.sum())[None, :], "hold", n_int)
+    return _BiasKnots(np.asarray(knots_t), kb, "interpolate", n_int)
+
+
+def _bias_at(t_s: np.ndarray, knots: _BiasKnots) -> np.ndarray:
+    """The bias [rad/s] (n, 3) at times ``t_s`` [s] (zeros without knots)."""
+    bias = np.zeros((t_s.size, 3))
+    if knots.n_intervals == 0:
+        return bias
+    if knots.mode == "hold":
+        bias[:] = knots.kb[0]
+        return bias
     for j in range(3):  # linear between intervals, held outside
-        bias[:, j] = np.interp(t_s, kt, kb[:, j])
-    return bias, n_int
+        bias[:, j] = np.interp(t_s, knots.kt, knots.kb[:, j])
+    return bias
 
 
 def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, method: str = "rectangle") -> np.ndarray:
@@ -474,13 +516,22 @@ def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, met
     dt = np.diff(t_s)
     if np.any(dt <= 0):
         raise DataError("time stamps must be strictly increasing for heading integration")
-    if method == "rectangle":
-        inc = omega[1:] * dt  # eq. 17
-    elif method == "trapezoid":
-        inc = 0.5 * (omega[1:] + omega[:-1]) * dt  # eq. 17, trapezoidal rate over Δt
-    else:
+    if method not in ("rectangle", "trapezoid"):
         raise ValueError(f"method must be 'rectangle' or 'trapezoid', got {method!r}")
-    return psi0 + np.concatenate([[0.0], np.cumsum(inc)])
+    # in place in the result (one full-length temporary, dt): the same operations in the same order
+    psi = np.empty(t_s.size)
+    psi[0] = 0.0
+    inc = psi[1:]
+    if method == "rectangle":
+        np.multiply(omega[1:], dt, out=inc)  # eq. 17
+    else:
+        np.add(omega[1:], omega[:-1], out=inc)
+        inc *= 0.5
+        inc *= dt  # eq. 17, trapezoidal rate over Δt
+    del dt
+    np.cumsum(inc, out=inc)
+    psi += psi0
+    return psi
 
 
 def step_mean_heading(t_s: np.ndarray, psi: np.ndarray, t_start_s: np.ndarray, t_end_s: np.ndarray) -> np.ndarray:
@@ -595,28 +646,48 @@ def step_headings(
     if acc.shape[0] < 2:
         raise DataError("fewer than 2 samples: no heading can be integrated")
     warnings: list[str] = []
-    mask = stationary_mask(acc, gyro, fs_hz, params)
-    bias, n_int = gyro_bias(t_s, gyro, mask, fs_hz, params)
+    n = t_s.size
+    # Long recordings go in blocks with 30 s of context (the 0.3 Hz gravity filter and the 0.5 s
+    # windows have died out by then): memory follows the block, not the recording; float64 inside.
+    spans = list(block_spans(n, _BLOCK, int(np.ceil(_MARGIN_S * fs_hz))))
+    still = np.empty(n, bool)
+    for lo, a, b, hi in spans:
+        still[a:b] = _still(acc[lo:hi], gyro[lo:hi], fs_hz, params)[a - lo:b - lo]
+    mask = _min_duration(still, fs_hz, params)
+    del still
+    knots = _bias_knots(t_s, gyro, mask, fs_hz, params)
+    n_int = knots.n_intervals
     if n_int == 0 and params.bias_mode != "none":
         warnings.append("no stationary interval found: gyro bias not removed")
-    if params.up_estimate == "gyro":
+    omega = np.empty(n)
+    up_z = np.empty(n)
+    bias_up = 0.0
+    if params.up_estimate == "gyro":  # one pass over the whole recording (a recursive filter)
+        bias = _bias_at(t_s, knots)
         up = gyro_aided_up(t_s, acc, gyro - bias, params.up_time_constant_s)
-    else:
-        up = gravity_direction(acc, fs_hz, params)
-    omega = np.einsum("ij,ij->i", gyro - bias, up)
+        spans = [(0, 0, n, n)]
+    for lo, a, b, hi in spans:
+        bias_b = _bias_at(t_s[a:b], knots)
+        if params.up_estimate != "gyro":
+            up = gravity_direction(acc[lo:hi].astype(float), fs_hz, params)[a - lo:b - lo]
+        omega[a:b] = np.einsum("ij,ij->i", gyro[a:b].astype(float) - bias_b, up)
+        up_z[a:b] = up[:, 2]
+        bias_up += float(np.sum(np.einsum("ij,ij->i", bias_b, up)))
     gaps = turn_gaps(t_s, omega, fs_hz, params.turn_gap_warn_s, params.turn_rate_warn_rad_s)
     if gaps:
         where = ", ".join(f"{g:.2f} s at t = {t0:.2f} s" for t0, g in gaps[:5]) + (" …" if len(gaps) > 5 else "")
         warnings.append(f"{len(gaps)} gap(s) of dropped samples inside a turn ({where}): the heading is bridged "
                         "linearly across them and the turn may read short")
+    np.clip(up_z, -1.0, 1.0, out=up_z)
+    tilt = float(np.degrees(np.median(np.arccos(up_z, out=up_z))))
+    del up_z
     psi = integrate_heading(t_s, omega, psi0_rad, params.integration)
     heading = step_mean_heading(t_s, psi, t_start_s, t_end_s)
-    tilt = float(np.degrees(np.median(np.arccos(np.clip(up[:, 2], -1.0, 1.0)))))
     return StepHeadingResult(
         heading_rad=heading,
         psi_rad=psi,
         omega_rad_s=omega,
-        bias_vertical_rad_s=float(np.mean(np.einsum("ij,ij->i", bias, up))),
+        bias_vertical_rad_s=bias_up / n,
         stationary_fraction=float(mask.mean()),
         n_stationary_intervals=int(n_int),
         tilt_deg=tilt,

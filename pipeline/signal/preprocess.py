@@ -22,6 +22,7 @@ from scipy import ndimage
 from scipy import signal as sps
 
 from pipeline.errors import DataError
+from pipeline.signal import block_spans, floats
 from pipeline.text import plural
 
 
@@ -163,7 +164,7 @@ class Preprocessed:
 
 def _validate(t_s, acc, gyro):
     t = np.asarray(t_s, dtype=float)
-    a = np.asarray(acc, dtype=float)
+    a = floats(acc)
     if t.ndim != 1:
         raise DataError(f"time stamps must be a 1-D array, got shape {t.shape}")
     if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] != t.size:
@@ -178,7 +179,7 @@ def _validate(t_s, acc, gyro):
         raise DataError("time stamps must be strictly increasing (repair them at ingest)")
     g = None
     if gyro is not None:
-        g = np.asarray(gyro, dtype=float)
+        g = floats(gyro)
         if g.shape != a.shape:
             raise DataError(f"gyro must have shape {a.shape}, got {g.shape}")
         if np.all(np.isnan(g)):
@@ -195,23 +196,47 @@ def _zero_phase_lowpass(x: np.ndarray, fs_hz: float, cutoff_hz: float, order: in
     return sps.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=max(padlen, 0))
 
 
-#: Above this many fine-grid samples (≈ 2.9 h at 100 Hz) a piece is filtered in blocks of
+#: Above this many fine-grid samples (≈ 44 min at 100 Hz) a piece is filtered in blocks of
 #: ``_BLOCK`` samples with ``_MARGIN_S`` of signal on each side, so that memory stays bounded by
 #: the block, not the recording; the margins are discarded. The filters' edge transients decay
 #: by many orders of magnitude within the margin (3 Hz, order 4: a few tenths of a second), so
 #: the blocks agree with filtering the whole piece to ~1e-12 m/s² (tests/test_preprocess.py).
-_BLOCK = 1 << 20
+_BLOCK = 1 << 18
 _MARGIN_S = 30.0
+
+
+def _blocked_lowpass(x: np.ndarray, fs_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
+    """:func:`_zero_phase_lowpass` of a uniform (n, 3) signal, in blocks of ``_BLOCK`` samples with
+    ``_MARGIN_S`` of context when it is longer (bounded memory; same result to ~1e-12)."""
+    if x.shape[0] <= _BLOCK:
+        return _zero_phase_lowpass(x, fs_hz, cutoff_hz, order)
+    out = np.empty(x.shape)
+    for lo, a, b, hi in block_spans(x.shape[0], _BLOCK, int(np.ceil(_MARGIN_S * fs_hz))):
+        out[a:b] = _zero_phase_lowpass(x[lo:hi], fs_hz, cutoff_hz, order)[a - lo:b - lo]
+    return out
+
+
+def _rows(f, *xs: np.ndarray) -> np.ndarray:
+    """``f(*blocks)`` of (n, 3) arrays, a block of rows at a time, into one (n,) float64 array
+    (the same values as ``f(*xs)``, without its full-length temporaries)."""
+    out = np.empty(xs[0].shape[0])
+    for i in range(0, out.size, _BLOCK):
+        out[i:i + _BLOCK] = f(*(x[i:i + _BLOCK] for x in xs))
+    return out
 
 
 def _lowpass_on_grid(tp: np.ndarray, xp: np.ndarray, fine_fs: float, n_fine: int, t_out: np.ndarray,
                      cutoff_hz: float, order: int) -> np.ndarray:
     """Raw samples ``xp`` (m, 3) at stamps ``tp`` (s), interpolated to the uniform fine grid
     tp[0] + i / fine_fs (i < n_fine), zero-phase low-passed at ``cutoff_hz`` (Hz) and sampled at
-    ``t_out`` (s); returns (len(t_out), 3) in the unit of ``xp``. Long grids go in blocks."""
+    ``t_out`` (s); returns (len(t_out), 3) float64 in the unit of ``xp`` (float32 or float64).
+    Long grids go in blocks; each block interpolates from the raw samples around it only."""
     def fine(i0: int, i1: int) -> tuple[np.ndarray, np.ndarray]:
         t_f = tp[0] + np.arange(i0, i1) / fine_fs
-        x_f = np.column_stack([np.interp(t_f, tp, xp[:, j]) for j in range(3)])
+        r0 = max(int(np.searchsorted(tp, t_f[0], side="right")) - 1, 0)
+        r1 = min(int(np.searchsorted(tp, t_f[-1], side="left")) + 1, tp.size)
+        tr, xr = tp[r0:r1], xp[r0:r1]
+        x_f = np.column_stack([np.interp(t_f, tr, xr[:, j].astype(float)) for j in range(3)])
         return t_f, _zero_phase_lowpass(x_f, fine_fs, cutoff_hz, order)
 
     if n_fine <= _BLOCK:
@@ -300,7 +325,7 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
             w_out = _lowpass_on_grid(tp, a[i0:i1], fine_fs, n_fine, t_out, p.pattern_cutoff_hz, p.lowpass_order)
         else:
             w_out = a_out
-        grav = _zero_phase_lowpass(a_out, p.target_rate_hz, p.gravity_cutoff_hz, 2)
+        grav = _blocked_lowpass(a_out, p.target_rate_hz, p.gravity_cutoff_hz, 2)
         out_t.append(t_out)
         out_a.append(a_out)
         out_w.append(w_out)
@@ -316,25 +341,30 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
             f"no continuous piece of at least {p.min_piece_s} s (recording spans {t[-1] - t[0]:.2f} s "
             f"with {plural(int(cuts.size), 'gap')} longer than {p.max_gap_s} s)"
         )
-    t_all = np.concatenate(out_t)
-    a_all = np.vstack(out_a)
-    grav_all = np.vstack(out_grav)
-    norm = np.sqrt(np.sum(a_all**2, axis=1))  # eq. 6 (with the squares the printed text lost)
-    gnorm = np.sqrt(np.sum(grav_all**2, axis=1))
+    def join(parts: list[np.ndarray]) -> np.ndarray:  # one piece: no copy
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    t_all = join(out_t)
+    a_all = join(out_a)
+    grav_all = join(out_grav)
+    norm = _rows(lambda a: np.sqrt(np.sum(a**2, axis=1)), a_all)  # eq. 6 (with the squares the printed text lost)
+    gnorm = _rows(lambda g: np.sqrt(np.sum(g**2, axis=1)), grav_all)
     gnorm = np.where(gnorm > 1e-9, gnorm, 1.0)
-    vertical = np.sum(a_all * grav_all, axis=1) / gnorm  # a_v = a · ĝ
-    w_all = np.vstack(out_w)
-    norm_w = np.sqrt(np.sum(w_all**2, axis=1))  # eq. 6 of the wider-band acceleration
-    vertical_w = np.sum(w_all * grav_all, axis=1) / gnorm
+    vertical = _rows(lambda a, g: np.sum(a * g, axis=1), a_all, grav_all) / gnorm  # a_v = a · ĝ
+    w_all = join(out_w)
+    del out_w, w_out  # (the loop's name for the last piece)
+    norm_w = _rows(lambda w: np.sqrt(np.sum(w**2, axis=1)), w_all)  # eq. 6 of the wider-band acceleration
+    vertical_w = _rows(lambda w, g: np.sum(w * g, axis=1), w_all, grav_all) / gnorm
+    del w_all
     return Preprocessed(
         t_s=t_all,
         acc=a_all,
-        gyro=np.vstack(out_g) if g is not None else None,
+        gyro=join(out_g) if g is not None else None,
         norm=norm,
         gravity=grav_all,
         vertical=vertical,
         fs_hz=float(p.target_rate_hz),
-        piece=np.concatenate(out_piece),
+        piece=join(out_piece),
         warnings=warnings,
         norm_pattern=norm_w,
         vertical_pattern=vertical_w,

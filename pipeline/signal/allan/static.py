@@ -6,6 +6,7 @@ from typing import Optional
 import numpy as np
 
 from pipeline.errors import DataError
+from pipeline.signal import floats
 from pipeline.signal.allan.params import AllanParams
 
 
@@ -40,7 +41,7 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
     if not min_d > 0:
         raise ValueError(f"min_duration_s must be > 0, got {min_duration_s}")
     t = np.asarray(t_s, dtype=float)
-    a = np.asarray(acc, dtype=float)
+    a = floats(acc)  # float32 samples stay float32; each block of windows is taken in float64
     if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] != t.size:
         raise DataError(f"acc must be (n, 3) with n = len(t_s) = {t.size}, got {a.shape}")
     if t.size < 3:
@@ -53,22 +54,35 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
     if nw == 0:
         return []
     sl = slice(0, nw * w)
-    norm = np.sqrt(np.sum(a[sl] ** 2, axis=1)).reshape(nw, w)
     def threshold(stds: np.ndarray, floor: float, cap: float) -> float:
         fin = stds[np.isfinite(stds)]
         q10 = float(np.percentile(fin, 10)) if fin.size else 0.0
         return min(max(floor, params.static_noise_factor * q10), cap)
 
-    sa = np.nanstd(norm, axis=1)
+    g = floats(gyro) if gyro is not None else None
+    if g is not None and np.all(np.isnan(g)):
+        g = None
+    # per-window statistics, a block of windows at a time (no full-length float64 temporaries)
+    sa = np.empty(nw)
+    fin = np.empty(nw, bool)
+    gs = np.empty((nw, 3)) if g is not None else None
+    step = max(1, (1 << 20) // w)
+    for i0 in range(0, nw, step):
+        i1 = min(nw, i0 + step)
+        rows = slice(i0 * w, i1 * w)
+        norm = np.sqrt(np.sum(a[rows].astype(float) ** 2, axis=1)).reshape(i1 - i0, w)
+        sa[i0:i1] = np.nanstd(norm, axis=1)
+        fin[i0:i1] = np.all(np.isfinite(norm), axis=1)
+        if g is not None:
+            assert gs is not None
+            gb = g[rows].astype(float)
+            gs[i0:i1] = np.nanstd(gb.reshape(i1 - i0, w, 3), axis=1)
+            fin[i0:i1] &= np.all(np.isfinite(gb).reshape(i1 - i0, w * 3), axis=1)
     ok = sa <= threshold(sa, params.static_acc_std_m_s2, params.static_acc_std_max_m_s2)
-    ok &= np.all(np.isfinite(norm), axis=1)
-    if gyro is not None:
-        g = np.asarray(gyro, dtype=float)
-        if not np.all(np.isnan(g)):
-            gs = np.nanstd(g[sl].reshape(nw, w, 3), axis=1)
-            thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
-            ok &= np.all(gs <= thr, axis=1)
-            ok &= np.all(np.isfinite(g[sl]).reshape(nw, w * 3), axis=1)
+    ok &= fin
+    if gs is not None:
+        thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
+        ok &= np.all(gs <= thr, axis=1)
     tw = t[sl].reshape(nw, w)
     gap_in = np.max(np.diff(tw, axis=1), axis=1) > params.static_max_gap_factor * dt
     ok &= ~gap_in
