@@ -162,3 +162,36 @@ def test_recording_window_features_labels_short_segments():
     assert list(wf["label"]) == ["stationary"] + ["walking"] * 4 + ["stationary"]
     np.testing.assert_allclose(wf["window_start_s"], [0, 4, 9, 14, 19, 26], atol=1e-9)
     assert (wf.loc[wf["label"] == "walking", "peak_freq_hz"].sub(1.9).abs() < 0.05).all()
+
+
+def test_windows_computed_together_equal_one_window_at_a_time():
+    """window_features computes the windows of one length without invalid samples as rows of one
+    array; each row equals the per-window _acc_features/_gyro_features (to rounding), and the
+    windows with NaN samples (one at a time) and the short ones are there too."""
+    from pipeline.signal import features as F
+
+    rng = np.random.default_rng(3)
+    fs = 25.0
+    t = np.arange(int(600 * fs)) / fs
+    f0 = 1.2 + 0.8 * (t > 300)  # walking then running cadence
+    x = 9.8 + 1.5 * np.sin(2 * np.pi * np.cumsum(f0) / fs) + 0.2 * rng.standard_normal(t.size)
+    x[int(40 * fs):int(40 * fs) + 5] = np.nan  # a window with invalid samples, kept
+    x[int(80 * fs):int(84 * fs)] = np.nan  # one dropped
+    g = np.abs(0.3 * rng.standard_normal(t.size))
+    g[int(200 * fs)] = np.nan
+    params = F.WindowParams()
+    got = F.window_features(t, x, fs, params, gyro_norm=g, boundaries_s=np.array([103.0, 336.0]))
+    win = F.make_windows(t, fs, params, boundaries_s=np.array([103.0, 336.0]))
+    rows = []
+    for ws, we, i0, i1 in win.itertuples(index=False):
+        seg = x[i0:i1]
+        if np.mean(np.isfinite(seg)) < params.min_valid_fraction or np.sum(np.isfinite(seg)) < 4:
+            continue
+        rows.append({"window_start_s": ws, "window_end_s": we, "n_samples": i1 - i0,
+                     **F._acc_features(seg, fs, params), **F._gyro_features(g[i0:i1])})
+    ref = pd.DataFrame(rows)
+    assert len(got) == len(ref) == len(win) - 1 and len(set(got["n_samples"])) > 1
+    for c in ref.columns:
+        a, b = got[c].to_numpy(float), ref[c].to_numpy(float)
+        assert np.array_equal(np.isnan(a), np.isnan(b)), c
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12, err_msg=c)

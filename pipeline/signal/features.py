@@ -375,6 +375,121 @@ def _acc_features(x: np.ndarray, fs: float, params: WindowParams) -> dict[str, f
     return out
 
 
+def _psd_rows(X: np.ndarray, fs_hz: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`psd_onesided` of every row of X (m, n), U in, U²/Hz out; f (nfft//2 + 1,) Hz."""
+    m, n = X.shape
+    k = np.arange(n, dtype=float)
+    if n >= 2:
+        slope, icpt = np.polyfit(k, X.T, 1)  # one least-squares solve for all rows
+        Xd = X - (slope[:, None] * k + icpt[:, None])
+    else:
+        Xd = X - X.mean(axis=1, keepdims=True)
+    w = np.hanning(n) if n > 2 else np.ones(n)
+    sw2 = float(np.sum(w * w))
+    F = np.fft.rfft(Xd * w, nfft, axis=1)
+    P = (np.abs(F) ** 2) / (fs_hz * sw2)
+    P[:, 1:] *= 2.0
+    if nfft % 2 == 0:
+        P[:, -1] /= 2.0
+    return np.fft.rfftfreq(nfft, 1.0 / fs_hz), P
+
+
+def _peak_rows(f: np.ndarray, P: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_peak` of every row of P (m, len(f)): peak frequency (Hz, NaN if none) and bin (-1)."""
+    m = np.flatnonzero((f >= lo) & (f <= hi))
+    rows = np.arange(P.shape[0])
+    if m.size == 0:
+        return np.full(P.shape[0], np.nan), np.full(P.shape[0], -1)
+    k = m[np.argmax(P[:, m], axis=1)]
+    fk = f[k].astype(float)
+    inner = (k > 0) & (k < P.shape[1] - 1)
+    kk = np.clip(k, 1, P.shape[1] - 2)
+    pa, pb, pc = P[rows, kk - 1], P[rows, kk], P[rows, kk + 1]
+    ok = inner & (pa > 0) & (pb > 0) & (pc > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b, c = np.log(pa), np.log(pb), np.log(pc)
+        den = a - 2 * b + c
+        use = ok & (den < 0)
+        delta = np.where(use, 0.5 * (a - c) / np.where(use, den, -1.0), 0.0)
+    fk = np.where(use, fk + np.clip(delta, -0.5, 0.5) * float(f[1] - f[0]), fk)
+    return fk, k
+
+
+def _band_rows(f: np.ndarray, P: np.ndarray, lo, hi, df: float) -> np.ndarray:
+    """:func:`_band_power` of every row: Σ P[f in [lo, hi)] · df; lo, hi scalars or (m,) arrays."""
+    lo = np.broadcast_to(np.asarray(lo, float), (P.shape[0],))
+    hi = np.broadcast_to(np.asarray(hi, float), (P.shape[0],))
+    mask = (f >= lo[:, None]) & (f < hi[:, None])
+    return np.sum(np.where(mask, P, 0.0), axis=1) * df
+
+
+def _acc_features_rows(X: np.ndarray, fs: float, params: WindowParams) -> dict[str, np.ndarray]:
+    """:func:`_acc_features` of every row of X (m, n) of finite samples, m/s², vectorised over rows
+    (the same operations on each row; the results agree to rounding)."""
+    m, n = X.shape
+    out: dict[str, np.ndarray] = {}
+    var = np.var(X, axis=1, ddof=1) if n > 1 else np.full(m, np.nan)
+    out["acc_var_m2s4"] = var
+    out["acc_std_ms2"] = np.sqrt(var)
+    out["acc_range_ms2"] = X.max(axis=1) - X.min(axis=1)
+    nfft = _nfft(n, fs, params.fft_resolution_hz)
+    f, P = _psd_rows(X, fs, nfft)
+    df = fs / nfft
+    lo, hi = params.peak_search_hz
+    hi = min(hi, fs / 2.0)
+    fpk, k = _peak_rows(f, P, lo, hi)
+    out["peak_freq_hz"] = fpk
+    w = np.hanning(n) if n > 2 else np.ones(n)
+    has = k >= 0
+    rows = np.arange(m)
+    kk = np.where(has, k, 0)
+    XW = np.fft.rfft((X - X.mean(axis=1, keepdims=True)) * w, nfft, axis=1)
+    out["peak_amp_ms2"] = np.where(has, 2.0 * np.abs(XW[rows, kk]) / np.sum(w), np.nan)
+    h = params.peak_halfwidth_hz
+    pk_db = 10 * np.log10(np.maximum(P[rows, kk], 1e-300))
+    side = np.stack([_interp_rows(fpk - h, f, P), _interp_rows(fpk + h, f, P)], axis=1)
+    side_db = 10 * np.log10(np.maximum(side, 1e-300))
+    out["peak_slope_db_hz"] = np.where(has, (pk_db - side_db.mean(axis=1)) / h, np.nan)
+    # change of the peak frequency over sub-frames (np.array_split's sizes, equal for every row)
+    bounds = np.cumsum([0] + [len(a) for a in np.array_split(np.arange(n), params.n_subframes)])
+    peaks = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if b - a >= 4:
+            fs_, ps_ = _psd_rows(X[:, a:b], fs, _nfft(b - a, fs, params.fft_resolution_hz))
+            peaks.append(_peak_rows(fs_, ps_, lo, hi)[0])
+    if peaks:
+        fsub = np.stack(peaks, axis=1)
+        fin = np.isfinite(fsub)
+        big = np.where(fin, fsub, -np.inf).max(axis=1)
+        small = np.where(fin, fsub, np.inf).min(axis=1)
+        out["peak_freq_change_hz"] = np.where(fin.sum(axis=1) >= 2, big - small, np.nan)
+    else:
+        out["peak_freq_change_hz"] = np.full(m, np.nan)
+    e = params.band_edges_hz
+    for i in range(4):
+        out[f"band{i + 1}_power_m2s4"] = _band_rows(f, P, e[i], e[i + 1], df)
+    fin_pk = np.isfinite(fpk)
+    fpk0 = np.where(fin_pk, fpk, 0.0)
+    out["peak_band_power_m2s4"] = np.where(fin_pk, _band_rows(f, P, fpk0 - h, fpk0 + h + 1e-12, df), np.nan)
+    total = _band_rows(f, P, lo, hi + 1e-12, df)
+    near_in = np.where(fin_pk, _band_rows(f, P, np.maximum(fpk0 - h, lo), np.minimum(fpk0 + h, hi) + 1e-12, df),
+                       np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["peak_power_fraction"] = np.where(total > 0, near_in / total, np.nan)
+    return out
+
+
+def _interp_rows(x: np.ndarray, f: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """np.interp(x[r], f, P[r]) for every row r (f increasing; held at the ends)."""
+    j = np.clip(np.searchsorted(f, x, side="right") - 1, 0, f.size - 2)
+    rows = np.arange(P.shape[0])
+    with np.errstate(invalid="ignore"):
+        slope = (P[rows, j + 1] - P[rows, j]) / (f[j + 1] - f[j])
+        v = slope * (x - f[j]) + P[rows, j]
+    v = np.where(x <= f[0], P[:, 0], v)
+    return np.where(x >= f[-1], P[:, -1], v)
+
+
 def _gyro_features(g: np.ndarray) -> dict[str, float]:
     gf = g[np.isfinite(g)]
     if gf.size < 2:
@@ -424,22 +539,53 @@ def window_features(
         if g.shape != t.shape:
             raise ValueError(f"gyro_norm must have the shape of t_s {t.shape}, got {g.shape}")
     win = make_windows(t, fs, params, piece=piece, boundaries_s=boundaries_s)
-    rows = []
-    for ws, we, i0, i1 in win.itertuples(index=False):
-        seg = x[i0:i1]
-        if np.mean(np.isfinite(seg)) < params.min_valid_fraction or np.sum(np.isfinite(seg)) < 4:
-            continue
-        row = {"window_start_s": ws, "window_end_s": we, "n_samples": int(i1 - i0)}
-        row.update(_acc_features(seg, fs, params))
-        if g is not None:
-            row.update(_gyro_features(g[i0:i1]))
-        else:
-            row.update({k: float("nan") for k in GYRO_FEATURES})
-        rows.append(row)
     cols = ["window_start_s", "window_end_s", "n_samples", *FEATURES]
-    if not rows:
+    i0 = win["i0"].to_numpy(np.int64)
+    i1 = win["i1"].to_numpy(np.int64)
+    finite = np.isfinite(x)
+    csum = np.concatenate([[0], np.cumsum(finite, dtype=np.int64)])
+    n_fin = csum[i1] - csum[i0]  # finite samples of each window
+    length = i1 - i0
+    keep = (n_fin >= params.min_valid_fraction * length) & (n_fin >= 4)
+    if not keep.any():
         return pd.DataFrame({c: pd.Series(dtype=np.int64 if c == "n_samples" else float) for c in cols})
-    return pd.DataFrame(rows, columns=cols)
+    out = pd.DataFrame({"window_start_s": win["window_start_s"].to_numpy()[keep],
+                        "window_end_s": win["window_end_s"].to_numpy()[keep],
+                        "n_samples": length[keep].astype(int)})
+    feats = {c: np.full(int(keep.sum()), np.nan) for c in FEATURES}
+    j_all = np.flatnonzero(keep)
+    whole = n_fin[j_all] == length[j_all]
+    # windows of one length without a NaN: all at once (the features of 4.2 are row-wise)
+    for n in np.unique(length[j_all][whole]):
+        sel = np.flatnonzero(whole & (length[j_all] == n))
+        for c0 in range(0, sel.size, 4096):  # bounded memory: (4096, nfft) spectra at a time
+            part = sel[c0:c0 + 4096]
+            idx = i0[j_all[part], None] + np.arange(n)
+            for name, values in _acc_features_rows(x[idx], fs, params).items():
+                feats[name][part] = values
+            if g is not None:
+                G = g[idx]
+                fin = np.isfinite(G)
+                cnt = fin.sum(axis=1)
+                Gz = np.where(fin, G, 0.0)
+                mean = Gz.sum(axis=1) / np.maximum(cnt, 1)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    std = np.sqrt(np.where(fin, (G - mean[:, None]) ** 2, 0.0).sum(axis=1) / (cnt - 1))
+                rng = np.where(fin, G, -np.inf).max(axis=1) - np.where(fin, G, np.inf).min(axis=1)
+                ok = cnt >= 2
+                feats["gyro_mean_rads"][part] = np.where(ok, mean, np.nan)
+                feats["gyro_std_rads"][part] = np.where(ok, std, np.nan)
+                feats["gyro_range_rads"][part] = np.where(ok, rng, np.nan)
+    for p in np.flatnonzero(~whole):  # windows with invalid samples: one at a time
+        a, b = i0[j_all[p]], i1[j_all[p]]
+        row = _acc_features(x[a:b], fs, params)
+        if g is not None:
+            row.update(_gyro_features(g[a:b]))
+        for name, v in row.items():
+            feats[name][p] = v
+    for c in FEATURES:
+        out[c] = feats[c]
+    return out[cols]
 
 
 def label_windows(
