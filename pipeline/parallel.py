@@ -146,8 +146,15 @@ def dask_client(scheduler: str, jobs: int):
     except ImportError:
         raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'") from None
     if kind == "local":
+        # The nannies of a LocalCluster log in this process (INFO per worker, a WARNING when a
+        # worker is killed at close): silence_logs only reaches the workers. The HTTP server
+        # starts even without a dashboard; ":0" takes a free port instead of warning that 8787,
+        # the default, is taken by another run.
+        dlog = logging.getLogger("distributed")
+        if dlog.getEffectiveLevel() < logging.ERROR:
+            dlog.setLevel(logging.ERROR)
         cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         return Client(cluster, set_as_default=False)
     try:
         return Client(str(value), timeout="10s", set_as_default=False)

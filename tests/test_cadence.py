@@ -92,6 +92,21 @@ def test_standing_implies_no_steps(rng):
     assert not out.flagged.iloc[0]
 
 
+def test_a_still_sensor_humming_periodically_implies_no_steps(rng):
+    """A still IMU whose norm carries a 1.7 Hz hum of 0.02 m/s² (a fan, mains beat) is as periodic
+    as a walk, but far below what a step moves (the ADIS16405 log lying still for 2.8 h was read
+    as 1026 steps); a walk of the same shape at 1 m/s² is still periodic."""
+    t = np.arange(0, 30, 1 / FS)
+    hum = 9.81 + 0.02 * np.sin(2 * np.pi * 1.7 * t) + rng.normal(0, 0.003, t.size)
+    tr = cadence_track(t, hum, FS)
+    assert cadence_track(t, hum, FS, params=CadenceParams(min_motion_std_mps2=0.0)).periodic.any()
+    assert not tr.periodic.any()
+    assert expected_steps(tr, 0, 30)[0] < 1
+    assert not check_counts(tr, np.zeros(0), [("recording", "all", 0.0, 30.0, 0)]).flagged.iloc[0]
+    walk = 9.81 + 1.0 * np.sin(2 * np.pi * 1.7 * t) + rng.normal(0, 0.003, t.size)
+    assert expected_steps(cadence_track(t, walk, FS), 0, 30)[0] == pytest.approx(51, rel=0.05)
+
+
 def test_bad_params_raise():
     with pytest.raises(ValueError):
         CadenceParams(min_cadence_sps=4.0)

@@ -55,6 +55,26 @@ def test_a_task_that_kills_its_dask_worker_fails_alone():
     assert {i: r for i, (r, e) in got.items() if i != 3} == {0: 0, 1: 2, 2: 4, 4: 8, 5: 10}
 
 
+def test_a_local_cluster_does_not_flood_stderr():
+    """The README promises warnings and failures on stderr, one line each: the LocalCluster's
+    nannies log INFO per worker (and a WARNING when they kill a worker at close) in this
+    process, and a second cluster on the machine warned that port 8787 was taken."""
+    pytest.importorskip("distributed")
+    import subprocess
+    import sys
+
+    code = ("import logging\n"
+            "logging.basicConfig(level=logging.INFO)  # as the CLI on a terminal\n"
+            "from pipeline.parallel import run_tasks\n"
+            "got = []\n"
+            "run_tasks(abs, [(-1,), (-2,), (3,)], 2, 'local:2', lambda i, r, e: got.append((i, r, e)))\n"
+            "print(sorted(got))\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=300, check=True)
+    assert out.stdout.strip() == "[(0, 1, None), (1, 2, None), (2, 3, None)]"
+    assert out.stderr.strip() == "", out.stderr
+
+
 def _tables(out: Path) -> dict[str, pd.DataFrame]:
     """Every result table, rows sorted, without the columns that record when and how long."""
     con = duckdb.connect(str(out / "results.duckdb"), read_only=True)

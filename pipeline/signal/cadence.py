@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pipeline.text import plural
+
 #: The activity test of a slot looks this far beyond each side of it, s (:func:`cadence_track`):
 #: a standing slot this close to walking still counts as periodic, which places each end of a
 #: periodic stretch only to within hop_s / 2 + this (:func:`count_resolution`).
@@ -73,6 +75,10 @@ class CadenceParams:
         ``hop_s`` slot ± ``ACTIVITY_MARGIN_S`` must be at least this × the whole window's, dimensionless (so that
         the standing just before and after a walk, inside a window that holds the walk, is not
         counted as walking time).
+    min_motion_std_mps2 : float
+        ... and at least this in absolute terms, m/s²: a still sensor's noise (0.005–0.03 m/s² for
+        MEMS accelerometers at 50–100 Hz) or a machine's hum can be periodic, but it is not a
+        walk; a step's heel strike moves the norm by far more (0.5–5 m/s²).
     """
 
     window_s: float = 6.0  # s
@@ -85,6 +91,7 @@ class CadenceParams:
     max_disagreement: float = 0.10
     min_silent_s: float = 5.0  # s
     activity_rel: float = 0.3
+    min_motion_std_mps2: float = 0.05  # m/s²
     max_stride_cadence_sps: float = 3.5  # steps/s (= max_cadence_sps: no limit)
 
     def __post_init__(self) -> None:
@@ -97,6 +104,8 @@ class CadenceParams:
             raise ValueError("min_periodicity must be in (0, 1) and peak_rel in (0, 1]")
         if not (-1 <= self.half_lag_max_r <= 1):
             raise ValueError(f"half_lag_max_r must be in [-1, 1], got {self.half_lag_max_r}")
+        if not self.min_motion_std_mps2 >= 0:
+            raise ValueError(f"min_motion_std_mps2 must be >= 0 m/s², got {self.min_motion_std_mps2}")
         if not (0 <= self.activity_rel < 1):
             raise ValueError(f"activity_rel must be in [0, 1), got {self.activity_rel}")
         if not self.max_stride_cadence_sps > 0:
@@ -211,7 +220,8 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
             ok = bool(np.isfinite(period) and r >= p.min_periodicity)
             if ok and p.activity_rel > 0:
                 s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
-                ok = float(np.std(x[sel[s0:s1]])) >= p.activity_rel * float(np.std(w))
+                slot_std = float(np.std(x[sel[s0:s1]]))
+                ok = slot_std >= p.activity_rel * float(np.std(w)) and slot_std >= p.min_motion_std_mps2
             t0 = float(t[sel[c - hop // 2]])
             cad = 1.0 / period if ok else np.nan
             rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, cad, r, ok, cad * cad / (2 * fs_hz), stride))
@@ -345,9 +355,9 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         res = count_resolution(track, a, b)
         reasons = []
         if exp >= 1 and abs(dis) > p.max_disagreement and abs(n - exp) > res:
-            reasons.append(f"{n} steps detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %)")
+            reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %)")
         elif exp < 1 and n >= 3:
-            reasons.append(f"{n} steps detected but no periodic motion found")
+            reasons.append(f"{plural(n, 'step')} detected but no periodic motion found")
         longest = max(silent, key=lambda g: g[1] - g[0]) if silent else None
         if longest is not None:
             reasons.append(f"periodic motion with no step for {longest[1] - longest[0]:.1f} s "
