@@ -249,14 +249,15 @@ def is_output_folder(out_dir: Path) -> bool:
     """Whether OUT is a pdr-batch output folder, or empty but for a lock file.
 
     A pdr-batch output folder has the marker file ``OUT/.pdr-batch``, or (written before the
-    marker existed) both the lock file and ``warehouse/state``.
+    marker existed) both the lock file and ``warehouse/state``. A folder holding only a
+    results.duckdb (a copied database, for `pdr-batch report`) is one too.
     """
     out_dir = Path(out_dir)
     if (out_dir / MARKER_NAME).is_file():
         return True
     if (out_dir / LOCK_NAME).is_file() and (out_dir / "warehouse" / "state").is_dir():
         return True
-    return all(p.name in (LOCK_NAME, MARKER_NAME) for p in out_dir.iterdir())
+    return all(p.name in (LOCK_NAME, MARKER_NAME, DB_NAME) for p in out_dir.iterdir())
 
 
 def claim_output_folder(out_dir: Path, force: bool = False) -> None:

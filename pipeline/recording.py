@@ -44,6 +44,15 @@ class RawStore(Protocol):
         ...
 
 
+#: The step-detection figure of steps.md: this long a stretch of the norm, s, from
+#: ``STEP_FIGURE_LEAD_S`` before the recording's first step.
+STEP_FIGURE_S = 10.0
+STEP_FIGURE_LEAD_S = 1.0
+#: The motion-mode figure of a recording without labels keeps the minimum and the maximum of the
+#: norm in this many equal bins (at most twice as many points): a figure's width in pixels.
+MODE_FIGURE_BINS = 2000
+
+
 def _segments_frame(spec: RecordingSpec) -> pd.DataFrame:
     return pd.DataFrame([{"start_s": s.start_s, "end_s": s.end_s, "label": s.label} for s in spec.segments],
                         columns=["start_s", "end_s", "label"])
@@ -74,6 +83,45 @@ def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.Da
         rows.append({"segment_id": sid, "n_samples": n, "expected_samples": expected,
                      "missing_fraction": float(np.clip(1.0 - n / expected, 0.0, 1.0))})
     return pd.DataFrame(rows, columns=["segment_id", "n_samples", "expected_samples", "missing_fraction"])
+
+
+def envelope(n: int, y: np.ndarray, bins: int) -> np.ndarray:
+    """Indices (sorted, unique) of the minimum and the maximum of ``y`` in each of ``bins`` equal
+    runs of its ``n`` samples; every index when n <= 2 · bins (a plot of them looks like the whole)."""
+    if n <= 2 * bins:
+        return np.arange(n)
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    idx = [a + int(f(y[a:b])) for a, b in zip(edges[:-1], edges[1:], strict=True) for f in (np.argmin, np.argmax)]
+    return np.unique(np.asarray(idx))
+
+
+def norm_series(pre, steps: pd.DataFrame | None, labelled: bool) -> pd.DataFrame:
+    """The acceleration norm (eq. 6) behind the step figures of steps.md.
+
+    Parameters
+    ----------
+    pre : the preprocessed recording (``t_s`` s, ``norm`` m/s²)
+    steps : its detected steps (``t_start_s``, s), or None (a static recording)
+    labelled : whether the recording has labels (activity or a labelled segment)
+
+    Returns
+    -------
+    DataFrame figure, t_s (s), norm_mps2 (m/s²): ``step_detection`` rows for ``STEP_FIGURE_S``
+    from ``STEP_FIGURE_LEAD_S`` before the first step (when there are steps); ``motion_modes``
+    rows, the norm's envelope over the whole recording (:func:`envelope`), for a recording
+    without labels that has steps.
+    """
+    parts = []
+    if steps is not None and len(steps):
+        t0 = float(steps["t_start_s"].min()) - STEP_FIGURE_LEAD_S
+        m = (pre.t_s >= t0) & (pre.t_s <= t0 + STEP_FIGURE_S)
+        parts.append(pd.DataFrame({"figure": "step_detection", "t_s": pre.t_s[m], "norm_mps2": pre.norm[m]}))
+        if not labelled:
+            i = envelope(pre.t_s.size, pre.norm, MODE_FIGURE_BINS)
+            parts.append(pd.DataFrame({"figure": "motion_modes", "t_s": pre.t_s[i], "norm_mps2": pre.norm[i]}))
+    if not parts:
+        return pd.DataFrame(columns=["figure", "t_s", "norm_mps2"])
+    return pd.concat(parts, ignore_index=True).astype({"figure": object, "t_s": "float64", "norm_mps2": "float64"})
 
 
 def unlabel_windows(wf: pd.DataFrame, intervals_s: list[tuple[float, float]]) -> pd.DataFrame:
@@ -159,6 +207,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
             steps = _detect(pre, config)
         with timer("cadence"):
             step_tables, cadence_warnings = _cadence_and_events(pre, steps, spec, config)
+        labelled = spec.activity is not None or any(s.label is not None for s in spec.segments)
+        tables["norm_series"] = norm_series(pre, steps, labelled)
         del pre  # the 25 Hz signals are done with: the heading and the Allan analysis use the raw samples
         if released:
             assert raw_store is not None

@@ -41,7 +41,6 @@ class Table:
     doc: str
     columns: tuple[Column, ...]
     unique: tuple[str, ...] = ()
-    writer: str = ""  # the stage that writes it (pipeline/stages.py)
     extra: tuple[Column, ...] = field(default=())  # columns shown in the README only as a group
 
     @property
@@ -113,7 +112,7 @@ TABLES: tuple[Table, ...] = (
         c("n_recordings", BIGINT, req=True, ge=0), c("n_ok", BIGINT, req=True, ge=0),
         c("n_failed", BIGINT, req=True, ge=0), c("n_skipped", BIGINT, doc="unchanged, reused", req=True, ge=0),
         c("data_dir", VARCHAR), c("config_source", VARCHAR), c("config_json", VARCHAR)),
-        unique=("run_id",), writer="run"),
+        unique=("run_id",)),
     Table("recordings", "one row per manifest recording, with what ingest found", (
         _id(), c("path", VARCHAR, req=True), c("manifest_row", BIGINT, req=True), c("subject", VARCHAR),
         c("placement", VARCHAR), c("activity", VARCHAR), c("purpose", VARCHAR), c("calibration_group", VARCHAR),
@@ -127,15 +126,14 @@ TABLES: tuple[Table, ...] = (
         c("status", VARCHAR, req=True, values=("ok", "failed")), c("error", VARCHAR),
         c("warnings", VARCHAR), c("processing_s", DOUBLE, "s", ge=0), c("processed_at", VARCHAR),
         c("reused", BOOLEAN, doc="unchanged since the last run", req=True)),
-        unique=("recording_id",), writer="ingest"),
+        unique=("recording_id",)),
     Table("segments", "the manifest's segments, or one segment covering each recording", (
         _id(), c("segment_id", VARCHAR, req=True), c("start_s", DOUBLE, "s"), c("end_s", DOUBLE, "s"),
         c("label", VARCHAR), c("walked_distance_m", DOUBLE, "m", gt=0), c("true_steps", BIGINT, ge=0),
         c("whole_recording", BOOLEAN, req=True)),
-        unique=("recording_id", "segment_id"), writer="ingest"),
+        unique=("recording_id", "segment_id")),
     Table("events", "reference step events of the manifest's events.csv", (
-        _id(), c("t_s", DOUBLE, "s", req=True), c("kind", VARCHAR, req=True, values=("step",))),
-        writer="ingest"),
+        _id(), c("t_s", DOUBLE, "s", req=True), c("kind", VARCHAR, req=True, values=("step",)))),
     Table("steps", "detected steps with their patterns", (
         *_STEP, c("piece", BIGINT, doc="continuous piece of the recording; -1: an inferred step in a hole between pieces", ge=-1),
         c("level_mps2", DOUBLE, "m/s²", "the norm's crossing level (adaptive g)"),
@@ -143,15 +141,21 @@ TABLES: tuple[Table, ...] = (
         c("inferred", BOOLEAN, doc="a step the norm cannot show, added in a dropped-packet gap, a turn, or between the crossings of a placement that shows only the stride", req=True),
         c("patterns_imputed", BOOLEAN, doc="p2…p6 taken from neighbouring steps (samples missing)", req=True),
         c("heading_rad", DOUBLE, "rad", "eq. 18; NULL without a gyro")),
-        unique=("recording_id", "step_index"), writer="kernels"),
+        unique=("recording_id", "step_index")),
+    Table("norm_series", "the acceleration norm (eq. 6) behind the step figures of steps.md", (
+        _id(), c("figure", VARCHAR, doc="`step_detection`: 10 s from 1 s before the first step; `motion_modes`: the "
+                 "whole recording without labels, as the minimum and maximum of 2000 equal bins", req=True,
+                 values=("step_detection", "motion_modes")),
+        c("t_s", DOUBLE, "s", req=True), c("norm_mps2", DOUBLE, "m/s²", req=True, ge=0)),
+        unique=("recording_id", "figure", "t_s")),
     Table("recording_labels", "whether a recording has labels (activity or a labelled segment)", (
-        _id(), c("has_labels", BOOLEAN, req=True)), unique=("recording_id",), writer="sql"),
+        _id(), c("has_labels", BOOLEAN, req=True)), unique=("recording_id",)),
     Table("motion_intervals", "runs of accepted windows of one predicted mode in recordings without labels", (
         _id(), c("interval_index", INTEGER, req=True, ge=0), c("label", VARCHAR, req=True),
         c("model", VARCHAR, req=True, values=MODELS), c("start_s", DOUBLE, "s", req=True),
         c("end_s", DOUBLE, "s", req=True), c("n_windows", BIGINT, req=True, gt=0),
         _frac("mean_posterior", req=True)),
-        unique=("recording_id", "interval_index"), writer="sql"),
+        unique=("recording_id", "interval_index")),
     Table("pdr_steps", "the steps that feed counts, models, distances and tracks (chapter 4.4)", (
         *_STEP, c("piece", BIGINT, doc="-1: an inferred step in a hole between pieces", ge=-1), c("level_mps2", DOUBLE, "m/s²"), c("peak_height_mps2", DOUBLE, "m/s²"),
         c("rise_rate_mps3", DOUBLE, "m/s³"), c("inferred", BOOLEAN, req=True), c("patterns_imputed", BOOLEAN, req=True),
@@ -159,10 +163,10 @@ TABLES: tuple[Table, ...] = (
         c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "
                                       "unclassified: no labels, nothing to train on", req=True,
           values=("labels", "classifier", "unclassified"))),
-        unique=("recording_id", "step_index"), writer="sql"),
+        unique=("recording_id", "step_index")),
     Table("step_segments", "each step of pdr_steps with the segment holding its midpoint", (
         _id(), c("segment_id", VARCHAR, req=True), *_STEP[1:]),
-        unique=("recording_id", "step_index"), writer="sql"),
+        unique=("recording_id", "step_index")),
     Table("step_count_errors", "detected against true step counts per segment", (
         _id(), c("segment_id", VARCHAR, req=True), c("label", VARCHAR),
         c("true_steps", BIGINT, req=True, ge=0), c("detected_steps", BIGINT, req=True, ge=0),
@@ -172,7 +176,7 @@ TABLES: tuple[Table, ...] = (
         c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
         c("cadence_flagged", BOOLEAN, doc="disagreement > [cadence] max_disagreement, or periodic motion with no step"),
         c("cadence_reason", VARCHAR), c("reason", VARCHAR, doc="no step detected in the segment (kept, never dropped)")),
-        unique=("recording_id", "segment_id"), writer="sql"),
+        unique=("recording_id", "segment_id")),
     Table("step_cadence", "detected counts beside an independent cadence estimate (autocorrelation of the norm)", (
         _id(), c("scope", VARCHAR, doc="recording (segment_id all: every detected step), or one walking or counted "
                  "segment (steps by midpoint)", req=True, values=("recording", "segment")),
@@ -187,18 +191,17 @@ TABLES: tuple[Table, ...] = (
         c("silent_periodic_s", DOUBLE, "s", "longest periodic stretch over [cadence] min_silent_s with no step", ge=0),
         c("flagged", BOOLEAN, doc="also a doubtful-step-count warning in recordings.warnings", req=True),
         c("reason", VARCHAR)),
-        unique=("recording_id", "segment_id"), writer="kernels"),
+        unique=("recording_id", "segment_id")),
     Table("step_event_scores", "detected step starts against reference events", (
         _id(), c("scope", VARCHAR, doc="recording, or one labelled walking segment", req=True,
                  values=("recording", "segment")),
         c("segment_id", VARCHAR), c("n_reference", BIGINT, req=True, ge=0), c("n_detected", BIGINT, req=True, ge=0),
         _frac("precision"), _frac("recall"), c("timing_error_s", DOUBLE, "s", ge=0),
-        c("offset_s", DOUBLE, "s", "detector start − event"), c("tolerance_s", DOUBLE, "s", gt=0)),
-        writer="kernels"),
+        c("offset_s", DOUBLE, "s", "detector start − event"), c("tolerance_s", DOUBLE, "s", gt=0))),
     Table("segment_quality", "samples lost to dropped packets per segment", (
         _id(), c("segment_id", VARCHAR, req=True), c("n_samples", BIGINT, req=True, ge=0),
         c("expected_samples", DOUBLE, req=True, ge=0), _frac("missing_fraction", "share of raw samples lost")),
-        unique=("recording_id", "segment_id"), writer="kernels"),
+        unique=("recording_id", "segment_id")),
     Table("step_length_walks", "one row per walk of known length, pattern and q", (
         c("calibration_group", VARCHAR, req=True), _id(), c("segment_id", VARCHAR, req=True),
         c("pattern", VARCHAR, req=True, values=PATTERNS), c("q", DOUBLE, "1", req=True, gt=0),
@@ -208,7 +211,7 @@ TABLES: tuple[Table, ...] = (
         c("calibration", BOOLEAN, doc="false when more than [steps] max_missing_calibration of the samples are missing, "
           "or no step was detected", req=True),
         c("reason", VARCHAR, doc="why the walk does not calibrate (dropped packets, no step detected)")),
-        unique=("recording_id", "segment_id", "pattern", "q"), writer="sql"),
+        unique=("recording_id", "segment_id", "pattern", "q")),
     Table("step_length_models", "K per calibration group (and `(pooled)`: every calibration walk, one K), pattern "
           "and q (eq. 14–16); the best of 24 on the same walks is optimistic: see step_length_groups", (
         c("calibration_group", VARCHAR, req=True), c("pattern", VARCHAR, req=True, values=PATTERNS),
@@ -221,7 +224,7 @@ TABLES: tuple[Table, ...] = (
         c("shared_rank", BIGINT, doc="the form's rank by every group's leave-one-out error, pooled", ge=1),
         c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length])"),
         c("few_walks", BOOLEAN, doc="fewer than 3 calibration walks")),
-        unique=("calibration_group", "pattern", "q"), writer="sql"),
+        unique=("calibration_group", "pattern", "q")),
     Table("step_length_honest", "selection-honest distance of every walk of known length (nested leave-one-walk-out)", (
         c("recording_id", VARCHAR, req=True), c("segment_id", VARCHAR, req=True), c("calibration_group", VARCHAR, req=True),
         c("model_group", VARCHAR, doc="the group, or (pooled) below [step_length] min_group_walks", req=True),
@@ -230,7 +233,7 @@ TABLES: tuple[Table, ...] = (
         c("estimated_m_selection_honest", DOUBLE, "m", "models chosen and K fitted without this walk", ge=0),
         c("rel_error_selection_honest", DOUBLE, "1", "estimated / true − 1", ge=-1),
         c("models", VARCHAR, doc="the p^q models averaged"), c("few_walks", BOOLEAN, req=True), c("note", VARCHAR)),
-        unique=("recording_id", "segment_id"), writer="sql"),
+        unique=("recording_id", "segment_id")),
     Table("step_length_groups", "distance error to expect on a new walk, per calibration group", (
         c("calibration_group", VARCHAR, req=True), c("model_group", VARCHAR), c("models", VARCHAR),
         c("n_walks", BIGINT, doc="calibration walks", req=True, ge=0),
@@ -241,7 +244,7 @@ TABLES: tuple[Table, ...] = (
         c("rel_error_loo_best", DOUBLE, "1", "leave-one-walk-out of the rank-1 model: optimistic", ge=0),
         c("rel_error_in_sample_best", DOUBLE, "1", ge=0), c("n_walks_not_estimated", BIGINT, req=True, ge=0),
         c("few_walks", BOOLEAN, req=True), c("warning", VARCHAR, doc="fewer than 3 calibration walks: errors not measurable")),
-        unique=("calibration_group",), writer="sql"),
+        unique=("calibration_group",)),
     Table("distance_estimates", "walked distance estimated by every model (eq. 15)", (
         _id(), c("segment_id", VARCHAR, req=True), c("calibration_group", VARCHAR, req=True),
         c("pattern", VARCHAR, req=True, values=PATTERNS), c("q", DOUBLE, "1", req=True, gt=0),
@@ -251,20 +254,20 @@ TABLES: tuple[Table, ...] = (
         c("calibration", BOOLEAN, req=True), _frac("missing_fraction"), c("rank", BIGINT, ge=1),
         c("reason", VARCHAR, doc="why the walk does not calibrate, or why there is no estimate (no step detected, "
           "no calibration walk in the group)")),
-        unique=("recording_id", "segment_id", "pattern", "q"), writer="sql"),
+        unique=("recording_id", "segment_id", "pattern", "q")),
     Table("trajectory", "PDR track per step (eq. 19), step length the mean of the group's selected models", (
         _id(), c("step_index", BIGINT, req=True, ge=0), c("t_s", DOUBLE, "s", req=True),
         c("heading_rad", DOUBLE, "rad", req=True), c("step_length_m", DOUBLE, "m", req=True, ge=0),
         c("x_m", DOUBLE, "m", req=True), c("y_m", DOUBLE, "m", req=True),
         c("model_pattern", VARCHAR, doc="p of one model, or the p^q models averaged", req=True),
         c("model_q", DOUBLE, "1", "NULL when several models are averaged", gt=0)),
-        unique=("recording_id", "step_index"), writer="sql"),
+        unique=("recording_id", "step_index")),
     Table("closure", "loop closure error of each track", (
         _id(), c("segment_id", VARCHAR, req=True), c("n_steps", BIGINT, req=True, gt=0),
         c("walked_distance_m", DOUBLE, "m", gt=0), c("pdr_distance_m", DOUBLE, "m", ge=0),
         c("closure_m", DOUBLE, "m", ge=0), c("closure_rel", DOUBLE, "1", "fraction of walked distance", ge=0),
         c("turn_deg", DOUBLE, "°")),
-        unique=("recording_id", "segment_id"), writer="sql"),
+        unique=("recording_id", "segment_id")),
     Table("allan", "Allan deviation curves (eq. 1)", (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
         c("method", VARCHAR, req=True, values=("overlapping", "non_overlapping")),
@@ -273,14 +276,14 @@ TABLES: tuple[Table, ...] = (
         c("edf", DOUBLE, doc="equivalent degrees of freedom", gt=0),
         c("noise_alpha", BIGINT, doc="identified power-law noise type", ge=-2, le=2),
         c("fit_adev", DOUBLE, _GU, "the fitted noise model at tau_s", ge=0)),
-        unique=("recording_id", "sensor", "axis", "method", "tau_s"), writer="kernels"),
+        unique=("recording_id", "sensor", "axis", "method", "tau_s")),
     Table("noise_parameters", "noise terms of a static recording per sensor axis (chapter 2.1–2.2, Table 1)", (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
         c("white_noise", DOUBLE, "rad/s/√Hz or m/s²/√Hz", ge=0),
         c("bias_instability", DOUBLE, _GU, "flat ADEV / 0.664", ge=0),
         c("rate_random_walk", DOUBLE, "rad/s/√s or m/s²/√s", ge=0),
         c("grade", VARCHAR, values=GRADES), c("warnings", VARCHAR)),
-        unique=("recording_id", "sensor", "axis"), writer="kernels",
+        unique=("recording_id", "sensor", "axis"),
         extra=(*_noise_ci("white_noise", "rad/s/√Hz or m/s²/√Hz"), *_noise_ci("bias_instability", _GU),
                c("tau_bias_instability_s", DOUBLE, "s", ge=0),
                *_noise_ci("rate_random_walk", "rad/s/√s or m/s²/√s"),
@@ -302,55 +305,55 @@ TABLES: tuple[Table, ...] = (
         c("block_s", DOUBLE, "s", gt=0), c("model", VARCHAR, req=True), c("parameter", VARCHAR, req=True),
         c("value", DOUBLE, doc="in unit"), c("unit", VARCHAR), c("log_likelihood", DOUBLE), c("aic", DOUBLE),
         c("n", BIGINT, ge=0)),
-        unique=("recording_id", "sensor", "axis", "model", "parameter"), writer="kernels"),
+        unique=("recording_id", "sensor", "axis", "model", "parameter")),
     Table("static_intervals", "long static stretches found in a recording", (
-        _id(), c("start_s", DOUBLE, "s", req=True), c("end_s", DOUBLE, "s", req=True)), writer="kernels"),
+        _id(), c("start_s", DOUBLE, "s", req=True), c("end_s", DOUBLE, "s", req=True))),
     Table("noise_budget", "the PDR error budget implied by a static recording's measured gyro noise terms", (
         _id(), c("gyro_axis", VARCHAR, req=True, values=AXES), c("source", VARCHAR, req=True),
         c("grade", VARCHAR, doc="NULL: measured noise terms", values=GRADES), *_BUDGET),
-        unique=("recording_id", "gyro_axis", "duration_s"), writer="kernels"),
+        unique=("recording_id", "gyro_axis", "duration_s")),
     Table("table2_accel_scale_effect", "chapter Table 2 by simulation: step-length error of an accelerometer scale error", (
         c("function", VARCHAR, req=True), c("q", DOUBLE, "1", req=True, gt=0),
-        c("step_length_error_pct", DOUBLE, "%", req=True)), unique=("function",), writer="simulate"),
+        c("step_length_error_pct", DOUBLE, "%", req=True)), unique=("function",)),
     Table("table2_by_pattern", "Table 2 for every pattern", (
         c("pattern", VARCHAR, req=True, values=PATTERNS), c("function", VARCHAR, req=True),
         c("q", DOUBLE, "1", req=True, gt=0), c("step_length_error_pct", DOUBLE, "%", req=True)),
-        unique=("pattern", "function"), writer="simulate"),
+        unique=("pattern", "function")),
     Table("table3_gyro_bias_effect", "chapter Table 3 by simulation: time until a gyro bias breaks a PDR limit", (
         c("grade", VARCHAR, req=True, values=GRADES), c("bias_instability_deg_h", DOUBLE, "°/h", req=True, gt=0),
         c("time_to_2pct_s", DOUBLE, "s", gt=0), c("time_to_3pct_s", DOUBLE, "s", gt=0),
-        c("time_to_3deg_s", DOUBLE, "s", gt=0)), unique=("grade",), writer="simulate"),
+        c("time_to_3deg_s", DOUBLE, "s", gt=0)), unique=("grade",)),
     Table("table4_gyro_scale_effect", "chapter Table 4 by simulation: effect of a gyro scale factor error", (
         c("grade", VARCHAR, req=True, values=GRADES), c("scale_factor_error_pct", DOUBLE, "%", req=True),
         c("heading_error_deg", DOUBLE, "°", req=True), c("relative_position_error_pct", DOUBLE, "%", req=True)),
-        unique=("grade",), writer="simulate"),
+        unique=("grade",)),
     Table("pdr_error_budget", "Monte Carlo PDR error budget per grade", (
         c("source", VARCHAR, req=True), c("grade", VARCHAR, req=True, values=GRADES), *_BUDGET),
-        unique=("source", "grade", "duration_s"), writer="simulate"),
+        unique=("source", "grade", "duration_s")),
     Table("fig3_series", "Fig. 3 data: white noise, random walk (eq. 4) and Gauss–Markov (eq. 3) from one driving noise", (
         c("sample", BIGINT, req=True, ge=0), c("white_noise", DOUBLE, "σ_η", req=True),
         c("random_walk", DOUBLE, "σ_η", req=True), c("gauss_markov", DOUBLE, "σ_η", req=True)),
-        unique=("sample",), writer="simulate"),
+        unique=("sample",)),
     Table("fig8_series", "Fig. 8 data: consumer gyro bias, walking along +x, per step", (
         c("t_s", DOUBLE, "s", "step end", req=True), c("heading_error_deg", DOUBLE, "°", req=True),
         c("x_true_m", DOUBLE, "m", req=True), c("y_true_m", DOUBLE, "m", req=True),
         c("x_est_m", DOUBLE, "m", req=True), c("y_est_m", DOUBLE, "m", req=True),
         c("relative_position_error_pct", DOUBLE, "%", req=True, ge=0)),
-          unique=("t_s",), writer="simulate"),
+          unique=("t_s",)),
     Table("fig9_series", "Fig. 9 data: 1 % gyro scale factor error, 180° turn then walking, per step", (
         c("t_s", DOUBLE, "s", "step end", req=True), c("heading_error_deg", DOUBLE, "°", req=True),
         c("x_true_m", DOUBLE, "m", req=True), c("y_true_m", DOUBLE, "m", req=True),
         c("x_est_m", DOUBLE, "m", req=True), c("y_est_m", DOUBLE, "m", req=True),
         c("relative_position_error_pct", DOUBLE, "%", req=True, ge=0)),
-          unique=("t_s",), writer="simulate"),
+          unique=("t_s",)),
     Table("fig9_heading", "Fig. 9a data: heading error at every gyro sample", (
         c("t_s", DOUBLE, "s", req=True), c("heading_error_deg", DOUBLE, "°", req=True)),
-        unique=("t_s",), writer="simulate"),
+        unique=("t_s",)),
     Table("window_features", "features of chapter 4.2 per analysis window", (
         _id(), c("window_start_s", DOUBLE, "s", req=True), c("window_end_s", DOUBLE, "s", req=True),
         c("label", VARCHAR, doc="from the manifest; NULL when unlabelled or mixed"),
         c("straddles", BOOLEAN, doc="the window covers two labels")),
-        unique=("recording_id", "window_start_s"), writer="kernels",
+        unique=("recording_id", "window_start_s"),
         extra=(c("n_samples", BIGINT, ge=0), c("acc_var_m2s4", DOUBLE, "(m/s²)²", ge=0),
                c("acc_std_ms2", DOUBLE, "m/s²", ge=0), c("acc_range_ms2", DOUBLE, "m/s²", ge=0),
                c("peak_freq_hz", DOUBLE, "Hz", ge=0), c("peak_amp_ms2", DOUBLE, "m/s²"),
@@ -370,39 +373,38 @@ TABLES: tuple[Table, ...] = (
           req=True),
         c("outside_classes", BOOLEAN, doc="applied: the window resembles none of the trained classes "
           "([classify] novelty_level), so it gets no motion mode; null for the evaluation schemes")),
-        unique=("recording_id", "window_start_s", "model", "scheme"), writer="classify"),
+        unique=("recording_id", "window_start_s", "model", "scheme")),
     Table("classifier_evaluation", "accuracy per model and scheme", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
         _frac("accuracy"), _frac("balanced_accuracy"), _frac("coverage"), _frac("reject_threshold"),
         _frac("accuracy_accepted"), _frac("balanced_accuracy_accepted"), c("n_windows", BIGINT, ge=0),
         c("n_recordings", BIGINT, ge=0), c("n_folds", BIGINT, ge=0), c("features", VARCHAR)),
-        unique=("model", "scheme"), writer="classify"),
+        unique=("model", "scheme")),
     Table("reject_curve", "coverage and accuracy against the rejection threshold", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
         _frac("threshold", req=True), _frac("coverage"), c("n_accepted", BIGINT, ge=0),
         _frac("accuracy_accepted"), _frac("balanced_accuracy_accepted")),
-        unique=("model", "scheme", "threshold"), writer="classify"),
+        unique=("model", "scheme", "threshold")),
     Table("lda_projection", "windows projected on the two best linear discriminant directions (Fig. 12), "
           "fitted on the labelled windows with the run's [classify] parameters", (
         _id(), c("window_start_s", DOUBLE, "s", req=True), c("label", VARCHAR),
         c("ld1", DOUBLE, "1", "first discriminant (standardised units)", req=True),
         c("ld2", DOUBLE, "1", "second discriminant; NaN with two classes")),
-        unique=("recording_id", "window_start_s"), writer="classify"),
+        unique=("recording_id", "window_start_s")),
     Table("confusion", "confusion matrices of the out-of-sample predictions", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
         c("true_label", VARCHAR, req=True), c("predicted_label", VARCHAR, req=True), c("n", BIGINT, req=True, gt=0)),
-        unique=("model", "scheme", "true_label", "predicted_label"), writer="sql"),
+        unique=("model", "scheme", "true_label", "predicted_label")),
     Table("stage_timings", "wall-clock time and peak memory of every stage of the latest run", (
         c("run_id", VARCHAR, req=True), c("phase", VARCHAR, req=True, values=("run", "recording", "set")),
         c("stage", VARCHAR, req=True), c("recording_id", VARCHAR, doc="null outside the per-recording phase"),
         c("seconds", DOUBLE, "s", "wall clock", req=True, ge=0),
-        c("max_rss_mb", DOUBLE, "MB", "peak resident memory of the process that ran the stage, up to its end", ge=0)),
-        writer="run"),
+        c("max_rss_mb", DOUBLE, "MB", "peak resident memory of the process that ran the stage, up to its end", ge=0))),
     Table("checks", "the contract's rules and sql/checks/*.sql, evaluated at the end of the run", (
         c("rule", VARCHAR, doc="rule name", req=True), c("table_name", VARCHAR),
         c("n_failing", BIGINT, doc="rows that break the rule", req=True, ge=0),
         c("example", VARCHAR, doc="the first failing rows")),
-        unique=("rule",), writer="checks"),
+        unique=("rule",)),
 )
 
 BY_NAME: dict[str, Table] = {t.name: t for t in TABLES}

@@ -36,7 +36,7 @@ log = logging.getLogger("pdr-batch")
 
 #: Per-recording result tables written by the kernels stage, one Parquet file per recording.
 PER_RECORDING_TABLES = ("steps", "step_event_scores", "step_cadence", "allan", "noise_parameters", "window_features",
-                        "error_model_fits", "static_intervals", "noise_budget", "segment_quality")
+                        "error_model_fits", "static_intervals", "noise_budget", "segment_quality", "norm_series")
 
 #: What decides whether a per-recording stage runs again (pipeline.state.fingerprint).
 FINGERPRINT = "the file content, the manifest row, the configuration, the code version"

@@ -74,7 +74,7 @@ def _outputs(out) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def sample_runs(tmp_path_factory):
-    """data/sample run twice into one output folder: (outputs of run 1, outputs of run 2)."""
+    """data/sample run twice into one output folder: (outputs of run 1, outputs of run 2, the folder)."""
     data = tmp_path_factory.mktemp("golden") / "sample"
     shutil.copytree(ROOT / "data" / "sample", data)
     out = data.parent / "out"
@@ -84,11 +84,11 @@ def sample_runs(tmp_path_factory):
     one = _outputs(out)
     second = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
     assert second.exit_code == 0, second.output
-    return one, _outputs(out)
+    return one, _outputs(out), out
 
 
 def test_sample_pages_and_tables_match_the_snapshots(sample_runs, request):
-    got, _ = sample_runs
+    got, _, _ = sample_runs
     if request.config.getoption("--snapshot-update"):
         for name, text in got.items():
             path = SNAPSHOTS / name
@@ -103,5 +103,19 @@ def test_sample_pages_and_tables_match_the_snapshots(sample_runs, request):
 
 
 def test_a_second_run_gives_the_same_pages_and_tables(sample_runs):
-    one, two = sample_runs
+    one, two, _ = sample_runs
     assert [k for k in one if one[k] != two[k]] == []
+
+
+def test_report_on_a_copied_database_alone_gives_the_same_pages_figures_and_kalibr_files(sample_runs, tmp_path):
+    *_, out = sample_runs
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copyfile(out / "results.duckdb", copy / "results.duckdb")
+    res = CliRunner().invoke(app, ["report", str(copy)])
+    assert res.exit_code == 0, res.output
+    assert {p: (copy / p).read_text(encoding="utf-8") for p in PAGES} == \
+        {p: (out / p).read_text(encoding="utf-8") for p in PAGES}
+    files = sorted(str(p.relative_to(out)) for d in ("figures", "kalibr") for p in (out / d).glob("*"))
+    assert files and sorted(str(p.relative_to(copy)) for d in ("figures", "kalibr") for p in (copy / d).glob("*")) == files
+    assert [f for f in files if (copy / f).read_bytes() != (out / f).read_bytes()] == []

@@ -10,7 +10,7 @@ from conftest import ROOT
 FORBIDDEN = ("pipeline.signal", "pipeline.classify", "pipeline.simulate")
 #: Report modules that still compute (a ratchet: remove an entry when its page reads tables only).
 #: steps.md draws its norm snippets from the warehouse samples through pipeline.signal.preprocess.
-STILL_COMPUTING = {"steps.py"}
+STILL_COMPUTING: set[str] = set()
 
 
 def _imports(path) -> set[str]:

@@ -23,7 +23,6 @@ from pipeline.report.common import (  # noqa: E402
 from pipeline.text import plural
 
 N_SAMPLE_RECORDINGS = 3
-PLOT_WINDOW_S = 10.0
 
 
 def _df(con, sql: str) -> pd.DataFrame:
@@ -39,48 +38,37 @@ def _has_rows(con, name: str) -> bool:
     return con.execute(f'select count(*) from "{name}"').fetchall()[0][0] > 0
 
 
-#: Samples read on each side of the step figure's window, s: the 0.3 Hz gravity filter's edge
-#: transient has decayed far below the plot's resolution after it.
-FIG4_MARGIN_S = 60.0
+def _norm(con, recording_id: str, figure: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t_s, norm_mps2) of one figure's norm series (table `norm_series`, written by the kernels)."""
+    df = con.execute("select t_s, norm_mps2 from norm_series where recording_id = ? and figure = ? order by t_s",
+                     [recording_id, figure]).fetchdf()
+    return df["t_s"].to_numpy(float), df["norm_mps2"].to_numpy(float)
 
 
-def _fig4(con, out_dir: Path, figs: Path) -> list[str]:
+def _fig4(con, figs: Path) -> list[str]:
     """Norm with detected step starts (and reference events) for a sample of recordings."""
-    from pipeline.signal.preprocess import preprocess
-    from pipeline.warehouse import samples_path
-
     lines = []
-    ids = _df(con, "select recording_id, min(t_start_s) as t0 from steps group by recording_id "
-                   "order by recording_id")
+    ids = _df(con, "select recording_id from steps group by recording_id order by recording_id")
     if ids.empty:
         return ["No steps were detected, so there is no step-detection figure.\n"]
     sample = ids.iloc[np.linspace(0, len(ids) - 1, min(N_SAMPLE_RECORDINGS, len(ids))).astype(int)]
     have_events = _has_rows(con, "events")
     for rec in sample.itertuples():
-        t0 = float(rec.t0) - 1.0
-        t1 = t0 + PLOT_WINDOW_S
-        try:
-            # Only the plotted window and a margin that the filters' edge effects do not cross
-            # (a day-long recording is not read, nor filtered, whole for one figure).
-            s = pd.read_parquet(samples_path(out_dir, rec.recording_id),
-                                filters=[("t_s", ">=", t0 - FIG4_MARGIN_S), ("t_s", "<=", t1 + FIG4_MARGIN_S)])
-            gyro = s[["gx", "gy", "gz"]].to_numpy() if "gx" in s else None
-            pre = preprocess(s["t_s"].to_numpy(), s[["ax", "ay", "az"]].to_numpy(), gyro)
-        except Exception as exc:  # a missing warehouse file must not break the page
-            lines.append(f"Could not plot {md_escape(rec.recording_id)}: {md_escape(exc)}.\n")
+        t, norm = _norm(con, rec.recording_id, "step_detection")
+        if t.size == 0:
+            lines.append(f"Could not plot {md_escape(rec.recording_id)}: its norm series is missing.\n")
             continue
-        m = (pre.t_s >= t0) & (pre.t_s <= t1)
+        t0, t1 = float(t[0]), float(t[-1])
         st = con.execute("select t_start_s from steps where recording_id = ? and t_start_s between ? and ? "
                          "order by t_start_s", [rec.recording_id, t0, t1]).fetchdf()["t_start_s"].to_numpy()
         fig, ax = plt.subplots(figsize=(9, 3.2))
-        ax.plot(pre.t_s[m] - t0, pre.norm[m], lw=1.0, label="acceleration norm (eq. 6)")
-        ax.plot(st - t0, np.interp(st, pre.t_s, pre.norm), "rv", label="detected step start")
+        ax.plot(t - t0, norm, lw=1.0, label="acceleration norm (eq. 6)")
+        ax.plot(st - t0, np.interp(st, t, norm), "rv", label="detected step start")
         if have_events:
             ev = con.execute("select t_s from events where recording_id = ? and t_s between ? and ? and "
                              "coalesce(kind, 'step') = 'step'", [rec.recording_id, t0, t1]).fetchdf()["t_s"].to_numpy()
             if ev.size:
-                lo = float(np.min(pre.norm[m])) if m.any() else 9.0
-                ax.plot(ev - t0, np.full(ev.size, lo), "k^", label="reference step event")
+                ax.plot(ev - t0, np.full(ev.size, float(np.min(norm))), "k^", label="reference step event")
         ax.set_xlabel(f"time − {t0:.2f} s [s]")
         ax.set_ylabel("norm [m/s²]")
         ax.set_title(f"Step detection: {rec.recording_id}")
@@ -113,11 +101,8 @@ def _fig5(con, figs: Path) -> list[str]:
 MODE_COLORS = {"walking": "tab:green", "running": "tab:orange", "stationary": "tab:blue"}
 
 
-def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
+def _walking_section(con, figs: Path) -> list[str]:
     """Steps kept for PDR in recordings without labels (4.4): table and norm-with-modes figures."""
-    from pipeline.signal.preprocess import preprocess
-    from pipeline.warehouse import read_samples
-
     head = ["## Walking in recordings without labels (4.4)\n"]
     outside = outside_classes_lines(con, isolated=False)
     warn = ["**Warning:** motion outside the trained classes:\n", "\n".join(outside) + "\n"] if outside else []
@@ -151,11 +136,9 @@ def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
         "every step is kept.\n",
         md_table(summary), *warn]
     for rid in summary["recording_id"].iloc[:N_SAMPLE_RECORDINGS]:
-        try:
-            smp = read_samples(out_dir, rid)
-            pre = preprocess(smp["t_s"].to_numpy(), smp[["ax", "ay", "az"]].to_numpy(), None)
-        except Exception as exc:  # a missing warehouse file must not break the page
-            lines.append(f"Could not plot {md_escape(rid)}: {md_escape(exc)}.\n")
+        tn, norm = _norm(con, rid, "motion_modes")
+        if tn.size == 0:
+            lines.append(f"Could not plot {md_escape(rid)}: its norm series is missing.\n")
             continue
         iv = con.execute("select label, start_s, end_s from motion_intervals where recording_id = ?", [rid]).fetchdf()
         st = con.execute("select t_start_s from steps where recording_id = ? order by t_start_s", [rid]).fetchdf()
@@ -163,10 +146,10 @@ def _walking_section(con, out_dir: Path, figs: Path) -> list[str]:
         fig, ax = plt.subplots(figsize=(10, 3.2))
         for lab, a, b in iv.itertuples(index=False):
             ax.axvspan(a, b, color=MODE_COLORS.get(lab, "tab:gray"), alpha=0.15, lw=0)
-        ax.plot(pre.t_s, pre.norm, lw=0.6, color="k", label="acceleration norm (eq. 6)")
+        ax.plot(tn, norm, lw=0.6, color="k", label="acceleration norm (eq. 6)")
         t = st["t_start_s"].to_numpy(float)
         used = np.array([x in kept for x in t], dtype=bool)
-        y = np.interp(t, pre.t_s, pre.norm)
+        y = np.interp(t, tn, norm)
         ax.plot(t[used], y[used], "v", color="tab:green", ms=4, label="step used for PDR")
         ax.plot(t[~used], y[~used], "x", color="tab:red", ms=4, label="step left out (not walking)")
         handles, labels = ax.get_legend_handles_labels()
@@ -188,7 +171,7 @@ def render(con, out_dir: Path) -> str:
     Parameters
     ----------
     con : duckdb connection to OUT/results.duckdb
-    out_dir : OUT (figures go to OUT/figures; samples are read from OUT/warehouse)
+    out_dir : OUT (figures go to OUT/figures)
     """
     out_dir = Path(out_dir)
     figs = figures_dir(out_dir)
@@ -206,11 +189,11 @@ def render(con, out_dir: Path) -> str:
         extra = (f" ({int(n.n_inf[0])} of them inferred where the norm cannot show a step: dropped-packet gaps, "
                  "turns on the spot, irregular stretches inside a walk; `steps.inferred`)") if int(n.n_inf[0] or 0) else ""
         md.append(f"{plural(int(n.n_steps[0]), 'step')} detected in {plural(int(n.n_recordings[0]), 'recording')}{extra}.\n")
-        md += _fig4(con, out_dir, figs)
+        md += _fig4(con, figs)
     else:
         md.append("No data: the `steps` table is missing or empty.\n")
 
-    md += _walking_section(con, out_dir, figs)
+    md += _walking_section(con, figs)
 
     md.append("## Step-count errors\n")
     if _has_rows(con, "step_count_errors"):

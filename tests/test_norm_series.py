@@ -1,0 +1,40 @@
+"""The norm behind steps.md's figures (table `norm_series`): the step-detection window and the
+envelope of a recording without labels."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+
+from pipeline.recording import MODE_FIGURE_BINS, STEP_FIGURE_LEAD_S, STEP_FIGURE_S, envelope, norm_series
+
+
+def test_envelope_keeps_every_bins_extremes_and_short_series_whole():
+    rng = np.random.default_rng(1)
+    y = rng.normal(size=10_001)
+    y[1234], y[8765] = 9.0, -9.0
+    i = envelope(y.size, y, 50)
+    assert i.size <= 100 and np.all(np.diff(i) > 0)
+    assert 1234 in i and 8765 in i
+    edges = np.linspace(0, y.size, 51).astype(int)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        assert a + np.argmax(y[a:b]) in i and a + np.argmin(y[a:b]) in i
+    assert np.array_equal(envelope(100, y[:100], 50), np.arange(100))
+
+
+def test_norm_series_windows_the_first_step_and_envelopes_unlabelled_recordings():
+    fs = 25.0
+    t = np.arange(0, 600, 1 / fs)
+    pre = SimpleNamespace(t_s=t, norm=9.81 + np.sin(2 * np.pi * 1.8 * t))
+    steps = pd.DataFrame({"t_start_s": [30.0, 30.6, 31.2]})
+    got = norm_series(pre, steps, labelled=True)
+    assert set(got.figure) == {"step_detection"}
+    assert got.t_s.min() >= 30.0 - STEP_FIGURE_LEAD_S - 1e-9
+    assert got.t_s.max() <= 30.0 - STEP_FIGURE_LEAD_S + STEP_FIGURE_S + 1e-9
+    assert len(got) == round(STEP_FIGURE_S * fs) + 1
+    got = norm_series(pre, steps, labelled=False)
+    modes = got[got.figure == "motion_modes"]
+    assert 0 < len(modes) <= 2 * MODE_FIGURE_BINS
+    assert np.isclose(modes.norm_mps2.max(), pre.norm.max()) and np.isclose(modes.norm_mps2.min(), pre.norm.min())
+    assert norm_series(pre, None, labelled=False).empty
