@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import gzip
 import hashlib
+import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -35,10 +37,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.manifest import read_manifest  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
+from pipeline.schema import PER_RUN_COLUMNS  # noqa: E402
 from pipeline.synthetic import synthetic_session  # noqa: E402
 
 FS_HZ = 100.0
-PER_RUN_COLUMNS = {"recordings": ("reused", "processed_at", "processing_s")}
 
 
 def _plan(hours: float, rng: np.random.Generator) -> list[tuple[str, float]]:
@@ -97,13 +99,20 @@ def table_digests(out: Path) -> dict[str, str]:
         con.close()
 
 
-def timed_run(data: Path, out: Path, jobs: int) -> float:
-    t0 = time.perf_counter()
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished children (the workers), user + system."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def timed_run(data: Path, out: Path, jobs: int) -> tuple[float, float]:
+    """(wall-clock s, CPU s) of one run."""
+    t0, c0 = time.perf_counter(), _cpu_s()
     summary = run_pipeline(data, out, jobs=jobs, progress=False)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, _cpu_s() - c0
     if summary.n_failed or summary.broken_checks or summary.report_failures:
         raise SystemExit(f"bench: the run did not succeed: {summary}")
-    return seconds
+    return seconds, cpu
 
 
 def main() -> None:
@@ -137,10 +146,13 @@ def main() -> None:
         else:
             write_recording(changed, a.hours, seed=99)
         one = timed_run(data, out, a.jobs)
-    print(f"{n} recordings ({a.data or f'{a.files} synthetic x {a.hours:g} h'}), --jobs {a.jobs}")
-    print(f"full run            {full:8.2f} s")
-    print(f"no-op re-run        {noop:8.2f} s   ratio {noop / full:6.1%}   (target <= 2 %)")
-    print(f"one of {n} changed  {one:8.2f} s   ratio {one / full:6.1%}")
+    print(f"{n} recordings ({a.data or f'{a.files} synthetic x {a.hours:g} h'}), --jobs {a.jobs}, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    print("                     wall clock          CPU (this process and its workers)")
+    print(f"full run            {full[0]:8.2f} s            {full[1]:8.2f} s")
+    print(f"no-op re-run        {noop[0]:8.2f} s {noop[0] / full[0]:6.1%}    {noop[1]:8.2f} s {noop[1] / full[1]:6.1%}"
+          "   (target <= 2 %)")
+    print(f"one of {n} changed  {one[0]:8.2f} s {one[0] / full[0]:6.1%}    {one[1]:8.2f} s {one[1] / full[1]:6.1%}")
     print("no-op tables identical" if not differ else f"no-op tables DIFFER: {differ}")
 
 

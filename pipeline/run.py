@@ -445,7 +445,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                     con.close()
                 dbm.swap_into_place(building, out_dir)
             fault_point("swap")
-            reports = rebuild_reports(out_dir, locked=True, progress=bar)
+            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True)
         finally:
             bar.close()
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
@@ -660,15 +660,20 @@ class Reports:
     failed: list[tuple[str, str]] = field(default_factory=list)
 
 
-def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Progress | None = None) -> Reports:
+def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Progress | None = None,
+                  reuse: bool = False) -> Reports:
     """Render every report page from the results database into OUT/*.md (and OUT/figures).
 
     A page that cannot be rendered (its module fails to import or ``render`` raises) is not
     written, and a stale copy of it from an earlier run is removed; it is returned in
     ``failed`` with the error, and the callers exit 1. The other pages are still written.
-    ``progress`` shows the page being rendered. run.md is rendered last.
+    ``progress`` shows the page being rendered. run.md is rendered last. With ``reuse``, a page
+    whose tables and files are unchanged since it was rendered is left as it is
+    (:mod:`pipeline.page_cache`).
     """
     import importlib
+
+    from pipeline import page_cache
 
     out = Reports()
     pages = [p for p in REPORT_PAGES if p[0] != "run.md"] + [p for p in REPORT_PAGES if p[0] == "run.md"]
@@ -676,8 +681,14 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
         if progress is not None:
             progress.stage(f"report: {name}")
         path = out_dir / name
+        if reuse and page_cache.unchanged(con, out_dir, name):
+            out.written.append(path)
+            continue
+        page_cache.forget(out_dir, name)
+        before = page_cache.snapshot(out_dir)
+        reads = page_cache.ReadLog(con)
         try:
-            text = importlib.import_module(module_name).render(con, out_dir)
+            text = importlib.import_module(module_name).render(reads, out_dir)
         except Exception as exc:  # the run's results stay; the page and the error are reported
             frame = traceback.extract_tb(exc.__traceback__)[-1]
             error = f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:{frame.lineno})"
@@ -686,6 +697,7 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
             out.failed.append((name, error))
             continue
         out.written.append(write_page(path, text))
+        page_cache.remember(con, out_dir, name, reads.tables, before)
         if len(out.written) == 1:
             fault_point("pages")
     order = [out_dir / name for name, _ in REPORT_PAGES]
@@ -723,21 +735,23 @@ def stage_timings_frame(run_id: str, rows: list[Timing]) -> pd.DataFrame:
 REPORT_WAIT_S = 600.0
 
 
-def rebuild_reports(out_dir: Path, locked: bool = False, progress: _Progress | None = None) -> Reports:
+def rebuild_reports(out_dir: Path, locked: bool = False, progress: _Progress | None = None,
+                    reuse: bool = False) -> Reports:
     """`pdr-batch report OUT`: re-render the pages from results.duckdb alone.
 
     Takes the lock of OUT (waiting up to ``REPORT_WAIT_S`` for a run to finish) unless the caller
-    holds it already (``locked``), so the pages always describe the database in place.
+    holds it already (``locked``), so the pages always describe the database in place. With
+    ``reuse`` (a run), pages whose tables are unchanged are not drawn again.
     """
     out_dir = Path(out_dir)
     if not locked:
         dbm.open_results(out_dir, read_only=True).close()  # a clear error when there is none
         dbm.claim_output_folder(out_dir)
         with dbm.run_lock(out_dir, wait_s=REPORT_WAIT_S):
-            return rebuild_reports(out_dir, locked=True, progress=progress)
+            return rebuild_reports(out_dir, locked=True, progress=progress, reuse=reuse)
     con = dbm.open_results(out_dir, read_only=True)
     try:
-        return write_reports(con, out_dir, progress=progress)
+        return write_reports(con, out_dir, progress=progress, reuse=reuse)
     finally:
         con.close()
 

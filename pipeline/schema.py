@@ -410,6 +410,12 @@ TABLES: tuple[Table, ...] = (
 BY_NAME: dict[str, Table] = {t.name: t for t in TABLES}
 
 
+#: Columns that record how one run went rather than its results (they change on a re-run that
+#: changes nothing else): left out of the equal-results comparisons and of the report pages' keys;
+#: only run.md shows them (tables `runs` and `stage_timings` are such records as a whole).
+PER_RUN_COLUMNS = {"recordings": ("reused", "processed_at", "processing_s")}
+
+
 def table(name: str) -> Table:
     return BY_NAME[name]
 
@@ -471,20 +477,26 @@ def _bounds(col: Column) -> str:
     return " and ".join(p for p in (lo, hi) if p)
 
 
-def row_checks(t: Table) -> list[tuple[str, str]]:
-    """(check name, select of the rows that break it) for every rule of one table."""
+def row_rules(t: Table) -> list[tuple[str, str]]:
+    """(check name, condition a breaking row meets) for every column rule of one table."""
     out = []
-    src = _q(t.name)
     for col in t.all_columns:
         if col.not_null:
-            out.append((f"{t.name}.{col.name} not null", f"select * from {src} where {_q(col.name)} is null"))
+            out.append((f"{t.name}.{col.name} not null", f"{_q(col.name)} is null"))
         if col.accepted:
             values = ", ".join(_lit(v) for v in col.accepted)
             out.append((f"{t.name}.{col.name} in ({', '.join(col.accepted)})",
-                        f"select * from {src} where {_q(col.name)} is not null and {_q(col.name)} not in ({values})"))
+                        f"{_q(col.name)} is not null and {_q(col.name)} not in ({values})"))
         cond = _range_sql(col)
         if cond:
-            out.append((f"{t.name}.{col.name} {_bounds(col)}", f"select * from {src} where {cond}"))
+            out.append((f"{t.name}.{col.name} {_bounds(col)}", cond))
+    return out
+
+
+def row_checks(t: Table) -> list[tuple[str, str]]:
+    """(check name, select of the rows that break it) for every rule of one table."""
+    src = _q(t.name)
+    out = [(name, f"select * from {src} where {cond}") for name, cond in row_rules(t)]
     if t.unique:
         key = ", ".join(_q(k) for k in t.unique)
         out.append((f"{t.name} unique ({', '.join(t.unique)})",
@@ -535,20 +547,31 @@ def evaluate_checks(con, folder=None) -> list[dict]:
     """
     import duckdb
 
+    problems = schema_problems(con)
     out: list[dict] = [{"rule": name, "table_name": tname, "n_failing": 1, "example": problem}
-                       for name, tname, problem in schema_problems(con)]
-    broken = {(tname, name.split(" ")[0].split(".")[-1]) for name, tname, _ in schema_problems(con)}
+                       for name, tname, problem in problems]
+    broken = {(tname, name.split(" ")[0].split(".")[-1]) for name, tname, _ in problems}
     present = {r[0] for r in con.execute("select table_name from information_schema.tables").fetchall()}
     rules: list[tuple[str, str | None, str]] = []
+    counts: dict[str, int] = {}  # rule -> rows breaking it, for the column rules: one scan per table
     for t in TABLES:
         if t.name == "checks" or t.name not in present:
             continue
         rules += [(name, t.name, sql) for name, sql in row_checks(t)]
+        usable = [(name, cond) for name, cond in row_rules(t)
+                  if (t.name, name.split(" ")[0].split(".")[-1]) not in broken]
+        if usable:
+            exprs = ", ".join(f"count(*) filter (where {cond})" for _, cond in usable)
+            try:
+                row = con.execute(f"select {exprs} from {_q(t.name)}").fetchone()
+            except duckdb.Error:
+                continue  # each rule is run alone below, and says which one cannot run
+            counts.update({name: int(n) for (name, _), n in zip(usable, row or (), strict=True)})
     rules += [(name, None, sql) for name, sql in sql_checks(folder)]
     for name, tname, sql in rules:
         try:
-            failing = con.execute(f"select * from ({sql}) limit 3").fetchdf()
-            n = len(failing) if len(failing) < 3 else int(con.execute(f"select count(*) from ({sql})").fetchone()[0])
+            n = counts[name] if name in counts else int(con.execute(f"select count(*) from ({sql})").fetchone()[0])
+            failing = con.execute(f"select * from ({sql}) limit 3").fetchdf() if n else None
         except duckdb.Error as exc:
             column = name.split(" ")[0].split(".")[-1]
             if tname is not None and (tname, column) in broken:
@@ -556,7 +579,7 @@ def evaluate_checks(con, folder=None) -> list[dict]:
             out.append({"rule": name, "table_name": tname, "n_failing": 1,
                         "example": f"the check could not run: {str(exc).splitlines()[0]}"})
             continue
-        example = failing.head(3).to_csv(index=False).strip().replace("\n", " / ") if n else None
+        example = failing.head(3).to_csv(index=False).strip().replace("\n", " / ") if failing is not None else None
         out.append({"rule": name, "table_name": tname, "n_failing": n, "example": example})
     return out
 

@@ -30,3 +30,15 @@ def test_report_modules_do_not_import_the_numeric_code():
         if any(name == f or name.startswith(f + ".") for name in _imports(path) for f in FORBIDDEN):
             computing.add(path.name)
     assert computing == STILL_COMPUTING
+
+
+def test_only_the_run_page_shows_the_per_run_columns():
+    """The page keys of pipeline/page_cache.py leave out schema.PER_RUN_COLUMNS (they change on
+    every re-run): a page other than run.md that showed them would be left stale."""
+    from pipeline.schema import PER_RUN_COLUMNS
+
+    names = {c for cols in PER_RUN_COLUMNS.values() for c in cols}
+    for path in sorted((ROOT / "pipeline" / "report").glob("*.py")):
+        if path.name != "run.py":
+            text = path.read_text(encoding="utf-8")
+            assert not [n for n in names if n in text], path.name

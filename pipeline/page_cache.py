@@ -1,0 +1,119 @@
+"""Report pages whose tables did not change are not drawn again.
+
+A page is a function of the code and the tables it reads. While a page renders, its connection
+records every table its queries name (:class:`ReadLog`); the page's key is the code version and a
+digest of each of those tables' rows, stored in ``OUT/warehouse/pages/<page>.json`` with the
+files the page wrote (figures, Kalibr files) and their digests. The next run renders the page
+again only when that key changed or one of its files is missing or altered; otherwise the page
+and its files stay as they are (their bytes are what rendering would write again).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import duckdb
+
+from pipeline.schema import PER_RUN_COLUMNS
+from pipeline.stages import sql_inputs
+
+_DESCRIBE = re.compile(r"\bdescribe\s+\"?([a-z_][a-z0-9_]*)\"?", re.I)
+
+
+class ReadLog:
+    """A connection that records the tables its queries name (``from``/``join``, ``describe``, and
+    the names asked about in ``information_schema``); everything else is the connection's."""
+
+    def __init__(self, con: duckdb.DuckDBPyConnection):
+        self._con = con
+        self.tables: set[str] = set()
+
+    def execute(self, sql: str, params: Any = None):
+        names = set(sql_inputs(sql)) | {m.group(1).lower() for m in _DESCRIBE.finditer(sql)}
+        if "information_schema" in sql.lower() and params:
+            values = params.values() if isinstance(params, dict) else params
+            names |= {v for v in values if isinstance(v, str)}
+        self.tables |= names - {"information_schema"}
+        return self._con.execute(sql, params) if params is not None else self._con.execute(sql)
+
+    def __getattr__(self, name: str):
+        return getattr(self._con, name)
+
+
+def table_digest(con: duckdb.DuckDBPyConnection, name: str) -> str:
+    """A digest of a table's rows (order-free: the row count and the sum of the rows' hashes), or
+    ``missing``; the columns of ``schema.PER_RUN_COLUMNS`` are left out."""
+    exists = con.execute("select count(*) from information_schema.tables where table_name = ?", [name]).fetchall()
+    if not exists[0][0]:
+        return "missing"
+    per_run = PER_RUN_COLUMNS.get(name)
+    rows = f'(select * exclude ({", ".join(per_run)}) from "{name}")' if per_run else f'"{name}"'
+    n, h = con.execute(f"select count(*), sum(hash(t))::varchar from {rows} t").fetchall()[0]
+    return f"{n}:{h}"
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _record_path(out_dir: Path, page: str) -> Path:
+    return Path(out_dir) / "warehouse" / "pages" / f"{page}.json"
+
+
+def _key(con: duckdb.DuckDBPyConnection, page: str, tables: list[str]) -> str:
+    from pipeline import code_version
+
+    parts = [code_version(), page] + [f"{t}={table_digest(con, t)}" for t in sorted(tables)]
+    return hashlib.sha256(json.dumps(parts).encode()).hexdigest()
+
+
+def unchanged(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str) -> bool:
+    """Whether OUT/<page> and its files are what rendering it from ``con`` would write."""
+    out_dir = Path(out_dir)
+    try:
+        record = json.loads(_record_path(out_dir, page).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    files = {page: record.get("page", ""), **record.get("files", {})}
+    for rel, digest in files.items():
+        path = out_dir / rel
+        if not path.is_file() or _file_digest(path) != digest:
+            return False
+    return record.get("key") == _key(con, page, record.get("tables", []))
+
+
+def snapshot(out_dir: Path) -> dict[str, int]:
+    """mtime_ns of every file in OUT/figures and OUT/kalibr (to see what a page writes)."""
+    out = {}
+    for folder in ("figures", "kalibr"):
+        d = Path(out_dir) / folder
+        if d.is_dir():
+            for p in d.iterdir():
+                if p.is_file():
+                    out[f"{folder}/{p.name}"] = p.stat().st_mtime_ns
+    return out
+
+
+def remember(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str, tables: set[str],
+             before: dict[str, int]) -> None:
+    """Store the key of a page just rendered: the tables it read and the files it wrote
+    (those new or rewritten since ``before``)."""
+    out_dir = Path(out_dir)
+    after = snapshot(out_dir)
+    written = sorted(rel for rel, mtime in after.items() if before.get(rel) != mtime)
+    record = {"key": _key(con, page, sorted(tables)), "tables": sorted(tables),
+              "page": _file_digest(out_dir / page),
+              "files": {rel: _file_digest(out_dir / rel) for rel in written}}
+    path = _record_path(out_dir, page)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # a leftover is removed by the next run
+    tmp.write_text(json.dumps(record, indent=1), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def forget(out_dir: Path, page: str) -> None:
+    _record_path(Path(out_dir), page).unlink(missing_ok=True)

@@ -1,0 +1,64 @@
+"""A re-run does not draw again the pages whose tables are unchanged (pipeline/page_cache.py),
+and does draw a page again when a table it reads, or one of its files, changed."""
+from __future__ import annotations
+
+import duckdb
+import pytest
+from helpers import recording_row, write_manifest, write_walk
+
+from pipeline import page_cache
+from pipeline.run import rebuild_reports, run_pipeline
+
+
+@pytest.fixture
+def folder(tmp_path):
+    data = tmp_path / "data"
+    for i in range(2):
+        write_walk(data / f"w{i}.csv", seed=i)
+    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)])
+    return data, tmp_path / "out"
+
+
+def _mtimes(out):
+    return {p.relative_to(out).as_posix(): p.stat().st_mtime_ns
+            for p in [*out.glob("*.md"), *(out / "figures").glob("*.png")]}
+
+
+def test_unchanged_pages_are_not_drawn_again_and_changed_ones_are(folder):
+    data, out = folder
+    run_pipeline(data, out, jobs=1, progress=False)
+    first = _mtimes(out)
+    texts = {p.name: p.read_text() for p in out.glob("*.md")}
+    run_pipeline(data, out, jobs=1, progress=False)
+    second = _mtimes(out)
+    redrawn = sorted(k for k in first if second.get(k) != first[k])
+    assert redrawn == ["run.md"]  # it shows this run's id, times and stage timings
+    assert {p.name: p.read_text() for p in out.glob("*.md") if p.name != "run.md"} == \
+        {k: v for k, v in texts.items() if k != "run.md"}
+
+    # a missing figure: its page is drawn again, the figure is back
+    fig = next(k for k in first if k.startswith("figures/steps_"))
+    (out / fig).unlink()
+    run_pipeline(data, out, jobs=1, progress=False)
+    third = _mtimes(out)
+    assert fig in third and third["steps.md"] != second["steps.md"]
+    assert third["pdr.md"] == second["pdr.md"]
+
+    # `pdr-batch report` draws every page
+    rebuild_reports(out)
+    assert all(v != third[k] for k, v in _mtimes(out).items())
+
+
+def test_the_key_follows_the_tables_a_page_reads(tmp_path):
+    con = duckdb.connect()
+    con.execute("create table a as select 1 as x")
+    con.execute("create table b as select 2 as y")
+    log = page_cache.ReadLog(con)
+    log.execute("with c as (select * from a) select * from c").fetchall()
+    log.execute("describe b").fetchall()
+    log.execute("select count(*) from information_schema.tables where table_name = ?", ["zz"]).fetchall()
+    assert log.tables == {"a", "b", "zz"}
+    before = page_cache.table_digest(con, "a")
+    con.execute("insert into a values (3)")
+    assert page_cache.table_digest(con, "a") != before
+    assert page_cache.table_digest(con, "zz") == "missing"
