@@ -298,8 +298,8 @@ def test_report_renders_with_and_without_data(tmp_path):
     import duckdb
     from step_length_oracle import rank_models
 
+    from pipeline.recording import norm_series
     from pipeline.report.steps import render
-    from pipeline.warehouse import samples_path
 
     con = duckdb.connect()
     text = render(con, tmp_path)
@@ -307,17 +307,17 @@ def test_report_renders_with_and_without_data(tmp_path):
 
     w = synthetic_walk(n_steps=30, fs_hz=100.0)
     rid = "walk|1"  # a name with markdown punctuation
-    path = samples_path(tmp_path, rid)
-    path.parent.mkdir(parents=True)
-    pd.DataFrame({"t_s": w["t_s"], "ax": w["acc"][:, 0], "ay": w["acc"][:, 1], "az": w["acc"][:, 2],
-                  "gx": w["gyro"][:, 0], "gy": w["gyro"][:, 1], "gz": w["gyro"][:, 2]}).to_parquet(path)
-    st = detect_steps(preprocess(w["t_s"], w["acc"], w["gyro"]))
+    pre = preprocess(w["t_s"], w["acc"], w["gyro"])
+    st = detect_steps(pre)
+    norm = norm_series(pre, st, labelled=True)
     st.insert(0, "recording_id", rid)
+    norm.insert(0, "recording_id", rid)
     events = pd.DataFrame({"recording_id": rid, "t_s": w["step_starts_s"], "kind": "step"})
     sce = pd.DataFrame({"recording_id": [rid], "segment_id": ["all"], "true_steps": [30],
                         "detected_steps": [len(st)], "rel_error": [(len(st) - 30) / 30]})
     models = rank_models({"a": st, "b": st.iloc[:20]}, {"a": 21.0, "b": 14.0})
-    for name, df in (("steps", st), ("events", events), ("step_count_errors", sce), ("step_length_models", models)):
+    for name, df in (("steps", st), ("events", events), ("step_count_errors", sce), ("step_length_models", models),
+                     ("norm_series", norm)):
         create_from_frame(con, name, df)
     text = render(con, tmp_path)
     assert "30 steps detected in 1 recording" in text
