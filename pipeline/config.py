@@ -22,6 +22,7 @@ import hashlib
 import importlib
 import inspect
 import json
+import logging
 import math
 import re
 import textwrap
@@ -337,6 +338,27 @@ def _toml_value(value: Any) -> str:
     return json.dumps(str(value))
 
 
+#: Keys renamed to the project's one spelling of a unit (m/s² is ``_ms2``): [table] old -> new.
+#: A file with an old name still loads, with a warning that says the new one.
+RENAMED_KEYS: dict[tuple[str, str], str] = {
+    ("heading", "stationary_acc_std_max_m_s2"): "stationary_acc_std_max_ms2",
+    ("allan", "static_acc_std_m_s2"): "static_acc_std_ms2",
+    ("allan", "static_acc_std_max_m_s2"): "static_acc_std_max_ms2",
+}
+
+
+def _renamed(source: str, raw: dict[str, Any]) -> None:
+    """Move the values of renamed keys (:data:`RENAMED_KEYS`) to their new names, warning once each."""
+    for (section, old), new in RENAMED_KEYS.items():
+        given = raw.get(section)
+        if not isinstance(given, dict) or old not in given:
+            continue
+        if new in given:
+            raise ConfigError(f"{source}: [{section}] has both {old} and its new name {new}; keep only {new}")
+        given[new] = given.pop(old)
+        logging.getLogger("pdr-batch").warning("%s: [%s] %s is now called %s; rename it there", source, section, old, new)
+
+
 def load_config(path: Path | None = None, overrides: dict[str, dict[str, Any]] | None = None) -> Config:
     """Build the effective configuration from the defaults, an optional TOML file and overrides.
 
@@ -363,6 +385,7 @@ def load_config(path: Path | None = None, overrides: dict[str, dict[str, Any]] |
         source = str(path)
     for section, values in (overrides or {}).items():
         raw.setdefault(section, {}).update(values)
+    _renamed(source, raw)
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
         raise ConfigError(

@@ -162,14 +162,14 @@ class ImuErrors:
 
     Attributes
     ----------
-    acc_bias_m_s2, gyro_bias_rad_s : tuple of 3 floats
+    acc_bias_ms2, gyro_bias_rad_s : tuple of 3 floats
         Constant biases (random constants, eq. 2) [m/s^2], [rad/s].
     acc_scale_factor, gyro_scale_factor : tuple of 3 floats
         Scale-factor errors as fractions (0.01 = 1 %).
     acc_cross_coupling, gyro_cross_coupling : tuple of 9 floats
         Row-major 3x3 off-diagonal coupling (misalignment [rad] or cross-axis sensitivity as a
         fraction); the diagonal is ignored.
-    gyro_g_sensitivity_rad_s_per_m_s2 : tuple of 9 floats
+    gyro_g_sensitivity_rad_s_per_ms2 : tuple of 9 floats
         Row-major 3x3 g-dependent bias matrix [rad/s per m/s^2] (Table 1 gives none: zeros).
     gyro_arw_rad_sqrt_s : float
         Angular random walk N [rad/sqrt(s)] = white rate-noise density [rad/s/sqrt(Hz)].
@@ -179,22 +179,22 @@ class ImuErrors:
         Its correlation time γ [s].
     gyro_rate_random_walk_rad_s_sqrt_s : float
         Rate random walk K [rad/s/sqrt(s)]: bias random walk (eq. 4) with increments K·sqrt(Δt).
-    acc_noise_m_s2_sqrt_hz : float
+    acc_noise_ms2_sqrt_hz : float
         Accelerometer white-noise density [m/s^2/sqrt(Hz)] (Table 1 gives none: 0).
     """
 
-    acc_bias_m_s2: tuple = (0.0, 0.0, 0.0)
+    acc_bias_ms2: tuple = (0.0, 0.0, 0.0)
     acc_scale_factor: tuple = (0.0, 0.0, 0.0)
     acc_cross_coupling: tuple = (0.0,) * 9
     gyro_bias_rad_s: tuple = (0.0, 0.0, 0.0)
     gyro_scale_factor: tuple = (0.0, 0.0, 0.0)
     gyro_cross_coupling: tuple = (0.0,) * 9
-    gyro_g_sensitivity_rad_s_per_m_s2: tuple = (0.0,) * 9
+    gyro_g_sensitivity_rad_s_per_ms2: tuple = (0.0,) * 9
     gyro_arw_rad_sqrt_s: float = 0.0
     gyro_bias_instability_rad_s: float = 0.0
     gyro_bias_correlation_time_s: float = 300.0
     gyro_rate_random_walk_rad_s_sqrt_s: float = 0.0
-    acc_noise_m_s2_sqrt_hz: float = 0.0
+    acc_noise_ms2_sqrt_hz: float = 0.0
 
 
 def _require_rng(rng: np.random.Generator | None) -> np.random.Generator:
@@ -252,7 +252,7 @@ def imu_errors_from_grade(
         return _mat3(m)
 
     return ImuErrors(
-        acc_bias_m_s2=_vec3(draw(grade.acc_bias_mg * MG_TO_M_S2, 3)),
+        acc_bias_ms2=_vec3(draw(grade.acc_bias_mg * MG_TO_M_S2, 3)),
         acc_scale_factor=_vec3(draw(grade.acc_scale_factor_pct / 100.0, 3)),
         acc_cross_coupling=coupling(grade.acc_misalignment_mrad, grade.acc_cross_axis_pct),
         gyro_bias_rad_s=_vec3(draw(grade.gyro_bias_deg_h * DEG_H_TO_RAD_S, 3)) if include_precalibration_bias else (0.0,) * 3,
@@ -323,17 +323,17 @@ def simulate_imu(
             return x * np.diag(m)
         return x @ m.T
 
-    acc = apply(f, mix(err.acc_scale_factor, err.acc_cross_coupling)) + np.asarray(err.acc_bias_m_s2)
+    acc = apply(f, mix(err.acc_scale_factor, err.acc_cross_coupling)) + np.asarray(err.acc_bias_ms2)
     gyro = apply(w, mix(err.gyro_scale_factor, err.gyro_cross_coupling)) + np.asarray(err.gyro_bias_rad_s)
-    g_sens = np.asarray(err.gyro_g_sensitivity_rad_s_per_m_s2, float).reshape(3, 3)
+    g_sens = np.asarray(err.gyro_g_sensitivity_rad_s_per_ms2, float).reshape(3, 3)
     if np.any(g_sens):
         gyro = gyro + f @ g_sens.T
     needs_rng = (err.gyro_arw_rad_sqrt_s > 0 or err.gyro_bias_instability_rad_s > 0
-                 or err.gyro_rate_random_walk_rad_s_sqrt_s > 0 or err.acc_noise_m_s2_sqrt_hz > 0)
+                 or err.gyro_rate_random_walk_rad_s_sqrt_s > 0 or err.acc_noise_ms2_sqrt_hz > 0)
     if needs_rng and rng is None:
         raise ValueError("a seeded numpy Generator (rng) is needed for the noise terms")
-    if err.acc_noise_m_s2_sqrt_hz > 0:
-        acc = acc + err.acc_noise_m_s2_sqrt_hz / np.sqrt(dt) * _require_rng(rng).standard_normal((n, 3))
+    if err.acc_noise_ms2_sqrt_hz > 0:
+        acc = acc + err.acc_noise_ms2_sqrt_hz / np.sqrt(dt) * _require_rng(rng).standard_normal((n, 3))
     if err.gyro_arw_rad_sqrt_s > 0:
         gyro = gyro + err.gyro_arw_rad_sqrt_s / np.sqrt(dt) * _require_rng(rng).standard_normal((n, 3))
     if err.gyro_bias_instability_rad_s > 0:

@@ -72,7 +72,7 @@ def test_simulate_imu_applies_scale_bias_coupling_and_noise():
     w = np.tile([0.0, 0.0, 1.0], (n, 1))
     err = ImuErrors(gyro_scale_factor=(0.0, 0.0, 0.01), gyro_bias_rad_s=(0.1, 0.0, 0.0),
                     gyro_cross_coupling=(0, 0, 0.002, 0, 0, 0, 0, 0, 0),
-                    gyro_g_sensitivity_rad_s_per_m_s2=(0, 0, 0, 0, 0, 1e-3, 0, 0, 0))
+                    gyro_g_sensitivity_rad_s_per_ms2=(0, 0, 0, 0, 0, 1e-3, 0, 0, 0))
     _, g = simulate_imu(f, w, fs, err)
     np.testing.assert_allclose(g[:, 2], 1.01)
     np.testing.assert_allclose(g[:, 0], 0.1 + 0.002)

@@ -64,7 +64,7 @@ class HeadingParams:
     stationary_gyro_mean_max_rad_s : float
         Maximum norm [rad/s] of the moving-mean gyro vector (rejects steady rotation; large enough
         to accept a consumer gyro's uncalibrated bias of ~1000 deg/h = 0.005 rad/s).
-    stationary_acc_std_max_m_s2 : float
+    stationary_acc_std_max_ms2 : float
         Maximum moving standard deviation [m/s^2] of the acceleration norm.
     stationary_min_duration_s : float
         Shortest stationary interval [s] used for a bias estimate.
@@ -94,7 +94,7 @@ class HeadingParams:
     stationary_window_s: float = 0.5
     stationary_gyro_std_max_rad_s: float = 0.03
     stationary_gyro_mean_max_rad_s: float = 0.1
-    stationary_acc_std_max_m_s2: float = 0.15
+    stationary_acc_std_max_ms2: float = 0.15
     stationary_min_duration_s: float = 1.0
     bias_edge_trim_s: float = 0.1
     bias_mode: str = "interpolate"
@@ -110,7 +110,7 @@ class HeadingParams:
             "stationary_window_s",
             "stationary_gyro_std_max_rad_s",
             "stationary_gyro_mean_max_rad_s",
-            "stationary_acc_std_max_m_s2",
+            "stationary_acc_std_max_ms2",
             "up_time_constant_s",
             "turn_gap_warn_s",
             "turn_rate_warn_rad_s",
@@ -355,7 +355,7 @@ def stationary_mask(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: Hea
     A sample is still when, over a centred window of ``stationary_window_s``, the standard
     deviation of every gyro axis is below ``stationary_gyro_std_max_rad_s``, the norm of the mean
     gyro vector is below ``stationary_gyro_mean_max_rad_s`` and the standard deviation of the
-    acceleration norm is below ``stationary_acc_std_max_m_s2``. Runs shorter than
+    acceleration norm is below ``stationary_acc_std_max_ms2``. Runs shorter than
     ``stationary_min_duration_s`` are dropped.
 
     Parameters
@@ -392,7 +392,7 @@ def _still(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParam
     return (
         (np.sqrt(g_var).max(axis=1) < params.stationary_gyro_std_max_rad_s)
         & (np.linalg.norm(g_mean, axis=1) < params.stationary_gyro_mean_max_rad_s)
-        & (np.sqrt(a_var) < params.stationary_acc_std_max_m_s2)
+        & (np.sqrt(a_var) < params.stationary_acc_std_max_ms2)
     )
 
 

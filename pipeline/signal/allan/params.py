@@ -56,7 +56,7 @@ class AllanParams:
         Shortest record analysed [samples]; shorter ones raise DataError.
     static_window_s : float
         Window of the static-interval detector [s].
-    static_acc_std_m_s2 : float
+    static_acc_std_ms2 : float
         Standard deviation of the acceleration norm in a window that always counts as static
         [m/s^2] (the threshold is at least this).
     static_gyro_std_rad_s : float
@@ -64,8 +64,8 @@ class AllanParams:
     static_noise_factor : float
         A noisy sensor at rest can exceed the fixed thresholds, so the threshold is raised to this
         factor times the recording's quietest windows (10th percentile of the window standard
-        deviations), capped by ``static_acc_std_max_m_s2`` / ``static_gyro_std_max_rad_s`` [-].
-    static_acc_std_max_m_s2 : float
+        deviations), capped by ``static_acc_std_max_ms2`` / ``static_gyro_std_max_rad_s`` [-].
+    static_acc_std_max_ms2 : float
         Cap of the acceleration threshold: walking is never static [m/s^2].
     static_gyro_std_max_rad_s : float
         Cap of the gyro threshold [rad/s].
@@ -86,10 +86,10 @@ class AllanParams:
     fit_model_error: float = 0.02
     min_samples: int = 1000
     static_window_s: float = 1.0
-    static_acc_std_m_s2: float = 0.05
+    static_acc_std_ms2: float = 0.05
     static_gyro_std_rad_s: float = 0.01
     static_noise_factor: float = 3.0
-    static_acc_std_max_m_s2: float = 0.2
+    static_acc_std_max_ms2: float = 0.2
     static_gyro_std_max_rad_s: float = 0.05
     static_min_duration_s: float = 600.0
     static_max_gap_factor: float = 3.0
@@ -115,13 +115,13 @@ class AllanParams:
             raise ValueError(f"AllanParams.fit_model_error must be in [0, 1), got {self.fit_model_error}")
         if int(self.min_samples) < 16:
             raise ValueError(f"AllanParams.min_samples must be >= 16, got {self.min_samples}")
-        for name in ("static_window_s", "static_acc_std_m_s2", "static_gyro_std_rad_s", "static_min_duration_s",
-                     "static_acc_std_max_m_s2", "static_gyro_std_max_rad_s"):
+        for name in ("static_window_s", "static_acc_std_ms2", "static_gyro_std_rad_s", "static_min_duration_s",
+                     "static_acc_std_max_ms2", "static_gyro_std_max_rad_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"AllanParams.{name} must be > 0, got {getattr(self, name)}")
         if not self.static_noise_factor >= 1.0:
             raise ValueError(f"AllanParams.static_noise_factor must be >= 1, got {self.static_noise_factor}")
-        if self.static_acc_std_max_m_s2 < self.static_acc_std_m_s2 or \
+        if self.static_acc_std_max_ms2 < self.static_acc_std_ms2 or \
                 self.static_gyro_std_max_rad_s < self.static_gyro_std_rad_s:
             raise ValueError("AllanParams.static_*_std_max_* must be >= the matching static_*_std_* threshold")
         if not self.static_max_gap_factor >= 1.0:

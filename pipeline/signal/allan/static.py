@@ -78,7 +78,7 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
             gb = g[rows].astype(float)
             gs[i0:i1] = np.nanstd(gb.reshape(i1 - i0, w, 3), axis=1)
             fin[i0:i1] &= np.all(np.isfinite(gb).reshape(i1 - i0, w * 3), axis=1)
-    ok = sa <= threshold(sa, params.static_acc_std_m_s2, params.static_acc_std_max_m_s2)
+    ok = sa <= threshold(sa, params.static_acc_std_ms2, params.static_acc_std_max_ms2)
     ok &= fin
     if gs is not None:
         thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
