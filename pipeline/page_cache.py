@@ -64,14 +64,20 @@ def _record_path(out_dir: Path, page: str) -> Path:
     return Path(out_dir) / "warehouse" / "pages" / f"{page}.json"
 
 
-def _key(con: duckdb.DuckDBPyConnection, page: str, tables: list[str]) -> str:
+def _key(con: duckdb.DuckDBPyConnection, page: str, tables: list[str], memo: dict[str, str] | None = None) -> str:
+    """The page's key: the code version, the page and its tables' digests (``memo``: digests
+    already taken of this database, shared by the pages)."""
     from pipeline import code_version
 
-    parts = [code_version(), page] + [f"{t}={table_digest(con, t)}" for t in sorted(tables)]
+    memo = {} if memo is None else memo
+    for t in tables:
+        if t not in memo:
+            memo[t] = table_digest(con, t)
+    parts = [code_version(), page] + [f"{t}={memo[t]}" for t in sorted(tables)]
     return hashlib.sha256(json.dumps(parts).encode()).hexdigest()
 
 
-def unchanged(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str) -> bool:
+def unchanged(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str, memo: dict[str, str] | None = None) -> bool:
     """Whether OUT/<page> and its files are what rendering it from ``con`` would write."""
     out_dir = Path(out_dir)
     try:
@@ -83,7 +89,7 @@ def unchanged(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str) -> bool:
         path = out_dir / rel
         if not path.is_file() or _file_digest(path) != digest:
             return False
-    return record.get("key") == _key(con, page, record.get("tables", []))
+    return record.get("key") == _key(con, page, record.get("tables", []), memo)
 
 
 def snapshot(out_dir: Path) -> dict[str, int]:
@@ -99,13 +105,13 @@ def snapshot(out_dir: Path) -> dict[str, int]:
 
 
 def remember(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str, tables: set[str],
-             before: dict[str, int]) -> None:
+             before: dict[str, int], memo: dict[str, str] | None = None) -> None:
     """Store the key of a page just rendered: the tables it read and the files it wrote
     (those new or rewritten since ``before``)."""
     out_dir = Path(out_dir)
     after = snapshot(out_dir)
     written = sorted(rel for rel, mtime in after.items() if before.get(rel) != mtime)
-    record = {"key": _key(con, page, sorted(tables)), "tables": sorted(tables),
+    record = {"key": _key(con, page, sorted(tables), memo), "tables": sorted(tables),
               "page": _file_digest(out_dir / page),
               "files": {rel: _file_digest(out_dir / rel) for rel in written}}
     path = _record_path(out_dir, page)

@@ -676,12 +676,13 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
     from pipeline import page_cache
 
     out = Reports()
+    digests: dict[str, str] = {}  # of this database's tables, shared by the pages' keys
     pages = [p for p in REPORT_PAGES if p[0] != "run.md"] + [p for p in REPORT_PAGES if p[0] == "run.md"]
     for name, module_name in pages:
         if progress is not None:
             progress.stage(f"report: {name}")
         path = out_dir / name
-        if reuse and page_cache.unchanged(con, out_dir, name):
+        if reuse and page_cache.unchanged(con, out_dir, name, digests):
             out.written.append(path)
             continue
         page_cache.forget(out_dir, name)
@@ -697,7 +698,7 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
             out.failed.append((name, error))
             continue
         out.written.append(write_page(path, text))
-        page_cache.remember(con, out_dir, name, reads.tables, before)
+        page_cache.remember(con, out_dir, name, reads.tables, before, digests)
         if len(out.written) == 1:
             fault_point("pages")
     order = [out_dir / name for name, _ in REPORT_PAGES]

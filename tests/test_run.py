@@ -3,6 +3,7 @@ read-only queries, report escaping — through the CLI runner as a user would.""
 from __future__ import annotations
 
 import re
+import shutil
 
 import duckdb
 import pytest
@@ -18,8 +19,7 @@ from pipeline.errors import PdrError
 runner = CliRunner()
 
 
-@pytest.fixture
-def folder(tmp_path):
+def _write_folder(tmp_path):
     data = tmp_path / "data"
     for i in range(3):
         write_walk(data / f"w{i}.csv", seed=i)
@@ -30,9 +30,31 @@ def folder(tmp_path):
     return data, tmp_path / "out"
 
 
-def test_run_exit_1_when_one_fails_and_the_rest_is_processed(folder):
-    data, out = folder
+@pytest.fixture
+def folder(tmp_path):
+    """Three walks and a recording in the wrong units; not run yet."""
+    return _write_folder(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    """The folder run once (module-wide; read it only): (data, out, the run's CLI result)."""
+    data, out = _write_folder(tmp_path_factory.mktemp("done"))
     res = runner.invoke(app, ["run", str(data), "--out", str(out), "--jobs", "1", "--quiet"])
+    return data, out, res
+
+
+@pytest.fixture
+def ran(done, tmp_path):
+    """A copy of the folder and of its finished run, for the tests that change them."""
+    data, out, _ = done
+    shutil.copytree(data, tmp_path / "data")
+    shutil.copytree(out, tmp_path / "out")
+    return tmp_path / "data", tmp_path / "out"
+
+
+def test_run_exit_1_when_one_fails_and_the_rest_is_processed(done):
+    data, out, res = done
     assert res.exit_code == 1, res.output
     con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
     st = dict(con.execute("select recording_id, status from recordings").fetchall())
@@ -81,9 +103,8 @@ def test_a_broken_rule_is_an_error_in_run_md_and_exit_1(folder, monkeypatch):
     assert "1 broken)" in page and "**Error**: sql/checks/no_step_before_2s.sql" in page
 
 
-def test_config_change_reprocesses_everything(folder):
-    data, out = folder
-    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+def test_config_change_reprocesses_everything(ran):
+    data, out = ran
     (data / "pdr-batch.toml").write_text("[ingest]\nmin_duration_s = 3.0\n")
     runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
     con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
@@ -100,9 +121,8 @@ def test_unusable_arguments_exit_2(tmp_path, folder):
     assert res.exit_code == 2 and "no_such_key" in res.output
 
 
-def test_a_crash_leaves_the_previous_database_intact(folder, monkeypatch):
-    data, out = folder
-    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+def test_a_crash_leaves_the_previous_database_intact(ran, monkeypatch):
+    data, out = ran
     before = (out / "results.duckdb").read_bytes()
 
     real_build = runmod.build_database
@@ -125,9 +145,8 @@ def test_lock_stops_a_second_run(folder):
             runmod.run_pipeline(data, out, progress=False)
 
 
-def test_query_formats_and_read_only(folder):
-    data, out = folder
-    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+def test_query_formats_and_read_only(done):
+    data, out, _ = done
     res = runner.invoke(app, ["query", str(out), "select recording_id from recordings order by 1", "--format", "csv"])
     assert res.exit_code == 0 and res.output.splitlines()[0] == "recording_id"
     res = runner.invoke(app, ["query", str(out), "select count(*) as n from recordings", "--format", "json"])
@@ -140,9 +159,8 @@ def test_query_formats_and_read_only(folder):
     assert res.exit_code == 2 and "SQL error" in res.output
 
 
-def test_report_rebuilds_from_database_alone(folder, monkeypatch):
-    data, out = folder
-    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+def test_report_rebuilds_from_database_alone(ran, monkeypatch):
+    data, out = ran
     (out / "run.md").unlink()
     res = runner.invoke(app, ["report", str(out)])
     assert res.exit_code == 0 and (out / "run.md").exists()
@@ -235,16 +253,15 @@ def test_version_option_prints_release_and_source_digest():
     assert pipeline.code_version().startswith(pipeline.__version__ + "+")
 
 
-def test_classification_is_cached_by_its_feature_rows_and_configuration(folder, monkeypatch):
+def test_classification_is_cached_by_its_feature_rows_and_configuration(ran, monkeypatch):
     import pipeline.classify as classify
 
-    data, out = folder
+    data, out = ran  # run once already: the classification is in its cache
     calls = []
     real = classify.evaluate
     monkeypatch.setattr(classify, "evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
-    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
     runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])  # nothing changed: from the cache
-    assert len(calls) == 1
+    assert len(calls) == 0
     (data / "pdr-batch.toml").write_text("[classify]\nreject_threshold = 0.7\n")
     runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])  # another configuration: evaluated again
-    assert len(calls) == 2
+    assert len(calls) == 1

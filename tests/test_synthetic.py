@@ -136,6 +136,7 @@ def test_session_truth_and_bad_bouts():
         synthetic_session([])
 
 
+@pytest.mark.slow
 def test_unlabelled_session_feeds_only_its_walking_to_pdr(tmp_path):
     """4.4 end to end: the classifier, trained on the labelled walks, runs and standing, finds the
     walking bouts of an unlabelled session; its running steps are detected but left out of PDR."""
