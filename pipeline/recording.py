@@ -106,7 +106,7 @@ def norm_series(pre, steps: pd.DataFrame | None, labelled: bool) -> pd.DataFrame
 
     Returns
     -------
-    DataFrame figure, t_s (s), norm_mps2 (m/s²): ``step_detection`` rows for ``STEP_FIGURE_S``
+    DataFrame figure, t_s (s), norm_ms2 (m/s²): ``step_detection`` rows for ``STEP_FIGURE_S``
     from ``STEP_FIGURE_LEAD_S`` before the first step (when there are steps); ``motion_modes``
     rows, the norm's envelope over the whole recording (:func:`envelope`), for a recording
     without labels that has steps.
@@ -115,13 +115,13 @@ def norm_series(pre, steps: pd.DataFrame | None, labelled: bool) -> pd.DataFrame
     if steps is not None and len(steps):
         t0 = float(steps["t_start_s"].min()) - STEP_FIGURE_LEAD_S
         m = (pre.t_s >= t0) & (pre.t_s <= t0 + STEP_FIGURE_S)
-        parts.append(pd.DataFrame({"figure": "step_detection", "t_s": pre.t_s[m], "norm_mps2": pre.norm[m]}))
+        parts.append(pd.DataFrame({"figure": "step_detection", "t_s": pre.t_s[m], "norm_ms2": pre.norm[m]}))
         if not labelled:
             i = envelope(pre.t_s.size, pre.norm, MODE_FIGURE_BINS)
-            parts.append(pd.DataFrame({"figure": "motion_modes", "t_s": pre.t_s[i], "norm_mps2": pre.norm[i]}))
+            parts.append(pd.DataFrame({"figure": "motion_modes", "t_s": pre.t_s[i], "norm_ms2": pre.norm[i]}))
     if not parts:
-        return pd.DataFrame(columns=["figure", "t_s", "norm_mps2"])
-    return pd.concat(parts, ignore_index=True).astype({"figure": object, "t_s": "float64", "norm_mps2": "float64"})
+        return pd.DataFrame(columns=["figure", "t_s", "norm_ms2"])
+    return pd.concat(parts, ignore_index=True).astype({"figure": object, "t_s": "float64", "norm_ms2": "float64"})
 
 
 def unlabel_windows(wf: pd.DataFrame, intervals_s: list[tuple[float, float]]) -> pd.DataFrame:

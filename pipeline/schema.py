@@ -146,7 +146,7 @@ TABLES: tuple[Table, ...] = (
         _id(), c("figure", VARCHAR, doc="`step_detection`: 10 s from 1 s before the first step; `motion_modes`: the "
                  "whole recording without labels, as the minimum and maximum of 2000 equal bins", req=True,
                  values=("step_detection", "motion_modes")),
-        c("t_s", DOUBLE, "s", req=True), c("norm_mps2", DOUBLE, "m/s²", req=True, ge=0)),
+        c("t_s", DOUBLE, "s", req=True), c("norm_ms2", DOUBLE, "m/s²", req=True, ge=0)),
         unique=("recording_id", "figure", "t_s")),
     Table("recording_labels", "whether a recording has labels (activity or a labelled segment)", (
         _id(), c("has_labels", BOOLEAN, req=True)), unique=("recording_id",)),

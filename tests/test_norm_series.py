@@ -36,5 +36,5 @@ def test_norm_series_windows_the_first_step_and_envelopes_unlabelled_recordings(
     got = norm_series(pre, steps, labelled=False)
     modes = got[got.figure == "motion_modes"]
     assert 0 < len(modes) <= 2 * MODE_FIGURE_BINS
-    assert np.isclose(modes.norm_mps2.max(), pre.norm.max()) and np.isclose(modes.norm_mps2.min(), pre.norm.min())
+    assert np.isclose(modes.norm_ms2.max(), pre.norm.max()) and np.isclose(modes.norm_ms2.min(), pre.norm.min())
     assert norm_series(pre, None, labelled=False).empty

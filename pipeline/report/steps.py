@@ -39,12 +39,12 @@ def _has_rows(con, name: str) -> bool:
 
 
 def _norm(con, recording_id: str, figure: str) -> tuple[np.ndarray, np.ndarray]:
-    """(t_s, norm_mps2) of one figure's norm series (table `norm_series`, written by the kernels)."""
+    """(t_s, norm_ms2) of one figure's norm series (table `norm_series`, written by the kernels)."""
     if not _has_rows(con, "norm_series"):
         return np.zeros(0), np.zeros(0)
-    df = con.execute("select t_s, norm_mps2 from norm_series where recording_id = ? and figure = ? order by t_s",
+    df = con.execute("select t_s, norm_ms2 from norm_series where recording_id = ? and figure = ? order by t_s",
                      [recording_id, figure]).fetchdf()
-    return df["t_s"].to_numpy(float), df["norm_mps2"].to_numpy(float)
+    return df["t_s"].to_numpy(float), df["norm_ms2"].to_numpy(float)
 
 
 def _fig4(con, figs: Path) -> list[str]:
