@@ -132,29 +132,30 @@ def main() -> None:
             data.mkdir()
             changed = make_folder(data, a.files, a.hours)[0]
         n = len(read_manifest(data).recordings)
+        if not changed.resolve().is_relative_to(Path(tmp).resolve()):
+            raise SystemExit(f"bench: {changed} is not a copy in the scratch folder; it is not changed")
+        print(f"{n} recordings ({a.data or f'{a.files} synthetic x {a.hours:g} h'}), --jobs {a.jobs}", flush=True)
+        print("                     wall clock          CPU (this process and its workers)")
         full = timed_run(data, out, a.jobs)
+        print(f"full run            {full[0]:8.2f} s            {full[1]:8.2f} s", flush=True)
         before = table_digests(out)
         noop = timed_run(data, out, a.jobs)
         after = table_digests(out)
         differ = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
-        if a.data:  # other content: the file's second line dropped
+        print(f"no-op re-run        {noop[0]:8.2f} s {noop[0] / full[0]:6.1%}    {noop[1]:8.2f} s {noop[1] / full[1]:6.1%}"
+              "   (target <= 2 %)")
+        print("no-op tables identical" if not differ else f"no-op tables DIFFER: {differ}", flush=True)
+        if a.data:  # other content: the file's last line dropped (its header, wherever it is, stays)
             opener = gzip.open if changed.name.endswith(".gz") else open
             with opener(changed, "rb") as f:
                 lines = f.read().splitlines(keepends=True)
             with opener(changed, "wb") as f:
-                f.write(b"".join(lines[:1] + lines[2:]))
+                f.write(b"".join(lines[:-1]))
         else:
             write_recording(changed, a.hours, seed=99)
         one = timed_run(data, out, a.jobs)
-    print(f"{n} recordings ({a.data or f'{a.files} synthetic x {a.hours:g} h'}), --jobs {a.jobs}, "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    print("                     wall clock          CPU (this process and its workers)")
-    print(f"full run            {full[0]:8.2f} s            {full[1]:8.2f} s")
-    print(f"no-op re-run        {noop[0]:8.2f} s {noop[0] / full[0]:6.1%}    {noop[1]:8.2f} s {noop[1] / full[1]:6.1%}"
-          "   (target <= 2 %)")
     print(f"one of {n} changed  {one[0]:8.2f} s {one[0] / full[0]:6.1%}    {one[1]:8.2f} s {one[1] / full[1]:6.1%}")
-    print("no-op tables identical" if not differ else f"no-op tables DIFFER: {differ}")
-
+    print(f"load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
 if __name__ == "__main__":
     main()
