@@ -466,6 +466,7 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
     rows: dict[int, dict] = {}
     todo: list[tuple[int, RecordingSpec, dict]] = []
     n_skipped = 0
+    config_hash, version = config.hash, code_version()  # once: the hash serialises the whole configuration
     for i, spec in enumerate(manifest.recordings):
         if not spec.ok:
             row = base_row(spec)
@@ -476,7 +477,7 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
         key = partition_key(spec.recording_id)
         previous = load_state(out_dir, key)
         try:
-            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config.hash, code_version(), previous)
+            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config_hash, version, previous)
         except OSError as exc:
             row = base_row(spec)
             row.update(status="failed", error=f"file {spec.path!r} cannot be read: {exc.strerror}")
