@@ -57,6 +57,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
 from pipeline.signal.features import FEATURES, SCALE_FEATURES
+from pipeline.signal.runs import true_runs
 
 MODELS = ("gauss_bayes", "lda_gauss_bayes", "lda", "random_forest")
 SCHEMES = ("loso", "holdout", "recording_cv", "per_subject", "in_sample")
@@ -330,17 +331,9 @@ def sustained_outside(outside: np.ndarray, recording_ids: np.ndarray, starts: np
         if flags.all():
             out[idx] = True
             continue
-        k = 0
-        while k < flags.size:
-            if not flags[k]:
-                k += 1
-                continue
-            e = k
-            while e < flags.size and flags[e]:
-                e += 1
+        for k, e in true_runs(flags):
             if e - k >= SUSTAINED_OUTSIDE_WINDOWS:
                 out[idx[k:e]] = True
-            k = e
     return out
 
 

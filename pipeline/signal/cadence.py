@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pipeline.signal.runs import true_runs
 from pipeline.text import plural
 
 #: The activity test of a slot looks this far beyond each side of it, s (:func:`cadence_track`):
@@ -304,22 +305,14 @@ def silent_periodic_runs(track: pd.DataFrame, step_starts_s: np.ndarray, min_s: 
     per = track["periodic"].to_numpy(bool)
     st = np.sort(np.asarray(step_starts_s, float))
     out = []
-    i = 0
-    while i < t0.size:
-        if not per[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < t0.size and per[j + 1] and t0[j + 1] - t1[j] < 1e-6:
-            j += 1
-        a, b = t0[i], t1[j]
+    for i, e in true_runs(per, joined=t0[1:] - t1[:-1] < 1e-6):  # slots that touch
+        a, b = t0[i], t1[e - 1]
         # the longest sub-stretch of [a, b) without a step start
         cuts = np.concatenate([[a], st[(st > a) & (st < b)], [b]])
         gaps = np.diff(cuts)
         g = int(np.argmax(gaps))
         if gaps[g] > min_s:
             out.append((float(cuts[g]), float(cuts[g + 1])))
-        i = j + 1
     return out
 
 

@@ -43,6 +43,7 @@ import pandas as pd
 from scipy import ndimage
 
 from pipeline.signal.preprocess import Preprocessed
+from pipeline.signal.runs import true_runs
 from pipeline.signal.steps.bridging import _with_lost_steps, cadence_fill, local_step_period, turning_mask
 from pipeline.signal.steps.params import STEP_COLUMNS, StepParams
 from pipeline.signal.steps.patterns import step_patterns
@@ -339,17 +340,9 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
         pair = ok[1:] & ok[:-1] & (np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm))
         # pair k joins intervals k and k+1; a run of m ≥ 2 consecutive pairs keeps one rhythm over
         # m + 1 ≥ 3 intervals (a walk slowing to a stop gives one or two long intervals, not three)
-        k = 0
-        while k < pair.size:
-            if not pair[k]:
-                k += 1
-                continue
-            j = k
-            while j + 1 < pair.size and pair[j + 1]:
-                j += 1
-            if j - k + 2 >= 3:
-                link[k:j + 2] = True
-            k = j + 1
+        for k, e in true_runs(pair):
+            if e - k + 1 >= 3:
+                link[k:e + 1] = True
     return link
 
 
