@@ -28,6 +28,7 @@ from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
+from pipeline.text import plural
 from pipeline.warehouse import SAMPLE_COLUMNS, SAMPLE_DTYPE
 
 G0 = 9.80665  # m/s², standard gravity (unit conversions only)
@@ -704,7 +705,8 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     del dt, gap
     missing = gap_s / duration if duration > 0 else 0.0
     if n_gaps and (spec.time_unit == "samples" or missing > 0.005):
-        warnings.append(f"{n_gaps} gap(s) in the time stamps (dropped samples?) totalling {gap_s:.2f} s "
+        warnings.append(f"{plural(n_gaps, 'gap')} in the time stamps (intervals > 1.5 × the median "
+                        f"{1e3 * med_dt:.3g} ms; dropped samples?) totalling {gap_s:.2f} s "
                         f"({100 * missing:.1f}% of the recording)")
 
     med_norm = float(np.median(row_norm(acc)))

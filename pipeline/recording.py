@@ -393,19 +393,33 @@ def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, wh
         except DataError as exc:
             warnings.append(f"no error-model fit: {exc}")
         with timer("noise_budget"):
-            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id)
+            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id, warnings)
     return out
 
 
-def _noise_budget(noise: pd.DataFrame, acc: np.ndarray, config: Config, source: str) -> pd.DataFrame:
+def _noise_budget(noise: pd.DataFrame, acc: np.ndarray, config: Config, source: str,
+                  warnings: list[str]) -> pd.DataFrame:
     """PDR error budget implied by the measured noise terms of the heading gyro.
 
-    The heading gyro is the axis closest to the gravity direction of the static log.
+    The heading gyro is the axis closest to the gravity direction of the static log (``acc`` in
+    m/s²). Where the log's mean acceleration is far from g (gravity removed, or a moving log), the
+    vertical is unknown and the budget is that of the noisiest gyro axis (largest white noise), with
+    a warning: a conservative budget rather than an arbitrary axis.
     """
+    from pipeline.signal.preprocess import G0
     from pipeline.simulate import budget_from_noise_terms
 
-    axis = "xyz"[int(np.argmax(np.abs(np.nanmean(acc, axis=0))))]
-    rows = noise[(noise["sensor"] == "gyro") & (noise["axis"] == axis)]
+    gyro_rows = noise[noise["sensor"] == "gyro"]
+    if gyro_rows.empty:
+        return pd.DataFrame()
+    mean_acc = np.nanmean(acc, axis=0)
+    if float(np.linalg.norm(mean_acc)) >= 0.5 * G0:
+        axis = "xyz"[int(np.argmax(np.abs(mean_acc)))]
+    else:
+        axis = str(gyro_rows.sort_values("white_noise", ascending=False, na_position="last").iloc[0]["axis"])
+        warnings.append(f"the static log's mean acceleration ({np.linalg.norm(mean_acc):.2f} m/s²) is far from g, "
+                        f"so the vertical gyro axis is unknown: the PDR noise budget uses the noisiest axis, {axis}")
+    rows = gyro_rows[gyro_rows["axis"] == axis]
     if rows.empty:
         return pd.DataFrame()
     r = rows.iloc[0]

@@ -275,6 +275,8 @@ TABLES: tuple[Table, ...] = (
         c("adev_lo", DOUBLE, _GU, ge=0), c("adev_hi", DOUBLE, _GU, ge=0), c("n_clusters", BIGINT, req=True, gt=0),
         c("edf", DOUBLE, doc="equivalent degrees of freedom", gt=0),
         c("noise_alpha", BIGINT, doc="identified power-law noise type", ge=-2, le=2),
+        c("interval_skew", DOUBLE, "1", "third-cumulant factor of the adev interval, 1 = chi-squared", gt=0),
+        c("edf_source", VARCHAR, doc="edf from the data's own differences or from the noise model", values=("measured", "model")),
         c("fit_adev", DOUBLE, _GU, "the fitted noise model at tau_s", ge=0)),
         unique=("recording_id", "sensor", "axis", "method", "tau_s")),
     Table("noise_parameters", "noise terms of a static recording per sensor axis (chapter 2.1–2.2, Table 1)", (

@@ -58,7 +58,7 @@ CHECK_WORDS = {
     "event_style": ["event-style", "interpolated onto the accelerometer", "dropped"],
     "phyphox_linear": ["without gravity", "gravity_free"],
     "phyphox_linear_standing": ["without gravity"],
-    "xsens_synthetic": ["unwrapped 1 wrap-around(s) of a 16-bit time counter", "1 gap(s)"],
+    "xsens_synthetic": ["unwrapped 1 wrap-around(s) of a 16-bit time counter", "1 gap in the time stamps"],
 }
 
 

@@ -71,9 +71,9 @@ def _fig4(con, figs: Path) -> list[str]:
                              "coalesce(kind, 'step') = 'step'", [rec.recording_id, t0, t1]).fetchdf()["t_s"].to_numpy()
             if ev.size:
                 ax.plot(ev - t0, np.full(ev.size, float(np.min(norm))), "k^", label="reference step event")
-        ax.set_xlabel(f"time − {t0:.2f} s [s]")
+        ax.set_xlabel("time from the start of this excerpt [s]")
         ax.set_ylabel("norm [m/s²]")
-        ax.set_title(f"Step detection: {rec.recording_id}")
+        ax.set_title(f"Step detection: {rec.recording_id} (excerpt from t = {t0:.2f} s on its clock)")
         ax.legend(loc="upper right", fontsize=8)
         lines.append(save_figure(fig, figs, f"steps_{safe_name(rec.recording_id)}.png",
                                  f"step detection, {md_escape(rec.recording_id)}") + "\n")

@@ -293,9 +293,11 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     long_gap = dt > p.max_gap_s
     short_gap = (dt > gap_thresh) & ~long_gap
     if short_gap.any():
+        why = ("half an output sample" if gap_thresh > p.gap_factor * dt_med
+               else f"{p.gap_factor:g} × the median interval")
         missing = float(np.sum(dt[short_gap] - dt_med))
         warnings.append(
-            f"interpolated {plural(int(short_gap.sum()), 'short gap')} (> {gap_thresh:.3g} s; longest "
+            f"interpolated {plural(int(short_gap.sum()), 'short gap')} (> {gap_thresh:.3g} s, {why}; longest "
             f"{dt[short_gap].max():.3f} s, "
             f"about {missing:.2f} s of missing samples in total)"
         )

@@ -14,7 +14,7 @@ from pipeline.signal.allan.params import AllanParams
 from pipeline.signal.allan.terms import NoiseTerms, noise_terms
 
 ALLAN_COLUMNS = ["sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters", "edf", "noise_alpha",
-                 "fit_adev"]
+                 "interval_skew", "edf_source", "fit_adev"]
 
 
 def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
@@ -36,7 +36,8 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
     allan : DataFrame
         sensor (gyro/acc), axis (x/y/z), method (overlapping/non_overlapping), tau_s [s],
         adev, adev_lo, adev_hi [rad/s or m/s^2], n_clusters [terms], edf [-], noise_alpha [-],
-        fit_adev [rad/s or m/s^2] (the fitted model at tau_s; overlapping rows only, else NaN).
+        interval_skew [-] (third-cumulant factor of the interval, 1: chi-squared), edf_source
+        ("measured" from the data's own differences, or "model"), fit_adev [rad/s or m/s^2] (the fitted model at tau_s; overlapping rows only, else NaN).
     noise_parameters : DataFrame
         sensor, axis, white_noise [rad/s/sqrt(Hz) | m/s^2/sqrt(Hz)], bias_instability [rad/s | m/s^2],
         rate_random_walk [rad/s/sqrt(s) | m/s^2/sqrt(s)], grade, warnings ("; "-joined), and
@@ -79,6 +80,7 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
                     "sensor": sensor, "axis": axis, "method": method, "tau_s": c.taus, "adev": c.adev,
                     "adev_lo": c.adev_lo, "adev_hi": c.adev_hi, "n_clusters": c.n.astype(np.int64),
                     "edf": c.edf, "noise_alpha": c.alpha.astype(np.int64),
+                    "interval_skew": c.skew, "edf_source": c.edf_source,
                 }))
             nt = noise_terms(curves["overlapping"], params.slope_tolerance, params.bias_instability_rel_accuracy,
                              params.fit_gauss_markov, params.fit_model_error, params.bias_instability_min_edf)
