@@ -42,8 +42,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from pipeline.signal.preprocess import Preprocessed, PreprocessParams, preprocess  # noqa: E402
+from pipeline.units import G0  # noqa: E402
 
-G0 = 9.80665  # m/s²
 SETS = ("oxford", "ipol", "mobgap", "trundle")
 DEFAULT_DATA = Path(os.environ.get("PDR_SHARED_DATA", ROOT.parent / "shared" / "data"))
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
+from pipeline.units import G0
+
 
 @dataclass(frozen=True)
 class GradeSpec:
@@ -124,7 +126,7 @@ GRADE_ORDER: tuple[str, ...] = ("navigation", "tactical", "consumer")
 BELOW_CONSUMER = "below consumer"
 
 #: Conversion constants between Table 1's units and SI.
-G0_M_S2 = 9.80665  # m/s^2 per g (standard gravity)
+G0_M_S2 = G0  # m/s^2 per g (standard gravity)
 DEG_H_TO_RAD_S = 3.141592653589793 / 180.0 / 3600.0  # rad/s per deg/h
 DEG_SQRT_H_TO_RAD_SQRT_S = 3.141592653589793 / 180.0 / 60.0  # rad/sqrt(s) per deg/sqrt(h)
 MG_TO_M_S2 = G0_M_S2 * 1e-3  # m/s^2 per mg

@@ -29,9 +29,9 @@ from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
 from pipeline.text import plural
+from pipeline.units import G0
 from pipeline.warehouse import SAMPLE_COLUMNS, SAMPLE_DTYPE
 
-G0 = 9.80665  # m/s², standard gravity (unit conversions only)
 PROBE_BYTES = 1 << 16
 
 

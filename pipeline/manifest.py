@@ -23,6 +23,7 @@ import pandas as pd
 
 from pipeline.errors import ManifestError
 from pipeline.files import describe_os_error, kind_of, path_state, read_bytes
+from pipeline.units import G0
 
 RECORDINGS = "recordings.csv"
 SEGMENTS = "segments.csv"
@@ -42,7 +43,7 @@ EVENT_COLUMNS = ("recording_id", "t_s", "kind")
 
 FILE_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz", ".tsv", ".tsv.gz", ".parquet")
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "samples": None}
-ACC_UNITS = {"m/s^2": 1.0, "g": 9.80665, "mg": 9.80665e-3}
+ACC_UNITS = {"m/s^2": 1.0, "g": G0, "mg": G0 * 1e-3}
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 SPLITS = ("train", "test")
 DECIMALS = {".": ".", ",": ",", "comma": ",", "point": ".", "dot": "."}

@@ -31,7 +31,6 @@ from pipeline.errors import PdrError
 from pipeline.ingest import _includes_gravity, _lit, duckdb_message, probe_text, reading_options
 from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, RecordingSpec, relative_posix
 
-G0 = 9.80665
 _DELIM_WORDS = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}
 
 

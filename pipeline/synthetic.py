@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-G0 = 9.80665  # m/s²
+from pipeline.units import G0
 
 
 def _rot_x(a):

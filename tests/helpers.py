@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-G0 = 9.80665
+from pipeline.units import G0
+
 HEADER = ["recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
           "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject", "placement",
           "activity", "walked_distance_m", "true_steps", "calibration_group", "split", "purpose"]

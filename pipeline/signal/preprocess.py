@@ -24,6 +24,7 @@ from scipy import signal as sps
 from pipeline.errors import DataError
 from pipeline.signal import block_spans, floats
 from pipeline.text import plural
+from pipeline.units import G0
 
 
 @dataclass(frozen=True)
@@ -374,7 +375,6 @@ def preprocess(t_s, acc, gyro=None, params: PreprocessParams | None = None) -> P
     )
 
 
-G0 = 9.80665  # m/s², standard gravity
 
 
 def dominant_axis(t_s, acc, window_s: float) -> tuple[np.ndarray, np.ndarray]:

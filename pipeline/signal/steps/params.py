@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-G0 = 9.80665  # m/s², standard gravity
+from pipeline.units import G0
+
 LEVEL_MODES = ("running_median", "running_mean", "mean", "stationary", "fixed")
 PATTERNS = ("p1", "p2", "p3", "p4", "p5", "p6")
 Q_VALUES = (1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0)
