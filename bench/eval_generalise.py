@@ -2,8 +2,10 @@
 
 Every detector parameter that the grid below varies is chosen on a training part (lowest mean
 step-count MAPE over the training part's data sets, each set weighted equally), together with the
-constant offset between the detector's step start and the reference event (median over the
-training part), and scored on the held-out part:
+constant offset between the detector's step start and the reference contact (each training set's
+median lag, averaged over the sets), and scored on the held-out part. Every set's events are
+contacts: Oxford's foot-pad transitions, IPOL's heel strikes (the ends of its footsteps, which
+are swings), mobgap's initial contacts:
 
 - IPOL odd subjects → even subjects, and even → odd;
 - leave one data set out across Oxford / IPOL / mobgap-lab / trundlewheel;
@@ -93,9 +95,11 @@ DETECTOR_STAMP = _detector_stamp()
 
 
 def cached_segment_rows(walks, pres, params: StepParams) -> pd.DataFrame:
-    """:func:`segment_rows`, kept on disk beside the walk cache, keyed by the walks, the parameters
-    and the detector's code (so that a repeated evaluation of one configuration costs nothing)."""
-    key = hashlib.sha1(json.dumps([[(w.recording_id, w.source, os.stat(w.source).st_mtime, len(w.segments)) for w in walks],
+    """:func:`segment_rows`, kept on disk beside the walk cache, keyed by the walks (and their
+    reference events), the parameters and the detector's code (so that a repeated evaluation of one configuration costs nothing)."""
+    key = hashlib.sha1(json.dumps([[(w.recording_id, w.source, os.stat(w.source).st_mtime, len(w.segments),
+                                     hashlib.sha1(np.ascontiguousarray(w.events_s, float).tobytes()).hexdigest())
+                                    for w in walks],
                                    repr(params),
                                    DETECTOR_STAMP, wd.preprocessed_stamp()]).encode()).hexdigest()[:20]
     path = wd.cache_dir() / f"rows-{key}.pkl"
@@ -149,8 +153,17 @@ def _coverage_line(df: pd.DataFrame) -> str:
 
 
 def train_offset(rows: pd.DataFrame, tol: float) -> float:
-    """Median lag of the detector's step start behind the reference event over a part, s."""
-    lags = []
+    """Lag of the detector's step start behind the reference contact over a part, s: the median
+    lag of each data set, averaged over the sets (each set weighted equally, as :func:`_objective`:
+    the lag depends on the placement, and one set's thousands of events would otherwise decide it)."""
+    per_set = [_median_lag(r, tol) for _, r in rows.groupby("dataset")]
+    per_set = [x for x in per_set if np.isfinite(x)]
+    return float(np.mean(per_set)) if per_set else 0.0
+
+
+def _median_lag(rows: pd.DataFrame, tol: float) -> float:
+    """Median over a set's events of (nearest step start − event) within 2 × tol, s (NaN: none)."""
+    lags: list[float] = []
     for r in rows.itertuples():
         if r.events.size == 0 or r.starts.size == 0:
             continue
@@ -159,7 +172,7 @@ def train_offset(rows: pd.DataFrame, tol: float) -> float:
         d = cand - r.events
         best = d[np.argmin(np.abs(d), axis=0), np.arange(r.events.size)]
         lags += list(best[np.abs(best) <= 2 * tol])
-    return float(np.median(lags)) if lags else 0.0
+    return float(np.median(lags)) if lags else float("nan")
 
 
 def summary(rows: pd.DataFrame, offset: float, tol: float) -> dict:

@@ -8,7 +8,10 @@ in the benchmark), and follow the same rules as data/manifests/make_manifests.py
 - ``oxford``: one segment per walk (the whole recording), true steps = 0→1 transitions of either
   foot pad (= stats.csv), events = those transitions; participant = the user.
 - ``ipol``: the trial segment [TrialBoundaries] of 20 m, true steps = footsteps starting inside
-  it, events = footstep starts; participant = the subject.
+  it, events = the contacts (heel strikes) that end those footsteps: a footstep is a swing,
+  [toe-off, heel strike] (0.45 s long); participant = the subject. The events of every set are
+  contacts (Oxford's foot pads, mobgap's initial contacts), so that a detector's lag behind a
+  contact learned on one set is the lag on another.
 - ``mobgap``: the reference walking bouts of segments.csv (first to last initial contact, true
   steps = contacts − 1, the bout's length), events = the contacts; participant = HA001/HA002;
   ``kind`` = "lab" (Test5, straight walks) or "daily" (Test11, simulated daily life).
@@ -119,8 +122,9 @@ def _ipol(data: Path) -> list[Walk]:
         gyr = d[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy(float)[keep]
         meta = json.load(open(f.replace("_lb.txt", ".json")))
         tb0, tb1 = (x / 100.0 for x in meta["TrialBoundaries"])
-        ev = np.sort([e[0] / 100.0 for e in meta["LeftFootEvents"] + meta["RightFootEvents"]])
-        ev = ev[(ev >= tb0) & (ev < tb1)]
+        foot = np.array(meta["LeftFootEvents"] + meta["RightFootEvents"], float).reshape(-1, 2) / 100.0
+        inside = (foot[:, 0] >= tb0) & (foot[:, 0] < tb1)  # the trial's footsteps (true steps)
+        ev = np.sort(foot[inside, 1])  # their contacts, s
         name = os.path.basename(f).replace("_lb.txt", "")
         out.append(Walk("ipol", f"ipol_{name}", f"ipol:S{int(meta['Subject']):02d}", f, t[keep], acc, gyr,
                         [Segment("trial", tb0, tb1, int(ev.size), 20.0)], ev))

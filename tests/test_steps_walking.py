@@ -12,7 +12,9 @@ from pipeline.signal.steps import (
     detect_step_starts,
     detect_steps,
     local_step_period,
+    lost_steps,
     match_events,
+    turn_steps,
 )
 from pipeline.synthetic import synthetic_walk
 
@@ -32,6 +34,69 @@ def test_bout_links_hand_worked():
     iv_links = bout_links(t, 1.0, 3.0, 2.5)
     assert iv_links.tolist() == [True, True, True, False, False, False, True, True, True, True]
     assert bout_links(t, 1.0).tolist() == (np.diff(t) <= 1.0).tolist()  # the rule off
+
+
+def test_turn_steps_and_their_links_hand_worked():
+    # starts 0…5; 2…5 in a turn; heading 0, 0, 10°, 30°, 100°, 110°
+    turning = np.array([False, False, True, True, True, True])
+    psi = np.deg2rad([0.0, 0.0, 10.0, 30.0, 100.0, 110.0])
+    step = turn_steps(turning, psi, np.deg2rad(45.0))
+    assert step.tolist() == [False, False, True, False, True]  # 30° → 100° turns 70°: not one step
+    t = np.array([0.0, 0.5, 1.0, 3.2, 5.0, 7.4])
+    assert bout_links(t, 1.0).tolist() == [True, True, False, False, False]
+    # one step of a turn links up to turn_gap_s without the rhythm rule: 1.0 → 3.2 (2.2 s); 5.0 → 7.4 (2.4 s)
+    assert bout_links(t, 1.0, turn_step=step, turn_gap_s=2.5).tolist() == [True, True, True, False, True]
+    assert bout_links(t, 1.0, turn_step=step, turn_gap_s=2.3).tolist() == [True, True, True, False, False]
+
+
+def test_lost_steps_in_and_around_a_turn_hand_worked():
+    # straight walking at T = 0.5 s, then a slow turn: steps 1.5–2 s apart, each one seen
+    t = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 4.0, 6.0, 7.5, 8.0, 8.5, 9.0, 9.5])
+    iv = np.diff(t)
+    zero = np.zeros(iv.size)
+    kw = dict(max_step_s=1.0, ratio=1.5, min_gap_fraction=0.25, min_turn_rad=np.pi / 4, max_bridge_s=4.0,
+              window_s=10.0, activity=np.ones(iv.size), min_activity_rel=0.5)
+    # the turn moves the norm as much as walking: read as hidden steps, 2 + 3 + 2
+    assert lost_steps(t, zero, zero, **kw).size == 7
+    # the slow steps of the turn (each interval turns < 45°) are seen: nothing hidden
+    seen = iv > 1.0
+    assert lost_steps(t, zero, zero, **kw, seen=seen).size == 0
+    # a U-turn inside one interval still hides steps; T is the straight walking's, not the turn's
+    # walking at 0.6 s, a shuffle of 0.4 s steps into the turn, then a 1.8 s interval turning 180°
+    sh = np.array([0.0, 0.6, 1.2, 1.8, 2.2, 2.6, 3.0, 3.4, 3.8, 4.2, 6.0, 6.6, 7.2])
+    ivs = np.diff(sh)
+    turn = np.where(ivs > 1.0, np.pi, 0.0)
+    in_turn = (sh[:-1] >= 1.8) & (sh[:-1] <= 4.2)
+    kw2 = {**kw, "activity": None, "min_activity_rel": 0.0}
+    assert np.allclose(lost_steps(sh, np.zeros(ivs.size), turn, **kw2), [4.65, 5.1, 5.55])  # T = 0.4 s
+    assert np.allclose(lost_steps(sh, np.zeros(ivs.size), turn, **kw2, in_turn=in_turn), [4.8, 5.4])  # T = 0.6 s
+
+
+def test_slow_steps_round_a_turn_keep_their_bout():
+    """Pivoting round slowly: a step every 1.1–2.3 s, irregular, each turning the body 20°."""
+    fs = 50.0
+    rng = np.random.default_rng(3)
+    iv = rng.uniform(1.1, 2.3, 10)
+    starts = 3 + np.concatenate([[0], np.cumsum(iv)[:-1]])
+    t = np.arange(0, starts[-1] + 4, 1 / fs)
+    x = np.full(t.size, 9.81)
+    psi = np.zeros(t.size)
+    for s in starts:
+        m = (t >= s) & (t < s + 0.6)
+        ph = (t[m] - s) / 0.6
+        x[m] += 1.2 * np.sin(2 * np.pi * ph) * np.exp(-2 * ph)  # one impact, then still until the next step
+        psi += np.deg2rad(20.0) * np.clip((t - s) / 0.6, 0, 1)
+    turning = np.ones(t.size, bool)  # the gyro sees the turn all through
+    # (the stride fill off: two near-equal slow intervals read as strides, a placement that shows
+    # the stride looks just like this, test_a_placement_that_shows_the_stride)
+    p = StepParams(stride_fill_max_sps=0.0, turn_gap_s=2.5)
+    plain = detect_step_starts(x, fs, p, turning)["t_offset_s"]
+    with_turn = detect_step_starts(x, fs, p, turning, psi)["t_offset_s"]
+    assert plain.size <= 3  # intervals above max_step_duration_s with no rhythm: the bout breaks
+    assert with_turn.size == 10
+    assert match_events(with_turn, starts, 0.25)["recall"] == 1.0
+    off = StepParams(stride_fill_max_sps=0.0, turn_gap_s=0.0)
+    assert detect_step_starts(x, fs, off, turning, psi)["t_offset_s"].size == plain.size
 
 
 @pytest.mark.parametrize("cadence", [0.4, 0.5, 0.7])

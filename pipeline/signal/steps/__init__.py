@@ -19,7 +19,9 @@ from pipeline.signal.steps.bridging import (
     local_step_period,
     lost_steps,
     turn_angle,
+    turn_steps,
     turning_mask,
+    vertical_heading,
 )
 from pipeline.signal.steps.detect import (
     bout_links,
@@ -38,5 +40,6 @@ __all__ = [
     "G0", "LEVEL_MODES", "PATTERNS", "Q_VALUES", "STEP_COLUMNS", "StepParams",
     "bout_links", "bout_mask", "cadence_fill", "crossing_level", "detect_step_starts", "detect_steps",
     "estimate_offset", "gap_overlap", "interval_activity", "local_step_period", "lost_steps",
-    "match_events", "periodicity", "stationary_mask", "step_patterns", "turn_angle", "turning_mask",
+    "match_events", "periodicity", "stationary_mask", "step_patterns", "turn_angle", "turn_steps", "turning_mask",
+    "vertical_heading",
 ]

@@ -111,25 +111,30 @@ def gap_overlap(a_s: np.ndarray, b_s: np.ndarray, gaps_s: np.ndarray) -> np.ndar
     return np.clip(np.minimum(b, g[None, :, 1]) - np.maximum(a, g[None, :, 0]), 0.0, None).sum(axis=1)
 
 
-def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray) -> np.ndarray:
-    """Heading change inside each interval [a, b), rad, from the vertical gyro rate (eq. 17).
-
-    ω = gyro · ĝ with ĝ the low-passed gravity direction of ``pre``; the heading is its running
-    rectangle integral (no bias removal: over the few seconds of an interval a consumer gyro's
-    bias adds a degree or two). Zero everywhere when the recording has no gyro.
-    """
-    a = np.asarray(a_s, float)
-    if pre.gyro is None or a.size == 0:
-        return np.zeros(a.size)
+def vertical_heading(pre: Preprocessed) -> np.ndarray | None:
+    """Heading at every sample, rad (eq. 17): the running rectangle integral of the vertical gyro
+    rate ω = gyro · ĝ, ĝ the low-passed gravity direction of ``pre`` (no bias removal: over the
+    few seconds of an interval a consumer gyro's bias adds a degree or two); None without a gyro."""
+    if pre.gyro is None:
+        return None
     from pipeline.signal.heading import integrate_heading
 
     g = pre.gravity / np.maximum(np.linalg.norm(pre.gravity, axis=1, keepdims=True), 1e-9)
-    omega = np.sum(pre.gyro * g, axis=1)  # vertical rate, rad/s
-    psi = integrate_heading(pre.t_s, omega)  # eq. 17, rad
+    return integrate_heading(pre.t_s, np.sum(pre.gyro * g, axis=1))  # eq. 17, rad
+
+
+def turn_angle(pre: Preprocessed, a_s: np.ndarray, b_s: np.ndarray, psi: np.ndarray | None = None) -> np.ndarray:
+    """Heading change inside each interval [a, b), rad (:func:`vertical_heading`, or ``psi`` when
+    given: the heading per sample of ``pre``, rad). Zero everywhere when the recording has no gyro."""
+    a = np.asarray(a_s, float)
+    psi = vertical_heading(pre) if psi is None else psi
+    if psi is None or a.size == 0:
+        return np.zeros(a.size)
     return np.interp(np.asarray(b_s, float), pre.t_s, psi) - np.interp(a, pre.t_s, psi)
 
 
-def turning_mask(pre: Preprocessed, window_s: float, min_turn_rad: float) -> np.ndarray | None:
+def turning_mask(pre: Preprocessed, window_s: float, min_turn_rad: float,
+                 psi: np.ndarray | None = None) -> np.ndarray | None:
     """Samples around which the heading changes by at least ``min_turn_rad`` within ``window_s``.
 
     The heading change over the centred window [t − window_s / 2, t + window_s / 2] of the
@@ -139,6 +144,7 @@ def turning_mask(pre: Preprocessed, window_s: float, min_turn_rad: float) -> np.
     ----------
     pre : Preprocessed
     window_s : s; min_turn_rad : rad
+    psi : (n,) heading per sample, rad (:func:`vertical_heading`), or None to compute it
 
     Returns
     -------
@@ -146,7 +152,30 @@ def turning_mask(pre: Preprocessed, window_s: float, min_turn_rad: float) -> np.
     """
     if pre.gyro is None:
         return None
-    return np.abs(turn_angle(pre, pre.t_s - window_s / 2, pre.t_s + window_s / 2)) >= min_turn_rad
+    return np.abs(turn_angle(pre, pre.t_s - window_s / 2, pre.t_s + window_s / 2, psi)) >= min_turn_rad
+
+
+def turn_steps(turning: np.ndarray, heading_rad: np.ndarray, min_turn_rad: float) -> np.ndarray:
+    """Which intervals between consecutive step starts are one slow step of a turn.
+
+    A walker turning round on the spot pivots or shuffles with pauses: steps a second or two
+    apart, each turning the body a little. An interval is such a step when both its starts lie
+    in a turn (:func:`turning_mask`) and the heading changes by less than ``min_turn_rad`` inside
+    it; an interval that turns more is the part of a turn where steps do not show (a U-turn in
+    stride, :func:`lost_steps`).
+
+    Parameters
+    ----------
+    turning : (m,) bool, each start inside a turn
+    heading_rad : (m,) heading at each start, rad
+    min_turn_rad : rad
+
+    Returns
+    -------
+    (m − 1,) bool
+    """
+    tm = np.asarray(turning, bool)
+    return tm[1:] & tm[:-1] & (np.abs(np.diff(np.asarray(heading_rad, float))) < min_turn_rad)
 
 
 def interval_activity(pre: Preprocessed, starts_s: np.ndarray) -> np.ndarray:
@@ -165,7 +194,8 @@ def interval_activity(pre: Preprocessed, starts_s: np.ndarray) -> np.ndarray:
 
 def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray, max_step_s: float,
                ratio: float, min_gap_fraction: float, min_turn_rad: float, max_bridge_s: float,
-               window_s: float, activity: np.ndarray | None = None, min_activity_rel: float = 0.0) -> np.ndarray:
+               window_s: float, activity: np.ndarray | None = None, min_activity_rel: float = 0.0,
+               seen: np.ndarray | None = None, in_turn: np.ndarray | None = None) -> np.ndarray:
     """Start times of the steps a norm detector cannot see between two detected step starts.
 
     Three cases leave a walker stepping while the detector sees no step: a gap in the raw data (a
@@ -199,6 +229,13 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     window_s : window of the local step interval, s
     activity : (m − 1,) standard deviation of the norm inside each interval, m/s² (None: not used)
     min_activity_rel : activity threshold relative to the local walking activity; 0 disables
+    seen : (m − 1,) bool or None, intervals of slow steps round a turn (linked by
+        :func:`~pipeline.signal.steps.detect.bout_links`): their activity is the turn's, not
+        hidden steps, so the activity case does not apply (missing data or a turn inside the
+        interval still do)
+    in_turn : (m − 1,) bool or None, intervals with a start inside a turn (:func:`turning_mask`):
+        T and A are the straight walking's, so these are not among the nearby intervals (a
+        walker shuffling round makes short, irregular intervals)
 
     Returns
     -------
@@ -211,6 +248,8 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     missing = np.asarray(missing_s, float)
     turn = np.abs(np.asarray(turn_rad, float))
     clean = (iv <= max_step_s) & (missing == 0) & (turn < min_turn_rad)
+    if in_turn is not None:
+        clean &= ~np.asarray(in_turn, bool)
     if clean.sum() < 3:
         return np.zeros(0)
     mid = (t[:-1] + t[1:]) / 2
@@ -230,7 +269,8 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
         T = float(np.median(civ[lo:hi]))
         if iv[k] < ratio * T:
             continue
-        active = use_act and long[k] and act[k] >= min_activity_rel * float(np.median(cact[lo:hi]))
+        active = (use_act and long[k] and not (seen is not None and seen[k])
+                  and act[k] >= min_activity_rel * float(np.median(cact[lo:hi])))
         if missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad and not active:
             continue
         n = int(round(iv[k] / T)) - 1
@@ -239,8 +279,13 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     return np.asarray(sorted(out))
 
 
-def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.DataFrame:
+def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning: np.ndarray | None = None,
+                     psi: np.ndarray | None = None) -> pd.DataFrame:
     """Add the steps lost in raw-data gaps and turns (:func:`lost_steps`) to the detected ones.
+
+    ``turning`` and ``psi`` (per sample of ``pre``: :func:`turning_mask`, :func:`vertical_heading`):
+    an interval of at most ``turn_gap_s`` that is one slow step of a turn (:func:`turn_steps`) is
+    a walker stepping round, each step seen: its activity is the turn's, not hidden steps.
 
     Step ends and p1 are recomputed (3.1 step 4, eq. 7). The patterns p2…p6 of an inferred step
     come from its own samples when they are there (a turn), else from its neighbours (a gap);
@@ -250,10 +295,16 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams) -> pd.D
     df = df.sort_values("t_start_s", kind="stable").reset_index(drop=True)
     ts = df["t_start_s"].to_numpy(float)
     missing = gap_overlap(ts[:-1], ts[1:], pre.gaps_s)
-    turn = turn_angle(pre, ts[:-1], ts[1:])
+    turn = turn_angle(pre, ts[:-1], ts[1:], psi)
+    activity = interval_activity(pre, ts)
+    seen = in_turn = None
+    if turning is not None and psi is not None and p.turn_gap_s > 0:
+        at = np.clip(np.searchsorted(pre.t_s, ts), 0, pre.t_s.size - 1)
+        seen = turn_steps(turning[at], psi[at], np.deg2rad(p.bridge_turn_deg)) & (np.diff(ts) <= p.turn_gap_s)
+        in_turn = turning[at][1:] | turning[at][:-1]
     lost = lost_steps(ts, missing, turn, p.max_step_duration_s, p.bridge_ratio, p.bridge_min_gap_fraction,
                       np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s,
-                      activity=interval_activity(pre, ts), min_activity_rel=p.bridge_activity_rel)
+                      activity=activity, min_activity_rel=p.bridge_activity_rel, seen=seen, in_turn=in_turn)
     if lost.size:
         prev = np.clip(np.searchsorted(ts, lost) - 1, 0, None)
         add = df.iloc[prev].copy()

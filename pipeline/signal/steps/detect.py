@@ -44,7 +44,14 @@ from scipy import ndimage
 
 from pipeline.signal.preprocess import Preprocessed
 from pipeline.signal.runs import true_runs
-from pipeline.signal.steps.bridging import _with_lost_steps, cadence_fill, local_step_period, turning_mask
+from pipeline.signal.steps.bridging import (
+    _with_lost_steps,
+    cadence_fill,
+    local_step_period,
+    turn_steps,
+    turning_mask,
+    vertical_heading,
+)
 from pipeline.signal.steps.params import STEP_COLUMNS, StepParams
 from pipeline.signal.steps.patterns import step_patterns
 
@@ -234,7 +241,7 @@ def periodicity(d: np.ndarray, fs_hz: float, idx: np.ndarray, window_s: float, m
 
 
 def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None = None,
-                       turning: np.ndarray | None = None):
+                       turning: np.ndarray | None = None, heading_rad: np.ndarray | None = None):
     """Step starts in one continuous, uniformly sampled piece of the acceleration norm.
 
     Parameters
@@ -244,6 +251,8 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     params : StepParams
     turning : (n,) bool or None, samples inside a turn (:func:`turning_mask`): steps on the spot
         are not periodic, so a start there is exempt from the periodicity rule
+    heading_rad : (n,) heading (eq. 17), rad, or None: with ``turning``, a slow step of a turn
+        links into its bout (:func:`turn_steps`, ``turn_gap_s``)
 
     Returns
     -------
@@ -294,11 +303,21 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         if turning is not None:
             aperiodic &= ~turning[idx[kidx]]
         keep[kidx[aperiodic]] = False
-    keep[keep] = bout_mask(times[keep], p.max_step_duration_s, int(p.min_bout_steps), p.bout_gap_s, p.bout_rhythm)
+
+    def turn_step_of(k: np.ndarray) -> np.ndarray | None:  # slow turn steps between the starts k (sorted)
+        if heading_rad is None or turning is None:
+            return None
+        return turn_steps(turning[idx[k]], heading_rad[idx[k]], np.deg2rad(p.bridge_turn_deg))
+
+    kidx = np.flatnonzero(keep)
+    keep[kidx] = bout_mask(times[kidx], p.max_step_duration_s, int(p.min_bout_steps), p.bout_gap_s, p.bout_rhythm,
+                           turn_step_of(kidx), p.turn_gap_s)
     if p.bout_end_rel > 0 and keep.any():
         kidx = np.flatnonzero(keep)
-        kt, kh = times[kidx], heights[kidx]
-        bout_id = np.concatenate([[0], np.cumsum(~bout_links(kt, p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm))])
+        kh = heights[kidx]
+        links = bout_links(times[kidx], p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm, turn_step_of(kidx),
+                           p.turn_gap_s)
+        bout_id = np.concatenate([[0], np.cumsum(~links)])
         for b in np.unique(bout_id):
             members = np.flatnonzero(bout_id == b)
             if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.nanmedian(kh[members]):
@@ -313,7 +332,8 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     }
 
 
-def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhythm: float = 2.5) -> np.ndarray:
+def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhythm: float = 2.5,
+               turn_step: np.ndarray | None = None, turn_gap_s: float = 0.0) -> np.ndarray:
     """Which consecutive step starts belong to one walking bout.
 
     Starts k and k+1 are linked when their interval I_k is at most ``max_interval_s`` (a step), or
@@ -321,6 +341,9 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     gap_s], whose neighbours differ by at most a factor ``rhythm``: slow walking (0.4–1 steps/s)
     and a placement that shows only every stride keep their bouts, while an isolated crossing of
     handling the device, or the one or two long intervals of a walk slowing to a stop, do not.
+    A walker turning round steps irregularly (pivot, shuffle, pause, step): an interval that is
+    one step of a turn (``turn_step``: both starts in a turn, from the gyro) links up to
+    ``turn_gap_s`` without the rhythm.
 
     Parameters
     ----------
@@ -328,6 +351,8 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     max_interval_s : an interval up to this always links, s
     gap_s : longest interval inside a bout, s (≤ max_interval_s disables the rhythm rule)
     rhythm : largest ratio between neighbouring intervals that keeps the rhythm, dimensionless
+    turn_step : (m − 1,) bool or None, intervals that are a step of a turn (:func:`turn_steps`)
+    turn_gap_s : longest such interval that links, s (0 disables)
 
     Returns
     -------
@@ -335,6 +360,8 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     """
     iv = np.diff(np.asarray(times, float))
     link = iv <= max_interval_s
+    if turn_step is not None and turn_gap_s > 0 and iv.size:
+        link |= np.asarray(turn_step, bool) & (iv <= turn_gap_s)
     if gap_s > max_interval_s and iv.size > 2:
         ok = (iv <= gap_s) & (iv > max_interval_s / 2)
         pair = ok[1:] & ok[:-1] & (np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm))
@@ -347,13 +374,14 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
 
 
 def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, gap_s: float = 0.0,
-              rhythm: float = 2.5) -> np.ndarray:
+              rhythm: float = 2.5, turn_step: np.ndarray | None = None, turn_gap_s: float = 0.0) -> np.ndarray:
     """Mask of the step starts that belong to walking bouts of at least ``min_steps`` steps.
 
     Parameters
     ----------
     times : (m,) sorted step start times, s
-    max_interval_s, gap_s, rhythm : how consecutive starts link into a bout (:func:`bout_links`)
+    max_interval_s, gap_s, rhythm, turn_step, turn_gap_s : how consecutive starts link into a bout
+        (:func:`bout_links`)
     min_steps : smallest bout kept, steps
 
     Returns
@@ -363,7 +391,7 @@ def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, gap_s: f
     m = times.size
     if m == 0 or min_steps <= 1:
         return np.ones(m, bool)
-    link = bout_links(times, max_interval_s, gap_s, rhythm)  # link[k]: step k and k+1 in the same bout
+    link = bout_links(times, max_interval_s, gap_s, rhythm, turn_step, turn_gap_s)  # link[k]: step k and k+1 in the same bout
     bout_id = np.concatenate([[0], np.cumsum(~link)])
     sizes = np.bincount(bout_id)
     return sizes[bout_id] >= min_steps
@@ -387,7 +415,8 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     of eq. 10), peak_height_mps2 (above the level), rise_rate_mps3.
     """
     p = params or StepParams()
-    turning = turning_mask(pre, p.periodicity_window_s, np.deg2rad(p.bridge_turn_deg)) if p.turn_steps else None
+    psi = vertical_heading(pre) if p.turn_steps else None
+    turning = None if psi is None else turning_mask(pre, p.periodicity_window_s, np.deg2rad(p.bridge_turn_deg), psi)
     rows = []
     for k in np.unique(pre.piece):
         sel = np.flatnonzero(pre.piece == k)
@@ -397,7 +426,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
         v = (pre.vertical_pattern if pre.vertical_pattern is not None else pre.vertical)[sel]
         t = pre.t_s[sel]
         fs = pre.fs_hz
-        found = detect_step_starts(x, fs, p, None if turning is None else turning[sel])
+        found = detect_step_starts(x, fs, p, None if turning is None else turning[sel], None if psi is None else psi[sel])
         starts = t[0] + found["t_offset_s"]
         piece_end = t[-1] + 1.0 / fs
         for j in range(starts.size):
@@ -413,6 +442,6 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
                          float(found["rise_rate_mps3"][j]), bool(found["filled"][j]), False))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
     if p.bridge_lost_steps and len(df) >= 3:
-        df = _with_lost_steps(df, pre, p)
+        df = _with_lost_steps(df, pre, p, turning, psi)
     df.insert(0, "step_index", np.arange(len(df), dtype=int))
     return df

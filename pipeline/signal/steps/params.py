@@ -97,6 +97,18 @@ class StepParams:
         Steps in a turn are not periodic (a walker pivots or shuffles round): a start where the
         heading turns by ``bridge_turn_deg`` within ``periodicity_window_s`` (:func:`turning_mask`,
         needs a gyro) is exempt from ``min_periodicity``.
+    turn_gap_s : float
+        A walker turning round steps slowly and irregularly (pivot, pause, step): two starts that
+        both lie in such a turn, with less than ``bridge_turn_deg`` turned between them, link into
+        one bout when they are at most this far apart, without the rhythm rule
+        (:func:`bout_links`, :func:`turn_steps`), and the activity between them is not taken as
+        hidden steps (:func:`lost_steps`), s; 0 (the default) disables. 2.5 s is the slowest
+        walking cadence the detector is for (0.4 steps/s): measured with
+        ``bench/eval_generalise.py --set turn_gap_s=2.5``, it raises the held-out mobgap-lab
+        daily-life event recall from 0.734 to 0.798 and brings the leave-HA002-out count error
+        from 41.3 % to 21.5 % (mobgap daily MAPE 7.8 → 9.3 %), but it moves the grid's choice
+        for the other sets, and Oxford held out goes from 1.10 % to 1.67 % (target ≤ 1.2 %), so
+        it is off by default.
     bridge_lost_steps : bool
         Infer the steps the norm cannot show (see :func:`lost_steps`): where two detected starts
         are more than ``bridge_ratio`` local step intervals apart and raw data are missing
@@ -149,6 +161,7 @@ class StepParams:
     periodicity_min_lag_s: float = 0.5  # s
     stride_fill_max_sps: float = 2.2  # steps/s, fastest walking a stride reading may give; 0 = off
     turn_steps: bool = True
+    turn_gap_s: float = 0.0  # s, longest slow step of a turn inside a bout (2.5 s = 0.4 steps/s); 0 = off
     bridge_lost_steps: bool = True
     bridge_ratio: float = 1.5  # × local step interval
     bridge_min_gap_fraction: float = 0.25  # × local step interval
@@ -191,6 +204,8 @@ class StepParams:
             )
         if not self.bout_gap_s > 0 or not self.bout_rhythm > 1:
             raise ValueError(f"bout_gap_s must be > 0 s and bout_rhythm > 1, got {self.bout_gap_s}, {self.bout_rhythm}")
+        if self.turn_gap_s < 0:
+            raise ValueError(f"turn_gap_s must be >= 0 s (0: off), got {self.turn_gap_s}")
         if self.stride_fill_max_sps < 0:
             raise ValueError(f"stride_fill_max_sps must be >= 0 steps/s (0: off), got {self.stride_fill_max_sps}")
         if not self.bridge_ratio > 1:
