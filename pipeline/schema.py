@@ -187,7 +187,7 @@ TABLES: tuple[Table, ...] = (
         c("cadence_steps", DOUBLE, "", "the count that cadence implies", ge=0),
         c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
         c("count_resolution_steps", DOUBLE, "", "smallest count difference the cadence estimate resolves over the "
-          "span (ends of periodic motion, lag resolution); a smaller one is not flagged", ge=0),
+          "span (ends of periodic motion, lag resolution); a smaller one is flagged only when a count reaches 3 steps", ge=0),
         c("silent_periodic_s", DOUBLE, "s", "longest periodic stretch over [cadence] min_silent_s with no step", ge=0),
         c("flagged", BOOLEAN, doc="also a doubtful-step-count warning in recordings.warnings", req=True),
         c("reason", VARCHAR)),

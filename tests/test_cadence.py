@@ -192,3 +192,22 @@ def test_standing_beside_a_walk_is_not_doubtful_but_a_short_count_is(rng):
     assert not out.loc["walk", "flagged"]
     short = check_counts(tr, starts[5:], [("segment", "walk", 6.0, 26.0, 27)]).iloc[0]
     assert short.count_resolution_steps < 5 and short.flagged and "27 steps detected" in short.reason
+
+
+def test_a_short_bout_the_estimate_cannot_confirm_is_flagged(rng):
+    # 5 s of walking at 1.6 steps/s (8 steps) between standing, in a segment a second longer at
+    # each end: the walk's two ends lie inside it, and the estimate implies ~10 steps, ± ~2.6.
+    # 8 detected (the true count) differs by > 10 % but within that: flagged as not confirmed
+    t, x = _steps_signal(1.6, 15.0, rng)
+    walk = (t >= 5) & (t < 10)
+    x = np.where(walk, x, 9.81 + rng.normal(0, 0.02, t.size))
+    tr = cadence_track(t, x, FS)
+    starts = np.arange(5.0, 10.0, 1 / 1.6)
+    row = check_counts(tr, starts, [("segment", "bout", 4.0, 11.0, 8)]).iloc[0]
+    assert abs(8 - row.cadence_steps) > 0.1 * row.cadence_steps
+    assert abs(8 - row.cadence_steps) <= row.count_resolution_steps
+    assert row.flagged and "not confirmed" in row.reason
+    # within 10 % of the estimate: not flagged; a standing segment beside the walk is not either
+    n = int(round(row.cadence_steps))
+    assert not check_counts(tr, starts, [("segment", "bout", 4.0, 11.0, n)]).flagged.iloc[0]
+    assert not check_counts(tr, starts, [("segment", "before", 0.0, 5.0, 0)]).flagged.iloc[0]

@@ -33,6 +33,10 @@ import pandas as pd
 from pipeline.signal.runs import true_runs
 from pipeline.text import plural
 
+#: The shortest walking bout, steps (issue 11: bouts of 3 steps and more): a disagreement between
+#: two counts that are both below it is no doubt about a walk (:func:`check_counts`).
+MIN_BOUT_STEPS = 3
+
 #: The activity test of a slot looks this far beyond each side of it, s (:func:`cadence_track`):
 #: a standing slot this close to walking still counts as periodic, which places each end of a
 #: periodic stretch only to within hop_s / 2 + this (:func:`count_resolution`).
@@ -333,8 +337,10 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     ((detected − implied) / implied, fraction; NaN when nothing is implied), count_resolution_steps
     (:func:`count_resolution`, steps), silent_periodic_s (longest periodic stretch without a step
     start, s, 0 when none exceeds min_silent_s), flagged, reason. Flagged: |disagreement| >
-    max_disagreement and |detected − implied| > count_resolution_steps (a difference the estimate
-    cannot resolve is no disagreement: standing beside a walk is given 1–2 steps), ≥ 3 steps where
+    max_disagreement, unless the difference is within count_resolution_steps and neither count
+    reaches ``MIN_BOUT_STEPS`` (standing beside a walk is given 1–2 steps: no walk, no doubt; a
+    bout whose count the estimate cannot resolve to max_disagreement is flagged, its reason says
+    the count is not confirmed), ≥ 3 steps where
     no periodic motion is found, or periodic motion longer than min_silent_s without a step.
     """
     p = params or CadenceParams()
@@ -347,8 +353,10 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         dis = (n - exp) / exp if exp > 0 else float("nan")
         res = count_resolution(track, a, b)
         reasons = []
-        if exp >= 1 and abs(dis) > p.max_disagreement and abs(n - exp) > res:
-            reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %)")
+        if exp >= 1 and abs(dis) > p.max_disagreement and (abs(n - exp) > res or max(n, exp) >= MIN_BOUT_STEPS):
+            within = (f", within the ±{res:.0f} steps the estimate resolves here: the count is not confirmed"
+                      if abs(n - exp) <= res else "")
+            reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %){within}")
         elif exp < 1 and n >= 3:
             reasons.append(f"{plural(n, 'step')} detected but no periodic motion found")
         longest = max(silent, key=lambda g: g[1] - g[0]) if silent else None
