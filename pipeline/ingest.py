@@ -581,19 +581,17 @@ def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.nda
 
 
 def _window_dc(t: np.ndarray, acc: np.ndarray, window_s: float = 1.0) -> np.ndarray:
-    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc (n, 3) in m/s², t in s).
+    """|mean acceleration vector| of each ``window_s``-s window holding samples, m/s² (acc (n, 3) in m/s², t in s
+    sorted).
 
-    Summed in float64, a block of samples at a time."""
-    n_w = int(np.floor((t[-1] - t[0]) / window_s)) + 1
-    cnt = np.zeros(n_w)
-    sums = np.zeros((n_w, 3))
-    for b in _blocks(t.size):
-        idx = np.floor((t[b] - t[0]) / window_s).astype(np.int64)
-        cnt += np.bincount(idx, minlength=n_w)
-        for j in range(3):
-            sums[:, j] += np.bincount(idx, acc[b, j].astype(float), n_w)
-    valid = cnt > 0
-    return np.linalg.norm(sums[valid] / cnt[valid, None], axis=1)
+    Summed in float64 over the windows that hold samples only (memory follows the samples, not the
+    duration: a few samples years apart do not allocate a window per second)."""
+    idx = np.floor((t - t[0]) / window_s).astype(np.int64)
+    starts = np.r_[0, np.flatnonzero(np.diff(idx)) + 1]
+    del idx
+    cnt = np.diff(np.r_[starts, t.size]).astype(float)
+    sums = np.column_stack([np.add.reduceat(acc[:, j], starts, dtype=np.float64) for j in range(3)])
+    return np.linalg.norm(sums / cnt[:, None], axis=1)
 
 
 def _flat_intervals(t: np.ndarray, acc: np.ndarray, min_s: float) -> list[tuple[float, float, str]]:
@@ -690,9 +688,13 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
         raise DataError(f"{path.name}: all time stamps are equal; check time_column and time_unit")
     med_dt = float(np.median(dt))
     fs = 1.0 / med_dt
+    nominal = spec.sample_rate_hz
+    if spec.time_column:
+        problem = time_unit_problem(med_dt, duration, int(t.size), spec.time_unit or "s", nominal)
+        if problem:
+            raise DataError(f"{path.name}: {problem}")
     if duration < params.min_duration_s:
         raise DataError(f"{path.name}: only {duration:.2f} s long; at least {params.min_duration_s:g} s are needed")
-    nominal = spec.sample_rate_hz
     if nominal and spec.time_column and spec.time_unit != "samples" and abs(fs - nominal) > 0.1 * nominal:
         warnings.append(f"time stamps give {fs:.1f} Hz but sample_rate_hz says {nominal:g} Hz; using the stamps")
     if processing_rate_hz and fs < processing_rate_hz * 0.98:
@@ -767,6 +769,83 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
         median_norm_ms2=med_norm, n_gaps=n_gaps, missing_fraction=missing, warnings=warnings,
         gravity_free=gravity_free, flat_intervals_s=flat_iv,
     ), smp
+
+
+#: Sampling rates (Hz) a recording of body motion plausibly has: outside them the time unit is
+#: taken to be wrong (a 0.0 Hz phone log, a 100 kHz "walk") and another unit is suggested.
+PLAUSIBLE_RATE_HZ = (1.0, 2000.0)
+#: Beyond these (Hz) the declared unit fails even when no other unit fits better.
+ABSURD_RATE_HZ = (0.2, 20000.0)
+
+
+def _span_text(seconds: float) -> str:
+    """A duration (s) as a person reads it: 151.5 s, 2.3 h, 4.8 years."""
+    if seconds < 2 * 3600:
+        return f"{seconds:.3g} s" if seconds < 100 else f"{seconds:.1f} s"
+    if seconds < 3 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    if seconds < 2 * 365.25 * 86400:
+        return f"{seconds / 86400:.1f} days"
+    return f"{seconds / (365.25 * 86400):.1f} years"
+
+
+def time_unit_problem(median_dt_s: float, duration_s: float, n_samples: int, time_unit: str,
+                      sample_rate_hz: float | None) -> str | None:
+    """Why the declared time unit cannot be right, with the unit that fits, or None.
+
+    ``median_dt_s`` (s) and ``duration_s`` (s) are the stamps converted with the declared
+    ``time_unit``; ``sample_rate_hz`` (Hz) is the manifest's nominal rate, if any. The declared unit
+    is wrong when the rate it gives is outside :data:`PLAUSIBLE_RATE_HZ` and another unit of
+    TIME_UNITS gives a plausible one, or outside :data:`ABSURD_RATE_HZ` anyway, or when
+    sample_rate_hz contradicts the stamps by a power of ten (the ratio of two units). The unit
+    suggested is the one that agrees with sample_rate_hz (±10 %), else the plausible rate
+    nearest to 100 Hz (in log).
+    """
+    if median_dt_s <= 0 or not math.isfinite(median_dt_s):
+        return None
+    fs = 1.0 / median_dt_s
+    if time_unit == "samples":
+        assert sample_rate_hz is not None
+        declared_s = 1.0 / float(sample_rate_hz)
+    else:
+        declared_s = float(TIME_UNITS[time_unit] or 1.0)
+    raw_dt = median_dt_s / declared_s  # median step in the file's own unit
+    cands: list[tuple[str, float]] = []  # (unit, seconds per raw unit)
+    cands += [(u, float(f)) for u, f in TIME_UNITS.items() if f is not None and u != time_unit]
+    if sample_rate_hz and time_unit != "samples":
+        cands.append(("samples", 1.0 / float(sample_rate_hz)))
+    lo, hi = PLAUSIBLE_RATE_HZ
+    fits = [(u, f, 1.0 / (raw_dt * f)) for u, f in cands if lo <= 1.0 / (raw_dt * f) <= hi]
+    contradicts = False
+    if sample_rate_hz and time_unit != "samples":
+        k = math.log10(float(sample_rate_hz) / fs)
+        contradicts = abs(k) > 0.5 and abs(k - round(k)) < math.log10(1.1)
+        agree = [c for c in fits if abs(c[2] - sample_rate_hz) <= 0.1 * sample_rate_hz]
+        if contradicts and not agree:
+            return (f"time stamps in {time_unit} give {fs:.3g} Hz, but sample_rate_hz says {sample_rate_hz:g} Hz "
+                    f"(a factor {sample_rate_hz / fs:.3g}) and no time unit makes them agree: correct "
+                    "sample_rate_hz or time_unit")
+        fits = agree or [c for c in fits if c[0] != "samples"]
+    plausible = lo <= fs <= hi
+    absurd = not ABSURD_RATE_HZ[0] <= fs <= ABSURD_RATE_HZ[1]
+    if plausible and not contradicts:
+        return None
+    if not fits and not absurd and not contradicts:
+        return None
+    said = (f"time stamps in {time_unit} give {fs:.3g} Hz and {_span_text(duration_s)} for {n_samples} samples"
+            if time_unit != "samples" else
+            f"a sample counter at sample_rate_hz {sample_rate_hz:g} gives {fs:.3g} Hz and {_span_text(duration_s)} "
+            f"for {n_samples} samples")
+    if contradicts:
+        said += f", but sample_rate_hz says {sample_rate_hz:g} Hz"
+    if not fits:
+        return (f"{said}; no time unit ({', '.join(TIME_UNITS)}) gives a plausible rate "
+                f"({lo:g}–{hi:g} Hz): check time_column (is it a clock?) and time_unit")
+    unit, f, rate = min(fits, key=lambda c: abs(math.log10(c[2]) - 2.0))
+    dur = duration_s / declared_s * f
+    how = f" (at sample_rate_hz {sample_rate_hz:g})" if unit == "samples" else ""
+    return (f"{said}; with time_unit = {unit}{how} they give {rate:.4g} Hz and {_span_text(dur)}: "
+            f"set time_unit = {unit}")
 
 
 def _time_order(t: np.ndarray, rows: np.ndarray | None, spec: RecordingSpec, path: Path, params: IngestParams,

@@ -112,7 +112,7 @@ def ingest_stage(w: RecordingWork) -> None:
                  median_norm_ms2=info.median_norm_ms2, n_gaps=info.n_gaps,
                  missing_fraction=info.missing_fraction, gravity_free=info.gravity_free,
                  flatline=bool(info.flat_intervals_s))
-    check_memory(info.n_samples, info.fs_hz, budget)
+    check_memory(info.n_samples, info.fs_hz, budget, info.duration_s, w.config.preprocess.target_rate_hz)
 
 
 def kernels_stage(w: RecordingWork) -> None:
@@ -237,11 +237,20 @@ def _write_results(tables: dict[str, pd.DataFrame], out_dir: Path, key: str, rec
 #: 941 MB peak for the whole run, i.e. about 60 bytes per sample over the fixed part.
 TASK_BASE_MB = 450.0
 TASK_BYTES_PER_SAMPLE = 64.0
+#: The same split into what scales with the raw samples (bytes per raw sample: float32 samples and
+#: float64 time, their blocks) and what scales with the resampled signals (bytes per sample at the
+#: processing rate: float64 signals of the kernels); 28 + 144 / 4 = 64 for 100 Hz in, 25 Hz out.
+RAW_BYTES_PER_SAMPLE = 28.0
+PROCESSED_BYTES_PER_SAMPLE = 144.0
 
 
-def estimated_peak_mb(n_samples: int) -> float:
-    """Estimated peak memory (MB) of the per-recording task for ``n_samples`` raw samples."""
-    return TASK_BASE_MB + TASK_BYTES_PER_SAMPLE * n_samples / 2**20
+def estimated_peak_mb(n_samples: int, n_processed: float | None = None) -> float:
+    """Estimated peak memory (MB) of the per-recording task for ``n_samples`` raw samples and
+    ``n_processed`` samples at the processing rate (duration s × target rate Hz; None: a quarter of
+    the raw samples, i.e. 100 Hz in, 25 Hz out)."""
+    if n_processed is None:
+        n_processed = n_samples / 4.0
+    return TASK_BASE_MB + (RAW_BYTES_PER_SAMPLE * n_samples + PROCESSED_BYTES_PER_SAMPLE * n_processed) / 2**20
 
 
 def max_samples(budget_mb: float | None) -> int | None:
@@ -274,26 +283,33 @@ def _dask_worker_budget() -> float | None:
     return limit / 2**20 if limit else None
 
 
-def check_memory(n_samples: int, fs_hz: float | None, budget_mb: float | None) -> None:
+def check_memory(n_samples: int, fs_hz: float | None, budget_mb: float | None,
+                 duration_s: float | None = None, processing_rate_hz: float | None = None) -> None:
     """Fail (DataError) a recording too long to process in ``budget_mb`` (MB).
 
     The numeric stages hold the whole recording in memory (the filters and the Allan analysis run
     over all of it), so a recording longer than a worker's memory allows fails alone with what to
-    do. Ingest stops reading such a file once it has read more rows than :func:`max_samples`
-    (then ``fs_hz`` is None and ``n_samples`` is the rows read so far).
+    do. The estimate counts the raw samples and the resampled length (``duration_s`` s ×
+    ``processing_rate_hz`` Hz), so a few samples spread over years fail too. Ingest stops reading
+    such a file once it has read more rows than :func:`max_samples` (then ``fs_hz`` is None and
+    ``n_samples`` is the rows read so far).
     """
     if budget_mb is None or not np.isfinite(budget_mb):
         return
-    need = estimated_peak_mb(n_samples)
+    n_proc = duration_s * processing_rate_hz if duration_s is not None and processing_rate_hz else None
+    need = estimated_peak_mb(n_samples, n_proc)
     if need > budget_mb:
-        if fs_hz:
+        if fs_hz and n_proc is not None and n_proc > n_samples / 4.0:
+            size = (f"{n_samples} samples over {duration_s / 3600:.1f} h, i.e. {n_proc:.3g} samples at the processing "
+                    f"rate {processing_rate_hz:g} Hz, need about")
+        elif fs_hz:
             size = f"{n_samples} samples ({n_samples / fs_hz / 3600:.1f} h at {fs_hz:.0f} Hz) need about"
         else:
             size = f"more than {n_samples} samples (the file was not read further) need over"
         raise DataError(
             f"too long to process in memory: {size} {need / 1024:.1f} GB, more than the {budget_mb / 1024:.1f} GB "
             "one worker may use; split the file into shorter recordings (e.g. one per day), run with fewer "
-            "--jobs, or raise [run] memory_per_worker_mb")
+            "--jobs, or raise [run] memory_per_worker_mb (check time_unit if the duration is not what you recorded)")
 
 
 def _task(kind: str, *args):
