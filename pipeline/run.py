@@ -299,7 +299,7 @@ def check_memory(n_samples: int, fs_hz: float | None, budget_mb: float | None,
     n_proc = duration_s * processing_rate_hz if duration_s is not None and processing_rate_hz else None
     need = estimated_peak_mb(n_samples, n_proc)
     if need > budget_mb:
-        if fs_hz and n_proc is not None and n_proc > n_samples / 4.0:
+        if fs_hz and duration_s is not None and n_proc is not None and n_proc > n_samples / 4.0:
             size = (f"{n_samples} samples over {duration_s / 3600:.1f} h, i.e. {n_proc:.3g} samples at the processing "
                     f"rate {processing_rate_hz:g} Hz, need about")
         elif fs_hz:
