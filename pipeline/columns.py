@@ -6,13 +6,20 @@ user should choose instead). Pure string handling, no I/O.
 A triple is three columns whose names differ only in the axis token (``x/y/z``,
 ``alpha/beta/gamma`` or ``1/2/3``): ``m_accG_x, m_accG_y, m_accG_z`` is one triple of stem
 ``m_accG``; ``m_acc_x`` belongs to another (stem ``m_acc``) and is never mixed into it.
+
+``alpha/beta/gamma`` follow the W3C DeviceMotion convention of browser and phone-logger apps
+(``rotationRate.alpha`` is the rate about the device's z axis, ``beta`` about x, ``gamma`` about y),
+so such a triple is ordered beta, gamma, alpha (x, y, z); data/manifests/make_manifests.py maps
+the trundlewheel files the same way.
 """
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
 
-_AXES = {"x": 0, "y": 1, "z": 2, "alpha": 0, "beta": 1, "gamma": 2, "1": 0, "2": 1, "3": 2}
+_AXES = {"x": 0, "y": 1, "z": 2, "beta": 0, "gamma": 1, "alpha": 2, "1": 0, "2": 1, "3": 2}  # W3C: alpha about z
+#: axis tokens that name rotations rather than axes (their order is a convention: say so)
+ANGLE_AXES = ("alpha", "beta", "gamma")
 _UNIT_IN_NAME = re.compile(r"\s*[\(\[]([^)\]]*)[\)\]]\s*")
 _SPLIT = re.compile(r"[\s_\-.:]+")
 _GLUED = re.compile(r"^(?P<stem>.*[A-Za-z])(?P<axis>[XYZxyz123])$")

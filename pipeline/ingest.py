@@ -660,6 +660,13 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     n = int(keep.sum())
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")
+    for j, col in enumerate(acc_cols):
+        x = smp.acc[:, j] if every else smp.acc[keep, j]
+        raw = float(x[0]) / spec.acc_factor
+        if float(x.min()) == float(x.max()) and abs(raw) <= 10 and abs(raw - round(raw)) < 1e-6:
+            raise DataError(f"{path.name}: acc {'xyz'[j]} (column {col!r}) is {round(raw)} in every row: is it an "
+                            "acceleration column? (an accuracy flag or a sensor id is constant like this); "
+                            "check acc_columns")
     if not every:
         smp = Samples(smp.t_s[keep], smp.acc[keep], smp.gyro[keep] if smp.gyro is not None else None)
     del keep

@@ -8,6 +8,7 @@ no ``recording_id``/``path`` column) raises :class:`~pipeline.errors.ManifestErr
 from __future__ import annotations
 
 import csv
+import difflib
 import errno
 import hashlib
 import io
@@ -484,6 +485,21 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
     return kwargs, problems
 
 
+def misspelt_columns(unknown: list[str], present, cutoff: float = 0.8) -> list[tuple[str, str]]:
+    """(column, the recordings.csv column it is close to) for unknown header names that look
+    like a misspelling (difflib ratio ≥ ``cutoff``, or the same name in another case) of a column
+    the header does not already have."""
+    out = []
+    have = set(present)
+    free = [c for c in RECORDING_COLUMNS if c not in have]
+    for c in unknown:
+        same_case = [k for k in free if k.lower() == c.strip().lower()]
+        close = same_case or difflib.get_close_matches(c.strip().lower(), free, n=1, cutoff=cutoff)
+        if close:
+            out.append((c, close[0]))
+    return out
+
+
 def read_manifest(data_dir: Path) -> Manifest:
     """Read and validate the manifest of a data folder.
 
@@ -505,8 +521,15 @@ def read_manifest(data_dir: Path) -> Manifest:
     df = _read_table(rec_path, REQUIRED_RECORDING_COLUMNS)
     manifest = Manifest(data_dir=data_dir)
     unknown = [c for c in df.columns if c not in RECORDING_COLUMNS]
+    misspelt = misspelt_columns(unknown, df.columns)
+    if misspelt:
+        raise ManifestError(f"{rec_path.name}: " + "; ".join(
+            f"unknown column {c!r} (did you mean {m}?)" for c, m in misspelt)
+            + ": rename the header cell(s); a misspelt column would be ignored and its default used")
     if unknown:
-        manifest.problems.append(Problem(RECORDINGS, 1, None, f"column(s) not used by pdr-batch (ignored): {', '.join(unknown)}",
+        maybe = dict(misspelt_columns(unknown, df.columns, cutoff=0.6))
+        named = [f"{c} (did you mean {maybe[c]}?)" if c in maybe else c for c in unknown]
+        manifest.problems.append(Problem(RECORDINGS, 1, None, f"column(s) not used by pdr-batch (ignored): {', '.join(named)}",
                                          severity="warning"))
     if df.empty:
         raise ManifestError(f"{RECORDINGS}: has a header but no recordings")
@@ -518,12 +541,19 @@ def read_manifest(data_dir: Path) -> Manifest:
     counts: dict[str, list[int]] = {}
     for kwargs, _ in parsed:
         counts.setdefault(kwargs["recording_id"], []).append(kwargs["row"])
+    # A duplicated id is one recording that fails, reported once (at its first row): the tables
+    # keyed by recording_id never hold it twice.
+    first_rows: list[tuple[dict, list[Problem]]] = []
     for kwargs, problems in parsed:
         rows = counts[kwargs["recording_id"]]
         if len(rows) > 1:
+            if kwargs["row"] != rows[0]:
+                continue
             problems.append(Problem(RECORDINGS, kwargs["row"], "recording_id",
                                     f"duplicate recording_id {kwargs['recording_id']!r} (rows {', '.join(map(str, rows))}); "
                                     "ids must be unique, rename one", kwargs["recording_id"]))
+        first_rows.append((kwargs, problems))
+    parsed = first_rows
 
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)

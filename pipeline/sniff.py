@@ -16,6 +16,7 @@ A file that cannot be read gets a row whose ``notes`` say why; the other files a
 """
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,17 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-from pipeline.columns import ACC_UNIT_WORDS, GYRO_UNIT_WORDS, TIME_NAME, TIME_UNIT_WORDS, Triple, find_triples, unit_from_words
+from pipeline.columns import (
+    ACC_UNIT_WORDS,
+    ANGLE_AXES,
+    GYRO_UNIT_WORDS,
+    TIME_NAME,
+    TIME_UNIT_WORDS,
+    Triple,
+    find_triples,
+    split_name,
+    unit_from_words,
+)
 from pipeline.config import IngestParams
 from pipeline.db import MARKER_NAME
 from pipeline.errors import PdrError
@@ -34,22 +45,40 @@ from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, Recor
 _DELIM_WORDS = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}
 
 
-def output_folders(data_dir: Path) -> list[Path]:
+def walk_files(data_dir: Path) -> list[Path]:
+    """Every file under ``data_dir``, following symbolically linked folders (as `check` and `run`
+    follow a linked path), each real folder entered once (a link back up is not a loop), sorted."""
+    seen: set[str] = set()
+    out: list[Path] = []
+    for root, dirs, files in os.walk(data_dir, followlinks=True):
+        real = os.path.realpath(root)
+        if real in seen:
+            dirs[:] = []
+            continue
+        seen.add(real)
+        dirs.sort()
+        out.extend(Path(root) / f for f in files)
+    return sorted(out)
+
+
+def output_folders(data_dir: Path, files: list[Path] | None = None) -> list[Path]:
     """Folders under ``data_dir`` that pdr-batch wrote (a run's OUT: the ``.pdr-batch`` marker, or
     an older version's results.duckdb beside warehouse/): their Parquet and CSV files are results,
     not recordings."""
-    found = {p.parent for p in Path(data_dir).rglob(MARKER_NAME)}
-    found |= {p.parent for p in Path(data_dir).rglob("results.duckdb") if (p.parent / "warehouse").is_dir()}
+    files = walk_files(data_dir) if files is None else files
+    found = {p.parent for p in files if p.name == MARKER_NAME}
+    found |= {p.parent for p in files if p.name == "results.duckdb" and (p.parent / "warehouse").is_dir()}
     return sorted(found)
 
 
 def find_data_files(data_dir: Path) -> list[Path]:
-    """The recording files under ``data_dir``: known suffixes, not the manifest, nothing hidden and
-    nothing inside a pdr-batch output folder (:func:`output_folders`)."""
+    """The recording files under ``data_dir`` (symlinked folders followed): known suffixes, not the
+    manifest, nothing hidden and nothing inside a pdr-batch output folder (:func:`output_folders`)."""
     skip = {RECORDINGS, SEGMENTS, EVENTS}
-    outputs = output_folders(data_dir)
+    every = walk_files(data_dir)
+    outputs = output_folders(data_dir, every)
     files = []
-    for path in sorted(Path(data_dir).rglob("*")):
+    for path in every:
         if path.name in skip or not path.name.lower().endswith(FILE_SUFFIXES):
             continue
         if any(part.startswith(".") for part in path.relative_to(data_dir).parts):
@@ -277,6 +306,10 @@ def _decide_group(members: list[FileEvidence]) -> None:
         if cand_dc is None:
             continue
         cand_unit = _includes_gravity(cand_dc)
+        named = unit_from_words(cand.unit_words, ACC_UNIT_WORDS)
+        if cand_unit and named and named != cand_unit and cand.linear_by_name:
+            # "Linear Acceleration x (m/s^2)" near 1 is not gravity in g: gravity is removed (phyphox)
+            cand_unit = None
         (with_g if cand_unit else without_g).append((cand, cand_unit, cand_dc))
     acc_notes: list[str] = []
     named_acc_with_g = [x for x in with_g if x[0].kind == "acc"]
@@ -319,6 +352,10 @@ def _decide_group(members: list[FileEvidence]) -> None:
     # gyro: the first triple named like a rate sensor
     gyro_tr = next((g for g in first.triples if g.kind == "gyro" and (tr is None or g.columns != tr.columns)), None)
     gyro_unit, gyro_note = None, None
+    gyro_axes_note = None
+    if gyro_tr is not None and any((split_name(c) or ("", "", ()))[1] in ANGLE_AXES for c in gyro_tr.columns):
+        gyro_axes_note = ("gyro_columns in the W3C DeviceMotion order (beta = rate about x, gamma about y, "
+                          "alpha about z); if the logger uses another convention, reorder them")
     if gyro_tr is not None:
         gyro_unit = unit_from_words(gyro_tr.unit_words, GYRO_UNIT_WORDS)
         if gyro_unit is None:
@@ -354,6 +391,8 @@ def _decide_group(members: list[FileEvidence]) -> None:
             row["gyro_unit"] = gyro_unit
             if gyro_note:
                 ev.notes.append(gyro_note)
+            if gyro_axes_note:
+                ev.notes.append(gyro_axes_note)
         if time_col is not None:
             row["time_column"] = ref(time_col)
             row["time_unit"] = time_unit

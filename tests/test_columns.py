@@ -30,7 +30,8 @@ def test_triples_never_mix_sensors():
     got = {tr.stem: (tr.columns, tr.kind) for tr in find_triples(cols)}
     assert got["m_acc"] == (("m_acc_x", "m_acc_y", "m_acc_z"), "acc")
     assert got["m_accG"] == (("m_accG_x", "m_accG_y", "m_accG_z"), "acc")
-    assert got["m_rotTate"] == (("m_rotTate_alpha", "m_rotTate_beta", "m_rotTate_gamma"), "gyro")
+    # W3C DeviceMotion: beta about x, gamma about y, alpha about z
+    assert got["m_rotTate"] == (("m_rotTate_beta", "m_rotTate_gamma", "m_rotTate_alpha"), "gyro")
     assert got["m_mag"][1] == "other" and got["o"][1] == "other"
 
 

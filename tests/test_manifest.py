@@ -28,13 +28,16 @@ def test_missing_required_column(tmp_path):
         read_manifest(tmp_path)
 
 
-def test_duplicate_ids_fail_every_row_with_the_id(tmp_path):
+def test_duplicate_ids_fail_once_with_every_row(tmp_path):
+    """F20: one failed recording per duplicated id (the tables keyed by recording_id stay unique)."""
     write_walk(tmp_path / "a.csv")
     write_manifest(tmp_path, [recording_row("a", "a.csv"), recording_row("a", "a.csv"), recording_row("b", "a.csv")])
     m = read_manifest(tmp_path)
     errs = {(s.recording_id, s.row): s.errors for s in m.recordings}
-    assert "duplicate recording_id" in errs[("a", 2)][0] and "rows 2, 3" in errs[("a", 2)][0]
-    assert errs[("a", 3)] and not errs[("b", 4)]
+    assert list(errs) == [("a", 2), ("b", 4)]
+    assert errs[("a", 2)] == ("recordings.csv, row 2, column recording_id: duplicate recording_id 'a' (rows 2, 3); "
+                              "ids must be unique, rename one",)
+    assert not errs[("b", 4)]
 
 
 @pytest.mark.parametrize("path", ["../outside.csv", "/etc/passwd", "sub/../../x.csv"])
@@ -113,3 +116,30 @@ def test_motion_mode_labels_are_read_in_lower_case(tmp_path):
     (spec,) = read_manifest(tmp_path).recordings
     assert spec.activity == "walking"
     assert [s.label for s in spec.segments] == ["stationary"]
+
+
+def test_misspelt_column_names_fail_with_did_you_mean(tmp_path):
+    """F13/F14: gyr_unit, acc_cols were ignored and the defaults used; now they stop the manifest."""
+    from pipeline.errors import ManifestError
+    from pipeline.manifest import read_manifest
+
+    (tmp_path / "w.csv").write_text("t,ax,ay,az\n")
+    (tmp_path / "recordings.csv").write_text(
+        "recording_id,path,time_column,time_unit,acc_cols,acc_unit,gyr_unit\nr,w.csv,t,s,\"ax,ay,az\",g,deg/s\n")
+    with pytest.raises(ManifestError) as err:
+        read_manifest(tmp_path)
+    msg = str(err.value)
+    assert "unknown column 'acc_cols' (did you mean acc_columns?)" in msg
+    assert "unknown column 'gyr_unit' (did you mean gyro_unit?)" in msg and "rename the header" in msg
+
+
+def test_own_columns_are_noted_with_a_guess_when_somewhat_close(tmp_path):
+    from pipeline.manifest import read_manifest
+
+    (tmp_path / "w.csv").write_text("t,ax,ay,az\n")
+    (tmp_path / "recordings.csv").write_text(
+        "recording_id,path,time_column,time_unit,acc_columns,distance_m,operator\nr,w.csv,t,s,\"ax,ay,az\",10,me\n")
+    m = read_manifest(tmp_path)
+    [p] = [p for p in m.problems if p.recording_id is None]
+    assert p.severity == "warning"
+    assert "not used by pdr-batch (ignored): distance_m (did you mean walked_distance_m?), operator" in p.message

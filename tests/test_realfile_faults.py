@@ -1,6 +1,7 @@
-"""Wrong time_unit (findings F7): stamps that give an absurd rate or duration fail in `check` and
+"""Faults of a new user's real files. Wrong time_unit (findings F7): stamps that give an absurd rate or duration fail in `check` and
 `run` with the unit that fits; a sample_rate_hz that contradicts the stamps by a power of ten fails
-instead of "using the stamps"; the memory estimate counts the resampled length."""
+instead of "using the stamps"; the memory estimate counts the resampled length. A constant acc
+axis (F9) and duplicate recording ids (F20)."""
 from __future__ import annotations
 
 import numpy as np
@@ -92,3 +93,26 @@ def test_memory_estimate_counts_the_resampled_length(tmp_path):
     [(rid, error)] = summary.failures
     assert rid == "gap" and "too long to process in memory: 4000 samples over 120.0 h" in error
     assert "1.08e+07 samples at the processing rate 25 Hz" in error and "check time_unit" in error
+
+
+def test_an_acc_axis_constant_at_a_small_integer_is_questioned_as_a_column(tmp_path):
+    """F9: Android accuracy column (3 in every row) chosen as acc x: not a "stuck sensor"."""
+    data = tmp_path / "d"
+    t, acc, _ = walk_signal(20.0, 100.0, 0)
+    write_csv(data / "a.csv", ["t", "accuracy", "ay", "az"], np.column_stack([t, np.full(t.size, 3), acc[:, 1:]]).tolist())
+    write_manifest(data, [recording_row("a", "a.csv", time_column="t", acc_columns="accuracy,ay,az", gyro_columns="",
+                                        gyro_unit="")])
+    line = _check_line(data, "a")
+    assert line.startswith("FAILED") and "flat line" not in line
+    assert "acc x (column 'accuracy') is 3 in every row: is it an acceleration column?" in line
+
+
+def test_a_duplicate_recording_id_is_one_failure_and_breaks_no_table_key(tmp_path):
+    data = tmp_path / "d"
+    _walk(data / "w.csv", np.arange(2000) / 100.0)
+    write_manifest(data, [_row("a", "w.csv", time_unit="s"), _row("a", "w.csv", time_unit="s"),
+                          _row("b", "w.csv", time_unit="s")])
+    summary = run_pipeline(data, tmp_path / "out", jobs=1, progress=False)
+    assert (summary.n_ok, summary.n_failed) == (1, 1) and not summary.broken_checks
+    [(rid, error)] = summary.failures
+    assert rid == "a" and "duplicate recording_id 'a' (rows 2, 3)" in error
