@@ -338,8 +338,14 @@ def ingest_samples(spec: RecordingSpec, data_dir: Path, out_path: Path, params: 
         raise DataError(f"file {spec.path!r} is empty (0 bytes)")
     own = con is None
     con = con or connect()
+    gyro_file = None
+    if spec.gyro_path:
+        gyro_file = Path(data_dir) / spec.gyro_path
+        problem = file_problem(gyro_file, spec.gyro_path)
+        if problem:
+            raise DataError(f"gyro_path: {problem}")
     try:
-        return _ingest(con, spec, path, Path(out_path), params, processing_rate_hz, max_samples)
+        return _ingest(con, spec, path, Path(out_path), params, processing_rate_hz, max_samples, gyro_file)
     finally:
         if own:
             con.close()
@@ -349,15 +355,15 @@ _NUMERIC = ("DOUBLE", "FLOAT", "BIGINT", "INTEGER", "SMALLINT", "TINYINT", "HUGE
             "UINTEGER", "USMALLINT", "UTINYINT", "DECIMAL")
 
 
-def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: IngestParams,
-            processing_rate_hz: float | None, max_samples: int | None) -> tuple[IngestResult, Samples]:
-    warnings: list[str] = []
+def _open_table(con, spec: RecordingSpec, path: Path, params: IngestParams, warnings: list[str]):
+    """(DuckDB source, [(column, type)], probe) of a text or Parquet file read with the row's options."""
     probe = None
     if path.name.lower().endswith(".parquet"):
         src = source_sql(spec, path)
     else:
         probe = probe_text(path)
-        opts, warnings = reading_options(spec, probe, params, path)
+        opts, more = reading_options(spec, probe, params, path)
+        warnings += more
         src = source_sql(spec, path, opts)
     try:
         described = _describe(con, src, path, spec, probe)
@@ -366,13 +372,69 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
             raise
         src = src[:-1] + ", null_padding = true)"  # short rows that the probe did not see
         described = _describe(con, src, path, spec, probe)
+    return src, described, probe
+
+
+def _gyro_from_file(con, spec: RecordingSpec, gyro_file: Path, params: IngestParams, t_acc: np.ndarray,
+                    warnings: list[str]) -> np.ndarray:
+    """The gyro of a second file on the same clock (``gyro_path``), interpolated linearly onto the
+    accelerometer's stamps ``t_acc`` (s): (n, 3) rad/s as SAMPLE_DTYPE. DataError when the two
+    files' clocks do not overlap (another clock, another unit)."""
+    src, described, probe = _open_table(con, spec, gyro_file, params, [])
+    columns = [c for c, _ in described]
+    if not spec.time_column:
+        raise DataError(f"{gyro_file.name}: gyro_path needs a time_column in both files (the gyro is put on the "
+                        "accelerometer's time stamps)")
+    tcol = resolve_column(spec.time_column, columns, "time", gyro_file)
+    gcols = [resolve_column(c, columns, "gyro", gyro_file) for c in spec.gyro_columns]
+    if spec.time_unit == "samples":
+        assert spec.sample_rate_hz is not None
+        t_expr = f"try_cast({_q(tcol)} as double) / {float(spec.sample_rate_hz)!r}"
+    else:
+        assert spec.time_unit is not None
+        t_expr = f"try_cast({_q(tcol)} as double) * {TIME_UNITS[spec.time_unit]!r}"  # unit -> s
+    sel = ", ".join(f"try_cast({_q(c)} as double) * {spec.gyro_factor!r}" for c in gcols)  # -> rad/s
+    try:
+        rows = con.execute(f"select {t_expr}, {sel} from {src}").fetchnumpy()
+    except duckdb.Error as exc:
+        raise reader_error(exc, spec, gyro_file, probe) from None
+    arr = np.column_stack([np.asarray(v, dtype=float) for v in rows.values()])
+    arr = arr[np.isfinite(arr).all(axis=1)]
+    if arr.shape[0] < 2:
+        raise DataError(f"{gyro_file.name}: the gyro file (gyro_path) holds fewer than 2 complete rows of "
+                        f"{spec.time_column}, {', '.join(gcols)}")
+    arr = arr[np.argsort(arr[:, 0], kind="stable")]
+    tg = arr[:, 0]
+    a0, a1 = float(np.nanmin(t_acc)), float(np.nanmax(t_acc))
+    g0, g1 = float(tg[0]), float(tg[-1])
+    overlap = min(a1, g1) - max(a0, g0)
+    if overlap < 0.5 * (a1 - a0):
+        raise DataError(f"{gyro_file.name}: the gyro file's clock runs {g0:.3f}–{g1:.3f} s, the accelerometer's "
+                        f"{a0:.3f}–{a1:.3f} s: gyro_path must be on the same clock (the same time column and unit)")
+    out = np.empty((t_acc.size, 3), dtype=SAMPLE_DTYPE)
+    for j in range(3):
+        out[:, j] = np.interp(t_acc, tg, arr[:, j + 1])
+    warnings.append(f"gyro read from {spec.gyro_path} ({tg.size} rows) and interpolated onto the accelerometer's "
+                    "time stamps")
+    outside = max(0.0, g0 - a0) + max(0.0, a1 - g1)
+    if outside > 1.0:
+        warnings.append(f"the gyro file covers {g0:.3f}–{g1:.3f} s, {outside:.1f} s less than the accelerometer: "
+                        "its first/last rate is held there")
+    return out
+
+
+def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: IngestParams,
+            processing_rate_hz: float | None, max_samples: int | None,
+            gyro_file: Path | None = None) -> tuple[IngestResult, Samples]:
+    warnings: list[str] = []
+    src, described, probe = _open_table(con, spec, path, params, warnings)
     columns = [c for c, _ in described]
     types = dict(described)
     if probe is not None and probe.ragged:
         warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
 
     acc_cols = [resolve_column(c, columns, "acc", path) for c in spec.acc_columns]
-    gyro_cols = [resolve_column(c, columns, "gyro", path) for c in spec.gyro_columns]
+    gyro_cols = [] if gyro_file else [resolve_column(c, columns, "gyro", path) for c in spec.gyro_columns]
     time_col = resolve_column(spec.time_column, columns, "time", path) if spec.time_column else None
     if len(columns) == 1 and len(acc_cols) == 3 and len(set(acc_cols)) == 1:
         raise DataError(f"{path.name}: only one column was found; the delimiter is probably wrong (set `delimiter`)")
@@ -432,6 +494,8 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         except _ReadFailed as exc2:
             raise reader_error(exc2, spec, path, probe) from None
         warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
+    if gyro_file is not None:
+        samples.gyro = _gyro_from_file(con, spec, gyro_file, params, samples.t_s, warnings)
     return _check_and_finish(samples, out_path, spec, path, params, warnings, columns,
                              acc_cols, processing_rate_hz, con, src)
 

@@ -34,7 +34,7 @@ CONFIG_FILE = "pdr-batch.toml"
 #: recordings.csv columns, in the order `init` writes them.
 RECORDING_COLUMNS = (
     "recording_id", "path", "delimiter", "skip_rows", "has_header", "decimal", "encoding", "time_column", "time_unit",
-    "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject",
+    "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "gyro_path", "subject",
     "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
     "purpose", "x0_m", "y0_m", "psi0_rad", "notes",
 )
@@ -110,6 +110,8 @@ class RecordingSpec:
     acc_unit: str = "m/s^2"
     gyro_columns: tuple[str, ...] = ()
     gyro_unit: str = "rad/s"
+    #: a second file holding the gyro on the same clock (phyphox: Gyroscope.csv), relative path
+    gyro_path: str | None = None
     subject: str | None = None
     placement: str | None = None
     activity: str | None = None
@@ -463,6 +465,20 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
                            "or run `pdr-batch init` to sniff them")
     kwargs["acc_columns"] = acc
     kwargs["gyro_columns"] = gyro
+    gyro_path = _text(row.get("gyro_path"))
+    if gyro_path is not None:
+        try:
+            kwargs["gyro_path"] = check_relative_path(gyro_path)
+        except ValueError as exc:
+            bad("gyro_path", str(exc))
+        else:
+            if not kwargs["gyro_path"].lower().endswith(FILE_SUFFIXES):
+                bad("gyro_path", f"{gyro_path!r}: unsupported file type; expected {', '.join(FILE_SUFFIXES)}")
+            problem = file_problem(data_dir / kwargs["gyro_path"], kwargs["gyro_path"])
+            if problem:
+                bad("gyro_path", problem)
+        if not gyro:
+            bad("gyro_columns", "empty, but gyro_path is given: name the three gyro columns of that file")
     if kwargs.get("time_unit") == "samples" and kwargs.get("sample_rate_hz") is None:
         bad("sample_rate_hz", "required when time_unit is 'samples' (a sample/packet counter)")
     if kwargs["time_column"] is None and kwargs.get("sample_rate_hz") is None:

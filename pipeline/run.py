@@ -493,7 +493,8 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
         key = partition_key(spec.recording_id)
         previous = load_state(out_dir, key)
         try:
-            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config_hash, version, previous)
+            fp = fingerprint(data_dir / spec.path, spec.manifest_hash(), config_hash, version, previous,
+                             also=(data_dir / spec.gyro_path,) if spec.gyro_path else ())
         except OSError as exc:
             row = base_row(spec)
             row.update(status="failed", error=f"file {spec.path!r} cannot be read: {exc.strerror}")

@@ -118,11 +118,49 @@ def sniff_folder(data_dir: Path) -> list[dict[str, object]]:
             groups.setdefault((tuple(ev.columns), ev.row.get("delimiter"), ev.generic), []).append(ev)
     for members in groups.values():
         _decide_group(members)
+    dropped = _merge_phyphox(evidence, data_dir)
     rows = []
     for ev in evidence:
+        if ev.path in dropped:
+            continue
         ev.row["notes"] = "; ".join(dict.fromkeys(ev.notes))
         rows.append(ev.row)
     return rows
+
+
+#: phyphox "Export → CSV" writes one file per sensor into a folder (names as phyphox writes them)
+PHYPHOX_ACC, PHYPHOX_GYRO, PHYPHOX_LINEAR = "accelerometer.csv", "gyroscope.csv", "linear accelerometer.csv"
+
+
+def _merge_phyphox(evidence: list[FileEvidence], data_dir: Path) -> set[Path]:
+    """One recording per phyphox export folder: Accelerometer.csv with the gyro of Gyroscope.csv
+    (``gyro_path``, the same "Time (s)" clock); the Gyroscope.csv and Linear Accelerometer.csv rows
+    are folded into it (a note says so). Returns the files whose rows are dropped."""
+    by_folder: dict[Path, dict[str, FileEvidence]] = {}
+    for ev in evidence:
+        by_folder.setdefault(ev.path.parent, {})[ev.path.name.lower()] = ev
+    dropped: set[Path] = set()
+    for folder, files in by_folder.items():
+        acc, gyr = files.get(PHYPHOX_ACC), files.get(PHYPHOX_GYRO)
+        if acc is None or gyr is None or acc.failed or gyr.failed:
+            continue
+        if not gyr.row.get("gyro_columns") or acc.row.get("time_column") != gyr.row.get("time_column") \
+                or acc.row.get("time_unit") != gyr.row.get("time_unit"):
+            continue
+        acc.row["gyro_columns"] = gyr.row["gyro_columns"]
+        acc.row["gyro_unit"] = gyr.row.get("gyro_unit")
+        acc.row["gyro_path"] = gyr.row["path"]
+        if folder != data_dir:
+            acc.row["recording_id"] = relative_posix(folder, data_dir).replace("/", "_")
+        acc.notes.append(f"phyphox export: gyro from {gyr.path.name} (gyro_path), on the same "
+                         f"{acc.row['time_column']!r} clock, interpolated onto the accelerometer's stamps")
+        dropped.add(gyr.path)
+        lin = files.get(PHYPHOX_LINEAR)
+        if lin is not None:
+            dropped.add(lin.path)
+            acc.notes.append(f"{lin.path.name} not drafted: the same walk without gravity (the acceleration with "
+                             "gravity is used)")
+    return dropped
 
 
 def sniff_file(path: Path, data_dir: Path) -> dict[str, object]:

@@ -63,14 +63,18 @@ def save_state(out_dir: Path, key: str, state: dict) -> None:
 
 
 def fingerprint(path: Path, manifest_hash: str, config_hash: str, code_version: str,
-                previous: dict | None) -> Fingerprint:
-    """The inputs' fingerprint, reusing the previous content hash when size and mtime are unchanged."""
+                previous: dict | None, also: tuple[Path, ...] = ()) -> Fingerprint:
+    """The inputs' fingerprint, reusing the previous content hash when size and mtime are unchanged.
+
+    ``also``: further files the recording reads (a ``gyro_path``); their content is hashed every
+    time and joined to the main file's hash."""
     st = path.stat()
     prev = (previous or {}).get("fingerprint") or {}
-    if prev.get("file_size") == st.st_size and prev.get("file_mtime_ns") == st.st_mtime_ns and prev.get("content_hash"):
+    if (not also and prev.get("file_size") == st.st_size and prev.get("file_mtime_ns") == st.st_mtime_ns
+            and prev.get("content_hash")):
         content = prev["content_hash"]
     else:
-        content = file_hash(path)
+        content = "+".join([file_hash(path)] + [file_hash(p) for p in also])
     return Fingerprint(st.st_size, st.st_mtime_ns, content, manifest_hash, config_hash, code_version)
 
 

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 from helpers import walk_signal, write_csv
 
 from pipeline.sniff import sniff_folder
@@ -49,3 +50,75 @@ def test_phyphox_linear_accelerometer_is_named_gravity_free_not_g(tmp_path):
     [row] = sniff_folder(tmp_path)
     assert "look like g" not in str(row["notes"])
     assert "hold acceleration without gravity" in str(row["notes"]) and row["acc_unit"] == "m/s^2"
+
+
+def _phyphox_folder(folder: Path, seconds: float = 30.0) -> tuple[np.ndarray, np.ndarray]:
+    """A phyphox-style export (one CSV per sensor, "Time (s)"): a walk that turns left at 0.5 rad/s
+    for 6 s; returns the gyro's own stamps and rates."""
+    t, acc, gyro = walk_signal(seconds, 100.0, 4)
+    gyro[(t > 10) & (t < 16), 2] += 0.5
+    write_csv(folder / "Accelerometer.csv", ["Time (s)", "Acceleration x (m/s^2)", "Acceleration y (m/s^2)",
+                                             "Acceleration z (m/s^2)"], np.column_stack([t, acc]).tolist())
+    tg = t[::2] + 0.003  # its own stamps, on the same clock
+    write_csv(folder / "Gyroscope.csv", ["Time (s)", "Gyroscope x (rad/s)", "Gyroscope y (rad/s)",
+                                         "Gyroscope z (rad/s)"], np.column_stack([tg, gyro[::2]]).tolist())
+    lin = acc - acc.mean(axis=0)
+    write_csv(folder / "Linear Accelerometer.csv", ["Time (s)", "Linear Acceleration x (m/s^2)",
+              "Linear Acceleration y (m/s^2)", "Linear Acceleration z (m/s^2)"], np.column_stack([t, lin]).tolist())
+    return tg, gyro[::2]
+
+
+def test_init_drafts_one_recording_per_phyphox_folder_with_gyro_path(tmp_path):
+    from pipeline.checks import check_data_folder
+    from pipeline.ingest import read_arrays
+    from pipeline.manifest import read_manifest, write_recordings_csv
+    from pipeline.config import IngestParams
+    from pipeline.ingest import ingest_recording
+
+    tg, g = _phyphox_folder(tmp_path / "walk1")
+    rows = sniff_folder(tmp_path)
+    assert len(rows) == 1
+    [row] = rows
+    assert row["recording_id"] == "walk1" and row["path"] == "walk1/Accelerometer.csv"
+    assert row["gyro_path"] == "walk1/Gyroscope.csv" and row["gyro_unit"] == "rad/s"
+    assert row["gyro_columns"] == "Gyroscope x (rad/s),Gyroscope y (rad/s),Gyroscope z (rad/s)"
+    assert "phyphox export: gyro from Gyroscope.csv (gyro_path)" in str(row["notes"])
+    write_recordings_csv(tmp_path / "recordings.csv", rows)
+    lines, n_err = check_data_folder(tmp_path)
+    assert n_err == 0 and any(ln.startswith("ok     walk1:") and "gyro yes" in ln for ln in lines)
+    [spec] = read_manifest(tmp_path).recordings
+    info = ingest_recording(spec, tmp_path, tmp_path / "o" / "x.parquet", IngestParams())
+    t, _, gyro = read_arrays(tmp_path / "o" / "x.parquet")
+    assert info.has_gyro and any("gyro read from walk1/Gyroscope.csv (1500 rows)" in w for w in info.warnings)
+    np.testing.assert_allclose(gyro[:, 2], np.interp(t, tg, g[:, 2]), atol=1e-6)
+    assert np.trapezoid(gyro[:, 2], t) == pytest.approx(np.trapezoid(g[:, 2], tg), abs=0.05)  # the 3 rad turn
+
+
+def test_gyro_path_on_another_clock_fails_naming_both_spans(tmp_path):
+    from pipeline.checks import check_data_folder
+    from pipeline.manifest import write_recordings_csv
+
+    _phyphox_folder(tmp_path / "w")
+    [row] = sniff_folder(tmp_path)
+    row["time_unit"] = "s"
+    g = (tmp_path / "w" / "Gyroscope.csv").read_text().splitlines()
+    shifted = [g[0]] + [",".join([str(float(ln.split(",")[0]) + 1000)] + ln.split(",")[1:]) for ln in g[1:]]
+    (tmp_path / "w" / "Gyroscope.csv").write_text("\n".join(shifted) + "\n")
+    write_recordings_csv(tmp_path / "recordings.csv", [row])
+    lines, n_err = check_data_folder(tmp_path)
+    assert n_err == 1
+    assert any("Gyroscope.csv: the gyro file's clock runs 1000.003–1029.983 s, the accelerometer's 0.000–29.990 s: "
+               "gyro_path must be on the same clock" in ln for ln in lines)
+
+
+def test_a_changed_gyro_file_changes_the_fingerprint(tmp_path):
+    from pipeline.state import fingerprint
+
+    (tmp_path / "a.csv").write_text("t,x\n0,1\n")
+    (tmp_path / "g.csv").write_text("t,x\n0,1\n")
+    fp1 = fingerprint(tmp_path / "a.csv", "m", "c", "v", None, also=(tmp_path / "g.csv",))
+    prev = {"fingerprint": {"file_size": fp1.file_size, "file_mtime_ns": fp1.file_mtime_ns,
+                            "content_hash": fp1.content_hash}}
+    (tmp_path / "g.csv").write_text("t,x\n0,2\n")
+    fp2 = fingerprint(tmp_path / "a.csv", "m", "c", "v", prev, also=(tmp_path / "g.csv",))
+    assert fp1.content_hash != fp2.content_hash
