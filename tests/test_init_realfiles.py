@@ -70,10 +70,9 @@ def _phyphox_folder(folder: Path, seconds: float = 30.0) -> tuple[np.ndarray, np
 
 def test_init_drafts_one_recording_per_phyphox_folder_with_gyro_path(tmp_path):
     from pipeline.checks import check_data_folder
-    from pipeline.ingest import read_arrays
-    from pipeline.manifest import read_manifest, write_recordings_csv
     from pipeline.config import IngestParams
-    from pipeline.ingest import ingest_recording
+    from pipeline.ingest import ingest_recording, read_arrays
+    from pipeline.manifest import read_manifest, write_recordings_csv
 
     tg, g = _phyphox_folder(tmp_path / "walk1")
     rows = sniff_folder(tmp_path)
