@@ -28,6 +28,7 @@ from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
+from pipeline.signal.gyro_check import rate_ratio, unit_warning
 from pipeline.text import plural
 from pipeline.units import G0
 from pipeline.warehouse import SAMPLE_COLUMNS, SAMPLE_DTYPE
@@ -724,11 +725,11 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     n = int(keep.sum())
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")
-    for j, col in enumerate(acc_cols):
+    for j in range(3):
         x = smp.acc[:, j] if every else smp.acc[keep, j]
         raw = float(x[0]) / spec.acc_factor
         if float(x.min()) == float(x.max()) and abs(raw) <= 10 and abs(raw - round(raw)) < 1e-6:
-            raise DataError(f"{path.name}: acc {'xyz'[j]} (column {col!r}) is {round(raw)} in every row: is it an "
+            raise DataError(f"{path.name}: acc {'xyz'[j]} (column {spec.acc_columns[j]!r}) is {round(raw)} in every row: is it an "
                             "acceleration column? (an accuracy flag or a sensor id is constant like this); "
                             "check acc_columns")
     if not every:
@@ -821,6 +822,14 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
                         "convert the values to rad/s or deg/s")
             raise DataError(f"{path.name}: gyro magnitude reaches {p99:.3g} rad/s (99th percentile) with gyro_unit "
                             f"{spec.gyro_unit!r}, more than a body can turn; {hint}")
+
+    if has_gyro and not gravity_free:
+        assert gyro is not None
+        fit = rate_ratio(t, acc, gyro)
+        if fit is not None:
+            unit_note = unit_warning(fit[0], fit[1], spec.gyro_unit)
+            if unit_note:
+                warnings.append(unit_note)
 
     flats = _flat_intervals(t, acc, params.flatline_s)
     flat_iv: list[tuple[float, float]] = []
