@@ -281,7 +281,7 @@ def test_init_never_mixes_sensors_and_pools_units_over_files(tmp_path):
     rows = {r["recording_id"]: r for r in sniff_folder(tmp_path)}
     for rid in ("walk", "stand"):
         assert rows[rid]["acc_columns"] == "m_accG_x,m_accG_y,m_accG_z"
-        assert rows[rid]["gyro_columns"] == "m_rotTate_alpha,m_rotTate_beta,m_rotTate_gamma"
+        assert rows[rid]["gyro_columns"] == "m_rotTate_beta,m_rotTate_gamma,m_rotTate_alpha"  # W3C order
         assert rows[rid]["gyro_unit"] == "deg/s"  # the standing file alone cannot tell
         assert rows[rid]["time_unit"] == "ms"
 

@@ -25,7 +25,7 @@ LIN = ",".join(f"Linear Acceleration {a} (m/s^2)" for a in "xyz")
 EXPECTED = {
     "event_style": ({"delimiter": "semicolon", "time_column": "time", "time_unit": "ms",
                      "acc_columns": "m_accG_x,m_accG_y,m_accG_z", "acc_unit": "m/s^2",
-                     "gyro_columns": "m_rotTate_alpha,m_rotTate_beta,m_rotTate_gamma", "gyro_unit": "deg/s"},
+                     "gyro_columns": "m_rotTate_beta,m_rotTate_gamma,m_rotTate_alpha", "gyro_unit": "deg/s"},
                     ["event-style", "without gravity in m_acc_x"]),
     "phyphox_acc": ({"delimiter": "comma", "time_column": "Time (s)", "time_unit": "s",
                      "acc_columns": ",".join(f"Acceleration {a} (m/s^2)" for a in "xyz"), "acc_unit": "m/s^2"},

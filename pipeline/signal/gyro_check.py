@@ -54,7 +54,8 @@ def rate_ratio(t_s: np.ndarray, acc_ms2: np.ndarray, gyro_rad_s: np.ndarray, rat
 
 
 def unit_warning(ratio: float, tilt95_rad_s: float, gyro_unit: str) -> str | None:
-    """The warning for a gyro unit that the turning of gravity contradicts, or None.
+    """The warning for a gyro unit that the turning of gravity contradicts and the other unit
+    explains, or None.
 
     ``ratio`` and ``tilt95_rad_s`` from :func:`rate_ratio`; ``gyro_unit`` as declared.
     """
@@ -64,9 +65,9 @@ def unit_warning(ratio: float, tilt95_rad_s: float, gyro_unit: str) -> str | Non
         fix = "the values look like rad/s: set gyro_unit = rad/s"
     elif ratio > MAX_RATIO and gyro_unit == "rad/s" and ratio * math.pi / 180 <= MAX_RATIO:
         fix = "the values look like deg/s: set gyro_unit = deg/s"
-    elif ratio < MIN_RATIO or ratio > MAX_RATIO:
-        fix = "no unit of rad/s, deg/s fits: check gyro_columns (are they the gyro?) and the values' scale"
     else:
+        # in range, or out of range with no unit that fits: strong linear acceleration (or a
+        # synthetic signal whose axes do not rotate together) can do that, so nothing is claimed
         return None
     return (f"gyro unit: with gyro_unit {gyro_unit} the gyro turns {ratio:.3g} times as fast as the accelerometer "
             f"sees gravity turn (95th percentiles, {tilt95_rad_s:.2f} rad/s of tilt; a rotation gives about 1 or "
