@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pipeline.report.common import (  # noqa: E402
+    applied_model,
     figures_dir,
     fmt,
     md_escape,
@@ -242,9 +243,7 @@ def _timeline_section(con, fig_dir: Path) -> str:
     if wp.empty:
         return f"{head}\n\nNo recording without labels to classify.\n"
     models = list(dict.fromkeys(wp["model"]))
-    used = (query_frame(con, "select distinct model from motion_intervals")["model"].tolist()
-            if table_exists(con, "motion_intervals") else [])
-    model = used[0] if used and used[0] in models else ("gauss_bayes" if "gauss_bayes" in models else models[0])
+    model = applied_model(con, models)
     wp = wp[wp["model"] == model].copy()
     if "window_end_s" not in wp:
         wp["window_end_s"] = np.nan

@@ -140,8 +140,18 @@ def table_frame(con, name: str) -> pd.DataFrame:
     return con.execute(f'select * from "{name}"').fetchdf()
 
 
+def applied_model(con, models: list[str]) -> str:
+    """The classifier whose modes were applied to the unlabelled recordings: the model
+    `motion_intervals` was built from, if it is among ``models`` (those with applied predictions);
+    else gauss_bayes, else the first of ``models``."""
+    used = (query_frame(con, "select distinct model from motion_intervals")["model"].tolist()
+            if table_exists(con, "motion_intervals") else [])
+    return used[0] if used and used[0] in models else ("gauss_bayes" if "gauss_bayes" in models else models[0])
+
+
 def outside_classes_frame(con) -> pd.DataFrame:
-    """Per recording without labels, the windows the classifier found unlike every trained class.
+    """Per recording without labels, the windows the applied classifier found unlike every trained
+    class (other models' rejections drop no step, so they do not count).
 
     Columns recording_id, n_windows, n_outside, n_dropped (outside and rejected: no mode),
     dropped_s (s), trained (the labels trained on, comma separated); only recordings with at least
@@ -153,13 +163,17 @@ def outside_classes_frame(con) -> pd.DataFrame:
     cols = {r[0] for r in con.execute("describe window_predictions").fetchall()}
     if "outside_classes" not in cols:
         return pd.DataFrame()
-    return query_frame(con, """
+    models = query_frame(con, "select distinct model from window_predictions where scheme = 'applied' "
+                              "order by model")["model"].tolist()
+    if not models:
+        return pd.DataFrame()
+    return con.execute("""
         with w as (
             select p.recording_id, p.window_start_s, any_value(p.window_end_s) as window_end_s,
                    bool_or(coalesce(p.outside_classes, false)) as outside,
                    bool_or(coalesce(p.outside_classes, false) and p.rejected) as dropped
             from window_predictions p join recording_labels l using (recording_id)
-            where p.scheme = 'applied' and not l.has_labels
+            where p.scheme = 'applied' and not l.has_labels and p.model = $model
             group by all
         ),
         trained as (
@@ -173,7 +187,7 @@ def outside_classes_frame(con) -> pd.DataFrame:
         from w, trained
         group by recording_id
         having count(*) filter (where outside) > 0
-        order by recording_id""")
+        order by recording_id""", {"model": applied_model(con, models)}).fetchdf()
 
 
 def outside_classes_lines(con, isolated: bool = True) -> list[str]:
