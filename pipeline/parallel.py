@@ -138,6 +138,16 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
         on_done(i, result, None)
 
 
+def check_scheduler(scheduler: str, jobs: int) -> None:
+    """Refuse an unusable ``--scheduler`` before any work (ConfigError saying what to change): a
+    misspelt value, or Dask distributed not installed."""
+    import importlib.util
+
+    parse_scheduler(scheduler, jobs)
+    if importlib.util.find_spec("distributed") is None:
+        raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'")
+
+
 def dask_client(scheduler: str, jobs: int):
     """A ``distributed.Client``: of a LocalCluster started here, or connected to ``scheduler``."""
     kind, value = parse_scheduler(scheduler, jobs)
@@ -164,9 +174,8 @@ def dask_client(scheduler: str, jobs: int):
 
 
 def _run_dask(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str, on_done: OnDone) -> None:
+    client = dask_client(scheduler, jobs)  # first: it says what to install when distributed is missing
     from distributed import as_completed
-
-    client = dask_client(scheduler, jobs)
 
     def outcome(fut) -> tuple[Any, str | None, bool]:
         """(result, error, killed) of a finished future, which is then released."""

@@ -41,7 +41,8 @@ def run_query(out_dir: Path, sql: str, fmt: str = "table") -> str:
                 raise PdrError(f"query is read-only: the results database cannot be changed ({msg})") from None
             if "configuration has been locked" in msg:
                 raise PdrError(f"query cannot change DuckDB's settings ({msg})") from None
-            raise PdrError(f"SQL error: {msg}") from None
+            # DuckDB's whole message: its later lines say "Did you mean ...?" or list the candidates
+            raise PdrError(f"SQL error: {str(exc).strip()}") from None
     finally:
         con.close()
     if fmt == "csv":

@@ -32,7 +32,7 @@ from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
 from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
-from pipeline.parallel import run_tasks
+from pipeline.parallel import check_scheduler, run_tasks
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
 from pipeline.warehouse import partition_key, samples_path
@@ -427,6 +427,8 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     if jobs < 0:
         raise ConfigError(f"--jobs must be 0 (all cores) or more, got {jobs}")
     jobs = jobs or os.cpu_count() or 1
+    if scheduler:
+        check_scheduler(scheduler, jobs)
     if progress is None:
         progress = sys.stderr.isatty()
 

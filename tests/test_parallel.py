@@ -39,6 +39,21 @@ def test_parse_scheduler():
             parse_scheduler(bad, 1)
 
 
+def test_an_unusable_scheduler_is_refused_before_out_is_touched(tmp_path, monkeypatch):
+    sample = ROOT / "data" / "sample"
+    with pytest.raises(ConfigError, match="'local', 'local:N'"):
+        run_pipeline(sample, tmp_path / "typo", scheduler="lokal", progress=False)
+    assert not (tmp_path / "typo").exists()
+    # distributed not installed (the dask extra): the message says what to install, no traceback
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "distributed" else real(name, *a))
+    with pytest.raises(ConfigError, match=r"pip install 'pdr-batch\[dask\]'"):
+        run_pipeline(sample, tmp_path / "nodask", scheduler="local", progress=False)
+    assert not (tmp_path / "nodask").exists()
+
+
 def test_a_task_that_kills_its_pool_worker_fails_alone():
     got = _collect(jobs=2, scheduler=None)
     assert got[3] == (None, WORKER_DIED)

@@ -157,6 +157,8 @@ def test_query_formats_and_read_only(done):
     assert res.exit_code == 2 and "read-only" in res.output
     res = runner.invoke(app, ["query", str(out), "select * from no_such_table"])
     assert res.exit_code == 2 and "SQL error" in res.output
+    res = runner.invoke(app, ["query", str(out), "select * from recording"])  # DuckDB's suggestion is kept
+    assert res.exit_code == 2 and "recordings" in res.output.split("does not exist", 1)[1]
 
 
 def test_report_rebuilds_from_database_alone(ran, monkeypatch):
