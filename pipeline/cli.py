@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -49,8 +50,11 @@ def _os_message(exc: OSError) -> str:
 
 
 def _setup_logging() -> None:
-    logging.basicConfig(level=logging.INFO if sys.stderr.isatty() else logging.WARNING,
-                        format="%(levelname)s %(message)s", stream=sys.stderr)
+    tty = sys.stderr.isatty()
+    # not a terminal (cron, a log file): every line carries its date, so appended runs can be told apart
+    logging.basicConfig(level=logging.INFO if tty else logging.WARNING,
+                        format="%(levelname)s %(message)s" if tty else "%(asctime)s %(levelname)s %(message)s",
+                        datefmt="%Y-%m-%dT%H:%M:%S%z", stream=sys.stderr)
 
 
 @app.command()
@@ -86,7 +90,8 @@ def run(
         _fail(_os_message(exc), 2)
     reused = (f" ({summary.n_skipped} of the {summary.n_ok} ok unchanged since the last run, reused)"
               if summary.n_skipped else "")
-    typer.echo(f"{plural(summary.n_recordings, 'recording')}: {summary.n_ok} ok, {summary.n_failed} failed{reused}; "
+    stamp = "" if sys.stdout.isatty() else time.strftime("%Y-%m-%dT%H:%M:%S%z ")  # a log file: when this run ended
+    typer.echo(f"{stamp}{plural(summary.n_recordings, 'recording')}: {summary.n_ok} ok, {summary.n_failed} failed{reused}; "
                f"results in {summary.out_dir / 'results.duckdb'}, report {summary.out_dir / 'run.md'}")
     for note in summary.manifest_notes:
         typer.echo(f"  {note}", err=True)

@@ -388,6 +388,9 @@ class _Progress:
             self.bar.update(self.task, advance=1, description=f"recordings (last: {row['recording_id'][:30]})")
         if row["status"] == "failed":
             log.warning("recording %s failed: %s", row["recording_id"], (row["error"] or "").splitlines()[0])
+        elif row.get("warnings") and self.bar is None:
+            # no bar (--quiet, cron): the log is where a user looks, one line per recording processed
+            log.warning("recording %s: %s", row["recording_id"], " ".join(str(row["warnings"]).split()))
 
     def close(self) -> None:
         if self.bar is not None:
