@@ -90,7 +90,7 @@ def _timings(con) -> list[str]:
     if not table_exists(con, "stage_timings"):
         return []
     df = con.execute("""
-        select phase, stage, sum(seconds) as total_s, count(recording_id) as recordings,
+        select phase, stage, sum(seconds) as total_s, nullif(count(recording_id), 0) as recordings,
                median(seconds) filter (where recording_id is not null) as median_s,
                max(seconds) as max_s, arg_max(recording_id, seconds) as slowest,
                max(max_rss_mb) as rss_mb
