@@ -162,7 +162,8 @@ TABLES: tuple[Table, ...] = (
         c("heading_rad", DOUBLE, "rad"),
         c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "
                                       "unclassified: no labels, nothing to train on", req=True,
-          values=("labels", "classifier", "unclassified"))),
+          values=("labels", "classifier", "unclassified")),
+        c("stretch_label", VARCHAR, doc="label (or applied mode) of the stretch holding the step's midpoint")),
         unique=("recording_id", "step_index")),
     Table("step_segments", "each step of pdr_steps with the segment holding its midpoint", (
         _id(), c("segment_id", VARCHAR, req=True), *_STEP[1:]),

@@ -6,6 +6,8 @@
 --                  mode listed in [classify] pdr_modes;
 --   'unclassified' no labels and no applied prediction (nothing labelled to train on): every
 --                  step is kept, as without classification.
+-- stretch_label says what the step's stretch is labelled (or classified) as: a step kept in a
+-- stretch labelled stationary contradicts its label, and steps.md lists such steps.
 with recs as (
     select
         l.recording_id,
@@ -28,9 +30,28 @@ tagged as (
     from steps s
     join recs r using (recording_id)
 ),
-final as (
-    select *
+stretch as (
+    -- what the step's stretch is: the label of the shortest labelled segment holding its midpoint,
+    -- else the recording's activity (with labels), or the applied mode (classified)
+    select
+        t.recording_id, t.step_index,
+        case
+            when t.mode_source = 'labels' then coalesce(
+                (select arg_min(g.label, g.end_s - g.start_s) from segments g
+                 where g.recording_id = t.recording_id and g.label is not null
+                   and (t.t_start_s + t.t_end_s) / 2 >= g.start_s and (t.t_start_s + t.t_end_s) / 2 < g.end_s),
+                (select any_value(d.activity) from recordings d where d.recording_id = t.recording_id))
+            when t.mode_source = 'classifier' then
+                (select any_value(m.label) from motion_intervals m
+                 where m.recording_id = t.recording_id
+                   and (t.t_start_s + t.t_end_s) / 2 >= m.start_s and (t.t_start_s + t.t_end_s) / 2 < m.end_s)
+        end as stretch_label
     from tagged t
+),
+final as (
+    select t.*, x.stretch_label
+    from tagged t
+    join stretch x using (recording_id, step_index)
     where t.mode_source <> 'classifier'
        or exists (select 1 from pdr_intervals i
                   where i.recording_id = t.recording_id

@@ -2,8 +2,10 @@
 (Fig. 5 style), K per calibration group, step-event precision/recall."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import duckdb
 import matplotlib
 
 matplotlib.use("Agg")
@@ -47,36 +49,65 @@ def _norm(con, recording_id: str, figure: str) -> tuple[np.ndarray, np.ndarray]:
     return df["t_s"].to_numpy(float), df["norm_ms2"].to_numpy(float)
 
 
+def _figure_recordings(con) -> list[tuple[str, str]]:
+    """(recording_id, why shown) of the step-detection figures: the recordings whose count is
+    doubtful (cadence check) or furthest from the truth first, then a spread of the others."""
+    ids = _df(con, "select recording_id from steps group by recording_id order by recording_id")["recording_id"].tolist()
+    picked: dict[str, str] = {}
+    if _has_rows(con, "step_cadence"):
+        for r in _df(con, "select recording_id, max(abs(cadence_disagreement)) as d from step_cadence where flagged "
+                          "group by recording_id order by d desc nulls last, recording_id").itertuples(index=False):
+            picked.setdefault(r.recording_id, "doubtful count (cadence check)")
+    if _has_rows(con, "step_count_errors"):
+        for r in _df(con, "select recording_id, rel_error from step_count_errors where abs(rel_error) > 0.05 "
+                          "order by abs(rel_error) desc, recording_id").itertuples(index=False):
+            picked.setdefault(r.recording_id, f"step-count error {100 * float(r.rel_error):+.1f} %")
+    chosen = [(rid, why) for rid, why in picked.items() if rid in ids][:N_SAMPLE_RECORDINGS - 1]
+    rest = [rid for rid in ids if rid not in dict(chosen)]
+    n_rest = min(N_SAMPLE_RECORDINGS - len(chosen), len(rest))
+    if n_rest:
+        chosen += [(rest[i], "sample") for i in np.linspace(0, len(rest) - 1, n_rest).astype(int)]
+    return chosen
+
+
 def _fig4(con, figs: Path) -> list[str]:
-    """Norm with detected step starts (and reference events) for a sample of recordings."""
+    """Norm with detected and inferred step starts (and reference events): the doubtful or worst
+    counted recordings first (`_figure_recordings`), then a sample of the others."""
     lines = []
-    ids = _df(con, "select recording_id from steps group by recording_id order by recording_id")
-    if ids.empty:
+    chosen = _figure_recordings(con)
+    if not chosen:
         return ["No steps were detected, so there is no step-detection figure.\n"]
-    sample = ids.iloc[np.linspace(0, len(ids) - 1, min(N_SAMPLE_RECORDINGS, len(ids))).astype(int)]
     have_events = _has_rows(con, "events")
-    for rec in sample.itertuples():
-        t, norm = _norm(con, rec.recording_id, "step_detection")
+    has_inferred = "inferred" in {r[0] for r in con.execute("describe steps").fetchall()}
+    for rid, why in chosen:
+        t, norm = _norm(con, rid, "step_detection")
         if t.size == 0:
-            lines.append(f"Could not plot {md_escape(rec.recording_id)}: its norm series is missing.\n")
+            lines.append(f"Could not plot {md_escape(rid)}: its norm series is missing.\n")
             continue
         t0, t1 = float(t[0]), float(t[-1])
-        st = con.execute("select t_start_s from steps where recording_id = ? and t_start_s between ? and ? "
-                         "order by t_start_s", [rec.recording_id, t0, t1]).fetchdf()["t_start_s"].to_numpy()
+        inf_col = "inferred" if has_inferred else "false"
+        sdf = con.execute(f"select t_start_s, {inf_col} as inferred from steps where recording_id = ? and "
+                          "t_start_s between ? and ? order by t_start_s", [rid, t0, t1]).fetchdf()
+        st = sdf["t_start_s"].to_numpy(float)
+        inferred = sdf["inferred"].fillna(False).to_numpy(bool)
         fig, ax = plt.subplots(figsize=(9, 3.2))
         ax.plot(t - t0, norm, lw=1.0, label="acceleration norm (eq. 6)")
-        ax.plot(st - t0, np.interp(st, t, norm), "rv", label="detected step start")
+        ax.plot(st[~inferred] - t0, np.interp(st[~inferred], t, norm), "rv", label="detected step start")
+        if inferred.any():
+            ax.plot(st[inferred] - t0, np.interp(st[inferred], t, norm), "v", mfc="none", mec="tab:orange",
+                    label="inferred step (the norm shows none)")
         if have_events:
             ev = con.execute("select t_s from events where recording_id = ? and t_s between ? and ? and "
-                             "coalesce(kind, 'step') = 'step'", [rec.recording_id, t0, t1]).fetchdf()["t_s"].to_numpy()
+                             "coalesce(kind, 'step') = 'step'", [rid, t0, t1]).fetchdf()["t_s"].to_numpy()
             if ev.size:
                 ax.plot(ev - t0, np.full(ev.size, float(np.min(norm))), "k^", label="reference step event")
         ax.set_xlabel("time from the start of this excerpt [s]")
         ax.set_ylabel("norm [m/s²]")
-        ax.set_title(f"Step detection: {rec.recording_id} (excerpt from t = {t0:.2f} s on its clock)")
+        ax.set_title(f"Step detection: {rid} ({why}; excerpt from t = {t0:.2f} s on its clock)",
+                     fontsize=9)
         ax.legend(loc="upper right", fontsize=8)
-        lines.append(save_figure(fig, figs, f"steps_{safe_name(rec.recording_id)}.png",
-                                 f"step detection, {md_escape(rec.recording_id)}") + "\n")
+        lines.append(save_figure(fig, figs, f"steps_{safe_name(rid)}.png",
+                                 f"step detection, {md_escape(rid)} ({why})") + "\n")
     return lines
 
 
@@ -167,6 +198,47 @@ def _walking_section(con, figs: Path) -> list[str]:
     return lines
 
 
+def _pdr_modes(con) -> list[str]:
+    """`[classify] pdr_modes` of the latest run (from `runs.config_json`); walking when unknown."""
+    try:
+        row = con.execute("select config_json from runs order by finished_at desc limit 1").fetchone()
+        modes = json.loads(row[0])["classify"]["pdr_modes"] if row and row[0] else None
+    except (duckdb.Error, KeyError, TypeError, ValueError):
+        modes = None
+    return [str(m) for m in modes] if modes else ["walking"]
+
+
+def _against_label_section(con) -> list[str]:
+    """Steps kept for PDR in stretches whose label is not a PDR mode (e.g. 20 steps in a recording
+    labelled stationary): the label or the detector is wrong, and the steps still move the track."""
+    if not _has_rows(con, "pdr_steps"):
+        return []
+    if "stretch_label" not in {r[0] for r in con.execute("describe pdr_steps").fetchall()}:
+        return []
+    modes = _pdr_modes(con)
+    df = con.execute("""
+        select recording_id, stretch_label as label, count(*) as steps,
+               round(min(t_start_s), 2) as first_s, round(max(t_end_s), 2) as last_s
+        from pdr_steps
+        where mode_source = 'labels' and stretch_label is not null and not list_contains($modes, stretch_label)
+        group by all
+        order by steps desc, recording_id""", {"modes": modes}).fetchdf()
+    if df.empty:
+        return []
+    n = int(df["steps"].sum())
+    lines = ["## Steps against their label\n",
+             f"{plural(n, 'step')} in {plural(df['recording_id'].nunique(), 'recording')} lie in stretches labelled "
+             f"with a mode that is not a PDR mode (`[classify] pdr_modes` = {', '.join(modes)}), and still feed the "
+             "counts, step-length models and tracks (a labelled recording keeps all its steps, `pdr_steps.mode_source"
+             " = 'labels'`). In a stretch labelled running they are real steps, but the step-length models are "
+             "walking models; in one labelled stationary, one or two at the edge of a walk are its first or last "
+             "step, more mean that the label or the detection is wrong there (`pdr_steps.stretch_label`).\n",
+             md_table(df.head(20))]
+    if len(df) > 20:
+        lines.append(f"… and {len(df) - 20} more (`select * from pdr_steps where stretch_label <> 'walking'`).\n")
+    return lines
+
+
 def render(con, out_dir: Path) -> str:
     """Render OUT/steps.md from results.duckdb; returns the markdown text.
 
@@ -225,6 +297,8 @@ def render(con, out_dir: Path) -> str:
             md.append(md_table(f))
         else:
             md.append("Every detected count agrees with the independent cadence estimate.\n")
+
+    md += _against_label_section(con)
 
     if _has_rows(con, "step_event_scores"):
         md.append("## Step events against the reference\n")
