@@ -163,7 +163,8 @@ TABLES: tuple[Table, ...] = (
         c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "
                                       "unclassified: no labels, nothing to train on", req=True,
           values=("labels", "classifier", "unclassified")),
-        c("stretch_label", VARCHAR, doc="label (or applied mode) of the stretch holding the step's midpoint")),
+        c("stretch_label", VARCHAR, doc="label (or applied mode) of the stretch holding the step's midpoint"),
+        c("stretch_is_pdr_mode", BOOLEAN, doc="stretch_label is one of [classify] pdr_modes")),
         unique=("recording_id", "step_index")),
     Table("step_segments", "each step of pdr_steps with the segment holding its midpoint", (
         _id(), c("segment_id", VARCHAR, req=True), *_STEP[1:]),

@@ -49,7 +49,7 @@ stretch as (
     from tagged t
 ),
 final as (
-    select t.*, x.stretch_label
+    select t.*, x.stretch_label, list_contains($pdr_modes, x.stretch_label) as stretch_is_pdr_mode
     from tagged t
     join stretch x using (recording_id, step_index)
     where t.mode_source <> 'classifier'

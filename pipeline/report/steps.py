@@ -2,10 +2,8 @@
 (Fig. 5 style), K per calibration group, step-event precision/recall."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import duckdb
 import matplotlib
 
 matplotlib.use("Agg")
@@ -198,44 +196,33 @@ def _walking_section(con, figs: Path) -> list[str]:
     return lines
 
 
-def _pdr_modes(con) -> list[str]:
-    """`[classify] pdr_modes` of the latest run (from `runs.config_json`); walking when unknown."""
-    try:
-        row = con.execute("select config_json from runs order by finished_at desc limit 1").fetchone()
-        modes = json.loads(row[0])["classify"]["pdr_modes"] if row and row[0] else None
-    except (duckdb.Error, KeyError, TypeError, ValueError):
-        modes = None
-    return [str(m) for m in modes] if modes else ["walking"]
-
-
 def _against_label_section(con) -> list[str]:
     """Steps kept for PDR in stretches whose label is not a PDR mode (e.g. 20 steps in a recording
     labelled stationary): the label or the detector is wrong, and the steps still move the track."""
     if not _has_rows(con, "pdr_steps"):
         return []
-    if "stretch_label" not in {r[0] for r in con.execute("describe pdr_steps").fetchall()}:
+    if "stretch_is_pdr_mode" not in {r[0] for r in con.execute("describe pdr_steps").fetchall()}:
         return []
-    modes = _pdr_modes(con)
-    df = con.execute("""
+    df = _df(con, """
         select recording_id, stretch_label as label, count(*) as steps,
                round(min(t_start_s), 2) as first_s, round(max(t_end_s), 2) as last_s
         from pdr_steps
-        where mode_source = 'labels' and stretch_label is not null and not list_contains($modes, stretch_label)
+        where mode_source = 'labels' and stretch_label is not null and not stretch_is_pdr_mode
         group by all
-        order by steps desc, recording_id""", {"modes": modes}).fetchdf()
+        order by steps desc, recording_id""")
     if df.empty:
         return []
     n = int(df["steps"].sum())
     lines = ["## Steps against their label\n",
              f"{plural(n, 'step')} in {plural(df['recording_id'].nunique(), 'recording')} lie in stretches labelled "
-             f"with a mode that is not a PDR mode (`[classify] pdr_modes` = {', '.join(modes)}), and still feed the "
+             "with a mode that is not one of `[classify] pdr_modes` (default walking), and still feed the "
              "counts, step-length models and tracks (a labelled recording keeps all its steps, `pdr_steps.mode_source"
              " = 'labels'`). In a stretch labelled running they are real steps, but the step-length models are "
              "walking models; in one labelled stationary, one or two at the edge of a walk are its first or last "
              "step, more mean that the label or the detection is wrong there (`pdr_steps.stretch_label`).\n",
              md_table(df.head(20))]
     if len(df) > 20:
-        lines.append(f"… and {len(df) - 20} more (`select * from pdr_steps where stretch_label <> 'walking'`).\n")
+        lines.append(f"… and {len(df) - 20} more (`select * from pdr_steps where not stretch_is_pdr_mode`).\n")
     return lines
 
 
