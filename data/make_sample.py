@@ -121,7 +121,8 @@ def main(argv=None) -> int:
         w.writerows(recs)
     with open(out / "segments.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["recording_id", "segment_id", "start_s", "end_s", "label",
-                                           "walked_distance_m", "true_steps"], extrasaction="ignore")
+                                           "walked_distance_m", "true_steps", "returns_to_start"],
+                           extrasaction="ignore")
         w.writeheader()
         w.writerows(segs)
     with open(out / "events.csv", "w", newline="") as fh:

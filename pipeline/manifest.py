@@ -36,10 +36,11 @@ RECORDING_COLUMNS = (
     "recording_id", "path", "delimiter", "skip_rows", "has_header", "decimal", "encoding", "time_column", "time_unit",
     "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "gyro_path", "subject",
     "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
-    "purpose", "x0_m", "y0_m", "psi0_rad", "notes",
+    "purpose", "x0_m", "y0_m", "psi0_rad", "returns_to_start", "notes",
 )
 REQUIRED_RECORDING_COLUMNS = ("recording_id", "path")
-SEGMENT_COLUMNS = ("recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps")
+SEGMENT_COLUMNS = ("recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps",
+                   "returns_to_start")
 EVENT_COLUMNS = ("recording_id", "t_s", "kind")
 
 FILE_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz", ".tsv", ".tsv.gz", ".parquet")
@@ -89,6 +90,9 @@ class Segment:
     label: str | None
     walked_distance_m: float | None
     true_steps: int | None
+    #: the walk ends where it started (an out-and-back or a loop): its PDR closure is an error;
+    #: None = the manifest does not say (the recording's value applies)
+    returns_to_start: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,7 @@ class RecordingSpec:
     x0_m: float = 0.0
     y0_m: float = 0.0
     psi0_rad: float = 0.0
+    returns_to_start: bool | None = None
     segments: tuple[Segment, ...] = ()
     events_t_s: tuple[float, ...] = ()
     errors: tuple[str, ...] = ()
@@ -437,12 +442,13 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
             continue
         if value is not None:
             kwargs[column] = value
-    try:
-        value = _bool(row.get("has_header"))
-        if value is not None:
-            kwargs["has_header"] = value
-    except ValueError as exc:
-        bad("has_header", str(exc))
+    for column in ("has_header", "returns_to_start"):
+        try:
+            value = _bool(row.get(column))
+            if value is not None:
+                kwargs[column] = value
+        except ValueError as exc:
+            bad(column, str(exc))
 
     for column, allowed in (("time_unit", TIME_UNITS), ("acc_unit", ACC_UNITS), ("gyro_unit", GYRO_UNITS)):
         try:
@@ -619,6 +625,11 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
         except ValueError as exc:
             problems.append(Problem(name, row_no, None, str(exc), rid))
             continue
+        try:
+            returns = _bool(row.get("returns_to_start"))
+        except ValueError as exc:
+            problems.append(Problem(name, row_no, "returns_to_start", str(exc), rid))
+            continue
         if start is None or end is None:
             problems.append(Problem(name, row_no, "start_s" if start is None else "end_s", "empty; a segment needs start_s and end_s", rid))
             continue
@@ -631,7 +642,7 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
             continue
         seen.add((rid, sid))
         out.setdefault(rid, []).append(Segment(sid, float(start), float(end), _label(row.get("label")), dist,
-                                          None if steps is None else int(steps)))
+                                          None if steps is None else int(steps), returns))
     return out, problems
 
 

@@ -350,7 +350,7 @@ def base_row(spec: RecordingSpec) -> dict:
         "subject": spec.subject, "placement": spec.placement, "activity": spec.activity,
         "purpose": spec.purpose, "calibration_group": spec.calibration_group, "split": spec.split,
         "walked_distance_m": spec.walked_distance_m, "true_steps": spec.true_steps,
-        "x0_m": spec.x0_m, "y0_m": spec.y0_m, "psi0_rad": spec.psi0_rad,
+        "x0_m": spec.x0_m, "y0_m": spec.y0_m, "psi0_rad": spec.psi0_rad, "returns_to_start": spec.returns_to_start,
         "fs_hz": None, "fs_nominal_hz": spec.sample_rate_hz, "n_samples": None, "duration_s": None,
         "t_first_s": None, "has_gyro": bool(spec.gyro_columns), "median_norm_ms2": None, "n_gaps": None,
         "missing_fraction": None, "gravity_free": None, "flatline": None, "status": "failed", "error": None, "warnings": None,
@@ -639,6 +639,8 @@ def segments_frame(manifest: Manifest, recordings: pd.DataFrame) -> pd.DataFrame
                 rows.append({"recording_id": spec.recording_id, "segment_id": s.segment_id,
                              "start_s": s.start_s, "end_s": s.end_s, "label": s.label,
                              "walked_distance_m": s.walked_distance_m, "true_steps": s.true_steps,
+                             "returns_to_start": s.returns_to_start if s.returns_to_start is not None
+                             else spec.returns_to_start,
                              "whole_recording": False})
         else:
             r = info.loc[spec.recording_id] if spec.recording_id in info.index else None
@@ -649,11 +651,12 @@ def segments_frame(manifest: Manifest, recordings: pd.DataFrame) -> pd.DataFrame
             rows.append({"recording_id": spec.recording_id, "segment_id": "all",
                          "start_s": t0, "end_s": (t0 + dur) if t0 is not None and dur is not None else None,
                          "label": spec.activity, "walked_distance_m": spec.walked_distance_m,
-                         "true_steps": spec.true_steps, "whole_recording": True})
+                         "true_steps": spec.true_steps, "returns_to_start": spec.returns_to_start,
+                         "whole_recording": True})
     df = pd.DataFrame(rows, columns=["recording_id", "segment_id", "start_s", "end_s", "label",
-                                     "walked_distance_m", "true_steps", "whole_recording"])
+                                     "walked_distance_m", "true_steps", "returns_to_start", "whole_recording"])
     return df.astype({"start_s": "float64", "end_s": "float64", "walked_distance_m": "float64",
-                      "true_steps": "Int64", "label": "object"})
+                      "true_steps": "Int64", "label": "object", "returns_to_start": "boolean"})
 
 
 def events_frame(manifest: Manifest) -> pd.DataFrame:

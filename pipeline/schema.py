@@ -118,6 +118,7 @@ TABLES: tuple[Table, ...] = (
         c("placement", VARCHAR), c("activity", VARCHAR), c("purpose", VARCHAR), c("calibration_group", VARCHAR),
         c("split", VARCHAR), c("walked_distance_m", DOUBLE, "m", gt=0), c("true_steps", BIGINT, ge=0),
         c("x0_m", DOUBLE, "m"), c("y0_m", DOUBLE, "m"), c("psi0_rad", DOUBLE, "rad"),
+        c("returns_to_start", BOOLEAN, doc="the manifest says the walk ends where it started"),
         c("fs_hz", DOUBLE, "Hz", "from the time stamps", gt=0), c("fs_nominal_hz", DOUBLE, "Hz", gt=0),
         c("n_samples", BIGINT, ge=0), c("duration_s", DOUBLE, "s", ge=0), c("t_first_s", DOUBLE, "s"),
         c("has_gyro", BOOLEAN), c("median_norm_ms2", DOUBLE, "m/s²", ge=0), c("n_gaps", BIGINT, ge=0),
@@ -130,6 +131,8 @@ TABLES: tuple[Table, ...] = (
     Table("segments", "the manifest's segments, or one segment covering each recording", (
         _id(), c("segment_id", VARCHAR, req=True), c("start_s", DOUBLE, "s"), c("end_s", DOUBLE, "s"),
         c("label", VARCHAR), c("walked_distance_m", DOUBLE, "m", gt=0), c("true_steps", BIGINT, ge=0),
+        c("returns_to_start", BOOLEAN, doc="the walk ends where it started (segment's manifest value, else the "
+                                           "recording's; NULL: not said)"),
         c("whole_recording", BOOLEAN, req=True)),
         unique=("recording_id", "segment_id")),
     Table("events", "reference step events of the manifest's events.csv", (
@@ -267,8 +270,12 @@ TABLES: tuple[Table, ...] = (
     Table("closure", "loop closure error of each track", (
         _id(), c("segment_id", VARCHAR, req=True), c("n_steps", BIGINT, req=True, gt=0),
         c("walked_distance_m", DOUBLE, "m", gt=0), c("pdr_distance_m", DOUBLE, "m", ge=0),
-        c("closure_m", DOUBLE, "m", ge=0), c("closure_rel", DOUBLE, "1", "fraction of walked distance", ge=0),
-        c("turn_deg", DOUBLE, "°")),
+        c("returns_to_start", BOOLEAN, doc="from segments; closure and turn are errors only when true"),
+        c("closure_m", DOUBLE, "m", "NULL unless the walk returns to its start", ge=0),
+        c("closure_rel", DOUBLE, "1", "fraction of walked distance; NULL unless the walk returns to its start", ge=0),
+        c("turn_deg", DOUBLE, "°", "heading of the last quarter of the steps minus the first; NULL unless the walk "
+                                   "returns to its start"),
+        c("reason", VARCHAR, doc="why closure and turn are NULL")),
         unique=("recording_id", "segment_id")),
     Table("allan", "Allan deviation curves (eq. 1)", (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),

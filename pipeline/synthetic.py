@@ -280,7 +280,8 @@ def write_walks_folder(
 
     Writes ``walks/<id>.csv`` (header ``t_s,ax,ay,az,gx,gy,gz``; s, m/s², rad/s),
     ``recordings.csv`` (DESIGN §2 columns), ``segments.csv`` (standing before, walk, standing
-    after; the walk segment carries walked_distance_m and true_steps) and ``events.csv`` (the true
+    after; the walk segment carries walked_distance_m, true_steps and returns_to_start: yes for the
+    walks with the 180° turn, no for the straight ones) and ``events.csv`` (the true
     step starts, kind ``step``). Each walk has its own speed (step length 0.55–0.85 m, cadence
     rising with it), tilt and, for every other walk, a 180° turn in the middle.
 
@@ -329,9 +330,11 @@ def write_walks_folder(
                      "walking", round(w["walked_distance_m"], 4), w["true_steps"], subject, "walk"))
         t_first, t_last = float(w["t_s"][0]), float(w["t_s"][-1])
         segs += [
-            (rid, "standing_before", t_first, w["walk_start_s"], "stationary", None, 0),
-            (rid, "walk", w["walk_start_s"], w["walk_end_s"], "walking", round(w["walked_distance_m"], 4), w["true_steps"]),
-            (rid, "standing_after", w["walk_end_s"], t_last, "stationary", None, 0),
+            (rid, "standing_before", t_first, w["walk_start_s"], "stationary", None, 0, None),
+            # the 180° turn is centred in the walk: out and back to the start; a straight walk does not return
+            (rid, "walk", w["walk_start_s"], w["walk_end_s"], "walking", round(w["walked_distance_m"], 4), w["true_steps"],
+             "yes" if i % 2 == 1 else "no"),
+            (rid, "standing_after", w["walk_end_s"], t_last, "stationary", None, 0, None),
         ]
         evs += [(rid, round(float(s), 6), "step") for s in w["step_starts_s"]]
     sessions = {}
@@ -357,7 +360,7 @@ def write_walks_folder(
             n_run = int(b["n_steps"].sum())
             recs.append((rid, rel, "t_s", "s", "ax,ay,az", "m/s^2", "gx,gy,gz", "rad/s", subject, "lower_back",
                          "running", None, n_run, subject, "walk"))
-            segs += [(rid, f"{m}_{j}" if m == "stationary" else m, st, en, m, None, int(n))
+            segs += [(rid, f"{m}_{j}" if m == "stationary" else m, st, en, m, None, int(n), None)
                      for j, (m, st, en, n) in enumerate(b[["mode", "start_s", "end_s", "n_steps"]].itertuples(index=False))]
         else:
             recs.append((rid, rel, "t_s", "s", "ax,ay,az", "m/s^2", "gx,gy,gz", "rad/s", subject, "lower_back",
@@ -367,7 +370,7 @@ def write_walks_folder(
     recordings = pd.DataFrame(recs, columns=list(RECORDING_COLUMNS))
     recordings["true_steps"] = recordings["true_steps"].astype("Int64")  # whole numbers, empty when unknown
     segments = pd.DataFrame(segs, columns=["recording_id", "segment_id", "start_s", "end_s", "label",
-                                           "walked_distance_m", "true_steps"])
+                                           "walked_distance_m", "true_steps", "returns_to_start"])
     events = pd.DataFrame(evs, columns=["recording_id", "t_s", "kind"])
     recordings.to_csv(out / "recordings.csv", index=False)
     segments.to_csv(out / "segments.csv", index=False)

@@ -1,13 +1,17 @@
 -- Closure of walks that return to their start (out-and-back trials): the PDR position at the
 -- walk's last step against the position before its first step, relative to the distance walked,
 -- and the turn measured as the change of step heading from the walk's first to its last steps.
+-- Only a walk that the manifest says returns to its start (segments.returns_to_start) has a
+-- closure error and a turn; every other walk of known length keeps its row (steps, PDR distance)
+-- with NULL closure and turn and the reason: the end point of a walk that does not come back is
+-- no error, and the PDR track cannot tell which walks came back.
 with segs as (
-    select recording_id, segment_id, start_s, end_s, walked_distance_m
+    select recording_id, segment_id, start_s, end_s, walked_distance_m, returns_to_start
     from segments
     where walked_distance_m is not null
 ),
 tr as (
-    select t.*, g.segment_id, g.walked_distance_m,
+    select t.*, g.segment_id, g.walked_distance_m, g.returns_to_start,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) as k_first,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last,
            count(*) over (partition by t.recording_id, g.segment_id) as n_seg
@@ -18,6 +22,7 @@ tr as (
 ),
 ends as (
     select recording_id, segment_id, any_value(walked_distance_m) as walked_distance_m,
+           any_value(returns_to_start) as returns_to_start,
            count(*) as n_steps,
            -- start point: position before the first step = its end point minus its own displacement
            max(case when k_first = 1 then x_m - step_length_m * cos(heading_rad) end) as x_start_m,
@@ -38,9 +43,18 @@ final as (
         n_steps,
         walked_distance_m,
         pdr_distance_m,
-        sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) as closure_m,
-        sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) / walked_distance_m as closure_rel,
-        degrees(heading_last_rad - heading_first_rad) as turn_deg
+        returns_to_start,
+        case when returns_to_start
+             then sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) end as closure_m,
+        case when returns_to_start
+             then sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) / walked_distance_m end as closure_rel,
+        case when returns_to_start then degrees(heading_last_rad - heading_first_rad) end as turn_deg,
+        case when returns_to_start is null
+             then 'the manifest does not say whether the walk returns to its start '
+                  || '(set returns_to_start = yes in segments.csv or recordings.csv for out-and-back or loop walks)'
+             when not returns_to_start
+             then 'the walk does not return to its start (manifest returns_to_start = no): its end point is no error'
+        end as reason
     from ends
     order by recording_id, segment_id
 )

@@ -143,3 +143,32 @@ def test_own_columns_are_noted_with_a_guess_when_somewhat_close(tmp_path):
     [p] = [p for p in m.problems if p.recording_id is None]
     assert p.severity == "warning"
     assert "not used by pdr-batch (ignored): distance_m (did you mean walked_distance_m?), operator" in p.message
+
+
+def test_returns_to_start_of_recording_and_segments(tmp_path):
+    """returns_to_start (yes/no) says whether a walk's PDR closure is an error; a segment's own value
+    wins over its recording's, a blank one takes the recording's (segments table), a typo is an error."""
+    import pandas as pd
+
+    from pipeline.run import segments_frame
+
+    write_walk(tmp_path / "a.csv")
+    cols = "recording_id,path,time_column,time_unit,acc_columns,acc_unit,activity,returns_to_start"
+    (tmp_path / "recordings.csv").write_text(f"{cols}\na,a.csv,t_s,s,\"ax,ay,az\",m/s^2,walking,yes\n"
+                                             "b,a.csv,t_s,s,\"ax,ay,az\",m/s^2,walking,maybe\n")
+    (tmp_path / "segments.csv").write_text(
+        "recording_id,segment_id,start_s,end_s,label,walked_distance_m,true_steps,returns_to_start\n"
+        "a,out_and_back,1,10,walking,12.5,18,\n"
+        "a,one_way,10,15,walking,6,8,no\n"
+        "a,loop,15,19,walking,5,7,Yes\n"
+        "a,typo,19,20,walking,1,1,sometimes\n")
+    m = read_manifest(tmp_path)
+    a, b = m.recordings
+    assert a.returns_to_start is True
+    assert [(s.segment_id, s.returns_to_start) for s in a.segments] == [("out_and_back", None), ("one_way", False),
+                                                                         ("loop", True)]
+    assert any("segments.csv, row 5, column returns_to_start" in e and "yes/no" in e for e in a.errors)
+    assert any("column returns_to_start" in e and "'maybe'" in e for e in b.errors)
+    segs = segments_frame(m, pd.DataFrame({"recording_id": [], "t_first_s": [], "duration_s": []}))
+    segs = segs[segs["recording_id"] == "a"].set_index("segment_id")["returns_to_start"]
+    assert segs.to_dict() == {"out_and_back": True, "one_way": False, "loop": True}

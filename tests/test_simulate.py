@@ -138,10 +138,14 @@ def test_report_pages_render_with_and_without_tables(tmp_path):
     tr = pd.DataFrame({"recording_id": ["a|b"] * 4, "step_index": range(4), "t_s": [0.5, 1, 1.5, 2.0],
                        "heading_rad": [0, 0, np.pi, np.pi], "step_length_m": [1.0] * 4,
                        "x_m": [1.0, 2, 1, 0], "y_m": [0.0] * 4})
-    cl = pd.DataFrame({"recording_id": ["a|b"], "segment_id": ["all"], "n_steps": [4], "walked_distance_m": [4.0],
-                       "pdr_distance_m": [4.0], "closure_m": [0.0], "closure_rel": [0.0], "turn_deg": [180.0]})
+    cl = pd.DataFrame({"recording_id": ["a|b", "c"], "segment_id": ["all", "all"], "n_steps": [4, 4],
+                       "walked_distance_m": [4.0, 4.0], "pdr_distance_m": [4.0, 4.0], "returns_to_start": [True, False],
+                       "closure_m": [0.0, None], "closure_rel": [0.0, None], "turn_deg": [180.0, None],
+                       "reason": [None, "the walk does not return to its start"]})
     create_from_frame(con, "trajectory", tr)
     create_from_frame(con, "closure", cl)
     md = pdr.render(con, tmp_path)
     assert "a\\|b" in md and "median closure error **0.00 %**" in md
+    # the walk that does not come back is listed with its reason, not scored
+    assert "Walks that return to their start: **1**" in md and "| c | all | 4 | 4 | 4 | the walk does not return" in md
     assert (tmp_path / "figures" / "pdr_tracks_1.png").exists()

@@ -31,8 +31,9 @@ def _walk_steps(rng, n, t0=0.0, length=0.7):
     return df
 
 
-def _db(walks: dict, missing: dict | None = None, groups: dict | None = None):
-    """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording."""
+def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, returns: dict | None = None):
+    """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording
+    (returns: {recording_id: returns_to_start}, default NULL)."""
     con = duckdb.connect()
     recs, segs, steps, qual = [], [], [], []
     for rid, (st, dist) in walks.items():
@@ -40,12 +41,12 @@ def _db(walks: dict, missing: dict | None = None, groups: dict | None = None):
                      "calibration_group": (groups or {}).get(rid), "x0_m": None, "y0_m": None})
         segs.append({"recording_id": rid, "segment_id": "trial", "start_s": float(st.t_start_s.min()) - 0.1,
                      "end_s": float(st.t_end_s.max()) + 0.1, "label": "walking", "walked_distance_m": dist,
-                     "true_steps": len(st) + 1})
+                     "true_steps": len(st) + 1, "returns_to_start": (returns or {}).get(rid)})
         steps.append(st.assign(recording_id=rid))
         qual.append({"recording_id": rid, "segment_id": "trial", "n_samples": 0, "expected_samples": 0.0,
                      "missing_fraction": (missing or {}).get(rid, 0.0)})
     create_from_frame(con, "recordings", pd.DataFrame(recs).astype({"calibration_group": object, "x0_m": float, "y0_m": float}))
-    create_from_frame(con, "segments", pd.DataFrame(segs))
+    create_from_frame(con, "segments", pd.DataFrame(segs).astype({"returns_to_start": "boolean"}))
     create_from_frame(con, "steps", pd.concat(steps, ignore_index=True))
     create_from_frame(con, "segment_quality", pd.DataFrame(qual))
     con.execute(schema.empty_table_sql("window_predictions"))
@@ -131,6 +132,25 @@ def test_trajectory_is_the_cumulative_sum_of_eq19(rng):
     np.testing.assert_allclose(tr["step_length_m"], length, rtol=1e-12)
     np.testing.assert_allclose(tr["x_m"], np.cumsum(length * np.cos(st["heading_rad"])), atol=1e-9)  # eq. 19
     np.testing.assert_allclose(tr["y_m"], np.cumsum(length * np.sin(st["heading_rad"])), atol=1e-9)
+
+
+def test_closure_only_for_walks_that_return_to_their_start(rng):
+    # the same out-and-back steps (heading 0 then π); only the walk declared to return is scored
+    walks = {w: (_walk_steps(rng, 20), 14.0) for w in ("back", "away", "unsaid")}
+    con = _db(walks, returns={"back": True, "away": False})
+    run_stages(con, load_config(), Path("."), only=STAGES + ("closure",))
+    cl = con.execute("select * from closure order by recording_id").fetchdf().set_index("recording_id")
+    tr = con.execute("select step_length_m, x_m, y_m from trajectory where recording_id = 'back' "
+                     "order by step_index").fetchdf()
+    x0 = tr["x_m"].iloc[0] - tr["step_length_m"].iloc[0]                   # before the first step (heading 0)
+    closure = np.hypot(tr["x_m"].iloc[-1] - x0, tr["y_m"].iloc[-1] - tr["y_m"].iloc[0])
+    assert cl.loc["back", "closure_m"] == pytest.approx(closure, rel=1e-9)
+    assert cl.loc["back", "closure_rel"] == pytest.approx(closure / 14.0, rel=1e-9)
+    assert cl.loc["back", "turn_deg"] == pytest.approx(180.0)
+    assert pd.isna(cl.loc["back", "reason"])
+    for rid, why in (("away", "does not return"), ("unsaid", "does not say")):
+        assert cl.loc[rid, ["closure_m", "closure_rel", "turn_deg"]].isna().all()
+        assert why in cl.loc[rid, "reason"] and cl.loc[rid, "n_steps"] == 20   # the row stays, with its reason
 
 
 def test_every_sql_stage_runs_on_empty_tables():

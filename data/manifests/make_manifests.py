@@ -9,7 +9,8 @@ taken from the sets' own annotation files:
   recount gives exactly the totals of stats.csv); the transitions become events.csv.
 - ipol-gait: the trial segment between the TrialBoundaries packets (20 m walked, out 10 m, U-turn,
   back 10 m) with true steps = number of footsteps, stationary segments before and after it, and
-  the footstep starts (packet / 100 Hz) as events. Calibration groups per subject (default) or one
+  the footstep starts (packet / 100 Hz) as events; the trial returns to its start
+  (``returns_to_start`` yes: its PDR closure is an error). Calibration groups per subject (default) or one
   group for all (``--ipol-group all``).
 - st-har: one recording per file, activity = the class folder; no subject ids.
 - adis16405-static: the two static logs, purpose = static.
@@ -17,7 +18,8 @@ taken from the sets' own annotation files:
 - trundlewheel: the publisher's conditioned export (semicolon separated, time in ms), read with the
   with-gravity columns ``m_accG_*`` and the rotation rate (deg/s); the walk is cut into 50 m
   segments at the trundle wheel's metre ticks (the time its ``distance`` column reaches 0, 50,
-  100, … m). Their ``true_steps`` is the PHONE PEDOMETER's count over the piece (its cumulative
+  100, … m), which do not return to their start (``returns_to_start`` no: no closure error).
+  Their ``true_steps`` is the PHONE PEDOMETER's count over the piece (its cumulative
   ``steps`` column, rounded), not ground truth: the segment_id says so (``pedometer_…``).
 
 Usage::
@@ -57,8 +59,10 @@ def _write(path: Path, header: list[str], rows: list[dict]) -> None:
 
 REC_HEADER = ["recording_id", "path", "delimiter", "skip_rows", "has_header", "time_column", "time_unit",
               "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "subject", "placement",
-              "activity", "walked_distance_m", "true_steps", "calibration_group", "split", "purpose"]
-SEG_HEADER = ["recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps"]
+              "activity", "walked_distance_m", "true_steps", "calibration_group", "split", "purpose",
+              "returns_to_start"]
+SEG_HEADER = ["recording_id", "segment_id", "start_s", "end_s", "label", "walked_distance_m", "true_steps",
+              "returns_to_start"]
 EV_HEADER = ["recording_id", "t_s", "kind"]
 
 
@@ -143,6 +147,7 @@ def ipol(shared: Path, out: Path, group: str = "subject") -> int:
                          "end_s": start / FS_IPOL, "label": "stationary"})
         segs.append({"recording_id": rid, "segment_id": "trial", "start_s": start / FS_IPOL, "end_s": end / FS_IPOL,
                      "label": "walking", "walked_distance_m": 20,
+                     "returns_to_start": "yes",  # out 10 m, U-turn, back 10 m to the start
                      # some trials annotate footsteps after the trial end (walking off): only the
                      # steps that start inside the boundaries belong to the 20 m
                      "true_steps": sum(1 for e in foot if start <= e[0] < end)})
@@ -235,7 +240,8 @@ def trundle_pieces(time_s: list[float], distance_m: list[float], steps: list[flo
         n = float(np.interp(t1, t, st) - np.interp(t0, t, st))
         rows.append({"segment_id": f"pedometer_m{int(marks[k]):04d}-{int(marks[k + 1]):04d}",
                      "start_s": f"{t0:.3f}", "end_s": f"{t1:.3f}", "label": "walking",
-                     "walked_distance_m": piece_m, "true_steps": int(round(n))})
+                     "walked_distance_m": piece_m, "true_steps": int(round(n)),
+                     "returns_to_start": "no"})
     return rows
 
 
@@ -255,7 +261,7 @@ def trundlewheel(shared: Path, out: Path) -> int:
              "time_column": "time", "time_unit": "ms", "acc_columns": "m_accG_x,m_accG_y,m_accG_z",
              "acc_unit": "m/s^2", "gyro_columns": "m_rotTate_beta,m_rotTate_gamma,m_rotTate_alpha",
              "gyro_unit": "deg/s", "subject": "trundle", "placement": "", "activity": "",
-             "calibration_group": "trundlewheel", "purpose": "walk",
+             "calibration_group": "trundlewheel", "purpose": "walk", "returns_to_start": "no",
              "notes": "trundlewheel fast walk (conditioned export); segments pedometer_*: 50 m by the wheel, "
                       "true_steps = the phone pedometer's count, not ground truth"}]
     _write(out / "recordings.csv", REC_HEADER + ["notes"], recs)

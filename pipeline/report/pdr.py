@@ -1,7 +1,8 @@
 """Report page of pedestrian dead reckoning (chapter 3.3): OUT/pdr.md.
 
 Reads ``trajectory`` (recording_id, step_index, t_s, heading_rad, x_m, y_m), ``closure`` (walks
-with a known distance: closure_rel = |end − start| / distance walked, turn_deg) and ``recordings``
+with a known distance: closure_rel = |end − start| / distance walked and turn_deg for the walks
+that return to their start, else NULL and a reason) and ``recordings``
 (for recordings without a gyro, which get no track) of OUT/results.duckdb. Track plots in the
 style of Figs. 6/8: x east, y north, equal axes, start and end marked.
 """
@@ -61,19 +62,28 @@ def _closure_section(con) -> str:
         return "No walk with a known distance has a track, so no closure error is reported.\n"
     cl = cl.copy()
     cl["closure_pct"] = 100 * cl["closure_rel"]
-    turned = cl["turn_deg"].abs() > 90  # out-and-back walks (a U-turn); straight walks do not return
+    back = cl["returns_to_start"].fillna(False).astype(bool)
     lines = ["## Closure of walks that return to their start", "",
-             "closure = |end − start| / distance walked; turn = mean heading of the last three steps minus the "
-             "first three (eq. 18 headings, +° = left). Only walks that contain a turn of more than 90° are "
-             "out-and-back candidates; for others the closure is the straight-line distance and not an error.", ""]
-    ob = cl[turned]
+             "closure = |end − start| / distance walked; turn = median heading of the last quarter of the walk's "
+             "steps minus that of the first quarter (eq. 18 headings, +° = left). Only walks that the manifest says "
+             "return to their start (`returns_to_start = yes` in segments.csv or recordings.csv: an out-and-back or "
+             "a loop) have a closure error and a turn; for any other walk the end point is where the walk went, not "
+             "an error, and both are left empty with the reason.", ""]
+    ob = cl[back & cl["closure_rel"].notna()]
     if not ob.empty:
-        lines += [f"Out-and-back walks: **{len(ob)}**; median closure error **{ob['closure_pct'].median():.2f} %** "
-                  f"of the distance walked (75th percentile {ob['closure_pct'].quantile(0.75):.2f} %); median |turn| "
-                  f"**{ob['turn_deg'].abs().median():.1f}°**.", ""]
+        lines += [f"Walks that return to their start: **{len(ob)}**; median closure error "
+                  f"**{ob['closure_pct'].median():.2f} %** of the distance walked (75th percentile "
+                  f"{ob['closure_pct'].quantile(0.75):.2f} %); median |turn| **{ob['turn_deg'].abs().median():.1f}°**.", ""]
+    else:
+        lines += ["No walk of known length is declared to return to its start, so no closure error is reported.", ""]
     cols = [c for c in ("recording_id", "segment_id", "n_steps", "walked_distance_m", "pdr_distance_m", "closure_m",
                         "closure_pct", "turn_deg") if c in cl.columns]
-    lines.append(md_table(cl[cols], digits=4))
+    lines.append(md_table(cl.loc[back, cols], digits=4) if back.any() else "")
+    rest = cl[~back]
+    if not rest.empty:
+        lines += ["", f"Not scored ({plural(len(rest), 'walk')} of known length):", "",
+                  md_table(rest[["recording_id", "segment_id", "n_steps", "walked_distance_m", "pdr_distance_m",
+                                 "reason"]], digits=4)]
     return "\n".join(lines) + "\n"
 
 
