@@ -18,8 +18,15 @@ bouts, one group per participant) are scored with the step-length parameters cho
 (leave one data set out); their selection-honest distance is leave-one-piece-out / leave-one-bout-out
 with nested model choice. In-sample figures (chosen and scored on the same data) are labelled.
 
+Where IPOL's distance error comes from (``--split-sources``, on by default with ipol): the same
+stages and the same out-of-sample choice, scored once more with the detector's steps of each trial
+replaced by the reference footsteps (one step per annotated footstep, from one heel strike to the
+next, patterns p1…p6 by the pipeline's own eq. 7–12 code on the same preprocessed signals, imputed
+from neighbours where dropped packets ate the step, as the detector's are). The count is then exact
+and the step windows are the reference's: what is left is the step-length model's error.
+
 Usage: python bench/eval_distance.py [--shared ../shared/data] [--work /tmp/eval_distance]
-           [--jobs 2] [--sets ipol trundlewheel mobgap-lab] [--heading KEY=V1,V2 ...]
+           [--jobs 2] [--sets ipol trundlewheel mobgap-lab] [--heading KEY=V1,V2 ...] [--no-split-sources]
 """
 from __future__ import annotations
 
@@ -69,13 +76,98 @@ def run_set(data_dir: Path, out_dir: Path, heading: dict, jobs: int) -> Path:
     return out_dir / dbm.DB_NAME
 
 
-def restage(db: Path, work: Path, step_length: dict, subjects: list[str] | None) -> dict[str, pd.DataFrame]:
-    """Re-run the SQL stages on a copy of ``db`` (only ``subjects`` kept) with a [step_length] override."""
+def reference_steps(shared: Path, db: Path) -> pd.DataFrame:
+    """IPOL trial steps at the reference footsteps, with the pipeline's patterns (eq. 7–12).
+
+    Step k runs from the heel strike (footstep end) before it to its own heel strike (the first
+    footstep of a trial from its own start); p1…p6 by :func:`step_patterns` on the preprocessed
+    recording's wide-band norm and vertical (what the detector's steps use), with the recording's
+    median detector crossing level as the g of eq. 10; a step that lost more than
+    ``bridge_min_gap_fraction`` of its duration to dropped packets gets its neighbours' patterns,
+    as a detected one does. Returns rows of the ``steps`` table (times s, patterns in their units).
+    """
+    import os
+
+    os.environ.setdefault("PDR_SHARED_DATA", str(shared))
+    import walkdata
+
+    from pipeline.signal.steps import StepParams
+    from pipeline.signal.steps.bridging import gap_overlap
+    from pipeline.signal.steps.patterns import _impute_patterns, _piece_at, step_patterns
+
+    con = duckdb.connect(str(db), read_only=True)
+    try:
+        levels = con.execute("select recording_id, median(level_mps2) as level from steps group by recording_id") \
+            .fetchdf().set_index("recording_id")["level"]
+        ids = set(con.execute("select recording_id from recordings where status = 'ok'").fetchdf()["recording_id"])
+    finally:
+        con.close()
+    frac = StepParams().bridge_min_gap_fraction
+    out = []
+    for w in walkdata.load_sets(shared, ["ipol"]):
+        if w.recording_id not in ids:
+            continue
+        meta = json.loads(Path(w.source.replace("_lb.txt", ".json")).read_text())
+        a, b = meta["TrialBoundaries"]
+        foot = sorted((e for e in meta["LeftFootEvents"] + meta["RightFootEvents"] if a <= e[0] < b), key=lambda e: e[1])
+        if not foot:
+            continue
+        pre = walkdata.preprocessed(w)
+        xp = pre.norm_pattern if pre.norm_pattern is not None else pre.norm
+        v = pre.vertical_pattern if pre.vertical_pattern is not None else pre.vertical
+        g = float(levels.get(w.recording_id, np.median(pre.norm)))
+        ts = np.array([foot[0][0]] + [e[1] for e in foot[:-1]], float) / 100.0  # packets -> s (100 Hz)
+        te = np.array([e[1] for e in foot], float) / 100.0
+        rows = []
+        for t0, t1 in zip(ts, te, strict=True):
+            sel = np.flatnonzero((pre.t_s >= t0) & (pre.t_s < t1))
+            pats = step_patterns(xp[sel], v[sel], pre.fs_hz, 0, sel.size, t0, t1, g) if sel.size >= 2 \
+                else (1.0 / (t1 - t0),) + (np.nan,) * 5
+            rows.append(pats)
+        df = pd.DataFrame(rows, columns=["p1", "p2", "p3", "p4", "p5", "p6"])
+        df.insert(0, "t_end_s", te)
+        df.insert(0, "t_start_s", ts)
+        hurt = gap_overlap(ts, te, pre.gaps_s) > frac * (te - ts)
+        hurt |= df[["p2", "p3", "p4", "p5", "p6"]].isna().any(axis=1).to_numpy()
+        if hurt.any():
+            _impute_patterns(df, hurt)
+        df["recording_id"] = w.recording_id
+        df["piece"] = _piece_at(pre, ts)
+        df["level_mps2"] = g
+        df["inferred"] = False
+        df["patterns_imputed"] = hurt
+        out.append(df)
+    return pd.concat(out, ignore_index=True)
+
+
+def _replace_trial_steps(con, steps: pd.DataFrame) -> None:
+    """Replace the steps inside each IPOL trial segment by ``steps`` (step_index from 1000001 on)."""
+    con.execute("""delete from steps s using segments g
+                   where g.recording_id = s.recording_id and g.segment_id = 'trial'
+                     and s.recording_id in (select distinct recording_id from ref)
+                     and (s.t_start_s + s.t_end_s) / 2 >= g.start_s and (s.t_start_s + s.t_end_s) / 2 < g.end_s""")
+    con.execute("""insert into steps by name
+                   select r.*, 1000000 + row_number() over (partition by r.recording_id order by r.t_start_s) as step_index
+                   from ref r""")  # indices after the detector's (a recording may keep none of its own)
+
+
+def restage(db: Path, work: Path, step_length: dict, subjects: list[str] | None,
+            steps: pd.DataFrame | None = None, unknown: list[str] | None = None) -> dict[str, pd.DataFrame]:
+    """Re-run the SQL stages on a copy of ``db`` (only ``subjects`` kept) with a [step_length] override
+    (given ``steps``, the trial steps replaced by them: :func:`reference_steps`; the recordings in
+    ``unknown`` lose their walked distance, as if it had not been measured)."""
     tmp = work / "restage.duckdb"
     Path(str(tmp) + ".wal").unlink(missing_ok=True)  # a stale WAL of an interrupted run
     shutil.copy(db, tmp)
     con = duckdb.connect(str(tmp))
     try:
+        if steps is not None:
+            con.register("ref", steps)
+            _replace_trial_steps(con, steps)
+            con.unregister("ref")
+        if unknown:
+            con.execute("update segments set walked_distance_m = null where recording_id in (select unnest($u))",
+                        {"u": unknown}).fetchall()
         if subjects is not None:
             keep = "select recording_id from recordings where subject in (select unnest($s))"
             for table in ("segments", "steps", "segment_quality"):
@@ -147,8 +239,12 @@ def ipol(args, work: Path, headings: list[dict]) -> dict:
         sl_best = min(STEP_LENGTH_CANDIDATES, key=lambda sl: table[(json.dumps(headings[0]), json.dumps(sl), tune)][0]["mean"])
         h_best = min(headings, key=lambda h: np.median(table[(json.dumps(h), json.dumps(sl_best), tune)][1]["closure"]))
         d, c = table[(json.dumps(h_best), json.dumps(sl_best), score)]
+        ref = None
+        if args.split_sources:  # the same choice scored with the reference footsteps as the steps
+            ref_steps = res.setdefault("ref_steps", reference_steps(args.shared, dbs[json.dumps(h_best)]))
+            ref = distance_score(restage(dbs[json.dumps(h_best)], work, sl_best, halves[score], steps=ref_steps))
         res["directions"].append({"tune": tune, "score": score, "step_length": sl_best, "heading": h_best,
-                                  "distance": d, "closure": c})
+                                  "distance": d, "closure": c, "distance_ref": ref})
     sl_all = min(STEP_LENGTH_CANDIDATES, key=lambda sl: table[(json.dumps(headings[0]), json.dumps(sl), "all")][0]["mean"])
     h_all = min(headings, key=lambda h: np.median(table[(json.dumps(h), json.dumps(sl_all), "all")][1]["closure"]))
     res["in_sample"] = {"step_length": sl_all, "heading": h_all, "distance": table[(json.dumps(h_all), json.dumps(sl_all), "all")][0],
@@ -159,6 +255,36 @@ def ipol(args, work: Path, headings: list[dict]) -> dict:
                       "closure": table[(json.dumps(headings[0]), json.dumps(dflt_sl), "all")][1],
                       "sources": error_sources(restage(dbs[json.dumps(headings[0])], work, dflt_sl, None))}
     return res
+
+
+def small_groups(db: Path, work: Path, step_length: dict, k: int, reps: int, seed: int = 0) -> pd.Series:
+    """Selection-honest distance error of a subject that has only ``k`` calibration walks.
+
+    Each IPOL subject in turn keeps ``k`` of its calibration walks (drawn at random, ``reps`` times)
+    and loses the distance of its others; every other subject keeps all of theirs. The subject's
+    kept walks are scored (step_length_honest: models chosen and K fitted without the walk
+    predicted). Returns the mean |error| per subject (fraction), averaged over the draws.
+    """
+    con = duckdb.connect(str(db), read_only=True)
+    try:
+        cal = con.execute("""select r.subject, g.recording_id from segments g join recordings r using (recording_id)
+                             left join segment_quality q using (recording_id, segment_id)
+                             where g.segment_id = 'trial' and g.walked_distance_m is not null
+                               and coalesce(q.missing_fraction, 0) <= $m""",
+                          {"m": load_config().steps.max_missing_calibration}).fetchdf()
+    finally:
+        con.close()
+    rng = np.random.default_rng(seed)
+    per: dict[str, list[float]] = {}
+    for subject, rows in cal.groupby("subject"):
+        ids = sorted(rows["recording_id"])
+        for _ in range(reps):
+            kept = set(rng.choice(ids, size=min(k, len(ids)), replace=False))
+            t = restage(db, work, step_length, None, unknown=[r for r in ids if r not in kept])
+            h = t["step_length_honest"]
+            e = h[h["recording_id"].isin(kept) & h["calibration"]]["rel_error_selection_honest"].abs()
+            per.setdefault(subject, []).append(float(e.mean()))
+    return pd.Series({s: float(np.mean(v)) for s, v in per.items()})
 
 
 def other_set(name: str, work: Path, step_length: dict, heading: dict, jobs: int) -> dict:
@@ -180,6 +306,13 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--sets", nargs="+", default=["ipol", "trundlewheel", "mobgap-lab"],
                     choices=["ipol", "trundlewheel", "mobgap-lab"])
+    ap.add_argument("--split-sources", action=argparse.BooleanOptionalAction, default=True,
+                    help="IPOL: score the chosen step-length models once more on the reference footsteps "
+                         "(exact count), to split the distance error into step count and step-length model")
+    ap.add_argument("--small-group-walks", type=int, nargs="*", default=[],
+                    help="IPOL: also score a subject cut to this many calibration walks (e.g. 1 2): the small-group "
+                         "fallback of [step_length] min_group_walks")
+    ap.add_argument("--reps", type=int, default=5, help="random draws per subject for --small-group-walks")
     ap.add_argument("--heading", nargs="*", default=[],
                     help="heading candidates as KEY=V1,V2 (e.g. bias_mode=interpolate,mean); default: the defaults only")
     a = ap.parse_args(argv)
@@ -212,6 +345,13 @@ def main(argv=None) -> int:
         print(f"  OUT OF SAMPLE (both scored halves): per-subject selection-honest distance error {pct(ps.mean())} "
               f"(worst subject {pct(ps.max())}); closure median {pct(np.median(np.concatenate(closures)))}; "
               f"|turn − 180°| median {np.median(np.concatenate(turns)):.2f}°")
+        if a.split_sources:
+            refs = [d["distance_ref"] for d in r["directions"]]
+            pr = pd.concat([x["per_group"] for x in refs])
+            print("  the same, with the reference footsteps as the steps (exact count; what is left is the step-length "
+                  f"model's error): {pct(pr.mean())} (" + ", ".join(
+                      f"scored on {d['score']} {pct(x['mean'])}" for d, x in zip(r["directions"], refs, strict=True))
+                  + f"; max walk {pct(max(x['max_walk'] for x in refs))})")
         ins = r["in_sample"]
         print(f"  in-sample (chosen and scored on all subjects: {ins['step_length']}, heading {ins['heading'] or 'defaults'}): "
               f"distance {pct(ins['distance']['mean'])}, closure median {pct(np.median(ins['closure']['closure']))}, "
@@ -228,6 +368,11 @@ def main(argv=None) -> int:
             + "/".join(f"{100 * r['table'][(json.dumps(headings[0]), json.dumps(sl), h)][0]['mean']:.2f}" for h in ("odd", "even", "all"))
             for sl in STEP_LENGTH_CANDIDATES))
         sl_for_others, heading_for_others = ins["step_length"], ins["heading"]
+        for k in a.small_group_walks:
+            sg = small_groups(a.work / "runs" / "ipol_0" / dbm.DB_NAME, a.work, r["default"]["step_length"], k, a.reps)
+            print(f"  a subject with only {k} calibration walk(s) (the others' distances dropped, {a.reps} draws; "
+                  f"shipped defaults): selection-honest distance {pct(sg.mean())} mean over subjects "
+                  f"(worst {pct(sg.max())})")
     for name in ("trundlewheel", "mobgap-lab"):
         if name not in a.sets:
             continue

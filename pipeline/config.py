@@ -151,10 +151,12 @@ class StepLengthParams:
     Attributes
     ----------
     min_group_walks : int
-        A calibration group with fewer calibration walks than this uses the model pooled over
-        all groups ('(pooled)': one K over every calibration walk) for its distances and tracks.
-        At least 3: choosing a model without the walk it predicts needs two other walks. A group
-        with fewer than 3 walks is always flagged and warned about.
+        A calibration group with fewer calibration walks than this takes its model forms from the
+        ranking pooled over all groups ('(pooled)'), and keeps its own K (eq. 14 on its walks; the
+        pooled K only when it has no other walk): too few walks to choose among 24 models, enough
+        to scale one (IPOL, a subject cut to 2 walks: 3.7 % selection-honest with its own K, 6.0 %
+        with the pooled K). At least 3: choosing a model without the walk it predicts needs two
+        other walks. A group with fewer than 3 walks is always flagged and warned about.
     model_scope : str
         ``"group"``: each group ranks the 24 models (p1…p6 × q) by its own leave-one-walk-out
         error; ``"shared"``: one ranking of the model forms for all groups (every group's

@@ -227,12 +227,16 @@ TABLES: tuple[Table, ...] = (
           ge=0), c("total_m", DOUBLE, "m", req=True, gt=0),
         c("rank", BIGINT, doc="by rel_error_loo", req=True, ge=1),
         c("shared_rank", BIGINT, doc="the form's rank by every group's leave-one-out error, pooled", ge=1),
-        c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length])"),
+        c("selected", BOOLEAN, doc="a model the group's distances and tracks average ([step_length]; below "
+          "min_group_walks walks the forms that (pooled) selects, with the group's own K)"),
         c("few_walks", BOOLEAN, doc="fewer than 3 calibration walks")),
         unique=("calibration_group", "pattern", "q")),
     Table("step_length_honest", "selection-honest distance of every walk of known length (nested leave-one-walk-out)", (
         c("recording_id", VARCHAR, req=True), c("segment_id", VARCHAR, req=True), c("calibration_group", VARCHAR, req=True),
-        c("model_group", VARCHAR, doc="the group, or (pooled) below [step_length] min_group_walks", req=True),
+        c("model_group", VARCHAR, doc="where the models are ranked: the group, or (pooled) below [step_length] "
+                                      "min_group_walks", req=True),
+        c("k_group", VARCHAR, doc="whose walks fit K: the group when it has another calibration walk, else (pooled)",
+          req=True),
         c("calibration", BOOLEAN, req=True), c("n_group_walks", BIGINT, doc="calibration walks of the group", ge=0),
         c("true_m", DOUBLE, "m", req=True, gt=0),
         c("estimated_m_selection_honest", DOUBLE, "m", "models chosen and K fitted without this walk", ge=0),

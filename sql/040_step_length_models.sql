@@ -8,6 +8,10 @@
 -- selected: the models the group's distances and tracks use ([step_length]): the $model_average
 -- best by the group's own rank (model_scope 'group'; '(pooled)' always) or by shared_rank (model_scope
 -- 'shared': the forms ranked by the leave-one-out error of every group with its own K, pooled).
+-- A group with fewer than $min_group_walks calibration walks cannot rank 24 models on its own
+-- walks: it selects the forms that '(pooled)' selects, with its own K (eq. 14 on its walks; the
+-- subjects' K differ by more than a few walks' scatter: IPOL, a subject cut to 2 walks, 3.7 %
+-- selection-honest with its own K, 6.0 % with the pooled K).
 -- The best of 24 models on the same few walks flatters rel_error_loo: the selection-honest error
 -- is in step_length_honest / step_length_groups.
 with walks as (
@@ -83,13 +87,21 @@ ranked as (
     left join excluded x using (calibration_group, pattern, q)
     left join shared s using (pattern, q)
 ),
+pooled_selected as (
+    select pattern, q, rank <= $model_average as pooled_selected
+    from ranked
+    where calibration_group = '(pooled)'
+),
 final as (
     select
-        *,
-        case when calibration_group = '(pooled)' or $model_scope = 'group' then rank
-             else coalesce(shared_rank, rank) end <= $model_average as selected,
-        n_walks < 3 as few_walks
-    from ranked
-    order by calibration_group, rank
+        r.*,
+        case when r.calibration_group <> '(pooled)' and r.n_walks < $min_group_walks then p.pooled_selected
+             else case when r.calibration_group = '(pooled)' or $model_scope = 'group' then r.rank
+                       else coalesce(r.shared_rank, r.rank) end <= $model_average
+        end as selected,
+        r.n_walks < 3 as few_walks
+    from ranked r
+    left join pooled_selected p using (pattern, q)
+    order by r.calibration_group, r.rank
 )
 select * from final

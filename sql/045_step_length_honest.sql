@@ -6,8 +6,11 @@
 -- new walk of the group, unlike step_length_models.rel_error_loo of the best model, whose choice saw
 -- every walk. A walk left out of calibration (dropped packets) is predicted by the group's selected
 -- models (step_length_models.selected), which never saw it.
--- Model group: the walk's calibration group when that group has at least $min_group_walks
--- calibration walks, else '(pooled)' (one K over the calibration walks of every group).
+-- Model group (where the models are ranked): the walk's calibration group when that group has at
+-- least $min_group_walks calibration walks, else '(pooled)' (every group's calibration walks).
+-- K group (whose walks fit K, eq. 14): the walk's own group whenever it has a calibration walk
+-- other than the one predicted, else '(pooled)': a small group borrows the choice of model, not
+-- its K (the subjects' K differ by more than a few walks' scatter).
 -- model_scope 'shared': the inner ranking of a group's walk also counts the other groups'
 -- leave-one-out errors (one model form for all groups, K per group). Distances m, errors fractions.
 -- A walk with no detected step (step_length_walks.reason) stays, with a NULL estimate and that reason.
@@ -24,7 +27,9 @@ gsize as (
 walk_groups as (
     select distinct w.calibration_group, w.recording_id, w.segment_id, w.walked_distance_m, w.calibration,
            w.n_steps = 0 as no_steps, coalesce(g.n_cal, 0) as n_group_walks,
-           case when coalesce(g.n_cal, 0) >= $min_group_walks then w.calibration_group else '(pooled)' end as model_group
+           case when coalesce(g.n_cal, 0) >= $min_group_walks then w.calibration_group else '(pooled)' end as model_group,
+           case when coalesce(g.n_cal, 0) - case when w.calibration then 1 else 0 end >= 1 then w.calibration_group
+                else '(pooled)' end as k_group
     from w left join gsize g using (calibration_group)
 ),
 tot as (
@@ -47,7 +52,7 @@ all_groups_loo as (
     select pattern, q, sum(abs_err) as abs_err, sum(s) as s from group_loo group by pattern, q
 ),
 held_out as (
-    select c.*, g.model_group
+    select c.*, g.model_group, g.k_group
     from cal c join walk_groups g using (calibration_group, recording_id, segment_id)
 ),
 pairs as (
@@ -88,17 +93,18 @@ nested as (
            string_agg(r.pattern || '^' || round(r.q, 4)::varchar, ' ' order by r.inner_rank) as models
     from inner_ranked r
     join held_out h using (recording_id, segment_id, pattern, q)
-    join tot t on t.grp = r.model_group and t.pattern = r.pattern and t.q = r.q
+    join tot t on t.grp = h.k_group and t.pattern = r.pattern and t.q = r.q
     where r.inner_rank <= $model_average and t.p - h.sum_pq > 0
     group by r.recording_id, r.segment_id
 ),
 uncalibrated as (
     select x.recording_id, x.segment_id,
-           avg(m.K * x.sum_pq) as estimated_m,                                     -- eq. 15
+           avg(k.K * x.sum_pq) as estimated_m,                                     -- eq. 15
            string_agg(m.pattern || '^' || round(m.q, 4)::varchar, ' ' order by m.rank) as models
     from w x
     join walk_groups g using (calibration_group, recording_id, segment_id)
     join step_length_models m on m.calibration_group = g.model_group and m.pattern = x.pattern and m.q = x.q
+    join step_length_models k on k.calibration_group = g.k_group and k.pattern = x.pattern and k.q = x.q
     where not x.calibration and m.selected and x.sum_pq is not null
     group by x.recording_id, x.segment_id
 ),
@@ -113,6 +119,7 @@ final as (
         g.segment_id,
         g.calibration_group,
         g.model_group,
+        g.k_group,
         g.calibration,
         g.n_group_walks,
         g.walked_distance_m as true_m,
@@ -124,7 +131,9 @@ final as (
              when e.estimated_m is null then 'too few calibration walks to choose a model without this walk'
              when g.model_group = '(pooled)'
              then 'group has ' || g.n_group_walks || ' calibration walk(s), fewer than [step_length] min_group_walks = '
-                  || $min_group_walks || ': model pooled over all groups'
+                  || $min_group_walks || ': models ranked over all groups, '
+                  || case when g.k_group = '(pooled)' then 'K pooled over all groups too (no other walk of the group)'
+                          else 'K fitted on the group''s own walks' end
         end as note
     from walk_groups g
     left join estimates e using (recording_id, segment_id)

@@ -45,7 +45,9 @@ final as (
         case when h.n_walks < 3
              then 'only ' || h.n_walks || ' calibration walk(s) in group ' || h.calibration_group
                   || ': its step-length errors cannot be measured; add walks of known length'
-                  || case when h.model_group = '(pooled)' then ' (distances use the model pooled over all groups)' else '' end
+                  || case when h.model_group = '(pooled)'
+                          then ' (distances use the models ranked over all groups, with K fitted on this group''s walks)'
+                          else '' end
         end as warning
     from honest h
     left join best b using (calibration_group)

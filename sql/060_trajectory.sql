@@ -1,7 +1,8 @@
 -- PDR track of every recording with a gyro (eq. 19): x_k = x_{k-1} + Δs_k cos ψ̄_k,
 -- y_k = y_{k-1} + Δs_k sin ψ̄_k, from x0_m, y0_m. Δs_k = K·p^q (eq. 13), the mean over the selected
--- models (step_length_models.selected) of the recording's model group: its calibration group when
--- that group has at least [step_length] min_group_walks calibration walks, else '(pooled)'.
+-- models (step_length_models.selected) of the recording's calibration group (a group with fewer
+-- than [step_length] min_group_walks calibration walks selects the forms of '(pooled)', with its own K),
+-- or of '(pooled)' when its group has no calibration walk.
 -- Only the steps of pdr_steps (walking, 4.4) move the track.
 -- ψ̄_k (rad) is the step-averaged heading of eq. 18 (steps.heading_rad).
 with recs as (
@@ -18,8 +19,7 @@ model as (
     from recs r
     left join groups g using (calibration_group)
     join step_length_models m
-      on m.calibration_group = case when coalesce(g.n_walks, 0) >= $min_group_walks then r.calibration_group
-                                    else '(pooled)' end
+      on m.calibration_group = case when coalesce(g.n_walks, 0) >= 1 then r.calibration_group else '(pooled)' end
     where m.selected and m.K is not null
 ),
 step_lengths as (

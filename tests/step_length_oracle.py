@@ -112,8 +112,9 @@ def selection_honest(walk_steps: dict, distances: dict, groups: dict, min_group_
     For walk h: every model is scored on the walks other than h of h's model group (its group, or
     all walks when the group has fewer than ``min_group_walks``), each of them predicted with K
     fitted without it and without h; the ``model_average`` best are kept (ties: pattern, then the
-    larger q), fitted without h (eq. 14) and their estimates of h (eq. 15) averaged. With
-    ``model_scope="shared"`` a group's ranking also adds the other groups' leave-one-out errors.
+    larger q), fitted without h (eq. 14) on h's K group (its own group when it has another walk,
+    else all walks) and their estimates of h (eq. 15) averaged. With ``model_scope="shared"`` a
+    group's ranking also adds the other groups' leave-one-out errors.
     Returns {walk_id: (model_group, estimate_m or nan)}.
     """
     walks = [w for w in walk_steps if w in distances]
@@ -151,5 +152,7 @@ def selection_honest(walk_steps: dict, distances: dict, groups: dict, min_group_
             out[h] = (mgroup[h], float("nan"))
             continue
         best = [s[3] for s in sorted(scores)[:model_average]]
-        out[h] = (mgroup[h], float(np.mean([K(pool, m) * sums[(h, m)] for m in best])))
+        own = [j for j in walks if j != h and groups[j] == groups[h]]
+        train = own if own else [j for j in walks if j != h]  # a small group's K from its own walks
+        out[h] = (mgroup[h], float(np.mean([K(train, m) * sums[(h, m)] for m in best])))
     return out

@@ -210,7 +210,7 @@ def test_selection_honest_matches_the_nested_oracle(rng, model_average, model_sc
         assert honest[g] == pytest.approx(want, rel=1e-10)
 
 
-def test_small_group_is_pooled_flagged_and_warned(rng):
+def test_small_group_borrows_the_model_choice_not_k_and_is_flagged(rng):
     walks, groups = _three_groups(rng)
     con = _db(walks, groups=groups)
     run_stages(con, load_config(), Path("."), only=STAGES)
@@ -218,12 +218,18 @@ def test_small_group_is_pooled_flagged_and_warned(rng):
         "select calibration_group, model_group, few_walks, warning from step_length_groups").fetchall()}
     assert rows["C"][:2] == ("(pooled)", True) and "only 2 calibration walk(s)" in rows["C"][2]
     assert rows["A"] == ("A", False, None) and rows["B"] == ("B", False, None)
-    # C's track uses the pooled model's selected models (mean of their eq. 13 step lengths)
-    sel = con.execute("select pattern, q, K from step_length_models where calibration_group = '(pooled)' "
-                      "and selected").fetchall()
+    # C's track uses the forms that the pooled model selects, with C's own K (eq. 14 on C's walks)
+    sel = con.execute("select pattern, q from step_length_models where calibration_group = '(pooled)' "
+                      "and selected order by pattern, q").fetchall()
     assert len(sel) == load_config().step_length.model_average
+    own = con.execute("select pattern, q, K from step_length_models where calibration_group = 'C' "
+                      "and selected order by pattern, q").fetchall()
+    assert [(p, q) for p, q, _ in own] == sel
+    st_c = [walks[w][0] for w in ("C0", "C1")]
+    for p, q, K in own:
+        assert K == pytest.approx((22.0 + 24.5) / sum((s_[p].to_numpy() ** q).sum() for s_ in st_c), rel=1e-12)
     st = walks["C0"][0]
-    want = np.mean([K * st[p].to_numpy() ** q for p, q, K in sel], axis=0)
+    want = np.mean([K * st[p].to_numpy() ** q for p, q, K in own], axis=0)
     got = con.execute("select step_length_m from trajectory where recording_id = 'C0' order by step_index").fetchdf()
     np.testing.assert_allclose(got["step_length_m"], want, rtol=1e-12)
     # a larger minimum pools B as well
