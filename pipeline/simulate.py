@@ -663,6 +663,62 @@ def _budget_walk(duration_s: float, p: SimulationParams) -> tuple:
     return t, omega, ts, ts + 1.0 / p.step_rate_hz
 
 
+#: Monte Carlo runs of :func:`monte_carlo_budget` drawn and computed together (bounds the batch's
+#: arrays to about 2 MB per run of a 30 min walk at 10 Hz).
+MC_BATCH_RUNS = 16
+
+
+def _budget_heading_gyro(omega: np.ndarray, fs_hz: float, runs: int, sf: float, bias: float, precal: float,
+                         arw: float, rrw: float, gm_tau_s: float, rng: np.random.Generator,
+                         buffer: np.ndarray | None = None) -> np.ndarray:
+    """The measured heading (z) rate of ``runs`` Monte Carlo runs of :func:`monte_carlo_budget`, rad/s.
+
+    The numbers of one run after another, each exactly as :func:`simulate_imu` computes the z axis
+    of a level gyro whose only errors are a random constant bias (eq. 2, 1-σ ``bias`` plus the
+    pre-calibration ``precal``), a scale factor (1-σ ``sf``), white noise of density ``arw``
+    (rad/s/sqrt(Hz)), a Gauss-Markov bias (eq. 3, σ ``bias``, γ ``gm_tau_s``) and a rate random
+    walk (eq. 4, ``rrw`` rad/s/sqrt(s)), from the same draws of ``rng`` in the same order (the x
+    and y axes are drawn, as there, and left out): the budget of a batch is the budget of the
+    loop over :func:`simulate_imu`, computed for all runs at once.
+
+    Parameters
+    ----------
+    omega : (n,) true vertical rate, rad/s, at ``fs_hz`` Hz
+    buffer : float64 array of at least ``runs`` × (draws per run) elements to draw into, optional
+        (one buffer for every batch: fresh pages cost more than the draws)
+
+    Returns
+    -------
+    (runs, n) rad/s
+    """
+    n = omega.size
+    dt = 1.0 / fs_hz
+    # the draws of one run, in simulate_imu's order: bias, pre-calibration bias, scale factor;
+    # white noise (n, 3); per axis the GM start and its n driving samples; per axis n RRW steps
+    sizes = [1, 1, 1, 3 * n if arw > 0 else 0, 3 * (n + 1) if bias > 0 else 0, 3 * n if rrw > 0 else 0]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    size = runs * int(offsets[-1])
+    if buffer is None or buffer.size < size:
+        buffer = np.empty(size)
+    draws = buffer[:size].reshape(runs, int(offsets[-1]))
+    rng.standard_normal(out=draws)
+    b = bias * draws[:, 0] + precal * draws[:, 1]  # eq. 2
+    s = sf * draws[:, 2]
+    z = omega * (1.0 + s)[:, None]  # (I + diag(s)) ω: a diagonal scale factor
+    z += b[:, None]
+    if arw > 0:
+        white = draws[:, offsets[3]:offsets[4]].reshape(runs, n, 3)[:, :, 2]
+        z += arw / np.sqrt(dt) * white
+    if bias > 0:
+        gm = draws[:, offsets[4]:offsets[5]].reshape(runs, 3, n + 1)[:, 2]  # the z axis: x0, then η
+        s_eta = em.gm_driving_sigma(bias, dt, gm_tau_s)
+        z += em.gauss_markov_rows(dt, gm_tau_s, s_eta * gm[:, 1:], x0=bias * gm[:, 0])  # eq. 3
+    if rrw > 0:
+        steps = draws[:, offsets[5]:offsets[6]].reshape(runs, 3, n)[:, 2]
+        z += 0.0 + np.cumsum(rrw * np.sqrt(dt) * steps, axis=1)  # eq. 4
+    return z
+
+
 def monte_carlo_budget(
     source: str | GradeSpec | NoiseTerms,
     n_runs: int = 200,
@@ -722,30 +778,23 @@ def monte_carlo_budget(
     rng = np.random.default_rng(seed)
     fs = params.mc_gyro_rate_hz
     t, omega_true, ts, te = _budget_walk(float(durations[-1]), params)
-    n = t.size
     psi_true = step_mean_heading(t, integrate_heading(t, omega_true, 0.0, "rectangle"), ts, te)
     ds = np.full(ts.size, params.step_length_m)
     xt, yt = propagate(ds, psi_true)
     k_eval = np.clip(np.round(durations * params.step_rate_hz).astype(int) - 1, 0, ts.size - 1)
     pos_err = np.empty((n_runs, k_eval.size))
     head_err = np.empty((n_runs, k_eval.size))
-    true_acc = _level_static_acc(n)
-    true_gyro = np.zeros((n, 3))
-    true_gyro[:, 2] = omega_true
-    for r in range(n_runs):
-        err = ImuErrors(
-            gyro_bias_rad_s=(0.0, 0.0, bias * rng.standard_normal() + precal * rng.standard_normal()),
-            gyro_scale_factor=(0.0, 0.0, sf * rng.standard_normal()),
-            gyro_arw_rad_sqrt_s=arw,
-            gyro_bias_instability_rad_s=bias,
-            gyro_bias_correlation_time_s=params.mc_gm_correlation_time_s,
-            gyro_rate_random_walk_rad_s_sqrt_s=rrw,
-        )
-        _, gyro = simulate_imu(true_acc, true_gyro, fs, err, rng)
-        psi_bar = step_mean_heading(t, integrate_heading(t, gyro[:, 2], 0.0, "rectangle"), ts, te)  # eq. 17-18
-        x, y = propagate(ds, psi_bar)  # eq. 19
-        pos_err[r] = np.hypot(x[k_eval] - xt[k_eval], y[k_eval] - yt[k_eval])
-        head_err[r] = np.abs(np.degrees(psi_bar[k_eval] - psi_true[k_eval]))
+    buffer = np.empty(0)
+    for r0 in range(0, n_runs, MC_BATCH_RUNS):
+        runs = min(MC_BATCH_RUNS, n_runs - r0)
+        if buffer.size == 0:
+            buffer = np.empty(runs * (3 + 9 * t.size + 3))
+        gyro_z = _budget_heading_gyro(omega_true, fs, runs, sf, bias, precal, arw, rrw,
+                                      params.mc_gm_correlation_time_s, rng, buffer)
+        psi_bar = step_mean_heading(t, integrate_heading(t, gyro_z, 0.0, "rectangle"), ts, te)  # eq. 17-18
+        x, y = propagate(np.broadcast_to(ds, psi_bar.shape), psi_bar)  # eq. 19
+        pos_err[r0:r0 + runs] = np.hypot(x[:, k_eval] - xt[k_eval], y[:, k_eval] - yt[k_eval])
+        head_err[r0:r0 + runs] = np.abs(np.degrees(psi_bar[:, k_eval] - psi_true[k_eval]))
     dist = params.step_length_m * (k_eval + 1)
     return pd.DataFrame({
         "source": label,

@@ -211,3 +211,82 @@ def test_a_short_bout_the_estimate_cannot_confirm_is_flagged(rng):
     n = int(round(row.cadence_steps))
     assert not check_counts(tr, starts, [("segment", "bout", 4.0, 11.0, n)]).flagged.iloc[0]
     assert not check_counts(tr, starts, [("segment", "before", 0.0, 5.0, 0)]).flagged.iloc[0]
+
+
+# ----------------------------------------------------------------- the batched track
+
+
+def _track_one_window_at_a_time(t, x, fs, piece, p):
+    """The cadence track as it was computed before the windows were batched (an oracle): every
+    window on its own through :func:`pipeline.signal.cadence._step_periods` with one row."""
+    from pipeline.signal.cadence import ACTIVITY_MARGIN_S, _step_periods
+
+    half = int(round(p.window_s * fs / 2))
+    hop = max(1, int(round(p.hop_s * fs)))
+    near = int(round(ACTIVITY_MARGIN_S * fs))
+    rows = []
+    for k in np.unique(piece):
+        sel = np.flatnonzero(piece == k)
+        if sel.size < half:
+            continue
+        for c in range(hop // 2, sel.size, hop):
+            a, b = max(0, c - half), min(sel.size, c + half)
+            if b - a < half:
+                continue
+            w = x[sel[a:b]]
+            period, r, stride = (float(v[0]) for v in _step_periods(w[None, :], fs, p))
+            ok = bool(np.isfinite(period) and r >= p.min_periodicity)
+            if ok and p.activity_rel > 0:
+                s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
+                slot_std = float(np.std(x[sel[s0:s1]]))
+                ok = slot_std >= p.activity_rel * float(np.std(w)) and slot_std >= p.min_motion_std_mps2
+            t0 = float(t[sel[c - hop // 2]])
+            cad = 1.0 / period if ok else np.nan
+            rows.append((float(t[sel[c]]), t0, t0 + hop / fs, cad, r, ok, cad * cad / (2 * fs), bool(stride)))
+    return pd.DataFrame(rows, columns=["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic",
+                                       "cadence_resolution_sps", "stride"])
+
+
+def test_batched_track_is_the_window_by_window_one_on_a_synthetic_day(rng):
+    # walking bouts, standing, a stride-showing stretch and three pieces (two gaps), one too short
+    t, x = _steps_signal(1.8, 200.0, rng)
+    _, xs = _stride_signal(1.7, 200.0, rng)
+    x = np.where((t > 60) & (t < 120), 9.81 + rng.normal(0, 0.02, t.size), x)
+    x = np.where(t >= 140, xs, x)
+    piece = np.searchsorted([50.0, 50.1, 170.0], t, side="right")
+    for p in (CadenceParams(), CadenceParams(max_stride_cadence_sps=2.2, activity_rel=0.0)):
+        pd.testing.assert_frame_equal(cadence_track(t, x, FS, piece, p), _track_one_window_at_a_time(t, x, FS, piece, p),
+                                      check_exact=True)
+
+
+@pytest.mark.realdata
+def test_batched_track_is_the_window_by_window_one_on_real_walks():
+    """Bit for bit on real recordings (a batched complex product rounds differently from one row's:
+    autocorrelation multiplies row by row), with dropped packets (IPOL) and an irregular phone clock."""
+    import glob
+    import os
+
+    from conftest import shared_set
+
+    from pipeline.signal.preprocess import preprocess
+
+    signals = []
+    ipol = shared_set("ipol-gait")
+    for name in ("1-4", "7-3", "10-1"):  # 7-3 drops packets long enough to split it in two pieces
+        d = pd.read_csv(ipol / "GaitData" / f"{name}_lb.txt", sep="\t", skiprows=1)
+        t = d["PacketCounter"].to_numpy(float) / 100.0
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        signals.append(preprocess(t[keep], d[["Acc_X", "Acc_Y", "Acc_Z"]].to_numpy()[keep]))
+    oxford = shared_set("oxford-step-counter")
+    for w in sorted(glob.glob(str(oxford / "walks" / "*_InHand_1")))[:2]:
+        a = pd.read_csv(os.path.join(w, "accelerometer.csv.gz"), header=None).to_numpy(float)
+        t = a[:, 0] * 1e-9
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        signals.append(preprocess(t[keep], a[keep, 2:5]))
+    assert any(np.unique(pre.piece).size > 1 for pre in signals)  # a recording with gaps is among them
+    for pre in signals:
+        for p in (CadenceParams(), CadenceParams(max_stride_cadence_sps=2.2)):
+            got = cadence_track(pre.t_s, pre.norm, pre.fs_hz, pre.piece, p)
+            assert got["periodic"].any()
+            pd.testing.assert_frame_equal(got, _track_one_window_at_a_time(pre.t_s, pre.norm, pre.fs_hz, pre.piece, p),
+                                          check_exact=True)

@@ -110,6 +110,45 @@ def test_monte_carlo_reproducible_and_ordered_by_grade():
         budget_from_noise_terms(0.0, 0.0, 0.0)
 
 
+def _budget_one_run_at_a_time(terms, n_runs, seed, durations, p, sf=0.0, precal=0.0):
+    """The Monte Carlo budget's errors as computed before the runs were batched (an oracle): each
+    run through simulate_imu's full three-axis model, then eq. 17-19."""
+    from pipeline.signal.heading import integrate_heading, propagate, step_mean_heading
+    from pipeline.simulate import _budget_walk, _level_static_acc
+
+    arw, bias, rrw = terms
+    rng = np.random.default_rng(seed)
+    t, omega, ts, te = _budget_walk(float(max(durations)), p)
+    psi_true = step_mean_heading(t, integrate_heading(t, omega, 0.0, "rectangle"), ts, te)
+    ds = np.full(ts.size, p.step_length_m)
+    xt, yt = propagate(ds, psi_true)
+    k = np.clip(np.round(np.asarray(durations) * p.step_rate_hz).astype(int) - 1, 0, ts.size - 1)
+    true_gyro = np.zeros((t.size, 3))
+    true_gyro[:, 2] = omega
+    pos = []
+    for _ in range(n_runs):
+        err = ImuErrors(gyro_bias_rad_s=(0.0, 0.0, bias * rng.standard_normal() + precal * rng.standard_normal()),
+                        gyro_scale_factor=(0.0, 0.0, sf * rng.standard_normal()), gyro_arw_rad_sqrt_s=arw,
+                        gyro_bias_instability_rad_s=bias, gyro_bias_correlation_time_s=p.mc_gm_correlation_time_s,
+                        gyro_rate_random_walk_rad_s_sqrt_s=rrw)
+        _, gyro = simulate_imu(_level_static_acc(t.size), true_gyro, p.mc_gyro_rate_hz, err, rng)
+        psi = step_mean_heading(t, integrate_heading(t, gyro[:, 2], 0.0, "rectangle"), ts, te)
+        x, y = propagate(ds, psi)
+        pos.append(np.hypot(x[k] - xt[k], y[k] - yt[k]))
+    return np.median(pos, axis=0), np.percentile(pos, 95, axis=0)
+
+
+@pytest.mark.parametrize("terms, sf", [((1e-4, 2e-5, 1e-6), 0.0), ((1e-4, 2e-5, 0.0), 0.01), ((0.0, 3e-5, 0.0), 0.0),
+                                       ((2e-4, 0.0, 2e-6), 0.0)])
+def test_batched_budget_is_the_run_by_run_one(terms, sf):
+    # 21 runs: more than one batch (MC_BATCH_RUNS) and a partial one; the same draws in the same order
+    p = SimulationParams()
+    got = budget_from_noise_terms(*terms, sf, 21, 4, (60.0, 300.0), p)
+    med, p95 = _budget_one_run_at_a_time(terms, 21, 4, (60.0, 300.0), p, sf=sf)
+    np.testing.assert_array_equal(got["median_position_error_m"], med)
+    np.testing.assert_array_equal(got["p95_position_error_m"], p95)
+
+
 def test_fig3_same_driving_noise():
     df = fig3_realisations(500, 300.0, seed=1)
     np.testing.assert_allclose(df["random_walk"], np.cumsum(df["white_noise"]))

@@ -123,21 +123,25 @@ def autocorrelation(x: np.ndarray, max_lag: int) -> np.ndarray:
     """Normalised autocorrelation r(L), L = 0 … max_lag samples, of a zero-mean signal.
 
     r(L) = Σ x_i x_{i+L} / sqrt(Σ x_i² · Σ x_{i+L}²) over the overlap (dimensionless, in [−1, 1];
-    0 where the overlap is flat).
+    0 where the overlap is flat). ``x`` (n,) or (m, n): m signals of one length, one r per row
+    (the same numbers as one call per row: the FFT and the sums run along each row).
     """
     x = np.asarray(x, float)
-    n = x.size
+    n = x.shape[-1]
     m = min(max_lag, n - 2)
-    out = np.zeros(max_lag + 1)
+    out = np.zeros(x.shape[:-1] + (max_lag + 1,))
     if m < 0:
         return out
     nfft = 1 << int(np.ceil(np.log2(2 * n)))
-    f = np.fft.rfft(x, nfft)
-    num = np.fft.irfft(f * np.conj(f), nfft)[: m + 1]  # Σ x_i x_{i+L}
-    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+    f = np.fft.rfft(x, nfft, axis=-1)
+    power = f.reshape(-1, f.shape[-1])
+    for row in power:  # one row at a time: a batched complex product can round differently
+        np.multiply(row, np.conj(row), out=row)
+    num = np.fft.irfft(f, nfft, axis=-1)[..., : m + 1]  # Σ x_i x_{i+L}
+    c2 = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x * x, axis=-1)], axis=-1)
     L = np.arange(m + 1)
-    den = np.sqrt(c2[n - L] * (c2[n] - c2[L]))
-    out[: m + 1] = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
+    den = np.sqrt(c2[..., n - L] * (c2[..., n:n + 1] - c2[..., L]))
+    out[..., : m + 1] = np.where(den > 1e-12, num / np.maximum(den, 1e-12), 0.0)
     return out
 
 
@@ -153,37 +157,64 @@ def step_period(x: np.ndarray, fs_hz: float, params: CadenceParams | None = None
     -------
     (period_s, r): NaN and 0 when no autocorrelation maximum lies in the searched lags.
     """
-    period, r, _ = _step_period(x, fs_hz, params)
-    return period, r
+    period, r, _ = _step_periods(np.asarray(x, float)[None, :], fs_hz, params or CadenceParams())
+    return float(period[0]), float(r[0])
 
 
-def _step_period(x: np.ndarray, fs_hz: float, params: CadenceParams | None = None) -> tuple[float, float, bool]:
-    """:func:`step_period` and whether the period found was read as a stride (halved)."""
-    p = params or CadenceParams()
-    x = np.asarray(x, float) - float(np.mean(x))
+def _step_periods(w: np.ndarray, fs_hz: float, p: CadenceParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`step_period` of each row of ``w`` ((m, n) windows of the norm, m/s²): the periods
+    (s), their periodicities and whether each period found was read as a stride (halved)."""
+    rows, n = w.shape
+    period = np.full(rows, np.nan)
+    strength = np.zeros(rows)
+    stride = np.zeros(rows, bool)
     lo = max(1, int(np.floor(fs_hz / p.max_cadence_sps)))
     hi = int(np.ceil(2 * fs_hz / p.min_cadence_sps))  # a stride of the slowest walk
-    hi = min(hi, x.size // 2)  # at least half the window overlaps itself
-    if hi <= lo + 1:
-        return float("nan"), 0.0, False
+    hi = min(hi, n // 2)  # at least half the window overlaps itself
+    if hi <= lo + 1 or rows == 0:
+        return period, strength, stride
+    x = w - np.mean(w, axis=1, keepdims=True)
     r = autocorrelation(x, hi + 1)
     k = np.arange(lo, hi + 1)
-    is_max = (r[k] > r[k - 1]) & (r[k] >= r[np.minimum(k + 1, hi + 1)]) & (r[k] > 0)
-    peaks = k[is_max]
-    if peaks.size == 0:
-        return float("nan"), 0.0, False
-    best = float(r[peaks].max())
-    L = int(peaks[np.argmax(r[peaks] >= p.peak_rel * best)])
-    strength = float(r[L])
+    rk = r[:, k]
+    is_max = (rk > r[:, k - 1]) & (rk >= r[:, np.minimum(k + 1, hi + 1)]) & (rk > 0)
+    found = is_max.any(axis=1)
+    best = np.where(is_max, rk, -np.inf).max(axis=1)
+    # the first maximum at least peak_rel × the largest one
+    L = k[np.argmax(is_max & (rk >= p.peak_rel * best[:, None]), axis=1)]
+    i = np.arange(rows)
+    s = r[i, L]
     half = L / 2.0
+    # r(L/2) as np.interp gives it: r[L/2], or halfway between its neighbours for an odd L
+    i0 = L // 2
+    r_half = np.where(L % 2 == 1, (r[i, i0 + 1] - r[i, i0]) * 0.5 + r[i, i0], r[i, i0])
     # a stride must be one of walking: two steps at most max_stride_cadence_sps (a shorter period
     # with a weak second peak is one step with two humps: a phone in the hand)
-    stride = bool(half >= lo and 2.0 * fs_hz / L <= p.max_stride_cadence_sps
-                  and np.interp(half, np.arange(r.size), r) > p.half_lag_max_r)
-    period = (half if stride else L) / fs_hz  # a stride: a step takes half of it
-    if not (1.0 / p.max_cadence_sps <= period <= 1.0 / p.min_cadence_sps):
-        return float("nan"), strength, stride
+    st = (half >= lo) & (2.0 * fs_hz / L <= p.max_stride_cadence_sps) & (r_half > p.half_lag_max_r)
+    per = np.where(st, half, L) / fs_hz  # a stride: a step takes half of it
+    per[~((1.0 / p.max_cadence_sps <= per) & (per <= 1.0 / p.min_cadence_sps))] = np.nan
+    period[found], strength[found], stride[found] = per[found], s[found], st[found]
     return period, strength, stride
+
+
+#: Windows handled in one batch by :func:`cadence_track` (bounds its temporaries to a few MB).
+_BATCH_WINDOWS = 1024
+
+
+def _rows_of(x: np.ndarray, start: np.ndarray, length: int) -> np.ndarray:
+    """(m, length) copy of x[start_j : start_j + length] for every j."""
+    return x[start[:, None] + np.arange(length)]
+
+
+def _batched_std(x: np.ndarray, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+    """np.std of x[start_j:stop_j] for every j, batched by length."""
+    out = np.empty(start.size)
+    for length in np.unique(stop - start):
+        j = np.flatnonzero(stop - start == length)
+        for c in range(0, j.size, _BATCH_WINDOWS):
+            jj = j[c:c + _BATCH_WINDOWS]
+            out[jj] = np.std(_rows_of(x, start[jj], int(length)), axis=1)
+    return out
 
 
 def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.ndarray | None = None,
@@ -203,6 +234,9 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
     moving in the slot, see ``activity_rel``), cadence_resolution_sps (half a lag sample of the
     period, c² / (2 fs), steps/s: the cadence cannot be read finer, NaN when not periodic), stride
     (bool: the autocorrelation period was read as a stride and halved).
+
+    The windows of a piece are computed together (:func:`_step_periods` on batches of equal
+    length), not one by one.
     """
     p = params or CadenceParams()
     t = np.asarray(t_s, float)
@@ -211,27 +245,42 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
     half = int(round(p.window_s * fs_hz / 2))
     hop = max(1, int(round(p.hop_s * fs_hz)))
     near = int(round(ACTIVITY_MARGIN_S * fs_hz))  # either side of a slot
-    rows = []
+    parts = []
     for k in np.unique(pc):
         sel = np.flatnonzero(pc == k)
         if sel.size < half:
             continue
-        for c in range(hop // 2, sel.size, hop):
-            a, b = max(0, c - half), min(sel.size, c + half)
-            if b - a < half:  # less than half a window at a piece edge
-                continue
-            w = x[sel[a:b]]
-            period, r, stride = _step_period(w, fs_hz, p)
-            ok = bool(np.isfinite(period) and r >= p.min_periodicity)
-            if ok and p.activity_rel > 0:
-                s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
-                slot_std = float(np.std(x[sel[s0:s1]]))
-                ok = slot_std >= p.activity_rel * float(np.std(w)) and slot_std >= p.min_motion_std_mps2
-            t0 = float(t[sel[c - hop // 2]])
-            cad = 1.0 / period if ok else np.nan
-            rows.append((float(t[sel[c]]), t0, t0 + hop / fs_hz, cad, r, ok, cad * cad / (2 * fs_hz), stride))
-    return pd.DataFrame(rows, columns=["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic",
-                                       "cadence_resolution_sps", "stride"])
+        xs, ts = x[sel], t[sel]
+        c = np.arange(hop // 2, sel.size, hop)
+        a, b = np.maximum(0, c - half), np.minimum(sel.size, c + half)
+        inside = b - a >= half  # not less than half a window at a piece edge
+        c, a, b = c[inside], a[inside], b[inside]
+        if c.size == 0:
+            continue
+        period = np.empty(c.size)
+        r = np.empty(c.size)
+        stride = np.empty(c.size, bool)
+        for length in np.unique(b - a):
+            j = np.flatnonzero(b - a == length)
+            for s in range(0, j.size, _BATCH_WINDOWS):
+                jj = j[s:s + _BATCH_WINDOWS]
+                period[jj], r[jj], stride[jj] = _step_periods(_rows_of(xs, a[jj], int(length)), fs_hz, p)
+        ok = np.isfinite(period) & (r >= p.min_periodicity)
+        if p.activity_rel > 0 and ok.any():
+            j = np.flatnonzero(ok)
+            s0 = np.maximum(0, c[j] - hop // 2 - near)
+            s1 = np.minimum(sel.size, c[j] - hop // 2 + hop + near)
+            slot_std = _batched_std(xs, s0, s1)
+            ok[j] = (slot_std >= p.activity_rel * _batched_std(xs, a[j], b[j])) & (slot_std >= p.min_motion_std_mps2)
+        t0 = ts[c - hop // 2]
+        cad = np.where(ok, 1.0 / period, np.nan)
+        parts.append(pd.DataFrame({"t_s": ts[c], "t0_s": t0, "t1_s": t0 + hop / fs_hz, "cadence_sps": cad,
+                                   "periodicity": r, "periodic": ok, "cadence_resolution_sps": cad * cad / (2 * fs_hz),
+                                   "stride": stride}))
+    columns = ["t_s", "t0_s", "t1_s", "cadence_sps", "periodicity", "periodic", "cadence_resolution_sps", "stride"]
+    if not parts:
+        return pd.DataFrame([], columns=columns)
+    return pd.concat(parts, ignore_index=True)[columns]
 
 
 def expected_steps(track: pd.DataFrame, start_s: float, end_s: float) -> tuple[float, float, float]:

@@ -95,13 +95,15 @@ def random_constant(n: int, sigma: float = 1.0, rng: np.random.Generator | None 
     return np.full(n, float(value))  # eq. 2
 
 
-def _ar1(phi: float, eta: np.ndarray, x0: float) -> np.ndarray:
-    """x(t) = φ·x(t-1) + η(t), vectorised with scipy's lfilter (exact recursion)."""
+def _ar1(phi: float, eta: np.ndarray, x0) -> np.ndarray:
+    """x(t) = φ·x(t-1) + η(t), vectorised with scipy's lfilter (exact recursion); ``eta`` (n,) with a
+    float ``x0``, or (m, n) rows with (m,) starts (the same numbers as one call per row)."""
     from scipy.signal import lfilter
 
     if eta.size == 0:
         return eta.copy()
-    y, _ = lfilter([1.0], [1.0, -phi], eta, zi=[phi * x0])
+    zi = phi * np.asarray(x0, float)
+    y, _ = lfilter([1.0], [1.0, -phi], eta, axis=-1, zi=zi[..., None] if eta.ndim > 1 else [float(zi)])
     return y
 
 
@@ -136,13 +138,40 @@ def gauss_markov(
     -------
     ndarray (n,)
     """
+    _gm_phi(dt_s, tau_s)  # the parameters are checked before anything is drawn
+    eta = _noise(n, sigma_eta, noise, rng)
+    return _ar1(_gm_phi(dt_s, tau_s), eta, x0)  # eq. 3
+
+
+def _gm_phi(dt_s: float, tau_s: float) -> float:
+    """φ = exp(-Δt/γ) of eq. 3 (0 for γ = 0: white noise)."""
     if not dt_s > 0:
         raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
     if not tau_s >= 0:
         raise ValueError(f"tau_s (correlation time) must be >= 0, got {tau_s!r}")
-    eta = _noise(n, sigma_eta, noise, rng)
-    phi = 0.0 if tau_s == 0 else float(np.exp(-dt_s / tau_s))
-    return _ar1(phi, eta, x0)  # eq. 3
+    return 0.0 if tau_s == 0 else float(np.exp(-dt_s / tau_s))
+
+
+def gauss_markov_rows(dt_s: float, tau_s: float, noise: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """:func:`gauss_markov` of every row of ``noise`` at once (eq. 3).
+
+    Parameters
+    ----------
+    dt_s, tau_s : float
+        Δt and γ [s], as :func:`gauss_markov`.
+    noise : ndarray (m, n)
+        Driving noise η of m processes [series unit].
+    x0 : ndarray (m,)
+        Their values before the first driving sample [series unit].
+
+    Returns
+    -------
+    ndarray (m, n): row i is ``gauss_markov(n, dt_s, tau_s, noise=noise[i], x0=x0[i])``.
+    """
+    eta = np.asarray(noise, float)
+    if eta.ndim != 2 or np.shape(x0) != eta.shape[:1]:
+        raise ValueError(f"noise must be (m, n) and x0 (m,), got {eta.shape} and {np.shape(x0)}")
+    return _ar1(_gm_phi(dt_s, tau_s), eta, x0)  # eq. 3
 
 
 def gm_driving_sigma(sigma_x: float, dt_s: float, tau_s: float) -> float:

@@ -495,8 +495,9 @@ def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, met
     ----------
     t_s : ndarray (n,)
         Sample times [s], strictly increasing (gaps allowed: Δt_λ = t_λ - t_{λ-1}).
-    omega : ndarray (n,)
-        Vertical angular rate [rad/s], positive counter-clockwise seen from above.
+    omega : ndarray (n,) or (m, n)
+        Vertical angular rate [rad/s], positive counter-clockwise seen from above; (m, n): m
+        rates on the same clock (Monte Carlo runs), each integrated as a 1-D one.
     psi0 : float
         Heading at the first sample [rad].
     method : str
@@ -504,32 +505,32 @@ def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, met
 
     Returns
     -------
-    ndarray (n,)
+    ndarray, the shape of omega
         ψ [rad], ψ[0] = psi0, not wrapped.
     """
     t_s = np.asarray(t_s, float)
     omega = np.asarray(omega, float)
-    if t_s.shape != omega.shape or t_s.ndim != 1:
-        raise ValueError(f"t_s {t_s.shape} and omega {omega.shape} must be 1-D of equal length")
+    if t_s.ndim != 1 or omega.shape[-1:] != t_s.shape or omega.ndim > 2:
+        raise ValueError(f"t_s {t_s.shape} and omega {omega.shape} must be 1-D of equal length (or omega (m, n))")
     if t_s.size == 0:
-        return np.zeros(0)
+        return np.zeros(omega.shape)
     dt = np.diff(t_s)
     if np.any(dt <= 0):
         raise DataError("time stamps must be strictly increasing for heading integration")
     if method not in ("rectangle", "trapezoid"):
         raise ValueError(f"method must be 'rectangle' or 'trapezoid', got {method!r}")
     # in place in the result (one full-length temporary, dt): the same operations in the same order
-    psi = np.empty(t_s.size)
-    psi[0] = 0.0
-    inc = psi[1:]
+    psi = np.empty(omega.shape)
+    psi[..., 0] = 0.0
+    inc = psi[..., 1:]
     if method == "rectangle":
-        np.multiply(omega[1:], dt, out=inc)  # eq. 17
+        np.multiply(omega[..., 1:], dt, out=inc)  # eq. 17
     else:
-        np.add(omega[1:], omega[:-1], out=inc)
+        np.add(omega[..., 1:], omega[..., :-1], out=inc)
         inc *= 0.5
         inc *= dt  # eq. 17, trapezoidal rate over Δt
     del dt
-    np.cumsum(inc, out=inc)
+    np.cumsum(inc, axis=-1, out=inc)
     psi += psi0
     return psi
 
@@ -544,14 +545,14 @@ def step_mean_heading(t_s: np.ndarray, psi: np.ndarray, t_start_s: np.ndarray, t
     ----------
     t_s : ndarray (n,)
         Sample times [s], increasing.
-    psi : ndarray (n,)
-        Heading [rad] at the samples (unwrapped).
+    psi : ndarray (n,) or (r, n)
+        Heading [rad] at the samples (unwrapped); (r, n): r headings on the same clock.
     t_start_s, t_end_s : ndarray (m,)
         Step start and end times [s].
 
     Returns
     -------
-    ndarray (m,)
+    ndarray (m,) or (r, m)
         ψ̄_k [rad].
     """
     t_s = np.asarray(t_s, float)
@@ -564,15 +565,20 @@ def step_mean_heading(t_s: np.ndarray, psi: np.ndarray, t_start_s: np.ndarray, t
         raise DataError("a step ends before it starts (t_end_s < t_start_s)")
     if t_s.size == 0:
         raise DataError("no samples to average the heading over")
-    c = np.concatenate([[0.0], np.cumsum(psi)])
+    c = np.concatenate([np.zeros(psi.shape[:-1] + (1,)), np.cumsum(psi, axis=-1)], axis=-1)
     lo = np.searchsorted(t_s, ts, side="left")  # first sample with t >= t_s(k)
     hi = np.searchsorted(t_s, te, side="left")  # first sample with t >= t_e(k)
     n_k = hi - lo
-    out = np.empty(ts.shape)
+    out = np.empty(psi.shape[:-1] + ts.shape)
     ok = n_k > 0
-    out[ok] = (c[hi[ok]] - c[lo[ok]]) / n_k[ok]  # eq. 18
+    out[..., ok] = (c[..., hi[ok]] - c[..., lo[ok]]) / n_k[ok]  # eq. 18
     if np.any(~ok):
-        out[~ok] = np.interp(0.5 * (ts[~ok] + te[~ok]), t_s, psi)
+        mid = 0.5 * (ts[~ok] + te[~ok])
+        if psi.ndim == 1:
+            out[~ok] = np.interp(mid, t_s, psi)
+        else:
+            for row, p in zip(out, psi, strict=True):
+                row[~ok] = np.interp(mid, t_s, p)
     return out
 
 
@@ -581,24 +587,24 @@ def propagate(step_lengths_m: np.ndarray, mean_heading_rad: np.ndarray, x0: floa
 
     Parameters
     ----------
-    step_lengths_m : ndarray (m,)
+    step_lengths_m : ndarray (m,) or (r, m)
         Δs_k [m].
-    mean_heading_rad : ndarray (m,)
-        ψ̄_k [rad], from +x (east) counter-clockwise.
+    mean_heading_rad : ndarray (m,) or (r, m)
+        ψ̄_k [rad], from +x (east) counter-clockwise; (r, m): r walks, each as a 1-D one.
     x0, y0 : float
         Start position [m] (east, north).
 
     Returns
     -------
-    x, y : ndarray (m,)
+    x, y : ndarray, the shape of the headings
         x_k, y_k [m] after step k.
     """
     ds = np.asarray(step_lengths_m, float)
     psi = np.asarray(mean_heading_rad, float)
     if ds.shape != psi.shape:
         raise ValueError(f"step_lengths_m {ds.shape} and mean_heading_rad {psi.shape} differ in shape")
-    x = x0 + np.cumsum(ds * np.cos(psi))  # eq. 19
-    y = y0 + np.cumsum(ds * np.sin(psi))  # eq. 19
+    x = x0 + np.cumsum(ds * np.cos(psi), axis=-1)  # eq. 19
+    y = y0 + np.cumsum(ds * np.sin(psi), axis=-1)  # eq. 19
     return x, y
 
 
