@@ -105,12 +105,14 @@ def snapshot(out_dir: Path) -> dict[str, int]:
 
 
 def remember(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str, tables: set[str],
-             before: dict[str, int], memo: dict[str, str] | None = None) -> None:
-    """Store the key of a page just rendered: the tables it read and the files it wrote
-    (those new or rewritten since ``before``)."""
+             before: dict[str, int], memo: dict[str, str] | None = None, written: list[str] | None = None) -> None:
+    """Store the key of a page just rendered: the tables it read and the files it wrote (those new
+    or rewritten since ``before``; or ``written``, paths relative to OUT, for a page rendered
+    beside others, whose files a snapshot cannot tell apart)."""
     out_dir = Path(out_dir)
-    after = snapshot(out_dir)
-    written = sorted(rel for rel, mtime in after.items() if before.get(rel) != mtime)
+    if written is None:
+        after = snapshot(out_dir)
+        written = sorted(rel for rel, mtime in after.items() if before.get(rel) != mtime)
     record = {"key": _key(con, page, sorted(tables), memo), "tables": sorted(tables),
               "page": _file_digest(out_dir / page),
               "files": {rel: _file_digest(out_dir / rel) for rel in written}}

@@ -8,6 +8,7 @@ and swaps the database into place atomically.
 """
 from __future__ import annotations
 
+import concurrent.futures as cf
 import datetime as dt
 import errno
 import logging
@@ -32,7 +33,7 @@ from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
 from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
-from pipeline.parallel import check_scheduler, run_tasks
+from pipeline.parallel import _die_with_parent, check_scheduler, run_tasks
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
 from pipeline.warehouse import partition_key, samples_path
@@ -466,7 +467,8 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                     con.close()
                 dbm.swap_into_place(building, out_dir)
             fault_point("swap")
-            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True)
+            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True,
+                                      jobs=1 if scheduler else min(jobs, len(REPORT_PAGES) - 1))
         finally:
             bar.close()
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
@@ -687,7 +689,7 @@ class Reports:
 
 
 def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Progress | None = None,
-                  reuse: bool = False) -> Reports:
+                  reuse: bool = False, pool: cf.Executor | None = None) -> Reports:
     """Render every report page from the results database into OUT/*.md (and OUT/figures).
 
     A page that cannot be rendered (its module fails to import or ``render`` raises) is not
@@ -695,41 +697,95 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
     ``failed`` with the error, and the callers exit 1. The other pages are still written.
     ``progress`` shows the page being rendered. run.md is rendered last. With ``reuse``, a page
     whose tables and files are unchanged since it was rendered is left as it is
-    (:mod:`pipeline.page_cache`).
+    (:mod:`pipeline.page_cache`). With a process ``pool`` the pages other than run.md are
+    rendered in it, beside each other (:func:`render_page_apart`); the pages are still written,
+    and their keys stored, here, in the same order.
     """
-    import importlib
-
     from pipeline import page_cache
 
     out = Reports()
     digests: dict[str, str] = {}  # of this database's tables, shared by the pages' keys
     pages = [p for p in REPORT_PAGES if p[0] != "run.md"] + [p for p in REPORT_PAGES if p[0] == "run.md"]
+    todo = []
     for name, module_name in pages:
-        if progress is not None:
-            progress.stage(f"report: {name}")
-        path = out_dir / name
         if reuse and page_cache.unchanged(con, out_dir, name, digests):
-            out.written.append(path)
-            continue
-        page_cache.forget(out_dir, name)
-        before = page_cache.snapshot(out_dir)
-        reads = page_cache.ReadLog(con)
-        try:
-            text = importlib.import_module(module_name).render(reads, out_dir)
-        except Exception as exc:  # the run's results stay; the page and the error are reported
-            frame = traceback.extract_tb(exc.__traceback__)[-1]
-            error = f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:{frame.lineno})"
+            out.written.append(out_dir / name)
+        else:
+            todo.append((name, module_name))
+    apart = {}
+    if pool is not None and sum(name != "run.md" for name, _ in todo) >= 2:
+        # the longest first (the Allan page draws two figures per static recording)
+        for name, module_name in sorted(todo, key=lambda p: p[0] != "allan.md"):
+            if name != "run.md":
+                page_cache.forget(out_dir, name)
+                apart[name] = pool.submit(render_page_apart, str(out_dir), name, module_name)
+    for name, module_name in todo:
+        if progress is not None:
+            progress.stage(f"report: {name}" if name not in apart else f"report: {len(apart)} pages beside each other")
+        path = out_dir / name
+        written: list[str] | None = None
+        before: dict[str, int] = {}
+        if name in apart:
+            try:
+                text, tables, written, error = apart[name].result()
+            except Exception as exc:  # the worker died: the page is reported like one that raised
+                text, tables, written, error = None, set(), None, f"{type(exc).__name__}: {exc} (the page's worker)"
+        else:
+            page_cache.forget(out_dir, name)
+            before = page_cache.snapshot(out_dir)
+            text, tables, error = _render_page(con, out_dir, module_name)
+        if error is not None:  # the run's results stay; the page and the error are reported
             log.error("report page %s could not be rendered: %s", name, error)
             path.unlink(missing_ok=True)
             out.failed.append((name, error))
             continue
+        assert text is not None
         out.written.append(write_page(path, text))
-        page_cache.remember(con, out_dir, name, reads.tables, before, digests)
+        page_cache.remember(con, out_dir, name, tables, before, digests, written=written)
         if len(out.written) == 1:
             fault_point("pages")
     order = [out_dir / name for name, _ in REPORT_PAGES]
     out.written.sort(key=order.index)
     return out
+
+
+def _render_page(con: duckdb.DuckDBPyConnection, out_dir: Path, module_name: str) -> tuple[str | None, set[str], str | None]:
+    """(markdown, the tables it read, None) of one page, or (None, tables, the error)."""
+    import importlib
+
+    from pipeline import page_cache
+
+    reads = page_cache.ReadLog(con)
+    try:
+        return importlib.import_module(module_name).render(reads, out_dir), reads.tables, None
+    except Exception as exc:
+        frame = traceback.extract_tb(exc.__traceback__)[-1]
+        return None, reads.tables, f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:{frame.lineno})"
+
+
+def render_page_apart(out_dir: str, name: str, module_name: str) -> tuple[str | None, set[str], list[str], str | None]:
+    """One page in a worker of the page pool: its markdown, the tables it read, the files it wrote
+    (relative to OUT) and its error (None when it rendered); the caller writes the page."""
+    from pipeline.report.common import recording_writes
+
+    out = Path(out_dir)
+    con = dbm.open_results(out, read_only=True)
+    try:
+        with recording_writes() as files:
+            text, tables, error = _render_page(con, out, module_name)
+        return text, tables, sorted({str(Path(f).resolve().relative_to(out.resolve())) for f in files}), error
+    finally:
+        con.close()
+
+
+def page_pool(jobs: int) -> cf.ProcessPoolExecutor | None:
+    """A pool of ``jobs`` page workers (None for one job), forked now: before this process opens
+    the results database, so that no DuckDB thread is forked with it."""
+    if jobs <= 1:
+        return None
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, initializer=_die_with_parent, initargs=(os.getpid(),))
+    pool.submit(int).result()  # a fork pool starts all its workers at the first task
+    return pool
 
 
 def write_page(path: Path, text: str) -> Path:
@@ -763,24 +819,30 @@ REPORT_WAIT_S = 600.0
 
 
 def rebuild_reports(out_dir: Path, locked: bool = False, progress: _Progress | None = None,
-                    reuse: bool = False) -> Reports:
+                    reuse: bool = False, jobs: int = 1) -> Reports:
     """`pdr-batch report OUT`: re-render the pages from results.duckdb alone.
 
     Takes the lock of OUT (waiting up to ``REPORT_WAIT_S`` for a run to finish) unless the caller
     holds it already (``locked``), so the pages always describe the database in place. With
-    ``reuse`` (a run), pages whose tables are unchanged are not drawn again.
+    ``reuse`` (a run), pages whose tables are unchanged are not drawn again. ``jobs`` > 1 renders
+    the pages in that many worker processes.
     """
     out_dir = Path(out_dir)
     if not locked:
         dbm.open_results(out_dir, read_only=True).close()  # a clear error when there is none
         dbm.claim_output_folder(out_dir)
         with dbm.run_lock(out_dir, wait_s=REPORT_WAIT_S):
-            return rebuild_reports(out_dir, locked=True, progress=progress, reuse=reuse)
-    con = dbm.open_results(out_dir, read_only=True)
+            return rebuild_reports(out_dir, locked=True, progress=progress, reuse=reuse, jobs=jobs)
+    pool = page_pool(jobs)
     try:
-        return write_reports(con, out_dir, progress=progress, reuse=reuse)
+        con = dbm.open_results(out_dir, read_only=True)
+        try:
+            return write_reports(con, out_dir, progress=progress, reuse=reuse, pool=pool)
+        finally:
+            con.close()
     finally:
-        con.close()
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def simulate_only(out_dir: Path, force: bool = False) -> Path:

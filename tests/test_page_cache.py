@@ -62,3 +62,24 @@ def test_the_key_follows_the_tables_a_page_reads(tmp_path):
     con.execute("insert into a values (3)")
     assert page_cache.table_digest(con, "a") != before
     assert page_cache.table_digest(con, "zz") == "missing"
+
+
+@pytest.mark.slow
+def test_pages_rendered_beside_each_other_are_the_pages_rendered_one_by_one(folder, tmp_path):
+    """--jobs 2 draws the pages in two worker processes: the same pages, and each page's record
+    names its own files only (a snapshot of OUT/figures could not tell two pages' files apart)."""
+    import json
+
+    data, out = folder
+    run_pipeline(data, out, jobs=1, progress=False)
+    one = {p.name: p.read_text() for p in out.glob("*.md") if p.name != "run.md"}
+    records_one = {p.name: json.loads(p.read_text())["files"] for p in (out / "warehouse" / "pages").glob("*.json")}
+    out2 = tmp_path / "out2"
+    run_pipeline(data, out2, jobs=2, progress=False)
+    assert {p.name: p.read_text() for p in out2.glob("*.md") if p.name != "run.md"} == one
+    records_two = {p.name: json.loads(p.read_text())["files"] for p in (out2 / "warehouse" / "pages").glob("*.json")}
+    assert {k: sorted(v) for k, v in records_two.items()} == {k: sorted(v) for k, v in records_one.items()}
+    assert any(records_two.values())
+    before = _mtimes(out2)
+    run_pipeline(data, out2, jobs=2, progress=False)  # unchanged: only run.md is drawn again
+    assert sorted(k for k, v in _mtimes(out2).items() if before.get(k) != v) == ["run.md"]

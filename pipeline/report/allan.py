@@ -28,7 +28,16 @@ from pipeline.grades import (  # noqa: E402
     GRADES,
     MG_TO_M_S2,
 )
-from pipeline.report.common import figures_dir, fmt, md_escape, md_table, safe_name, table_frame, write_figure  # noqa: E402
+from pipeline.report.common import (  # noqa: E402
+    figures_dir,
+    fmt,
+    md_escape,
+    md_table,
+    safe_name,
+    table_frame,
+    write_figure,
+    write_file,
+)
 
 _AXIS_COLOURS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
 _SI_UNIT = {"gyro": "rad/s", "acc": "m/s²"}
@@ -391,7 +400,7 @@ def render(con, out_dir: Path) -> str:
             text = kalibr_yaml(n_r, fs)
             kal_dir.mkdir(parents=True, exist_ok=True)
             fname = f"{safe_name(rid)}_imu.yaml"
-            (kal_dir / fname).write_text(text)
+            write_file(kal_dir / fname, text)
             parts.append(f"Kalibr `imu.yaml` ([kalibr/{fname}](kalibr/{fname})):")
             parts.append("")
             parts.append("```yaml")

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import math
 import re
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import pandas as pd
 
@@ -99,6 +101,33 @@ def figures_dir(out_dir: Path) -> Path:
     return path
 
 
+#: The files the pages of this process wrote (figures, Kalibr files), when someone listens
+#: (:func:`recording_writes`): a page rendered beside others knows its own files.
+_WRITTEN: list[Path] | None = None
+
+
+@contextmanager
+def recording_writes() -> Iterator[list[Path]]:
+    """Collect the paths :func:`write_figure` and :func:`write_file` write inside the block."""
+    global _WRITTEN
+    outer, _WRITTEN = _WRITTEN, []
+    try:
+        yield _WRITTEN
+    finally:
+        _WRITTEN = outer
+
+
+def _wrote(path: Path) -> None:
+    if _WRITTEN is not None:
+        _WRITTEN.append(Path(path))
+
+
+def write_file(path: Path, text: str) -> None:
+    """Write a page's text file (a Kalibr file)."""
+    Path(path).write_text(text)
+    _wrote(path)
+
+
 def write_figure(fig, path: Path, dpi: int = 100, **savefig_kw) -> None:
     """Lay out, write to ``path`` and close a matplotlib figure."""
     import matplotlib.pyplot as plt
@@ -106,6 +135,7 @@ def write_figure(fig, path: Path, dpi: int = 100, **savefig_kw) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=dpi, **savefig_kw)
     plt.close(fig)
+    _wrote(path)
 
 
 def save_figure(fig, fig_dir: Path, name: str, alt: str, dpi: int = 100, **savefig_kw) -> str:
