@@ -277,8 +277,11 @@ class LogScale(TransformerMixin, BaseEstimator):
         return X
 
 
-def make_model(name: str, feature_names: list[str], params: ClassifyParams = ClassifyParams()) -> Pipeline:
-    """The sklearn pipeline of one model: log of scale features → standardise → classifier."""
+def make_model(name: str, feature_names: list[str], params: ClassifyParams = ClassifyParams(),
+               n_jobs: int = 1) -> Pipeline:
+    """The sklearn pipeline of one model: log of scale features → standardise → classifier.
+
+    ``n_jobs``: threads that grow the random forest's trees (the trees do not depend on it)."""
     log_cols = tuple(i for i, c in enumerate(feature_names) if c in SCALE_FEATURES) if params.log_scale_features else ()
     steps = [("log", LogScale(log_cols)), ("scale", StandardScaler())]
     gb = GaussianBayes(params.shrinkage, params.shrinkage_target, params.var_floor, "equal")
@@ -291,22 +294,33 @@ def make_model(name: str, feature_names: list[str], params: ClassifyParams = Cla
         steps.append(("clf", LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto")))
     elif name == "random_forest":
         steps.append(("clf", RandomForestClassifier(n_estimators=params.n_trees, random_state=params.seed,
-                                                    class_weight="balanced", min_samples_leaf=2, n_jobs=1)))
+                                                    class_weight="balanced", min_samples_leaf=2,
+                                                    n_jobs=max(1, n_jobs))))
     else:
         raise ValueError(f"unknown model {name!r}; expected one of {MODELS}")
     return Pipeline(steps)
 
 
-def _fit_predict(name, feature_names, params, Xtr, ytr, Xte) -> tuple[np.ndarray, np.ndarray]:
-    """Fit on (Xtr, ytr), return predicted labels and maximum posteriors for Xte."""
+def _fit(name, feature_names, params, Xtr, ytr, n_jobs: int = 1):
+    """The model fitted on (Xtr, ytr), or the one class when (Xtr, ytr) has only one."""
     classes = np.unique(ytr)
     if classes.size < 2:
-        return np.repeat(classes[:1], len(Xte)).astype(object), np.ones(len(Xte))
-    model = make_model(name, feature_names, params)
+        return classes[:1]
+    model = make_model(name, feature_names, params, n_jobs=n_jobs)
     if name == "lda":
         # equal priors for the LDA baseline too, so all models answer the same question
         model.set_params(clf__priors=np.full(classes.size, 1.0 / classes.size))
     model.fit(Xtr, ytr)
+    if name == "random_forest":
+        # one thread to predict: threads would add the trees' votes in a varying order
+        model.set_params(clf__n_jobs=1)
+    return model
+
+
+def _predict(model, Xte) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted labels and maximum posteriors of a model of :func:`_fit` for Xte."""
+    if isinstance(model, np.ndarray):  # one class
+        return np.repeat(model, len(Xte)).astype(object), np.ones(len(Xte))
     proba = model.predict_proba(Xte)
     k = np.argmax(proba, axis=1)
     return model.classes_[k].astype(object), proba[np.arange(len(Xte)), k]
@@ -551,7 +565,7 @@ def reject_table(pred: pd.DataFrame, thresholds) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) -> dict[str, pd.DataFrame]:
+def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), n_jobs: int = 1) -> dict[str, pd.DataFrame]:
     """Evaluate every model under every applicable scheme and predict the unlabelled windows.
 
     Parameters
@@ -560,6 +574,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
         absent), window_start_s, window_end_s (s), label (null = unlabelled or straddling) and
         feature columns (see :mod:`pipeline.signal.features`).
     params : classifier parameters.
+    n_jobs : threads that grow a random forest (the results do not depend on it).
 
     Returns
     -------
@@ -599,6 +614,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
                 "reject_curve": reject_table(empty, params.reject_grid)}
     X = lab[cols].to_numpy(float)
     y = lab["label"].astype(str).to_numpy()
+    every_window: dict[str, object] = {}  # model -> fitted on every labelled window (in_sample)
     for scheme in params.schemes:
         folds = list(_folds(scheme, lab, params))
         if not folds:
@@ -606,7 +622,10 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
         for model in params.models:
             parts = []
             for f, tr, te in folds:
-                p, post = _fit_predict(model, cols, params, X[tr], y[tr], X[te])
+                fitted = _fit(model, cols, params, X[tr], y[tr], n_jobs)
+                if scheme == "in_sample":  # trained on every labelled window, as `applied` is
+                    every_window[model] = fitted
+                p, post = _predict(fitted, X[te])
                 parts.append(pd.DataFrame({"i": te, "fold": f, "predicted_label": p, "posterior": post}))
             pr = pd.concat(parts, ignore_index=True)
             w = lab.loc[pr["i"], ["recording_id", "window_start_s", "window_end_s"]].reset_index(drop=True)
@@ -644,7 +663,10 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams()) 
             p = np.full(len(unl), None, dtype=object)
             post = np.full(len(unl), np.nan)
             if ok.any():
-                p[ok], post[ok] = _fit_predict(model, cols, params, X, y, Xu[ok])
+                fitted = every_window.get(model)
+                if fitted is None:
+                    fitted = _fit(model, cols, params, X, y, n_jobs)
+                p[ok], post[ok] = _predict(fitted, Xu[ok])
             w["predicted_label"], w["posterior"] = p, post
             w["rejected"] = ~(post >= params.reject_threshold) | sustained
             w["outside_classes"] = pd.array(outside, dtype="boolean")

@@ -6,10 +6,13 @@ Exit codes: 0 success; 1 some recordings failed (the rest were processed) or pro
 from __future__ import annotations
 
 import logging
+import signal
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Optional
+from typing import Iterator, Optional
 
 import typer
 
@@ -49,6 +52,37 @@ def _os_message(exc: OSError) -> str:
     return f"{where}{exc.strerror or exc}"
 
 
+class _Terminated:
+    """Set when SIGTERM arrived (truthy then)."""
+
+    def __init__(self) -> None:
+        self.received = False
+
+    def __bool__(self) -> bool:
+        return self.received
+
+
+@contextmanager
+def _terminate_like_interrupt() -> Iterator[_Terminated]:
+    """Inside the block SIGTERM (a user's ``kill``, a scheduler's timeout, a container's stop)
+    raises KeyboardInterrupt in this process, as Ctrl-C does: the run stops its workers, removes
+    its half-built database and frees OUT's lock instead of dying in the middle (the default)."""
+    terminated = _Terminated()
+
+    def handler(signum, frame) -> None:
+        terminated.received = True
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():  # signals go to the main thread only
+        yield terminated
+        return
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield terminated
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _setup_logging() -> None:
     tty = sys.stderr.isatty()
     # not a terminal (cron, a log file): every line carries its date, so appended runs can be told apart
@@ -80,8 +114,14 @@ def run(
 
     _setup_logging()
     try:
-        summary = run_pipeline(data_dir, out, config, jobs, scheduler, progress=None if not quiet else False,
-                               force=force)
+        with _terminate_like_interrupt() as terminated:
+            summary = run_pipeline(data_dir, out, config, jobs, scheduler, progress=None if not quiet else False,
+                                   force=force)
+    except KeyboardInterrupt:
+        if not terminated:
+            raise  # Ctrl-C: as before
+        typer.echo("pdr-batch run: stopped by SIGTERM; the results of the last finished run are kept", err=True)
+        raise typer.Exit(128 + signal.SIGTERM) from None
     except (ManifestError, ConfigError) as exc:
         _fail(str(exc), 2)
     except PdrError as exc:

@@ -23,10 +23,12 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 import os
+import signal
 import sys
 import time
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, Callable, Sequence
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Sequence
 
 from pipeline.errors import ConfigError, DiskFullError
 
@@ -60,7 +62,6 @@ def _die_with_parent(parent_pid: int) -> None:
     On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``); a
     watchdog thread that polls the parent pid covers the other systems.
     """
-    import signal
     import threading
 
     if sys.platform.startswith("linux"):
@@ -72,6 +73,8 @@ def _die_with_parent(parent_pid: int) -> None:
             pass
     if os.getppid() != parent_pid:
         os._exit(1)
+    # the run's SIGTERM handler (pipeline.cli) is the run's, not its workers': they stop by default
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     def watch() -> None:
         while True:
@@ -80,6 +83,18 @@ def _die_with_parent(parent_pid: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="pdr-batch-parent-watchdog", daemon=True).start()
+
+
+def stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Stop a process pool now: its queued tasks are cancelled and its workers killed (a run that
+    is interrupted does not wait for the recordings in progress)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # the executor keeps no public list
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.kill()
+    for proc in processes:
+        proc.join(5)
 
 
 def run_tasks(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str | None,
@@ -103,7 +118,7 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
             return
         broken: list[int] = []
         with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_die_with_parent,
-                                    initargs=(os.getpid(),)) as pool:
+                                    initargs=(os.getpid(),)) as pool, _stopped_on_interrupt(pool):
             futures = {pool.submit(func, *args_list[i]): i for i in pending}
             for fut in cf.as_completed(futures):
                 i = futures[fut]
@@ -124,7 +139,8 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
                         " one at a time" if attempt == 2 else "")
         pending = sorted(broken)
     for i in pending:  # after two broken pools: one task per pool pins the one that kills its worker
-        with cf.ProcessPoolExecutor(max_workers=1, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
+        with cf.ProcessPoolExecutor(max_workers=1, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool, \
+                _stopped_on_interrupt(pool):
             try:
                 result = pool.submit(func, *args_list[i]).result()
             except BrokenProcessPool:
@@ -146,6 +162,16 @@ def check_scheduler(scheduler: str, jobs: int) -> None:
     parse_scheduler(scheduler, jobs)
     if importlib.util.find_spec("distributed") is None:
         raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'")
+
+
+@contextmanager
+def _stopped_on_interrupt(pool: cf.ProcessPoolExecutor) -> Iterator[None]:
+    """Ctrl-C or SIGTERM (KeyboardInterrupt) inside the block stops the pool's workers at once."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        stop_pool(pool)
+        raise
 
 
 def dask_client(scheduler: str, jobs: int):
@@ -188,6 +214,7 @@ def _run_dask(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: 
         finally:
             fut.release()
 
+    futures: dict = {}
     try:
         futures = {client.submit(func, *args, pure=False): i for i, args in enumerate(args_list)}
         killed: list[int] = []
@@ -206,6 +233,12 @@ def _run_dask(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: 
             result, error, _ = outcome(client.submit(func, *args_list[i], pure=False))
             on_done(i, result, error)
     finally:
+        if futures:  # interrupted: the scheduler drops what has not started (the tasks that have
+            # stop at their next stage, pipeline.run.abandoned)
+            try:
+                client.cancel(list(futures))
+            except Exception:  # the scheduler may be gone already
+                pass
         cluster = client.cluster
         client.close()
         if cluster is not None:

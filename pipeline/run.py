@@ -33,7 +33,7 @@ from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
 from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
-from pipeline.parallel import _die_with_parent, check_scheduler, run_tasks
+from pipeline.parallel import _die_with_parent, check_scheduler, run_tasks, stop_pool
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
 from pipeline.warehouse import partition_key, samples_path
@@ -140,8 +140,29 @@ def kernels_stage(w: RecordingWork) -> None:
         _write_results(tables, w.out_dir, partition_key(w.spec.recording_id), w.spec.recording_id)
 
 
+ABANDONED = "the run that started this task has ended; the task stopped without saving its results"
+
+
+class Abandoned(Exception):
+    """The run that started a recording task has ended (finished, interrupted or killed and
+    followed by another run): the task stops without writing its state."""
+
+
+def abandoned(out_dir: Path, owner: str | None) -> bool:
+    """Whether the run ``owner`` (the pid its process wrote into OUT's lock file, as a string) no
+    longer holds OUT: the lock file is emptied when a run ends, however it ends short of a
+    SIGKILL, and holds the next run's pid once another run has started."""
+    if owner is None:
+        return False
+    try:
+        return (Path(out_dir) / dbm.LOCK_NAME).read_text().strip() != owner
+    except OSError:
+        return True
+
+
 def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Config, fp: dict,
-                   on_stage: Callable[[str], None] | None = None, memory_budget_mb: float | None = None) -> dict:
+                   on_stage: Callable[[str], None] | None = None, memory_budget_mb: float | None = None,
+                   owner: str | None = None) -> dict:
     """Walk the recording stages of pipeline/stages.py for one recording; write its warehouse
     files and state; return its row.
 
@@ -149,6 +170,9 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     the `stage_timings` table; ``on_stage`` (in-process runs only) is told each stage as it starts.
     A recording whose estimated peak memory exceeds ``memory_budget_mb`` (MB; None = this
     worker's share, :func:`memory_budget`) fails before its samples are loaded.
+    ``owner``: the run that submitted the task (:func:`abandoned`); a task whose run has ended
+    stops before its next stage and writes no state (a Dask worker keeps running a task whose
+    client is gone).
     Never raises for a data problem: a failure is returned as ``status = 'failed'`` with the error.
     """
     out_dir_p = Path(out_dir)
@@ -161,8 +185,12 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
                          warnings=list(spec.warnings))
     try:
         for stage in stages.recording_stages():
+            if abandoned(out_dir_p, owner):
+                raise Abandoned()
             stage.function()(work)
         row.update(status="ok", error=None)
+    except Abandoned:
+        row.update(status="failed", error=ABANDONED)
     except DiskFullError:
         raise  # the run stops: it is not this recording's fault
     except PdrError as exc:
@@ -186,9 +214,13 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
     row["warnings"] = "; ".join(warnings) if warnings else None
     row["processing_s"] = time.perf_counter() - started
     row["processed_at"] = dt.datetime.now(dt.timezone.utc).isoformat()
+    if row["status"] != "failed" and abandoned(out_dir_p, owner):
+        row.update(status="failed", error=ABANDONED)
     if row["status"] == "failed":
         for table in PER_RECORDING_TABLES:
             results_path(out_dir_p, table, key).unlink(missing_ok=True)
+    if row["error"] == ABANDONED:  # another run may own OUT now: its state is not ours to write
+        return dict(row, stage_timings=timer.records)
     fault_point("task")
     try:
         save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
@@ -453,7 +485,8 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                     set_timer = StageTimer(on_start=lambda stage: bar.stage(f"set stage: {stage}"))
                     build = stages.Build(con, config, out_dir, manifest=manifest, rows=rows, timer=set_timer, run={
                         "run_id": run_id, "started_at": started_at, "history": history,
-                        "data_dir": str(data_dir.resolve()), "n_skipped": n_skipped, "timings": timings})
+                        "data_dir": str(data_dir.resolve()), "n_skipped": n_skipped, "timings": timings,
+                        "jobs": jobs})
                     build_database(build)
                     fault_point("build")
                     n_ok = sum(r["status"] == "ok" for r in rows)
@@ -543,7 +576,7 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
     in_process = not scheduler and (jobs <= 1 or len(todo) <= 1)
     budget = None if scheduler else memory_budget(config, 1 if in_process else min(jobs, len(todo)))
     args: list[tuple] = [("recording", spec, str(data_dir), str(out_dir), config, fpd,
-                          bar.stage if in_process else None, budget) for i, spec, fpd in todo]
+                          bar.stage if in_process else None, budget, str(os.getpid())) for i, spec, fpd in todo]
     if not in_process and not set_stages.simulate_cached(out_dir, config):
         # The simulation needs no recording: a worker computes it beside them (cached for the set stage).
         args.append(("simulate", str(out_dir), config))
@@ -719,6 +752,7 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
             if name != "run.md":
                 page_cache.forget(out_dir, name)
                 apart[name] = pool.submit(render_page_apart, str(out_dir), name, module_name)
+    rendered = 0
     for name, module_name in todo:
         if progress is not None:
             progress.stage(f"report: {name}" if name not in apart else f"report: {len(apart)} pages beside each other")
@@ -742,7 +776,8 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
         assert text is not None
         out.written.append(write_page(path, text))
         page_cache.remember(con, out_dir, name, tables, before, digests, written=written)
-        if len(out.written) == 1:
+        rendered += 1
+        if rendered == 1:
             fault_point("pages")
     order = [out_dir / name for name, _ in REPORT_PAGES]
     out.written.sort(key=order.index)
@@ -840,9 +875,13 @@ def rebuild_reports(out_dir: Path, locked: bool = False, progress: _Progress | N
             return write_reports(con, out_dir, progress=progress, reuse=reuse, pool=pool)
         finally:
             con.close()
+    except BaseException:
+        if pool is not None:
+            stop_pool(pool)
+        raise
     finally:
         if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown(wait=True)
 
 
 def simulate_only(out_dir: Path, force: bool = False) -> Path:

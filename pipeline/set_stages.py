@@ -50,7 +50,9 @@ def classify_tables(build: Build) -> dict[str, pd.DataFrame]:
     feats = _features(build)
     if feats.empty:
         return {}
-    results = dict(evaluate(feats, build.config.classify))
+    # the run's cores grow the random forests' trees (the set stages run alone)
+    jobs = int((build.run or {}).get("jobs", 1) or 1)
+    results = dict(evaluate(feats, build.config.classify, n_jobs=jobs))
     results["lda_projection"] = lda_projection_frame(feats, build.config.classify)
     return results
 

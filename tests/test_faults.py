@@ -399,6 +399,83 @@ def test_a_kill_at_any_phase_is_recovered_by_the_next_run(kill_setup, tmp_path, 
     assert f"`{run_ids(out)[-1]}`" in (out / "run.md").read_text()
 
 
+def _children(pid: int) -> list[int]:
+    kids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                kids.append(int(d.name))
+    return kids
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("phase", ["workers", "build", "pages"])
+def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
+    """SIGTERM to the run's process alone (kill, cron, a container's stop) at a named phase: the
+    run stops its workers, removes its half-built database, frees the lock and exits 143; before
+    the swap the previous results are untouched; the next run needs no recovery."""
+    data, previous, clean = kill_setup
+    out = tmp_path / "out"
+    shutil.copytree(previous, out)
+    before_db = (out / "results.duckdb").read_bytes()
+    env = {k: v for k, v in os.environ.items() if k != "PDR_BATCH_FAULT"}
+    env.update(PYTHONPATH=str(ROOT), PDR_BATCH_FAULT=f"stop:{phase}")
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "run", str(data), "--out", str(out), "-q", "-j", "2"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while "\nState:\tT" not in Path(f"/proc/{proc.pid}/status").read_text():  # stopped at the phase
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        children = _children(proc.pid)
+        if phase in ("workers", "pages"):
+            assert children  # recording or page workers
+        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGCONT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "stopped by SIGTERM" in err and "Traceback" not in err
+    deadline = time.monotonic() + 10
+    while not all(dead(p) for p in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert all(dead(p) for p in children), "worker processes outlived the stopped run"
+    assert dbm.lock_is_free(out) and (out / dbm.LOCK_NAME).read_text() == ""  # released, not taken over
+    assert not list(out.glob(".results.duckdb.building-*"))
+    if phase in ("workers", "build"):
+        assert (out / "results.duckdb").read_bytes() == before_db
+    res = cli("run", str(data), "--out", str(out), "-q", "-j", "2")
+    assert res.returncode == 0, res.stderr
+    assert "did not finish" not in res.stderr  # nothing to recover from
+    assert public_tables(out) == public_tables(clean)
+
+
+def test_a_task_whose_run_has_ended_writes_nothing(tmp_path):
+    """A Dask worker runs on after its client is gone: the task sees that OUT's lock no longer
+    names its run and stops before its next stage, without saving a state (pipeline.run.abandoned)."""
+    from pipeline.config import load_config
+    from pipeline.manifest import read_manifest
+    from pipeline.state import load_state
+    from pipeline.warehouse import partition_key
+
+    data = make_folder(tmp_path / "data", n=1)
+    spec = read_manifest(data).recordings[0]
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / dbm.LOCK_NAME).write_text("")  # the run that submitted the task has ended
+    row = runmod.recording_task(spec, str(data), str(out), load_config(), {}, owner="12345")
+    assert row["status"] == "failed" and row["error"] == runmod.ABANDONED
+    assert load_state(out, partition_key(spec.recording_id)) is None
+    (out / dbm.LOCK_NAME).write_text("12345")  # its run still holds OUT
+    assert runmod.recording_task(spec, str(data), str(out), load_config(), {}, owner="12345")["status"] == "ok"
+
+
 # ---------------------------------------------------------------------------------------------
 # Configuration values: validated at load, the key and the allowed range in the message, exit 2
 # ---------------------------------------------------------------------------------------------
