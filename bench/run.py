@@ -100,13 +100,27 @@ def make_folder(folder: Path, n_files: int, hours: float, seed: int = 1) -> int:
     return total
 
 
+def cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of its children that have ended."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+#: CPU seconds of the last bare_copy / full_run (the cores are shared: CPU time is steadier than
+#: wall time under load, though contention still inflates it).
+LAST_CPU_S: dict[str, float] = {}
+
+
 def bare_copy(files: list[Path], scratch: Path) -> float:
     """Seconds for DuckDB's bare CSV -> Parquet copy of every file."""
     con = duckdb.connect()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_s()
     for f in files:
         con.execute(f"copy (select * from read_csv('{f}')) to '{scratch / 'bare.parquet'}' (format parquet)").fetchall()
     seconds = time.perf_counter() - t0
+    LAST_CPU_S["base"] = cpu_s() - c0
     con.close()
     return seconds
 
@@ -121,9 +135,10 @@ def full_run(data: Path, out: Path, jobs: int, simulate_cache: Path | None = Non
     if simulate_cache is not None:
         os.environ["PDR_BATCH_SIMULATE_CACHE"] = str(simulate_cache)
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         summary = run_pipeline(data, out, jobs=jobs, progress=False)
         seconds = time.perf_counter() - t0
+        LAST_CPU_S["run"] = cpu_s() - c0
     finally:
         os.environ.pop("PDR_BATCH_SIMULATE_CACHE", None)
         if old is not None:
@@ -191,10 +206,15 @@ def main(argv=None) -> int:
         fixed = float("nan")
         for _ in range(args.repeat):
             base = bare_copy(files, tmp)
+            base_cpu = LAST_CPU_S["base"]
             cold, timings = full_run(data, tmp / "out", args.jobs)  # what a first run into a new OUT costs
+            cold_cpu = LAST_CPU_S["run"]
             warm, warm_t = full_run(data, tmp / "out", args.jobs, simulate_cache=cache)  # simulation cached
+            warm_cpu = LAST_CPU_S["run"]
             print(f"  baseline {base:.2f} s; pdr-batch run --jobs {args.jobs}: {cold:.2f} s (ratio {cold / base:.2f}), "
                   f"simulation cached {warm:.2f} s (ratio {warm / base:.2f}); {load()}")
+            print(f"  CPU time: baseline {base_cpu:.2f} s, run {cold_cpu:.2f} s (ratio {cold_cpu / base_cpu:.2f}), "
+                  f"simulation cached {warm_cpu:.2f} s (ratio {warm_cpu / base_cpu:.2f})")
             best["base"] = min(best["base"], base)
             if cold < best["cold"]:
                 best["cold"], best_timings = cold, timings
