@@ -137,6 +137,10 @@ def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0")
 
 
 # ------------------------------------------------------------------ figure
+#: (left, right, bottom, top) of the Allan figure, fractions of its 7.5 × 5.2 in.
+ALLAN_FIGURE_MARGINS = (0.11, 0.98, 0.10, 0.93)
+
+
 def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sensor: str) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 5.2))
     unit = _SI_UNIT.get(sensor, "")
@@ -195,7 +199,8 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
     if "fit_adev" in allan.columns:
         ax.plot([], [], color="grey", lw=2.5, alpha=0.35, label="least-squares model fit")
     ax.legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.85)
-    write_figure(fig, path, dpi=110)
+    # fixed margins: the tick labels are powers of ten and the axis labels one line each
+    write_figure(fig, path, dpi=110, margins=ALLAN_FIGURE_MARGINS)
 
 
 # ------------------------------------------------------------------ tables

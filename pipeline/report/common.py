@@ -128,11 +128,20 @@ def write_file(path: Path, text: str) -> None:
     _wrote(path)
 
 
-def write_figure(fig, path: Path, dpi: int = 100, **savefig_kw) -> None:
-    """Lay out, write to ``path`` and close a matplotlib figure."""
+def write_figure(fig, path: Path, dpi: int = 100, margins: tuple[float, float, float, float] | None = None,
+                 **savefig_kw) -> None:
+    """Lay out, write to ``path`` and close a matplotlib figure.
+
+    ``margins`` (left, right, bottom, top, fractions of the figure): a fixed layout for a figure
+    whose labels are known to fit, instead of ``tight_layout``, which measures every tick label
+    once more before the drawing measures them again (half the CPU of a log-log figure)."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    if margins is None:
+        fig.tight_layout()
+    else:
+        left, right, bottom, top = margins
+        fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top)
     fig.savefig(path, dpi=dpi, **savefig_kw)
     plt.close(fig)
     _wrote(path)
