@@ -299,3 +299,18 @@ def test_mean_removed_in_float64_whatever_the_input_precision(dtype):
     s = A.centered_cumsum(y)
     assert s.dtype == np.float64
     np.testing.assert_allclose(s, A.centered_cumsum(y.astype(np.float64)), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_white_plus_rate_random_walk_reports_bias_instability_as_bound(seed):
+    # the bundled sample's gyro (data/make_sample.py): white noise and rate random walk, no flicker.
+    # The curve's minimum is sqrt(N^2/tau + K^2 tau/3) of the two lines alone, so B is only a bound
+    # (it read 22 deg/h "measured" when only the white line was compared with the minimum).
+    from test_allan import rate_random_walk, white_noise
+    rng = np.random.default_rng(seed)
+    fs, n = 50.0, 20 * 60 * 50
+    N, K = 8.7e-5, 5.2e-5  # rad/s/sqrt(Hz), rad/s/sqrt(s)
+    nt = A.noise_terms(A.allan_curve(white_noise(n, fs, N, rng) + rate_random_walk(n, fs, K, rng), fs))
+    assert nt.bias_instability_bound and nt.bias_instability_lo == 0.0
+    assert any("rate random walk together" in w or "rate-random-walk terms together" in w for w in nt.warnings)
+    assert nt.white_noise == pytest.approx(N, rel=0.1) and not nt.white_noise_bound

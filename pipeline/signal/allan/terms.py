@@ -97,9 +97,9 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
       tau = 1 s is warned about.
     * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664. An upper bound
       (``bias_instability_bound``, lower limit 0) when the minimum is the longest tau (the curve
-      has not levelled off) or when white noise alone explains it (the -1/2 line reaches the
-      one-sided 99 % lower limit of the minimum: no flicker floor resolved); a warning when the
-      minimum is the shortest tau.
+      has not levelled off) or when white noise and a measured rate random walk explain it (their
+      lines, added in variance, reach the one-sided 99 % lower limit of the minimum: no flicker
+      floor resolved); a warning when the minimum is the shortest tau.
     * K: points after the minimum on a +1/2 +- tolerance slope (both segments); the +1/2 line read at
       tau = 3 s. Without such a region K <= min sigma sqrt(3 / tau) over tau >= the minimum is an
       upper bound, with a warning (record too short to see the +1/2 slope).
@@ -176,28 +176,6 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         n_w, n_lo, n_hi, n_bound = float(vals[j]), 0.0, float(hi[j] * np.sqrt(t[j])), True
         n_extrap = False
         warn.append("white noise: no -1/2 slope region; N is an upper bound (min of adev*sqrt(tau))")
-    # --- bias instability, minimum / 0.664
-    b = d[imin] / _BI_DIVISOR
-    b_lo, b_hi = lo[imin] / _BI_DIVISOR, hi[imin] / _BI_DIVISOR
-    b_bound = False
-    # a flicker floor is resolved only when the curve at its minimum lies above the white-noise
-    # line significantly (one-sided 99 %): otherwise white noise alone explains the minimum
-    lo99 = float(chi2_interval(d[imin : imin + 1], edf[imin : imin + 1], 0.98, skew[imin : imin + 1])[0][0])
-    white_at_min = n_w / math.sqrt(t[imin])
-    if imin == t.size - 1:
-        b_bound = True
-        warn.append("bias instability: curve still falling at the longest tau (no flat region); B is an "
-                    "upper bound, record longer")
-    elif lo99 <= white_at_min:
-        b_bound = True
-        warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is explained by white noise alone "
-                    "(no flicker floor above the -1/2 line, 99 %); B is an upper bound, record longer")
-    elif imin == 0:
-        warn.append("bias instability: minimum at the shortest tau (no white-noise region); B is not a flicker floor")
-    elif abs(slope[imin]) > slope_tolerance:
-        warn.append(f"bias instability: flat region not clearly resolved (slope {slope[imin]:+.2f} at the minimum)")
-    if b_bound:
-        b_lo = 0.0  # an upper bound: any smaller value, 0 included, fits the curve
     # --- rate random walk, +1/2 line read at tau = 3 s
     after = np.arange(t.size) > imin
     cand = np.flatnonzero(on_line(0.5) & after)
@@ -214,9 +192,43 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         k_lo, k_hi, k_bound = 0.0, float(hi[j] * np.sqrt(3.0 / t[j])), True
         warn.append("rate random walk: no +1/2 slope after the minimum (record too short or RRW below the "
                     "flicker floor); K is an upper bound")
+    fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
+    # --- bias instability, minimum / 0.664
+    b = d[imin] / _BI_DIVISOR
+    b_lo, b_hi = lo[imin] / _BI_DIVISOR, hi[imin] / _BI_DIVISOR
+    b_bound = False
+    # a flicker floor is resolved only when the curve at its minimum lies above the white-noise
+    # line significantly (one-sided 99 %): otherwise white noise alone explains the minimum
+    lo99 = float(chi2_interval(d[imin : imin + 1], edf[imin : imin + 1], 0.98, skew[imin : imin + 1])[0][0])
+    # what the white-noise and (a measured) rate-random-walk line give at the minimum, added in
+    # variance: sigma^2 = N^2 / tau + K^2 tau / 3 (IEEE 952 Table C.2)
+    white_at_min = n_w / math.sqrt(t[imin])
+    rrw_at_min = 0.0 if k_bound else k * math.sqrt(t[imin] / 3.0)
+    lines_at_min = math.hypot(white_at_min, rrw_at_min)
+    if imin == t.size - 1:
+        b_bound = True
+        warn.append("bias instability: curve still falling at the longest tau (no flat region); B is an "
+                    "upper bound, record longer")
+    elif lo99 <= lines_at_min:
+        b_bound = True
+        alone = "white noise alone" if rrw_at_min == 0.0 else "white noise and rate random walk together"
+        warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is explained by {alone} "
+                    "(no flicker floor above their lines, 99 %); B is an upper bound, record longer")
+    elif not (fit["B"] > 0 and fit["B_lo"] > 0):
+        # the slope-read K scatters (few EDF at long tau); the fit of every term at once is the
+        # second opinion: it needs no flicker term when its B interval reaches 0
+        b_bound = True
+        warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is explained by the white-noise and "
+                    "rate-random-walk terms together (the noise-model fit's B interval reaches 0: no flicker floor "
+                    "resolved); B is an upper bound, record longer")
+    elif imin == 0:
+        warn.append("bias instability: minimum at the shortest tau (no white-noise region); B is not a flicker floor")
+    elif abs(slope[imin]) > slope_tolerance:
+        warn.append(f"bias instability: flat region not clearly resolved (slope {slope[imin]:+.2f} at the minimum)")
+    if b_bound:
+        b_lo = 0.0  # an upper bound: any smaller value, 0 included, fits the curve
     if t.size >= 3 and slope[-1] > 0.5 + 2 * slope_tolerance:
         warn.append(f"slope {slope[-1]:+.2f} at the longest tau: a rate ramp or drift (e.g. temperature) is present")
-    fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
     # a poor fit is one whose residuals exceed both 10 % and what the points' own scatter explains
     # (chi-squared per degree of freedom above its 99th percentile)
     chi2_99 = float(scipy.stats.chi2.ppf(0.99, fit["dof"])) / fit["dof"]
