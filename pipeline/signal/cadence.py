@@ -405,7 +405,11 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         if exp >= 1 and abs(dis) > p.max_disagreement and (abs(n - exp) > res or max(n, exp) >= MIN_BOUT_STEPS):
             within = (f", within the ±{res:.0f} steps the estimate resolves here: the count is not confirmed"
                       if abs(n - exp) <= res else "")
-            reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f} ({100 * dis:+.0f} %){within}")
+            # what the implied count rests on, so that a user can judge it (a broken-up bout is periodic
+            # for only part of its span, and then implies too few steps)
+            basis = f" = {cad:.2f} steps/s × {t_per:.1f} s periodic of {b - a:.1f} s"
+            reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f}{basis} "
+                           f"({100 * dis:+.0f} %){within}")
         elif exp < 1 and n >= 3:
             reasons.append(f"{plural(n, 'step')} detected but no periodic motion found")
         longest = max(silent, key=lambda g: g[1] - g[0]) if silent else None
