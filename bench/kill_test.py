@@ -38,9 +38,9 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 from helpers import recording_row, write_manifest, write_walk  # noqa: E402
 
 from pipeline import db as dbm  # noqa: E402
+from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES  # noqa: E402
 
 PHASES = ("workers", "task", "build", "swap", "pages")
-VOLATILE = {"processing_s", "processed_at", "reused", "run_id", "started_at", "finished_at"}
 
 
 def cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -54,8 +54,8 @@ def tables(out: Path) -> dict:
     con = duckdb.connect(str(out / dbm.DB_NAME), read_only=True)
     try:
         res = {}
-        for t in sorted(dbm.table_names(con) - {"runs", "stage_timings"}):
-            cols = [r[0] for r in con.execute(f'describe "{t}"').fetchall() if r[0] not in VOLATILE]
+        for t in sorted(dbm.table_names(con) - set(RUN_RECORD_TABLES)):
+            cols = [r[0] for r in con.execute(f'describe "{t}"').fetchall() if r[0] not in PER_RUN_COLUMNS.get(t, ())]
             res[t] = (cols, con.execute(f'select {", ".join(chr(34) + c + chr(34) for c in cols)} from "{t}" order by all').fetchall())
         return res
     finally:

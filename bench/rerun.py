@@ -13,6 +13,10 @@ Data: ``--files N --hours H`` synthetic recordings at 100 Hz (a static stretch, 
 and standing, labelled as segments; every stage runs), or ``--data DIR`` an existing data folder
 (copied to a scratch folder first, so that the changed recording does not touch the original).
 
+The no-op re-run is measured twice: in this process (its modules already imported by the full run)
+and as a new process, ``python -m pipeline run DATA --out OUT`` the way cron runs it (its imports
+counted; against the full run of this process, which imported them once).
+
 Targets (issue 14): no-op <= 2 % of full, byte-identical tables. Usage:
 ``nice python bench/rerun.py --files 4 --hours 1`` and ``nice python bench/rerun.py --data DIR``.
 """
@@ -24,6 +28,7 @@ import hashlib
 import os
 import resource
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -33,11 +38,12 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from pipeline.manifest import read_manifest  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
-from pipeline.schema import PER_RUN_COLUMNS  # noqa: E402
+from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES  # noqa: E402
 from pipeline.synthetic import synthetic_session  # noqa: E402
 
 FS_HZ = 100.0
@@ -88,7 +94,7 @@ def table_digests(out: Path) -> dict[str, str]:
     try:
         digests = {}
         for (name,) in con.execute("select table_name from information_schema.tables order by 1").fetchall():
-            if name in ("runs", "stage_timings"):  # the record of how each run went, not its results
+            if name in RUN_RECORD_TABLES:  # the record of how each run went, not its results
                 continue
             df = con.execute(f'select * from "{name}"').fetchdf()
             df = df.drop(columns=[c for c in PER_RUN_COLUMNS.get(name, ()) if c in df.columns])
@@ -113,6 +119,25 @@ def timed_run(data: Path, out: Path, jobs: int) -> tuple[float, float]:
     if summary.n_failed or summary.broken_checks or summary.report_failures:
         raise SystemExit(f"bench: the run did not succeed: {summary}")
     return seconds, cpu
+
+
+def timed_cli_run(data: Path, out: Path, jobs: int, pycache: Path) -> tuple[float, float]:
+    """(wall-clock s, CPU s) of ``python -m pipeline run`` in a new process (imports included).
+
+    Every module it imports is byte-compiled first, as an installed package's are (also where
+    PYTHONDONTWRITEBYTECODE is set): an untimed run of the same command fills ``pycache``
+    (PYTHONPYCACHEPREFIX) before the timed one."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(pycache)
+    cmd = [sys.executable, "-m", "pipeline", "run", str(data), "--out", str(out), "--jobs", str(jobs)]
+    subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, check=True)
+    c0 = _cpu_s()
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise SystemExit(f"bench: the run did not succeed: {done.stderr[-2000:]}")
+    return seconds, _cpu_s() - c0
 
 
 def main() -> None:
@@ -144,6 +169,12 @@ def main() -> None:
         differ = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
         print(f"no-op re-run        {noop[0]:8.2f} s {noop[0] / full[0]:6.1%}    {noop[1]:8.2f} s {noop[1] / full[1]:6.1%}"
               "   (target <= 2 %)")
+        print("no-op tables identical" if not differ else f"no-op tables DIFFER: {differ}", flush=True)
+        cli = timed_cli_run(data, out, a.jobs, Path(tmp) / "pycache")
+        print(f"no-op, new process  {cli[0]:8.2f} s {cli[0] / full[0]:6.1%}    {cli[1]:8.2f} s {cli[1] / full[1]:6.1%}"
+              "   (python -m pipeline run: imports counted)", flush=True)
+        after_cli = table_digests(out)
+        differ = sorted(k for k in set(before) | set(after_cli) if before.get(k) != after_cli.get(k))
         print("no-op tables identical" if not differ else f"no-op tables DIFFER: {differ}", flush=True)
         if a.data:  # other content: the file's last line dropped (its header, wherever it is, stays)
             opener = gzip.open if changed.name.endswith(".gz") else open

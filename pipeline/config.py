@@ -191,7 +191,7 @@ SECTIONS: dict[str, str] = {
     "cadence": "pipeline.signal.cadence:CadenceParams",
     "allan": "pipeline.signal.allan:AllanParams",
     "windows": "pipeline.signal.features:WindowParams",
-    "classify": "pipeline.classify:ClassifyParams",
+    "classify": "pipeline.classify_params:ClassifyParams",
     "error_models": "pipeline.signal.error_models:ErrorModelParams",
     "simulate": "pipeline.simulate:SimulationParams",
 }
@@ -346,6 +346,10 @@ RENAMED_KEYS: dict[tuple[str, str], str] = {
     ("heading", "stationary_acc_std_max_m_s2"): "stationary_acc_std_max_ms2",
     ("allan", "static_acc_std_m_s2"): "static_acc_std_ms2",
     ("allan", "static_acc_std_max_m_s2"): "static_acc_std_max_ms2",
+    ("steps", "level_fixed_mps2"): "level_fixed_ms2",
+    ("steps", "stationary_std_mps2"): "stationary_std_ms2",
+    ("steps", "min_peak_height_mps2"): "min_peak_height_ms2",
+    ("steps", "min_rise_rate_mps3"): "min_rise_rate_ms3",
 }
 
 

@@ -6,6 +6,10 @@ digest of each of those tables' rows, stored in ``OUT/warehouse/pages/<page>.jso
 files the page wrote (figures, Kalibr files) and their digests. The next run renders the page
 again only when that key changed or one of its files is missing or altered; otherwise the page
 and its files stay as they are (their bytes are what rendering would write again).
+
+The digests a run took are kept in ``OUT/warehouse/pages/digests.json`` under its run id: a run
+that reuses that database (pipeline.stages, set inputs unchanged) takes them for the tables it did
+not write again instead of reading those tables.
 """
 from __future__ import annotations
 
@@ -125,3 +129,29 @@ def remember(con: duckdb.DuckDBPyConnection, out_dir: Path, page: str, tables: s
 
 def forget(out_dir: Path, page: str) -> None:
     _record_path(Path(out_dir), page).unlink(missing_ok=True)
+
+
+def _digests_path(out_dir: Path) -> Path:
+    return Path(out_dir) / "warehouse" / "pages" / "digests.json"
+
+
+def save_digests(out_dir: Path, run_id: str, digests: dict[str, str]) -> None:
+    """Keep the table digests taken of run ``run_id``'s database (for :func:`known_digests`)."""
+    path = _digests_path(out_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"run_id": run_id, "digests": digests}, indent=1, sort_keys=True), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def known_digests(out_dir: Path, run_id: str | None, rewritten: tuple[str, ...]) -> dict[str, str]:
+    """The digests kept by run ``run_id`` (:func:`save_digests`) but those of the ``rewritten``
+    tables, for a database that is that run's with only those tables written again; {} when
+    the digests kept are another run's."""
+    try:
+        kept = json.loads(_digests_path(out_dir).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    if run_id is None or kept.get("run_id") != run_id:
+        return {}
+    return {t: d for t, d in kept.get("digests", {}).items() if t not in rewritten}

@@ -13,6 +13,7 @@ import datetime as dt
 import errno
 import logging
 import os
+import shutil
 import sys
 import time
 import traceback
@@ -25,7 +26,7 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-from pipeline import code_version, set_stages, stages
+from pipeline import code_version, page_cache, set_stages, stages
 from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
@@ -479,14 +480,19 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             t0 = time.perf_counter()
             rows, n_skipped, timings = _process_all(manifest, data_dir, out_dir, config, jobs, scheduler, bar)
             timings.append(("run", "per-recording stages (wall clock)", None, time.perf_counter() - t0, max_rss_mb()))
+            key = set_inputs_key(manifest, rows, config, out_dir)
+            reuse = _reusable(history, key, out_dir)
+            set_timer = StageTimer(on_start=lambda stage: bar.stage(f"set stage: {stage}"))
             with dbm.building_database(out_dir) as building:
+                if reuse:  # nothing the set stages read changed: the previous database's tables
+                    with set_timer("previous database copied (set inputs unchanged)"):
+                        shutil.copyfile(out_dir / dbm.DB_NAME, building)
                 con = duckdb.connect(str(building), config=dbm.BUILD_CONFIG)
                 try:
-                    set_timer = StageTimer(on_start=lambda stage: bar.stage(f"set stage: {stage}"))
                     build = stages.Build(con, config, out_dir, manifest=manifest, rows=rows, timer=set_timer, run={
                         "run_id": run_id, "started_at": started_at, "history": history,
                         "data_dir": str(data_dir.resolve()), "n_skipped": n_skipped, "timings": timings,
-                        "jobs": jobs})
+                        "jobs": jobs, "set_inputs_key": key}, reused=reuse)
                     build_database(build)
                     fault_point("build")
                     n_ok = sum(r["status"] == "ok" for r in rows)
@@ -500,8 +506,12 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                     con.close()
                 dbm.swap_into_place(building, out_dir)
             fault_point("swap")
-            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True,
+            # a reused database: its tables but those written again have the digests taken last run
+            digests = page_cache.known_digests(out_dir, _last_run_id(history), stages.rewritten_tables() + ("checks",)) \
+                if reuse else {}
+            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, digests=digests,
                                       jobs=1 if scheduler else min(jobs, len(REPORT_PAGES) - 1))
+            page_cache.save_digests(out_dir, run_id, digests)
         finally:
             bar.close()
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
@@ -509,6 +519,53 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures=failures,
                       reports=reports.written, report_failures=reports.failed, manifest_notes=notes,
                       broken_checks=broken)
+
+
+def set_inputs_key(manifest: Manifest, rows: list[dict], config: Config, out_dir: Path) -> str:
+    """A digest of everything the set stages read (:data:`pipeline.stages.SET_INPUTS`).
+
+    The manifest (every recording's manifest hash and whether it is usable), the recordings' rows
+    without their per-run columns, each ok recording's fingerprint and the size and mtime of its
+    warehouse result files, the configuration and the code version. Equal keys: equal tables.
+    """
+    import hashlib
+    import json
+
+    from pipeline.schema import PER_RUN_COLUMNS
+    from pipeline.state import load_state
+
+    per_run = set(PER_RUN_COLUMNS["recordings"])
+    parts: list = [code_version(), config.hash, [(s.recording_id, s.manifest_hash(), s.ok) for s in manifest.recordings]]
+    for row in rows:
+        parts.append({k: v for k, v in row.items() if k not in per_run})
+        if row.get("status") != "ok":
+            continue
+        key = partition_key(row["recording_id"])
+        parts.append((load_state(out_dir, key) or {}).get("fingerprint"))
+        for table in PER_RECORDING_TABLES:
+            try:
+                st = results_path(out_dir, table, key).stat()
+            except FileNotFoundError:
+                parts.append((table, None))
+                continue
+            parts.append((table, st.st_size, st.st_mtime_ns))
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:20]
+
+
+def _last_run_id(history: pd.DataFrame) -> str | None:
+    return None if history.empty else str(history.sort_values("started_at").iloc[-1]["run_id"])
+
+
+def _reusable(history: pd.DataFrame, key: str, out_dir: Path) -> bool:
+    """Whether the database in place was built from set inputs with this ``key`` (the last run's
+    ``set_inputs_key``) and is complete (no write-ahead log beside it)."""
+    final = out_dir / dbm.DB_NAME
+    if history.empty or "set_inputs_key" not in history.columns or not final.is_file():
+        return False
+    if Path(str(final) + ".wal").exists():
+        return False
+    last = history.sort_values("started_at").iloc[-1]
+    return bool(last["set_inputs_key"] == key)
 
 
 #: (phase, stage, recording_id or None, seconds, max_rss_mb) rows of the `stage_timings` table.
@@ -623,14 +680,18 @@ def build_database(build: stages.Build) -> None:
     stages.run_stages(build.con, build.config, build.out_dir, build=build)
 
 
+def recordings_stage(build: stages.Build) -> None:
+    """The `recordings` table from the recordings' rows."""
+    dbm.create_from_frame(build.con, "recordings", pd.DataFrame(build.rows))
+
+
 def warehouse_stage(build: stages.Build) -> None:
-    """The `recordings`, `segments` and `events` tables from the manifest and the recordings'
-    rows, and every per-recording table from the warehouse files of the recordings that are ok."""
+    """The `segments` and `events` tables from the manifest and the recordings' rows, and every
+    per-recording table from the warehouse files of the recordings that are ok."""
     from pipeline import schema
 
     con, out_dir = build.con, build.out_dir
     recordings = pd.DataFrame(build.rows)
-    dbm.create_from_frame(con, "recordings", recordings)
     dbm.create_from_frame(con, "segments", segments_frame(build.manifest, recordings))
     dbm.create_from_frame(con, "events", events_frame(build.manifest))
     ok = recordings.loc[recordings["status"] == "ok", "recording_id"].tolist()
@@ -658,6 +719,7 @@ def runs_stage(build: stages.Build) -> None:
         "code_version": code_version(), "n_recordings": len(rows), "n_ok": n_ok,
         "n_failed": len(rows) - n_ok, "n_skipped": run["n_skipped"], "data_dir": run["data_dir"],
         "config_source": build.config.source, "config_json": build.config.to_json(),
+        "set_inputs_key": run.get("set_inputs_key"),
     })
     dbm.create_from_frame(build.con, "runs", runs)
     timings = run["timings"] + [("set", stage, None, sec, rss) for stage, sec, rss in build.timer.records]
@@ -722,7 +784,8 @@ class Reports:
 
 
 def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Progress | None = None,
-                  reuse: bool = False, pool: cf.Executor | None = None) -> Reports:
+                  reuse: bool = False, pool: cf.Executor | None = None,
+                  digests: dict[str, str] | None = None) -> Reports:
     """Render every report page from the results database into OUT/*.md (and OUT/figures).
 
     A page that cannot be rendered (its module fails to import or ``render`` raises) is not
@@ -732,12 +795,13 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
     whose tables and files are unchanged since it was rendered is left as it is
     (:mod:`pipeline.page_cache`). With a process ``pool`` the pages other than run.md are
     rendered in it, beside each other (:func:`render_page_apart`); the pages are still written,
-    and their keys stored, here, in the same order.
+    and their keys stored, here, in the same order. ``digests`` (table -> page_cache.table_digest)
+    holds the digests known of this database's tables; those taken here are added to it.
     """
     from pipeline import page_cache
 
     out = Reports()
-    digests: dict[str, str] = {}  # of this database's tables, shared by the pages' keys
+    digests = {} if digests is None else digests  # of this database's tables, shared by the pages' keys
     pages = [p for p in REPORT_PAGES if p[0] != "run.md"] + [p for p in REPORT_PAGES if p[0] == "run.md"]
     todo = []
     for name, module_name in pages:
@@ -854,25 +918,26 @@ REPORT_WAIT_S = 600.0
 
 
 def rebuild_reports(out_dir: Path, locked: bool = False, progress: _Progress | None = None,
-                    reuse: bool = False, jobs: int = 1) -> Reports:
+                    reuse: bool = False, jobs: int = 1, digests: dict[str, str] | None = None) -> Reports:
     """`pdr-batch report OUT`: re-render the pages from results.duckdb alone.
 
     Takes the lock of OUT (waiting up to ``REPORT_WAIT_S`` for a run to finish) unless the caller
     holds it already (``locked``), so the pages always describe the database in place. With
     ``reuse`` (a run), pages whose tables are unchanged are not drawn again. ``jobs`` > 1 renders
-    the pages in that many worker processes.
+    the pages in that many worker processes; ``digests``: as :func:`write_reports`.
     """
     out_dir = Path(out_dir)
     if not locked:
         dbm.open_results(out_dir, read_only=True).close()  # a clear error when there is none
         dbm.claim_output_folder(out_dir)
         with dbm.run_lock(out_dir, wait_s=REPORT_WAIT_S):
-            return rebuild_reports(out_dir, locked=True, progress=progress, reuse=reuse, jobs=jobs)
+            return rebuild_reports(out_dir, locked=True, progress=progress, reuse=reuse, jobs=jobs,
+                                   digests=digests)
     pool = page_pool(jobs)
     try:
         con = dbm.open_results(out_dir, read_only=True)
         try:
-            return write_reports(con, out_dir, progress=progress, reuse=reuse, pool=pool)
+            return write_reports(con, out_dir, progress=progress, reuse=reuse, pool=pool, digests=digests)
         finally:
             con.close()
     except BaseException:
@@ -890,8 +955,6 @@ def simulate_only(out_dir: Path, force: bool = False) -> Path:
     An existing results database is copied, given the new tables and swapped in atomically, so the
     other tables of a previous run are kept.
     """
-    import shutil
-
     from pipeline.report import simulate as simulate_report
 
     out_dir = Path(out_dir)
@@ -905,6 +968,10 @@ def simulate_only(out_dir: Path, force: bool = False) -> Path:
             con = duckdb.connect(str(building))
             try:
                 stages.run_stages(con, load_config(), out_dir, only=("simulate",))
+                if dbm.scalar(con, "select count(*) from information_schema.columns where table_name = 'runs' "
+                              "and column_name = 'set_inputs_key'"):
+                    # its tables are no longer what the last run's set inputs give: the next run builds them
+                    con.execute("update runs set set_inputs_key = null").fetchall()
                 con.execute("checkpoint").fetchall()
             finally:
                 con.close()

@@ -111,7 +111,9 @@ TABLES: tuple[Table, ...] = (
         c("config_hash", VARCHAR, req=True), c("code_version", VARCHAR, req=True),
         c("n_recordings", BIGINT, req=True, ge=0), c("n_ok", BIGINT, req=True, ge=0),
         c("n_failed", BIGINT, req=True, ge=0), c("n_skipped", BIGINT, doc="unchanged, reused", req=True, ge=0),
-        c("data_dir", VARCHAR), c("config_source", VARCHAR), c("config_json", VARCHAR)),
+        c("data_dir", VARCHAR), c("config_source", VARCHAR), c("config_json", VARCHAR),
+        c("set_inputs_key", VARCHAR, doc="digest of what the set stages read; equal to the last run's: "
+          "its tables were reused")),
         unique=("run_id",)),
     Table("recordings", "one row per manifest recording, with what ingest found", (
         _id(), c("path", VARCHAR, req=True), c("manifest_row", BIGINT, req=True), c("subject", VARCHAR),
@@ -264,7 +266,16 @@ TABLES: tuple[Table, ...] = (
         c("reason", VARCHAR, doc="why the walk does not calibrate, or why there is no estimate (no step detected, "
           "no calibration walk in the group)")),
         unique=("recording_id", "segment_id", "pattern", "q")),
-    Table("trajectory", "PDR track per step (eq. 19), step length the mean of the group's selected models", (
+    Table("trajectory_steps", "what each track step is made of: step length (the mean of the group's selected "
+          "models), heading and start point", (
+        _id(), c("step_index", BIGINT, req=True, ge=0), c("t_s", DOUBLE, "s", req=True),
+        c("heading_rad", DOUBLE, "rad", req=True), c("step_length_m", DOUBLE, "m", req=True, ge=0),
+        c("x0_m", DOUBLE, "m", "start point", req=True), c("y0_m", DOUBLE, "m", "start point", req=True),
+        c("model_pattern", VARCHAR, doc="p of one model, or the p^q models averaged", req=True),
+        c("model_q", DOUBLE, "1", "NULL when several models are averaged", gt=0)),
+        unique=("recording_id", "step_index")),
+    Table("trajectory", "PDR track per step (eq. 19, pipeline.signal.heading.propagate), step length the mean "
+          "of the group's selected models", (
         _id(), c("step_index", BIGINT, req=True, ge=0), c("t_s", DOUBLE, "s", req=True),
         c("heading_rad", DOUBLE, "rad", req=True), c("step_length_m", DOUBLE, "m", req=True, ge=0),
         c("x_m", DOUBLE, "m", req=True), c("y_m", DOUBLE, "m", req=True),
@@ -429,6 +440,8 @@ BY_NAME: dict[str, Table] = {t.name: t for t in TABLES}
 #: changes nothing else): left out of the equal-results comparisons and of the report pages' keys;
 #: only run.md shows them (tables `runs` and `stage_timings` are such records as a whole).
 PER_RUN_COLUMNS = {"recordings": ("reused", "processed_at", "processing_s")}
+#: The tables that are the record of the runs themselves (history, times), not their results.
+RUN_RECORD_TABLES = ("runs", "stage_timings")
 
 
 def table(name: str) -> Table:
@@ -554,15 +567,22 @@ def sql_checks(folder=None) -> list[tuple[str, str]]:
     return [(f"sql/checks/{p.name}", dbm.read_sql(p)) for p in sorted(folder.glob("*.sql"))]
 
 
-def evaluate_checks(con, folder=None) -> list[dict]:
+def _sql_inputs(sql: str) -> tuple[str, ...]:
+    from pipeline.stages import sql_inputs
+
+    return sql_inputs(sql)
+
+
+def evaluate_checks(con, folder=None, only: tuple[str, ...] | None = None) -> list[dict]:
     """Run every check against the database: the contract (columns, types, row rules) and sql/checks.
 
     Returns one dict per check (``check``, ``table_name``, ``n_failing``, ``example``); a rule on a
-    table that is missing or lacks a column is reported by the schema check, not run.
+    table that is missing or lacks a column is reported by the schema check, not run. With
+    ``only`` (table names), just the checks of those tables and the sql/checks that read one of them.
     """
     import duckdb
 
-    problems = schema_problems(con)
+    problems = [p for p in schema_problems(con) if only is None or p[1] in only]
     out: list[dict] = [{"rule": name, "table_name": tname, "n_failing": 1, "example": problem}
                        for name, tname, problem in problems]
     broken = {(tname, name.split(" ")[0].split(".")[-1]) for name, tname, _ in problems}
@@ -570,7 +590,7 @@ def evaluate_checks(con, folder=None) -> list[dict]:
     rules: list[tuple[str, str | None, str]] = []
     counts: dict[str, int] = {}  # rule -> rows breaking it, for the column rules: one scan per table
     for t in TABLES:
-        if t.name == "checks" or t.name not in present:
+        if t.name == "checks" or t.name not in present or (only is not None and t.name not in only):
             continue
         rules += [(name, t.name, sql) for name, sql in row_checks(t)]
         usable = [(name, cond) for name, cond in row_rules(t)
@@ -582,7 +602,8 @@ def evaluate_checks(con, folder=None) -> list[dict]:
             except duckdb.Error:
                 continue  # each rule is run alone below, and says which one cannot run
             counts.update({name: int(n) for (name, _), n in zip(usable, row or (), strict=True)})
-    rules += [(name, None, sql) for name, sql in sql_checks(folder)]
+    rules += [(name, None, sql) for name, sql in sql_checks(folder)
+              if only is None or set(_sql_inputs(sql)) & set(only)]
     for name, tname, sql in rules:
         try:
             n = counts[name] if name in counts else int(con.execute(f"select count(*) from ({sql})").fetchone()[0])
@@ -599,14 +620,26 @@ def evaluate_checks(con, folder=None) -> list[dict]:
     return out
 
 
-def write_checks(con, folder=None) -> int:
-    """Evaluate the checks, store them in table ``checks`` and return how many rules are broken."""
+def write_checks(con, folder=None, only: tuple[str, ...] | None = None) -> int:
+    """Evaluate the checks, store them in table ``checks`` and return how many rules are broken.
+
+    With ``only`` (table names; the database's other tables are as when its `checks` were
+    written), the checks of those tables are evaluated again and the other rows of `checks` kept.
+    """
     import pandas as pd
 
     from pipeline import db as dbm
 
-    rows = evaluate_checks(con, folder)
-    frame = pd.DataFrame(rows, columns=[col.name for col in table("checks").columns])
+    rows = evaluate_checks(con, folder, only)
+    columns = [col.name for col in table("checks").columns]
+    frame = pd.DataFrame(rows, columns=columns)
+    if only is not None:  # the rows of the rules evaluated again replace theirs, in their place
+        old = con.execute("select * from checks").fetchdf()[columns]
+        new = {r["rule"]: r for r in rows}
+        evaluated = set(new) | {name for name, sql in sql_checks(folder) if set(_sql_inputs(sql)) & set(only)}
+        merged = [new.pop(r["rule"]) if r["rule"] in new else r for r in old.to_dict("records")
+                  if r["rule"] in new or (r["rule"] not in evaluated and r["table_name"] not in only)]
+        frame = pd.DataFrame(merged + list(new.values()), columns=columns)
     dbm.create_from_frame(con, "checks", frame)
     return int((frame["n_failing"] > 0).sum())
 

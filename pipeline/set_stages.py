@@ -1,4 +1,5 @@
-"""The cross-recording Python stages of pipeline/stages.py: classification and simulation.
+"""The cross-recording Python stages of pipeline/stages.py: classification, the PDR tracks and
+the simulation.
 
 Each is a pair: a cache key (Build -> str) and a computation (Build -> {table: frame}); the stage
 walker (:func:`pipeline.stages.run_stages`) stores the tables under the key and recomputes them
@@ -55,6 +56,30 @@ def classify_tables(build: Build) -> dict[str, pd.DataFrame]:
     results = dict(evaluate(feats, build.config.classify, n_jobs=jobs))
     results["lda_projection"] = lda_projection_frame(feats, build.config.classify)
     return results
+
+
+def trajectory_stage(build: Build) -> int:
+    """Table `trajectory`: each recording's PDR track (eq. 19) from `trajectory_steps`, by
+    :func:`pipeline.signal.heading.propagate`, the mechanization the simulations run; returns
+    its row count."""
+    import numpy as np
+
+    from pipeline import db as dbm
+    from pipeline.signal.heading import propagate
+
+    steps = build.con.execute("select * from trajectory_steps order by recording_id, step_index").fetchdf()
+    x, y = np.empty(len(steps)), np.empty(len(steps))
+    rid = steps["recording_id"].to_numpy()
+    bounds = np.flatnonzero(np.r_[True, rid[1:] != rid[:-1], True]) if len(steps) else np.zeros(1, int)
+    ds, psi = steps["step_length_m"].to_numpy(float), steps["heading_rad"].to_numpy(float)
+    x0, y0 = steps["x0_m"].to_numpy(float), steps["y0_m"].to_numpy(float)
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):  # one recording's steps: [a, b)
+        x[a:b], y[a:b] = propagate(ds[a:b], psi[a:b], float(x0[a]), float(y0[a]))  # eq. 19
+    track = steps.drop(columns=["x0_m", "y0_m"])
+    track.insert(track.columns.get_loc("step_length_m") + 1, "x_m", x)
+    track.insert(track.columns.get_loc("x_m") + 1, "y_m", y)
+    dbm.create_from_frame(build.con, "trajectory", track)
+    return len(track)
 
 
 def simulate_key(build: Build) -> str:

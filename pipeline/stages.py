@@ -11,6 +11,11 @@ Two phases:
   ``OUT/warehouse/<stage>/<key>/``) and computed only when the key changes; the SQL stages are
   cheap selects and are run on every build.
 
+A run whose set inputs are those of the database in place (:data:`SET_INPUTS`: the same
+:func:`pipeline.run.set_inputs_key` as the last run's ``runs.set_inputs_key``) builds no table
+again: the new database is a copy of the previous one, in which only the ``every_run`` stages
+(the recordings' per-run columns, the run history, the checks of those tables) are written.
+
 A SQL stage is a file ``sql/NNN_name.sql`` (one select) that becomes table ``name``; its inputs
 are read from the select's ``from`` and ``join`` clauses. A new SQL file must be added to
 :data:`STAGES` (a run refuses a file that is not listed), where it is placed after the stages
@@ -41,6 +46,11 @@ PER_RECORDING_TABLES = ("steps", "step_event_scores", "step_cadence", "allan", "
 #: What decides whether a per-recording stage runs again (pipeline.state.fingerprint).
 FINGERPRINT = "the file content, the manifest row, the configuration, the code version"
 
+#: What decides whether the set stages run at all (pipeline.run.set_inputs_key): when it equals
+#: the last run's, the previous database's tables are reused.
+SET_INPUTS = ("the manifest, the recordings' rows (per-run columns left out), their fingerprints and warehouse "
+              "files, the configuration, the code version")
+
 
 @dataclass
 class Build:
@@ -54,6 +64,9 @@ class Build:
     run: dict | None = None               # run_id, started_at, history, data_dir, n_skipped, timings
     timer: StageTimer = field(default_factory=StageTimer)
     memo: dict[str, Any] = field(default_factory=dict)
+    #: the database is a copy of the previous run's, whose set inputs were these: only the
+    #: ``every_run`` stages are run
+    reused: bool = False
 
 
 @dataclass(frozen=True)
@@ -74,6 +87,8 @@ class Stage:
         (default OUT/warehouse/<name>)
     sql : the SQL file of a SQL stage
     timed : whether its time goes into `stage_timings` (the stages that write that table are not)
+    every_run : written on every run, also when the set inputs are unchanged and the previous
+        database is reused (its outputs hold what differs from run to run)
     """
     name: str
     phase: Literal["recording", "set"]
@@ -85,6 +100,7 @@ class Stage:
     cache_dir: str | None = None
     sql: Path | None = None
     timed: bool = True
+    every_run: bool = False
 
     def function(self) -> Callable:
         return _resolve(self.func)
@@ -134,8 +150,11 @@ def _stages() -> tuple[Stage, ...]:
               FINGERPRINT, func="pipeline.run:ingest_stage"),
         Stage("kernels", "recording", ("warehouse samples",), PER_RECORDING_TABLES, FINGERPRINT,
               func="pipeline.run:kernels_stage"),
-        Stage("warehouse", "set", ("the manifest", "the recordings' rows", "warehouse results"),
-              ("recordings", "segments", "events", *PER_RECORDING_TABLES),
+        Stage("recordings", "set", ("the recordings' rows",), ("recordings",),
+              "none (written on every run: its per-run columns)", func="pipeline.run:recordings_stage",
+              every_run=True),
+        Stage("warehouse", "set", ("the manifest", "recordings", "warehouse results"),
+              ("segments", "events", *PER_RECORDING_TABLES),
               "none (gathered from the warehouse on every build)", func="pipeline.run:warehouse_stage"),
         # Classification first: the motion modes decide which steps of an unlabelled recording feed PDR (4.4).
         Stage("classify", "set", ("window_features", "recordings"), CLASSIFY_TABLES,
@@ -151,16 +170,19 @@ def _stages() -> tuple[Stage, ...]:
         _sql("045_step_length_honest.sql"),
         _sql("046_step_length_groups.sql"),
         _sql("050_distance_estimates.sql"),
-        _sql("060_trajectory.sql"),
+        _sql("060_trajectory_steps.sql"),
+        Stage("trajectory", "set", ("trajectory_steps",), ("trajectory",), "none (run on every build)",
+              func="pipeline.set_stages:trajectory_stage"),
         _sql("070_confusion.sql"),
         _sql("080_closure.sql"),
         Stage("simulate", "set", (), SIMULATE_TABLES, "[simulate], the code version",
               func="pipeline.set_stages:simulate_tables", key="pipeline.set_stages:simulate_key",
               cache_dir="pipeline.set_stages:simulate_root"),
         Stage("runs", "set", ("the previous runs' history", "this run's record"), ("runs", "stage_timings"),
-              "none (written on every run)", func="pipeline.run:runs_stage", timed=False),
+              "none (written on every run)", func="pipeline.run:runs_stage", timed=False, every_run=True),
         Stage("checks", "set", ("every table above",), ("checks",),
-              "none (evaluated on every run)", func="pipeline.stages:checks_stage", timed=False),
+              "none (evaluated on every run; a reused database: the rules on the tables written again)",
+              func="pipeline.stages:checks_stage", timed=False, every_run=True),
     )
 
 
@@ -275,6 +297,8 @@ def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
     for stage in database_stages():
         if only is not None and stage.name not in only:
             continue
+        if build.reused and not stage.every_run:
+            continue
         if stage.timed:
             with build.timer(stage.name):
                 done.append((stage.name, _run_one(stage, build, params)))
@@ -283,11 +307,18 @@ def run_stages(con: duckdb.DuckDBPyConnection, config: Config, out_dir: Path,
     return done
 
 
+def rewritten_tables() -> tuple[str, ...]:
+    """The tables a run writes also when it reuses the previous database (the ``every_run`` stages'
+    outputs, but for `checks`)."""
+    return tuple(t for s in database_stages() if s.every_run for t in s.outputs if t != "checks")
+
+
 def checks_stage(build: Build) -> int:
-    """The contract's rules and sql/checks/*.sql into table `checks`; returns the broken rules."""
+    """The contract's rules and sql/checks/*.sql into table `checks`; returns the broken rules.
+    On a reused database only the rules on the tables written again are evaluated again."""
     from pipeline import schema
 
-    return schema.write_checks(build.con)
+    return schema.write_checks(build.con, only=rewritten_tables() if build.reused else None)
 
 
 def markdown() -> str:

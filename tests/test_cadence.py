@@ -145,7 +145,7 @@ def test_count_check_in_the_tables(tmp_path):
 @pytest.mark.slow
 def test_a_walk_with_no_detected_step_is_flagged_and_kept(tmp_path):
     # a detector that cannot see these steps (peak-height floor far above the 2.5 m/s² amplitude)
-    con = _run(tmp_path, "[steps]\nmin_peak_height_mps2 = 20.0\n")
+    con = _run(tmp_path, "[steps]\nmin_peak_height_ms2 = 20.0\n")
     row = con.execute("select true_steps, detected_steps, rel_error, cadence_flagged, cadence_reason "
                       "from step_count_errors").fetchone()
     assert row[:3] == (60, 0, -1.0)  # the segment stays, with 0 detected

@@ -27,3 +27,18 @@ def test_every_new_name_exists_and_every_old_one_is_gone():
     for (section, old), new in RENAMED_KEYS.items():
         params = getattr(cfg, section)
         assert hasattr(params, new) and not hasattr(params, old)
+
+
+def test_a_steps_key_in_m_per_s2_loads_under_its_ms2_name(tmp_path, caplog):
+    path = tmp_path / "pdr-batch.toml"
+    path.write_text("[steps]\nmin_peak_height_mps2 = 0.2\nmin_rise_rate_mps3 = 0.7\n")
+    with caplog.at_level(logging.WARNING, logger="pdr-batch"):
+        cfg = load_config(path)
+    assert (cfg.steps.min_peak_height_ms2, cfg.steps.min_rise_rate_ms3) == (0.2, 0.7)
+    assert "[steps] min_peak_height_mps2 is now called min_peak_height_ms2" in caplog.text
+
+
+def test_no_config_key_is_spelled_mps2():
+    """One spelling of m/s² in [steps]: ``_ms2`` (``_ms3`` for m/s³)."""
+    steps = load_config().as_dict()["steps"]
+    assert not [k for k in steps if k.endswith(("_mps2", "_mps3"))]

@@ -32,6 +32,7 @@ from pipeline import schema
 from pipeline.cli import app
 from pipeline.config import load_config
 from pipeline.errors import ConfigError
+from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -72,11 +73,11 @@ def cli(*args: str, env: dict | None = None, timeout: float = 300.0, user: str |
 
 def public_tables(out: Path) -> dict[str, list]:
     """Every table's rows, without what differs between equal runs (times, run ids, reuse)."""
-    volatile = {"processing_s", "processed_at", "reused", "run_id", "started_at", "finished_at"}
     con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
     try:
         out_rows = {}
-        for table in sorted(dbm.table_names(con) - {"runs", "stage_timings"}):
+        for table in sorted(dbm.table_names(con) - set(RUN_RECORD_TABLES)):
+            volatile = PER_RUN_COLUMNS.get(table, ())
             cols = [r[0] for r in con.execute(f'describe "{table}"').fetchall() if r[0] not in volatile]
             sel = ", ".join(f'"{c}"' for c in cols)
             out_rows[table] = (cols, con.execute(f'select {sel} from "{table}" order by all').fetchall())

@@ -12,6 +12,7 @@ import pytest
 from pipeline.errors import ConfigError
 from pipeline.parallel import WORKER_DIED, parse_scheduler, run_tasks
 from pipeline.run import run_pipeline
+from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,9 +97,9 @@ def _tables(out: Path) -> dict[str, pd.DataFrame]:
     try:
         names = [r[0] for r in con.execute("select table_name from information_schema.tables").fetchall()]
         out_tables = {}
-        for name in sorted(set(names) - {"runs", "stage_timings"}):
+        for name in sorted(set(names) - set(RUN_RECORD_TABLES)):
             df = con.execute(f'select * from "{name}"').fetchdf()
-            df = df.drop(columns=[c for c in ("processing_s", "processed_at") if c in df.columns])
+            df = df.drop(columns=[c for c in PER_RUN_COLUMNS.get(name, ()) if c in df.columns])
             out_tables[name] = df.sort_values(list(df.columns)).reset_index(drop=True) if len(df) else df
         return out_tables
     finally:

@@ -267,3 +267,70 @@ def test_classification_is_cached_by_its_feature_rows_and_configuration(ran, mon
     (data / "pdr-batch.toml").write_text("[classify]\nreject_threshold = 0.7\n")
     runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])  # another configuration: evaluated again
     assert len(calls) == 1
+
+
+def _set_stages_of_last_run(out) -> set[str]:
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    try:
+        return {r[0] for r in con.execute("select stage from stage_timings where phase = 'set' and run_id = "
+                                          "(select run_id from runs order by started_at desc limit 1)").fetchall()}
+    finally:
+        con.close()
+
+
+def _results(out) -> dict[str, list]:
+    """Every table's rows but the run record (runs, stage_timings) and the per-run columns."""
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    try:
+        got = {}
+        for t in sorted(runmod.dbm.table_names(con) - set(schema.RUN_RECORD_TABLES)):
+            cols = [r[0] for r in con.execute(f'describe "{t}"').fetchall() if r[0] not in schema.PER_RUN_COLUMNS.get(t, ())]
+            got[t] = con.execute(f'select {", ".join(chr(34) + c + chr(34) for c in cols)} from "{t}" order by all').fetchall()
+        return got
+    finally:
+        con.close()
+
+
+@pytest.mark.slow
+def test_a_no_op_rerun_reuses_the_database_and_writes_only_the_run_record(ran):
+    """Nothing changed: the set stages do not run, the tables are the previous ones; a changed
+    recording, or tables changed by `pdr-batch simulate`, build the database again."""
+    data, out = ran
+    before = _results(out)
+    assert runner.invoke(app, ["run", str(data), "--out", str(out), "-q"]).exit_code == 1  # the bad recording
+    assert _set_stages_of_last_run(out) == {"previous database copied (set inputs unchanged)", "recordings"}
+    assert _results(out) == before
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    keys = [r[0] for r in con.execute("select set_inputs_key from runs order by started_at").fetchall()]
+    reused = con.execute("select count(*) filter (where reused) from recordings").fetchone()[0]
+    con.close()
+    assert len(keys) == 2 and keys[0] == keys[1] and keys[0] and reused == 3
+    assert "3 unchanged since the last run" in (out / "run.md").read_text()
+
+    write_walk(data / "w1.csv", seed=42)  # one recording changed: every set stage runs
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    assert {"classify", "step_length_models", "trajectory", "closure"} <= _set_stages_of_last_run(out)
+    assert _results(out)["steps"] != before["steps"]
+
+    assert runner.invoke(app, ["simulate", "--out", str(out)]).exit_code == 0  # its tables, not the run's
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    assert "simulate" in _set_stages_of_last_run(out)
+
+
+def test_a_no_op_rerun_imports_no_numeric_or_plotting_library(ran):
+    """What a no-op re-run need not do includes importing scikit-learn, matplotlib and scipy's
+    submodules (the configuration's parameter classes live apart from them, their imports are lazy)."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    data, out = ran
+    code = ("import sys\nfrom pipeline.cli import app\n"
+            f"sys.argv = ['pdr-batch', 'run', {str(data)!r}, '--out', {str(out)!r}, '-q']\n"
+            "try:\n    app()\nexcept SystemExit:\n    pass\n"
+            "heavy = ('sklearn', 'matplotlib', 'numba', 'scipy.signal', 'scipy.stats', 'scipy.ndimage')\n"
+            "print(sorted(m for m in sys.modules if m.startswith(heavy)))\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.stdout.strip().splitlines()[-1] == "[]", done.stdout + done.stderr
+    assert _set_stages_of_last_run(out) == {"previous database copied (set inputs unchanged)", "recordings"}

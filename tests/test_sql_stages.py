@@ -19,7 +19,7 @@ from pipeline.signal.steps import PATTERNS
 from pipeline.stages import run_stages
 
 STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
-          "step_length_models", "step_length_honest", "step_length_groups", "distance_estimates", "trajectory")
+          "step_length_models", "step_length_honest", "step_length_groups", "distance_estimates", "trajectory_steps", "trajectory")
 
 
 def _walk_steps(rng, n, t0=0.0, length=0.7):

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
 
 #: below this ratio the gyro turns slower than gravity is seen to turn: its values are too small
 MIN_RATIO = 0.15
@@ -36,6 +35,8 @@ def rate_ratio(t_s: np.ndarray, acc_ms2: np.ndarray, gyro_rad_s: np.ndarray, rat
     if grid.size < 10 * rate_hz:
         return None
     w = max(1, int(round(smooth_s * rate_hz)))
+
+    from scipy.ndimage import uniform_filter1d  # here: a run that checks no gyro does not import scipy.ndimage
 
     def lp(x: np.ndarray) -> np.ndarray:
         return np.column_stack([uniform_filter1d(np.interp(grid, t_s, x[:, j].astype(float)), w) for j in range(3)])

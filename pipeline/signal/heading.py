@@ -36,10 +36,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy import signal as sps
 
 from pipeline.errors import DataError
-from pipeline.signal import block_spans, floats
+from pipeline.signal import block_spans, floats, moving
 
 BIAS_MODES = ("interpolate", "first", "mean", "none")
 UP_ESTIMATES = ("gyro", "lowpass")
@@ -207,6 +206,8 @@ def gravity_direction(acc: np.ndarray, fs_hz: float, params: HeadingParams = Hea
     wn = params.gravity_lowpass_hz / (0.5 * fs_hz)
     if wn >= 1.0:
         raise ValueError(f"gravity_lowpass_hz={params.gravity_lowpass_hz} Hz is not below the Nyquist rate of {fs_hz} Hz")
+    from scipy import signal as sps  # here: importing this module does not import scipy.signal
+
     sos = sps.butter(params.gravity_filter_order, wn, output="sos")
     padlen = min(3 * (2 * len(sos) + 1) * 10, n - 1)
     if n > 3 * 2 * len(sos) + 1:
@@ -332,16 +333,6 @@ _BLOCK = 1 << 18
 _MARGIN_S = 30.0
 
 
-def _moving_mean(x: np.ndarray, w: int) -> np.ndarray:
-    """Centred moving mean along axis 0 over w samples (edges: shorter windows)."""
-    c = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), x], axis=0), axis=0)
-    n = x.shape[0]
-    lo = np.clip(np.arange(n) - w // 2, 0, n)
-    hi = np.clip(np.arange(n) - w // 2 + w, 0, n)
-    cnt = (hi - lo).reshape((-1,) + (1,) * (x.ndim - 1))
-    return (c[hi] - c[lo]) / cnt
-
-
 def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index pairs of the True runs of a boolean mask."""
     m = np.concatenate([[False], np.asarray(mask, bool), [False]])
@@ -355,7 +346,8 @@ def stationary_mask(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: Hea
     A sample is still when, over a centred window of ``stationary_window_s``, the standard
     deviation of every gyro axis is below ``stationary_gyro_std_max_rad_s``, the norm of the mean
     gyro vector is below ``stationary_gyro_mean_max_rad_s`` and the standard deviation of the
-    acceleration norm is below ``stationary_acc_std_max_ms2``. Runs shorter than
+    acceleration norm is below ``stationary_acc_std_max_ms2`` (:func:`pipeline.signal.moving.stationary_mask`,
+    the detector the step detector's crossing level uses too). Runs shorter than
     ``stationary_min_duration_s`` are dropped.
 
     Parameters
@@ -383,17 +375,9 @@ def _still(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParam
     """The window criteria of :func:`stationary_mask` at every sample (no minimum duration), bool (n,);
     acc [m/s^2] and gyro [rad/s] (n, 3), computed in float64."""
     acc, gyro = acc.astype(float, copy=False), gyro.astype(float, copy=False)
-    w = max(int(round(params.stationary_window_s * fs_hz)), 2)
-    g_mean = _moving_mean(gyro, w)
-    g_var = np.maximum(_moving_mean(gyro**2, w) - g_mean**2, 0.0)
-    a_norm = np.linalg.norm(acc, axis=1)
-    a_mean = _moving_mean(a_norm, w)
-    a_var = np.maximum(_moving_mean(a_norm**2, w) - a_mean**2, 0.0)
-    return (
-        (np.sqrt(g_var).max(axis=1) < params.stationary_gyro_std_max_rad_s)
-        & (np.linalg.norm(g_mean, axis=1) < params.stationary_gyro_mean_max_rad_s)
-        & (np.sqrt(a_var) < params.stationary_acc_std_max_ms2)
-    )
+    return moving.stationary_mask(np.linalg.norm(acc, axis=1), fs_hz, params.stationary_window_s,
+                                  params.stationary_acc_std_max_ms2, gyro, params.stationary_gyro_std_max_rad_s,
+                                  params.stationary_gyro_mean_max_rad_s)
 
 
 def _min_duration(still: np.ndarray, fs_hz: float, params: HeadingParams) -> np.ndarray:
@@ -722,6 +706,10 @@ def closure_error(x_m: np.ndarray, y_m: np.ndarray, distance_m: float, x0: float
 
 def turn_angle(heading_rad: np.ndarray, edge_fraction: float = 0.25) -> float:
     """Measured turn of an out-and-back walk [rad]: mean heading of the last steps minus the first.
+
+    (The turn of table `closure`, sql/080_closure.sql, is the same measure with medians over the
+    first and last quarter; ``pipeline.signal.steps.bridging.turn_angle``, another thing of the
+    same name, is the heading change inside given time intervals, from the gyro.)
 
     Parameters
     ----------

@@ -18,11 +18,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
-from scipy import signal as sps
 
 from pipeline.errors import DataError
 from pipeline.signal import block_spans, floats
+from pipeline.signal.moving import moving_mean
 from pipeline.text import plural
 from pipeline.units import G0
 
@@ -192,6 +191,8 @@ def _validate(t_s, acc, gyro):
 
 def _zero_phase_lowpass(x: np.ndarray, fs_hz: float, cutoff_hz: float, order: int) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (sosfiltfilt, odd padding, shortened for short x)."""
+    from scipy import signal as sps  # here: a run that filters nothing does not import scipy.signal
+
     sos = sps.butter(order, cutoff_hz, btype="low", fs=fs_hz, output="sos")
     padlen = min(3 * (2 * len(sos) + 1) * 4, x.shape[0] - 1)
     return sps.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=max(padlen, 0))
@@ -401,11 +402,11 @@ def dominant_axis(t_s, acc, window_s: float) -> tuple[np.ndarray, np.ndarray]:
     a = np.asarray(acc, float)
     fs = 1.0 / float(np.median(np.diff(t)))
     n = max(3, min(a.shape[0], int(round(window_s * fs))))
-    m = ndimage.uniform_filter1d(a, n, axis=0, mode="reflect")
+    m = moving_mean(a, n)
     c = np.empty((a.shape[0], 3, 3))
     for i in range(3):
         for j in range(i, 3):
-            c[:, i, j] = c[:, j, i] = ndimage.uniform_filter1d(a[:, i] * a[:, j], n, mode="reflect") - m[:, i] * m[:, j]
+            c[:, i, j] = c[:, j, i] = moving_mean(a[:, i] * a[:, j], n) - m[:, i] * m[:, j]
     w, v = np.linalg.eigh(c)
     up = v[:, :, 2]
     flip = np.sign(np.sum(up[1:] * up[:-1], axis=1))

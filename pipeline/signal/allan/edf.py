@@ -15,9 +15,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import scipy.optimize
-import scipy.special
-import scipy.stats
+import scipy  # its submodules load on first use (scipy.stats, …)
 
 from pipeline.signal.allan.params import ONE_SIGMA, _check_confidence
 

@@ -4,9 +4,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.optimize
-import scipy.special
-import scipy.stats
+import scipy  # its submodules load on first use (scipy.stats, …)
 
 from pipeline.signal.allan.curve import AllanCurve
 from pipeline.signal.allan.params import FLICKER_FACTOR, ONE_SIGMA

@@ -4,12 +4,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import scipy.optimize
-import scipy.special
-import scipy.stats
-
 #: Probability content of +-1 sigma of a normal distribution (0.6827).
-ONE_SIGMA = float(scipy.special.erf(1.0 / math.sqrt(2.0)))
+ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
 #: Flicker floor of the Allan deviation: sigma_min = sqrt(2 ln 2 / pi) * B = 0.664 B (IEEE 952).
 FLICKER_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
 _BI_DIVISOR = 0.664  # DESIGN §3: bias_instability = flat-region ADEV / 0.664

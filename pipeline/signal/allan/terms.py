@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.stats
+import scipy  # its submodules load on first use (scipy.stats, …)
 
 from pipeline.errors import DataError
 from pipeline.signal.allan.curve import AllanCurve, local_slopes

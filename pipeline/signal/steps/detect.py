@@ -40,8 +40,8 @@ import bisect
 
 import numpy as np
 import pandas as pd
-from scipy import ndimage
 
+from pipeline.signal.moving import moving_mean, moving_std, stationary_mask
 from pipeline.signal.preprocess import Preprocessed
 from pipeline.signal.runs import true_runs
 from pipeline.signal.steps.bridging import (
@@ -56,51 +56,24 @@ from pipeline.signal.steps.params import STEP_COLUMNS, StepParams
 from pipeline.signal.steps.patterns import step_patterns
 
 
-def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving mean over n samples, edges by reflection."""
-    n = max(1, min(int(n), x.size))
-    return ndimage.uniform_filter1d(x, size=n, mode="reflect")
-
-
-def _moving_std(x: np.ndarray, n: int) -> np.ndarray:
-    m = _moving_mean(x, n)
-    m2 = _moving_mean(x * x, n)
-    return np.sqrt(np.maximum(m2 - m * m, 0.0))
-
-
-def stationary_mask(norm: np.ndarray, fs_hz: float, std_thresh_mps2: float, window_s: float = 1.0) -> np.ndarray:
-    """Samples whose surrounding ``window_s`` of norm has a standard deviation below the threshold.
-
-    Parameters
-    ----------
-    norm : (n,) acceleration norm, m/s²
-    fs_hz : sampling rate, Hz
-    std_thresh_mps2 : threshold on the moving standard deviation, m/s²
-    window_s : window length, s
-
-    Returns
-    -------
-    (n,) bool
-    """
-    return _moving_std(np.asarray(norm, float), int(round(window_s * fs_hz))) < std_thresh_mps2
-
-
 def crossing_level(norm: np.ndarray, fs_hz: float, params: StepParams) -> np.ndarray:
     """Crossing level of one continuous piece, m/s², per sample (see the module docstring)."""
     x = np.asarray(norm, float)
     if params.level_mode == "fixed":
-        return np.full(x.size, params.level_fixed_mps2)
+        return np.full(x.size, params.level_fixed_ms2)
     if params.level_mode == "mean":
         return np.full(x.size, float(np.mean(x)))
     if params.level_mode == "stationary":
-        still = stationary_mask(x, fs_hz, params.stationary_std_mps2)
+        still = stationary_mask(x, fs_hz, 1.0, params.stationary_std_ms2)  # a 1 s window, norm only
         if still.sum() >= fs_hz:  # at least 1 s of standing
             return np.full(x.size, float(np.median(x[still])))
         return np.full(x.size, float(np.mean(x)))
     n = max(1, min(int(round(params.level_window_s * fs_hz)), x.size))
     if params.level_mode == "running_median":
+        from scipy import ndimage
+
         return ndimage.median_filter(x, size=n, mode="reflect")
-    return _moving_mean(x, n)
+    return moving_mean(x, n)
 
 
 def _upward_crossings(x: np.ndarray, level: np.ndarray) -> np.ndarray:
@@ -137,8 +110,8 @@ def _candidates(x, level, amp, fs, p: StepParams):
         j_peak = int(np.argmax(seg[:stop]))
         heights[k] = seg[j_peak]
         rises[k] = float(np.max(slope[i - 1 : i + j_peak + 1]))
-    ok = returns & (heights >= np.maximum(p.min_peak_height_mps2, p.peak_height_rel * amp[idx])) & (
-        rises >= p.min_rise_rate_mps3
+    ok = returns & (heights >= np.maximum(p.min_peak_height_ms2, p.peak_height_rel * amp[idx])) & (
+        rises >= p.min_rise_rate_ms3
     )
     return idx, frac, heights, rises, ok
 
@@ -268,7 +241,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     if x.size < 3:
         return empty
     level = crossing_level(x, fs_hz, p)
-    amp = _moving_std(x, int(round(p.amplitude_window_s * fs_hz)))
+    amp = moving_std(x, int(round(p.amplitude_window_s * fs_hz)))
     idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, p)
     idx, frac, heights, rises = idx[ok], frac[ok], heights[ok], rises[ok]
     times = (idx - 1 + frac) / fs_hz

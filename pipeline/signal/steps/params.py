@@ -23,17 +23,17 @@ class StepParams:
         Crossing level: ``running_mean`` (default), ``mean``, ``stationary`` or ``fixed``.
     level_window_s : float
         Length of the centred running mean for ``running_mean``, s (a few step periods).
-    level_fixed_mps2 : float
+    level_fixed_ms2 : float
         Level for ``fixed``, m/s² (9.80665 is the chapter's plain g-crossing).
-    stationary_std_mps2 : float
+    stationary_std_ms2 : float
         A 1 s window whose norm standard deviation is below this is stationary, m/s²
         (``stationary`` mode; also used to find the static norm reported as diagnostics).
-    min_peak_height_mps2 : float
+    min_peak_height_ms2 : float
         Absolute floor of the peak height above the crossing level, m/s².
     peak_height_rel : float
         Peak height must also exceed this × the local robust amplitude (standard deviation of the
         norm over ``amplitude_window_s``), dimensionless.
-    min_rise_rate_mps3 : float
+    min_rise_rate_ms3 : float
         Absolute floor of the largest rise rate of the norm between the crossing and the peak, m/s³.
     amplitude_window_s : float
         Window of the local amplitude estimate, s.
@@ -139,11 +139,11 @@ class StepParams:
 
     level_mode: str = "running_mean"
     level_window_s: float = 2.0  # s
-    level_fixed_mps2: float = G0  # m/s²
-    stationary_std_mps2: float = 0.15  # m/s²
-    min_peak_height_mps2: float = 0.15  # m/s²
+    level_fixed_ms2: float = G0  # m/s²
+    stationary_std_ms2: float = 0.15  # m/s²
+    min_peak_height_ms2: float = 0.15  # m/s²
     peak_height_rel: float = 0.2  # × local std of the norm
-    min_rise_rate_mps3: float = 0.5  # m/s³
+    min_rise_rate_ms3: float = 0.5  # m/s³
     amplitude_window_s: float = 4.0  # s
     peak_search_s: float = 0.5  # s
     max_above_s: float = 0.8  # s
@@ -175,8 +175,8 @@ class StepParams:
             raise ValueError(f"level_mode must be one of {LEVEL_MODES}, got {self.level_mode!r}")
         positive = {
             "level_window_s": self.level_window_s,
-            "level_fixed_mps2": self.level_fixed_mps2,
-            "stationary_std_mps2": self.stationary_std_mps2,
+            "level_fixed_ms2": self.level_fixed_ms2,
+            "stationary_std_ms2": self.stationary_std_ms2,
             "amplitude_window_s": self.amplitude_window_s,
             "peak_search_s": self.peak_search_s,
             "min_step_interval_s": self.min_step_interval_s,
@@ -186,7 +186,7 @@ class StepParams:
         for name, value in positive.items():
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value}")
-        for name in ("bout_end_rel", "max_above_s", "min_peak_height_mps2", "peak_height_rel", "min_rise_rate_mps3"):
+        for name in ("bout_end_rel", "max_above_s", "min_peak_height_ms2", "peak_height_rel", "min_rise_rate_ms3"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (0.0 <= self.cadence_fraction < 1.0):

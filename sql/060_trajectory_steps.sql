@@ -1,5 +1,8 @@
--- PDR track of every recording with a gyro (eq. 19): x_k = x_{k-1} + Δs_k cos ψ̄_k,
--- y_k = y_{k-1} + Δs_k sin ψ̄_k, from x0_m, y0_m. Δs_k = K·p^q (eq. 13), the mean over the selected
+-- What the PDR track of every recording with a gyro is made of, step by step: the step length, the
+-- heading and the start point. The track itself (eq. 19: x_k = x_{k-1} + Δs_k cos ψ̄_k,
+-- y_k = y_{k-1} + Δs_k sin ψ̄_k, from x0_m, y0_m) is the stage `trajectory`, which runs
+-- pipeline.signal.heading.propagate, the kernel the simulations (Tables 3-4) run too.
+-- Δs_k = K·p^q (eq. 13), the mean over the selected
 -- models (step_length_models.selected) of the recording's calibration group (a group with fewer
 -- than [step_length] min_group_walks calibration walks selects the forms of '(pooled)', with its own K),
 -- or of '(pooled)' when its group has no calibration walk.
@@ -43,12 +46,11 @@ final as (
         t_end_s as t_s,
         heading_rad,
         step_length_m,
-        x0_m + sum(step_length_m * cos(heading_rad)) over w as x_m,   -- eq. 19
-        y0_m + sum(step_length_m * sin(heading_rad)) over w as y_m,   -- eq. 19
+        x0_m,
+        y0_m,
         pattern as model_pattern,
         q as model_q
     from step_lengths
-    window w as (partition by recording_id order by step_index rows between unbounded preceding and current row)
     order by recording_id, step_index
 )
 select * from final
