@@ -7,7 +7,7 @@ files the page wrote (figures, Kalibr files) and their digests. The next run ren
 again only when that key changed or one of its files is missing or altered; otherwise the page
 and its files stay as they are (their bytes are what rendering would write again).
 
-The digests a run took are kept in ``OUT/warehouse/pages/digests.json`` under its run id: a run
+The digests a run took are kept in ``OUT/warehouse/page_digests.json`` under its run id: a run
 that reuses that database (pipeline.stages, set inputs unchanged) takes them for the tables it did
 not write again instead of reading those tables.
 """
@@ -132,7 +132,7 @@ def forget(out_dir: Path, page: str) -> None:
 
 
 def _digests_path(out_dir: Path) -> Path:
-    return Path(out_dir) / "warehouse" / "pages" / "digests.json"
+    return Path(out_dir) / "warehouse" / "page_digests.json"  # beside the page records, not one of them
 
 
 def save_digests(out_dir: Path, run_id: str, digests: dict[str, str]) -> None:
