@@ -35,7 +35,7 @@ import duckdb
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from helpers import recording_row, write_manifest, write_walk  # noqa: E402
+from helpers import children_of, recording_row, write_manifest, write_walk  # noqa: E402
 
 from pipeline import db as dbm  # noqa: E402
 from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES  # noqa: E402
@@ -68,19 +68,6 @@ def run_ids(out: Path) -> list[str]:
         return [r[0] for r in con.execute("select run_id from runs order by started_at").fetchall()]
     finally:
         con.close()
-
-
-def children_of(pid: int) -> list[int]:
-    kids = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                kids.append(int(d.name))
-    return kids
 
 
 def dead(pid: int) -> bool:

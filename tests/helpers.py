@@ -55,3 +55,17 @@ def write_manifest(data_dir: Path, rows: list[dict]) -> None:
         w.writeheader()
         for r in rows:
             w.writerow(r)
+
+
+def children_of(pid: int) -> list[int]:
+    """The pids whose parent is ``pid`` (Linux /proc; [] elsewhere)."""
+    kids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                kids.append(int(d.name))
+    return kids

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import duckdb
 import pytest
-from helpers import recording_row, write_manifest, write_walk
+from helpers import children_of, recording_row, write_manifest, write_walk
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
@@ -400,19 +400,6 @@ def test_a_kill_at_any_phase_is_recovered_by_the_next_run(kill_setup, tmp_path, 
     assert f"`{run_ids(out)[-1]}`" in (out / "run.md").read_text()
 
 
-def _children(pid: int) -> list[int]:
-    kids = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                kids.append(int(d.name))
-    return kids
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("phase", ["workers", "build", "pages"])
 def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
@@ -432,7 +419,7 @@ def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
         while "\nState:\tT" not in Path(f"/proc/{proc.pid}/status").read_text():  # stopped at the phase
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
-        children = _children(proc.pid)
+        children = children_of(proc.pid)
         if phase in ("workers", "pages"):
             assert children  # recording or page workers
         proc.send_signal(signal.SIGTERM)
