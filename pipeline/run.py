@@ -509,8 +509,10 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             # a reused database: its tables but those written again have the digests taken last run
             digests = page_cache.known_digests(out_dir, _last_run_id(history), stages.rewritten_tables() + ("checks",)) \
                 if reuse else {}
-            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, digests=digests,
-                                      jobs=1 if scheduler else min(jobs, len(REPORT_PAGES) - 1))
+            # pages one by one in this process: page workers forked from it hung in CI (asleep on a
+            # lock a thread of this process held when they were forked); `rebuild_reports(jobs=N)`
+            # keeps the page pool for a caller without such threads
+            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, digests=digests)
             page_cache.save_digests(out_dir, run_id, digests)
         finally:
             bar.close()
