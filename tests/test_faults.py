@@ -420,8 +420,8 @@ def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
         children = children_of(proc.pid)
-        if phase in ("workers", "pages"):
-            assert children  # recording or page workers
+        if phase == "workers":
+            assert children  # the recording workers (the pages are rendered in the run's process)
         proc.send_signal(signal.SIGTERM)
         proc.send_signal(signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
