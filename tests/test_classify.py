@@ -334,25 +334,29 @@ def test_outside_trained_classes_flags_an_unseen_mode_and_spares_the_trained_one
         ClassifyParams(novelty_level=0.0)
 
 
-def test_applied_windows_of_an_unseen_mode_are_rejected_not_labelled():
+def _walk_run_still() -> pd.DataFrame:
+    """Labelled walking and running windows, and an unlabelled stationary recording ('still'): the
+    classifier is trained on walking and running only."""
     df = _synthetic_windows()
     walk = df[df["label"] == "walking"].copy()
     run = walk.copy()
-    run["recording_id"] = run["recording_id"] + "-run"
-    run["label"] = "running"
+    run["recording_id"], run["label"] = run["recording_id"] + "-run", "running"
     run["acc_std_ms2"] *= 4.0
     run["peak_freq_hz"] += 0.9
-    # an unlabelled stationary recording: the classifier was trained on walking and running only
     still = df[df["label"] == "stationary"].iloc[:6].copy()
     still["recording_id"], still["label"] = "still", None
-    feats = pd.concat([walk, run, still], ignore_index=True)
+    return pd.concat([walk, run, still], ignore_index=True)
+
+
+def test_applied_windows_of_an_unseen_mode_are_rejected_not_labelled():
+    feats = _walk_run_still()
     res = evaluate(feats, ClassifyParams(models=("gauss_bayes",), schemes=("in_sample",)))
     wp = res["window_predictions"]
     applied = wp[wp["scheme"] == "applied"]
     assert len(applied) == 6 and applied["outside_classes"].all() and applied["rejected"].all()
     assert wp.loc[wp["scheme"] == "in_sample", "outside_classes"].isna().all()
     # the same windows are labelled normally once stationary is a trained class
-    feats2 = pd.concat([df, still], ignore_index=True)
+    feats2 = pd.concat([_synthetic_windows(), feats[feats["recording_id"] == "still"]], ignore_index=True)
     wp2 = evaluate(feats2, ClassifyParams(models=("gauss_bayes",), schemes=("in_sample",)))["window_predictions"]
     applied2 = wp2[wp2["scheme"] == "applied"]
     assert not applied2["outside_classes"].any()
@@ -383,15 +387,7 @@ def test_pages_warn_about_motion_outside_the_trained_classes():
 
     from pipeline.report.common import outside_classes_lines
 
-    df = _synthetic_windows()
-    walk = df[df["label"] == "walking"].copy()
-    run = walk.copy()
-    run["recording_id"], run["label"] = run["recording_id"] + "-run", "running"
-    run["acc_std_ms2"] *= 4.0
-    run["peak_freq_hz"] += 0.9
-    still = df[df["label"] == "stationary"].iloc[:6].copy()
-    still["recording_id"], still["label"] = "still", None
-    feats = pd.concat([walk, run, still], ignore_index=True)
+    feats = _walk_run_still()
     res = evaluate(feats, ClassifyParams(models=("gauss_bayes",), schemes=("in_sample",)))
     con = duckdb.connect()
     create_from_frame(con, "window_features", feats.drop(columns=["subject", "split"]))
