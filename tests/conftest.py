@@ -33,6 +33,20 @@ def pytest_configure(config):
 
     if "PDR_BATCH_SIMULATE_CACHE" not in os.environ:
         os.environ["PDR_BATCH_SIMULATE_CACHE"] = tempfile.mkdtemp(prefix="pdr-batch-simulate-")
+        config._pdr_simulate_cache = os.environ["PDR_BATCH_SIMULATE_CACHE"]  # ours: removed at the end
+
+
+def pytest_unconfigure(config):
+    """Remove the session's simulation cache if this session made it (one folder per test run
+    otherwise piles up in the temp directory)."""
+    import os
+    import shutil
+
+    made = getattr(config, "_pdr_simulate_cache", None)
+    if made:
+        shutil.rmtree(made, ignore_errors=True)
+        if os.environ.get("PDR_BATCH_SIMULATE_CACHE") == made:
+            del os.environ["PDR_BATCH_SIMULATE_CACHE"]
 
 
 @pytest.fixture
