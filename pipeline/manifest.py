@@ -576,6 +576,7 @@ def read_manifest(data_dir: Path) -> Manifest:
                                     "ids must be unique, rename one", kwargs["recording_id"]))
         first_rows.append((kwargs, problems))
     parsed = first_rows
+    manifest.problems.extend(_unify_case([kwargs for kwargs, _ in parsed]))
 
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)
@@ -594,6 +595,35 @@ def read_manifest(data_dir: Path) -> Manifest:
         manifest.problems.extend(problems)
     manifest.problems.extend(seg_problems + ev_problems)
     return manifest
+
+
+def _unify_case(rows: list[dict]) -> list[Problem]:
+    """Spellings of one subject, placement or calibration group that differ only in case
+    ("BackPocket" and "Backpocket") become the most frequent spelling, with a warning: tables
+    grouped by them would otherwise split one group in two. Changes ``rows`` in place."""
+    problems: list[Problem] = []
+    for column in ("subject", "placement", "calibration_group"):
+        spellings: dict[str, dict[str, list[int]]] = {}
+        for kwargs in rows:
+            value = kwargs.get(column)
+            if value is not None:
+                spellings.setdefault(value.casefold(), {}).setdefault(value, []).append(kwargs["row"])
+        for variants in spellings.values():
+            if len(variants) < 2:
+                continue
+            keep = max(variants, key=lambda v: len(variants[v]))  # ties: the first seen
+            others = [v for v in variants if v != keep]
+            for kwargs in rows:
+                if kwargs.get(column) in others:
+                    kwargs[column] = keep
+            shown = "; ".join(f"{v!r} ({'rows' if len(variants[v]) > 1 else 'row'} {', '.join(map(str, variants[v][:5]))}"
+                              f"{', …' if len(variants[v]) > 5 else ''})"
+                              for v in others)
+            problems.append(Problem(RECORDINGS, None, column,
+                                    f"{shown} taken as {keep!r} ({len(variants[keep])} rows): spellings that differ "
+                                    "only in case are one group; write them the same way to silence this",
+                                    severity="warning"))
+    return problems
 
 
 def default_config_path(data_dir: Path) -> Path | None:

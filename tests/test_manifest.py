@@ -118,6 +118,28 @@ def test_motion_mode_labels_are_read_in_lower_case(tmp_path):
     assert [s.label for s in spec.segments] == ["stationary"]
 
 
+def test_group_spellings_that_differ_in_case_become_one_group(tmp_path):
+    """Oxford's folder names spell one placement "BackPocket" and "Backpocket": a query grouped by
+    placement would split it. The most frequent spelling is kept, with a warning; distinct
+    placements are untouched."""
+    write_walk(tmp_path / "a.csv")
+    rows = [{**recording_row(f"r{i}", "a.csv"), "placement": p, "subject": "Ann"}
+            for i, p in enumerate(["BackPocket", "BackPocket", "Backpocket", "InHand"])]
+    rows[3]["subject"] = "ann"
+    write_manifest(tmp_path, rows)
+    m = read_manifest(tmp_path)
+    assert [s.placement for s in m.recordings] == ["BackPocket", "BackPocket", "BackPocket", "InHand"]
+    assert {s.subject for s in m.recordings} == {"Ann"}
+    notes = [str(p) for p in m.problems if p.severity == "warning"]
+    assert notes == [
+        "recordings.csv, column subject: 'ann' (row 5) taken as 'Ann' (3 rows): spellings that differ only in case "
+        "are one group; write them the same way to silence this",
+        "recordings.csv, column placement: 'Backpocket' (row 4) taken as 'BackPocket' (2 rows): spellings that differ "
+        "only in case are one group; write them the same way to silence this",
+    ]
+    assert all(s.ok for s in m.recordings)
+
+
 def test_misspelt_column_names_fail_with_did_you_mean(tmp_path):
     """F13/F14: gyr_unit, acc_cols were ignored and the defaults used; now they stop the manifest."""
     from pipeline.errors import ManifestError
