@@ -25,8 +25,16 @@ next, patterns p1…p6 by the pipeline's own eq. 7–12 code on the same preproc
 from neighbours where dropped packets ate the step, as the detector's are). The count is then exact
 and the step windows are the reference's: what is left is the step-length model's error.
 
+Why a subject's K scatters from walk to walk (``--scatter``, IPOL): per walk and form K = 20 m /
+Σ p^q and its deviation from the subject's mean, with its correlates (speed, count error, dropped
+packets, U-turn steps) and the floor the walks set (the true mean step length's scatter left after
+a fit on the true speed). What dropped packets do (``--gap-masks N``): the drops of N trials with
+drops imposed on each clean trial, count and Σ p^q before and after, with the shipped patterns and
+with every step's own interpolated patterns.
+
 Usage: python bench/eval_distance.py [--shared ../shared/data] [--work /tmp/eval_distance]
            [--jobs 2] [--sets ipol trundlewheel mobgap-lab] [--heading KEY=V1,V2 ...] [--no-split-sources]
+           [--scatter] [--gap-masks N]
 """
 from __future__ import annotations
 
@@ -287,6 +295,163 @@ def small_groups(db: Path, work: Path, step_length: dict, k: int, reps: int, see
     return pd.Series({s: float(np.mean(v)) for s, v in per.items()})
 
 
+#: the forms the diagnostics below look at (no choice is made on them): the frequency, and the
+#: amplitude patterns at the roots the IPOL groups rank first
+DIAG_FORMS = [("p1", 1.0), ("p4", 1 / 3), ("p5", 1 / 3), ("p6", 1 / 3), ("p4", 1.0), ("p6", 1.0)]
+
+
+def _form(p: str, q: float) -> str:
+    return f"{p}^{q:.2g}"
+
+
+def _trial_sums(st: pd.DataFrame, seg) -> tuple[int, dict[str, float]]:
+    """Steps with their midpoint in the trial segment (as sql/010) and Σ p^q of the DIAG_FORMS."""
+    mid = (st["t_start_s"] + st["t_end_s"]) / 2
+    st = st[(mid >= seg.start_s) & (mid < seg.end_s)]
+    return len(st), {_form(p, q): float((st[p] ** q).sum()) for p, q in DIAG_FORMS}
+
+
+def gap_masks(shared: Path, reps: int, seed: int = 1) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """What dropped packets do to a walk's step count and Σ p^q, with everything else equal.
+
+    Each IPOL trial without dropped packets (< 0.2 % of its trial missing) loses, ``reps`` times,
+    the packets that one trial with dropped packets (> 3 %) lost, at the same offsets from the
+    trial start (the drop pattern of a real recording, imposed on a clean one); it is then
+    preprocessed and its steps detected as in the pipeline (shipped [preprocess], [steps]).
+    Returns (walks, steps):
+
+    - walks: per clean trial and mask, the missing fraction, the detected count before (n0) and
+      after (n1), and the relative change of each DIAG_FORMS Σ p^q (eq. 14) with the shipped
+      patterns (``imputed:``: a step that lost more than ``bridge_min_gap_fraction`` of its
+      duration takes its neighbours' patterns) and with every step's own patterns, computed on
+      the interpolated samples (``own:``);
+    - steps: every step whose patterns were imputed, matched to the clean walk's step (start and
+      end within 40 ms), with the relative error of p4 and p6 of the imputed and the own
+      patterns against the clean ones, and the longest gap inside the step (s).
+    """
+    import os
+
+    os.environ.setdefault("PDR_SHARED_DATA", str(shared))
+    import walkdata
+
+    from pipeline.signal.preprocess import preprocess
+    from pipeline.signal.steps import detect_steps
+    from pipeline.signal.steps.patterns import _patterns_at
+
+    cfg = load_config()
+    walks = walkdata.load_sets(shared, ["ipol"])
+
+    def offsets(w):  # packets present, as offsets from the trial start (100 Hz)
+        return np.round((w.t_s - w.segments[0].start_s) * 100).astype(int)
+
+    def missing(w):
+        seg = w.segments[0]
+        inside = (w.t_s >= seg.start_s) & (w.t_s < seg.end_s)
+        return 1.0 - inside.sum() / round((seg.end_s - seg.start_s) * 100)
+
+    clean = [w for w in walks if missing(w) < 0.002]
+    masks = [(w.recording_id, offsets(w)) for w in walks if missing(w) > 0.03]
+    rng = np.random.default_rng(seed)
+    rows, step_rows = [], []
+    for w in clean:
+        seg = w.segments[0]
+        pre0 = preprocess(w.t_s, w.acc, w.gyro, cfg.preprocess)
+        st0 = detect_steps(pre0, cfg.steps)
+        n0, s0 = _trial_sums(st0, seg)
+        off = offsets(w)
+        for j in rng.choice(len(masks), size=min(reps, len(masks)), replace=False):
+            name, present = masks[j]
+            keep = (off < 0) | (off > present.max()) | np.isin(off, present)
+            pre = preprocess(w.t_s[keep], w.acc[keep], w.gyro[keep], cfg.preprocess)
+            st = detect_steps(pre, cfg.steps)
+            own = st.copy()
+            for i in np.flatnonzero(st["patterns_imputed"].to_numpy()):
+                r = st.iloc[i]
+                pats = _patterns_at(pre, float(r.t_start_s), float(r.t_end_s), float(r.level_mps2))
+                if pats is None:
+                    continue
+                own.iloc[i, [own.columns.get_loc(c) for c in ("p2", "p3", "p4", "p5", "p6")]] = pats[1:]
+                k = int(np.argmin(np.abs(st0["t_start_s"].to_numpy() - r.t_start_s)))
+                c = st0.iloc[k]
+                if abs(c.t_start_s - r.t_start_s) <= 0.04 and abs(c.t_end_s - r.t_end_s) <= 0.04:
+                    g = pre.gaps_s
+                    inside = (g[:, 1] > r.t_start_s) & (g[:, 0] < r.t_end_s)
+                    step_rows.append({
+                        "longest_gap_s": float((np.minimum(g[inside, 1], r.t_end_s)
+                                                - np.maximum(g[inside, 0], r.t_start_s)).max()) if inside.any() else 0.0,
+                        **{f"{how}_{pn}": v / c[pn] - 1 for pn, ix in (("p4", 3), ("p6", 5))
+                           for how, v in (("imputed", r[pn]), ("own", pats[ix]))}})
+            n1, s1 = _trial_sums(st, seg)
+            _, so = _trial_sums(own, seg)
+            rows.append({"recording_id": w.recording_id, "mask": name, "missing": 1.0 - keep[(w.t_s >= seg.start_s)
+                                                                                                & (w.t_s < seg.end_s)].mean(),
+                         "n0": n0, "n1": n1, **{f"imputed:{f}": s1[f] / s0[f] - 1 for f in s0},
+                         **{f"own:{f}": so[f] / s0[f] - 1 for f in s0}})
+    return pd.DataFrame(rows), pd.DataFrame(step_rows)
+
+
+def k_scatter(shared: Path, db: Path) -> dict:
+    """Where a subject's per-walk K scatters (IPOL, calibration trials, the DIAG_FORMS).
+
+    Per walk and form, K_w = 20 m / Σ p^q (eq. 14 on one walk) and its deviation from the
+    subject's mean K (of log K: a fraction). Returns the root mean square of that deviation
+    (walks with and without dropped packets apart), its correlation with the walk's speed (20 m
+    over the trial's duration), its count error (detected − reference footsteps), its missing
+    fraction and the reference footsteps inside the U-turn, the mean correlation of the deviations
+    of two different forms (a cause they share: the walk, not the pattern), and the floor set by
+    the walk itself: the within-subject scatter of the true mean step length (20 m / reference
+    footsteps) left after a per-subject fit on the walk's true speed (which no pattern measures).
+    """
+    con = duckdb.connect(str(db), read_only=True)
+    try:
+        w = con.execute("""select w.recording_id, w.pattern, w.q, w.sum_pq, w.walked_distance_m, w.n_steps,
+                                  coalesce(w.missing_fraction, 0) as missing_fraction, r.subject
+                           from step_length_walks w join recordings r using (recording_id)
+                           where w.calibration and w.segment_id = 'trial'""").fetchdf()
+    finally:
+        con.close()
+    ref = {}
+    for f in sorted((shared / "ipol-gait" / "GaitData").glob("*.json")):
+        meta = json.loads(f.read_text())
+        a, b = meta["TrialBoundaries"]
+        u0, u1 = meta["UTurnBoundaries"]
+        foot = [e for e in meta["LeftFootEvents"] + meta["RightFootEvents"] if a <= e[0] < b]
+        mid = np.array([(e[0] + e[1]) / 2 for e in foot])
+        ref[f"ipol_{f.stem}"] = {"true_steps": len(foot), "duration_s": (b - a) / 100.0,
+                                 "turn_steps": int(((mid >= u0) & (mid < u1)).sum())}
+    ref_df = pd.DataFrame.from_dict(ref, orient="index").rename_axis("recording_id").reset_index()
+    w = w.merge(ref_df, on="recording_id")
+    w["form"] = [_form(p, q) for p, q in zip(w["pattern"], w["q"], strict=True)]
+    w = w[w["form"].isin([_form(p, q) for p, q in DIAG_FORMS])].copy()
+    w["log_k"] = np.log(w["walked_distance_m"] / w["sum_pq"])
+    w["dev"] = w["log_k"] - w.groupby(["subject", "form"])["log_k"].transform("mean")
+    w["speed"] = w["walked_distance_m"] / w["duration_s"]
+    w["count_error"] = w["n_steps"] - w["true_steps"]
+    n_subj = w["subject"].nunique()
+
+    def pooled_sd(x: pd.Series, n: int) -> float:
+        return float(np.sqrt((x ** 2).sum() / max(n - n_subj, 1)))
+
+    per_form = {}
+    for form, g in w.groupby("form"):
+        dropped = g["missing_fraction"] > 0.001
+        per_form[form] = {  # root mean square deviations
+            "sd": float(np.sqrt((g["dev"] ** 2).mean())), "sd_none": float(np.sqrt((g.loc[~dropped, "dev"] ** 2).mean())),
+            "sd_dropped": float(np.sqrt((g.loc[dropped, "dev"] ** 2).mean())), "n_dropped": int(dropped.sum()),
+            **{f"corr_{c}": float(g["dev"].corr(g[c])) for c in ("speed", "count_error", "missing_fraction", "turn_steps")}}
+    dev = w.pivot_table(index="recording_id", columns="form", values="dev")
+    cc = dev.corr().to_numpy()
+    walk = w.drop_duplicates("recording_id").copy()
+    walk["log_l"] = np.log(walk["walked_distance_m"] / walk["true_steps"])  # true mean step length
+    walk["log_v"] = np.log(walk["speed"])
+    for c in ("log_l", "log_v"):
+        walk[c] -= walk.groupby("subject")[c].transform("mean")
+    slope = float((walk["log_l"] * walk["log_v"]).sum() / (walk["log_v"] ** 2).sum())
+    return {"per_form": pd.DataFrame(per_form).T, "mean_form_corr": float(cc[np.triu_indices_from(cc, 1)].mean()),
+            "n_walks": len(walk), "true_step_length_sd": pooled_sd(walk["log_l"], len(walk)),
+            "after_speed_sd": pooled_sd(walk["log_l"] - slope * walk["log_v"], len(walk) - 1), "speed_slope": slope}
+
+
 def other_set(name: str, work: Path, step_length: dict, heading: dict, jobs: int) -> dict:
     db = run_set(work / "manifests" / name, work / "runs" / name, heading, jobs)
     t = restage(db, work, step_length, None)
@@ -313,6 +478,12 @@ def main(argv=None) -> int:
                     help="IPOL: also score a subject cut to this many calibration walks (e.g. 1 2): the small-group "
                          "fallback of [step_length] min_group_walks")
     ap.add_argument("--reps", type=int, default=5, help="random draws per subject for --small-group-walks")
+    ap.add_argument("--gap-masks", type=int, default=0, metavar="N",
+                    help="IPOL: impose the dropped packets of N trials with drops on each clean trial and report "
+                         "what they do to the count and to Σ p^q (shipped vs own patterns); 0 = off")
+    ap.add_argument("--scatter", action="store_true",
+                    help="IPOL: where a subject's per-walk K scatters (speed, count, dropped packets, U-turn) and "
+                         "the floor the walks themselves set")
     ap.add_argument("--heading", nargs="*", default=[],
                     help="heading candidates as KEY=V1,V2 (e.g. bias_mode=interpolate,mean); default: the defaults only")
     a = ap.parse_args(argv)
@@ -373,6 +544,33 @@ def main(argv=None) -> int:
             print(f"  a subject with only {k} calibration walk(s) (the others' distances dropped, {a.reps} draws; "
                   f"shipped defaults): selection-honest distance {pct(sg.mean())} mean over subjects "
                   f"(worst {pct(sg.max())})")
+        if a.scatter:
+            ks = k_scatter(a.shared, a.work / "runs" / "ipol_0" / dbm.DB_NAME)
+            print(f"  per-walk K scatter (K = 20 m / Σ p^q of one walk, RMS deviation from the subject's mean K, "
+                  f"{ks['n_walks']} calibration walks; shipped defaults):")
+            for form, r in ks["per_form"].iterrows():
+                print(f"    {form}: {pct(r.sd)} (no dropped packets {pct(r.sd_none)}, dropped {pct(r.sd_dropped)}, "
+                      f"{int(r.n_dropped)} walks); correlation with speed {r.corr_speed:+.2f}, count error "
+                      f"{r.corr_count_error:+.2f}, missing fraction {r.corr_missing_fraction:+.2f}, "
+                      f"U-turn steps {r.corr_turn_steps:+.2f}")
+            print(f"    mean correlation of two forms' deviations {ks['mean_form_corr']:.2f}; the true mean step length "
+                  f"(20 m / reference footsteps) scatters {pct(ks['true_step_length_sd'])} within a subject, "
+                  f"{pct(ks['after_speed_sd'])} after a fit on the walk's true speed (slope {ks['speed_slope']:.2f}), "
+                  "which no pattern measures")
+        if a.gap_masks:
+            gw, gs = gap_masks(a.shared, a.gap_masks)
+            print(f"  dropped packets imposed on clean trials ({len(gw)} walks; missing {pct(gw['missing'].mean())} "
+                  f"mean): count changed in {int((gw['n1'] != gw['n0']).sum())} "
+                  f"(mean |Δ| {np.abs(gw['n1'] - gw['n0']).mean():.2f} steps); Σ p^q change, mean ± sd:")
+            for p, q in DIAG_FORMS:
+                f = _form(p, q)
+                print(f"    {f}: shipped patterns {100 * gw['imputed:' + f].mean():+.2f} ± {100 * gw['imputed:' + f].std():.2f} %, "
+                      f"own patterns {100 * gw['own:' + f].mean():+.2f} ± {100 * gw['own:' + f].std():.2f} %")
+            if len(gs):
+                print(f"    the {len(gs)} steps whose patterns were imputed: median |error| of p4 imputed "
+                      f"{pct(gs['imputed_p4'].abs().median())}, own {pct(gs['own_p4'].abs().median())}; p6 imputed "
+                      f"{pct(gs['imputed_p6'].abs().median())}, own {pct(gs['own_p6'].abs().median())}; longest gap in "
+                      f"a step {gs['longest_gap_s'].median():.3f} s median")
     for name in ("trundlewheel", "mobgap-lab"):
         if name not in a.sets:
             continue
