@@ -6,6 +6,7 @@ import pandas as pd
 import pytest
 
 from pipeline.signal.cadence import (
+    MIN_BOUT_STEPS,
     CadenceParams,
     autocorrelation,
     cadence_track,
@@ -290,3 +291,33 @@ def test_batched_track_is_the_window_by_window_one_on_real_walks():
             assert got["periodic"].any()
             pd.testing.assert_frame_equal(got, _track_one_window_at_a_time(pre.t_s, pre.norm, pre.fs_hz, pre.piece, p),
                                           check_exact=True)
+
+
+def _standing_with_bursts(bursts, rng, duration_s=62.0, cadence=1.8, amp=1.5):
+    """Standing (noise only) with bursts [(start, length) s] of periodic motion at ``cadence`` Hz, m/s²."""
+    t = np.arange(0, duration_s, 1 / FS)
+    x = 9.81 + rng.normal(0, 0.02, t.size)
+    for a, length in bursts:
+        b = (t >= a) & (t < a + length)
+        x = np.where(b, x + amp * np.sin(2 * np.pi * cadence * (t - a)), x)
+    return t, x
+
+
+def test_a_fidget_while_standing_with_no_step_is_not_doubtful(rng):
+    """A 1.5 s fidget inside 62 s of standing is periodic for ~3 s once the slots' margins are
+    added, and implies ~5 steps; with 0 detected that is no walk (item 3 asks for periodic motion
+    of more than min_silent_s with no step), so it is not flagged. Two such bursts of 3.5 s with
+    0 detected are periodic for ≥ 5 s in all, each under 5 s: flagged by the disagreement; one
+    detected step against the fidget's 5 is flagged as before (the rule needs n = 0)."""
+    t, x = _standing_with_bursts([(30.0, 1.5)], rng)
+    tr = cadence_track(t, x, FS)
+    row = check_counts(tr, np.zeros(0), [("segment", "stand", 0.0, 62.0, 0)]).iloc[0]
+    assert row.cadence_steps >= MIN_BOUT_STEPS and 0 < row.periodic_s < CadenceParams().min_silent_s
+    assert not row.flagged and row.reason is None
+    one = check_counts(tr, np.array([30.0]), [("segment", "stand", 0.0, 62.0, 1)]).iloc[0]
+    assert one.flagged and "1 step detected" in one.reason
+    t, x = _standing_with_bursts([(10.0, 3.5), (40.0, 3.5)], rng)
+    tr = cadence_track(t, x, FS)
+    row = check_counts(tr, np.zeros(0), [("segment", "stand", 0.0, 62.0, 0)]).iloc[0]
+    assert row.periodic_s >= CadenceParams().min_silent_s and row.silent_periodic_s == 0
+    assert row.flagged and "0 steps detected" in row.reason

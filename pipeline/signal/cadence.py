@@ -389,7 +389,8 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     max_disagreement, unless the difference is within count_resolution_steps and neither count
     reaches ``MIN_BOUT_STEPS`` (standing beside a walk is given 1–2 steps: no walk, no doubt; a
     bout whose count the estimate cannot resolve to max_disagreement is flagged, its reason says
-    the count is not confirmed), ≥ 3 steps where
+    the count is not confirmed; with 0 detected, only when the periodic time reaches min_silent_s:
+    a standing segment's fidget of a second or two is no walk), ≥ 3 steps where
     no periodic motion is found, or periodic motion longer than min_silent_s without a step.
     """
     p = params or CadenceParams()
@@ -402,7 +403,12 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         dis = (n - exp) / exp if exp > 0 else float("nan")
         res = count_resolution(track, a, b)
         reasons = []
-        if exp >= 1 and abs(dis) > p.max_disagreement and (abs(n - exp) > res or max(n, exp) >= MIN_BOUT_STEPS):
+        # with no step detected, a disagreement needs periodic motion of min_silent_s (issue 11 item 3:
+        # "periodic motion lasts more than 5 s with no step"): a fidget of a second or two while
+        # standing is periodic for 2–4 s once the slots' margins are added, and implies a few steps
+        judged = n > 0 or t_per >= p.min_silent_s
+        if (judged and exp >= 1 and abs(dis) > p.max_disagreement
+                and (abs(n - exp) > res or max(n, exp) >= MIN_BOUT_STEPS)):
             within = (f", within the ±{res:.0f} steps the estimate resolves here: the count is not confirmed"
                       if abs(n - exp) <= res else "")
             # what the implied count rests on, so that a user can judge it (a broken-up bout is periodic
