@@ -1,7 +1,9 @@
 """Out-of-sample evaluation of the step detector: parameters chosen on one part, scored on another.
 
 Every detector parameter that the grid below varies is chosen on a training part (lowest mean
-step-count MAPE over the training part's data sets, each set weighted equally), together with the
+step-count MAPE over the training part's data sets, each set weighted equally; exact ties go to the
+first configuration in grid order; ``--select tie-vote`` is a rule robust to near-ties,
+:func:`choose`, measured worse and not the default), together with the
 constant offset between the detector's step start and the reference contact (each training set's
 median lag, averaged over the sets), and scored on the held-out part. Every set's events are
 contacts: Oxford's foot-pad transitions, IPOL's heel strikes (the ends of its footsteps, which
@@ -199,6 +201,53 @@ def _objective(rows: pd.DataFrame) -> float:
     return float(rows.groupby("dataset").rel_error.apply(lambda e: e.abs().mean()).mean())
 
 
+def _paired_se(rows_k: pd.DataFrame, rows_b: pd.DataFrame) -> tuple[float, float]:
+    """Objective difference D = J_k − J_b of two configurations on the same segments, and its standard
+    error: per segment d_i = |e_k,i| − |e_b,i|; D = mean over sets of the set's mean d (as
+    :func:`_objective`), SE = sqrt(Σ_s var_s(d) / n_s) / S (var with ddof 1, 0 for a one-segment set)."""
+    d = pd.DataFrame({"dataset": rows_k.dataset.to_numpy(),
+                      "d": rows_k.rel_error.abs().to_numpy() - rows_b.rel_error.abs().to_numpy()})
+    g = d.groupby("dataset").d
+    n = g.size()
+    var = g.var(ddof=1).fillna(0.0)
+    return float(g.mean().mean()), float(np.sqrt((var / n).sum()) / len(n))
+
+
+def choose(results: list[pd.DataFrame], grid: list[dict], train: np.ndarray, rule: str = "tie-vote") -> tuple[int, int]:
+    """Index of the configuration chosen on the training rows (``train``, a mask of the segments),
+    and the number of configurations tied with the best (1 for ``best``).
+
+    ``best`` (the default): the lowest training objective (:func:`_objective`; exact ties: the first
+    in grid order). ``tie-vote`` (fixed before any held-out score was looked at, 2026-12-15, so that
+    a one-step difference on one of mobgap's 11 bouts would not decide the other sets' parameters):
+    configurations whose objective is within one paired standard error of the best
+    (:func:`_paired_se`; a difference carried by a single segment is exactly one SE, a tie) are
+    ties; each grid parameter takes the value most of the ties hold (a split vote: the best's
+    value); that combination is chosen when it is a tie, else the tie that differs from it in the
+    fewest parameters (then the lowest objective). Measured (README), it is worse on IPOL odd →
+    even, Oxford, IPOL and mobgap's count held out (the training objective is flat: 3–28 of the 32
+    configurations tie, 28 on either IPOL half), so it is not the default.
+    """
+    scores = [_objective(r[train]) for r in results]
+    b = int(np.argmin(scores))
+    if rule == "best" or not grid or not grid[0]:
+        return b, 1
+    ties = []
+    for k, r in enumerate(results):
+        diff, se = _paired_se(r[train], results[b][train])
+        if diff <= se + 1e-12:
+            ties.append(k)
+    vote = {}
+    for key in grid[0]:
+        counts: dict = {}
+        for k in ties:
+            counts[grid[k][key]] = counts.get(grid[k][key], 0) + 1
+        top = max(counts.values())
+        winners = [v for v, c in counts.items() if c == top]
+        vote[key] = grid[b][key] if grid[b][key] in winners else winners[0]
+    return min(ties, key=lambda k: (sum(grid[k][key] != vote[key] for key in vote), scores[k], k)), len(ties)
+
+
 def folds(rows: pd.DataFrame) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, train mask, test mask) of every split."""
     subj = rows.participant.str.extract(r"ipol:S(\d+)")[0].astype(float)
@@ -231,6 +280,8 @@ def main(argv=None) -> int:
                          "(no choice, in-sample)")
     ap.add_argument("--sets", nargs="*", default=list(wd.SETS), choices=wd.SETS, help="data sets to load")
     ap.add_argument("--set", nargs="*", default=[], help="StepParams overrides key=value (applied to every config)")
+    ap.add_argument("--select", choices=("best", "tie-vote"), default="best",
+                    help="how the training part chooses a configuration (see choose(); best: the lowest objective)")
     ap.add_argument("--per-segment", action="store_true", help="print every segment of the held-out parts")
     a = ap.parse_args(argv)
     t0 = time.time()
@@ -257,11 +308,11 @@ def main(argv=None) -> int:
     print("\nOUT OF SAMPLE (parameters and offset chosen on the training part, scored on the held-out part):")
     oos_by_set: dict[str, list] = {}
     for name, tr, te in folds(default_rows):
-        scores = [_objective(r[tr]) for r in results]
-        k = int(np.argmin(scores))
+        k, n_ties = choose(results, grid, tr, a.select)
         off = train_offset(results[k][tr], a.tolerance)
         test = results[k][te]
-        chosen = ", ".join(f"{key}={v}" for key, v in grid[k].items()) or "defaults"
+        chosen = (", ".join(f"{key}={v}" for key, v in grid[k].items()) or "defaults") + (
+            f"; {n_ties} of {len(grid)} tied" if a.select == "tie-vote" and len(grid) > 1 else "")
         print(_fmt(name, summary(test, off, a.tolerance), f"  [{chosen}]"))
         if name.startswith("leave ") and name[6:-4] in wd.SETS:
             oos_by_set[name[6:-4]] = test
