@@ -23,9 +23,17 @@ def code_version() -> str:
     from pipeline.db import sql_dir
 
     digest = hashlib.sha256()
-    roots = [Path(__file__).resolve().parent, sql_dir()]
-    files = sorted({p for root in roots for ext in ("*.py", "*.sql") for p in root.rglob(ext)})
-    for path in files:
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
+    package, sql = Path(__file__).resolve().parent, sql_dir().resolve()
+    # Files by their name inside the project (sql/… for the SQL), not their absolute path: a
+    # wheel keeps sql/ inside the package and a checkout beside it, and both must give one version.
+    files: dict[str, Path] = {}
+    for p in sql.rglob("*.sql"):
+        files["sql/" + p.relative_to(sql).as_posix()] = p
+    for ext in ("*.py", "*.sql"):
+        for p in package.rglob(ext):
+            if not p.is_relative_to(sql):
+                files["pipeline/" + p.relative_to(package).as_posix()] = p
+    for name in sorted(files):
+        digest.update(name.encode())
+        digest.update(files[name].read_bytes())
     return f"{__version__}+{digest.hexdigest()[:12]}"

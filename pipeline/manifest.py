@@ -17,7 +17,7 @@ import math
 import os
 import posixpath
 import stat
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path, PurePosixPath
 
 import pandas as pd
@@ -215,7 +215,10 @@ def _read_xlsx(path: Path) -> pd.DataFrame:
         return pd.DataFrame()
     width = max(len(r) for r in rows)
     rows = [r + [""] * (width - len(r)) for r in rows]
-    return pd.DataFrame(rows[1:], columns=[str(c) for c in rows[0]])
+    # An empty header cell is named as pandas' CSV reader names it, so that two of them stay two
+    # columns (and one with values in it is reported, not lost).
+    header = [str(c).strip() or f"Unnamed: {i}" for i, c in enumerate(rows[0])]
+    return pd.DataFrame(rows[1:], columns=header)
 
 
 def manifest_file(data_dir: Path, name: str) -> Path:
@@ -555,6 +558,11 @@ def read_manifest(data_dir: Path) -> Manifest:
                                          severity="warning"))
     if df.empty:
         raise ManifestError(f"{RECORDINGS}: has a header but no recordings")
+    twin = rec_path.with_suffix(".xlsx")
+    if rec_path.suffix == ".csv" and path_state(twin) != "missing":
+        manifest.problems.append(Problem(RECORDINGS, None, None, f"{twin.name} is ignored: {rec_path.name} is read "
+                                         "when both are there (remove or rename the one you do not use)",
+                                         severity="warning"))
 
     parsed: list[tuple[dict, list[Problem]]] = []
     for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
@@ -577,6 +585,11 @@ def read_manifest(data_dir: Path) -> Manifest:
         first_rows.append((kwargs, problems))
     parsed = first_rows
     manifest.problems.extend(_unify_case([kwargs for kwargs, _ in parsed]))
+    if rec_path.name != RECORDINGS:  # recordings.xlsx: problems name the file the user edits
+        def named(p: Problem) -> Problem:
+            return replace(p, file=rec_path.name) if p.file == RECORDINGS else p
+        manifest.problems = [named(p) for p in manifest.problems]
+        parsed = [(kwargs, [named(p) for p in problems]) for kwargs, problems in parsed]
 
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)

@@ -194,3 +194,39 @@ def test_returns_to_start_of_recording_and_segments(tmp_path):
     segs = segments_frame(m, pd.DataFrame({"recording_id": [], "t_first_s": [], "duration_s": []}))
     segs = segs[segs["recording_id"] == "a"].set_index("segment_id")["returns_to_start"]
     assert segs.to_dict() == {"out_and_back": True, "one_way": False, "loop": True}
+
+
+def _xlsx(path, rows):
+    openpyxl = pytest.importorskip("openpyxl")
+    book = openpyxl.Workbook()
+    for row in rows:
+        book.active.append(row)
+    book.save(path)
+
+
+def test_xlsx_with_several_empty_header_cells_reads_like_the_csv(tmp_path):
+    """N7: two empty header cells (one with a note under it) crashed check with a traceback; they are
+    named as pandas names them in a CSV, so the note column is reported and the blank one dropped."""
+    write_walk(tmp_path / "a.csv")
+    header = ["recording_id", "path", "sample_rate_hz", "acc_columns", "acc_unit", None, None]
+    _xlsx(tmp_path / "recordings.xlsx", [header, ["a", "a.csv", 100, "ax,ay,az", "m/s^2", None, "a note"]])
+    m = read_manifest(tmp_path)
+    assert [s.recording_id for s in m.recordings] == ["a"] and m.recordings[0].ok
+    assert [str(p) for p in m.problems] == ["recordings.xlsx, row 1: column(s) not used by pdr-batch (ignored): Unnamed: 6"]
+
+
+def test_xlsx_with_a_title_row_says_which_columns_it_found(tmp_path):
+    _xlsx(tmp_path / "recordings.xlsx", [["My IMU recordings (Dec 2026)"], ["recording_id", "path"], ["a", "a.csv"]])
+    with pytest.raises(ManifestError, match=r"missing required column\(s\) recording_id, path \(found: My IMU recordings"):
+        read_manifest(tmp_path)
+
+
+
+def test_csv_beside_an_xlsx_manifest_says_which_one_is_read(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    _xlsx(tmp_path / "recordings.xlsx", [["recording_id", "path"], ["b", "a.csv"]])
+    m = read_manifest(tmp_path)
+    assert [s.recording_id for s in m.recordings] == ["a"]
+    assert [str(p) for p in m.problems] == ["recordings.csv: recordings.xlsx is ignored: recordings.csv is read when "
+                                            "both are there (remove or rename the one you do not use)"]

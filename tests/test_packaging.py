@@ -31,3 +31,25 @@ def test_sql_files_are_package_data():
         assert (ROOT / folder / "__init__.py").exists(), f"{folder} has no __init__.py"
         patterns = st["package-data"][pkg]
         assert any((ROOT / folder).glob(patterns[0])), f"no {patterns[0]} in {folder}"
+
+
+def test_code_version_is_the_same_installed_as_in_the_checkout(tmp_path):
+    """A wheel keeps sql/ inside the package (pipeline/sql), a checkout beside it: one commit must
+    give one code version (it keys every cache), whichever way it was installed."""
+    import shutil
+    import subprocess
+    import sys
+
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(ROOT / "pipeline", tmp_path / "pipeline", ignore=ignore)
+    shutil.copytree(ROOT / "sql", tmp_path / "pipeline" / "sql", ignore=ignore)
+    probe = "import pipeline; print(pipeline.code_version(), pipeline.db.sql_dir())"
+
+    def version(where: Path) -> list[str]:
+        out = subprocess.run([sys.executable, "-c", f"import pipeline.db; {probe}"], cwd=where, check=True,
+                             capture_output=True, text=True, env={"PYTHONPATH": str(where), "PATH": ""})
+        return out.stdout.split()
+
+    installed, checkout = version(tmp_path), version(ROOT)
+    assert Path(installed[1]) == tmp_path / "pipeline" / "sql" and Path(checkout[1]) == ROOT / "sql"
+    assert installed[0] == checkout[0]
