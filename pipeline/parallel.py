@@ -161,7 +161,7 @@ def check_scheduler(scheduler: str, jobs: int) -> None:
 
     parse_scheduler(scheduler, jobs)
     if importlib.util.find_spec("distributed") is None:
-        raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'")
+        raise ConfigError("--scheduler needs Dask distributed: pip install distributed (or, in a checkout of pdr-batch, pip install '.[dask]')")
 
 
 @contextmanager
@@ -180,7 +180,7 @@ def dask_client(scheduler: str, jobs: int):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ConfigError("--scheduler needs Dask distributed: pip install 'pdr-batch[dask]'") from None
+        raise ConfigError("--scheduler needs Dask distributed: pip install distributed (or, in a checkout of pdr-batch, pip install '.[dask]')") from None
     if kind == "local":
         # The nannies of a LocalCluster log in this process (INFO per worker, a WARNING when a
         # worker is killed at close): silence_logs only reaches the workers. The HTTP server

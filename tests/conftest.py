@@ -16,7 +16,7 @@ def shared_set(name: str) -> Path:
     """Path of one real data set in ../shared/data, or skip the test with the reason."""
     path = SHARED_DATA / name
     if not path.is_dir():
-        pytest.skip(f"real data set {name!r} not found at {path} (../shared/data is absent on a fresh clone)")
+        pytest.skip(f"real data set {name!r} not found at {path} (../shared/data is absent on a fresh clone; PDR_SHARED_DATA=/path/to/data points the tests at it)")
     return path
 
 

@@ -55,6 +55,17 @@ def test_fmt_large_numbers_have_no_exponent():
     assert fmt(math.nan) == "–"
     assert fmt(2.5e-7) == "2.5e-07"   # tiny values keep the exponent: 0.00000025 is harder to read
     assert fmt(3.0e20) == "3e+20"
+    assert fmt(9999.99, 4) == "10000"  # N5: rounds up to 10**digits, was "1e+04" in run.md
+    assert fmt(999.96) == "1000"
+
+
+def test_fmt_missing_values_of_pandas_are_a_dash():
+    """N5: run.md's stage-timing rows showed an escaped "\\<NA>" for a nullable count."""
+    import pandas as pd
+
+    assert fmt(pd.NA) == "–" and fmt(pd.NaT) == "–"
+    df = pd.DataFrame({"stage": ["run"], "recordings": pd.array([pd.NA], dtype="Int64")})
+    assert md_table(df) == "| stage | recordings |\n|---|---|\n| run | – |\n"
 
 
 def test_md_table_of_query_output_is_plain():

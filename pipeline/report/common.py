@@ -54,9 +54,10 @@ def fmt_number(value: float, digits: int = 3) -> str:
     """
     if math.isnan(value):
         return "–"
-    if value != 0 and 10.0**digits <= abs(value) < 1e15:
+    text = f"{value:.{digits}g}"
+    if value != 0 and 10.0**digits <= abs(float(text)) < 1e15:  # 9999.99 rounds up to 1e+04: whole number
         return f"{value:.0f}"
-    return f"{value:.{digits}g}"
+    return text
 
 
 def fmt(value: object, digits: int = 3, cell: bool = False) -> str:
@@ -64,7 +65,7 @@ def fmt(value: object, digits: int = 3, cell: bool = False) -> str:
 
     ``cell``: the text goes into a table cell, not at the start of a line (see :func:`md_escape`).
     """
-    if value is None:
+    if value is None or value is pd.NA or value is pd.NaT:
         return "–"
     if isinstance(value, bool):
         return "yes" if value else "no"
