@@ -586,10 +586,10 @@ def read_manifest(data_dir: Path) -> Manifest:
     parsed = first_rows
     manifest.problems.extend(_unify_case([kwargs for kwargs, _ in parsed]))
     if rec_path.name != RECORDINGS:  # recordings.xlsx: problems name the file the user edits
-        def named(p: Problem) -> Problem:
+        def in_xlsx(p: Problem) -> Problem:
             return replace(p, file=rec_path.name) if p.file == RECORDINGS else p
-        manifest.problems = [named(p) for p in manifest.problems]
-        parsed = [(kwargs, [named(p) for p in problems]) for kwargs, problems in parsed]
+        manifest.problems = [in_xlsx(p) for p in manifest.problems]
+        parsed = [(kwargs, [in_xlsx(p) for p in problems]) for kwargs, problems in parsed]
 
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)
