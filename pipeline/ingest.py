@@ -172,6 +172,19 @@ def probe_text(path: Path) -> TextProbe:
     return TextProbe(encoding, bom, tuple(lines), complete, delim, decimal_comma, ragged, example)
 
 
+_RATE_TEXT = re.compile(r"(\d+(?:\.\d+)?)\s*hz", re.I)
+
+
+def preamble_rate_hz(lines) -> tuple[float, str] | None:
+    """(rate in Hz, the text it was read from) from the first of ``lines`` (a file's preamble, or
+    its name) that names a rate such as "Acquisition frequency: 100 Hz", or None."""
+    for text in lines:
+        m = _RATE_TEXT.search(text)
+        if m and float(m.group(1)) > 0:
+            return float(m.group(1)), text
+    return None
+
+
 def reading_options(spec: RecordingSpec, probe: TextProbe | None, params: IngestParams,
                     path: Path) -> tuple[dict[str, str], list[str]]:
     """DuckDB read_csv options for a text file and the warnings they imply.
@@ -433,6 +446,14 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     types = dict(described)
     if probe is not None and probe.ragged:
         warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
+    if probe is not None and spec.sample_rate_hz and (spec.time_column is None or spec.time_unit == "samples"):
+        # The rate is all the time there is: a preamble that says otherwise (XSens "Acquisition
+        # frequency: 100 Hz") would put every time-based result off by the ratio, silently.
+        said = preamble_rate_hz(probe.lines[: spec.skip_rows or 0])
+        if said is not None and abs(said[0] - spec.sample_rate_hz) > 0.02 * said[0]:
+            raise DataError(f"{path.name}: sample_rate_hz is {spec.sample_rate_hz:g} but the file's preamble says "
+                            f"{said[1].strip()!r}; set sample_rate_hz = {said[0]:g} (the time of every sample, "
+                            "step and turn depends on it)")
 
     acc_cols = [resolve_column(c, columns, "acc", path) for c in spec.acc_columns]
     gyro_cols = [] if gyro_file else [resolve_column(c, columns, "gyro", path) for c in spec.gyro_columns]

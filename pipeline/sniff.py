@@ -39,7 +39,7 @@ from pipeline.columns import (
 from pipeline.config import IngestParams
 from pipeline.db import MARKER_NAME
 from pipeline.errors import PdrError
-from pipeline.ingest import _includes_gravity, _lit, duckdb_message, probe_text, reading_options
+from pipeline.ingest import _includes_gravity, _lit, duckdb_message, preamble_rate_hz, probe_text, reading_options
 from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, RecordingSpec, relative_posix
 
 _DELIM_WORDS = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}
@@ -253,12 +253,10 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
         if np.isfinite(arr).sum() >= 3:
             values[str(c)] = arr
     # sample rate written in a preamble line or the file name
-    for text in list(preamble) + [path.name]:
-        m = re.search(r"(\d+(?:\.\d+)?)\s*hz", text, re.I)
-        if m:
-            row["sample_rate_hz"] = float(m.group(1))
-            ev.notes.append(f"sample_rate_hz {m.group(1)} read from {'the file name' if text == path.name else 'the preamble'}")
-            break
+    said = preamble_rate_hz(list(preamble) + [path.name])
+    if said is not None:
+        row["sample_rate_hz"] = said[0]
+        ev.notes.append(f"sample_rate_hz {said[0]:g} read from {'the file name' if said[1] == path.name else 'the preamble'}")
     _time_evidence(ev, values)
     ev.constant = {c for c, arr in values.items() if np.nanmin(arr) == np.nanmax(arr)}
     numeric = [c for c in ev.columns if c in values and c != ev.time_col]

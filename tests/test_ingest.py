@@ -97,6 +97,21 @@ def test_tsv_gz_by_index_units_and_preamble(tmp_path):
     np.testing.assert_allclose(gyro2, gyro, rtol=1e-7, atol=1e-8)
 
 
+def test_sample_rate_that_contradicts_the_preamble_fails_with_the_fix(tmp_path):
+    """N8: sample_rate_hz 25 for a counter file whose preamble says 50 Hz put every time 2x off, silently."""
+    t, acc, gyro, _ = walk_rows()
+    lines = ["Acquisition frequency: 50 Hz", "counter\tax\tay\taz"]
+    lines += ["\t".join(f"{v:.9g}" for v in [i, *acc[i]]) for i in range(len(t))]
+    (tmp_path / "b.txt").write_text("\n".join(lines) + "\n")
+    kw = dict(delimiter="\t", skip_rows=1, has_header=True, time_column="counter", time_unit="samples",
+              gyro_columns=())
+    with pytest.raises(DataError, match="sample_rate_hz is 25 but the file's preamble says 'Acquisition frequency: "
+                                        "50 Hz'; set sample_rate_hz = 50"):
+        ingest(tmp_path, spec("b.txt", sample_rate_hz=25.0, **kw))
+    info, (t2, _, _) = ingest(tmp_path, spec("b.txt", sample_rate_hz=50.0, **kw))
+    assert t2[-1] == pytest.approx((len(t) - 1) / 50.0)
+
+
 def test_parquet_and_ns_stamps_keep_the_recording_clock(tmp_path):
     t, acc, _, _ = walk_rows()
     t_ns = (263239144953734 + t * 1e9).astype(np.int64)
