@@ -359,14 +359,27 @@ def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFram
     return pd.DataFrame(rows)
 
 
+#: share of windows that move (:func:`moving_fraction`) above which a recording declared static is
+#: said not to be at rest: a knock on the bench in an hour's log is far below it, a walk far above
+MAX_MOVING_SHARE = 0.01
+
+
 def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, whole: bool) -> dict[str, pd.DataFrame]:
     """Allan deviation (eq. 1), noise terms, grade, error-model fits (eq. 2–5), implied PDR budget."""
-    from pipeline.signal.allan import characterise, find_static_intervals
+    from pipeline.signal.allan import characterise, find_static_intervals, moving_fraction
 
     out: dict[str, pd.DataFrame] = {}
     if whole:
         sel = slice(None)
         intervals = [(float(t_s[0]), float(t_s[-1]))]
+        share, first_s = moving_fraction(t_s, acc, config.allan)
+        if share > MAX_MOVING_SHARE:
+            warnings.append(
+                f"purpose = static, but the recording moves: in {100 * share:.0f}% of its "
+                f"{config.allan.static_window_s:g}-s windows (the first at {first_s:.1f} s) the acceleration norm "
+                f"varies by more than {config.allan.static_acc_std_max_ms2:g} m/s² (std), which no sensor at rest "
+                "does; the Allan terms and the grade then describe the motion, not the sensor's noise. Check the "
+                "row, or leave purpose empty to analyse the longest static stretch")
     else:
         with timer("static_intervals"):
             intervals = find_static_intervals(t_s, acc, gyro, params=config.allan)

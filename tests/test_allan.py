@@ -475,6 +475,42 @@ def test_find_static_intervals_noisy_sensor_at_rest():
     assert A.find_static_intervals(t, walk, None, min_duration_s=60.0) == []
 
 
+def test_a_recording_declared_static_that_moves_is_said_to_move():
+    """N15: a walk with purpose = static gave 'bias instability 34014 deg/h' and a Kalibr file with
+    no warning. 30 s of walking-level motion in a 600 s log is 5 % of its windows; sensor noise
+    at rest (0.05 m/s², the ADIS's level) is 0 %."""
+    from pipeline.config import load_config
+    from pipeline.ingest import IngestResult
+    from pipeline.manifest import RecordingSpec
+    from pipeline.recording import process_recording
+
+    rng = np.random.default_rng(3)
+    fs = 50.0
+    t = np.arange(0.0, 600.0, 1 / fs)
+    still = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, G0_M_S2)])
+    still += rng.normal(0.0, 0.05, still.shape)
+    assert A.moving_fraction(t, still)[0] == 0.0
+    walk = still.copy()
+    moves = (t >= 100.0) & (t < 130.0)
+    walk[moves, 2] += 2.0 * np.sin(2 * np.pi * 1.8 * t[moves])
+    share, first = A.moving_fraction(t, walk)
+    assert share == pytest.approx(30 / 600, abs=0.004) and first == pytest.approx(100.0)
+
+    gyro = rng.normal(0.0, 0.001, (t.size, 3))
+    spec = RecordingSpec(recording_id="s", path="s.csv", row=2, time_column="t", time_unit="s",
+                         acc_columns=("ax", "ay", "az"), gyro_columns=("gx", "gy", "gz"), purpose="static")
+    cfg = load_config(None)
+
+    def warnings_of(acc):
+        info = IngestResult(n_samples=t.size, duration_s=float(t[-1]), t_first_s=0.0, fs_hz=fs, fs_nominal_hz=None,
+                            has_gyro=True, median_norm_ms2=G0_M_S2, n_gaps=0, missing_fraction=0.0, warnings=[])
+        return [w for w in process_recording(t, acc, gyro, fs, spec, cfg, ingest=info)[1] if "purpose = static" in w]
+
+    assert warnings_of(still) == []
+    (said,) = warnings_of(walk)
+    assert "in 5% of its 1-s windows (the first at 100.0 s)" in said and "leave purpose empty" in said
+
+
 def test_compiled_kernel_cache_is_kept_outside_the_package(tmp_path):
     """numba's cache goes to the user's cache dir: files it wrote inside an installed
     site-packages/pipeline were not in pip's RECORD, and the empty tree they left behind after

@@ -64,12 +64,12 @@ from pipeline.signal.allan.grade import (
 from pipeline.signal.allan.kernel import centered_cumsum, tau_factors
 from pipeline.signal.allan.noise_id import noise_id_lag1
 from pipeline.signal.allan.params import FLICKER_FACTOR, ONE_SIGMA, AllanParams
-from pipeline.signal.allan.static import find_static_intervals
+from pipeline.signal.allan.static import find_static_intervals, moving_fraction
 from pipeline.signal.allan.terms import NoiseTerms, noise_terms
 
 __all__ = [
     "ALLAN_COLUMNS", "FLICKER_FACTOR", "ONE_SIGMA", "RAD_SQRT_S_TO_DEG_SQRT_H", "RAD_S_TO_DEG_H", "AllanCurve",
     "AllanParams", "NoiseTerms", "adev", "allan_curve", "centered_cumsum", "characterise", "chi2_interval",
-    "datasheet_units", "edf_greenhall", "edf_greenhall_array", "edf_measured", "find_static_intervals", "fit_noise_model", "grade_sensor", "local_slopes",
+    "datasheet_units", "edf_greenhall", "edf_greenhall_array", "edf_measured", "find_static_intervals", "moving_fraction", "fit_noise_model", "grade_sensor", "local_slopes",
     "model_adev", "noise_id_lag1", "noise_terms", "required_record_length_s", "skew_factor_array", "tau_factors",
 ]

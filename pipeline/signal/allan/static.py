@@ -62,7 +62,42 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
     g = floats(gyro) if gyro is not None else None
     if g is not None and np.all(np.isnan(g)):
         g = None
-    # per-window statistics, a block of windows at a time (no full-length float64 temporaries)
+    sa, fin, gs = _window_stats(a, g, w, nw)
+    ok = sa <= threshold(sa, params.static_acc_std_ms2, params.static_acc_std_max_ms2)
+    ok &= fin
+    if gs is not None:
+        thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
+        ok &= np.all(gs <= thr, axis=1)
+    tw = t[sl].reshape(nw, w)
+    gap_in = np.max(np.diff(tw, axis=1), axis=1) > params.static_max_gap_factor * dt
+    ok &= ~gap_in
+    return _stretches(ok, tw, params.static_max_gap_factor * dt, min_d)
+
+
+def moving_fraction(t_s: np.ndarray, acc: np.ndarray, params: AllanParams = AllanParams()) -> tuple[float, float]:
+    """(fraction of the ``params.static_window_s`` windows that move, start of the first such window [s]).
+
+    A window moves when the standard deviation of its acceleration norm exceeds
+    ``params.static_acc_std_max_ms2`` [m/s²], the level above which :func:`find_static_intervals`
+    never calls a window static (walking is far above it). t_s (n,) s increasing; acc (n, 3) m/s².
+    A recording declared static whose fraction is well above zero was not at rest.
+    """
+    t = np.asarray(t_s, dtype=float)
+    if t.size < 3:
+        return 0.0, float("nan")
+    w = max(int(round(params.static_window_s / float(np.median(np.diff(t))))), 2)
+    nw = t.size // w
+    if nw == 0:
+        return 0.0, float("nan")
+    moving = _window_stats(floats(acc), None, w, nw)[0] > params.static_acc_std_max_ms2
+    first = float(t[int(np.argmax(moving)) * w]) if moving.any() else float("nan")
+    return float(moving.mean()), first
+
+
+def _window_stats(a: np.ndarray, g: np.ndarray | None, w: int, nw: int):
+    """Per window of ``w`` samples (``nw`` windows): std of the acc norm (m/s²), all finite (bool),
+    std of each gyro axis ((nw, 3) rad/s, or None without ``g``); a block of windows at a time
+    (no full-length float64 temporaries)."""
     sa = np.empty(nw)
     fin = np.empty(nw, bool)
     gs = np.empty((nw, 3)) if g is not None else None
@@ -78,18 +113,17 @@ def find_static_intervals(t_s: np.ndarray, acc: np.ndarray, gyro: Optional[np.nd
             gb = g[rows].astype(float)
             gs[i0:i1] = np.nanstd(gb.reshape(i1 - i0, w, 3), axis=1)
             fin[i0:i1] &= np.all(np.isfinite(gb).reshape(i1 - i0, w * 3), axis=1)
-    ok = sa <= threshold(sa, params.static_acc_std_ms2, params.static_acc_std_max_ms2)
-    ok &= fin
-    if gs is not None:
-        thr = threshold(gs.ravel(), params.static_gyro_std_rad_s, params.static_gyro_std_max_rad_s)
-        ok &= np.all(gs <= thr, axis=1)
-    tw = t[sl].reshape(nw, w)
-    gap_in = np.max(np.diff(tw, axis=1), axis=1) > params.static_max_gap_factor * dt
-    ok &= ~gap_in
+    return sa, fin, gs
+
+
+def _stretches(ok: np.ndarray, tw: np.ndarray, max_gap_s: float, min_d: float) -> list[tuple[float, float]]:
+    """Runs of consecutive ``ok`` windows (times ``tw`` (nw, w) s) joined across gaps up to
+    ``max_gap_s`` s, as (start, end) s, those at least ``min_d`` s long."""
+    nw = ok.size
     out: list[tuple[float, float]] = []
     start = None
     for i in range(nw):
-        joined = start is not None and ok[i] and (tw[i, 0] - tw[i - 1, -1]) <= params.static_max_gap_factor * dt
+        joined = start is not None and ok[i] and (tw[i, 0] - tw[i - 1, -1]) <= max_gap_s
         if ok[i] and start is None:
             start = i
         elif start is not None and not joined:
