@@ -314,3 +314,20 @@ def test_white_plus_rate_random_walk_reports_bias_instability_as_bound(seed):
     assert nt.bias_instability_bound and nt.bias_instability_lo == 0.0
     assert any("rate random walk together" in w or "rate-random-walk terms together" in w for w in nt.warnings)
     assert nt.white_noise == pytest.approx(N, rel=0.1) and not nt.white_noise_bound
+
+
+@pytest.mark.realdata
+def test_ten_minutes_of_a_static_log_give_bias_instability_as_a_bound():
+    """N16: in the first 10 min of the ADIS16405 log the minimum among the taus with EDF >= 20 sits at
+    the longest of them (20.5 s) while the curve falls on (1.3e-4 at 164 s, allantools agrees):
+    that is no flat region, so B is an upper bound, not 74 deg/h "measured" (the whole 2.8 h record
+    gives 46 deg/h for this axis)."""
+    import pandas as pd
+    from conftest import shared_set
+
+    path = sorted(shared_set("adis16405-static").glob("adis_16405_imu1_100Hz.csv.gz"))[0]
+    gyro_y = np.deg2rad(pd.read_csv(path, nrows=60_000)["gyro_y_dps"].to_numpy(float))
+    nt = A.noise_terms(A.allan_curve(gyro_y, 100.0))
+    assert nt.tau_bias_instability_s == pytest.approx(20.48)
+    assert nt.bias_instability_bound and nt.bias_instability_lo == 0.0
+    assert any("the curve falls further beyond it" in w for w in nt.warnings)

@@ -97,7 +97,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
       tau = 1 s is warned about.
     * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664. An upper bound
       (``bias_instability_bound``, lower limit 0) when the minimum is the longest tau (the curve
-      has not levelled off) or when white noise and a measured rate random walk explain it (their
+      has not levelled off), or the longest tau with that EDF while a later point is lower, or when white noise and a measured rate random walk explain it (their
       lines, added in variance, reach the one-sided 99 % lower limit of the minimum: no flicker
       floor resolved); a warning when the minimum is the shortest tau.
     * K: points after the minimum on a +1/2 +- tolerance slope (both segments); the +1/2 line read at
@@ -205,6 +205,9 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     white_at_min = n_w / math.sqrt(t[imin])
     rrw_at_min = 0.0 if k_bound else k * math.sqrt(t[imin] / 3.0)
     lines_at_min = math.hypot(white_at_min, rrw_at_min)
+    # beyond the firmly known taus the curve may go on falling (a 10-min record: the minimum of the
+    # firm points sits at their longest tau, the points after it are lower): no flat region seen
+    lower_after = np.flatnonzero((np.arange(t.size) > imin) & (d < d[imin]))
     if imin == t.size - 1:
         b_bound = True
         warn.append("bias instability: curve still falling at the longest tau (no flat region); B is an "
@@ -221,6 +224,12 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is explained by the white-noise and "
                     "rate-random-walk terms together (the noise-model fit's B interval reaches 0: no flicker floor "
                     "resolved); B is an upper bound, record longer")
+    elif firm.size and imin == firm[-1] and lower_after.size:
+        b_bound = True
+        j = int(lower_after[np.argmin(d[lower_after])])
+        warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is the longest tau known with EDF >= "
+                    f"{min_edf:g}, and the curve falls further beyond it (to {d[j]:.3g} at tau = {t[j]:.3g} s, EDF "
+                    f"{edf[j]:.2g}): no flat region resolved; B is an upper bound, record longer")
     elif imin == 0:
         warn.append("bias instability: minimum at the shortest tau (no white-noise region); B is not a flicker floor")
     elif abs(slope[imin]) > slope_tolerance:
