@@ -94,7 +94,8 @@ _BUDGET = (c("duration_s", DOUBLE, "s", "simulated walk duration", req=True, gt=
            c("median_relative_error_pct", DOUBLE, "%", req=True, ge=0),
            c("p95_relative_error_pct", DOUBLE, "%", req=True, ge=0),
            c("median_heading_error_deg", DOUBLE, "°", req=True, ge=0),
-           c("p95_heading_error_deg", DOUBLE, "°", req=True, ge=0))
+           c("p95_heading_error_deg", DOUBLE, "°", req=True, ge=0),
+           c("walk_path", VARCHAR, doc="the simulated walk: steps, turns and whether the path is open", req=True))
 
 
 def _noise_ci(name: str, unit: str) -> tuple[Column, ...]:

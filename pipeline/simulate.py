@@ -49,6 +49,10 @@ from pipeline.signal.heading import integrate_heading, propagate, step_mean_head
 TABLE2_FUNCTIONS = (("raw", 1.0), ("square root", 0.5), ("cube root", 1 / 3), ("fourth root", 0.25))
 
 
+#: the turn patterns of the Monte Carlo budget walk (SimulationParams.mc_turn_pattern)
+TURN_PATTERNS = ("serpentine", "zigzag", "laps")
+
+
 @dataclass(frozen=True)
 class SimulationParams:
     """Scenario parameters of the simulations (TOML section ``[simulate]``).
@@ -94,8 +98,12 @@ class SimulationParams:
         Angle of each turn [deg], positive = left (counter-clockwise).
     mc_turn_s : float
         Duration of each turn [s] (the walker keeps stepping).
-    mc_alternate_turns : bool
-        Alternate left and right turns (zig-zag) instead of always turning left (rectangle laps).
+    mc_turn_pattern : str
+        Signs of the turns: ``serpentine`` (two left, two right, …: east, north, west, north, …,
+        an open path with turns both ways, as in corridors; default), ``zigzag`` (left, right, …:
+        an open staircase whose scale-factor errors cancel turn by turn) or ``laps`` (always left:
+        a closed square walked again and again; its position error stays within the square, so
+        its error per distance walked falls with time and is no budget for an open walk).
     mc_include_precalibration_bias : bool
         Add the grade's pre-calibration bias as a random constant (eq. 2). Default False: the gyro
         is calibrated while stationary before the walk, leaving a residual random constant bias of
@@ -119,7 +127,7 @@ class SimulationParams:
     mc_turn_interval_s: float = 30.0
     mc_turn_angle_deg: float = 90.0
     mc_turn_s: float = 2.0
-    mc_alternate_turns: bool = False
+    mc_turn_pattern: str = "serpentine"
     mc_include_precalibration_bias: bool = False
 
     def __post_init__(self) -> None:
@@ -138,6 +146,17 @@ class SimulationParams:
             raise ValueError("SimulationParams.table2_n_steps must be >= 10 and table3_chunk_steps >= 1")
         if self.mc_turn_s >= self.mc_turn_interval_s:
             raise ValueError("SimulationParams.mc_turn_s must be shorter than mc_turn_interval_s")
+        if self.mc_turn_pattern not in TURN_PATTERNS:
+            raise ValueError(f"SimulationParams.mc_turn_pattern must be one of {', '.join(TURN_PATTERNS)}, "
+                             f"got {self.mc_turn_pattern!r}")
+
+    def budget_walk_text(self) -> str:
+        """The budget walk in words (the ``walk_path`` column of the budget tables)."""
+        turns = {"serpentine": "turns two left, two right, … (an open serpentine path)",
+                 "zigzag": "turns left, right, … (an open staircase)",
+                 "laps": "always left (a closed square walked in laps: the error stays within the square)"}
+        return (f"{self.step_length_m:g} m steps at {self.step_rate_hz:g} steps/s, a {self.mc_turn_angle_deg:g}° turn "
+                f"every {self.mc_turn_interval_s:g} s, {turns[self.mc_turn_pattern]}")
 
 
 # ------------------------------------------------------------------------------ simulated IMU
@@ -655,7 +674,7 @@ def _budget_walk(duration_s: float, p: SimulationParams) -> tuple:
     start = p.mc_turn_interval_s
     while start + p.mc_turn_s <= t[-1]:
         sel = (t >= start) & (t <= start + p.mc_turn_s)
-        sign = -1.0 if (p.mc_alternate_turns and k % 2) else 1.0
+        sign = {"laps": 1.0, "zigzag": (-1.0) ** k, "serpentine": (-1.0) ** (k // 2)}[p.mc_turn_pattern]
         omega[sel] = sign * (turn / p.mc_turn_s) * (1 - np.cos(2 * np.pi * (t[sel] - start) / p.mc_turn_s))
         start += p.mc_turn_interval_s
         k += 1
@@ -758,7 +777,7 @@ def monte_carlo_budget(
     DataFrame
         ``source, grade, duration_s, distance_m, n_runs, seed, median_position_error_m,
         p95_position_error_m, median_relative_error_pct, p95_relative_error_pct,
-        median_heading_error_deg, p95_heading_error_deg`` (the table ``pdr_error_budget``).
+        median_heading_error_deg, p95_heading_error_deg, walk_path`` (the table ``pdr_error_budget``).
     """
     if n_runs < 1:
         raise ValueError(f"n_runs must be >= 1, got {n_runs}")
@@ -809,6 +828,7 @@ def monte_carlo_budget(
         "p95_relative_error_pct": 100 * np.percentile(pos_err, 95, axis=0) / dist,
         "median_heading_error_deg": np.median(head_err, axis=0),
         "p95_heading_error_deg": np.percentile(head_err, 95, axis=0),
+        "walk_path": params.budget_walk_text(),
     })
 
 

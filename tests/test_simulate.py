@@ -149,6 +149,28 @@ def test_batched_budget_is_the_run_by_run_one(terms, sf):
     np.testing.assert_array_equal(got["p95_position_error_m"], p95)
 
 
+def test_budget_walk_is_an_open_path_unless_laps_are_asked_for():
+    """N1: the budget walked a closed 45 m square (always left), so its error per distance walked fell
+    with time (consumer 0.7 % after 30 min with a 35° heading error, against Table 3's 2 % after
+    5.5 min). The default serpentine path is open; its consumer error grows with time."""
+    from pipeline.signal.heading import integrate_heading, propagate, step_mean_heading
+    from pipeline.simulate import _budget_walk
+
+    def end_distance(pattern: str) -> float:
+        p = SimulationParams(mc_turn_pattern=pattern)
+        t, omega, ts, te = _budget_walk(1800.0, p)
+        x, y = propagate(np.full(ts.size, p.step_length_m), step_mean_heading(t, integrate_heading(t, omega, 0.0, "rectangle"), ts, te))
+        return float(np.hypot(x[-1], y[-1]))
+
+    assert end_distance("laps") < 50.0  # back near the start of a 22.5 m square
+    assert end_distance("serpentine") > 600.0 and end_distance("zigzag") > 1000.0  # of 2700 m walked
+    rel = monte_carlo_budget("consumer", n_runs=40, seed=2)["median_relative_error_pct"].to_numpy()
+    assert rel[0] < rel[1] < rel[2] and rel[2] > 2.0  # Table 3: consumer passes 2 % within 5.5 min straight
+    assert "open serpentine path" in monte_carlo_budget("tactical", n_runs=2)["walk_path"].iloc[0]
+    with pytest.raises(ValueError, match="mc_turn_pattern must be one of serpentine, zigzag, laps"):
+        SimulationParams(mc_turn_pattern="square")
+
+
 def test_fig3_same_driving_noise():
     df = fig3_realisations(500, 300.0, seed=1)
     np.testing.assert_allclose(df["random_walk"], np.cumsum(df["white_noise"]))

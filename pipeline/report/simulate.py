@@ -113,10 +113,14 @@ def _budget(con) -> str:
     if df.empty:
         text.append("No budget: the table `pdr_error_budget` is missing or empty.")
     else:
+        paths = sorted(set(df["walk_path"].dropna())) if "walk_path" in df.columns else []
+        walk = "; ".join(paths) or "(not recorded)"
         text += ["Each run: a random constant scale factor (1-σ = Table 1) and residual bias (1-σ = bias instability, "
                  "a gyro calibrated while stationary), Gauss–Markov bias instability (eq. 3, σ = bias instability, "
-                 "γ = 300 s), white angular random walk; a walk of 0.75 m steps at 2 steps/s with a 90° left turn "
-                 "every 30 s; error against the error-free mechanization. Seeded; `n_runs` and `seed` in the table.",
+                 f"γ = 300 s), white angular random walk; the walk: {walk}; error against the error-free "
+                 "mechanization, relative to the distance walked. Table 3 above walks a straight line; an open "
+                 "path with turns grows its error more slowly, a closed one stays bounded. Seeded; `n_runs` and "
+                 "`seed` in the table.",
                  "", md_table(df[[c for c in ("source", "duration_s", "distance_m", "n_runs", "seed",
                                               "median_position_error_m", "p95_position_error_m",
                                               "median_relative_error_pct", "p95_relative_error_pct",
@@ -124,7 +128,10 @@ def _budget(con) -> str:
                                   digits=3)]
     nb = _frame(con, "noise_budget")
     if not nb.empty and len(nb.columns) > 1:
-        text += ["", "### Budgets implied by measured noise terms (Allan stage)", "", md_table(nb, digits=3)]
+        walks = sorted(set(nb["walk_path"].dropna())) if "walk_path" in nb.columns else []
+        said = f"The walk: {'; '.join(walks)}." if walks else ""
+        text += ["", "### Budgets implied by measured noise terms (Allan stage)", "", said, "",
+                 md_table(nb.drop(columns=["walk_path"], errors="ignore"), digits=3)]
     return "\n".join(text) + "\n"
 
 
