@@ -50,7 +50,7 @@ def test_an_unusable_scheduler_is_refused_before_out_is_touched(tmp_path, monkey
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "distributed" else real(name, *a))
-    with pytest.raises(ConfigError, match=r"pip install 'pdr-batch\[dask\]'"):
+    with pytest.raises(ConfigError, match=r"needs Dask distributed: pip install distributed"):
         run_pipeline(sample, tmp_path / "nodask", scheduler="local", progress=False)
     assert not (tmp_path / "nodask").exists()
 
