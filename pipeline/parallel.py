@@ -14,6 +14,11 @@ killer, a crash in native code) fails alone:
   on the dying worker counts too) are run once more one at a time, and the one that still kills
   its worker fails.
 
+Worker processes are started with ``spawn`` (a fresh interpreter), never forked: this process
+runs other threads (DuckDB's, the progress bar's, a Dask client's, a test runner's), and a forked
+child inherits every lock one of them held at that moment, held for ever. Two forked page workers
+hung so in CI, asleep on such a lock. :func:`worker_pool` is the one place that starts a pool.
+
 Scheduler addresses: ``local`` or ``local:N`` start a ``distributed.LocalCluster`` of N worker
 processes (N = jobs by default) for the run; anything else (``tcp://host:8786``) connects to a
 running scheduler.
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import multiprocessing
 import os
 import signal
 import sys
@@ -56,8 +62,19 @@ def parse_scheduler(scheduler: str, jobs: int) -> tuple[str, int | str]:
     return "remote", text
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """Worker initializer: the worker exits when the run that started it dies (even by SIGKILL).
+def worker_pool(jobs: int) -> cf.ProcessPoolExecutor:
+    """A pool of up to ``jobs`` worker processes, spawned (not forked: see the module doc) as tasks
+    are submitted; each exits when the run that started it dies, and logs as this process does."""
+    root = logging.getLogger()
+    fmt = next((h.formatter for h in root.handlers if h.formatter is not None), None)
+    log_setup = (root.level, fmt._fmt if fmt else None, fmt.datefmt if fmt else None)
+    return cf.ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn"),
+                                  initializer=_init_worker, initargs=(os.getpid(), log_setup))
+
+
+def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None]) -> None:
+    """Worker initializer: the worker exits when the run that started it dies (even by SIGKILL);
+    its log lines look like the run's (``log_setup``: the root logger's level, format, date format).
 
     On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``); a
     watchdog thread that polls the parent pid covers the other systems.
@@ -75,6 +92,9 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(1)
     # the run's SIGTERM handler (pipeline.cli) is the run's, not its workers': they stop by default
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    level, fmt, datefmt = log_setup
+    if fmt is not None:
+        logging.basicConfig(level=level, format=fmt, datefmt=datefmt, stream=sys.stderr)
 
     def watch() -> None:
         while True:
@@ -117,8 +137,7 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
         if not pending:
             return
         broken: list[int] = []
-        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_die_with_parent,
-                                    initargs=(os.getpid(),)) as pool, _stopped_on_interrupt(pool):
+        with worker_pool(min(jobs, len(pending))) as pool, _stopped_on_interrupt(pool):
             futures = {pool.submit(func, *args_list[i]): i for i in pending}
             for fut in cf.as_completed(futures):
                 i = futures[fut]
@@ -139,8 +158,7 @@ def _run_pool(func: Callable, args_list: Sequence[tuple], jobs: int, on_done: On
                         " one at a time" if attempt == 2 else "")
         pending = sorted(broken)
     for i in pending:  # after two broken pools: one task per pool pins the one that kills its worker
-        with cf.ProcessPoolExecutor(max_workers=1, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool, \
-                _stopped_on_interrupt(pool):
+        with worker_pool(1) as pool, _stopped_on_interrupt(pool):
             try:
                 result = pool.submit(func, *args_list[i]).result()
             except BrokenProcessPool:

@@ -34,7 +34,7 @@ from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
 from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
-from pipeline.parallel import _die_with_parent, check_scheduler, run_tasks, stop_pool
+from pipeline.parallel import check_scheduler, run_tasks, stop_pool, worker_pool
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
 from pipeline.warehouse import partition_key, samples_path
@@ -509,10 +509,8 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             # a reused database: its tables but those written again have the digests taken last run
             digests = page_cache.known_digests(out_dir, _last_run_id(history), stages.rewritten_tables() + ("checks",)) \
                 if reuse else {}
-            # pages one by one in this process: page workers forked from it hung in CI (asleep on a
-            # lock a thread of this process held when they were forked); `rebuild_reports(jobs=N)`
-            # keeps the page pool for a caller without such threads
-            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, digests=digests)
+            # with jobs > 1 the pages but run.md in spawned page workers (pipeline.parallel.worker_pool)
+            reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, jobs=jobs, digests=digests)
             page_cache.save_digests(out_dir, run_id, digests)
         finally:
             bar.close()
@@ -880,13 +878,9 @@ def render_page_apart(out_dir: str, name: str, module_name: str) -> tuple[str | 
 
 
 def page_pool(jobs: int) -> cf.ProcessPoolExecutor | None:
-    """A pool of ``jobs`` page workers (None for one job), forked now: before this process opens
-    the results database, so that no DuckDB thread is forked with it."""
-    if jobs <= 1:
-        return None
-    pool = cf.ProcessPoolExecutor(max_workers=jobs, initializer=_die_with_parent, initargs=(os.getpid(),))
-    pool.submit(int).result()  # a fork pool starts all its workers at the first task
-    return pool
+    """A pool of ``jobs`` page workers (None for one job), spawned as pages are submitted (never
+    forked from this process, whose threads may hold locks: pipeline.parallel)."""
+    return worker_pool(jobs) if jobs > 1 else None
 
 
 def write_page(path: Path, text: str) -> Path:

@@ -3,6 +3,8 @@ tables, and a task that kills its worker fails alone."""
 from __future__ import annotations
 
 import os
+import re
+import threading
 from pathlib import Path
 
 import duckdb
@@ -10,7 +12,7 @@ import pandas as pd
 import pytest
 
 from pipeline.errors import ConfigError
-from pipeline.parallel import WORKER_DIED, parse_scheduler, run_tasks
+from pipeline.parallel import WORKER_DIED, parse_scheduler, run_tasks, worker_pool
 from pipeline.run import run_pipeline
 from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES
 
@@ -59,6 +61,62 @@ def test_a_task_that_kills_its_pool_worker_fails_alone():
     got = _collect(jobs=2, scheduler=None)
     assert got[3] == (None, WORKER_DIED)
     assert {i: r for i, (r, e) in got.items() if i != 3} == {0: 0, 1: 2, 2: 4, 4: 8, 5: 10}
+
+
+#: Held by a thread of the test process while workers start (see the test below).
+HELD = threading.Lock()
+
+
+def _takes_the_held_lock(i: int = 0) -> bool:
+    """Whether this worker process gets HELD within 10 s. A worker forked while a thread of its
+    parent held the lock inherits it held, by a thread that does not exist in the child: it would
+    wait for ever (the CI hang of two forked page workers); the timeout turns that into False."""
+    got = HELD.acquire(timeout=10)
+    if got:
+        HELD.release()
+    return got
+
+
+def test_workers_do_not_inherit_a_lock_another_thread_of_the_run_holds():
+    """The run's process has other threads (DuckDB, the progress bar, Dask, the test runner) that
+    may hold a lock when it starts workers: the page pool and the recording pool (both
+    worker_pool) and the one-at-a-time re-run pools must not copy it."""
+    taken, release = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        with HELD:
+            taken.set()
+            release.wait(120)
+
+    holder = threading.Thread(target=hold, daemon=True)
+    holder.start()
+    assert taken.wait(10)
+    try:
+        with worker_pool(2) as pool:  # the page pool
+            assert [f.result(timeout=120) for f in [pool.submit(_takes_the_held_lock) for _ in range(2)]] == [True, True]
+        got: dict[int, tuple] = {}
+        run_tasks(_takes_the_held_lock, [(i,) for i in range(3)], 2, None,  # the recording pool
+                  lambda i, result, error: got.__setitem__(i, (result, error)))
+        assert got == {i: (True, None) for i in range(3)}
+    finally:
+        release.set()
+        holder.join(10)
+
+
+def test_the_pipeline_starts_processes_in_worker_pool_only():
+    """No other process pool, fork or fork-context in the package (a new one would fork a process
+    with threads again); subprocess (fork + exec at once) is not concerned."""
+    pattern = re.compile(r"ProcessPoolExecutor\(|multiprocessing\.Pool\(|\.Pool\(|os\.fork\(|get_context\(\s*['\"]fork")
+    found = []
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if pattern.search(line):
+                found.append(f"{path.relative_to(ROOT)}:{n}")
+    assert found == ["pipeline/parallel.py:" + str(_line_of("pipeline/parallel.py", "return cf.ProcessPoolExecutor("))]
+
+
+def _line_of(rel: str, text: str) -> int:
+    return next(n for n, line in enumerate((ROOT / rel).read_text().splitlines(), 1) if text in line)
 
 
 def test_a_task_that_kills_its_dask_worker_fails_alone():
