@@ -379,7 +379,7 @@ def test_a_kill_at_any_phase_is_recovered_by_the_next_run(kill_setup, tmp_path, 
     assert res.returncode == -signal.SIGKILL, res.stderr
     m = re.search(r"children ([\d ]*)", res.stderr)
     children = [int(p) for p in m.group(1).split()] if m else []
-    if phase == "workers":
+    if phase in ("workers", "pages"):  # the recording workers; the page workers (-j 2)
         assert children, res.stderr
     deadline = time.monotonic() + 10
     while not all(dead(p) for p in children) and time.monotonic() < deadline:
@@ -420,8 +420,8 @@ def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
         children = children_of(proc.pid)
-        if phase == "workers":
-            assert children  # the recording workers (the pages are rendered in the run's process)
+        if phase in ("workers", "pages"):
+            assert children  # the recording workers; the page workers (-j 2)
         proc.send_signal(signal.SIGTERM)
         proc.send_signal(signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
