@@ -179,6 +179,22 @@ def load() -> str:
     return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f}"
 
 
+def report_ratio(args, best: dict[str, float], b: float, n_samples: int, cores: int, fixed: float,
+                 best_timings: pd.DataFrame) -> None:
+    """Print the best times, the ratios to the bare copy and the time per stage."""
+    print(f"best of {args.repeat}: baseline COPY {b:.2f} s ({n_samples / b:,.0f} samples/s)")
+    print(f"  full run, everything computed:            {best['cold']:7.2f} s  ratio {best['cold'] / b:6.2f} (target <= 3); "
+          f"{n_samples / best['cold'] / cores:,.0f} samples/s per core ({cores} cores)")
+    print(f"  simulation cached (a re-run's set stage):  {best['warm']:7.2f} s  ratio {best['warm'] / b:6.2f}")
+    rest = best["warm"] - fixed
+    print(f"  ... less the noise-budget Monte Carlo (est. {fixed:.2f} s of fixed cost): {rest:7.2f} s  "
+          f"ratio {rest / b:6.2f} (the part that grows with the data)")
+    summary = stage_summary(best_timings)
+    print("time per stage (best full run; per-recording stages summed over recordings and workers):")
+    for r in summary.itertuples(index=False):
+        print(f"  {r.phase:<14} {r.stage:<34} {r.sum:8.2f} s  {100 * r.share:5.1f} %  (x{r.count})")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--files", type=int, default=4, help="recordings to generate")
@@ -186,6 +202,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="worker processes of the full run")
     ap.add_argument("--repeat", type=int, default=2, help="interleaved repetitions; the best of each counts")
     ap.add_argument("--compare-jobs", action="store_true", help="also time --jobs 1 against --jobs 2")
+    ap.add_argument("--jobs-only", action="store_true",
+                    help="with --compare-jobs: only that comparison (no baseline, no cold/warm runs)")
     ap.add_argument("--keep", type=Path, default=None, help="write the data folder here and keep it (reused if present)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="pdr-bench-run-"))
@@ -204,7 +222,7 @@ def main(argv=None) -> int:
         best = {"base": float("inf"), "cold": float("inf"), "warm": float("inf")}
         best_timings = pd.DataFrame()
         fixed = float("nan")
-        for _ in range(args.repeat):
+        for _ in range(0 if args.jobs_only else args.repeat):
             base = bare_copy(files, tmp)
             base_cpu = LAST_CPU_S["base"]
             cold, timings = full_run(data, tmp / "out", args.jobs)  # what a first run into a new OUT costs
@@ -222,25 +240,22 @@ def main(argv=None) -> int:
                 best["warm"], fixed = warm, fixed_cost_s(warm_t, workers)
         cores = min(args.jobs, os.cpu_count() or 1)
         b = best["base"]
-        print(f"best of {args.repeat}: baseline COPY {b:.2f} s ({n_samples / b:,.0f} samples/s)")
-        print(f"  full run, everything computed:            {best['cold']:7.2f} s  ratio {best['cold'] / b:6.2f} (target <= 3); "
-              f"{n_samples / best['cold'] / cores:,.0f} samples/s per core ({cores} cores)")
-        print(f"  simulation cached (a re-run's set stage):  {best['warm']:7.2f} s  ratio {best['warm'] / b:6.2f}")
-        rest = best["warm"] - fixed
-        print(f"  ... less the noise-budget Monte Carlo (est. {fixed:.2f} s of fixed cost): {rest:7.2f} s  "
-              f"ratio {rest / b:6.2f} (the part that grows with the data)")
-        summary = stage_summary(best_timings)
-        print("time per stage (best full run; per-recording stages summed over recordings and workers):")
-        for r in summary.itertuples(index=False):
-            print(f"  {r.phase:<14} {r.stage:<34} {r.sum:8.2f} s  {100 * r.share:5.1f} %  (x{r.count})")
+        if args.jobs_only:
+            args.compare_jobs = True
+            full_run(data, tmp / "warm-up", 1, simulate_cache=cache)  # fills the simulation cache
+        else:
+            report_ratio(args, best, b, n_samples, cores, fixed, best_timings)
         if args.compare_jobs:
             # same data, same cached simulation: only the recordings' workers differ
             print(f"--jobs 1 against --jobs 2, simulation cached ({load()} before):")
             one = two = float("inf")
             for _ in range(args.repeat):
                 one = min(one, full_run(data, tmp / "out", 1, simulate_cache=cache)[0])
+                cpu_one = LAST_CPU_S["run"]
                 two = min(two, full_run(data, tmp / "out", 2, simulate_cache=cache)[0])
-                print(f"  --jobs 1 {one:.2f} s, --jobs 2 {two:.2f} s (best so far); {load()}")
+                cpu_two = LAST_CPU_S["run"]
+                print(f"  --jobs 1 {one:.2f} s, --jobs 2 {two:.2f} s (best so far); CPU time of this round: "
+                      f"--jobs 1 {cpu_one:.2f} s, --jobs 2 {cpu_two:.2f} s; {load()}")
             print(f"  speed-up {one / two:.2f} (target >= 1.7); {load()} after")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -443,7 +443,9 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
 
     The new database is built beside the old one and swapped in atomically; the pages are
     written after the swap, from the new database. A non-empty OUT without the pdr-batch marker
-    is refused unless ``force``.
+    is refused unless ``force``. With ``jobs`` > 1 the workers are spawned
+    (:func:`pipeline.parallel.worker_pool`), so a script that calls this needs the usual
+    ``if __name__ == "__main__":`` guard: each worker imports the calling script as a module.
 
     Raises
     ------
