@@ -242,7 +242,9 @@ def main(argv=None) -> int:
         b = best["base"]
         if args.jobs_only:
             args.compare_jobs = True
-            full_run(data, tmp / "warm-up", 1, simulate_cache=cache)  # fills the simulation cache
+            warm = tmp / "warm-up-data"  # a short recording: the simulation depends on no recording
+            make_folder(warm, 1, 0.1)
+            full_run(warm, tmp / "warm-up", 1, simulate_cache=cache)  # fills the simulation cache
         else:
             report_ratio(args, best, b, n_samples, cores, fixed, best_timings)
         if args.compare_jobs:
