@@ -219,7 +219,13 @@ def _fit(name, feature_names, params, Xtr, ytr, n_jobs: int = 1):
     if name == "lda":
         # equal priors for the LDA baseline too, so all models answer the same question
         model.set_params(clf__priors=np.full(classes.size, 1.0 / classes.size))
-    model.fit(Xtr, ytr)
+    # The forest's threads each save, reset and restore the process-wide warning filters
+    # (sklearn.utils.parallel), and that is not thread-safe: a fit could leave them empty, and every
+    # later fit and prediction then warned once per tree ("`sklearn.utils.parallel.delayed` should
+    # be used with ...", 6054 lines on stderr in one 8-recording bench run). The filters as they
+    # were before the fit are put back after it.
+    with warnings.catch_warnings():
+        model.fit(Xtr, ytr)
     if name == "random_forest":
         # one thread to predict: threads would add the trees' votes in a varying order
         model.set_params(clf__n_jobs=1)

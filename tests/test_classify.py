@@ -412,3 +412,25 @@ def test_short_runs_of_outside_windows_are_transitions_and_keep_their_mode():
     # the order of the rows does not matter, the window starts do
     perm = np.random.default_rng(0).permutation(rec.size)
     np.testing.assert_array_equal(sustained_outside(outside[perm], rec[perm], starts[perm]), got[perm])
+
+
+def test_forest_fits_on_threads_leave_the_warning_filters_as_they_were():
+    """The forest's threads reset and restore the process-wide warning filters, which is not
+    thread-safe: a fit that left them empty made every later fit warn once per tree (thousands of
+    lines on stderr). Ten threaded fits: the filters are unchanged and nothing warned."""
+    import warnings
+
+    from pipeline.classify import _fit
+    from pipeline.classify_params import ClassifyParams
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(400, 3))
+    y = np.where(X[:, 0] > 0, "walking", "running")
+    params = ClassifyParams(n_trees=64)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        before = list(warnings.filters)
+        for _ in range(10):
+            _fit("random_forest", ["a", "b", "c"], params, X, y, n_jobs=2)
+            assert warnings.filters == before
+    assert not [w for w in caught if "should be used with" in str(w.message)]
