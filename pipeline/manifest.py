@@ -594,6 +594,7 @@ def read_manifest(data_dir: Path) -> Manifest:
     ids = {kwargs["recording_id"] for kwargs, _ in parsed}
     segments, seg_problems = _read_segments(data_dir, ids)
     events, ev_problems = _read_events(data_dir, ids)
+    seg_problems += _lonely_labels([kwargs for kwargs, _ in parsed], segments, manifest_file(data_dir, SEGMENTS).name)
     manifest.has_segments = path_state(manifest_file(data_dir, SEGMENTS)) != "missing"
     manifest.has_events = path_state(manifest_file(data_dir, EVENTS)) != "missing"
 
@@ -636,6 +637,40 @@ def _unify_case(rows: list[dict]) -> list[Problem]:
                                     f"{shown} taken as {keep!r} ({len(variants[keep])} rows): spellings that differ "
                                     "only in case are one group; write them the same way to silence this",
                                     severity="warning"))
+    return problems
+
+
+#: labels most folders use: a lone label close to one of them is probably it, misspelt
+COMMON_LABELS = ("walking", "running", "stationary", "standing", "sitting", "stairs", "cycling")
+
+
+def _lonely_labels(rows: list[dict], segments: dict[str, list[Segment]], seg_file: str) -> list[Problem]:
+    """Warnings for a motion label used once in the folder that is close to a label used more
+    (or to a common one): "walkng" beside "walking". Every distinct label is a class of the
+    classifier, so a misspelling makes a class of one recording or segment."""
+    uses: dict[str, list[tuple[str, str | None]]] = {}
+    for kwargs in rows:
+        if kwargs.get("activity"):
+            uses.setdefault(kwargs["activity"], []).append((kwargs["recording_id"], None))
+    for rid, segs in segments.items():
+        for seg in segs:
+            if seg.label:
+                uses.setdefault(seg.label, []).append((rid, seg.segment_id))
+    problems = []
+    for label, where in uses.items():
+        if len(where) != 1:
+            continue
+        others = [lab for lab in uses if lab != label and len(uses[lab]) > 1]
+        others += [lab for lab in COMMON_LABELS if lab != label and lab not in others]
+        close = difflib.get_close_matches(label, others, n=1, cutoff=0.8)
+        if not close:
+            continue
+        rid, sid = where[0]
+        used = f"used {len(uses[close[0]])} times" if close[0] in uses else "a common label"
+        problems.append(Problem(seg_file if sid else RECORDINGS, None, "label" if sid else "activity",
+                                f"label {label!r} ({'segment ' + repr(sid) + ' of ' if sid else ''}{rid!r}) is used "
+                                f"nowhere else and is close to {close[0]!r} ({used}): every label is a motion class "
+                                f"of its own, so correct it if {close[0]!r} is meant", rid, "warning"))
     return problems
 
 

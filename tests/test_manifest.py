@@ -230,3 +230,22 @@ def test_csv_beside_an_xlsx_manifest_says_which_one_is_read(tmp_path):
     assert [s.recording_id for s in m.recordings] == ["a"]
     assert [str(p) for p in m.problems] == ["recordings.csv: recordings.xlsx is ignored: recordings.csv is read when "
                                             "both are there (remove or rename the one you do not use)"]
+
+
+def test_a_label_used_once_and_close_to_another_is_said_to_be_misspelt(tmp_path):
+    """N3: a segment label 'walkng' became a class of its own in the classifier, silently."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv"), recording_row("b", "a.csv"),
+                              {**recording_row("c", "a.csv"), "activity": "runing"}])
+    (tmp_path / "segments.csv").write_text(
+        "recording_id,segment_id,start_s,end_s,label\na,w1,1,4,walking\na,w2,4,8,walkng\nb,s,1,8,stair climbing\n")
+    m = read_manifest(tmp_path)
+    warned = {s.recording_id: s.warnings for s in m.recordings}
+    assert warned["a"] == ("segments.csv, column label: label 'walkng' (segment 'w2' of 'a') is used nowhere else and "
+                           "is close to 'walking' (used 3 times): every label is a motion class of its own, so correct "
+                           "it if 'walking' is meant",)
+    assert warned["c"] == ("recordings.csv, column activity: label 'runing' ('c') is used nowhere else and is close to "
+                           "'running' (a common label): every label is a motion class of its own, so correct it if "
+                           "'running' is meant",)
+    assert warned["b"] == ()  # 'stair climbing' is used once but close to nothing
+    assert all(s.ok for s in m.recordings)
