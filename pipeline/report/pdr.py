@@ -44,8 +44,8 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
             ax.plot(x[-1], y[-1], "rs", label="end")
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_title(str(rid)[:40], fontsize=9)
-            ax.set_xlabel("x, east (m)")
-            ax.set_ylabel("y, north (m)")
+            ax.set_xlabel("x (m; east if ψ0 is from a compass)")
+            ax.set_ylabel("y (m)")
             ax.grid(alpha=0.3)
         for ax in axs.ravel()[len(chunk):]:
             ax.axis("off")
@@ -96,8 +96,10 @@ def render(con, out_dir: Path) -> str:
              "interpolated between them, integrated by eq. 17, averaged over each step (eq. 18); positions by eq. 19 "
              "from x0, y0, ψ0 with step lengths Δs = K·p^q (eq. 13) averaged over the selected models of the "
              "recording's model group (`[step_length] model_average` best-ranked, `step_length_models.selected`). "
-             "x is east, y north, "
-             "ψ from +x counter-clockwise.", ""]
+             "ψ from +x counter-clockwise; x is east and y north only when the manifest's `psi0_rad` comes from a "
+             "compass (by default ψ0 = 0: the track starts along +x). A walk that also calibrated the step-length "
+             "model has a track length in sample (its K was fitted on it); the out-of-sample distance error is the "
+             "selection-honest one on the steps page.", ""]
     if not table_exists(con, "trajectory"):
         parts.append("No tracks: the table `trajectory` is missing.")
         return "\n".join(parts) + "\n"
