@@ -41,3 +41,22 @@ def test_the_model_that_built_the_motion_intervals_is_the_applied_one():
     con.execute("update motion_intervals set model = 'random_forest'")
     df = outside_classes_frame(con)
     assert int(df["n_dropped"].iloc[0]) == 4 and float(df["dropped_s"].iloc[0]) == 20.0
+
+
+def test_unlabelled_recordings_of_a_placement_the_model_hardly_saw_are_warned_about():
+    """N12: adding 92 wrist recordings halved the walking found in two unlabelled lower-back ones,
+    silently. The page says which recordings a model of mostly other placements classified."""
+    from pipeline.report.classify import _placement_lines
+
+    con = duckdb.connect()
+    con.execute("create table recordings (recording_id varchar, placement varchar)")
+    con.execute("insert into recordings values ('w1', 'wrist'), ('w2', 'wrist'), ('b1', 'lower_back'), "
+                "('u_back', 'lower_back'), ('u_wrist', 'wrist'), ('u_none', null)")
+    con.execute("create table window_features (recording_id varchar, label varchar)")
+    con.executemany("insert into window_features values (?, ?)",
+                    [("w1", "walking")] * 5 + [("w2", "stationary")] * 4 + [("b1", "walking")] * 3 + [("u_back", None)])
+    (line, blank) = _placement_lines(con, ["u_back", "u_wrist", "u_none"])
+    assert line.startswith("**Warning:** classified by a model trained mostly on windows of other placements "
+                           "(training windows: wrist 9, lower_back 3 of 12): u_back (lower_back).") and blank == ""
+    con.execute("delete from window_features where recording_id = 'b1'")  # one placement only: nothing to say
+    assert _placement_lines(con, ["u_back"]) == []

@@ -272,14 +272,43 @@ def _timeline_section(con, fig_dir: Path) -> str:
         head_line = ("**Warning:** motion outside the trained classes:" if serious
                      else "**Note:** single windows unlike every trained class:")
         outside_lines = [head_line, "", *outside_lines, ""]
+    placement_lines = _placement_lines(con, recs)
     return "\n".join([
         head, "",
+        *placement_lines,
         f"Windows without a label are classified by `{md_escape(model)}` trained on every labelled window; a "
         f"window below the reject threshold is left unclassified, and so is a window unlike every trained "
         f"class ({OUTSIDE}: `window_predictions.outside_classes`, `[classify] novelty_level`); 4.4: walking "
         f"windows enable PDR{more}.", "",
         figure, "", *outside_lines,
         md_table(summ, digits=3), ""])
+
+
+def _placement_lines(con, recs: list[str]) -> list[str]:
+    """A warning for unlabelled recordings whose placement made few of the training windows: the
+    model learnt mostly another placement's motion (a wrist's walking is not a lower back's)."""
+    if not (table_exists(con, "window_features") and table_exists(con, "recordings")):
+        return []
+    train = query_frame(con, """
+        select coalesce(r.placement, '(none)') as placement, count(*) as n
+        from window_features w join recordings r using (recording_id)
+        where w.label is not null group by 1 order by n desc, placement""")
+    if train.empty or train["placement"].nunique() < 2:
+        return []
+    total = int(train["n"].sum())
+    counts = dict(zip(train["placement"], train["n"].astype(int), strict=True))
+    own = query_frame(con, "select recording_id, placement from recordings where placement is not null")
+    own = own[own["recording_id"].isin(recs)]
+    few = [(r, p) for r, p in zip(own["recording_id"], own["placement"], strict=True) if counts.get(p, 0) < total / 2]
+    if not few:
+        return []
+    mix = ", ".join(f"{md_escape(p)} {n}" for p, n in counts.items())
+    return ["**Warning:** classified by a model trained mostly on windows of other placements (training windows: "
+            f"{mix} of {total}): " + "; ".join(f"{md_escape(r)} ({md_escape(p)})" for r, p in few[:10])
+            + (f" and {len(few) - 10} more" if len(few) > 10 else "")
+            + ". Motion looks different at another placement (a wrist's walking is not a lower back's), so their "
+            "modes and the steps kept for PDR may be wrong: label a few recordings of that placement, or run them "
+            "in a folder of their own.", ""]
 
 
 def render(con, out_dir: Path) -> str:
