@@ -72,11 +72,21 @@ def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
         g = g.dropna(subset=["balanced_accuracy"])
         if g.empty:
             continue
-        best = g.sort_values("balanced_accuracy", ascending=False).iloc[0]
+        g = g.sort_values("balanced_accuracy", ascending=False)
+        best = g.iloc[0]
+        # two windows' worth of accuracy: closer than that is a tie, not a win
+        tol = 2.0 / float(best["n_windows"]) if "n_windows" in g and best["n_windows"] else 0.0
+        tied = g[g["balanced_accuracy"] >= best["balanced_accuracy"] - tol - 1e-12]
         gb = g[g["model"] == "gauss_bayes"]
-        txt = (f"- `{md_escape(s)}`: **{md_escape(best['model'])}** wins with balanced accuracy "
-               f"{fmt(best['balanced_accuracy'], 4)}")
-        if not gb.empty and best["model"] != "gauss_bayes":
+        if len(tied) > 1:
+            names = ", ".join(f"**{md_escape(m)}**" for m in tied["model"])
+            lo, hi = fmt(tied["balanced_accuracy"].min(), 4), fmt(best["balanced_accuracy"], 4)
+            txt = (f"- `{md_escape(s)}`: {names} tie (balanced accuracy {hi if lo == hi else lo + '–' + hi}, "
+                   "within two windows of each other)")
+        else:
+            txt = (f"- `{md_escape(s)}`: **{md_escape(best['model'])}** wins with balanced accuracy "
+                   f"{fmt(best['balanced_accuracy'], 4)}")
+        if not gb.empty and best["model"] != "gauss_bayes" and "gauss_bayes" not in set(tied["model"]):
             txt += f" (the chapter's Gaussian Bayes: {fmt(gb['balanced_accuracy'].iloc[0], 4)})"
         if "accuracy_accepted" in g:
             ba = g.sort_values("balanced_accuracy_accepted", ascending=False).iloc[0]
@@ -84,8 +94,13 @@ def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
                     f"({fmt(ba['balanced_accuracy_accepted'], 4)} at coverage {fmt(ba['coverage'], 3)})")
         wins.append(txt)
     if wins:
-        lines += ["Which model wins where (ties broken by table order; differences of one or two windows are "
-                  "not meaningful):", "", *wins, ""]
+        lines += ["Which model wins where (models within two windows of the best tie):", "", *wins, ""]
+    if "n_recordings" in ev.columns and len(set(ev["n_recordings"].dropna())) > 1:
+        per = ev.groupby("scheme", sort=False)["n_recordings"].max()
+        lines += ["Schemes are scored on different recordings: "
+                  + ", ".join(f"`{md_escape(k)}` {int(v)}" for k, v in per.items())
+                  + " (the subject schemes use only recordings with a `subject`; a train/test split only its "
+                  "recordings), so compare models within a scheme, not schemes with each other.", ""]
     return "\n".join(lines) + "\n", ev
 
 
@@ -289,6 +304,8 @@ def _placement_lines(con, recs: list[str]) -> list[str]:
     model learnt mostly another placement's motion (a wrist's walking is not a lower back's)."""
     if not (table_exists(con, "window_features") and table_exists(con, "recordings")):
         return []
+    if "placement" not in {d[0] for d in con.execute("select * from recordings limit 0").description}:
+        return []  # a database from before the column contract
     train = query_frame(con, """
         select coalesce(r.placement, '(none)') as placement, count(*) as n
         from window_features w join recordings r using (recording_id)
