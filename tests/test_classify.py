@@ -284,7 +284,7 @@ def test_report_renders_tables_figures_and_no_data(tmp_path):
     con.execute("create table recording_labels as select recording_id, activity is not null as has_labels "
                 "from recordings")
     md = render(con, tmp_path)
-    for text in ("## Evaluation", "wins with balanced accuracy", "gauss_bayes — loso", "figures/classify_fig12_lda.png",
+    for text in ("## Evaluation", "Which model wins where", "gauss_bayes — loso", "figures/classify_fig12_lda.png",
                  "new_walk"):
         assert text in md
     for png in ("classify_reject_curve.png", "classify_fig11_std_peak.png", "classify_fig12_lda.png",
