@@ -16,6 +16,7 @@ import json
 import math
 import os
 import posixpath
+import re
 import stat
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path, PurePosixPath
@@ -318,7 +319,8 @@ def _number(value: object, *, integer: bool = False, positive: bool = False,
     try:
         number = float(text)
     except ValueError:
-        raise ValueError(f"{text!r} is not a number") from None
+        comma = " (a decimal comma? write it with a point)" if re.fullmatch(r"[+-]?\d+,\d+", text.strip()) else ""
+        raise ValueError(f"{text!r} is not a number{comma}") from None
     if not math.isfinite(number):
         raise ValueError(f"{text!r} is not a finite number")
     if integer:
@@ -732,6 +734,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
         return out, problems
     df = _read_table(path, ("recording_id", "t_s"))
     name = path.name  # the file actually read: .csv or .xlsx
+    other_kinds: dict[tuple[str, str], list[int]] = {}  # (recording, kind) -> rows: one warning each, not per row
     for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
         rid = _text(row.get("recording_id"))
         if rid is None or rid not in ids:
@@ -740,7 +743,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
             continue
         kind = (_text(row.get("kind")) or "step").lower()
         if kind != "step":
-            problems.append(Problem(name, row_no, "kind", f"{kind!r} is not a known event kind (only 'step'); row ignored", rid, "warning"))
+            other_kinds.setdefault((rid, kind), []).append(row_no)
             continue
         try:
             t = _number(row.get("t_s"))
@@ -751,6 +754,10 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
             problems.append(Problem(name, row_no, "t_s", "empty", rid))
             continue
         out.setdefault(rid, []).append(float(t))
+    for (rid, kind), rows in other_kinds.items():
+        where = f"row {rows[0]}" if len(rows) == 1 else f"{len(rows)} rows, {rows[0]}–{rows[-1]}"
+        problems.append(Problem(name, None, "kind", f"{kind!r} is not a known event kind (only 'step'); {where} of "
+                                f"{rid!r} ignored", rid, "warning"))
     for rid in out:
         out[rid].sort()
     return out, problems

@@ -249,3 +249,17 @@ def test_a_label_used_once_and_close_to_another_is_said_to_be_misspelt(tmp_path)
                            "'running' is meant",)
     assert warned["b"] == ()  # 'stair climbing' is used once but close to nothing
     assert all(s.ok for s in m.recordings)
+
+
+def test_events_of_another_kind_are_one_warning_and_a_decimal_comma_is_named(tmp_path):
+    """N14: 33 'heel_strike' rows gave 33 near-identical warnings; '4,59' gave no hint."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    (tmp_path / "events.csv").write_text("recording_id,t_s,kind\n" + "".join(f"a,{1 + i},heel_strike\n" for i in range(3))
+                                         + "a,5,step\n")
+    (tmp_path / "segments.csv").write_text("recording_id,segment_id,start_s,end_s\na,w,\"4,59\",8\n")
+    (spec,) = read_manifest(tmp_path).recordings
+    assert spec.events_t_s == (5.0,)
+    assert [w for w in spec.warnings if "event kind" in w] == [
+        "events.csv, column kind: 'heel_strike' is not a known event kind (only 'step'); 3 rows, 2–4 of 'a' ignored"]
+    assert any("'4,59' is not a number (a decimal comma? write it with a point)" in e for e in spec.errors)
