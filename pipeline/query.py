@@ -30,6 +30,10 @@ def run_query(out_dir: Path, sql: str, fmt: str = "table") -> str:
     con = dbm.open_results(out_dir, read_only=True, sandbox=True)
     try:
         try:
+            n_statements = len(con.extract_statements(sql))
+            if n_statements > 1:  # DuckDB would run them all and show only the last result
+                raise PdrError(f"query takes one SQL statement, this text has {n_statements}; run pdr-batch query "
+                               "once for each (or join them into one select)")
             df = con.execute(sql).fetchdf()
         except duckdb.PermissionException as exc:
             msg = str(exc).splitlines()[0]

@@ -159,6 +159,10 @@ def test_query_formats_and_read_only(done):
     assert res.exit_code == 2 and "SQL error" in res.output
     res = runner.invoke(app, ["query", str(out), "select * from recording"])  # DuckDB's suggestion is kept
     assert res.exit_code == 2 and "recordings" in res.output.split("does not exist", 1)[1]
+    res = runner.invoke(app, ["query", str(out), "select 1; select 2"])  # N14: only the last result was shown
+    assert res.exit_code == 2 and "query takes one SQL statement, this text has 2" in res.output
+    res = runner.invoke(app, ["query", str(out), "select 1 as a;"])
+    assert res.exit_code == 0 and res.output.split() == ["a", "1"]
 
 
 def test_report_rebuilds_from_database_alone(ran, monkeypatch):
