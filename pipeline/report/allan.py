@@ -265,11 +265,18 @@ def _fit_table(noise: pd.DataFrame) -> str:
     return md_table(pd.DataFrame(rows))
 
 
-def _worst(noise: pd.DataFrame, sensor: str) -> str:
-    grades = [g for g in noise.loc[noise["sensor"] == sensor, "grade"].astype(str)]
+def _worst(noise: pd.DataFrame, sensor: str, mark_floor: bool = True) -> str:
+    """The worst axis's grade, "(at least)" (``mark_floor``) when it rests on a bound or an extrapolation."""
+    rows = noise[noise["sensor"] == sensor]
     order = list(GRADE_ORDER) + [BELOW_CONSUMER]
-    known = [g for g in grades if g in order]
-    return max(known, key=order.index) if known else "–"
+    known = [(str(g), b) for g, b in zip(rows["grade"].astype(str),
+                                         rows["grade_basis"] if "grade_basis" in rows else [None] * len(rows),
+                                         strict=True) if str(g) in order]
+    if not known:
+        return "–"
+    grade = max((g for g, _ in known), key=order.index)
+    floor = any(k in str(b) for g, b in known if g == grade for k in ("bound", "extrapolation")) and grade != BELOW_CONSUMER
+    return f"{grade} (at least)" if floor and mark_floor else grade
 
 
 def _grade_table(noise: pd.DataFrame) -> str:
@@ -280,8 +287,12 @@ def _grade_table(noise: pd.DataFrame) -> str:
         if df.empty or col not in df.columns:
             return "–"
         v = pd.to_numeric(df[col], errors="coerce").to_numpy(float)
-        v = v[np.isfinite(v)]
-        return fmt(float(v.max()) / scale) if v.size else "–"
+        if not np.isfinite(v).any():
+            return "–"
+        i = int(np.nanargmax(v))
+        flag = df[f"{col}_bound"].iloc[i] if f"{col}_bound" in df.columns else None
+        bound = flag is not None and not pd.isna(flag) and bool(flag)
+        return fmt(float(v[i]) / scale) + (" (≤)" if bound else "")
 
     rows = [
         {"parameter": "gyro bias instability [°/h]",
@@ -294,7 +305,9 @@ def _grade_table(noise: pd.DataFrame) -> str:
          **{k: fmt(GRADES[k].acc_bias_mg) for k in GRADE_ORDER},
          "this sensor (worst axis)": worst_val(a, "bias_instability", MG_TO_M_S2)},
         {"parameter": "grade", **{k: k for k in GRADE_ORDER},
-         "this sensor (worst axis)": f"gyro: {_worst(noise, 'gyro')}; acc: {_worst(noise, 'acc')}"},
+         "this sensor (worst axis)": f"gyro: {_worst(noise, 'gyro')}; acc: "
+                                     + (f"not excluded from {_worst(noise, 'acc', False)} (a necessary condition "
+                                        "only)" if _worst(noise, "acc") != "–" else "–")},
     ]
     return md_table(pd.DataFrame(rows))
 
