@@ -297,7 +297,8 @@ TABLES: tuple[Table, ...] = (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
         c("method", VARCHAR, req=True, values=("overlapping", "non_overlapping")),
         c("tau_s", DOUBLE, "s", req=True, gt=0), c("adev", DOUBLE, _GU, req=True, ge=0),
-        c("adev_lo", DOUBLE, _GU, ge=0), c("adev_hi", DOUBLE, _GU, ge=0), c("n_clusters", BIGINT, req=True, gt=0),
+        c("adev_lo", DOUBLE, _GU, ge=0), c("adev_hi", DOUBLE, _GU, ge=0), c("n_clusters", BIGINT, doc="terms averaged: N − 2m + 1 overlapping differences, "
+                                                     "⌊N/m⌋ − 1 non-overlapping (m = τ × rate samples)", req=True, gt=0),
         c("edf", DOUBLE, doc="equivalent degrees of freedom", gt=0),
         c("noise_alpha", BIGINT, doc="identified power-law noise type", ge=-2, le=2),
         c("interval_skew", DOUBLE, "1", "third-cumulant factor of the adev interval, 1 = chi-squared", gt=0),
