@@ -295,7 +295,9 @@ def render(con, out_dir: Path) -> str:
         tol = fmt(float(s.tolerance_s.iloc[0])) if len(s) else "?"
         md.append(f"A detected step start matches a reference event within ±{tol} s after removing the "
                   "recording's constant offset (the detector's start precedes a foot-contact event by a "
-                  "fraction of a step); inferred steps (gaps, turns) count as detections.\n")
+                  "fraction of a step); inferred steps (gaps, turns) count as detections. A segment's "
+                  f"`n_detected` counts the starts within the segment widened by ±{tol} s, so it can exceed the "
+                  "count table's `detected_steps` (steps whose middle lies inside the segment) by a step.\n")
         for scope, what in (("recording", "whole recordings"), ("segment", "labelled walking segments")):
             g = s[s.scope == scope]
             if len(g):
