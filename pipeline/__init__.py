@@ -20,7 +20,7 @@ def code_version() -> str:
     upgrade, or a local edit of a checkout) recomputes what it affects instead of serving
     stale rows under an unchanged version number.
     """
-    from pipeline.db import sql_dir
+    from pipeline.paths import sql_dir  # the standard library only: `pdr-batch --version` stays fast
 
     digest = hashlib.sha256()
     package, sql = Path(__file__).resolve().parent, sql_dir().resolve()

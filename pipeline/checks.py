@@ -7,7 +7,8 @@ from pathlib import Path
 from pipeline.config import load_config
 from pipeline.errors import DataError, PdrError
 from pipeline.ingest import IngestResult, connect, ingest_recording
-from pipeline.manifest import RecordingSpec, default_config_path, read_manifest, span_problems
+from pipeline.manifest import RecordingSpec, read_manifest, span_problems
+from pipeline.paths import default_config_path
 from pipeline.text import plural
 
 

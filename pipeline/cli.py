@@ -9,7 +9,6 @@ import logging
 import signal
 import sys
 import threading
-import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Optional
@@ -17,6 +16,7 @@ from typing import Iterator, Optional
 import typer
 
 from pipeline.errors import ConfigError, ManifestError, PdrError
+from pipeline.quick import summary_line
 from pipeline.text import plural
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_show_locals=False, rich_markup_mode=None,
@@ -103,8 +103,14 @@ def run(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     force: bool = typer.Option(False, "--force", help="Write into a non-empty OUT that pdr-batch did not create "
                                                       "(its results.duckdb, *.md, figures/ are replaced)."),
+    recheck: bool = typer.Option(False, "--recheck", help="Check every recording and record the run in the runs table "
+                                                          "even when the quick check finds nothing changed."),
 ) -> None:
     """Run the whole pipeline over DATA_DIR, incrementally.
+
+    When nothing changed since the last successful run on OUT (the same arguments, code,
+    configuration, manifest and files, and OUT as that run left it), the run says so and exits
+    at once, before the heavy libraries load (pipeline/quick.py); --recheck checks anyway.
 
     Example:
 
@@ -128,11 +134,7 @@ def run(
         _fail(str(exc), 2)
     except OSError as exc:  # a file system problem nobody anticipated: still a message, not a traceback
         _fail(_os_message(exc), 2)
-    reused = (f" ({summary.n_skipped} of the {summary.n_ok} ok unchanged since the last run, reused)"
-              if summary.n_skipped else "")
-    stamp = "" if sys.stdout.isatty() else time.strftime("%Y-%m-%dT%H:%M:%S%z ")  # a log file: when this run ended
-    typer.echo(f"{stamp}{plural(summary.n_recordings, 'recording')}: {summary.n_ok} ok, {summary.n_failed} failed{reused}; "
-               f"results in {summary.out_dir / 'results.duckdb'}, report {summary.out_dir / 'run.md'}")
+    typer.echo(summary_line(summary.n_recordings, summary.n_ok, summary.n_failed, summary.n_skipped, summary.out_dir))
     for note in summary.manifest_notes:
         typer.echo(f"  {note}", err=True)
     for rid, error in summary.failures:
@@ -208,7 +210,7 @@ def show_config(
         pdr-batch config my_data/ > my_data/pdr-batch.toml
     """
     from pipeline.config import load_config
-    from pipeline.manifest import default_config_path
+    from pipeline.paths import default_config_path
 
     path = default_config_path(data_dir) if data_dir is not None else None
     try:
@@ -315,6 +317,3 @@ def simulate_walks(
              if n_runs or n_sessions else "")
     typer.echo(f"wrote {plural(n_walks, 'synthetic walk')}{extra} and their manifest into {data_dir}")
 
-
-def main() -> None:  # pragma: no cover
-    app()

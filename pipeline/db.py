@@ -9,28 +9,19 @@ import re
 import threading
 import time
 from contextlib import contextmanager
-from importlib import resources
 from pathlib import Path
 from typing import Iterator
 
 import duckdb
 import pandas as pd
 
+from pipeline import quick
 from pipeline.errors import DiskFullError, PdrError
 from pipeline.files import path_state
+from pipeline.paths import DB_NAME, LOCK_NAME, MARKER_NAME, sql_dir
 
-DB_NAME = "results.duckdb"
-LOCK_NAME = ".pdr-batch.lock"
 log = logging.getLogger("pdr-batch")
 STAGE_RE = re.compile(r"^(\d{3})_([a-z0-9_]+)\.sql$")
-
-
-def sql_dir() -> Path:
-    """The folder of the SQL files: ``sql/`` of the source tree, or its installed copy ``pipeline/sql``."""
-    source = Path(__file__).resolve().parents[1] / "sql"
-    if source.is_dir():
-        return source
-    return Path(str(resources.files("pipeline.sql")))
 
 
 def stage_files(folder: Path | None = None) -> list[tuple[str, Path]]:
@@ -85,8 +76,7 @@ def create_from_frame(con: duckdb.DuckDBPyConnection, table: str, df: pd.DataFra
         schema.conform(con, table)
 
 
-#: A file that marks a folder as a pdr-batch output folder (written by the first run on it).
-MARKER_NAME = ".pdr-batch"
+#: The text of the file (MARKER_NAME) that marks a folder as a pdr-batch output folder (written by the first run on it).
 MARKER_TEXT = ("This folder is written by pdr-batch (results.duckdb, *.md, figures/, warehouse/).\n"
                "pdr-batch replaces what it wrote here on every run; keep your own files elsewhere.\n")
 BUILDING_GLOB = f".{DB_NAME}.building-*"
@@ -179,6 +169,7 @@ def run_lock(out_dir: Path, wait_s: float = 0.0) -> Iterator[Path]:
                 try:
                     fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
                     _HELD.add(key)
+                    quick.forget(out_dir)  # before anything in OUT changes: no quick answer until a run records one
                     break
                 except OSError as exc:
                     fh.seek(0)

@@ -25,12 +25,8 @@ import pandas as pd
 
 from pipeline.errors import ManifestError
 from pipeline.files import describe_os_error, kind_of, path_state, read_bytes
+from pipeline.paths import EVENTS, RECORDINGS, SEGMENTS
 from pipeline.units import G0
-
-RECORDINGS = "recordings.csv"
-SEGMENTS = "segments.csv"
-EVENTS = "events.csv"
-CONFIG_FILE = "pdr-batch.toml"
 
 #: recordings.csv columns, in the order `init` writes them.
 RECORDING_COLUMNS = (
@@ -674,12 +670,6 @@ def _lonely_labels(rows: list[dict], segments: dict[str, list[Segment]], seg_fil
                                 f"nowhere else and is close to {close[0]!r} ({used}): every label is a motion class "
                                 f"of its own, so correct it if {close[0]!r} is meant", rid, "warning"))
     return problems
-
-
-def default_config_path(data_dir: Path) -> Path | None:
-    """``DATA_DIR/pdr-batch.toml`` when something is there (a FIFO too: reading it then says why not)."""
-    path = Path(data_dir) / CONFIG_FILE
-    return None if path_state(path) == "missing" else path
 
 
 def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segment]], list[Problem]]:

@@ -26,15 +26,16 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-from pipeline import code_version, page_cache, set_stages, stages
+from pipeline import code_version, page_cache, quick, set_stages, stages
 from pipeline import db as dbm
 from pipeline.checks import check_span
 from pipeline.config import Config, load_config
 from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
-from pipeline.manifest import Manifest, RecordingSpec, default_config_path, read_manifest
+from pipeline.manifest import Manifest, RecordingSpec, read_manifest
 from pipeline.parallel import check_scheduler, run_tasks, stop_pool, worker_pool
+from pipeline.paths import default_config_path, default_out_dir
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
 from pipeline.warehouse import partition_key, samples_path
@@ -59,11 +60,6 @@ class RunSummary:
     #: manifest problems that concern no recording (rows ignored), as `check` prints them
     manifest_notes: list[str] = field(default_factory=list)
     broken_checks: list[tuple[str, int, str]] = field(default_factory=list)  # (check, rows, example)
-
-
-def default_out_dir(data_dir: Path) -> Path:
-    """``reports/<name of DATA_DIR>`` below the current folder (DESIGN §3)."""
-    return Path("reports") / Path(data_dir).resolve().name
 
 
 def results_path(out_dir: Path, table: str, key: str) -> Path:
@@ -457,7 +453,11 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     """
     data_dir = Path(data_dir)
     out_dir = Path(out_dir) if out_dir else default_out_dir(data_dir)
+    quick_key = quick.start_key(data_dir, out_dir, config_path)  # what this run reads, before it reads it
     manifest = read_manifest(data_dir)
+    quick_key["recordings"] = quick.recording_files(
+        [(str(data_dir / s.path), str(data_dir / s.gyro_path) if s.gyro_path else None) for s in manifest.recordings])
+    notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
     if config_path is None:
         config_path = default_config_path(data_dir)
     config = load_config(config_path)
@@ -514,10 +514,11 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             # with jobs > 1 the pages but run.md in spawned page workers (pipeline.parallel.worker_pool)
             reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, jobs=jobs, digests=digests)
             page_cache.save_digests(out_dir, run_id, digests)
+            if not n_failed and not broken and not reports.failed:  # the next run may be answered quickly
+                quick.record(out_dir, quick_key, len(rows), notes)
         finally:
             bar.close()
     failures = [(r["recording_id"], r["error"] or "") for r in rows if r["status"] != "ok"]
-    notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
     return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures=failures,
                       reports=reports.written, report_failures=reports.failed, manifest_notes=notes,
                       broken_checks=broken)

@@ -107,7 +107,8 @@ def _noise_ci(name: str, unit: str) -> tuple[Column, ...]:
 _GU = "rad/s or m/s²"
 
 TABLES: tuple[Table, ...] = (
-    Table("runs", "one row per run (history kept)", (
+    Table("runs", "one row per run that checked the recordings (history kept; a run the quick check "
+          "found unchanged writes nothing, see pipeline/quick.py)", (
         c("run_id", VARCHAR, req=True), c("started_at", TIMESTAMPTZ, req=True), c("finished_at", TIMESTAMPTZ, req=True),
         c("config_hash", VARCHAR, req=True), c("code_version", VARCHAR, req=True),
         c("n_recordings", BIGINT, req=True, ge=0), c("n_ok", BIGINT, req=True, ge=0),
@@ -289,8 +290,8 @@ TABLES: tuple[Table, ...] = (
         c("returns_to_start", BOOLEAN, doc="from segments; closure and turn are errors only when true"),
         c("closure_m", DOUBLE, "m", "NULL unless the walk returns to its start", ge=0),
         c("closure_rel", DOUBLE, "1", "fraction of walked distance; NULL unless the walk returns to its start", ge=0),
-        c("turn_deg", DOUBLE, "°", "heading of the last quarter of the steps minus the first; NULL unless the walk "
-                                   "returns to its start"),
+        c("turn_deg", DOUBLE, "°", "median heading of the last ⌊n/4⌋ steps minus that of the first ⌊n/4⌋ "
+                                   "(at least one; +° = left); NULL unless the walk returns to its start"),
         c("reason", VARCHAR, doc="why closure and turn are NULL")),
         unique=("recording_id", "segment_id")),
     Table("allan", "Allan deviation curves (eq. 1)", (

@@ -1,6 +1,11 @@
 -- Closure of walks that return to their start (out-and-back trials): the PDR position at the
 -- walk's last step against the position before its first step, relative to the distance walked,
--- and the turn measured as the change of step heading from the walk's first to its last steps.
+-- and the turn measured as the change of step heading from the walk's first to its last steps:
+-- the median heading of the last floor(n/4) steps (at least one) minus that of the first
+-- floor(n/4). This is the project's one definition of a walk's turn (the tests use this file). The
+-- median, not the mean: a step of the turn itself that falls into a quarter (legs of unequal
+-- length, a step inferred inside the turn, the first step out of a stand) moves the median of a
+-- leg's headings by at most a neighbour's difference, the mean by its share of the whole turn.
 -- Only a walk that the manifest says returns to its start (segments.returns_to_start) has a
 -- closure error and a turn; every other walk of known length keeps its row (steps, PDR distance)
 -- with NULL closure and turn and the reason: the end point of a walk that does not come back is
@@ -31,6 +36,7 @@ ends as (
            max(case when k_last = 1 then y_m end) as y_end_m,
            sum(step_length_m) as pdr_distance_m,
            -- the legs' headings: medians over the first and the last quarter of the walk's steps
+           -- (n_seg / 4 is a real division: k <= n/4 keeps floor(n/4) steps)
            median(case when k_first <= greatest(1, n_seg / 4) then heading_rad end) as heading_first_rad,
            median(case when k_last <= greatest(1, n_seg / 4) then heading_rad end) as heading_last_rad
     from tr

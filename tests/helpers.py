@@ -69,3 +69,39 @@ def children_of(pid: int) -> list[int]:
             if int(fields[1]) == pid:
                 kids.append(int(d.name))
     return kids
+
+
+def closure_stage(heading_rad, step_length_m=None, walked_distance_m: float | None = None) -> dict:
+    """The pipeline's own closure and turn (sql/080_closure.sql, the one definition) of one walk that
+    returns to its start, from its step headings (rad, unwrapped, eq. 18) and step lengths (m; 1 m
+    each unless given): the track by eq. 19 (pipeline.signal.heading.propagate, as the trajectory
+    stage) into the tables the SQL reads; returns the `closure` row (closure_rel (1), turn_deg (°), ...)."""
+    import duckdb
+    import pandas as pd
+
+    from pipeline import db as dbm
+    from pipeline.signal.heading import propagate
+
+    psi = np.asarray(heading_rad, float)
+    ds = np.ones(psi.size) if step_length_m is None else np.asarray(step_length_m, float)
+    x, y = propagate(ds, psi)  # eq. 19
+    k = np.arange(psi.size)
+    con = duckdb.connect()
+    try:
+        tables = {
+            "segments": pd.DataFrame({"recording_id": ["r"], "segment_id": ["all"], "start_s": [0.0],
+                                      "end_s": [float(psi.size)], "returns_to_start": [True],
+                                      "walked_distance_m": [float(ds.sum()) if walked_distance_m is None
+                                                            else walked_distance_m]}),
+            "steps": pd.DataFrame({"recording_id": "r", "step_index": k, "t_start_s": k.astype(float),
+                                   "t_end_s": k + 1.0}),
+            "trajectory": pd.DataFrame({"recording_id": "r", "step_index": k, "step_length_m": ds, "x_m": x, "y_m": y,
+                                        "heading_rad": psi}),
+        }
+        for name, frame in tables.items():
+            con.register(f"_{name}", frame)
+            con.execute(f"create table {name} as select * from _{name}")
+        dbm.run_stage(con, "closure", dict(dbm.stage_files())["closure"])
+        return con.execute("select * from closure").fetchdf().iloc[0].to_dict()
+    finally:
+        con.close()

@@ -6,18 +6,17 @@ import json
 import numpy as np
 import pytest
 from conftest import shared_set
+from helpers import closure_stage
 
 from pipeline.errors import DataError
 from pipeline.signal.heading import (
     HeadingParams,
-    closure_error,
     gyro_bias,
     integrate_heading,
     propagate,
     stationary_mask,
     step_headings,
     step_mean_heading,
-    turn_angle,
     vertical_rate,
 )
 
@@ -129,13 +128,21 @@ def test_no_stationary_interval_warns_and_no_gyro_fails(rng):
         HeadingParams(bias_mode="magic")
 
 
-def test_closure_and_turn_angle():
+def test_closure_and_turn_by_hand():
+    """sql/080: closure = |end − start| / distance; turn = the median heading of the last ⌊n/4⌋ steps
+    (at least one) minus that of the first ⌊n/4⌋."""
     h = np.array([0.0] * 4 + [np.pi] * 4)
-    x, y = propagate(np.ones(8), h)
-    assert closure_error(x, y, 8.0) == pytest.approx(0.0, abs=1e-12)
-    assert np.degrees(turn_angle(h)) == pytest.approx(180.0)
-    x, y = propagate(np.ones(8), h + np.concatenate([np.zeros(4), np.full(4, 0.1)]))
-    assert closure_error(x, y, 8.0) == pytest.approx(2 * np.sin(0.05) * 4 / 8, rel=1e-9)
+    row = closure_stage(h)
+    assert row["closure_rel"] == pytest.approx(0.0, abs=1e-12) and row["turn_deg"] == pytest.approx(180.0)
+    row = closure_stage(h + np.concatenate([np.zeros(4), np.full(4, 0.1)]))
+    assert row["closure_rel"] == pytest.approx(2 * np.sin(0.05) * 4 / 8, rel=1e-9)  # two legs 0.1 rad apart
+    # the median: 12 steps, quarters of 3; one step of the turn inside the last quarter moves no median
+    h = np.array([0.0, 0.0, 0.0] + [0.0] * 3 + [np.pi] * 3 + [np.pi, np.pi, np.pi / 2])
+    assert closure_stage(h)["turn_deg"] == pytest.approx(180.0)
+    # ⌊11/4⌋ = 2 steps at each end: the third step from each end is outside them
+    h = np.array([0.0, 0.2, 1.0] + [1.5] * 5 + [2.0, np.pi, np.pi + 0.2])
+    assert closure_stage(h)["turn_deg"] == pytest.approx(np.degrees(np.pi + 0.1 - 0.1))
+    assert closure_stage(np.array([0.3]))["turn_deg"] == pytest.approx(0.0)  # one step: the same step at both ends
 
 
 @pytest.mark.realdata
@@ -155,10 +162,9 @@ def test_ipol_walks_turn_and_closure():
         ts = np.array([e[0] for e in ev], float) / 100
         te = np.append(ts[1:], ev[-1][1] / 100)
         res = step_headings(t, data[:, 1:4], data[:, 4:7], 100.0, ts, te, 0.0)
-        u0, u1 = (b / 100 for b in meta["UTurnBoundaries"])
-        turns.append(np.degrees(res.heading_rad[ts >= u1].mean() - res.heading_rad[te <= u0].mean()))
-        x, y = propagate(np.full(ts.size, 20.0 / ts.size), res.heading_rad)
-        closures.append(closure_error(x, y, 20.0))
+        row = closure_stage(res.heading_rad, np.full(ts.size, 20.0 / ts.size), 20.0)
+        turns.append(row["turn_deg"])
+        closures.append(row["closure_rel"])
     assert abs(np.median(np.abs(turns)) - 180.0) < 5.0
     assert np.median(closures) < 0.10  # fixed step length; ~5 % median over all trials
 
@@ -208,7 +214,7 @@ def _u_turn(speed_m_s=1.0, lean_deg=0.0, mount_pitch_deg=0.0, bias=(0.0, 0.0, 0.
 def _turn_deg(walk, **params) -> tuple[float, tuple]:
     t, acc, gyro, ts, te = walk
     res = step_headings(t, acc, gyro, 100.0, ts, te, 0.0, HeadingParams(**params))
-    return float(np.degrees(turn_angle(res.heading_rad))), res.warnings
+    return float(closure_stage(res.heading_rad)["turn_deg"]), res.warnings
 
 
 def test_turn_centripetal_and_lean_gyro_aided_up():

@@ -213,7 +213,7 @@ def test_every_command_has_an_example():
 def test_code_version_tracks_the_sources(tmp_path, monkeypatch):
     """Reuse is keyed on a digest of the package's sources, not only its version number."""
     import pipeline
-    from pipeline import db
+    from pipeline import paths
 
     pipeline.code_version.cache_clear()
     before = pipeline.code_version()
@@ -221,7 +221,7 @@ def test_code_version_tracks_the_sources(tmp_path, monkeypatch):
     sql = tmp_path / "sql"
     sql.mkdir()
     (sql / "010_x.sql").write_text("select 1 as x")
-    monkeypatch.setattr(db, "sql_dir", lambda: sql)
+    monkeypatch.setattr(paths, "sql_dir", lambda: sql)
     pipeline.code_version.cache_clear()
     try:
         assert pipeline.code_version() != before  # another SQL stage: another code version

@@ -64,8 +64,8 @@ def _closure_section(con) -> str:
     cl["closure_pct"] = 100 * cl["closure_rel"]
     back = cl["returns_to_start"].fillna(False).astype(bool)
     lines = ["## Closure of walks that return to their start", "",
-             "closure = |end − start| / distance walked; turn = median heading of the last quarter of the walk's "
-             "steps minus that of the first quarter (eq. 18 headings, +° = left). Only walks that the manifest says "
+             "closure = |end − start| / distance walked; turn = median heading of the walk's last ⌊n/4⌋ steps "
+             "(at least one; n = the walk's steps) minus that of its first ⌊n/4⌋ (eq. 18 step headings, +° = left). Only walks that the manifest says "
              "return to their start (`returns_to_start = yes` in segments.csv or recordings.csv: an out-and-back or "
              "a loop) have a closure error and a turn; for any other walk the end point is where the walk went, not "
              "an error, and both are left empty with the reason.", ""]
