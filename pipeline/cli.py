@@ -124,10 +124,9 @@ def run(
             summary = run_pipeline(data_dir, out, config, jobs, scheduler, progress=None if not quiet else False,
                                    force=force)
     except KeyboardInterrupt:
-        if not terminated:
-            raise  # Ctrl-C: as before
-        typer.echo("pdr-batch run: stopped by SIGTERM; the results of the last finished run are kept", err=True)
-        raise typer.Exit(128 + signal.SIGTERM) from None
+        why, signum = ("stopped by SIGTERM", signal.SIGTERM) if terminated else ("interrupted (Ctrl-C)", signal.SIGINT)
+        typer.echo(f"pdr-batch run: {why}; the results of the last finished run are kept", err=True)
+        raise typer.Exit(128 + signum) from None
     except (ManifestError, ConfigError) as exc:
         _fail(str(exc), 2)
     except PdrError as exc:
@@ -149,6 +148,9 @@ def run(
 @app.command()
 def init(
     data_dir: Path = typer.Argument(..., metavar="DATA_DIR", help="Folder of raw recording files."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the manifest into this folder instead of DATA_DIR "
+                                       "(a data folder you cannot or do not want to write): it gets a link 'data' to "
+                                       "DATA_DIR, and you run pdr-batch on it."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing recordings.csv."),
 ) -> None:
     """Scan DATA_DIR and write a recordings.csv template with sniffed columns and units.
@@ -156,24 +158,41 @@ def init(
     Example:
 
         pdr-batch init my_recordings/
+
+        pdr-batch init /mnt/readonly/walks --out my_walks/
     """
-    from pipeline.manifest import RECORDINGS, write_recordings_csv
-    from pipeline.sniff import find_data_files, output_folders, sniff_folder
+    from pipeline.manifest import write_recordings_csv
+    from pipeline.paths import CONFIG_FILE, EVENTS, RECORDINGS, SEGMENTS
+    from pipeline.sniff import find_data_files, link_data_folder, output_folders, sniff_folder
 
     if not data_dir.is_dir():
         _fail(f"{data_dir} is not a folder", 2)
-    target = data_dir / RECORDINGS
+    folder = data_dir if out is None else out  # the data folder the manifest is for
+    target = folder / RECORDINGS
     if target.exists() and not force:
         _fail(f"{target} exists; use --force to overwrite it", 2)
-    for folder in output_folders(data_dir):
-        typer.echo(f"  skipped {folder}: a pdr-batch output folder (results, not recordings)")
-    files = find_data_files(data_dir)
+    if out is not None:
+        try:
+            link = link_data_folder(data_dir, out)
+        except PdrError as exc:
+            _fail(str(exc), 2)
+    for skipped in output_folders(folder):
+        typer.echo(f"  skipped {skipped}: a pdr-batch output folder (results, not recordings)")
+    files = find_data_files(folder)
     if not files:
         _fail(f"no recording files (.csv, .csv.gz, .txt, .tsv, .parquet) found in {data_dir}", 1)
-    rows = sniff_folder(data_dir)
-    write_recordings_csv(target, rows)
-    typer.echo(f"wrote {target} with {plural(len(rows), 'recording')}; check the guesses (see the notes column), then run "
-               f"`pdr-batch check {data_dir}`")
+    rows = sniff_folder(folder)
+    try:
+        write_recordings_csv(target, rows)
+    except OSError as exc:
+        _fail(f"{target} cannot be written ({exc.strerror or exc}); give --out FOLDER to write the manifest into a "
+              f"folder of yours, linked to {data_dir}", 2)
+    via = f" (the files through the link {link} -> {data_dir})" if out is not None else ""
+    typer.echo(f"wrote {target} with {plural(len(rows), 'recording')}{via}; check the guesses (see the notes column), "
+               f"then run `pdr-batch check {folder}`")
+    for name in (SEGMENTS, EVENTS, CONFIG_FILE) if out is not None else ():
+        if (data_dir / name).exists() and not (out / name).exists():
+            typer.echo(f"  note: {data_dir / name} is read from the manifest's folder only: copy it into {out}")
     for r in rows:
         if r.get("notes"):
             typer.echo(f"  {r['recording_id']}: {r['notes']}")

@@ -95,6 +95,9 @@ def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None])
     level, fmt, datefmt = log_setup
     if fmt is not None:
         logging.basicConfig(level=level, format=fmt, datefmt=datefmt, stream=sys.stderr)
+    # Ctrl-C reaches the terminal's whole process group: the run stops its workers itself
+    # (_stopped_on_interrupt), so a worker does not die on its own with a traceback on stderr
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while True:

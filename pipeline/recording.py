@@ -259,7 +259,8 @@ def _headings(t_s, acc, gyro, fs_hz, steps: pd.DataFrame, spec, config, warnings
     steps["heading_rad"] = np.nan
     if gyro is None:
         warnings.append("no gyro: steps are counted but no heading or PDR track can be computed "
-                        "(eq. 17 needs an angular rate); add gyro_columns if the file has them")
+                        "(eq. 17 needs an angular rate); add gyro_columns if the file has them, or gyro_path and "
+                        "gyro_columns if the gyro is in a file of its own (phyphox: one CSV per sensor)")
     elif len(steps):
         from pipeline.signal.heading import step_headings
 

@@ -41,6 +41,7 @@ from pipeline.db import MARKER_NAME
 from pipeline.errors import PdrError
 from pipeline.ingest import _includes_gravity, _lit, duckdb_message, preamble_rate_hz, probe_text, reading_options
 from pipeline.manifest import EVENTS, FILE_SUFFIXES, RECORDINGS, SEGMENTS, RecordingSpec, relative_posix
+from pipeline.paths import CONFIG_FILE
 
 _DELIM_WORDS = {",": "comma", "\t": "tab", ";": "semicolon", " ": "space", "|": "|"}
 
@@ -106,6 +107,41 @@ class FileEvidence:
     p99: dict[tuple, float] = field(default_factory=dict)  # triple columns -> 99th pct of the norm, raw unit
     constant: set[str] = field(default_factory=set)  # numeric columns with one value in every row read
     failed: bool = False
+
+
+#: The link to the data folder inside a manifest folder that `init --out` writes.
+DATA_LINK = "data"
+
+
+def link_data_folder(data_dir: Path, folder: Path) -> Path:
+    """Make ``folder`` a data folder of its own for ``data_dir`` (one that cannot or should not be
+    written): ``folder/data`` links to ``data_dir``, so a manifest in ``folder`` names the files as
+    ``data/<path>``. ``folder`` may be new, or hold that link and manifest files already.
+
+    Raises
+    ------
+    PdrError
+        ``folder`` is ``data_dir`` or inside it, holds other files, or its ``data`` is something else.
+    """
+    data_dir, folder = Path(data_dir), Path(folder)
+    real_data, real_folder = data_dir.resolve(), folder.resolve()
+    if real_folder == real_data or real_data in real_folder.parents:
+        raise PdrError(f"--out {folder} is inside the data folder {data_dir}; leave --out away to write the manifest there")
+    link = folder / DATA_LINK
+    allowed = {DATA_LINK, RECORDINGS, SEGMENTS, EVENTS, CONFIG_FILE}
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        other = sorted(p.name for p in folder.iterdir() if p.name not in allowed)
+        if other:
+            raise PdrError(f"--out {folder} holds other files ({', '.join(other[:3])}); give a new folder")
+        if link.is_symlink() or link.exists():
+            if not (link.is_symlink() and link.resolve() == real_data):
+                raise PdrError(f"{link} exists and is not a link to {real_data}; give a new folder with --out")
+        else:
+            link.symlink_to(real_data, target_is_directory=True)
+    except OSError as exc:
+        raise PdrError(f"--out {folder} cannot be written: {exc.strerror or exc}") from None
+    return link
 
 
 def sniff_folder(data_dir: Path) -> list[dict[str, object]]:

@@ -401,11 +401,13 @@ def test_a_kill_at_any_phase_is_recovered_by_the_next_run(kill_setup, tmp_path, 
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("phase", ["workers", "build", "pages"])
-def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
-    """SIGTERM to the run's process alone (kill, cron, a container's stop) at a named phase: the
-    run stops its workers, removes its half-built database, frees the lock and exits 143; before
-    the swap the previous results are untouched; the next run needs no recovery."""
+@pytest.mark.parametrize("phase, sig", [("workers", signal.SIGTERM), ("build", signal.SIGTERM), ("pages", signal.SIGTERM),
+                                        ("workers", signal.SIGINT)], ids=["workers", "build", "pages", "ctrl-c"])
+def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase, sig):
+    """SIGTERM to the run's process alone (kill, cron, a container's stop) at a named phase, or
+    Ctrl-C (SIGINT to the run's whole process group, its workers too): the run stops its workers,
+    removes its half-built database, frees the lock, says so on stderr and exits 128 + the signal;
+    before the swap the previous results are untouched; the next run needs no recovery."""
     data, previous, clean = kill_setup
     out = tmp_path / "out"
     shutil.copytree(previous, out)
@@ -413,7 +415,10 @@ def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
     env = {k: v for k, v in os.environ.items() if k != "PDR_BATCH_FAULT"}
     env.update(PYTHONPATH=str(ROOT), PDR_BATCH_FAULT=f"stop:{phase}")
     proc = subprocess.Popen([sys.executable, "-m", "pipeline", "run", str(data), "--out", str(out), "-q", "-j", "2"],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True,  # its own process group, as a terminal's foreground job
+                            # SIGINT as a terminal leaves it (a test session started in the background ignores it)
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 300
         while "\nState:\tT" not in Path(f"/proc/{proc.pid}/status").read_text():  # stopped at the phase
@@ -422,14 +427,18 @@ def test_sigterm_stops_a_run_as_ctrl_c_does(kill_setup, tmp_path, phase):
         children = children_of(proc.pid)
         if phase in ("workers", "pages"):
             assert children  # the recording workers; the page workers (-j 2)
-        proc.send_signal(signal.SIGTERM)
-        proc.send_signal(signal.SIGCONT)
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole foreground group
+            os.killpg(proc.pid, signal.SIGCONT)
+        else:
+            proc.send_signal(sig)
+            proc.send_signal(signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert "stopped by SIGTERM" in err and "Traceback" not in err
+    assert proc.returncode == 128 + sig, err
+    assert ("stopped by SIGTERM" if sig == signal.SIGTERM else "interrupted (Ctrl-C)") in err and "Traceback" not in err
     deadline = time.monotonic() + 10
     while not all(dead(p) for p in children) and time.monotonic() < deadline:
         time.sleep(0.1)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from features_oracle import acc_features, gyro_features
 from scipy.signal import detrend
 from scipy.signal.windows import hann
 
@@ -12,9 +13,9 @@ from pipeline.signal.features import (
     ACC_FEATURES,
     GYRO_FEATURES,
     WindowParams,
+    _psd_rows,
     label_windows,
     make_windows,
-    psd_onesided,
     window_features,
 )
 
@@ -53,8 +54,8 @@ def test_band_powers_obey_parseval():
     xd = detrend(x, type="linear")
     w = hann(n, sym=True)
     expected = np.sum((xd * w) ** 2) / np.sum(w**2)
-    f, p = psd_onesided(x, FS, 512)
-    assert np.sum(p) * (FS / 512) == pytest.approx(expected, rel=1e-10)
+    f, p = _psd_rows(x[None, :], FS, 512)  # the windows' spectra, one row here
+    assert np.sum(p[0]) * (FS / 512) == pytest.approx(expected, rel=1e-10)
     params = WindowParams(band_edges_hz=(0.0, 1.0, 3.0, 6.0, 12.6), peak_search_hz=(0.5, 12.5))
     df = window_features(np.arange(n) / FS, x, FS, params)
     bands = df[[f"band{i}_power_m2s4" for i in range(1, 5)]].to_numpy().sum()
@@ -165,9 +166,10 @@ def test_recording_window_features_labels_short_segments():
 
 
 def test_windows_computed_together_equal_one_window_at_a_time():
-    """window_features computes the windows of one length without invalid samples as rows of one
-    array; each row equals the per-window _acc_features/_gyro_features (to rounding), and the
-    windows with NaN samples (one at a time) and the short ones are there too."""
+    """window_features computes the windows of one length as rows of one array; each row equals
+    the per-window oracle (tests/features_oracle.py, to rounding): the windows with NaN samples
+    (statistics of the finite samples, spectra with the invalid ones interpolated) and the short
+    ones too."""
     from pipeline.signal import features as F
 
     rng = np.random.default_rng(3)
@@ -188,7 +190,7 @@ def test_windows_computed_together_equal_one_window_at_a_time():
         if np.mean(np.isfinite(seg)) < params.min_valid_fraction or np.sum(np.isfinite(seg)) < 4:
             continue
         rows.append({"window_start_s": ws, "window_end_s": we, "n_samples": i1 - i0,
-                     **F._acc_features(seg, fs, params), **F._gyro_features(g[i0:i1])})
+                     **acc_features(seg, fs, params), **gyro_features(g[i0:i1])})
     ref = pd.DataFrame(rows)
     assert len(got) == len(ref) == len(win) - 1 and len(set(got["n_samples"])) > 1
     for c in ref.columns:

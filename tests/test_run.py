@@ -200,6 +200,40 @@ def test_init_and_check(tmp_path):
     assert runner.invoke(app, ["init", str(data)]).exit_code == 2  # refuses to overwrite
 
 
+def test_init_out_writes_the_manifest_elsewhere_and_leaves_the_data_folder_as_it_is(tmp_path):
+    """A data folder the user cannot write (a share, another user's): `init --out FOLDER` writes
+    FOLDER/recordings.csv, naming the files through the link FOLDER/data; check and run use FOLDER."""
+    data = tmp_path / "readonly"
+    write_walk(data / "a.csv")
+    write_walk(data / "sub" / "b.csv", seed=1)
+    (data / "segments.csv").write_text("recording_id,start_s,end_s\n")
+    before = sorted(p.relative_to(data) for p in data.rglob("*"))
+    mine = tmp_path / "mine"
+    res = runner.invoke(app, ["init", str(data), "--out", str(mine)])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.relative_to(data) for p in data.rglob("*")) == before  # nothing written there
+    assert (mine / "data").resolve() == data.resolve()
+    text = (mine / "recordings.csv").read_text()
+    assert "data/sub/b.csv" in text and "data/a.csv" in text
+    assert f"{data / 'segments.csv'} is read from the manifest's folder only" in res.output
+    res = runner.invoke(app, ["check", str(mine)])
+    assert res.exit_code == 0 and "2 ok" in res.output, res.output
+    assert runner.invoke(app, ["init", str(data), "--out", str(mine), "--force"]).exit_code == 0  # again: the same link
+    res = runner.invoke(app, ["init", str(data), "--out", str(data / "sub")])
+    assert res.exit_code == 2 and "inside the data folder" in res.output
+    (tmp_path / "busy" / "x.txt").parent.mkdir()
+    (tmp_path / "busy" / "x.txt").write_text("mine")
+    res = runner.invoke(app, ["init", str(data), "--out", str(tmp_path / "busy")])
+    assert res.exit_code == 2 and "holds other files (x.txt)" in res.output
+    # where the manifest cannot be written, the message says what to do
+    (tmp_path / "d2").mkdir()
+    write_walk(tmp_path / "d2" / "a.csv")
+    (tmp_path / "d2" / "recordings.csv").mkdir()  # not writable as a file
+    res = runner.invoke(app, ["init", str(tmp_path / "d2"), "--force"])
+    assert res.exit_code == 2 and "cannot be written" in res.output and "--out FOLDER" in res.output
+    assert "Traceback" not in res.output
+
+
 def test_every_command_has_an_example():
     import typer.main
 

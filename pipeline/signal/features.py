@@ -265,118 +265,10 @@ def _nfft(n: int, fs: float, resolution_hz: float) -> int:
     return int(2 ** int(np.ceil(np.log2(need))))
 
 
-def psd_onesided(x: np.ndarray, fs_hz: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided PSD of a linearly detrended, Hann-windowed, zero-padded segment.
-
-    Parameters
-    ----------
-    x : (n,) signal, any unit U (here m/s²), finite.
-    fs_hz : sampling rate, Hz.
-    nfft : FFT length (>= n).
-
-    Returns
-    -------
-    f : (nfft//2 + 1,) frequencies, Hz.
-    p : PSD, U²/Hz, with Σ p Δf = Σ (x_d w)² / Σ w² (x_d the detrended signal, w the Hann window).
-    """
-    n = x.size
-    k = np.arange(n, dtype=float)
-    if n >= 2:
-        slope, icpt = np.polyfit(k, x, 1)
-        xd = x - (slope * k + icpt)  # detrend: removes the mean (gravity) and a slow drift
-    else:
-        xd = x - x.mean()
-    w = np.hanning(n) if n > 2 else np.ones(n)
-    sw2 = float(np.sum(w * w))
-    X = np.fft.rfft(xd * w, nfft)
-    p = (np.abs(X) ** 2) / (fs_hz * sw2)
-    p[1:] *= 2.0
-    if nfft % 2 == 0:
-        p[-1] /= 2.0  # Nyquist bin appears once
-    f = np.fft.rfftfreq(nfft, 1.0 / fs_hz)
-    return f, p
-
-
-def _band_power(f: np.ndarray, p: np.ndarray, lo: float, hi: float, df: float) -> float:
-    m = (f >= lo) & (f < hi)
-    return float(np.sum(p[m]) * df)
-
-
-def _peak(f: np.ndarray, p: np.ndarray, lo: float, hi: float) -> tuple[float, int]:
-    """Peak frequency (Hz) in [lo, hi] by the maximum bin refined with a parabola on log power."""
-    m = np.flatnonzero((f >= lo) & (f <= hi))
-    if m.size == 0:
-        return float("nan"), -1
-    k = int(m[np.argmax(p[m])])
-    fk = float(f[k])
-    if 0 < k < p.size - 1 and p[k - 1] > 0 and p[k] > 0 and p[k + 1] > 0:
-        a, b, c = np.log(p[k - 1]), np.log(p[k]), np.log(p[k + 1])
-        den = a - 2 * b + c
-        if den < 0:
-            delta = 0.5 * (a - c) / den
-            fk += float(np.clip(delta, -0.5, 0.5)) * float(f[1] - f[0])
-    return fk, k
-
-
-def _fill_nan(x: np.ndarray) -> np.ndarray:
-    ok = np.isfinite(x)
-    if ok.all():
-        return x
-    idx = np.arange(x.size)
-    return np.interp(idx, idx[ok], x[ok])
-
-
-def _acc_features(x: np.ndarray, fs: float, params: WindowParams) -> dict[str, float]:
-    finite = x[np.isfinite(x)]
-    out: dict[str, float] = {}
-    var = float(np.var(finite, ddof=1)) if finite.size > 1 else float("nan")
-    out["acc_var_m2s4"] = var
-    out["acc_std_ms2"] = float(np.sqrt(var))
-    out["acc_range_ms2"] = float(finite.max() - finite.min())
-    xs = _fill_nan(x)
-    nfft = _nfft(xs.size, fs, params.fft_resolution_hz)
-    f, p = psd_onesided(xs, fs, nfft)
-    df = fs / nfft
-    lo, hi = params.peak_search_hz
-    hi = min(hi, fs / 2.0)
-    fpk, k = _peak(f, p, lo, hi)
-    out["peak_freq_hz"] = fpk
-    n = xs.size
-    w = np.hanning(n) if n > 2 else np.ones(n)
-    # amplitude of a sinusoid at the peak: |X_k| = A * Σw / 2 for a bin-centred sinusoid
-    xw = np.fft.rfft((xs - xs.mean()) * w, nfft)
-    out["peak_amp_ms2"] = float(2.0 * np.abs(xw[k]) / np.sum(w)) if k >= 0 else float("nan")
-    h = params.peak_halfwidth_hz
-    if k >= 0:
-        pk_db = 10 * np.log10(max(p[k], 1e-300))
-        side = np.interp([fpk - h, fpk + h], f, p)
-        side_db = 10 * np.log10(np.maximum(side, 1e-300))
-        out["peak_slope_db_hz"] = float((pk_db - side_db.mean()) / h)
-    else:
-        out["peak_slope_db_hz"] = float("nan")
-    # change of the peak frequency over sub-frames
-    sub = np.array_split(xs, params.n_subframes)
-    peaks = []
-    for s in sub:
-        if s.size >= 4:
-            fs_, ps_ = psd_onesided(s, fs, _nfft(s.size, fs, params.fft_resolution_hz))
-            peaks.append(_peak(fs_, ps_, lo, hi)[0])
-    fsub = np.array([v for v in peaks if np.isfinite(v)])
-    out["peak_freq_change_hz"] = float(fsub.max() - fsub.min()) if fsub.size >= 2 else float("nan")
-    e = params.band_edges_hz
-    for i in range(4):
-        out[f"band{i + 1}_power_m2s4"] = _band_power(f, p, e[i], e[i + 1], df)
-    near = _band_power(f, p, fpk - h, fpk + h + 1e-12, df) if np.isfinite(fpk) else float("nan")
-    out["peak_band_power_m2s4"] = near
-    total = _band_power(f, p, lo, hi + 1e-12, df)
-    # fraction of the search-band power near the peak (the neighbourhood clipped to the search band)
-    near_in = _band_power(f, p, max(fpk - h, lo), min(fpk + h, hi) + 1e-12, df) if np.isfinite(fpk) else float("nan")
-    out["peak_power_fraction"] = float(near_in / total) if total > 0 else float("nan")
-    return out
-
-
 def _psd_rows(X: np.ndarray, fs_hz: float, nfft: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`psd_onesided` of every row of X (m, n), U in, U²/Hz out; f (nfft//2 + 1,) Hz."""
+    """One-sided PSD of every row of X (m, n) of finite samples, linearly detrended, Hann-windowed,
+    zero-padded to ``nfft`` (>= n): U in, U²/Hz out, with Σ P Δf = Σ (x_d w)² / Σ w² (x_d the
+    detrended row, w the window); f (nfft//2 + 1,) Hz."""
     m, n = X.shape
     k = np.arange(n, dtype=float)
     if n >= 2:
@@ -395,7 +287,8 @@ def _psd_rows(X: np.ndarray, fs_hz: float, nfft: int) -> tuple[np.ndarray, np.nd
 
 
 def _peak_rows(f: np.ndarray, P: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_peak` of every row of P (m, len(f)): peak frequency (Hz, NaN if none) and bin (-1)."""
+    """The peak of every row of P (m, len(f)) in [lo, hi] Hz: the maximum bin refined with a parabola
+    on log power; peak frequency (Hz, NaN if none) and bin (-1)."""
     m = np.flatnonzero((f >= lo) & (f <= hi))
     rows = np.arange(P.shape[0])
     if m.size == 0:
@@ -416,22 +309,43 @@ def _peak_rows(f: np.ndarray, P: np.ndarray, lo: float, hi: float) -> tuple[np.n
 
 
 def _band_rows(f: np.ndarray, P: np.ndarray, lo, hi, df: float) -> np.ndarray:
-    """:func:`_band_power` of every row: Σ P[f in [lo, hi)] · df; lo, hi scalars or (m,) arrays."""
+    """The power of every row in a band: Σ P[f in [lo, hi)] · df; lo, hi scalars or (m,) arrays."""
     lo = np.broadcast_to(np.asarray(lo, float), (P.shape[0],))
     hi = np.broadcast_to(np.asarray(hi, float), (P.shape[0],))
     mask = (f >= lo[:, None]) & (f < hi[:, None])
     return np.sum(np.where(mask, P, 0.0), axis=1) * df
 
 
+def _fill_nan_rows(X: np.ndarray) -> np.ndarray:
+    """X (m, n) with each row's invalid (non-finite) samples interpolated linearly from its finite
+    ones (held at the ends); every row needs a finite sample."""
+    bad = ~np.isfinite(X)
+    if not bad.any():
+        return X
+    X = X.copy()
+    idx = np.arange(X.shape[1])
+    for r in np.flatnonzero(bad.any(axis=1)):
+        ok = ~bad[r]
+        X[r] = np.interp(idx, idx[ok], X[r, ok])
+    return X
+
+
 def _acc_features_rows(X: np.ndarray, fs: float, params: WindowParams) -> dict[str, np.ndarray]:
-    """:func:`_acc_features` of every row of X (m, n) of finite samples, m/s², vectorised over rows
-    (the same operations on each row; the results agree to rounding)."""
+    """The acceleration features of 4.2 of every row (a window) of X (m, n), m/s², vectorised over
+    rows. Invalid (NaN) samples: the variance, standard deviation and range are those of a row's
+    finite samples, the spectral features those of the row with its invalid samples interpolated."""
     m, n = X.shape
     out: dict[str, np.ndarray] = {}
-    var = np.var(X, axis=1, ddof=1) if n > 1 else np.full(m, np.nan)
+    if np.isfinite(X).all():
+        var = np.var(X, axis=1, ddof=1) if n > 1 else np.full(m, np.nan)
+        out["acc_range_ms2"] = X.max(axis=1) - X.min(axis=1)
+    else:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            var = np.nanvar(X, axis=1, ddof=1)
+        out["acc_range_ms2"] = np.nanmax(X, axis=1) - np.nanmin(X, axis=1)
+        X = _fill_nan_rows(X)
     out["acc_var_m2s4"] = var
     out["acc_std_ms2"] = np.sqrt(var)
-    out["acc_range_ms2"] = X.max(axis=1) - X.min(axis=1)
     nfft = _nfft(n, fs, params.fft_resolution_hz)
     f, P = _psd_rows(X, fs, nfft)
     df = fs / nfft
@@ -490,15 +404,18 @@ def _interp_rows(x: np.ndarray, f: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.where(x >= f[-1], P[:, -1], v)
 
 
-def _gyro_features(g: np.ndarray) -> dict[str, float]:
-    gf = g[np.isfinite(g)]
-    if gf.size < 2:
-        return {k: float("nan") for k in GYRO_FEATURES}
-    return {
-        "gyro_mean_rads": float(gf.mean()),
-        "gyro_std_rads": float(np.std(gf, ddof=1)),
-        "gyro_range_rads": float(gf.max() - gf.min()),
-    }
+def _gyro_features_rows(G: np.ndarray) -> dict[str, np.ndarray]:
+    """Mean, standard deviation and range of the finite samples of every row (a window) of the
+    gyro norm G (m, n), rad/s; NaN for a row with fewer than 2 finite samples."""
+    fin = np.isfinite(G)
+    cnt = fin.sum(axis=1)
+    mean = np.where(fin, G, 0.0).sum(axis=1) / np.maximum(cnt, 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        std = np.sqrt(np.where(fin, (G - mean[:, None]) ** 2, 0.0).sum(axis=1) / (cnt - 1))
+    rng = np.where(fin, G, -np.inf).max(axis=1) - np.where(fin, G, np.inf).min(axis=1)
+    ok = cnt >= 2
+    return {"gyro_mean_rads": np.where(ok, mean, np.nan), "gyro_std_rads": np.where(ok, std, np.nan),
+            "gyro_range_rads": np.where(ok, rng, np.nan)}
 
 
 def window_features(
@@ -555,34 +472,19 @@ def window_features(
     feats = {c: np.full(int(keep.sum()), np.nan) for c in FEATURES}
     j_all = np.flatnonzero(keep)
     whole = n_fin[j_all] == length[j_all]
-    # windows of one length without a NaN: all at once (the features of 4.2 are row-wise)
-    for n in np.unique(length[j_all][whole]):
-        sel = np.flatnonzero(whole & (length[j_all] == n))
-        for c0 in range(0, sel.size, 4096):  # bounded memory: (4096, nfft) spectra at a time
-            part = sel[c0:c0 + 4096]
-            idx = i0[j_all[part], None] + np.arange(n)
-            for name, values in _acc_features_rows(x[idx], fs, params).items():
-                feats[name][part] = values
-            if g is not None:
-                G = g[idx]
-                fin = np.isfinite(G)
-                cnt = fin.sum(axis=1)
-                Gz = np.where(fin, G, 0.0)
-                mean = Gz.sum(axis=1) / np.maximum(cnt, 1)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    std = np.sqrt(np.where(fin, (G - mean[:, None]) ** 2, 0.0).sum(axis=1) / (cnt - 1))
-                rng = np.where(fin, G, -np.inf).max(axis=1) - np.where(fin, G, np.inf).min(axis=1)
-                ok = cnt >= 2
-                feats["gyro_mean_rads"][part] = np.where(ok, mean, np.nan)
-                feats["gyro_std_rads"][part] = np.where(ok, std, np.nan)
-                feats["gyro_range_rads"][part] = np.where(ok, rng, np.nan)
-    for p in np.flatnonzero(~whole):  # windows with invalid samples: one at a time
-        a, b = i0[j_all[p]], i1[j_all[p]]
-        row = _acc_features(x[a:b], fs, params)
-        if g is not None:
-            row.update(_gyro_features(g[a:b]))
-        for name, v in row.items():
-            feats[name][p] = v
+    # the windows of one length, all at once (the features of 4.2 are row-wise); those with invalid
+    # samples apart, so that a batch without one takes the plain path of _acc_features_rows
+    for n in np.unique(length[j_all]):
+        for group in (whole, ~whole):
+            sel = np.flatnonzero(group & (length[j_all] == n))
+            for c0 in range(0, sel.size, 4096):  # bounded memory: (4096, nfft) spectra at a time
+                part = sel[c0:c0 + 4096]
+                idx = i0[j_all[part], None] + np.arange(n)
+                rows = _acc_features_rows(x[idx], fs, params)
+                if g is not None:
+                    rows.update(_gyro_features_rows(g[idx]))
+                for name, values in rows.items():
+                    feats[name][part] = values
     for c in FEATURES:
         out[c] = feats[c]
     return out[cols]

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from pipeline.signal.moving import moving_mean
+
 #: below this ratio the gyro turns slower than gravity is seen to turn: its values are too small
 MIN_RATIO = 0.15
 #: above it the gyro turns far faster than gravity is ever seen to turn: its values are too large
@@ -36,10 +38,8 @@ def rate_ratio(t_s: np.ndarray, acc_ms2: np.ndarray, gyro_rad_s: np.ndarray, rat
         return None
     w = max(1, int(round(smooth_s * rate_hz)))
 
-    from scipy.ndimage import uniform_filter1d  # here: a run that checks no gyro does not import scipy.ndimage
-
     def lp(x: np.ndarray) -> np.ndarray:
-        return np.column_stack([uniform_filter1d(np.interp(grid, t_s, x[:, j].astype(float)), w) for j in range(3)])
+        return moving_mean(np.column_stack([np.interp(grid, t_s, x[:, j].astype(float)) for j in range(3)]), w)
 
     a = lp(acc_ms2)
     norm = np.linalg.norm(a, axis=1)
