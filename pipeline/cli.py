@@ -190,8 +190,8 @@ def init(
     via = f" (the files through the link {link} -> {data_dir})" if out is not None else ""
     typer.echo(f"wrote {target} with {plural(len(rows), 'recording')}{via}; check the guesses (see the notes column), "
                f"then run `pdr-batch check {folder}`")
-    for name in (SEGMENTS, EVENTS, CONFIG_FILE) if out is not None else ():
-        if (data_dir / name).exists() and not (out / name).exists():
+    for name in (SEGMENTS, EVENTS, CONFIG_FILE):
+        if out is not None and (data_dir / name).exists() and not (out / name).exists():
             typer.echo(f"  note: {data_dir / name} is read from the manifest's folder only: copy it into {out}")
     for r in rows:
         if r.get("notes"):
