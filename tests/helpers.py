@@ -57,6 +57,15 @@ def write_manifest(data_dir: Path, rows: list[dict]) -> None:
             w.writerow(r)
 
 
+def two_walks(tmp_path: Path) -> tuple[Path, Path]:
+    """A data folder of two synthetic walks with their manifest, and the OUT beside it (not run)."""
+    data = tmp_path / "data"
+    for i in range(2):
+        write_walk(data / f"w{i}.csv", seed=i)
+    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)])
+    return data, tmp_path / "out"
+
+
 def children_of(pid: int) -> list[int]:
     """The pids whose parent is ``pid`` (Linux /proc; [] elsewhere)."""
     kids = []

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import duckdb
 import pytest
-from helpers import recording_row, write_manifest, write_walk
+from helpers import two_walks
 
 from pipeline import page_cache
 from pipeline.run import rebuild_reports, run_pipeline
@@ -12,11 +12,7 @@ from pipeline.run import rebuild_reports, run_pipeline
 
 @pytest.fixture
 def folder(tmp_path):
-    data = tmp_path / "data"
-    for i in range(2):
-        write_walk(data / f"w{i}.csv", seed=i)
-    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)])
-    return data, tmp_path / "out"
+    return two_walks(tmp_path)
 
 
 def _mtimes(out):

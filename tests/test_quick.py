@@ -11,7 +11,7 @@ import sys
 
 import pytest
 from conftest import ROOT
-from helpers import recording_row, write_manifest, write_walk
+from helpers import two_walks, write_walk
 
 from pipeline import quick
 from pipeline.run import run_pipeline
@@ -20,18 +20,10 @@ from pipeline.run import run_pipeline
 HEAVY = ("pandas", "numpy", "duckdb", "typer", "click", "rich", "scipy", "sklearn", "matplotlib", "pyarrow")
 
 
-def _write_folder(tmp_path):
-    data = tmp_path / "data"
-    for i in range(2):
-        write_walk(data / f"w{i}.csv", seed=i)
-    write_manifest(data, [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)])
-    return data, tmp_path / "out"
-
-
 @pytest.fixture(scope="module")
 def first(tmp_path_factory):
     """Two walks, run once (module-wide; copied by the tests)."""
-    data, out = _write_folder(tmp_path_factory.mktemp("quick"))
+    data, out = two_walks(tmp_path_factory.mktemp("quick"))
     summary = run_pipeline(data, out, jobs=1, progress=False)
     assert not summary.n_failed and not summary.broken_checks and not summary.report_failures
     return data, out
