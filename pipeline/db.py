@@ -115,17 +115,8 @@ def lock_is_free(out_dir: Path) -> bool:
     For tools that watch a run from outside (the kill bench, the fault tests); True when there is
     no lock file yet.
     """
-    try:
-        fh = open(Path(out_dir) / LOCK_NAME, "r+")
-    except FileNotFoundError:
-        return True
-    with fh:
-        try:
-            fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            return False
-        fcntl.lockf(fh.fileno(), fcntl.LOCK_UN)
-        return True
+    probe = quick.lock_probe(out_dir)
+    return probe is None or probe[0]
 
 
 @contextmanager

@@ -33,7 +33,9 @@ import re
 import stat
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from pipeline.paths import DB_NAME, EVENTS, LOCK_NAME, RECORDINGS, SEGMENTS, default_config_path, default_out_dir
 from pipeline.text import plural
@@ -146,6 +148,27 @@ def _canonical(value):
     return json.loads(json.dumps(value))
 
 
+@contextmanager
+def warnings_logged() -> Iterator[list[str]]:
+    """The warnings logged (logger ``pdr-batch``) inside the block: a run whose configuration is
+    warned about on every load (a renamed key) records no key, as the quick answer would not say it."""
+    import logging
+
+    found: list[str] = []
+
+    class _Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            found.append(record.getMessage())
+
+    handler = _Collect(logging.WARNING)
+    logger = logging.getLogger("pdr-batch")
+    logger.addHandler(handler)
+    try:
+        yield found
+    finally:
+        logger.removeHandler(handler)
+
+
 def record(out_dir: Path, key: dict, n_recordings: int, notes: list[str]) -> None:
     """Record the key of a run that succeeded, as its last write to OUT (its lock held).
 
@@ -220,22 +243,39 @@ def summary_line(n_recordings: int, n_ok: int, n_failed: int, n_skipped: int, ou
             f"results in {Path(out_dir) / DB_NAME}, report {Path(out_dir) / 'run.md'}")
 
 
-def _lock_free_and_empty(out_dir: Path) -> bool:
-    """OUT's lock file exists, is empty (the last holder finished) and no process holds it."""
+def lock_probe(out_dir: Path) -> tuple[bool, str] | None:
+    """(whether a run could take OUT's lock now, the pid the lock file names: empty once its last
+    holder finished), or None when there is no lock file. Probed with a non-blocking POSIX lock,
+    released at once (pipeline.db.run_lock holds it).
+
+    Raises
+    ------
+    OSError
+        As ``open`` for reading and writing does, but for a missing file.
+    """
     import fcntl
 
     try:
-        with open(Path(out_dir) / LOCK_NAME, "r+") as fh:
-            if fh.read():
-                return False
-            try:
-                fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                return False
-            fcntl.lockf(fh.fileno(), fcntl.LOCK_UN)
-            return True
+        fh = open(Path(out_dir) / LOCK_NAME, "r+")
+    except FileNotFoundError:
+        return None
+    with fh:
+        holder = fh.read().strip()
+        try:
+            fcntl.lockf(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return False, holder
+        fcntl.lockf(fh.fileno(), fcntl.LOCK_UN)
+        return True, holder
+
+
+def _lock_free_and_empty(out_dir: Path) -> bool:
+    """OUT's lock file exists, names no run (the last holder finished) and no process holds it."""
+    try:
+        probe = lock_probe(out_dir)
     except OSError:
         return False
+    return probe is not None and probe[0] and not probe[1]
 
 
 def unchanged_run(args: dict) -> dict | None:

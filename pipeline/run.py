@@ -460,7 +460,8 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     notes = [f"{p.severity}: {p}" for p in manifest.problems if p.recording_id is None]
     if config_path is None:
         config_path = default_config_path(data_dir)
-    config = load_config(config_path)
+    with quick.warnings_logged() as config_warnings:
+        config = load_config(config_path)
     if jobs is None:
         jobs = config.run.jobs
     if jobs < 0:
@@ -514,7 +515,9 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             # with jobs > 1 the pages but run.md in spawned page workers (pipeline.parallel.worker_pool)
             reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, jobs=jobs, digests=digests)
             page_cache.save_digests(out_dir, run_id, digests)
-            if not n_failed and not broken and not reports.failed:  # the next run may be answered quickly
+            # the next run may be answered quickly; not when loading the configuration warns (a renamed
+            # key): every run says that, the quick answer would not
+            if not n_failed and not broken and not reports.failed and not config_warnings:
                 quick.record(out_dir, quick_key, len(rows), notes)
         finally:
             bar.close()

@@ -149,17 +149,22 @@ def _code_version(data, out, monkeypatch):
     monkeypatch.setattr(pipeline, "code_version", lambda: "0.1.0+another")
 
 
+def _renamed_config_key(data, out, monkeypatch):  # warned about on every run: always a normal run
+    (data / "pdr-batch.toml").write_text("[steps]\nmin_peak_height_mps2 = 0.3\n")
+    run_pipeline(data, out, jobs=1, progress=False)
+
+
 def _environment(data, out, monkeypatch):
     monkeypatch.setenv("PDR_BATCH_FAULT", "kill:swap")
 
 
 @pytest.mark.parametrize("change", [
     _rewrite_walk, _touch_walk, _same_bytes_other_file, _config, _manifest, _delete_page, _delete_figure, _edit_page,
-    _delete_warehouse_file, _extra_file_in_out, _killed_run, _code_version, _environment,
+    _delete_warehouse_file, _extra_file_in_out, _killed_run, _code_version, _environment, _renamed_config_key,
 ], ids=lambda f: f.__name__.strip("_"))
 def test_any_change_falls_through_to_the_normal_run(ran, change, monkeypatch):
     data, out = ran
-    if change.__code__.co_argcount == 3:
+    if change.__code__.co_argcount == 3:  # the code or the environment changed, or a run was made
         change(data, out, monkeypatch)
     else:
         change(data, out)
