@@ -105,7 +105,7 @@ def reference_steps(shared: Path, db: Path) -> pd.DataFrame:
 
     con = duckdb.connect(str(db), read_only=True)
     try:
-        levels = con.execute("select recording_id, median(level_mps2) as level from steps group by recording_id") \
+        levels = con.execute("select recording_id, median(level_ms2) as level from steps group by recording_id") \
             .fetchdf().set_index("recording_id")["level"]
         ids = set(con.execute("select recording_id from recordings where status = 'ok'").fetchdf()["recording_id"])
     finally:
@@ -141,7 +141,7 @@ def reference_steps(shared: Path, db: Path) -> pd.DataFrame:
             _impute_patterns(df, hurt)
         df["recording_id"] = w.recording_id
         df["piece"] = _piece_at(pre, ts)
-        df["level_mps2"] = g
+        df["level_ms2"] = g
         df["inferred"] = False
         df["patterns_imputed"] = hurt
         out.append(df)
@@ -367,7 +367,7 @@ def gap_masks(shared: Path, reps: int, seed: int = 1) -> tuple[pd.DataFrame, pd.
             own = st.copy()
             for i in np.flatnonzero(st["patterns_imputed"].to_numpy()):
                 r = st.iloc[i]
-                pats = _patterns_at(pre, float(r.t_start_s), float(r.t_end_s), float(r.level_mps2))
+                pats = _patterns_at(pre, float(r.t_start_s), float(r.t_end_s), float(r.level_ms2))
                 if pats is None:
                     continue
                 own.iloc[i, [own.columns.get_loc(c) for c in ("p2", "p3", "p4", "p5", "p6")]] = pats[1:]

@@ -350,6 +350,7 @@ RENAMED_KEYS: dict[tuple[str, str], str] = {
     ("steps", "stationary_std_mps2"): "stationary_std_ms2",
     ("steps", "min_peak_height_mps2"): "min_peak_height_ms2",
     ("steps", "min_rise_rate_mps3"): "min_rise_rate_ms3",
+    ("cadence", "min_motion_std_mps2"): "min_motion_std_ms2",
 }
 
 

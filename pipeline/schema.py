@@ -16,7 +16,7 @@ recording without reference events); ``not_null`` forbids NULL only.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 VARCHAR, DOUBLE, BIGINT, INTEGER, BOOLEAN = "VARCHAR", "DOUBLE", "BIGINT", "INTEGER", "BOOLEAN"
 TIMESTAMPTZ = "TIMESTAMP WITH TIME ZONE"
@@ -143,8 +143,8 @@ TABLES: tuple[Table, ...] = (
         _id(), c("t_s", DOUBLE, "s", req=True), c("kind", VARCHAR, req=True, values=("step",)))),
     Table("steps", "detected steps with their patterns", (
         *_STEP, c("piece", BIGINT, doc="continuous piece of the recording; -1: an inferred step in a hole between pieces", ge=-1),
-        c("level_mps2", DOUBLE, "m/s²", "the norm's crossing level (adaptive g)"),
-        c("peak_height_mps2", DOUBLE, "m/s²"), c("rise_rate_mps3", DOUBLE, "m/s³"),
+        c("level_ms2", DOUBLE, "m/s²", "the norm's crossing level (adaptive g)"),
+        c("peak_height_ms2", DOUBLE, "m/s²"), c("rise_rate_ms3", DOUBLE, "m/s³"),
         c("inferred", BOOLEAN, doc="a step the norm cannot show, added in a dropped-packet gap, a turn, or between the crossings of a placement that shows only the stride", req=True),
         c("patterns_imputed", BOOLEAN, doc="p2…p6 taken from neighbouring steps (samples missing)", req=True),
         c("heading_rad", DOUBLE, "rad", "eq. 18; NULL without a gyro")),
@@ -164,8 +164,8 @@ TABLES: tuple[Table, ...] = (
         _frac("mean_posterior", req=True)),
         unique=("recording_id", "interval_index")),
     Table("pdr_steps", "the steps that feed counts, models, distances and tracks (chapter 4.4)", (
-        *_STEP, c("piece", BIGINT, doc="-1: an inferred step in a hole between pieces", ge=-1), c("level_mps2", DOUBLE, "m/s²"), c("peak_height_mps2", DOUBLE, "m/s²"),
-        c("rise_rate_mps3", DOUBLE, "m/s³"), c("inferred", BOOLEAN, req=True), c("patterns_imputed", BOOLEAN, req=True),
+        *_STEP, c("piece", BIGINT, doc="-1: an inferred step in a hole between pieces", ge=-1), c("level_ms2", DOUBLE, "m/s²"), c("peak_height_ms2", DOUBLE, "m/s²"),
+        c("rise_rate_ms3", DOUBLE, "m/s³"), c("inferred", BOOLEAN, req=True), c("patterns_imputed", BOOLEAN, req=True),
         c("heading_rad", DOUBLE, "rad"),
         c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "
                                       "unclassified: no labels, nothing to train on", req=True,
@@ -436,6 +436,25 @@ TABLES: tuple[Table, ...] = (
         unique=("rule",)),
 )
 
+#: Columns renamed to the project's one spelling of a unit (m/s² is ``_ms2``, m/s³ ``_ms3``):
+#: table -> {old name: new name}. Until the release after 0.1 such a table keeps a copy of the
+#: column under its old name (declared in the contract after the others; :func:`conform` makes it),
+#: so that SQL written against the old names keeps working meanwhile.
+RENAMED_COLUMNS: dict[str, dict[str, str]] = {
+    t: {"level_mps2": "level_ms2", "peak_height_mps2": "peak_height_ms2", "rise_rate_mps3": "rise_rate_ms3"}
+    for t in ("steps", "pdr_steps")}
+
+
+def _with_old_names(t: Table) -> Table:
+    renamed = RENAMED_COLUMNS.get(t.name, {})
+    cols = {col.name: col for col in t.columns}
+    old = tuple(replace(cols[new], name=old_name, doc=f"old name of {new}, kept until the release after 0.1",
+                                    not_null=False, accepted=(), ge=None, gt=None, le=None)
+                for old_name, new in renamed.items())
+    return replace(t, columns=t.columns + old) if old else t
+
+
+TABLES = tuple(_with_old_names(t) for t in TABLES)
 BY_NAME: dict[str, Table] = {t.name: t for t in TABLES}
 
 
@@ -475,9 +494,12 @@ def conform(con, name: str) -> None:
     t = table(name)
     have = {r[0]: r[1] for r in con.execute(f"describe {_q(name)}").fetchall()}
     select = []
+    renamed = RENAMED_COLUMNS.get(name, {})
     for col in t.all_columns:
         if col.name in have:
             expr = _q(col.name) if have[col.name] == col.type else f"cast({_q(col.name)} as {col.type})"
+        elif col.name in renamed:  # the old name of a renamed column: a copy of the new one
+            expr = f"cast({_q(renamed[col.name])} as {col.type})"
         else:
             expr = f"cast(null as {col.type})"
         select.append(f"{expr} as {_q(col.name)}")

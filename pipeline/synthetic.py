@@ -64,7 +64,7 @@ def synthetic_walk(
     model_K: float = 0.5,
     model_q: float = 0.25,
     forward_ratio: float = 0.0,
-    g_mps2: float = G0,
+    g_ms2: float = G0,
     acc_scale: float = 1.0,
     gyro_noise_std: float = 0.0,
     t0_s: float = 0.0,
@@ -85,7 +85,7 @@ def synthetic_walk(
     standing_s : standing time before and after the walk, s
     model_K, model_q : the step-length model Δs = K·p5^q tying amplitude to length (eq. 13)
     forward_ratio : forward acceleration amplitude as a fraction of the vertical one
-    g_mps2 : local gravity, m/s²
+    g_ms2 : local gravity, m/s²
     acc_scale : accelerometer scale factor (1 = perfect)
     gyro_noise_std : white noise added to each gyro axis, rad/s
     t0_s : time of the first sample, s
@@ -93,7 +93,7 @@ def synthetic_walk(
     Returns
     -------
     dict with t_s (n,) s; acc (n, 3) m/s² (body frame, incl. gravity); gyro (n, 3) rad/s;
-    step_starts_s (n_steps,) s; step_lengths_m (n_steps,) m; step_amplitudes_mps2 (n_steps,)
+    step_starts_s (n_steps,) s; step_lengths_m (n_steps,) m; step_amplitudes_ms2 (n_steps,)
     peak-to-peak vertical amplitude (p5 when forward_ratio = 0), m/s²; walked_distance_m;
     true_steps; walk_start_s, walk_end_s (s); heading_rad (n,); model_K; model_q.
     """
@@ -106,7 +106,7 @@ def synthetic_walk(
     if np.any(freq <= 0) or np.any(lengths <= 0):
         raise ValueError("step frequencies and lengths must be > 0")
     amps = (lengths / model_K) ** (1.0 / model_q)  # eq. 13 inverted: A = (Δs / K)^(1/q)
-    if np.any(amps / 2 >= g_mps2):
+    if np.any(amps / 2 >= g_ms2):
         raise ValueError("step lengths imply an amplitude above 2 g; lower them or raise model_K")
     durations = 1.0 / freq
     starts = t0_s + standing_s + np.concatenate([[0.0], np.cumsum(durations)[:-1]])
@@ -135,7 +135,7 @@ def synthetic_walk(
         yaw_rate[in_turn] = total / d * (1 + np.cos(2 * np.pi * (t[in_turn] - tc) / d))
         heading = np.cumsum(yaw_rate) / fs_hz
     # world-frame specific force: gravity reaction up plus the step accelerations
-    world = np.column_stack([fwd * np.cos(heading), fwd * np.sin(heading), g_mps2 + up])
+    world = np.column_stack([fwd * np.cos(heading), fwd * np.sin(heading), g_ms2 + up])
     R_tilt = _rot_y(tilt_rad[1]) @ _rot_x(tilt_rad[0])
     acc = np.empty((n, 3))
     gyro = np.empty((n, 3))
@@ -155,7 +155,7 @@ def synthetic_walk(
         "gyro": gyro,
         "step_starts_s": starts,
         "step_lengths_m": lengths,
-        "step_amplitudes_mps2": amps,
+        "step_amplitudes_ms2": amps,
         "walked_distance_m": float(lengths.sum()),
         "true_steps": int(n_steps),
         "walk_start_s": float(starts[0]),

@@ -130,7 +130,8 @@ final as (
         case when g.no_steps then 'no step detected in the walk'
              when e.estimated_m is null then 'too few calibration walks to choose a model without this walk'
              when g.model_group = '(pooled)'
-             then 'group has ' || g.n_group_walks || ' calibration walk(s), fewer than [step_length] min_group_walks = '
+             then 'group has ' || g.n_group_walks || ' calibration walk' || case when g.n_group_walks = 1 then '' else 's' end
+                  || ', fewer than [step_length] min_group_walks = '
                   || $min_group_walks || ': models ranked over all groups, '
                   || case when g.k_group = '(pooled)' then 'K pooled over all groups too (no other walk of the group)'
                           else 'K fitted on the group''s own walks' end

@@ -43,7 +43,8 @@ final as (
         h.n_walks_not_estimated,
         h.n_walks < 3 as few_walks,
         case when h.n_walks < 3
-             then 'only ' || h.n_walks || ' calibration walk(s) in group ' || h.calibration_group
+             then 'only ' || h.n_walks || ' calibration walk' || case when h.n_walks = 1 then '' else 's' end
+                  || ' in group ' || h.calibration_group
                   || ': its step-length errors cannot be measured; add walks of known length'
                   || case when h.model_group = '(pooled)'
                           then ' (distances use the models ranked over all groups, with K fitted on this group''s walks)'

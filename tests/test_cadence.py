@@ -100,7 +100,7 @@ def test_a_still_sensor_humming_periodically_implies_no_steps(rng):
     t = np.arange(0, 30, 1 / FS)
     hum = 9.81 + 0.02 * np.sin(2 * np.pi * 1.7 * t) + rng.normal(0, 0.003, t.size)
     tr = cadence_track(t, hum, FS)
-    assert cadence_track(t, hum, FS, params=CadenceParams(min_motion_std_mps2=0.0)).periodic.any()
+    assert cadence_track(t, hum, FS, params=CadenceParams(min_motion_std_ms2=0.0)).periodic.any()
     assert not tr.periodic.any()
     assert expected_steps(tr, 0, 30)[0] < 1
     assert not check_counts(tr, np.zeros(0), [("recording", "all", 0.0, 30.0, 0)]).flagged.iloc[0]
@@ -240,7 +240,7 @@ def _track_one_window_at_a_time(t, x, fs, piece, p):
             if ok and p.activity_rel > 0:
                 s0, s1 = max(0, c - hop // 2 - near), min(sel.size, c - hop // 2 + hop + near)
                 slot_std = float(np.std(x[sel[s0:s1]]))
-                ok = slot_std >= p.activity_rel * float(np.std(w)) and slot_std >= p.min_motion_std_mps2
+                ok = slot_std >= p.activity_rel * float(np.std(w)) and slot_std >= p.min_motion_std_ms2
             t0 = float(t[sel[c - hop // 2]])
             cad = 1.0 / period if ok else np.nan
             rows.append((float(t[sel[c]]), t0, t0 + hop / fs, cad, r, ok, cad * cad / (2 * fs), bool(stride)))

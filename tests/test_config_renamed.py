@@ -39,6 +39,7 @@ def test_a_steps_key_in_m_per_s2_loads_under_its_ms2_name(tmp_path, caplog):
 
 
 def test_no_config_key_is_spelled_mps2():
-    """One spelling of m/s² in [steps]: ``_ms2`` (``_ms3`` for m/s³)."""
-    steps = load_config().as_dict()["steps"]
-    assert not [k for k in steps if k.endswith(("_mps2", "_mps3"))]
+    """One spelling of m/s² in every section: ``_ms2`` (``_ms3`` for m/s³)."""
+    cfg = load_config().as_dict()
+    assert not [(s, k) for s, keys in cfg.items() if isinstance(keys, dict) for k in keys
+                if k.endswith(("_mps2", "_mps3", "_m_s2"))]

@@ -102,6 +102,20 @@ def test_conform_adds_missing_columns_and_casts_untyped_ones():
     assert con.execute("select true_steps, start_s from segments").fetchall() == [(2, None)]
 
 
+def test_a_renamed_column_keeps_its_old_name_as_a_copy():
+    """steps.level_mps2 is now level_ms2 (one spelling of m/s²); SQL that names the old column keeps
+    working: conform gives the table a copy under the old name, declared in the contract."""
+    con = duckdb.connect()
+    con.execute("create table steps as select 'r' as recording_id, 0::bigint as step_index, 9.7 as level_ms2, "
+                "1.5 as peak_height_ms2, 20.0 as rise_rate_ms3")
+    schema.conform(con, "steps")
+    assert con.execute("select level_mps2, peak_height_mps2, rise_rate_mps3 from steps").fetchall() == [(9.7, 1.5, 20.0)]
+    names = [col.name for col in schema.table("steps").columns]
+    for old, new in schema.RENAMED_COLUMNS["steps"].items():
+        assert names.index(old) > names.index(new)
+    assert not [p for p in schema.schema_problems(con) if p[1] == "steps"]
+
+
 @pytest.mark.parametrize("t", schema.TABLES, ids=lambda t: t.name)
 def test_every_range_rule_is_a_number(t):
     for col in t.all_columns:

@@ -216,7 +216,7 @@ def test_small_group_borrows_the_model_choice_not_k_and_is_flagged(rng):
     run_stages(con, load_config(), Path("."), only=STAGES)
     rows = {g: (mg, few, warn) for g, mg, few, warn in con.execute(
         "select calibration_group, model_group, few_walks, warning from step_length_groups").fetchall()}
-    assert rows["C"][:2] == ("(pooled)", True) and "only 2 calibration walk(s)" in rows["C"][2]
+    assert rows["C"][:2] == ("(pooled)", True) and "only 2 calibration walks in group" in rows["C"][2]
     assert rows["A"] == ("A", False, None) and rows["B"] == ("B", False, None)
     # C's track uses the forms that the pooled model selects, with C's own K (eq. 14 on C's walks)
     sel = con.execute("select pattern, q from step_length_models where calibration_group = '(pooled)' "

@@ -31,7 +31,7 @@ from pipeline.synthetic import synthetic_walk
 def test_patterns_hand_worked():
     norm = np.array([10.0, 12.0, 9.0, 11.0])  # m/s², 4 samples at 4 Hz
     vert = np.array([9.0, 9.0, 8.0, 12.0])
-    p = step_patterns(norm, vert, fs_hz=4.0, i0=0, i1=4, t_start_s=0.0, t_end_s=0.8, g_mps2=10.0)
+    p = step_patterns(norm, vert, fs_hz=4.0, i0=0, i1=4, t_start_s=0.0, t_end_s=0.8, g_ms2=10.0)
     p1, p2, p3, p4, p5, p6 = p
     assert p1 == pytest.approx(1 / 0.8)  # eq. 7
     assert p2 == pytest.approx(1.25)  # eq. 8: mean 10.5, (0.25+2.25+2.25+0.25)/4

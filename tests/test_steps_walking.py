@@ -116,7 +116,7 @@ def test_quiet_stretch_inside_a_loud_walk():
     # the middle 15 steps have a tenth of the amplitude of the others: thresholds follow the local amplitude
     lengths = np.r_[np.full(15, 0.8), np.full(15, 0.45), np.full(15, 0.8)]
     w = synthetic_walk(n_steps=45, step_freq_hz=1.8, step_lengths_m=lengths, fs_hz=100.0)
-    assert w["step_amplitudes_mps2"][20] < 0.11 * w["step_amplitudes_mps2"][0]
+    assert w["step_amplitudes_ms2"][20] < 0.11 * w["step_amplitudes_ms2"][0]
     n, m = _score(w)
     assert n == 45 and m["recall"] == 1.0
 

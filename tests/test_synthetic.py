@@ -15,7 +15,7 @@ def test_clean_walk_truth_is_consistent():
     w = synthetic_walk(n_steps=10, step_freq_hz=2.0, step_lengths_m=0.8, fs_hz=100.0, model_K=0.5, model_q=0.5)
     assert w["true_steps"] == 10
     assert w["walked_distance_m"] == pytest.approx(8.0)
-    assert w["step_amplitudes_mps2"] == pytest.approx((0.8 / 0.5) ** 2)  # Δs = K·A^q, eq. 13
+    assert w["step_amplitudes_ms2"] == pytest.approx((0.8 / 0.5) ** 2)  # Δs = K·A^q, eq. 13
     assert np.diff(w["step_starts_s"]) == pytest.approx(0.5)
     # standing: the norm equals g; no rotation without a turn
     still = w["t_s"] < w["walk_start_s"]

@@ -80,7 +80,7 @@ class CadenceParams:
         ``hop_s`` slot ± ``ACTIVITY_MARGIN_S`` must be at least this × the whole window's, dimensionless (so that
         the standing just before and after a walk, inside a window that holds the walk, is not
         counted as walking time).
-    min_motion_std_mps2 : float
+    min_motion_std_ms2 : float
         ... and at least this in absolute terms, m/s²: a still sensor's noise (0.005–0.03 m/s² for
         MEMS accelerometers at 50–100 Hz) or a machine's hum can be periodic, but it is not a
         walk; a step's heel strike moves the norm by far more (0.5–5 m/s²).
@@ -96,7 +96,7 @@ class CadenceParams:
     max_disagreement: float = 0.10
     min_silent_s: float = 5.0  # s
     activity_rel: float = 0.3
-    min_motion_std_mps2: float = 0.05  # m/s²
+    min_motion_std_ms2: float = 0.05  # m/s²
     max_stride_cadence_sps: float = 3.5  # steps/s (= max_cadence_sps: no limit)
 
     def __post_init__(self) -> None:
@@ -109,8 +109,8 @@ class CadenceParams:
             raise ValueError("min_periodicity must be in (0, 1) and peak_rel in (0, 1]")
         if not (-1 <= self.half_lag_max_r <= 1):
             raise ValueError(f"half_lag_max_r must be in [-1, 1], got {self.half_lag_max_r}")
-        if not self.min_motion_std_mps2 >= 0:
-            raise ValueError(f"min_motion_std_mps2 must be >= 0 m/s², got {self.min_motion_std_mps2}")
+        if not self.min_motion_std_ms2 >= 0:
+            raise ValueError(f"min_motion_std_ms2 must be >= 0 m/s², got {self.min_motion_std_ms2}")
         if not (0 <= self.activity_rel < 1):
             raise ValueError(f"activity_rel must be in [0, 1), got {self.activity_rel}")
         if not self.max_stride_cadence_sps > 0:
@@ -271,7 +271,7 @@ def cadence_track(t_s: np.ndarray, norm: np.ndarray, fs_hz: float, piece: np.nda
             s0 = np.maximum(0, c[j] - hop // 2 - near)
             s1 = np.minimum(sel.size, c[j] - hop // 2 + hop + near)
             slot_std = _batched_std(xs, s0, s1)
-            ok[j] = (slot_std >= p.activity_rel * _batched_std(xs, a[j], b[j])) & (slot_std >= p.min_motion_std_mps2)
+            ok[j] = (slot_std >= p.activity_rel * _batched_std(xs, a[j], b[j])) & (slot_std >= p.min_motion_std_ms2)
         t0 = ts[c - hop // 2]
         cad = np.where(ok, 1.0 / period, np.nan)
         parts.append(pd.DataFrame({"t_s": ts[c], "t0_s": t0, "t1_s": t0 + hop / fs_hz, "cadence_sps": cad,

@@ -310,7 +310,7 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
         add = df.iloc[prev].copy()
         add["t_start_s"] = lost
         add["piece"] = _piece_at(pre, lost)
-        add[["peak_height_mps2", "rise_rate_mps3"]] = np.nan
+        add[["peak_height_ms2", "rise_rate_ms3"]] = np.nan
         add["inferred"] = True
         df = pd.concat([df, add], ignore_index=True).sort_values("t_start_s", kind="stable").reset_index(drop=True)
     ts = df["t_start_s"].to_numpy(float)
@@ -328,7 +328,7 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
         df["p1"] = 1.0 / (te - ts)  # eq. 7
         # an inferred step, and a detected one that now ends earlier, get the patterns of their samples
         for i in np.flatnonzero(inferred | (np.abs(te - te_old) > 1e-9)):
-            pats = _patterns_at(pre, float(ts[i]), float(te[i]), float(df.loc[i, "level_mps2"]))
+            pats = _patterns_at(pre, float(ts[i]), float(te[i]), float(df.loc[i, "level_ms2"]))
             if pats is not None:
                 df.loc[i, list(PATTERNS[1:])] = pats[1:]
     dur = (df["t_end_s"] - df["t_start_s"]).to_numpy(float)

@@ -231,11 +231,11 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     -------
     dict of arrays (one entry per step): ``t_offset_s`` start time from the first sample, s
     (sub-sample, linear interpolation of the crossing); ``index`` sample index at or just after the
-    crossing; ``level_mps2``; ``peak_height_mps2``; ``rise_rate_mps3``.
+    crossing; ``level_ms2``; ``peak_height_ms2``; ``rise_rate_ms3``.
     """
     p = params or StepParams()
     x = np.asarray(norm, float)
-    empty = {k: np.zeros(0) for k in ("t_offset_s", "level_mps2", "peak_height_mps2", "rise_rate_mps3")}
+    empty = {k: np.zeros(0) for k in ("t_offset_s", "level_ms2", "peak_height_ms2", "rise_rate_ms3")}
     empty["index"] = np.zeros(0, int)
     empty["filled"] = np.zeros(0, bool)
     if x.size < 3:
@@ -298,9 +298,9 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     return {
         "t_offset_s": times[keep],
         "index": idx[keep],
-        "level_mps2": level[idx[keep]],
-        "peak_height_mps2": heights[keep],
-        "rise_rate_mps3": rises[keep],
+        "level_ms2": level[idx[keep]],
+        "peak_height_ms2": heights[keep],
+        "rise_rate_ms3": rises[keep],
         "filled": filled[keep],
     }
 
@@ -384,8 +384,8 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     DataFrame, one row per step, columns:
     step_index (0-based, over the recording), t_start_s and t_end_s (s, recording clock; end =
     next start or start + max_step_duration_s, never beyond the piece), p1 (1/s), p2 and p3
-    ((m/s²)²), p4 (m/s), p5 and p6 (m/s²), piece, level_mps2 (crossing level used, also the g
-    of eq. 10), peak_height_mps2 (above the level), rise_rate_mps3.
+    ((m/s²)²), p4 (m/s), p5 and p6 (m/s²), piece, level_ms2 (crossing level used, also the g
+    of eq. 10), peak_height_ms2 (above the level), rise_rate_ms3.
     """
     p = params or StepParams()
     psi = vertical_heading(pre) if p.turn_steps else None
@@ -409,10 +409,10 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
             i0 = int(np.ceil((ts - t[0]) * fs - 1e-9))
             i1 = int(np.ceil((te - t[0]) * fs - 1e-9))
             i1 = max(i1, i0 + 1)
-            g_level = float(found["level_mps2"][j])
+            g_level = float(found["level_ms2"][j])
             pats = step_patterns(xp, v, fs, i0, min(i1, x.size), ts, te, g_level)
-            rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_mps2"][j]),
-                         float(found["rise_rate_mps3"][j]), bool(found["filled"][j]), False))
+            rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_ms2"][j]),
+                         float(found["rise_rate_ms3"][j]), bool(found["filled"][j]), False))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
     if p.bridge_lost_steps and len(df) >= 3:
         df = _with_lost_steps(df, pre, p, turning, psi)

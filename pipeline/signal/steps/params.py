@@ -229,5 +229,5 @@ class StepParams:
 
 STEP_COLUMNS = (
     "step_index", "t_start_s", "t_end_s", "p1", "p2", "p3", "p4", "p5", "p6",
-    "piece", "level_mps2", "peak_height_mps2", "rise_rate_mps3", "inferred", "patterns_imputed",
+    "piece", "level_ms2", "peak_height_ms2", "rise_rate_ms3", "inferred", "patterns_imputed",
 )

@@ -16,7 +16,7 @@ from pipeline.signal.steps.params import PATTERNS
 
 
 def step_patterns(norm: np.ndarray, vertical: np.ndarray, fs_hz: float, i0: int, i1: int,
-                  t_start_s: float, t_end_s: float, g_mps2: float) -> tuple[float, ...]:
+                  t_start_s: float, t_end_s: float, g_ms2: float) -> tuple[float, ...]:
     """Patterns p1…p6 of one step over samples i0 ≤ i < i1 (eq. 7–12).
 
     Parameters
@@ -25,7 +25,7 @@ def step_patterns(norm: np.ndarray, vertical: np.ndarray, fs_hz: float, i0: int,
     fs_hz : sampling rate, Hz (the integral of eq. 10 is a rectangle sum, dt = 1/fs)
     i0, i1 : sample range of the step, t_s ≤ t < t_e
     t_start_s, t_end_s : step start and end, s
-    g_mps2 : local gravity subtracted in eq. 10, m/s² (the crossing level)
+    g_ms2 : local gravity subtracted in eq. 10, m/s² (the crossing level)
 
     Returns
     -------
@@ -38,7 +38,7 @@ def step_patterns(norm: np.ndarray, vertical: np.ndarray, fs_hz: float, i0: int,
         return p1, np.nan, np.nan, np.nan, np.nan, np.nan
     p2 = float(np.var(an))  # eq. 8
     p3 = float(np.var(av))  # eq. 9
-    p4 = float(np.sum(np.abs(an - g_mps2)) / fs_hz)  # eq. 10
+    p4 = float(np.sum(np.abs(an - g_ms2)) / fs_hz)  # eq. 10
     p5 = float(np.max(an) - np.min(an))  # eq. 11
     p6 = float(np.max(av) - np.min(av))  # eq. 12
     return p1, p2, p3, p4, p5, p6
