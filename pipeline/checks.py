@@ -11,6 +11,9 @@ from pipeline.manifest import RecordingSpec, read_manifest, span_problems
 from pipeline.paths import default_config_path
 from pipeline.text import plural
 
+#: problems of these manifest files leave the recording's own row, and so its file, readable
+SIDE_FILES = tuple(f"{stem}.{ext}" for stem in ("segments", "events") for ext in ("csv", "xlsx"))
+
 
 def check_span(spec: RecordingSpec, info: IngestResult) -> None:
     """Segments and events against the recording's clock: DataError for what fails the recording,
@@ -46,7 +49,18 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
             for spec in manifest.recordings:
                 if not spec.ok:
                     n_errors += 1
-                    lines.append(f"FAILED {spec.recording_id}: " + "; ".join(spec.errors))
+                    problems = list(spec.errors)
+                    if all(e.startswith(SIDE_FILES) for e in problems):
+                        # only its segments/events rows are wrong: the file itself can still be read, so
+                        # its own problems show in this round too, not in the next one
+                        try:
+                            ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con,
+                                             processing_rate_hz=config.preprocess.target_rate_hz)
+                        except PdrError as exc:
+                            problems.append(f"the file: {exc}")
+                        finally:
+                            (Path(tmp) / "x.parquet").unlink(missing_ok=True)
+                    lines.append(f"FAILED {spec.recording_id}: " + "; ".join(problems))
                     continue
                 try:
                     info = ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con,

@@ -360,3 +360,15 @@ def test_init_leaves_out_a_pdr_batch_output_folder_inside_the_data_folder(tmp_pa
     (tmp_path / "old" / "warehouse" / "x.parquet").write_bytes(b"")
     rows = sniff_folder(tmp_path)
     assert [r["recording_id"] for r in rows] == ["walk"]
+
+
+def test_check_shows_a_rows_file_problem_beside_its_segment_problem(tmp_path):
+    """N4: a row with a bad segment and a wrong acc_unit showed one problem per `check` round."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv", acc_unit="mg")])
+    (tmp_path / "segments.csv").write_text("recording_id,segment_id,start_s,end_s,walked_distance_m\na,w,1,10,20 m\n")
+    lines, n_errors = check_data_folder(tmp_path)
+    (failed,) = [ln for ln in lines if ln.startswith("FAILED a:")]
+    assert n_errors == 1
+    assert "'20 m' is not a number" in failed and "the file: a.csv: median acceleration norm" in failed
+    assert "set acc_unit = m/s^2" in failed
