@@ -19,6 +19,7 @@ from pipeline.report.common import (  # noqa: E402
     outside_classes_lines,
     safe_name,
     save_figure,
+    table_exists,
 )
 from pipeline.text import plural
 
@@ -252,9 +253,15 @@ def render(con, out_dir: Path) -> str:
         md.append(f"{plural(int(n.n_steps[0]), 'step')} detected in {plural(int(n.n_recordings[0]), 'recording')}{extra}.\n")
         md += _fig4(con, figs)
     else:
-        md.append("No data: the `steps` table is missing or empty.\n")
+        static = _df(con, "select count(*) as n from recordings where status = 'ok' and purpose = 'static'") \
+            if table_exists(con, "recordings") else None
+        n_static = int(static.n[0]) if static is not None and len(static) else 0
+        md.append(f"No steps: {plural(n_static, 'static recording')} (`purpose = static`) and no walk.\n"
+                  if n_static and not _has_rows(con, "pdr_steps")
+                  else "No data: the `steps` table is missing or empty.\n")
 
-    md += _walking_section(con, figs)
+    if _has_rows(con, "steps"):
+        md += _walking_section(con, figs)
 
     md.append("## Step-count errors\n")
     if _has_rows(con, "step_count_errors"):
