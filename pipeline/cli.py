@@ -163,7 +163,7 @@ def init(
     """
     from pipeline.manifest import write_recordings_csv
     from pipeline.paths import CONFIG_FILE, EVENTS, RECORDINGS, SEGMENTS
-    from pipeline.sniff import find_data_files, link_data_folder, output_folders, sniff_folder
+    from pipeline.sniff import draft_manifest, find_data_files, link_data_folder, output_folders
 
     if not data_dir.is_dir():
         _fail(f"{data_dir} is not a folder", 2)
@@ -181,7 +181,12 @@ def init(
     files = find_data_files(folder)
     if not files:
         _fail(f"no recording files (.csv, .csv.gz, .txt, .tsv, .parquet) found in {data_dir}", 1)
-    rows = sniff_folder(folder)
+    rows, left_out = draft_manifest(folder)
+    for path, why in left_out:
+        typer.echo(f"  left out {path}: not a sensor file? ({why}); add its row by hand if it is a recording")
+    if not rows:
+        _fail(f"none of the {plural(len(files), 'file')} in {data_dir} holds three accelerometer columns "
+              "(see above): give the recordings' folder, or write recordings.csv by hand (README: the manifest)", 1)
     try:
         write_recordings_csv(target, rows)
     except OSError as exc:

@@ -164,6 +164,23 @@ def sniff_folder(data_dir: Path) -> list[dict[str, object]]:
     return rows
 
 
+def draft_manifest(data_dir: Path) -> tuple[list[dict[str, object]], list[tuple[str, str]]]:
+    """(draft rows of the files that hold an accelerometer, (path, why) of the files left out).
+
+    A file in which no three columns look like an accelerometer (a README, a table of results,
+    a step-counter's ground truth, a weather log) is left out of the draft and listed instead:
+    as a row it would only fail `check` with advice to run init.
+    """
+    rows, left_out = [], []
+    for row in sniff_folder(data_dir):
+        if row.get("acc_columns"):
+            rows.append(row)
+        else:
+            why = str(row.get("notes") or "").split("; ")[0].split(": fill ")[0] or "no accelerometer columns found"
+            left_out.append((str(row.get("path")), why))
+    return rows, left_out
+
+
 #: phyphox "Export → CSV" writes one file per sensor into a folder (names as phyphox writes them)
 PHYPHOX_ACC, PHYPHOX_GYRO, PHYPHOX_LINEAR = "accelerometer.csv", "gyroscope.csv", "linear accelerometer.csv"
 

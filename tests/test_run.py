@@ -200,6 +200,27 @@ def test_init_and_check(tmp_path):
     assert runner.invoke(app, ["init", str(data)]).exit_code == 2  # refuses to overwrite
 
 
+def test_init_leaves_out_files_that_hold_no_accelerometer(tmp_path):
+    """N9: a README, a results table or a step counter's ground truth became recording rows that
+    `check` then failed with advice to run init."""
+    data = tmp_path / "d"
+    write_walk(data / "a.csv")
+    (data / "README.txt").write_text("Recorded in the lab.\nSee the paper.\n")
+    (data / "weather.csv").write_text("temp_c,humidity\n" + "".join(f"{20 + i % 3},{50 + i % 7}\n" for i in range(400)))
+    res = runner.invoke(app, ["init", str(data)])
+    assert res.exit_code == 0, res.output
+    import pandas as pd
+
+    rows = pd.read_csv(data / "recordings.csv", dtype=str)
+    assert list(rows["path"]) == ["a.csv"]
+    assert "left out README.txt: not a sensor file?" in res.output and "left out weather.csv" in res.output
+    only = tmp_path / "notes"
+    (only / "x").mkdir(parents=True)
+    (only / "x" / "weather.csv").write_text((data / "weather.csv").read_text())
+    res = runner.invoke(app, ["init", str(only)])
+    assert res.exit_code == 1 and "none of the 1 file in" in res.output and not (only / "recordings.csv").exists()
+
+
 def test_init_out_writes_the_manifest_elsewhere_and_leaves_the_data_folder_as_it_is(tmp_path):
     """A data folder the user cannot write (a share, another user's): `init --out FOLDER` writes
     FOLDER/recordings.csv, naming the files through the link FOLDER/data; check and run use FOLDER."""
