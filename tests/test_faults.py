@@ -38,12 +38,17 @@ ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
 
 
+class Hung(BaseException):
+    """Raised by :func:`no_hang`. Not an OSError (TimeoutError is one): code that catches OSError
+    around a blocking open swallowed it, so a 60-s hang on a FIFO passed as a refusal."""
+
+
 @contextmanager
 def no_hang(seconds: float = 60.0):
     """Fail (instead of hanging the suite) when the block takes longer than ``seconds``."""
 
     def alarm(signum, frame):
-        raise TimeoutError(f"blocked for more than {seconds} s")
+        raise Hung(f"blocked for more than {seconds} s")
 
     old = signal.signal(signal.SIGALRM, alarm)
     signal.setitimer(signal.ITIMER_REAL, seconds)
