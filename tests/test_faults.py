@@ -233,6 +233,7 @@ def test_a_users_folder_is_not_overwritten(done_run, tmp_path, command):
     assert {p: p.read_bytes() for p in out.iterdir()} == before
 
 
+@pytest.mark.slow  # an end-to-end run of its own (3-4 s)
 def test_force_writes_into_a_users_folder_and_marks_it(done_run, tmp_path):
     data, _ = done_run
     out = tmp_path / "mine"
@@ -322,6 +323,7 @@ def test_recordings_columns_keep_their_order_when_rows_are_reused(done_run, tmp_
     assert cols == [c.name for c in schema.table("recordings").all_columns]
 
 
+@pytest.mark.slow  # an end-to-end run of its own (3-4 s)
 def test_two_concurrent_reports_both_succeed(done_run, tmp_path):
     _, done = done_run
     out = tmp_path / "out"

@@ -302,6 +302,7 @@ def test_init_skips_a_constant_column_next_to_the_axes(tmp_path):
 
 # --- segments and events against the span (item 7) ----------------------------------------------
 
+@pytest.mark.slow  # an end-to-end run of its own (3-4 s)
 def test_segments_and_events_are_checked_against_the_span_the_same_in_check_and_run(tmp_path):
     from typer.testing import CliRunner
 

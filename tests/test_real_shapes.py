@@ -102,6 +102,7 @@ def test_check_reads_every_shape_with_the_draft_unchanged(drafted):
         assert "warnings" not in line or rid == "latin1", line
 
 
+@pytest.mark.slow  # an end-to-end run of its own (3-4 s)
 def test_gravity_free_flag_reaches_the_recordings_table(drafted, tmp_path):
     folder, _ = drafted
     sub = tmp_path / "lin"

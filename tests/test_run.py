@@ -165,6 +165,7 @@ def test_query_formats_and_read_only(done):
     assert res.exit_code == 0 and res.output.split() == ["a", "1"]
 
 
+@pytest.mark.slow  # an end-to-end run of its own (3-4 s)
 def test_report_rebuilds_from_database_alone(ran, monkeypatch):
     data, out = ran
     (out / "run.md").unlink()
