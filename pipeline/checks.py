@@ -44,6 +44,15 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
         lines.append(f"{p.severity}: {p}")
         n_errors += p.severity == "error"
     con = connect(threads=2)
+
+    def read(spec: RecordingSpec, tmp: str) -> IngestResult:
+        """The real ingest of one file into a scratch Parquet file that is removed at once."""
+        try:
+            return ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con,
+                                    processing_rate_hz=config.preprocess.target_rate_hz)
+        finally:
+            (Path(tmp) / "x.parquet").unlink(missing_ok=True)
+
     try:
         with tempfile.TemporaryDirectory(prefix="pdr-batch-check-") as tmp:
             for spec in manifest.recordings:
@@ -54,24 +63,18 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
                         # only its segments/events rows are wrong: the file itself can still be read, so
                         # its own problems show in this round too, not in the next one
                         try:
-                            ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con,
-                                             processing_rate_hz=config.preprocess.target_rate_hz)
+                            read(spec, tmp)
                         except PdrError as exc:
                             problems.append(f"the file: {exc}")
-                        finally:
-                            (Path(tmp) / "x.parquet").unlink(missing_ok=True)
                     lines.append(f"FAILED {spec.recording_id}: " + "; ".join(problems))
                     continue
                 try:
-                    info = ingest_recording(spec, data_dir, Path(tmp) / "x.parquet", config.ingest, con=con,
-                                            processing_rate_hz=config.preprocess.target_rate_hz)
+                    info = read(spec, tmp)
                     check_span(spec, info)
                 except PdrError as exc:
                     n_errors += 1
                     lines.append(f"FAILED {spec.recording_id}: {exc}")
                     continue
-                finally:
-                    (Path(tmp) / "x.parquet").unlink(missing_ok=True)
                 warn = list(spec.warnings) + info.warnings
                 lines.append(f"ok     {spec.recording_id}: {info.n_samples} samples, {info.fs_hz:.1f} Hz, "
                              f"{info.duration_s:.1f} s, gyro {'yes' if info.has_gyro else 'no'}"

@@ -73,7 +73,7 @@ def _file_state(path: Path, content: bool = False) -> list | str:
     try:
         st = os.stat(path)
         out: list = [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_mode]
-        if content and stat.S_ISREG(st.st_mode):  # a FIFO or device is never read (it would block)
+        if content:
             out.append(_digest(path))
         return out
     except FileNotFoundError:
@@ -84,11 +84,10 @@ def _file_state(path: Path, content: bool = False) -> list | str:
 
 def _bytes_state(path: Path) -> str:
     """The digest of a small file's bytes (a manifest table, the configuration), or why there is none."""
+    from pipeline.files import read_bytes  # a FIFO or device is refused, never read (it would block)
+
     try:
-        mode = os.stat(path).st_mode
-        if not stat.S_ISREG(mode):  # a FIFO in place of a manifest would block the read: the run refuses it
-            return f"not a regular file {mode:o}"
-        return hashlib.sha256(path.read_bytes()).hexdigest()
+        return hashlib.sha256(read_bytes(path)).hexdigest()
     except FileNotFoundError:
         return "missing"
     except OSError as exc:

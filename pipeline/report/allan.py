@@ -294,6 +294,7 @@ def _grade_table(noise: pd.DataFrame) -> str:
         bound = flag is not None and not pd.isna(flag) and bool(flag)
         return fmt(float(v[i]) / scale) + (" (≤)" if bound else "")
 
+    acc = _worst(noise, "acc", mark_floor=False)
     rows = [
         {"parameter": "gyro bias instability [°/h]",
          **{k: fmt(GRADES[k].gyro_bias_instability_deg_h) for k in GRADE_ORDER},
@@ -306,8 +307,7 @@ def _grade_table(noise: pd.DataFrame) -> str:
          "this sensor (worst axis)": worst_val(a, "bias_instability", MG_TO_M_S2)},
         {"parameter": "grade", **{k: k for k in GRADE_ORDER},
          "this sensor (worst axis)": f"gyro: {_worst(noise, 'gyro')}; acc: "
-                                     + (f"not excluded from {_worst(noise, 'acc', False)} (a necessary condition "
-                                        "only)" if _worst(noise, "acc") != "–" else "–")},
+                                     + (f"not excluded from {acc} (a necessary condition only)" if acc != "–" else "–")},
     ]
     return md_table(pd.DataFrame(rows))
 
