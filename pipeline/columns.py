@@ -124,3 +124,38 @@ def unit_from_words(words: tuple[str, ...], table: dict[str, str]) -> str | None
         if w in table:
             return table[w]
     return None
+
+
+#: Android ``Sensor.TYPE_*`` codes an event-style log may write instead of names:
+#: 1 accelerometer, 4 gyroscope, 35 accelerometer (uncalibrated), 16 gyroscope (uncalibrated).
+_ANDROID_TYPE_CODES = {"1": ("acc", 0), "4": ("gyro", 0), "35": ("acc", 1), "16": ("gyro", 1)}
+_ROW_SENSOR_WORDS = re.compile(r"acc|gyr|mag|grav|orient|rot|linear|light|press|prox|step|gps|loc|temp|humid",
+                               re.I)
+
+
+def row_sensor(value: str) -> tuple[str, int] | None:
+    """What one value of an event-style log's sensor column names: (``acc`` | ``gyro``, rank) or None.
+
+    ``ACC``, ``Accelerometer``, ``android.sensor.accelerometer``, ``TotalAcceleration`` and the
+    Android type code 1 name the accelerometer (rank 0; ``…_uncalibrated`` / code 35 rank 1);
+    ``GYRO``, ``android.sensor.gyroscope``, code 4 the gyro. Gravity-free (``linear``, ``user``)
+    and gravity rows are neither.
+    """
+    v = value.strip().lower()
+    if v in _ANDROID_TYPE_CODES:
+        return _ANDROID_TYPE_CODES[v]
+    if re.search(r"linear|lin_?acc|user|body", v) or ("grav" in v and "with" not in v):
+        return None
+    rank = 1 if "uncal" in v else 0
+    if "gyr" in v:
+        return ("gyro", rank)
+    if "acc" in v:
+        return ("acc", rank)
+    return None
+
+
+def names_sensors(values: list[str]) -> bool:
+    """Whether the distinct values of a text column look like an event-style log's sensor names
+    (at least one names the accelerometer or gyro, and at least two name some sensor)."""
+    named = [v for v in values if row_sensor(v) is not None or _ROW_SENSOR_WORDS.search(v)]
+    return len(named) >= 2 and any(row_sensor(v) is not None for v in values)

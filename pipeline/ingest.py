@@ -23,7 +23,7 @@ from pathlib import Path
 import duckdb
 import numpy as np
 
-from pipeline.columns import find_triples
+from pipeline.columns import find_triples, names_sensors, row_sensor
 from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
@@ -460,6 +460,15 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     time_col = resolve_column(spec.time_column, columns, "time", path) if spec.time_column else None
     if len(columns) == 1 and len(acc_cols) == 3 and len(set(acc_cols)) == 1:
         raise DataError(f"{path.name}: only one column was found; the delimiter is probably wrong (set `delimiter`)")
+    acc_when = gyro_when = None  # SQL conditions of an event-style log's accelerometer / gyro rows
+    if spec.sensor_column:
+        sensor_col = resolve_column(spec.sensor_column, columns, "sensor", path)
+        acc_when, gyro_when = _row_sensor_conditions(con, src, sensor_col, spec, path, probe, warnings)
+        if gyro_when is not None and not gyro_cols:
+            gyro_cols = list(acc_cols)  # one x, y, z triple: the row's sensor says what it holds
+    else:
+        used = set(acc_cols) | set(gyro_cols) | ({time_col} if time_col else set())
+        _refuse_undeclared_sensor_column(con, src, described, used, spec, path, probe)
 
     # Columns that DuckDB did not type as numbers: find the first offending value for the message.
     for role, cols in (("time", [time_col] if time_col else []), ("acc", acc_cols), ("gyro", gyro_cols)):
@@ -484,10 +493,13 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     sel = []
     # Unit conversion to SI happens here, once: acc × factor -> m/s², gyro × factor -> rad/s.
     # Stored as float32 (SAMPLE_DTYPE): the product is taken in double and rounded once.
+    def on_rows(expr: str, when: str | None) -> str:
+        return f"case when {when} then {expr} end" if when else expr  # other sensors' rows -> NULL
+
     for out, c in zip(("ax", "ay", "az"), acc_cols, strict=True):
-        sel.append(f"cast({num(c)} * {acc_f!r} as float) as {out}")
+        sel.append(f"cast({on_rows(f'{num(c)} * {acc_f!r}', acc_when)} as float) as {out}")
     for out, c in zip(("gx", "gy", "gz")[:len(gyro_cols)], gyro_cols, strict=True):
-        sel.append(f"cast({num(c)} * {gyro_f!r} as float) as {out}")
+        sel.append(f"cast({on_rows(f'{num(c)} * {gyro_f!r}', gyro_when)} as float) as {out}")
 
     # The manifest guarantees a rate for counters and for files without a time column, and a
     # time unit for a time column.
@@ -520,6 +532,73 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         samples.gyro = _gyro_from_file(con, spec, gyro_file, params, samples.t_s, warnings)
     return _check_and_finish(samples, out_path, spec, path, params, warnings, columns,
                              acc_cols, processing_rate_hz, con, src)
+
+
+def _sensor_counts(con, src: str, column: str, spec: RecordingSpec, path: Path, probe: TextProbe | None,
+                   limit: int = 50) -> list[tuple[str, int]]:
+    """(value, rows) of a column, most frequent first (at most ``limit`` distinct values)."""
+    try:
+        rows = con.execute(f"select trim({_q(column)}::varchar) as v, count(*) as n from {src} "
+                           f"where {_q(column)} is not null group by 1 order by n desc, v limit {limit}").fetchall()
+    except duckdb.Error as exc:
+        raise reader_error(exc, spec, path, probe) from None
+    return [(str(v), int(n)) for v, n in rows if v not in (None, "")]
+
+
+def _row_sensor_conditions(con, src: str, column: str, spec: RecordingSpec, path: Path, probe: TextProbe | None,
+                           warnings: list[str]) -> tuple[str, str | None]:
+    """SQL conditions selecting an event-style log's accelerometer rows and gyro rows (None: no gyro rows).
+
+    The values are ``acc_sensor`` / ``gyro_sensor`` when given, else recognised from the names
+    (:func:`pipeline.columns.row_sensor`); DataError when no value names an accelerometer or a
+    given value does not occur.
+    """
+    counts = _sensor_counts(con, src, column, spec, path, probe)
+    listed = ", ".join(f"{v!r} ({n} rows)" for v, n in counts[:12]) or "none"
+
+    def pick(kind: str, given: str | None) -> str | None:
+        if given is not None:
+            same = [v for v, _ in counts if v.lower() == given.strip().lower()]
+            if not same:
+                raise DataError(f"{path.name}: no row has {column} = {given!r} ({kind}_sensor); its values are {listed}")
+            return same[0]
+        ranked = sorted((k[1], -n, v) for v, n in counts if (k := row_sensor(v)) is not None and k[0] == kind)
+        return ranked[0][2] if ranked else None
+
+    acc_v = pick("acc", spec.acc_sensor)
+    if acc_v is None:
+        raise DataError(f"{path.name}: no value of the sensor column {column!r} names an accelerometer (with "
+                        f"gravity); its values are {listed}: set acc_sensor to the value of the accelerometer's rows")
+    gyro_v = pick("gyro", spec.gyro_sensor)
+    if gyro_v is None and spec.gyro_columns:
+        raise DataError(f"{path.name}: gyro_columns are given but no value of {column!r} names a gyro; its values are "
+                        f"{listed}: set gyro_sensor to the value of the gyro's rows")
+    n_of = dict(counts)
+    other = [f"{v!r} ({n})" for v, n in counts if v not in (acc_v, gyro_v)]
+    warnings.append(f"event-style log: accelerometer rows {column} = {acc_v!r} ({n_of[acc_v]})"
+                    + (f", gyro rows {gyro_v!r} ({n_of[gyro_v]})" if gyro_v is not None else ", no gyro rows")
+                    + (f"; ignored: {', '.join(other)}" if other else ""))
+
+    def cond(v: str) -> str:
+        return f"trim({_q(column)}::varchar) = {_lit(v)}"
+
+    return cond(acc_v), cond(gyro_v) if gyro_v is not None else None
+
+
+def _refuse_undeclared_sensor_column(con, src: str, described: list[tuple[str, str]], used: set[str],
+                                     spec: RecordingSpec, path: Path, probe: TextProbe | None) -> None:
+    """DataError when a text column the manifest does not use names each row's sensor (an
+    event-style log read without ``sensor_column`` would take the gyro's rows for acceleration)."""
+    for column, typ in described:
+        if column in used or typ.upper().startswith(_NUMERIC):
+            continue
+        counts = _sensor_counts(con, src, column, spec, path, probe, limit=21)
+        if 2 <= len(counts) <= 20 and names_sensors([v for v, _ in counts]):
+            listed = ", ".join(f"{v!r} ({n} rows)" for v, n in counts[:8])
+            raise DataError(f"{path.name}: column {column!r} says which sensor each row is from ({listed}): an "
+                            f"event-style log, whose other rows are not acceleration; set sensor_column = {column} "
+                            "(acc_columns then name the x, y, z columns; acc_sensor / gyro_sensor the values of "
+                            "the accelerometer's and gyro's rows if they are not recognised)")
 
 
 #: Rows per batch streamed from DuckDB, and per block of the chunked checks and of the Parquet writer.
@@ -628,6 +707,29 @@ def _merge_other_rows(smp: Samples, warnings: list[str], path: Path) -> np.ndarr
         warnings.append(f"dropped {n_empty} of {n_total} rows without accelerometer values "
                         "(an event-style log interleaves other sensors' rows)")
     return acc_ok
+
+
+def _refuse_interleaved(acc: np.ndarray, path: Path) -> None:
+    """DataError when the rows alternate between |a| near g and near 0: another sensor's rows
+    (a gyro, a gravity-free acceleration) are interleaved with the accelerometer's.
+
+    ``acc`` (n, 3) m/s². A with-gravity accelerometer stays above 0.3 g but in free fall (a run's
+    flight, a jump), which lasts several samples; rows that switch between below and above 0.3 g
+    on more than a fifth of consecutive pairs are not one sensor.
+    """
+    n = acc.shape[0]
+    if n < 100:
+        return
+    low_rows, switches, carry = 0, 0, None
+    for b in _blocks(n):
+        low = row_norm(acc[b]) < 0.3 * G0
+        low_rows += int(low.sum())
+        switches += int(np.count_nonzero(low[1:] != low[:-1])) + (int(carry != low[0]) if carry is not None else 0)
+        carry = bool(low[-1])
+    if 0.2 * n <= low_rows <= 0.8 * n and switches > 0.2 * n:
+        raise DataError(f"{path.name}: the acceleration switches between near 0 and near g on {switches} of {n} "
+                        "consecutive rows: another sensor's rows are interleaved with the accelerometer's (an "
+                        "event-style log); name the column that says which sensor each row is from in sensor_column")
 
 
 def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.ndarray:
@@ -756,6 +858,7 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     if not every:
         smp = Samples(smp.t_s[keep], smp.acc[keep], smp.gyro[keep] if smp.gyro is not None else None)
     del keep
+    _refuse_interleaved(smp.acc, path)
 
     t, order, _ = _time_order(smp.t_s, rows, spec, path, params, warnings)
     del rows

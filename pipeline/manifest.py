@@ -31,8 +31,8 @@ from pipeline.units import G0
 #: recordings.csv columns, in the order `init` writes them.
 RECORDING_COLUMNS = (
     "recording_id", "path", "delimiter", "skip_rows", "has_header", "decimal", "encoding", "time_column", "time_unit",
-    "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "gyro_path", "subject",
-    "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
+    "sample_rate_hz", "acc_columns", "acc_unit", "gyro_columns", "gyro_unit", "gyro_path", "sensor_column",
+    "acc_sensor", "gyro_sensor", "subject", "placement", "activity", "walked_distance_m", "true_steps", "calibration_group", "split",
     "purpose", "x0_m", "y0_m", "psi0_rad", "returns_to_start", "notes",
 )
 REQUIRED_RECORDING_COLUMNS = ("recording_id", "path")
@@ -113,6 +113,11 @@ class RecordingSpec:
     gyro_unit: str = "rad/s"
     #: a second file holding the gyro on the same clock (phyphox: Gyroscope.csv), relative path
     gyro_path: str | None = None
+    #: an event-style log's column naming each row's sensor (Android loggers: ``type``), and the
+    #: values of its accelerometer and gyro rows (None: recognised from the names)
+    sensor_column: str | None = None
+    acc_sensor: str | None = None
+    gyro_sensor: str | None = None
     subject: str | None = None
     placement: str | None = None
     activity: str | None = None
@@ -486,6 +491,16 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
                 bad("gyro_path", problem)
         if not gyro:
             bad("gyro_columns", "empty, but gyro_path is given: name the three gyro columns of that file")
+    kwargs["sensor_column"] = _text(row.get("sensor_column"))
+    for column in ("acc_sensor", "gyro_sensor"):
+        kwargs[column] = _text(row.get(column))
+        if kwargs[column] is not None and kwargs["sensor_column"] is None:
+            bad(column, f"{kwargs[column]!r} given but sensor_column is empty: name the column that says "
+                        "which sensor each row is from")
+    if kwargs["sensor_column"] is not None and kwargs["time_column"] is None:
+        bad("time_column", "required with sensor_column: each sensor's rows are put on one clock by their stamps")
+    if kwargs["sensor_column"] is not None and gyro_path is not None:
+        bad("sensor_column", "a log with one sensor column holds its gyro rows itself: leave gyro_path empty")
     if kwargs.get("time_unit") == "samples" and kwargs.get("sample_rate_hz") is None:
         bad("sample_rate_hz", "required when time_unit is 'samples' (a sample/packet counter)")
     if kwargs["time_column"] is None and kwargs.get("sample_rate_hz") is None:

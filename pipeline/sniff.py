@@ -33,6 +33,9 @@ from pipeline.columns import (
     TIME_UNIT_WORDS,
     Triple,
     find_triples,
+    names_sensors,
+    row_sensor,
+    sensor_kind,
     split_name,
     unit_from_words,
 )
@@ -107,6 +110,21 @@ class FileEvidence:
     p99: dict[tuple, float] = field(default_factory=dict)  # triple columns -> 99th pct of the norm, raw unit
     constant: set[str] = field(default_factory=set)  # numeric columns with one value in every row read
     failed: bool = False
+    #: an event-style log's column naming each row's sensor, and its accelerometer / gyro values
+    sensor_col: str | None = None
+    sensor_values: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def name_key(self) -> str:
+        """The file name when it names a sensor (``TotalAcceleration.csv``, ``Gyroscope.csv``), digits
+        folded, else "": files of one header are pooled only with files named for the same sensor."""
+        stem = self.path.name.lower().split(".")[0]
+        return re.sub(r"\d+", "#", self.path.name.lower()) if sensor_kind(stem) != "unknown" else ""
+
+    @property
+    def named_gyro(self) -> bool:
+        """The file's name says it holds a gyro (Sensor Logger / phyphox: ``Gyroscope.csv``)."""
+        return sensor_kind(self.path.name.lower().split(".")[0]) == "gyro"
 
 
 #: The link to the data folder inside a manifest folder that `init --out` writes.
@@ -151,10 +169,10 @@ def sniff_folder(data_dir: Path) -> list[dict[str, object]]:
     groups: dict[tuple, list[FileEvidence]] = {}
     for ev in evidence:
         if not ev.failed:
-            groups.setdefault((tuple(ev.columns), ev.row.get("delimiter"), ev.generic), []).append(ev)
+            groups.setdefault((tuple(ev.columns), ev.row.get("delimiter"), ev.generic, ev.name_key), []).append(ev)
     for members in groups.values():
         _decide_group(members)
-    dropped = _merge_phyphox(evidence, data_dir)
+    dropped = _merge_exports(evidence, data_dir)
     rows = []
     for ev in evidence:
         if ev.path in dropped:
@@ -181,38 +199,46 @@ def draft_manifest(data_dir: Path) -> tuple[list[dict[str, object]], list[tuple[
     return rows, left_out
 
 
-#: phyphox "Export → CSV" writes one file per sensor into a folder (names as phyphox writes them)
-PHYPHOX_ACC, PHYPHOX_GYRO, PHYPHOX_LINEAR = "accelerometer.csv", "gyroscope.csv", "linear accelerometer.csv"
+#: Phone apps that export one CSV per sensor into a folder, names as they write them: phyphox
+#: ("Export → CSV": Accelerometer.csv with gravity, Linear Accelerometer.csv without) and Sensor
+#: Logger (TotalAcceleration.csv with gravity, Accelerometer.csv without), both with Gyroscope.csv.
+EXPORT_ACC = ("totalacceleration.csv", "accelerometer.csv")  # first present wins
+EXPORT_GYRO = "gyroscope.csv"
+EXPORT_LINEAR = ("linear accelerometer.csv", "accelerometer.csv")
 
 
-def _merge_phyphox(evidence: list[FileEvidence], data_dir: Path) -> set[Path]:
-    """One recording per phyphox export folder: Accelerometer.csv with the gyro of Gyroscope.csv
-    (``gyro_path``, the same "Time (s)" clock); the Gyroscope.csv and Linear Accelerometer.csv rows
-    are folded into it (a note says so). Returns the files whose rows are dropped."""
+def _merge_exports(evidence: list[FileEvidence], data_dir: Path) -> set[Path]:
+    """One recording per phone-app export folder (phyphox, Sensor Logger): the acceleration with
+    gravity, with the gyro of Gyroscope.csv (``gyro_path``, the same clock); the gyro's row and
+    the gravity-free acceleration's are folded into it (a note says so). Returns the files whose
+    rows are dropped."""
     by_folder: dict[Path, dict[str, FileEvidence]] = {}
     for ev in evidence:
         by_folder.setdefault(ev.path.parent, {})[ev.path.name.lower()] = ev
     dropped: set[Path] = set()
     for folder, files in by_folder.items():
-        acc, gyr = files.get(PHYPHOX_ACC), files.get(PHYPHOX_GYRO)
+        acc = next((files[n] for n in EXPORT_ACC if n in files and files[n].row.get("acc_columns")), None)
+        gyr = files.get(EXPORT_GYRO)
         if acc is None or gyr is None or acc.failed or gyr.failed:
             continue
         if not gyr.row.get("gyro_columns") or acc.row.get("time_column") != gyr.row.get("time_column") \
                 or acc.row.get("time_unit") != gyr.row.get("time_unit"):
             continue
+        app = "Sensor Logger" if acc.path.name.lower() == EXPORT_ACC[0] else "phyphox"
         acc.row["gyro_columns"] = gyr.row["gyro_columns"]
         acc.row["gyro_unit"] = gyr.row.get("gyro_unit")
         acc.row["gyro_path"] = gyr.row["path"]
         if folder != data_dir:
             acc.row["recording_id"] = relative_posix(folder, data_dir).replace("/", "_")
-        acc.notes.append(f"phyphox export: gyro from {gyr.path.name} (gyro_path), on the same "
+        acc.notes.append(f"{app} export: gyro from {gyr.path.name} (gyro_path), on the same "
                          f"{acc.row['time_column']!r} clock, interpolated onto the accelerometer's stamps")
         dropped.add(gyr.path)
-        lin = files.get(PHYPHOX_LINEAR)
-        if lin is not None:
-            dropped.add(lin.path)
-            acc.notes.append(f"{lin.path.name} not drafted: the same walk without gravity (the acceleration with "
-                             "gravity is used)")
+        for name in EXPORT_LINEAR:
+            lin = files.get(name)
+            if lin is not None and lin is not acc:
+                dropped.add(lin.path)
+                acc.notes.append(f"{lin.path.name} not drafted: the same walk without gravity (the acceleration "
+                                 f"with gravity, {acc.path.name}, is used)")
     return dropped
 
 
@@ -311,22 +337,56 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
         row["sample_rate_hz"] = said[0]
         ev.notes.append(f"sample_rate_hz {said[0]:g} read from {'the file name' if said[1] == path.name else 'the preamble'}")
     _time_evidence(ev, values)
+    masks = _sensor_rows(ev, df)
     ev.constant = {c for c, arr in values.items() if np.nanmin(arr) == np.nanmax(arr)}
-    numeric = [c for c in ev.columns if c in values and c != ev.time_col]
+    numeric = [c for c in ev.columns if c in values and c not in (ev.time_col, ev.sensor_col)]
     if ev.generic:
         ev.triples = [Triple("", (numeric[i], numeric[i + 1], numeric[i + 2]), "unknown", ())
                       for i in range(len(numeric) - 2)]
     else:
         ev.triples = [tr for tr in find_triples(ev.columns) if tr.kind != "other" and all(c in values for c in tr.columns)]
     for tr in ev.triples:
-        block = np.column_stack([values[c] for c in tr.columns])
+        full = np.column_stack([values[c] for c in tr.columns])
+        # an event-style log: the accelerometer's rows show gravity, the gyro's rows the rates
+        block = full if "acc" not in masks else full[masks["acc"]]
         block = block[np.isfinite(block).all(axis=1)]
-        if len(block) < 3:
+        rates = full if "acc" not in masks else full[masks.get("gyro", np.zeros(len(full), dtype=bool))]
+        rates = rates[np.isfinite(rates).all(axis=1)]
+        if len(block) >= 3:
+            n_w = max(1, len(block) // 50)  # windows of ~50 rows: the mean vector is gravity, if any
+            means = np.array([w.mean(axis=0) for w in np.array_split(block, n_w)])
+            ev.dc[tr.columns] = float(np.median(np.linalg.norm(means, axis=1)))
+        if len(rates) >= 3:
+            ev.p99[tr.columns] = float(np.percentile(np.linalg.norm(rates, axis=1), 99))
+
+
+#: a numeric column that may hold Android sensor type codes (1 accelerometer, 4 gyroscope, …)
+_SENSOR_COLUMN_NAME = re.compile(r"type|sensor|source|kind", re.I)
+
+
+def _sensor_rows(ev: FileEvidence, df: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Row masks of an event-style log's accelerometer and gyro rows ({} when the file has no
+    column naming each row's sensor); sets ``ev.sensor_col`` and ``ev.sensor_values``."""
+    for c in df.columns:
+        col = df[c]
+        if pd.api.types.is_numeric_dtype(col.dtype) and not (
+                _SENSOR_COLUMN_NAME.search(str(c)) and pd.api.types.is_integer_dtype(col.dtype)):
             continue
-        n_w = max(1, len(block) // 50)  # windows of ~50 rows: the mean vector is gravity, if any
-        means = np.array([w.mean(axis=0) for w in np.array_split(block, n_w)])
-        ev.dc[tr.columns] = float(np.median(np.linalg.norm(means, axis=1)))
-        ev.p99[tr.columns] = float(np.percentile(np.linalg.norm(block, axis=1), 99))
+        text = col.astype("string").str.strip()
+        distinct = [str(v) for v in text.dropna().unique()[:21] if str(v)]
+        if not 2 <= len(distinct) <= 20 or not names_sensors(distinct):
+            continue
+        found: dict[str, tuple[int, str]] = {}
+        for v in distinct:
+            kind = row_sensor(v)
+            if kind is not None and (kind[0] not in found or kind[1] < found[kind[0]][0]):
+                found[kind[0]] = (kind[1], v)
+        if "acc" not in found:
+            continue
+        ev.sensor_col = str(c)
+        ev.sensor_values = {k: v for k, (_, v) in found.items()}
+        return {k: (text == v).to_numpy(dtype=bool, na_value=False) for k, v in ev.sensor_values.items()}
+    return {}
 
 
 _CLOCK_NAME = re.compile(r"time|^t$|^t[_\- (]|stamp|^ts", re.I)
@@ -438,8 +498,16 @@ def _decide_group(members: list[FileEvidence]) -> None:
         else:
             acc_notes.append("no three columns with a norm near gravity: fill acc_columns and acc_unit")
 
-    # gyro: the first triple named like a rate sensor
+    # gyro: the first triple named like a rate sensor; in an event-style log the acc triple's gyro
+    # rows; in a file named for a gyro (Sensor Logger's Gyroscope.csv: x, y, z) its one triple
     gyro_tr = next((g for g in first.triples if g.kind == "gyro" and (tr is None or g.columns != tr.columns)), None)
+    if first.sensor_col is not None and tr is not None and "gyro" in first.sensor_values:
+        gyro_tr = tr
+    elif gyro_tr is None and tr is None and first.named_gyro:
+        gyro_tr = next((g for g in first.triples if g.kind == "unknown"), None)
+        if gyro_tr is not None:
+            acc_notes[:] = [f"a gyro file ({first.path.name}) without an accelerometer: it is the gyro_path of the "
+                            "accelerometer file beside it"]
     gyro_unit, gyro_note = None, None
     gyro_axes_note = None
     if gyro_tr is not None and any((split_name(c) or ("", "", ()))[1] in ANGLE_AXES for c in gyro_tr.columns):
@@ -469,11 +537,20 @@ def _decide_group(members: list[FileEvidence]) -> None:
         med = float(np.median(steps))
         time_unit, time_note = _guess_time_unit(med, float(med).is_integer(), time_col)
 
+    sensor_note = None
+    if first.sensor_col is not None and tr is not None:
+        vals = first.sensor_values
+        sensor_note = (f"event-style log: column {first.sensor_col!r} says which sensor each row is from "
+                       f"(accelerometer rows {vals['acc']!r}" + (f", gyro rows {vals['gyro']!r}" if "gyro" in vals
+                                                                 else ", no gyro rows") + ")")
     for ev in members:
         row = ev.row
         if tr is not None:
             row["acc_columns"] = ",".join(ref(c) for c in tr.columns)
             row["acc_unit"] = unit
+        if sensor_note is not None and ev.sensor_col is not None:
+            row["sensor_column"] = ref(ev.sensor_col)
+            ev.notes.append(sensor_note)
         ev.notes.extend(acc_notes)
         if gyro_tr is not None:
             row["gyro_columns"] = ",".join(ref(c) for c in gyro_tr.columns)

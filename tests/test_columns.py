@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline.columns import find_triples, sensor_kind, split_name
+from pipeline.columns import find_triples, names_sensors, row_sensor, sensor_kind, split_name
 
 
 @pytest.mark.parametrize("name, expected", [
@@ -43,3 +43,20 @@ def test_incomplete_stems_make_no_triple():
                                         ("Beschleunigung", "unknown"), ("Drehrate", "gyro"), ("g", "gyro")])
 def test_sensor_kind(stem, kind):
     assert sensor_kind(stem) == kind
+
+
+@pytest.mark.parametrize("value, expected", [
+    ("ACC", ("acc", 0)), ("android.sensor.accelerometer", ("acc", 0)), ("TotalAcceleration", ("acc", 0)),
+    ("android.sensor.accelerometer_uncalibrated", ("acc", 1)), ("1", ("acc", 0)), ("35", ("acc", 1)),
+    ("GYRO", ("gyro", 0)), ("android.sensor.gyroscope", ("gyro", 0)), ("4", ("gyro", 0)), ("16", ("gyro", 1)),
+    ("android.sensor.linear_acceleration", None), ("UserAcceleration", None), ("android.sensor.gravity", None),
+    ("MAG", None), ("walking", None), ("2", None),
+])
+def test_row_sensor_names(value, expected):
+    assert row_sensor(value) == expected
+
+
+def test_a_label_column_does_not_name_sensors_but_a_sensor_column_does():
+    assert not names_sensors(["walking", "standing"])
+    assert not names_sensors(["MAG", "LIGHT"])  # no accelerometer or gyro among them
+    assert names_sensors(["ACC", "GYRO"]) and names_sensors(["android.sensor.accelerometer", "android.sensor.light"])

@@ -145,6 +145,81 @@ def test_event_style_log_drops_empty_rows_with_warning(tmp_path):
     assert any("rows without accelerometer values" in w for w in info.warnings)
 
 
+def _sensor_event_log(tmp_path, acc_name="ACC", gyro_name="GYRO", extra=None):
+    """An Android-logger layout: ``timestamp_ns,type,x,y,z``, one row per sensor event, the gyro's
+    rows 2.5 ms after the accelerometer's (and other sensors' rows, ``extra``, 5 ms after)."""
+    t, acc, gyro, _ = walk_rows()
+    lines = ["timestamp_ns,type,x,y,z"]
+    for i in range(len(t)):
+        lines.append(f"{int(round(t[i] * 1e9))},{acc_name}," + ",".join(f"{v:.6f}" for v in acc[i]))
+        lines.append(f"{int(round((t[i] + 0.0025) * 1e9))},{gyro_name}," + ",".join(f"{v:.6f}" for v in gyro[i]))
+        if extra:
+            lines.append(f"{int(round((t[i] + 0.005) * 1e9))},{extra},30.1,-12.0,40.2")
+    (tmp_path / "ev.csv").write_text("\n".join(lines) + "\n")
+    return t, acc, gyro
+
+
+def _event_spec(**kw):
+    return spec("ev.csv", time_column="timestamp_ns", time_unit="ns", acc_columns=("x", "y", "z"),
+                gyro_columns=(), **kw)
+
+
+@pytest.mark.parametrize("names", [("ACC", "GYRO", None), ("android.sensor.accelerometer", "android.sensor.gyroscope",
+                                                           "android.sensor.magnetic_field"), ("1", "4", "2")])
+def test_sensor_column_reads_the_accelerometer_rows_and_the_gyro_rows(tmp_path, names):
+    """An event-style log with a sensor column: acc from its rows, the gyro from its own rows
+    interpolated onto the accelerometer's stamps, other sensors ignored; all said in warnings."""
+    t, acc, gyro = _sensor_event_log(tmp_path, *names)
+    info, (t2, acc2, gyro2) = ingest(tmp_path, _event_spec(sensor_column="type"))
+    assert info.n_samples == len(t)
+    np.testing.assert_allclose(t2, t, atol=1e-9)
+    np.testing.assert_allclose(acc2, acc, rtol=1e-5, atol=1e-5)
+    assert gyro2 is not None
+    # the gyro is interpolated 2.5 ms back: within the walk signal's change over 2.5 ms
+    np.testing.assert_allclose(gyro2[1:], gyro[1:], atol=0.05)
+    assert any("event-style log: accelerometer rows type" in w and repr(names[0]) in w for w in info.warnings)
+    if names[2]:
+        assert any(f"ignored: {names[2]!r}" in w for w in info.warnings)
+
+
+def test_sensor_values_can_be_named_and_a_wrong_one_lists_the_values(tmp_path):
+    _sensor_event_log(tmp_path, "S1", "S2")
+    with pytest.raises(DataError, match="names an accelerometer.*'S1'.*set acc_sensor"):
+        ingest(tmp_path, _event_spec(sensor_column="type"))
+    info, (_, _, gyro2) = ingest(tmp_path, _event_spec(sensor_column="type", acc_sensor="s1", gyro_sensor="S2"))
+    assert gyro2 is not None and info.n_samples == 500
+    with pytest.raises(DataError, match="no row has type = 'S3'.*'S1' \\(500 rows\\)"):
+        ingest(tmp_path, _event_spec(sensor_column="type", acc_sensor="S3"))
+
+
+def test_an_undeclared_sensor_column_fails_instead_of_reading_gyro_rows_as_acceleration(tmp_path):
+    """Before: the gyro's rows became accelerometer samples (median norm half of g, 'gaps'), silently."""
+    _sensor_event_log(tmp_path)
+    with pytest.raises(DataError, match="column 'type' says which sensor each row is from.*set sensor_column = type"):
+        ingest(tmp_path, _event_spec())
+
+
+def test_interleaved_rows_without_a_sensor_column_fail(tmp_path):
+    """Rows that alternate between |a| near g and near 0 are two sensors, whatever the columns say."""
+    t, acc, gyro, _ = walk_rows()
+    rows = []
+    for i in range(len(t)):
+        rows.append([t[i], *acc[i]])
+        rows.append([t[i] + 0.0025, *gyro[i]])
+    write_csv(tmp_path / "mix.csv", ["t_s", "ax", "ay", "az"], rows)
+    with pytest.raises(DataError, match="interleaved with the accelerometer's.*sensor_column"):
+        ingest(tmp_path, spec("mix.csv", gyro_columns=()))
+
+
+def test_a_text_label_column_is_not_taken_for_a_sensor_column(tmp_path):
+    t, acc, gyro, _ = walk_rows()
+    lines = ["t_s,label,ax,ay,az"] + [f"{t[i]:.4f},{'walking' if i % 2 else 'standing'}," +
+                                       ",".join(f"{v:.6f}" for v in acc[i]) for i in range(len(t))]
+    (tmp_path / "lab.csv").write_text("\n".join(lines) + "\n")
+    info, _ = ingest(tmp_path, spec("lab.csv", gyro_columns=()))
+    assert info.n_samples == len(t)
+
+
 def test_few_out_of_order_and_duplicate_stamps_are_repaired_with_warning(tmp_path):
     _, _, _, rows = walk_rows(duration=40)
     rows = rows.copy()

@@ -121,3 +121,48 @@ def test_a_changed_gyro_file_changes_the_fingerprint(tmp_path):
     (tmp_path / "g.csv").write_text("t,x\n0,2\n")
     fp2 = fingerprint(tmp_path / "a.csv", "m", "c", "v", prev, also=(tmp_path / "g.csv",))
     assert fp1.content_hash != fp2.content_hash
+
+
+def test_init_drafts_an_event_style_log_with_its_sensor_column_and_check_reads_it(tmp_path):
+    """An Android-logger layout (``timestamp_ns,type,x,y,z``, ACC and GYRO rows interleaved):
+    before, init left it out ("no three columns with a norm near gravity") and a hand-written row
+    read the gyro's rows as acceleration."""
+    from pipeline.checks import check_data_folder
+    from pipeline.manifest import write_recordings_csv
+
+    t, acc, gyro = walk_signal(20.0, 100.0, 2)
+    lines = ["timestamp_ns,type,x,y,z"]
+    for i in range(t.size):
+        lines.append(f"{int(t[i] * 1e9) + 36_000_000_000_000},ACC," + ",".join(f"{v:.5f}" for v in acc[i]))
+        lines.append(f"{int((t[i] + 0.004) * 1e9) + 36_000_000_000_000},GYRO," + ",".join(f"{v:.5f}" for v in gyro[i]))
+    (tmp_path / "log.csv").write_text("\n".join(lines) + "\n")
+    [row] = sniff_folder(tmp_path)
+    assert row["sensor_column"] == "type" and row["acc_columns"] == "x,y,z" and row["gyro_columns"] == "x,y,z"
+    assert row["time_unit"] == "ns" and row["acc_unit"] == "m/s^2" and row["gyro_unit"] == "rad/s"
+    assert "column 'type' says which sensor each row is from (accelerometer rows 'ACC', gyro rows 'GYRO')" \
+        in str(row["notes"])
+    write_recordings_csv(tmp_path / "recordings.csv", [row])
+    lines, n_err = check_data_folder(tmp_path)
+    assert n_err == 0 and any(ln.startswith("ok     log:") and "2000 samples" in ln and "gyro yes" in ln
+                              for ln in lines)
+
+
+def test_init_drafts_one_recording_per_sensor_logger_folder(tmp_path):
+    """Sensor Logger writes every sensor with one header (time,seconds_elapsed,z,y,x): pooled by
+    header, the gyro and the gravity-free acceleration hid the total acceleration's gravity and init
+    found no sensor file at all."""
+    head = ["time", "seconds_elapsed", "z", "y", "x"]
+    for k in range(2):
+        t, acc, gyro = walk_signal(20.0, 100.0, k)
+        ns = (1_765_800_000 + 100 * k + t) * 1e9
+        folder = tmp_path / f"walk{k}"
+        write_csv(folder / "TotalAcceleration.csv", head, np.column_stack([ns, t, acc[:, ::-1]]).tolist())
+        write_csv(folder / "Accelerometer.csv", head,
+                  np.column_stack([ns, t, (acc - acc.mean(axis=0))[:, ::-1]]).tolist())
+        write_csv(folder / "Gyroscope.csv", head, np.column_stack([ns + 3e6, t, gyro[:, ::-1]]).tolist())
+    rows = sorted(sniff_folder(tmp_path), key=lambda r: str(r["recording_id"]))
+    assert [r["recording_id"] for r in rows] == ["walk0", "walk1"]
+    for k, row in enumerate(rows):
+        assert row["path"] == f"walk{k}/TotalAcceleration.csv" and row["gyro_path"] == f"walk{k}/Gyroscope.csv"
+        assert row["acc_columns"] == "x,y,z" and row["gyro_columns"] == "x,y,z" and row["time_unit"] == "ns"
+        assert "Sensor Logger export" in str(row["notes"]) and "Accelerometer.csv not drafted" in str(row["notes"])

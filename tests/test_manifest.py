@@ -1,6 +1,7 @@
 """recordings.csv / segments.csv / events.csv validation: every problem names file, row, column."""
 from __future__ import annotations
 
+import pandas as pd
 import pytest
 from helpers import recording_row, write_manifest, write_walk
 
@@ -263,3 +264,22 @@ def test_events_of_another_kind_are_one_warning_and_a_decimal_comma_is_named(tmp
     assert [w for w in spec.warnings if "event kind" in w] == [
         "events.csv, column kind: 'heel_strike' is not a known event kind (only 'step'); 3 rows, 2–4 of 'a' ignored"]
     assert any("'4,59' is not a number (a decimal comma? write it with a point)" in e for e in spec.errors)
+
+
+def test_sensor_columns_are_read_and_checked(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_walk(tmp_path / "g.csv")
+    rows = [
+        recording_row("ok", "a.csv", sensor_column="type", acc_sensor="ACC"),
+        recording_row("no_column", "a.csv", acc_sensor="ACC"),
+        recording_row("no_time", "a.csv", sensor_column="type", time_column="", sample_rate_hz="100"),
+        recording_row("with_gyro_path", "a.csv", sensor_column="type", gyro_path="g.csv"),
+    ]
+    pd.DataFrame(rows).to_csv(tmp_path / "recordings.csv", index=False)
+    specs = {s.recording_id: s for s in read_manifest(tmp_path).recordings}
+    assert specs["ok"].ok and specs["ok"].sensor_column == "type" and specs["ok"].acc_sensor == "ACC"
+    assert specs["ok"].gyro_sensor is None
+    assert "column acc_sensor" in " ".join(specs["no_column"].errors)
+    assert "sensor_column is empty" in " ".join(specs["no_column"].errors)
+    assert "column time_column" in " ".join(specs["no_time"].errors)
+    assert "leave gyro_path empty" in " ".join(specs["with_gyro_path"].errors)
