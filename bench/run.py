@@ -42,6 +42,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from pipeline.parallel import stop_fork_server  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
 from pipeline.synthetic import synthetic_session  # noqa: E402
 
@@ -137,6 +138,7 @@ def full_run(data: Path, out: Path, jobs: int, simulate_cache: Path | None = Non
     try:
         t0, c0 = time.perf_counter(), cpu_s()
         summary = run_pipeline(data, out, jobs=jobs, progress=False)
+        stop_fork_server()  # as a `pdr-batch run` process ends; its workers' CPU is counted once it is reaped
         seconds = time.perf_counter() - t0
         LAST_CPU_S["run"] = cpu_s() - c0
     finally:

@@ -14,10 +14,14 @@ killer, a crash in native code) fails alone:
   on the dying worker counts too) are run once more one at a time, and the one that still kills
   its worker fails.
 
-Worker processes are started with ``spawn`` (a fresh interpreter), never forked: this process
-runs other threads (DuckDB's, the progress bar's, a Dask client's, a test runner's), and a forked
-child inherits every lock one of them held at that moment, held for ever. Two forked page workers
-hung so in CI, asleep on such a lock. :func:`worker_pool` is the one place that starts a pool.
+Worker processes are never forked from this process: it runs other threads (DuckDB's, the
+progress bar's, a Dask client's, a test runner's), and a forked child inherits every lock one of
+them held at that moment, held for ever. Two forked page workers hung so in CI, asleep on such a
+lock. They come from a fork server (``forkserver``): a fresh single-threaded interpreter, started
+once per run's process, that imports the workers' libraries once (:data:`WORKER_PRELOAD`) and
+forks each worker from itself, so that a worker does not import them again (a spawned one spent
+0.6–1.8 s of CPU doing so). Where there is no fork server (Windows) they are spawned.
+:func:`worker_pool` is the one place that starts a pool.
 
 Scheduler addresses: ``local`` or ``local:N`` start a ``distributed.LocalCluster`` of N worker
 processes (N = jobs by default) for the run; anything else (``tcp://host:8786``) connects to a
@@ -62,22 +66,66 @@ def parse_scheduler(scheduler: str, jobs: int) -> tuple[str, int | str]:
     return "remote", text
 
 
+#: What the fork server imports once for every worker it forks (the per-recording stages, the
+#: simulation, the report pages): the modules the workers would otherwise each import again. A
+#: module here must start no thread when imported (the workers are forked from the server).
+WORKER_PRELOAD = (
+    "pipeline.run", "pipeline.recording", "pipeline.set_stages", "pipeline.simulate",
+    "pipeline.signal.preprocess", "pipeline.signal.steps", "pipeline.signal.heading", "pipeline.signal.features",
+    "pipeline.signal.cadence", "pipeline.signal.allan", "pipeline.signal.allan._jit", "pipeline.signal.error_models",
+    "scipy.signal", "scipy.ndimage", "scipy.linalg",
+    "pipeline.report.run", "pipeline.report.steps", "pipeline.report.pdr", "pipeline.report.allan",
+    "pipeline.report.simulate", "pipeline.report.classify",
+)
+
+
+def start_method() -> str:
+    """``forkserver`` where the system has it, else ``spawn`` (never ``fork``: see the module doc)."""
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def _context():
+    method = start_method()
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":
+        # read when this process first starts its fork server; a module that fails to import is skipped
+        ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    return ctx
+
+
 def worker_pool(jobs: int) -> cf.ProcessPoolExecutor:
-    """A pool of up to ``jobs`` worker processes, spawned (not forked: see the module doc) as tasks
-    are submitted; each exits when the run that started it dies, and logs as this process does."""
+    """A pool of up to ``jobs`` worker processes, started from the fork server (or spawned; never
+    forked from this process: see the module doc) as tasks are submitted; each exits when the run
+    that started it dies, runs with this process's environment, working folder and import path as
+    they are now, and logs as this process does."""
     root = logging.getLogger()
     fmt = next((h.formatter for h in root.handlers if h.formatter is not None), None)
     log_setup = (root.level, fmt._fmt if fmt else None, fmt.datefmt if fmt else None)
-    return cf.ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn"),
-                                  initializer=_init_worker, initargs=(os.getpid(), log_setup))
+    # a forked worker has the fork server's environment, folder and path, of when it started
+    here = (dict(os.environ), os.getcwd(), list(sys.path))
+    return cf.ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=_context(),
+                                  initializer=_init_worker, initargs=(os.getpid(), log_setup, here))
 
 
-def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None]) -> None:
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None],
+                 here: tuple[dict[str, str], str, list[str]] | None = None) -> None:
     """Worker initializer: the worker exits when the run that started it dies (even by SIGKILL);
-    its log lines look like the run's (``log_setup``: the root logger's level, format, date format).
+    it takes the run's environment, working folder and import path (``here``), and its log lines
+    look like the run's (``log_setup``: the root logger's level, format, date format).
 
-    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``); a
-    watchdog thread that polls the parent pid covers the other systems.
+    On Linux the kernel sends SIGKILL on the death of the worker's parent (``prctl(PR_SET_PDEATHSIG)``):
+    the run, or the fork server, which exits when the run does. A watchdog thread that polls the
+    parent and the run's pid covers the other systems.
     """
     import threading
 
@@ -88,8 +136,18 @@ def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None])
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
         except (OSError, AttributeError):
             pass
-    if os.getppid() != parent_pid:
+    anchor = os.getppid()  # the run (spawned) or the fork server
+    if not _alive(parent_pid):  # the run died before the kernel was told
         os._exit(1)
+    if here is not None:
+        env, cwd, path = here
+        os.environ.clear()
+        os.environ.update(env)
+        try:
+            os.chdir(cwd)
+        except OSError:
+            pass
+        sys.path[:] = path
     # the run's SIGTERM handler (pipeline.cli) is the run's, not its workers': they stop by default
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     level, fmt, datefmt = log_setup
@@ -102,7 +160,7 @@ def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None])
     def watch() -> None:
         while True:
             time.sleep(1.0)
-            if os.getppid() != parent_pid:
+            if os.getppid() != anchor or not _alive(parent_pid):
                 os._exit(1)
 
     threading.Thread(target=watch, name="pdr-batch-parent-watchdog", daemon=True).start()
@@ -264,3 +322,17 @@ def _run_dask(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: 
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def stop_fork_server() -> None:
+    """Stop this process's fork server, if one runs, and wait for it (the next pool starts and
+    preloads another). What a process that ends does anyway; a benchmark calls it so that each
+    timed run pays for its own server, as a `pdr-batch run` does, and so that the CPU time of the
+    server and of the workers it forked (its children, not this process's) is counted in this
+    process's ``RUSAGE_CHILDREN``."""
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    stop = getattr(server, "_stop", None)  # the standard library's own (used by its tests)
+    if stop is not None:
+        stop()

@@ -103,10 +103,46 @@ def test_workers_do_not_inherit_a_lock_another_thread_of_the_run_holds():
         holder.join(10)
 
 
+def _what_the_worker_has(i: int = 0) -> tuple:
+    import sys
+
+    return (os.environ.get("PDR_TEST_WORKER_ENV"), os.getcwd(), "scipy.signal" in sys.modules,
+            "pipeline.report.allan" in sys.modules, os.getpid())
+
+
+def test_workers_come_preloaded_with_the_runs_environment_folder_and_path(tmp_path, monkeypatch):
+    """Workers forked from the fork server have its libraries imported already (a spawned worker
+    imports them again: 0.6–1.8 s of CPU each), yet the environment, working folder and import
+    path of the run as they are when the pool starts, not as they were when the server started."""
+    import sys
+
+    from pipeline.parallel import start_method
+
+    with worker_pool(1) as pool:  # the fork server runs from here on, in this folder and environment
+        assert pool.submit(_what_the_worker_has).result(timeout=120)[0] is None
+    monkeypatch.setenv("PDR_TEST_WORKER_ENV", "changed after the server started")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "pdr_test_only_here.py").write_text("def f(i=0):\n    return 'imported from the new path'\n")
+    import pdr_test_only_here
+
+    with worker_pool(2) as pool:
+        got = [pool.submit(_what_the_worker_has, i).result(timeout=120) for i in range(2)]
+        assert pool.submit(pdr_test_only_here.f).result(timeout=120) == "imported from the new path"
+    sys.modules.pop("pdr_test_only_here", None)
+    for env, cwd, scipy_signal, allan_page, _pid in got:
+        assert env == "changed after the server started"
+        assert Path(cwd).resolve() == tmp_path.resolve()
+        if start_method() == "forkserver":
+            assert scipy_signal and allan_page  # preloaded, not imported by the task
+    if sys.platform.startswith("linux"):
+        assert start_method() == "forkserver"
+
+
 def test_the_pipeline_starts_processes_in_worker_pool_only():
     """No other process pool, fork or fork-context in the package (a new one would fork a process
     with threads again); subprocess (fork + exec at once) is not concerned."""
-    pattern = re.compile(r"ProcessPoolExecutor\(|multiprocessing\.Pool\(|\.Pool\(|os\.fork\(|get_context\(\s*['\"]fork")
+    pattern = re.compile(r"ProcessPoolExecutor\(|multiprocessing\.Pool\(|\.Pool\(|os\.fork\(|get_context\(\s*['\"]fork['\"]")
     found = []
     for path in sorted((ROOT / "pipeline").rglob("*.py")):
         for n, line in enumerate(path.read_text().splitlines(), 1):
