@@ -9,7 +9,8 @@ Every recording gets the motion-mode window features (4.2).
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import pandas as pd
@@ -143,7 +144,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
                       spec: RecordingSpec, config: Config,
                       ingest: IngestResult | None = None,
                       timer: StageTimer | None = None,
-                      raw_store: RawStore | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
+                      raw_store: RawStore | None = None,
+                      budget_cache: Path | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
     """Run the numeric stages on one recording.
 
     Parameters
@@ -160,6 +162,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         (``raw_store.release()``, and this function's own references) while the 25 Hz stages run,
         and read back (``raw_store.reload()``) for the heading and the Allan analysis: the peak
         memory holds either the raw or the 25 Hz signals with their stage, not both
+    budget_cache : folder of the noise budgets already simulated (:func:`cached_noise_budget`),
+        optional: a budget whose inputs are there is read, not simulated again
 
     Returns
     -------
@@ -226,9 +230,10 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
                 t_s, acc, gyro = raw_store.reload()
 
     if spec.purpose == "static":
-        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True))
+        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True, budget_cache=budget_cache))
     elif spec.purpose is None:
-        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=False))
+        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=False,
+                              budget_cache=budget_cache))
     return tables, warnings
 
 
@@ -365,7 +370,8 @@ def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFram
 MAX_MOVING_SHARE = 0.01
 
 
-def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, whole: bool) -> dict[str, pd.DataFrame]:
+def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, whole: bool,
+            budget_cache: Path | None = None) -> dict[str, pd.DataFrame]:
     """Allan deviation (eq. 1), noise terms, grade, error-model fits (eq. 2–5), implied PDR budget."""
     from pipeline.signal.allan import characterise, find_static_intervals, moving_fraction
 
@@ -407,13 +413,52 @@ def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, wh
         except DataError as exc:
             warnings.append(f"no error-model fit: {exc}")
         with timer("noise_budget"):
-            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id, warnings)
+            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id, warnings, budget_cache)
     return out
 
 
+def cached_noise_budget(cache: Path | None, terms: tuple, config: Config,
+                        compute: Callable[[], pd.DataFrame]) -> pd.DataFrame:
+    """The Monte Carlo budget of the gyro noise ``terms`` (white noise, bias instability, rate random
+    walk; as ``noise_parameters``) under ``[simulate]``: read from folder ``cache`` when simulated
+    before with the same inputs and code, else ``compute()`` (raises ValueError for unusable
+    terms) stored there. The budget depends on nothing else (its seed and run count are fixed), so
+    a recording processed again (another ``[steps]`` setting, a changed manifest row) whose noise
+    terms are the same does not simulate it again; changed terms or ``[simulate]`` do. ``source``
+    is the caller's to set."""
+    import hashlib
+    import json
+    import os
+    import uuid
+
+    from pipeline import code_version
+
+    if cache is None:
+        return compute()
+    values = [repr(float(v)) if v is not None else "None" for v in terms]
+    key = hashlib.sha256(json.dumps([code_version(), repr(config.simulate), *values]).encode()).hexdigest()[:20]
+    path = Path(cache) / f"{key}.parquet"
+    if path.is_file():
+        try:
+            return pd.read_parquet(path)
+        except (OSError, ValueError):  # a damaged file: simulated again and replaced
+            pass
+    df = compute()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}-{uuid.uuid4().hex[:6]}")
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except OSError:  # a cache that cannot be written costs time, not results
+        pass
+    return df
+
+
 def _noise_budget(noise: pd.DataFrame, acc: np.ndarray, config: Config, source: str,
-                  warnings: list[str]) -> pd.DataFrame:
+                  warnings: list[str], cache: Path | None = None) -> pd.DataFrame:
     """PDR error budget implied by the measured noise terms of the heading gyro.
+
+    ``cache``: folder of budgets simulated before (:func:`cached_noise_budget`), or None.
 
     The heading gyro is the axis closest to the gravity direction of the static log (``acc`` in
     m/s²). Where the log's mean acceleration is far from g (gravity removed, or a moving log), the
@@ -437,10 +482,11 @@ def _noise_budget(noise: pd.DataFrame, acc: np.ndarray, config: Config, source: 
     if rows.empty:
         return pd.DataFrame()
     r = rows.iloc[0]
+    terms = (r["white_noise"], r["bias_instability"], r["rate_random_walk"])
     try:
-        df = budget_from_noise_terms(r["white_noise"], r["bias_instability"], r["rate_random_walk"],
-                                     params=config.simulate, source=source)
+        df = cached_noise_budget(cache, terms, config, lambda: budget_from_noise_terms(*terms, params=config.simulate))
     except ValueError:
         return pd.DataFrame()
+    df["source"] = source
     df.insert(0, "gyro_axis", axis)
     return df

@@ -130,7 +130,8 @@ def kernels_stage(w: RecordingWork) -> None:
     w.samples = None
     assert store.smp is not None
     tables, more = process_recording(store.smp.t_s, store.smp.acc, store.smp.gyro, info.fs_hz, w.spec, w.config,
-                                     ingest=info, timer=w.timer, raw_store=store)
+                                     ingest=info, timer=w.timer, raw_store=store,
+                                     budget_cache=set_stages.noise_budget_cache(w.out_dir, w.config))
     del store
     w.warnings += more
     with w.timer("write_results"):

@@ -96,6 +96,13 @@ def simulate_root(out_dir: Path | str, config: Config) -> Path:
     return Path(shared) if shared else Path(out_dir) / "warehouse" / "simulate"
 
 
+def noise_budget_cache(out_dir: Path | str, config: Config) -> Path:
+    """The folder of the recordings' noise budgets simulated so far, one file per input key
+    (:func:`pipeline.recording.cached_noise_budget`): OUT/warehouse/simulate/noise_budget, or in
+    the shared ``PDR_BATCH_SIMULATE_CACHE``."""
+    return simulate_root(out_dir, config) / "noise_budget"
+
+
 def simulate_cache(out_dir: Path | str, config: Config) -> Path:
     """The folder of the simulation tables for this code and [simulate]."""
     return simulate_root(out_dir, config) / _key(repr(config.simulate))

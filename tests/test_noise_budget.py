@@ -32,3 +32,41 @@ def test_gravity_free_log_uses_the_noisiest_axis_and_says_so():
     df = _noise_budget(_noise(), acc, load_config(), "static", warnings)
     assert set(df["gyro_axis"]) == {"z"}
     assert len(warnings) == 1 and "noisiest axis, z" in warnings[0]
+
+
+def test_a_budget_simulated_before_is_read_not_simulated_again(tmp_path, monkeypatch):
+    """The Monte Carlo budget depends on the noise terms, [simulate] and the code only: a recording
+    processed again with the same terms reads it (the same table, to the bit, its own source), while
+    changed terms or a changed [simulate] simulate again."""
+    from pipeline import simulate
+
+    calls: list[tuple] = []
+    real = simulate.budget_from_noise_terms
+
+    def counted(*args, **kw):
+        calls.append(args)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(simulate, "budget_from_noise_terms", counted)
+    acc = np.tile([0.1, 9.79, 0.2], (200, 1))
+    config = load_config()
+    plain = _noise_budget(_noise(), acc, config, "rec_a", [])  # no cache: simulated
+    first = _noise_budget(_noise(), acc, config, "rec_a", [], tmp_path)
+    assert len(calls) == 2 and len(list(tmp_path.glob("*.parquet"))) == 1
+    again = _noise_budget(_noise(), acc, config, "rec_b", [], tmp_path)
+    assert len(calls) == 2  # read from the cache
+    pd.testing.assert_frame_equal(first, plain)
+    pd.testing.assert_frame_equal(again.drop(columns="source"), plain.drop(columns="source"))
+    assert set(again["source"]) == {"rec_b"} and set(plain["source"]) == {"rec_a"}
+    # the Parquet file a recording writes is the same whether its budget was simulated or read
+    plain.to_parquet(tmp_path / "plain.parq")
+    again.assign(source="rec_a").to_parquet(tmp_path / "again.parq")
+    assert (tmp_path / "plain.parq").read_bytes() == (tmp_path / "again.parq").read_bytes()
+    # another grade (noise terms) or another [simulate]: simulated again
+    other = _noise()
+    other.loc[1, "white_noise"] = 3e-4
+    _noise_budget(other, acc, config, "rec_c", [], tmp_path)
+    assert len(calls) == 3
+    changed = load_config(overrides={"simulate": {"step_length_m": 0.8}})
+    moved = _noise_budget(_noise(), acc, changed, "rec_a", [], tmp_path)
+    assert len(calls) == 4 and not moved["distance_m"].equals(plain["distance_m"])
