@@ -70,6 +70,7 @@ def parse_scheduler(scheduler: str, jobs: int) -> tuple[str, int | str]:
 #: simulation, the report pages): the modules the workers would otherwise each import again. A
 #: module here must start no thread when imported (the workers are forked from the server).
 WORKER_PRELOAD = (
+    "pipeline.forkserver_guard",  # first: the server dies with the run
     "pipeline.run", "pipeline.recording", "pipeline.set_stages", "pipeline.simulate",
     "pipeline.signal.preprocess", "pipeline.signal.steps", "pipeline.signal.heading", "pipeline.signal.features",
     "pipeline.signal.cadence", "pipeline.signal.allan", "pipeline.signal.allan._jit", "pipeline.signal.error_models",
@@ -108,13 +109,18 @@ def worker_pool(jobs: int) -> cf.ProcessPoolExecutor:
 
 
 def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not yet reaped by its parent, does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            return f.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
+    except (OSError, IndexError):  # no /proc (not Linux): alive as far as can be told
+        return True
 
 
 def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None],
