@@ -440,9 +440,9 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
 
     The new database is built beside the old one and swapped in atomically; the pages are
     written after the swap, from the new database. A non-empty OUT without the pdr-batch marker
-    is refused unless ``force``. With ``jobs`` > 1 the workers are spawned
-    (:func:`pipeline.parallel.worker_pool`), so a script that calls this needs the usual
-    ``if __name__ == "__main__":`` guard: each worker imports the calling script as a module.
+    is refused unless ``force``. With ``jobs`` > 1 the workers come from a fresh fork server
+    (:func:`pipeline.parallel.worker_pool`) that imports the calling script as a module, so a
+    script that calls this needs the usual ``if __name__ == "__main__":`` guard.
 
     Raises
     ------
@@ -513,7 +513,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
             # a reused database: its tables but those written again have the digests taken last run
             digests = page_cache.known_digests(out_dir, _last_run_id(history), stages.rewritten_tables() + ("checks",)) \
                 if reuse else {}
-            # with jobs > 1 the pages but run.md in spawned page workers (pipeline.parallel.worker_pool)
+            # with jobs > 1 the pages but run.md in page workers (pipeline.parallel.worker_pool)
             reports = rebuild_reports(out_dir, locked=True, progress=bar, reuse=True, jobs=jobs, digests=digests)
             page_cache.save_digests(out_dir, run_id, digests)
             # the next run may be answered quickly; not when loading the configuration warns (a renamed
@@ -885,7 +885,7 @@ def render_page_apart(out_dir: str, name: str, module_name: str) -> tuple[str | 
 
 
 def page_pool(jobs: int) -> cf.ProcessPoolExecutor | None:
-    """A pool of ``jobs`` page workers (None for one job), spawned as pages are submitted (never
+    """A pool of ``jobs`` page workers (None for one job), started as pages are submitted (never
     forked from this process, whose threads may hold locks: pipeline.parallel)."""
     return worker_pool(jobs) if jobs > 1 else None
 
