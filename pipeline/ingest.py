@@ -379,12 +379,27 @@ def _open_table(con, spec: RecordingSpec, path: Path, params: IngestParams, warn
         opts, more = reading_options(spec, probe, params, path)
         warnings += more
         src = source_sql(spec, path, opts)
+    # DuckDB's sniffer gives up on some files (a last line cut off mid-row: no dialect, or one
+    # column): then the separator the probe found in the lines is meant
+    own_delim = probe is not None and probe.delimiter and spec.delimiter is None and "delim =" not in src \
+        and any(probe.delimiter in ln for ln in probe.lines[:50])
     try:
         described = _describe(con, src, path, spec, probe)
     except DataError:
         if probe is None or "null_padding" in src:
             raise
         src = src[:-1] + ", null_padding = true)"  # short rows that the probe did not see
+        try:
+            described = _describe(con, src, path, spec, probe)
+        except DataError:
+            if not own_delim:
+                raise
+            own_delim, src = False, src[:-1] + f", delim = {_lit(probe.delimiter)})"
+            described = _describe(con, src, path, spec, probe)
+    if len(described) == 1 and own_delim:
+        assert probe is not None and probe.delimiter is not None
+        pad = "" if "null_padding" in src else ", null_padding = true"
+        src = src[:-1] + f", delim = {_lit(probe.delimiter)}{pad})"
         described = _describe(con, src, path, spec, probe)
     return src, described, probe
 
@@ -732,11 +747,74 @@ def _refuse_interleaved(acc: np.ndarray, path: Path) -> None:
                         "event-style log); name the column that says which sensor each row is from in sensor_column")
 
 
+def _coarse_clock_message(t: np.ndarray, n_differ: int, n: int, spec: RecordingSpec, path: Path) -> str:
+    """Why many rows share a stamp (``t`` sorted, s): the stamps are rounded coarser than the rows come."""
+    distinct = max(1, n - int(np.count_nonzero(np.diff(t) == 0)))
+    per_stamp = n / distinct
+    d = np.diff(t)
+    tick = float(np.median(d[d > 0])) if (d > 0).any() else 0.0
+    rate = f" ({per_stamp / tick:.0f} Hz would fit)" if tick > 0 else ""
+    return (f"{path.name}: {n_differ} rows share their time stamp with the row before but not its values "
+            f"({100 * n_differ / n:.1f}% of rows; {per_stamp:.1f} rows per distinct stamp, "
+            f"{tick * 1e3:.3g} ms apart): the time column {spec.time_column!r} is rounded coarser than the samples "
+            f"come. If the rows are evenly spaced, leave time_column empty and set sample_rate_hz{rate}; otherwise "
+            "export the stamps with more digits")
+
+
+def _drop_cut_last_row(smp: Samples, path: Path, warnings: list[str]) -> Samples:
+    """Without the file's last data row when it is incomplete (a log cut off while it was being
+    written: fields missing, or the line ends without a newline and is shorter than each of the
+    20 lines before it, so its last number may be cut). Only the last row: a bad row elsewhere still fails."""
+    n = smp.t_s.size
+    if n < 3:
+        return smp
+    last = [smp.t_s[-1:], smp.acc[-1]] + ([smp.gyro[-1]] if smp.gyro is not None else [])
+    missing = not all(np.isfinite(x).all() for x in last)
+    if missing and all(np.isfinite(x[-2]).all() for x in (smp.acc, *([smp.gyro] if smp.gyro is not None else []))):
+        why = "incomplete (fields missing)"
+    elif not missing and _last_line_cut(path):
+        why = "cut off (no line end, shorter than the lines before)"
+    else:
+        return smp
+    if missing:  # the reader padded the short last line: not an event-style log's rows
+        pad = "rows shorter than the header (an event-style or ragged log) were padded with empty cells"
+        others = np.isnan(smp.acc[:-1]).any() or (smp.gyro is not None and np.isnan(smp.gyro[:-1]).any())
+        if pad in warnings and not others:
+            warnings.remove(pad)
+    warnings.append(f"dropped the last data row ({n}): {why}, as when a log is cut off while it is written")
+    return Samples(smp.t_s[:-1], smp.acc[:-1], smp.gyro[:-1] if smp.gyro is not None else None)
+
+
+def _last_line_cut(path: Path) -> bool:
+    """A text file that ends without a newline, its last line shorter than each of the 20 before it."""
+    if path.name.lower().endswith((".parquet", ".gz")):
+        return False
+    try:
+        with open_regular(path) as fh:
+            size = fh.seek(0, os.SEEK_END)
+            fh.seek(max(0, size - 4096))
+            tail = fh.read()
+    except OSError:
+        return False
+    if not tail or tail.endswith(b"\n") or b"\x00" in tail:  # (UTF-16: not judged)
+        return False
+    lines = [ln.rstrip(b"\r") for ln in tail.split(b"\n")[1:]]  # (the first may be a part line)
+    before = [len(ln) for ln in lines[-21:-1] if ln]
+    return len(before) >= 5 and len(lines[-1]) < min(before)
+
+
+#: Most samples a counter wrap may lose and still be unwrapped (more: a clock that stepped back).
+WRAP_MAX_DROPPED = 100
+
+
 def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.ndarray:
     """Undo the wrap-around of a fixed-width counter: a jump of about −2^k raw units (k ≥ 8).
 
     ``t`` in s, ``unit_s`` the seconds per raw unit (1/rate for a counter). A jump counts as a
-    wrap when 2^k + raw jump lies in (0, 1000 median steps] (dropped packets at the wrap allowed).
+    wrap when 2^k + raw jump lies in (0, :data:`WRAP_MAX_DROPPED` median steps] (a few dropped
+    packets at the wrap allowed) and every raw value up to it lies in [0, 2^k) (what a k-bit
+    counter can hold). Otherwise it is a clock that stepped back or restarted (a logger restarted
+    after a first log shorter than 2^16 ms is not a 16-bit wrap 4 s later).
     """
     if t.size < 3:
         return t
@@ -752,11 +830,14 @@ def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.nda
     del pos
     add = np.zeros_like(raw)
     wraps = []
+    high, low, done = -np.inf, np.inf, 0  # the range of the raw values up to the jump, without temporaries
     for i in back:
+        high, low, done = max(high, float(raw[done:i + 1].max())), min(low, float(raw[done:i + 1].min())), i + 1
         k = int(np.ceil(np.log2(-d[i])))
         for kk in (k, k + 1):
             rest = 2.0 ** kk + d[i]
-            if kk >= 8 and 0 < rest <= 1000 * med:
+            fits = low >= 0 and high < 2.0 ** kk and raw[i + 1] >= 0
+            if kk >= 8 and 0 < rest <= WRAP_MAX_DROPPED * med and fits:
                 add[i + 1] += 2.0 ** kk
                 wraps.append((i, kk))
                 break
@@ -833,6 +914,7 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     near the samples themselves: t_s float64, acc/gyro float32.
     """
     has_gyro = smp.gyro is not None
+    smp = _drop_cut_last_row(smp, path, warnings)
     keep = _merge_other_rows(smp, warnings, path)
     every = bool(keep.all())
     rows = None if every else np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
@@ -866,14 +948,25 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
         smp = Samples(t, smp.acc[order], smp.gyro[order] if smp.gyro is not None else None)
     else:
         smp.t_s = t
-    # duplicate stamps (after sorting they are adjacent): keep the first
+    # duplicate stamps (after sorting they are adjacent): keep the first. A row that repeats the
+    # row before, values and all (a logger writing one event twice), is dropped however many there
+    # are; rows that share a stamp with different values are a clock coarser than the samples.
     dup = np.r_[False, np.diff(t) == 0]
     n_dup = int(dup.sum())
-    if n_dup > params.max_duplicate_fraction * n:
-        raise DataError(f"{path.name}: {n_dup} duplicate time stamps ({100 * n_dup / n:.1f}% of rows); "
-                        f"check time_unit ({spec.time_unit!r}: too coarse a unit makes stamps collide)")
     if n_dup:
-        warnings.append(f"dropped {n_dup} rows with a duplicate time stamp (kept the first)")
+        i = np.flatnonzero(dup)
+        same = (smp.acc[i] == smp.acc[i - 1]).all(axis=1)
+        if smp.gyro is not None:
+            same &= (smp.gyro[i] == smp.gyro[i - 1]).all(axis=1)
+        n_same = int(same.sum())
+        n_differ = n_dup - n_same
+        del i, same
+        if n_differ > params.max_duplicate_fraction * n:
+            raise DataError(_coarse_clock_message(t, n_differ, n, spec, path))
+        said = [f"{n_same} repeated rows (the same stamp and values)"] if n_same else []
+        said += [f"{n_differ} rows with the stamp of the row before but other values (kept the first)"] \
+            if n_differ else []
+        warnings.append(f"dropped {' and '.join(said)}")
         smp = Samples(t[~dup], smp.acc[~dup], smp.gyro[~dup] if smp.gyro is not None else None)
         t = smp.t_s
     del dup

@@ -262,6 +262,7 @@ def _headings(t_s, acc, gyro, fs_hz, steps: pd.DataFrame, spec, config, warnings
     """Step headings (eq. 17–18) from the raw samples; returns the steps table with them."""
     out: dict[str, pd.DataFrame] = {}
     steps["heading_rad"] = np.nan
+    steps["heading_gap_s"] = np.nan
     if gyro is None:
         warnings.append("no gyro: steps are counted but no heading or PDR track can be computed "
                         "(eq. 17 needs an angular rate); add gyro_columns if the file has them, or gyro_path and "
@@ -278,6 +279,7 @@ def _headings(t_s, acc, gyro, fs_hz, steps: pd.DataFrame, spec, config, warnings
             warnings.append(f"no PDR track: {exc}")
         else:
             steps["heading_rad"] = res.heading_rad
+            steps["heading_gap_s"] = res.gap_s
             warnings += list(res.warnings)
     out["steps"] = steps
     return out

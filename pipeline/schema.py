@@ -147,7 +147,9 @@ TABLES: tuple[Table, ...] = (
         c("peak_height_ms2", DOUBLE, "m/s²"), c("rise_rate_ms3", DOUBLE, "m/s³"),
         c("inferred", BOOLEAN, doc="a step the norm cannot show, added in a dropped-packet gap, a turn, or between the crossings of a placement that shows only the stride", req=True),
         c("patterns_imputed", BOOLEAN, doc="p2…p6 taken from neighbouring steps (samples missing)", req=True),
-        c("heading_rad", DOUBLE, "rad", "eq. 18; NULL without a gyro")),
+        c("heading_rad", DOUBLE, "rad", "eq. 18; NULL without a gyro"),
+        c("heading_gap_s", DOUBLE, "s", "the longest gap of dropped samples since the previous step across which "
+          "the heading is unknown (inside a turn, or longer than [heading] unknown_gap_s); NULL: none", gt=0)),
         unique=("recording_id", "step_index")),
     Table("norm_series", "the acceleration norm (eq. 6) behind the step figures of steps.md", (
         _id(), c("figure", VARCHAR, doc="`step_detection`: 10 s from 1 s before the first step; `motion_modes`: the "
@@ -166,7 +168,7 @@ TABLES: tuple[Table, ...] = (
     Table("pdr_steps", "the steps that feed counts, models, distances and tracks (chapter 4.4)", (
         *_STEP, c("piece", BIGINT, doc="-1: an inferred step in a hole between pieces", ge=-1), c("level_ms2", DOUBLE, "m/s²"), c("peak_height_ms2", DOUBLE, "m/s²"),
         c("rise_rate_ms3", DOUBLE, "m/s³"), c("inferred", BOOLEAN, req=True), c("patterns_imputed", BOOLEAN, req=True),
-        c("heading_rad", DOUBLE, "rad"),
+        c("heading_rad", DOUBLE, "rad"), c("heading_gap_s", DOUBLE, "s", gt=0),
         c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "
                                       "unclassified: no labels, nothing to train on", req=True,
           values=("labels", "classifier", "unclassified")),
@@ -288,10 +290,11 @@ TABLES: tuple[Table, ...] = (
         _id(), c("segment_id", VARCHAR, req=True), c("n_steps", BIGINT, req=True, gt=0),
         c("walked_distance_m", DOUBLE, "m", gt=0), c("pdr_distance_m", DOUBLE, "m", ge=0),
         c("returns_to_start", BOOLEAN, doc="from segments; closure and turn are errors only when true"),
-        c("closure_m", DOUBLE, "m", "NULL unless the walk returns to its start", ge=0),
-        c("closure_rel", DOUBLE, "1", "fraction of walked distance; NULL unless the walk returns to its start", ge=0),
+        c("closure_m", DOUBLE, "m", "NULL unless the walk returns to its start (and its heading is known throughout: "
+          "see reason)", ge=0),
+        c("closure_rel", DOUBLE, "1", "fraction of walked distance; NULL when closure_m is", ge=0),
         c("turn_deg", DOUBLE, "°", "median heading of the last ⌊n/4⌋ steps minus that of the first ⌊n/4⌋ "
-                                   "(at least one; +° = left); NULL unless the walk returns to its start"),
+                                   "(at least one; +° = left); NULL when closure_m is"),
         c("reason", VARCHAR, doc="why closure and turn are NULL")),
         unique=("recording_id", "segment_id")),
     Table("allan", "Allan deviation curves (eq. 1)", (

@@ -9,14 +9,17 @@
 -- Only a walk that the manifest says returns to its start (segments.returns_to_start) has a
 -- closure error and a turn; every other walk of known length keeps its row (steps, PDR distance)
 -- with NULL closure and turn and the reason: the end point of a walk that does not come back is
--- no error, and the PDR track cannot tell which walks came back.
+-- no error, and the PDR track cannot tell which walks came back. A walk with a gap of dropped
+-- samples across which the heading is unknown (steps.heading_gap_s: inside a turn, or longer than
+-- [heading] unknown_gap_s) before any but its first step gets no closure or turn either: the
+-- heading bridged across a lost U-turn read 336°, across a 60 s clock jump −396°.
 with segs as (
     select recording_id, segment_id, start_s, end_s, walked_distance_m, returns_to_start
     from segments
     where walked_distance_m is not null
 ),
 tr as (
-    select t.*, g.segment_id, g.walked_distance_m, g.returns_to_start,
+    select t.*, s.heading_gap_s, s.t_start_s as step_start_s, g.segment_id, g.walked_distance_m, g.returns_to_start,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) as k_first,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last,
            count(*) over (partition by t.recording_id, g.segment_id) as n_seg
@@ -35,6 +38,9 @@ ends as (
            max(case when k_last = 1 then x_m end) as x_end_m,
            max(case when k_last = 1 then y_m end) as y_end_m,
            sum(step_length_m) as pdr_distance_m,
+           max(case when k_first > 1 then heading_gap_s end) as gap_s,
+           arg_max(case when k_first > 1 then step_start_s end,
+                   case when k_first > 1 then heading_gap_s end) as gap_step_s,
            -- the legs' headings: medians over the first and the last quarter of the walk's steps
            -- (n_seg / 4 is a real division: k <= n/4 keeps floor(n/4) steps)
            median(case when k_first <= greatest(1, n_seg / 4) then heading_rad end) as heading_first_rad,
@@ -50,12 +56,15 @@ final as (
         walked_distance_m,
         pdr_distance_m,
         returns_to_start,
-        case when returns_to_start
+        case when returns_to_start and gap_s is null
              then sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) end as closure_m,
-        case when returns_to_start
+        case when returns_to_start and gap_s is null
              then sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) / walked_distance_m end as closure_rel,
-        case when returns_to_start then degrees(heading_last_rad - heading_first_rad) end as turn_deg,
-        case when returns_to_start is null
+        case when returns_to_start and gap_s is null then degrees(heading_last_rad - heading_first_rad) end as turn_deg,
+        case when returns_to_start and gap_s is not null
+             then printf('the heading is unknown across a %.2f s gap of dropped samples before the step at t = %.2f s '
+                         || '(inside a turn, or longer than [heading] unknown_gap_s): no closure or turn', gap_s, gap_step_s)
+             when returns_to_start is null
              then 'the manifest does not say whether the walk returns to its start '
                   || '(set returns_to_start = yes in segments.csv or recordings.csv for out-and-back or loop walks)'
              when not returns_to_start

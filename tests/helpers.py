@@ -103,7 +103,7 @@ def closure_stage(heading_rad, step_length_m=None, walked_distance_m: float | No
                                       "walked_distance_m": [float(ds.sum()) if walked_distance_m is None
                                                             else walked_distance_m]}),
             "steps": pd.DataFrame({"recording_id": "r", "step_index": k, "t_start_s": k.astype(float),
-                                   "t_end_s": k + 1.0}),
+                                   "t_end_s": k + 1.0, "heading_gap_s": np.nan}),
             "trajectory": pd.DataFrame({"recording_id": "r", "step_index": k, "step_length_m": ds, "x_m": x, "y_m": y,
                                         "heading_rad": psi}),
         }

@@ -282,6 +282,23 @@ def test_turn_with_dropped_packets_is_warned():
     assert any("inside a turn" in w and "12.69 s" in w for w in warn)
 
 
+def test_steps_after_a_gap_with_an_unknown_heading_carry_its_length():
+    """The gap of the turn above, a gap that removes the whole turn (12–15 s: 'may read short' but it
+    reads anything), and a 1.5 s gap on a straight leg: each is marked on the step after it; a
+    short IPOL-like gap is not."""
+    for gap, marked in (((12.7, 13.3), True), ((12.0, 15.0), True), ((6.0, 7.5), True), ((12.95, 13.05), False)):
+        t, acc, gyro, ts, te = _u_turn(speed_m_s=0.0, gap=gap)
+        res = step_headings(t, acc, gyro, 100.0, ts, te, 0.0, HeadingParams())
+        assert res.gap_s is not None and res.gap_s.shape == ts.shape
+        k = int(np.searchsorted(ts, gap[0], side="right"))
+        assert (np.isfinite(res.gap_s).sum() == 1 and res.gap_s[k] == pytest.approx(gap[1] - gap[0], abs=0.02)) \
+            == marked
+        if not marked:
+            assert np.isnan(res.gap_s).all()
+        else:
+            assert any("the heading across them is unknown" in w and "no closure or turn" in w for w in res.warnings)
+
+
 def test_long_recordings_in_blocks_agree_with_one_pass(monkeypatch, rng):
     """Bounded memory: step_headings runs its filters and windows in blocks with 30 s margins on a
     long recording (float32 samples, as ingest gives them); the headings equal one pass over it."""

@@ -229,7 +229,7 @@ def test_few_out_of_order_and_duplicate_stamps_are_repaired_with_warning(tmp_pat
     info, (t2, _, _) = ingest(tmp_path, spec("f.csv"))
     assert np.all(np.diff(t2) > 0) and info.n_samples == len(rows) - 1
     assert any("out-of-order time stamps" in w for w in info.warnings)
-    assert any("duplicate time stamp" in w for w in info.warnings)
+    assert any("dropped 1 repeated rows (the same stamp and values)" in w for w in info.warnings)
 
 
 def test_gaps_are_reported(tmp_path):
@@ -252,12 +252,12 @@ def test_gaps_are_reported(tmp_path):
     ("nan", "NaN"),
     ("inf", "infinite"),
     ("backwards", "go backwards"),
-    ("all_duplicates", "duplicate time stamps"),
+    ("all_duplicates", "share their time stamp with the row before.*rounded coarser than the samples"),
     ("norm_near_1", "look like g"),
     ("mg_as_g", "look like mg"),
     ("gyro_deg_as_rad", "deg/s"),
     ("too_short", "long; at least"),
-    ("constant_time", "all time stamps are equal|duplicate"),
+    ("constant_time", "all time stamps are equal|share their time stamp"),
 ])
 def test_bad_input_fails_with_a_specific_message(tmp_path, case, match):
     _, _, _, rows = walk_rows()

@@ -62,6 +62,19 @@ def test_wrap_of_a_millisecond_clock_with_dropped_packets(tmp_path):
     assert info.duration_s == pytest.approx((raw[-1] - raw[0]) * 1e-3)
 
 
+@pytest.mark.parametrize("first_log_ms, back_ms", [(28_480, None), (57_000, None), (14_000, 500)])
+def test_a_restart_or_step_back_of_a_ms_clock_is_not_taken_for_a_counter_wrap(tmp_path, first_log_ms, back_ms):
+    """A logger restarted after a first log shorter than 2^15 / 2^16 ms (before: 'unwrapped 1
+    wrap-around of a 15-bit time counter', the logs glued with an invented 4.3 s gap), and a 0.5 s
+    step back of a clock at 14 000 ms (before: 'a 9-bit counter', which cannot hold 14 000)."""
+    first = np.arange(0, first_log_ms + 1, 10.0)
+    second = np.arange(0, 20_000, 10.0) if back_ms is None else np.arange(first_log_ms - back_ms, 30_000, 10.0)
+    write_csv(tmp_path / "r.csv", HEADER, rows_with_time(np.r_[first, second]).tolist())
+    with pytest.raises(DataError, match=r"clock stepped back") as err:
+        ingest(tmp_path, spec("r.csv", time_unit="ms"))
+    assert ("reset to its start" in str(err.value)) == (back_ms is None)
+
+
 def test_clock_stepping_back_fails_with_size_and_row(tmp_path):
     t = np.r_[np.arange(0, 20, 0.01), np.arange(14.997, 30, 0.01)]  # steps back 5.003 s at data row 2001
     write_csv(tmp_path / "b.csv", HEADER, rows_with_time(t).tolist())
@@ -373,3 +386,46 @@ def test_check_shows_a_rows_file_problem_beside_its_segment_problem(tmp_path):
     assert n_errors == 1
     assert "'20 m' is not a number" in failed and "the file: a.csv: median acceleration norm" in failed
     assert "set acc_unit = m/s^2" in failed
+
+
+def test_repeated_rows_are_dropped_however_many(tmp_path):
+    """Every 10th row written twice, stamp and values (a logger repeating an event): before, 9 %
+    duplicate stamps failed with 'check time_unit'."""
+    rows = rows_with_time(np.arange(0, 20, 0.01))
+    rows = np.insert(rows, np.arange(0, len(rows), 10), rows[::10], axis=0)
+    write_csv(tmp_path / "d.csv", HEADER, rows.tolist())
+    info, (t, _, _) = ingest(tmp_path, spec("d.csv"))
+    assert info.n_samples == 2000 and np.all(np.diff(t) > 0)
+    assert any("dropped 200 repeated rows (the same stamp and values)" in w for w in info.warnings)
+
+
+def test_stamps_coarser_than_the_rows_say_so_not_time_unit(tmp_path):
+    t = np.floor(np.arange(0, 20, 0.01) / 0.02 + 1e-9) * 0.02  # 100 Hz stamped in 20 ms ticks
+    write_csv(tmp_path / "q.csv", HEADER, rows_with_time(t).tolist())
+    with pytest.raises(DataError) as err:
+        ingest(tmp_path, spec("q.csv"))
+    msg = str(err.value)
+    assert "rounded coarser than the samples come" in msg and "2.0 rows per distinct stamp, 20 ms apart" in msg
+    assert "sample_rate_hz (100 Hz would fit)" in msg and "time_unit" not in msg
+
+
+@pytest.mark.parametrize("cut", [25, 3])
+def test_a_cut_off_last_line_is_dropped_with_a_warning(tmp_path, cut):
+    """A log killed while writing: its last line loses fields (cut 25 characters) or the end of its
+    last number (cut 3; '1.234' read as '1.'): before, the first failed the whole recording."""
+    rows = rows_with_time(np.arange(0, 20, 0.01))
+    write_csv(tmp_path / "c.csv", HEADER, [[f"{v:.6f}" for v in r] for r in rows])
+    text = (tmp_path / "c.csv").read_text().rstrip("\n")
+    (tmp_path / "c.csv").write_text(text[:-cut])
+    info, (t, _, _) = ingest(tmp_path, spec("c.csv"))
+    assert info.n_samples == 1999 and t[-1] == pytest.approx(19.98)
+    assert any("dropped the last data row (2000)" in w for w in info.warnings)
+    assert not any("event-style" in w for w in info.warnings)
+
+
+def test_a_bad_row_that_is_not_the_last_still_fails(tmp_path):
+    rows = rows_with_time(np.arange(0, 20, 0.01))
+    rows[1000, 2] = np.nan
+    write_csv(tmp_path / "n.csv", HEADER, rows.tolist())
+    with pytest.raises(DataError, match="1 missing, NaN or infinite ay value.*data row 1001"):
+        ingest(tmp_path, spec("n.csv"))

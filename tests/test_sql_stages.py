@@ -153,6 +153,26 @@ def test_closure_only_for_walks_that_return_to_their_start(rng):
         assert why in cl.loc[rid, "reason"] and cl.loc[rid, "n_steps"] == 20   # the row stays, with its reason
 
 
+def test_a_walk_with_an_unknown_heading_gap_gets_no_closure_but_keeps_its_row(rng):
+    """A gap of dropped samples across which the heading is unknown (steps.heading_gap_s) before
+    any but the walk's first step: closure and turn NULL with the reason (newuser4 N3: a lost U-turn
+    read 336°, closure 83 %, unflagged). One before the first step does not matter."""
+    walks = {w: (_walk_steps(rng, 20), 14.0) for w in ("gap", "gap_before", "clean")}
+    walks["gap"][0]["heading_gap_s"] = np.where(np.arange(20) == 10, 3.01, np.nan)
+    walks["gap_before"][0]["heading_gap_s"] = np.where(np.arange(20) == 0, 5.0, np.nan)
+    walks["clean"][0]["heading_gap_s"] = np.nan
+    con = _db(walks, returns=dict.fromkeys(walks, True))
+    run_stages(con, load_config(), Path("."), only=STAGES + ("closure",))
+    cl = con.execute("select * from closure order by recording_id").fetchdf().set_index("recording_id")
+    assert cl.loc["gap", ["closure_m", "closure_rel", "turn_deg"]].isna().all() and cl.loc["gap", "n_steps"] == 20
+    t10 = walks["gap"][0]["t_start_s"].iloc[10]
+    assert cl.loc["gap", "reason"] == (f"the heading is unknown across a 3.01 s gap of dropped samples before the step "
+                                       f"at t = {t10:.2f} s (inside a turn, or longer than [heading] unknown_gap_s): "
+                                       "no closure or turn")
+    for rid in ("gap_before", "clean"):
+        assert cl.loc[rid, "turn_deg"] == pytest.approx(180.0) and pd.isna(cl.loc[rid, "reason"])
+
+
 def test_every_sql_stage_runs_on_empty_tables():
     con = duckdb.connect()
     for t in schema.TABLES:

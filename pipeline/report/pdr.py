@@ -78,8 +78,9 @@ def _closure_section(con) -> str:
         lines += ["No walk of known length is declared to return to its start, so no closure error is reported.", ""]
     cols = [c for c in ("recording_id", "segment_id", "n_steps", "walked_distance_m", "pdr_distance_m", "closure_m",
                         "closure_pct", "turn_deg") if c in cl.columns]
-    lines.append(md_table(cl.loc[back, cols], digits=4) if back.any() else "")
-    rest = cl[~back]
+    scored = back & cl["closure_rel"].notna()
+    lines.append(md_table(cl.loc[scored, cols], digits=4) if scored.any() else "")
+    rest = cl[~scored]
     if not rest.empty:
         lines += ["", f"Not scored ({plural(len(rest), 'walk')} of known length):", "",
                   md_table(rest[["recording_id", "segment_id", "n_steps", "walked_distance_m", "pdr_distance_m",

@@ -86,6 +86,10 @@ class HeadingParams:
         A gap of dropped samples at least this long [s] inside a turn is reported in the warnings.
     turn_rate_warn_rad_s : float
         Vertical rate [rad/s] at a gap's edges above which the gap counts as inside a turn.
+    unknown_gap_s : float
+        A gap of dropped samples at least this long [s] leaves the heading across it unknown
+        wherever it lies (a walker turns 90° in a second): with the turn gaps, the steps after
+        such gaps carry ``heading_gap_s`` and a walk holding one gets no closure or turn.
     """
 
     gravity_lowpass_hz: float = 0.3
@@ -102,6 +106,7 @@ class HeadingParams:
     up_time_constant_s: float = 10.0
     turn_gap_warn_s: float = 0.25
     turn_rate_warn_rad_s: float = 0.5
+    unknown_gap_s: float = 1.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -113,6 +118,7 @@ class HeadingParams:
             "up_time_constant_s",
             "turn_gap_warn_s",
             "turn_rate_warn_rad_s",
+            "unknown_gap_s",
         )
         for name in positive:
             if not getattr(self, name) > 0:
@@ -150,6 +156,9 @@ class StepHeadingResult(NamedTuple):
         Median angle [deg] between the sensor z axis and up (diagnostic of mounting tilt).
     warnings : tuple of str
         Human-readable notes (e.g. no stationary interval found, bias not removed).
+    gap_s : ndarray (m,)
+        Per step, the longest gap [s] before it across which the heading is unknown
+        (:func:`turn_gaps`, :func:`step_gaps`); NaN where none.
     """
 
     heading_rad: np.ndarray
@@ -160,6 +169,7 @@ class StepHeadingResult(NamedTuple):
     n_stationary_intervals: int
     tilt_deg: float
     warnings: tuple
+    gap_s: np.ndarray | None = None
 
 
 def _check_acc(acc: np.ndarray, fs_hz: float) -> np.ndarray:
@@ -292,16 +302,30 @@ def gyro_aided_up(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray, time_const
     return u / np.where(n > 0, n, 1.0)
 
 
-def turn_gaps(t_s: np.ndarray, omega: np.ndarray, fs_hz: float, min_gap_s: float, min_rate_rad_s: float) -> list[tuple[float, float]]:
-    """Gaps of dropped samples inside a turn: (start time [s], length [s]) of each interval between
-    consecutive samples that is at least ``min_gap_s`` long and where |ω| at either end is at least
-    ``min_rate_rad_s`` [rad/s]. Eq. 17 bridges such a gap linearly and misses the turn's peak rate."""
+def turn_gaps(t_s: np.ndarray, omega: np.ndarray, fs_hz: float, min_gap_s: float, min_rate_rad_s: float,
+              unknown_gap_s: float = np.inf) -> list[tuple[float, float]]:
+    """Gaps of dropped samples across which the heading is unknown: (start time [s], length [s]) of
+    each interval between consecutive samples that is at least ``min_gap_s`` long where |ω| at
+    either end is at least ``min_rate_rad_s`` [rad/s] (inside a turn: eq. 17 bridges it linearly and
+    misses the turn, or adds one), or at least ``unknown_gap_s`` long wherever it lies."""
     t_s = np.asarray(t_s, float)
     omega = np.asarray(omega, float)
     dt = np.diff(t_s)
     i = np.flatnonzero(dt >= max(min_gap_s, 1.5 / fs_hz))  # the (few) gaps first: no full-length temporaries
-    i = i[np.maximum(np.abs(omega[i]), np.abs(omega[i + 1])) >= min_rate_rad_s]
+    i = i[(np.maximum(np.abs(omega[i]), np.abs(omega[i + 1])) >= min_rate_rad_s) | (dt[i] >= unknown_gap_s)]
     return [(float(t_s[k]), float(dt[k])) for k in i]
+
+
+def step_gaps(gaps: list[tuple[float, float]], t_start_s: np.ndarray) -> np.ndarray:
+    """Per step, the longest of ``gaps`` ((start [s], length [s]), :func:`turn_gaps`) that begins
+    after the previous step's start and before its own [s]; NaN where none. A walk's turn is the
+    heading of its last steps minus its first, so a gap before any but its first step spoils it."""
+    out = np.full(np.asarray(t_start_s).size, np.nan)
+    for t0, g in gaps:
+        k = int(np.searchsorted(t_start_s, t0, side="right"))
+        if k < out.size:
+            out[k] = g if np.isnan(out[k]) else max(out[k], g)
+    return out
 
 
 def vertical_rate(acc: np.ndarray, gyro: np.ndarray, fs_hz: float, params: HeadingParams = HeadingParams()) -> np.ndarray:
@@ -663,11 +687,12 @@ def step_headings(
         omega[a:b] = np.einsum("ij,ij->i", gyro[a:b].astype(float) - bias_b, up)
         up_z[a:b] = up[:, 2]
         bias_up += float(np.sum(np.einsum("ij,ij->i", bias_b, up)))
-    gaps = turn_gaps(t_s, omega, fs_hz, params.turn_gap_warn_s, params.turn_rate_warn_rad_s)
+    gaps = turn_gaps(t_s, omega, fs_hz, params.turn_gap_warn_s, params.turn_rate_warn_rad_s, params.unknown_gap_s)
     if gaps:
         where = ", ".join(f"{g:.2f} s at t = {t0:.2f} s" for t0, g in gaps[:5]) + (" …" if len(gaps) > 5 else "")
-        warnings.append(f"{len(gaps)} gap(s) of dropped samples inside a turn ({where}): the heading is bridged "
-                        "linearly across them and the turn may read short")
+        warnings.append(f"{len(gaps)} gap(s) of dropped samples inside a turn or longer than {params.unknown_gap_s:g} s "
+                        f"({where}): the heading across them is unknown (bridged linearly, which can miss a turn or "
+                        "add one), so a walk that holds one gets no closure or turn (closure.reason)")
     np.clip(up_z, -1.0, 1.0, out=up_z)
     tilt = float(np.degrees(np.median(np.arccos(up_z, out=up_z))))
     del up_z
@@ -682,4 +707,5 @@ def step_headings(
         n_stationary_intervals=int(n_int),
         tilt_deg=tilt,
         warnings=tuple(warnings),
+        gap_s=step_gaps(gaps, np.asarray(t_start_s, float)),
     )
