@@ -394,7 +394,7 @@ def _open_table(con, spec: RecordingSpec, path: Path, params: IngestParams, warn
         except DataError:
             if not own_delim:
                 raise
-            own_delim, src = False, src[:-1] + f", delim = {_lit(probe.delimiter)})"
+            own_delim, src = False, src[:-1] + f", delim = {_lit(str(probe.delimiter))})"
             described = _describe(con, src, path, spec, probe)
     if len(described) == 1 and own_delim:
         assert probe is not None and probe.delimiter is not None
@@ -832,7 +832,7 @@ def _unwrap_counter(t: np.ndarray, unit_s: float, warnings: list[str]) -> np.nda
     wraps = []
     high, low, done = -np.inf, np.inf, 0  # the range of the raw values up to the jump, without temporaries
     for i in back:
-        high, low, done = max(high, float(raw[done:i + 1].max())), min(low, float(raw[done:i + 1].min())), i + 1
+        high, low, done = max(high, float(raw[done:i + 1].max())), min(low, float(raw[done:i + 1].min())), int(i) + 1
         k = int(np.ceil(np.log2(-d[i])))
         for kk in (k, k + 1):
             rest = 2.0 ** kk + d[i]
