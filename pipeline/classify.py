@@ -30,8 +30,9 @@ Evaluation schemes (``scheme`` column):
   correlated, so window-level k-fold would be optimistic). It cannot rule out that the same
   person, device or session appears in other recordings of the training folds (ST HAR has no
   subject ids), so it is an upper bound on what a new user gets.
-* ``per_subject`` — the chapter's "individual training": for each subject with ≥ 2 recordings,
-  recording-grouped k-fold inside that subject's own recordings.
+* ``per_subject`` — the chapter's "individual training": for each subject with ≥ 2 recordings
+  and ≥ 2 classes, recording-grouped k-fold inside that subject's own recordings (a subject with
+  one class would train a model that can only say that class: it would score 1 and mean nothing).
 * ``in_sample`` — trained and tested on the same windows; for reference only (optimistic).
 * ``applied`` — trained on every labelled window, predicting the unlabelled windows. A window
   unlike every trained class (``outside_classes``: its Mahalanobis distance to each class model of
@@ -58,6 +59,12 @@ from sklearn.preprocessing import StandardScaler
 from pipeline.classify_params import MODELS, ClassifyParams
 from pipeline.signal.features import FEATURES, SCALE_FEATURES
 from pipeline.signal.runs import true_runs
+
+# scikit-learn's Ledoit-Wolf shrinkage (LDA, shrinkage="auto") warns "Only one sample available"
+# for a class with a single window in a training set; that class's scatter is then zero, which
+# LDA's pooled covariance handles. Printed 16 times a run between the pipeline's dated lines, it
+# read as a problem with the user's data (newuser4 N11).
+warnings.filterwarnings("ignore", message="Only one sample available", category=UserWarning)
 
 
 class GaussianBayes(ClassifierMixin, BaseEstimator):
@@ -433,6 +440,8 @@ def _folds(scheme: str, lab: pd.DataFrame, params: ClassifyParams):
             if n_rec < 2:
                 continue
             ys = y[pos]
+            if np.unique(ys).size < 2:
+                continue  # one class: every prediction would be right by construction
             k = min(params.n_folds, n_rec)
             cv = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=params.seed)
             for tr, te in _quiet_split(cv, pos, ys, groups):

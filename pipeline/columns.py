@@ -74,12 +74,18 @@ def split_name(name: str) -> tuple[str, str, tuple[str, ...]] | None:
             return stem, tok, units + tuple(t.lower() for t in tokens[i + 1:])
     if len(tokens) >= 2 and tokens[0].lower() in _AXES and not tokens[0].isdigit():
         return "_".join(tokens[1:]), tokens[0].lower(), units  # "X-Axis", "x acceleration"
+    if len(tokens) >= 2 and tokens[-1].lower() in _UNIT_TOKENS:  # "ax_g", "gx_dps": glued axis, then a unit
+        units, tokens = units + (tokens[-1].lower(),), tokens[:-1]
     last = tokens[-1]
     m = _GLUED.match(last)
     if m and len(last) <= 12:
         stem = "_".join(tokens[:-1] + [m.group("stem")])
         return stem, m.group("axis").lower(), units
     return None
+
+
+#: unit words that may follow a glued axis token (``ax_g``, ``gx_dps``, ``az_ms2``)
+_UNIT_TOKENS = frozenset(ACC_UNIT_WORDS) | frozenset(GYRO_UNIT_WORDS)
 
 
 def sensor_kind(stem: str) -> str:

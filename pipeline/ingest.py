@@ -17,7 +17,7 @@ import math
 import os
 import re
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import duckdb
@@ -54,6 +54,9 @@ class IngestResult:
     gravity_free: bool = False
     #: stretches (start_s, end_s) where an axis is exactly constant longer than [ingest] flatline_s
     flat_intervals_s: list[tuple[float, float]] = field(default_factory=list)
+    #: where a gyro file (gyro_path) ends before / starts after the accelerometer: (time [s] from
+    #: which the heading is known again or no longer, length [s]); the heading there is unknown
+    gyro_missing_s: list[tuple[float, float]] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,7 @@ def connect(threads: int | None = None, memory_limit: str = "2GB") -> duckdb.Duc
     con = duckdb.connect()
     con.execute(f"set memory_limit = {_lit(memory_limit)}")
     con.execute("set preserve_insertion_order = true")
+    con.execute("set TimeZone = 'UTC'")  # ISO 8601 stamps without an offset are UTC, whatever the machine says
     if threads:
         con.execute(f"set threads = {int(threads)}")
     return con
@@ -404,11 +408,34 @@ def _open_table(con, spec: RecordingSpec, path: Path, params: IngestParams, warn
     return src, described, probe
 
 
+#: DuckDB types of a column it read as date-times (ISO 8601 stamps)
+_DATETIME = ("TIMESTAMP", "DATE")
+
+
+def _is_iso_time(spec: RecordingSpec, column_type: str) -> bool:
+    """Whether the time column holds ISO 8601 date-times: time_unit = iso, or a column DuckDB reads as a timestamp."""
+    return spec.time_unit == "iso" or column_type.upper().startswith(_DATETIME)
+
+
+def _clock_sql(column: str, iso: bool, spec: RecordingSpec) -> str:
+    """SQL of the time column in s on the recording's clock: date-times as seconds since
+    1970-01-01 UTC (an offset is honoured, none means UTC), a counter / sample_rate_hz, else × unit."""
+    q = f"try_cast({_q(column)} as double)"
+    if iso:
+        return f"epoch_us(try_cast({_q(column)} as timestamptz)) * 1e-6"  # µs -> s
+    if spec.time_unit == "samples":
+        assert spec.sample_rate_hz is not None  # the manifest requires it for a counter
+        return f"{q} / {float(spec.sample_rate_hz)!r}"
+    assert spec.time_unit is not None
+    return f"{q} * {TIME_UNITS[spec.time_unit]!r}"  # unit -> s
+
+
 def _gyro_from_file(con, spec: RecordingSpec, gyro_file: Path, params: IngestParams, t_acc: np.ndarray,
-                    warnings: list[str]) -> np.ndarray:
+                    warnings: list[str]) -> tuple[np.ndarray, list[tuple[float, float]]]:
     """The gyro of a second file on the same clock (``gyro_path``), interpolated linearly onto the
-    accelerometer's stamps ``t_acc`` (s): (n, 3) rad/s as SAMPLE_DTYPE. DataError when the two
-    files' clocks do not overlap (another clock, another unit)."""
+    accelerometer's stamps ``t_acc`` (s): (n, 3) rad/s as SAMPLE_DTYPE, and the stretches the gyro
+    does not cover (:attr:`IngestResult.gyro_missing_s`; the first / last rate is held there).
+    DataError when the two files' clocks do not overlap (another clock, another unit)."""
     src, described, probe = _open_table(con, spec, gyro_file, params, [])
     columns = [c for c, _ in described]
     if not spec.time_column:
@@ -416,12 +443,7 @@ def _gyro_from_file(con, spec: RecordingSpec, gyro_file: Path, params: IngestPar
                         "accelerometer's time stamps)")
     tcol = resolve_column(spec.time_column, columns, "time", gyro_file)
     gcols = [resolve_column(c, columns, "gyro", gyro_file) for c in spec.gyro_columns]
-    if spec.time_unit == "samples":
-        assert spec.sample_rate_hz is not None
-        t_expr = f"try_cast({_q(tcol)} as double) / {float(spec.sample_rate_hz)!r}"
-    else:
-        assert spec.time_unit is not None
-        t_expr = f"try_cast({_q(tcol)} as double) * {TIME_UNITS[spec.time_unit]!r}"  # unit -> s
+    t_expr = _clock_sql(tcol, _is_iso_time(spec, dict(described)[tcol]), spec)
     sel = ", ".join(f"try_cast({_q(c)} as double) * {spec.gyro_factor!r}" for c in gcols)  # -> rad/s
     try:
         rows = con.execute(f"select {t_expr}, {sel} from {src}").fetchnumpy()
@@ -446,10 +468,12 @@ def _gyro_from_file(con, spec: RecordingSpec, gyro_file: Path, params: IngestPar
     warnings.append(f"gyro read from {spec.gyro_path} ({tg.size} rows) and interpolated onto the accelerometer's "
                     "time stamps")
     outside = max(0.0, g0 - a0) + max(0.0, a1 - g1)
+    missing = [(g0, g0 - a0)] if g0 - a0 > 0.5 else []
+    missing += [(g1, a1 - g1)] if a1 - g1 > 0.5 else []
     if outside > 1.0:
         warnings.append(f"the gyro file covers {g0:.3f}–{g1:.3f} s, {outside:.1f} s less than the accelerometer: "
-                        "its first/last rate is held there")
-    return out
+                        "the heading there is unknown, so a walk that reaches into it gets no closure or turn")
+    return out, missing
 
 
 def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: IngestParams,
@@ -485,8 +509,20 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         used = set(acc_cols) | set(gyro_cols) | ({time_col} if time_col else set())
         _refuse_undeclared_sensor_column(con, src, described, used, spec, path, probe)
 
+    iso_time = bool(time_col) and _is_iso_time(spec, types[time_col] if time_col else "")
+    if iso_time and spec.time_unit != "iso":
+        spec = replace(spec, time_unit="iso")
+        warnings.append(f"time column {time_col!r} holds date-times ({types[time_col]}): read as ISO 8601, in s since "
+                        "1970-01-01 UTC (time_unit = iso); segment and event times are on that clock")
+    if iso_time and time_col:
+        bad_time = con.execute(f"select {_q(time_col)} from {src} where {_q(time_col)} is not null and "
+                               f"try_cast({_q(time_col)} as timestamptz) is null limit 1").fetchone()
+        if bad_time is not None:
+            raise DataError(f"{path.name}: time column {time_col!r} (time_unit = iso) holds {str(bad_time[0])!r}, "
+                            "which is not an ISO 8601 date-time such as 2026-12-01T10:00:00.020Z")
     # Columns that DuckDB did not type as numbers: find the first offending value for the message.
-    for role, cols in (("time", [time_col] if time_col else []), ("acc", acc_cols), ("gyro", gyro_cols)):
+    for role, cols in (("time", [time_col] if time_col and not iso_time else []), ("acc", acc_cols),
+                       ("gyro", gyro_cols)):
         for c in cols:
             if not types[c].upper().startswith(_NUMERIC):
                 try:
@@ -518,9 +554,8 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
 
     # The manifest guarantees a rate for counters and for files without a time column, and a
     # time unit for a time column.
-    if time_col and spec.time_unit != "samples":
-        assert spec.time_unit is not None
-        t_expr = f"{num(time_col)} * {TIME_UNITS[spec.time_unit]!r}"  # unit -> s
+    if time_col:
+        t_expr = _clock_sql(time_col, iso_time, spec)
     else:
         assert spec.sample_rate_hz is not None
         rate = float(spec.sample_rate_hz)
@@ -543,10 +578,13 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         except _ReadFailed as exc2:
             raise reader_error(exc2, spec, path, probe) from None
         warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
+    missing: list[tuple[float, float]] = []
     if gyro_file is not None:
-        samples.gyro = _gyro_from_file(con, spec, gyro_file, params, samples.t_s, warnings)
-    return _check_and_finish(samples, out_path, spec, path, params, warnings, columns,
-                             acc_cols, processing_rate_hz, con, src)
+        samples.gyro, missing = _gyro_from_file(con, spec, gyro_file, params, samples.t_s, warnings)
+    info, samples = _check_and_finish(samples, out_path, spec, path, params, warnings, columns,
+                                      acc_cols, processing_rate_hz, con, src)
+    info.gyro_missing_s = missing
+    return info, samples
 
 
 def _sensor_counts(con, src: str, column: str, spec: RecordingSpec, path: Path, probe: TextProbe | None,
@@ -979,7 +1017,8 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     fs = 1.0 / med_dt
     nominal = spec.sample_rate_hz
     if spec.time_column:
-        problem = time_unit_problem(med_dt, duration, int(t.size), spec.time_unit or "s", nominal)
+        problem = None if spec.time_unit == "iso" else \
+            time_unit_problem(med_dt, duration, int(t.size), spec.time_unit or "s", nominal)  # (date-times are s)
         if problem:
             raise DataError(f"{path.name}: {problem}")
     if duration < params.min_duration_s:

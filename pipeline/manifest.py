@@ -40,8 +40,14 @@ SEGMENT_COLUMNS = ("recording_id", "segment_id", "start_s", "end_s", "label", "w
                    "returns_to_start")
 EVENT_COLUMNS = ("recording_id", "t_s", "kind")
 
+#: manifest columns that hold numbers (read with a decimal comma from a ;-separated table)
+NUMBER_COLUMNS = frozenset({"skip_rows", "sample_rate_hz", "walked_distance_m", "true_steps", "x0_m", "y0_m",
+                            "psi0_rad", "start_s", "end_s", "t_s"})
+
 FILE_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz", ".tsv", ".tsv.gz", ".parquet")
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "samples": None}
+#: seconds per unit; ``samples`` a counter at sample_rate_hz, ``iso`` ISO 8601 date-times
+#: (2026-12-01T10:00:00.020Z) read as seconds since 1970-01-01 UTC
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "samples": None, "iso": None}
 ACC_UNITS = {"m/s^2": 1.0, "g": G0, "mg": G0 * 1e-3}
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 SPLITS = ("train", "test")
@@ -56,6 +62,7 @@ _UNIT_ALIASES = {
     "m/s2": "m/s^2", "m/s²": "m/s^2", "ms-2": "m/s^2", "mps2": "m/s^2", "m s-2": "m/s^2",
     "rad/sec": "rad/s", "dps": "deg/s", "deg/sec": "deg/s", "°/s": "deg/s",
     "sec": "s", "second": "s", "seconds": "s", "µs": "us", "sample": "samples", "counter": "samples",
+    "iso8601": "iso", "iso 8601": "iso", "iso-8601": "iso", "datetime": "iso", "date-time": "iso",
 }
 
 
@@ -268,6 +275,9 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
             raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
     df.columns = [str(c).strip() for c in df.columns]
     df = df.fillna("").astype(str)
+    if sep == ";":  # a European spreadsheet's CSV: numbers come with a decimal comma (5,36)
+        for c in NUMBER_COLUMNS.intersection(df.columns):
+            df[c] = df[c].str.replace(r"^\s*([+-]?\d+),(\d+)\s*$", r"\1.\2", regex=True)
     empty_header = [c for c in df.columns if c == "" or c.startswith("Unnamed: ")]
     unnamed_with_values = [c for c in empty_header if df[c].str.strip().ne("").any()]
     df = df.drop(columns=[c for c in empty_header if c not in unnamed_with_values])

@@ -219,7 +219,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
             with timer("read_samples"):
                 t_s, acc, gyro = raw_store.reload()
             acc_walk = acc
-        tables.update(_headings(t_s, acc_walk, gyro, fs_hz, steps, spec, config, warnings, timer))
+        tables.update(_headings(t_s, acc_walk, gyro, fs_hz, steps, spec, config, warnings, timer,
+                                ingest.gyro_missing_s if ingest is not None else []))
         tables.update(step_tables)
         warnings += cadence_warnings
     else:
@@ -258,8 +259,11 @@ def _cadence_and_events(pre, steps: pd.DataFrame, spec: RecordingSpec,
 
 
 def _headings(t_s, acc, gyro, fs_hz, steps: pd.DataFrame, spec, config, warnings,
-              timer: StageTimer) -> dict[str, pd.DataFrame]:
-    """Step headings (eq. 17–18) from the raw samples; returns the steps table with them."""
+              timer: StageTimer, gyro_missing_s: list[tuple[float, float]]) -> dict[str, pd.DataFrame]:
+    """Step headings (eq. 17–18) from the raw samples; returns the steps table with them and
+    ``heading_gap_s`` (the gaps across which the heading is unknown, with the stretches that a
+    gyro file does not cover, ``gyro_missing_s``: (time [s] where the heading is known again or no
+    longer, length [s]))."""
     out: dict[str, pd.DataFrame] = {}
     steps["heading_rad"] = np.nan
     steps["heading_gap_s"] = np.nan
@@ -279,7 +283,12 @@ def _headings(t_s, acc, gyro, fs_hz, steps: pd.DataFrame, spec, config, warnings
             warnings.append(f"no PDR track: {exc}")
         else:
             steps["heading_rad"] = res.heading_rad
-            steps["heading_gap_s"] = res.gap_s
+            gap = res.gap_s if res.gap_s is not None else np.full(len(steps), np.nan)
+            if gyro_missing_s:
+                from pipeline.signal.heading import step_gaps
+
+                gap = np.fmax(gap, step_gaps(gyro_missing_s, steps["t_start_s"].to_numpy(float)))
+            steps["heading_gap_s"] = gap
             warnings += list(res.warnings)
     out["steps"] = steps
     return out
@@ -334,8 +343,9 @@ def _refuse_doubtful_gravity_free(cadence: pd.DataFrame) -> None:
     rec = cadence[cadence["scope"] == "recording"]
     if rec.empty or not bool(rec["flagged"].iloc[0]):
         return
-    raise DataError(f"acceleration without gravity: steps counted on the axis of largest variance are not reliable "
-                    f"here ({rec['reason'].iloc[0]}); {WITH_GRAVITY_HINT}")
+    raise DataError(f"acceleration without gravity: the vertical is only guessed (the axis of largest variance), "
+                    f"and the independent cadence check does not confirm the count on it ({rec['reason'].iloc[0]}), "
+                    f"so it is not reported; {WITH_GRAVITY_HINT}")
 
 
 def _event_scores(det: np.ndarray, ref: np.ndarray, spec, config) -> pd.DataFrame:

@@ -393,6 +393,10 @@ def base_row(spec: RecordingSpec) -> dict:
 # Progress
 # ---------------------------------------------------------------------------------------------
 
+#: How many recordings a warning of identical text is logged for (the rest are counted at the end).
+REPEATED_WARNINGS_SHOWN = 3
+
+
 class _Progress:
     """A rich progress bar on a terminal (recordings done / to do, and the current stage); on a
     pipe (cron) a log line per failure only."""
@@ -400,6 +404,7 @@ class _Progress:
     def __init__(self, total: int, enabled: bool):
         self.bar = None
         self.done = 0
+        self.said: dict[str, int] = {}  # warning text -> recordings that had it (the log repeats one at most 3 times)
         if enabled:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -420,13 +425,21 @@ class _Progress:
         if row["status"] == "failed":
             log.warning("recording %s failed: %s", row["recording_id"], (row["error"] or "").splitlines()[0])
         elif row.get("warnings") and self.bar is None:
-            # no bar (--quiet, cron): the log is where a user looks, one line per recording processed
-            log.warning("recording %s: %s", row["recording_id"], " ".join(str(row["warnings"]).split()))
+            # no bar (--quiet, cron): the log is where a user looks, one line per recording processed;
+            # a warning that many recordings share (an accelerometer-only folder's "no gyro") thrice
+            text = " ".join(str(row["warnings"]).split())
+            self.said[text] = self.said.get(text, 0) + 1
+            if self.said[text] <= REPEATED_WARNINGS_SHOWN:
+                log.warning("recording %s: %s", row["recording_id"], text)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.update(self.task, description="done")
             self.bar.stop()
+        for text, n in self.said.items():
+            if n > REPEATED_WARNINGS_SHOWN:
+                log.warning("%d more recordings with the same warnings (recordings.warnings has each): %s",
+                            n - REPEATED_WARNINGS_SHOWN, text if len(text) <= 120 else text[:117] + "...")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -113,6 +113,8 @@ class FileEvidence:
     #: an event-style log's column naming each row's sensor, and its accelerometer / gyro values
     sensor_col: str | None = None
     sensor_values: dict[str, str] = field(default_factory=dict)
+    #: columns DuckDB read as date-times (ISO 8601 stamps; their values here are s since 1970 UTC)
+    iso_cols: set[str] = field(default_factory=set)
 
     @property
     def name_key(self) -> str:
@@ -202,7 +204,7 @@ def draft_manifest(data_dir: Path) -> tuple[list[dict[str, object]], list[tuple[
 #: Phone apps that export one CSV per sensor into a folder, names as they write them: phyphox
 #: ("Export → CSV": Accelerometer.csv with gravity, Linear Accelerometer.csv without) and Sensor
 #: Logger (TotalAcceleration.csv with gravity, Accelerometer.csv without), both with Gyroscope.csv.
-EXPORT_ACC = ("totalacceleration.csv", "accelerometer.csv")  # first present wins
+EXPORT_ACC = ("totalacceleration.csv", "accelerometer.csv", "linear accelerometer.csv")  # first present wins
 EXPORT_GYRO = "gyroscope.csv"
 EXPORT_LINEAR = ("linear accelerometer.csv", "accelerometer.csv")
 
@@ -235,7 +237,8 @@ def _merge_exports(evidence: list[FileEvidence], data_dir: Path) -> set[Path]:
         dropped.add(gyr.path)
         for name in EXPORT_LINEAR:
             lin = files.get(name)
-            if lin is not None and lin is not acc:
+            if lin is not None and lin is not acc and EXPORT_ACC.index(lin.path.name.lower()) > \
+                    EXPORT_ACC.index(acc.path.name.lower()):
                 dropped.add(lin.path)
                 acc.notes.append(f"{lin.path.name} not drafted: the same walk without gravity (the acceleration "
                                  f"with gravity, {acc.path.name}, is used)")
@@ -326,6 +329,12 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
     values = {}
     for c in df.columns:
         col = df[c]
+        if pd.api.types.is_datetime64_any_dtype(col.dtype):  # ISO 8601 stamps, as DuckDB reads them
+            ev.iso_cols.add(str(c))
+            stamps = pd.to_datetime(col, utc=True)
+            values[str(c)] = (stamps - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy(dtype=float,
+                                                                                                 na_value=np.nan)
+            continue
         if not pd.api.types.is_numeric_dtype(col.dtype) or pd.api.types.is_bool_dtype(col.dtype):
             col = pd.to_numeric(col.astype("string").str.strip(), errors="coerce")
         arr = col.to_numpy(dtype=float, na_value=np.nan)
@@ -503,6 +512,15 @@ def _decide_group(members: list[FileEvidence]) -> None:
     gyro_tr = next((g for g in first.triples if g.kind == "gyro" and (tr is None or g.columns != tr.columns)), None)
     if first.sensor_col is not None and tr is not None and "gyro" in first.sensor_values:
         gyro_tr = tr
+    elif gyro_tr is None and tr is not None and generic:
+        # a headerless log: the first triple of columns after the accelerometer's, if its rates look
+        # like a gyro's (they are checked against gravity's turning at ingest)
+        after = [g for g in first.triples if int(ref(g.columns[0])) > int(ref(tr.columns[-1])) and
+                 pool("p99", g.columns) is not None]
+        if after:
+            gyro_tr = after[0]
+            acc_notes.append(f"gyro_columns {','.join(ref(c) for c in gyro_tr.columns)} chosen by position only (the "
+                             "three columns after the accelerometer's): check")
     elif gyro_tr is None and tr is None and first.named_gyro:
         gyro_tr = next((g for g in first.triples if g.kind == "unknown"), None)
         if gyro_tr is not None:
@@ -535,7 +553,8 @@ def _decide_group(members: list[FileEvidence]) -> None:
     if time_col is not None:
         steps = [ev.time_step for ev in members if ev.time_step]
         med = float(np.median(steps))
-        time_unit, time_note = _guess_time_unit(med, float(med).is_integer(), time_col)
+        time_unit, time_note = ("iso", None) if time_col in first.iso_cols else \
+            _guess_time_unit(med, float(med).is_integer(), time_col)
 
     sensor_note = None
     if first.sensor_col is not None and tr is not None:

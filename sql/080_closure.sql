@@ -62,8 +62,8 @@ final as (
              then sqrt(pow(x_end_m - x_start_m, 2) + pow(y_end_m - y_start_m, 2)) / walked_distance_m end as closure_rel,
         case when returns_to_start and gap_s is null then degrees(heading_last_rad - heading_first_rad) end as turn_deg,
         case when returns_to_start and gap_s is not null
-             then printf('the heading is unknown across a %.2f s gap of dropped samples before the step at t = %.2f s '
-                         || '(inside a turn, or longer than [heading] unknown_gap_s): no closure or turn', gap_s, gap_step_s)
+             then printf('the heading is unknown for %.2f s before the step at t = %.2f s (dropped samples inside a turn '
+                         || 'or longer than [heading] unknown_gap_s, or no gyro there): no closure or turn', gap_s, gap_step_s)
              when returns_to_start is null
              then 'the manifest does not say whether the walk returns to its start '
                   || '(set returns_to_start = yes in segments.csv or recordings.csv for out-and-back or loop walks)'

@@ -121,6 +121,18 @@ def test_loso_never_trains_on_the_test_subject():
         assert len(set(lab["subject"].iloc[np.r_[tr, te]])) == 1
 
 
+def test_per_subject_leaves_out_subjects_with_one_class():
+    """newuser4 N13: subjects of one activity each (ST HAR pieces) scored balanced accuracy 1.000
+    for every model under per_subject: a model trained on one class can only say that class."""
+    df = _synthetic_windows()
+    lab = df[df["label"].notna()].reset_index(drop=True)
+    one = lab[~((lab["subject"] == "s0") & (lab["label"] == "walking"))].reset_index(drop=True)
+    tested = {s for _, tr, te in _folds("per_subject", one, ClassifyParams(n_folds=3)) for s in one["subject"].iloc[te]}
+    assert "s0" not in tested and {"s1", "s2", "s3"} <= tested
+    only_one = lab[lab["label"] == "walking"].reset_index(drop=True)
+    assert list(_folds("per_subject", only_one, ClassifyParams(n_folds=3))) == []
+
+
 def test_evaluate_tables_and_applied_predictions():
     df = _synthetic_windows()
     unl = df.iloc[:5].copy()

@@ -429,3 +429,27 @@ def test_a_bad_row_that_is_not_the_last_still_fails(tmp_path):
     write_csv(tmp_path / "n.csv", HEADER, rows.tolist())
     with pytest.raises(DataError, match="1 missing, NaN or infinite ay value.*data row 1001"):
         ingest(tmp_path, spec("n.csv"))
+
+
+@pytest.mark.parametrize("fmt, unit", [("%Y-%m-%dT%H:%M:%S.%fZ", "s"), ("%Y-%m-%d %H:%M:%S.%f", "iso"),
+                                       ("%Y-%m-%dT%H:%M:%S.%f+02:00", "iso")])
+def test_iso_8601_time_stamps_are_seconds_since_1970_utc(tmp_path, fmt, unit):
+    """ISO 8601 stamps (newuser4 N7: 'time column is not numeric (e.g. value datetime.datetime(…))')."""
+    import datetime as dt
+
+    t0 = dt.datetime(2026, 12, 1, 10, 0, 0, tzinfo=dt.UTC)
+    rows = rows_with_time(np.arange(0, 20, 0.02))
+    stamps = [(t0 + dt.timedelta(seconds=float(x))).strftime(fmt) for x in rows[:, 0]]
+    lines = [",".join(HEADER)] + [",".join([s] + [f"{v:.6f}" for v in r[1:]]) for s, r in zip(stamps, rows, strict=True)]
+    (tmp_path / "iso.csv").write_text("\n".join(lines) + "\n")
+    info, (t, _, _) = ingest(tmp_path, spec("iso.csv", time_unit=unit))
+    offset = 2 * 3600 if "+02:00" in fmt else 0  # 10:00+02:00 is 08:00 UTC
+    np.testing.assert_allclose(t, t0.timestamp() - offset + rows[:, 0], atol=2e-6)
+    assert info.fs_hz == pytest.approx(50, rel=1e-6)
+    assert any("read as ISO 8601" in w for w in info.warnings) == (unit != "iso")
+
+
+def test_iso_time_unit_on_a_column_that_is_not_a_date_says_so(tmp_path):
+    write_csv(tmp_path / "n.csv", HEADER, rows_with_time(np.arange(0, 20, 0.01)).tolist())
+    with pytest.raises(DataError, match="time_unit = iso\\) holds '0.0', which is not an ISO 8601 date-time"):
+        ingest(tmp_path, spec("n.csv", time_unit="iso"))

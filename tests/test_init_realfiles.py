@@ -166,3 +166,59 @@ def test_init_drafts_one_recording_per_sensor_logger_folder(tmp_path):
         assert row["path"] == f"walk{k}/TotalAcceleration.csv" and row["gyro_path"] == f"walk{k}/Gyroscope.csv"
         assert row["acc_columns"] == "x,y,z" and row["gyro_columns"] == "x,y,z" and row["time_unit"] == "ns"
         assert "Sensor Logger export" in str(row["notes"]) and "Accelerometer.csv not drafted" in str(row["notes"])
+
+
+def test_a_gyro_file_shorter_than_the_accelerometer_leaves_the_heading_unknown_there(tmp_path):
+    """newuser4 N16: a Gyroscope.csv cut to its first 80 % had its last rate held for the missing
+    5.7 s (a U-turn read 168°, closure 7.8 %, closure.reason empty). Now the steps after the gyro's
+    end carry heading_gap_s, which sql/080 turns into no closure with the reason."""
+    from pipeline.config import IngestParams, load_config
+    from pipeline.ingest import ingest_samples
+    from pipeline.manifest import read_manifest, write_recordings_csv
+    from pipeline.recording import process_recording
+
+    _phyphox_folder(tmp_path / "w")
+    g = (tmp_path / "w" / "Gyroscope.csv").read_text().splitlines()
+    (tmp_path / "w" / "Gyroscope.csv").write_text("\n".join(g[: int(0.8 * len(g))]) + "\n")
+    [row] = sniff_folder(tmp_path)
+    write_recordings_csv(tmp_path / "recordings.csv", [row])
+    [spec] = read_manifest(tmp_path).recordings
+    info, smp = ingest_samples(spec, tmp_path, tmp_path / "o" / "x.parquet", IngestParams())
+    [(g1, missing)] = info.gyro_missing_s
+    assert g1 == pytest.approx(23.98, abs=0.03) and missing == pytest.approx(6.0, abs=0.05)
+    assert any("the heading there is unknown" in w for w in info.warnings)
+    tables, _ = process_recording(smp.t_s, smp.acc, smp.gyro, info.fs_hz, spec, load_config(), ingest=info)
+    steps = tables["steps"]
+    marked = steps[steps["heading_gap_s"].notna()]
+    assert len(marked) == 1 and marked["t_start_s"].iloc[0] > g1
+    assert (steps.loc[steps["t_start_s"] < g1, "heading_gap_s"].isna()).all()
+
+
+def test_init_reads_unit_suffixed_names_iso_stamps_and_a_headerless_gyro(tmp_path):
+    """newuser4 N7/N8: `ax_g` columns were left out ('not a sensor file?'), ISO stamps gave 'no time
+    column found', and a headerless board log's gyro columns were dropped without a note."""
+    import datetime as dt
+
+    t, acc, gyro = walk_signal(20.0, 50.0, 1)
+    t0 = dt.datetime(2026, 12, 1, 10, tzinfo=dt.UTC)
+    iso = [(t0 + dt.timedelta(seconds=float(x))).strftime("%Y-%m-%dT%H:%M:%S.%fZ") for x in t]
+    lines = ["time,ax_g,ay_g,az_g"] + [f"{s}," + ",".join(f"{v / 9.80665:.5f}" for v in a) for s, a in zip(iso, acc, strict=True)]
+    (tmp_path / "a" / "w.csv").parent.mkdir()
+    (tmp_path / "a" / "w.csv").write_text("\n".join(lines) + "\n")
+    write_csv(tmp_path / "b" / "board.csv", None,
+              [[f"{x:.0f}"] + [f"{v * 1000 / 9.80665:.3f}" for v in a] + [f"{np.degrees(v):.3f}" for v in g]
+               for x, a, g in zip(t * 1e9, acc, gyro, strict=True)])
+    [row] = sniff_folder(tmp_path / "a")
+    assert (row["time_column"], row["time_unit"], row["acc_columns"], row["acc_unit"]) == \
+        ("time", "iso", "ax_g,ay_g,az_g", "g")
+    [row] = sniff_folder(tmp_path / "b")
+    assert (row["acc_columns"], row["acc_unit"], row["gyro_columns"]) == ("1,2,3", "mg", "4,5,6")
+    assert "gyro_columns 4,5,6 chosen by position only" in str(row["notes"])
+
+
+def test_a_phyphox_folder_of_linear_acceleration_and_gyro_is_one_recording(tmp_path):
+    _phyphox_folder(tmp_path / "w")
+    (tmp_path / "w" / "Accelerometer.csv").unlink()
+    [row] = sniff_folder(tmp_path)
+    assert row["recording_id"] == "w" and row["path"] == "w/Linear Accelerometer.csv"
+    assert row["gyro_path"] == "w/Gyroscope.csv" and "without gravity" in str(row["notes"])

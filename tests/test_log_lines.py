@@ -25,3 +25,20 @@ def test_warnings_of_processed_recordings_are_logged_once(tmp_path, caplog):
         summary = run_pipeline(data, tmp_path / "out", progress=False)
     assert summary.n_skipped == 1
     assert not [r for r in caplog.records if r.getMessage().startswith("recording w1")]
+
+
+def test_a_warning_shared_by_many_recordings_is_logged_three_times_then_counted(caplog):
+    """newuser4 N14: an accelerometer-only folder of 276 files logged 276 identical 'no gyro' lines."""
+    from pipeline.run import REPEATED_WARNINGS_SHOWN, _Progress
+
+    progress = _Progress(10, enabled=False)
+    with caplog.at_level(logging.WARNING, logger="pdr-batch"):
+        for i in range(10):
+            progress.advance({"recording_id": f"r{i}", "status": "ok", "error": None,
+                              "warnings": "no gyro: steps are counted but no heading" if i != 4 else "gaps"})
+        progress.close()
+    msgs = [r.getMessage() for r in caplog.records]
+    assert sum("no gyro" in m and m.startswith("recording r") for m in msgs) == REPEATED_WARNINGS_SHOWN == 3
+    assert "recording r4: gaps" in msgs
+    assert "6 more recordings with the same warnings (recordings.warnings has each): no gyro: steps are counted " \
+           "but no heading" in msgs

@@ -283,3 +283,18 @@ def test_sensor_columns_are_read_and_checked(tmp_path):
     assert "sensor_column is empty" in " ".join(specs["no_column"].errors)
     assert "column time_column" in " ".join(specs["no_time"].errors)
     assert "leave gyro_path empty" in " ".join(specs["with_gyro_path"].errors)
+
+
+def test_a_semicolon_manifest_reads_decimal_commas(tmp_path):
+    """German Excel saves CSV with ';' and decimal commas: '5,36' was refused (newuser4 N10)."""
+    write_walk(tmp_path / "a.csv")
+    (tmp_path / "recordings.csv").write_text(
+        "\ufeffrecording_id;path;time_column;time_unit;acc_columns;acc_unit;walked_distance_m\r\n"
+        "a;a.csv;t_s;s;ax,ay,az;m/s^2;20,5\r\n", encoding="utf-8")
+    (tmp_path / "segments.csv").write_text(
+        "recording_id;segment_id;start_s;end_s;label;walked_distance_m\r\na;trial;0,5;9,75;walking;20,5\r\n")
+    m = read_manifest(tmp_path)
+    (spec,) = m.recordings
+    assert spec.ok and spec.walked_distance_m == 20.5 and spec.acc_columns == ("ax", "ay", "az")
+    (seg,) = spec.segments
+    assert (seg.start_s, seg.end_s, seg.walked_distance_m) == (0.5, 9.75, 20.5)

@@ -166,9 +166,9 @@ def test_a_walk_with_an_unknown_heading_gap_gets_no_closure_but_keeps_its_row(rn
     cl = con.execute("select * from closure order by recording_id").fetchdf().set_index("recording_id")
     assert cl.loc["gap", ["closure_m", "closure_rel", "turn_deg"]].isna().all() and cl.loc["gap", "n_steps"] == 20
     t10 = walks["gap"][0]["t_start_s"].iloc[10]
-    assert cl.loc["gap", "reason"] == (f"the heading is unknown across a 3.01 s gap of dropped samples before the step "
-                                       f"at t = {t10:.2f} s (inside a turn, or longer than [heading] unknown_gap_s): "
-                                       "no closure or turn")
+    assert cl.loc["gap", "reason"] == (f"the heading is unknown for 3.01 s before the step at t = {t10:.2f} s "
+                                       "(dropped samples inside a turn or longer than [heading] unknown_gap_s, or no "
+                                       "gyro there): no closure or turn")
     for rid in ("gap_before", "clean"):
         assert cl.loc[rid, "turn_deg"] == pytest.approx(180.0) and pd.isna(cl.loc[rid, "reason"])
 

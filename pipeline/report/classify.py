@@ -32,7 +32,8 @@ SCHEME_TEXT = {
     "holdout": "the manifest's fixed train/test split",
     "recording_cv": "recording-grouped stratified k-fold (no window of a test recording in training; the same "
                     "person may appear in other recordings)",
-    "per_subject": "individual training: recording-grouped k-fold inside each subject's own recordings",
+    "per_subject": "individual training: recording-grouped k-fold inside each subject's own recordings "
+                   "(subjects with at least 2 recordings and 2 classes)",
     "in_sample": "trained and tested on the same windows (reference only, optimistic)",
 }
 HONEST_ORDER = ("loso", "holdout", "recording_cv", "per_subject", "in_sample")
