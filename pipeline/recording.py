@@ -323,6 +323,29 @@ def _cadence_check(pre, steps: pd.DataFrame, spec: RecordingSpec, config: Config
     for r in out[out.flagged].itertuples():
         where = "recording" if r.scope == "recording" else f"segment {r.segment_id}"
         warnings.append(f"doubtful step count in {where}: {r.reason}")
+    edges = walking_at_edges(track, ts, steps["t_end_s"].to_numpy(float), t0, t1)
+    if edges:
+        warnings.append(f"walking runs into the recording's {' and '.join(edges)}: a step cut by the file's edge is "
+                        "not counted (pieces of one continuous walk lose about half a step at each cut edge, so a "
+                        "sum over short files is low)")
+    return out
+
+
+def walking_at_edges(track: pd.DataFrame, t_start_s: np.ndarray, t_end_s: np.ndarray, t0: float, t1: float,
+                     ) -> list[str]:
+    """Which edges of a recording (``start``, ``end``) walking runs into: the cadence track's slot
+    at the edge is periodic and the first (last) detected step lies more than half a step period
+    from it. ``track`` from :func:`pipeline.signal.cadence.cadence_track`; times in s."""
+    out: list[str] = []
+    per = track[track["periodic"].astype(bool)]
+    if per.empty or t_start_s.size == 0:
+        return out
+    first, last = per.iloc[0], per.iloc[-1]
+    slot = float(track["t1_s"].iloc[0] - track["t0_s"].iloc[0])
+    if float(first["t0_s"]) <= t0 + slot and t_start_s[0] - t0 > 0.5 / float(first["cadence_sps"]):
+        out.append("start")
+    if float(last["t1_s"]) >= t1 - slot and t1 - t_end_s[-1] > 0.5 / float(last["cadence_sps"]):
+        out.append("end")
     return out
 
 

@@ -321,3 +321,21 @@ def test_a_fidget_while_standing_with_no_step_is_not_doubtful(rng):
     row = check_counts(tr, np.zeros(0), [("segment", "stand", 0.0, 62.0, 0)]).iloc[0]
     assert row.periodic_s >= CadenceParams().min_silent_s and row.silent_periodic_s == 0
     assert row.flagged and "0 steps detected" in row.reason
+
+
+def test_walking_that_runs_into_a_file_edge_is_told_apart_from_a_walk_between_stands(rng):
+    """newuser4 N15: 10 s pieces of one continuous walk each lost about half a step at their edges,
+    unflagged. A walk between stands is not flagged; a piece cut out of a walk is, at the edge
+    where its first (last) counted step lies more than half a period inside."""
+    from pipeline.recording import walking_at_edges
+
+    t, x = _steps_signal(1.8, 28.0, rng)
+    stand = np.where((t >= 4) & (t < 24), x, 9.81 + rng.normal(0, 0.02, t.size))
+    starts = np.arange(4.0, 24.0 - 0.5, 1 / 1.8)
+    tr = cadence_track(t, stand, FS)
+    assert walking_at_edges(tr, starts, starts + 1 / 1.8, 0.0, 28.0) == []
+    tr = cadence_track(t, x, FS)  # walking from the first sample to the last
+    cut = np.arange(0.45, 27.0, 1 / 1.8)  # the first step cut by the file's start, the last one short of its end
+    assert walking_at_edges(tr, cut, cut + 1 / 1.8, 0.0, 28.0) == ["start", "end"]
+    whole = np.arange(0.05, 27.4, 1 / 1.8)
+    assert walking_at_edges(tr, whole, whole + 1 / 1.8, 0.0, 28.0) == []
