@@ -28,8 +28,9 @@ belongs to a segment when its midpoint lies in [start, end) (as sql/010_step_seg
 
 Usage:
     python bench/eval_generalise.py [--data ../shared/data] [--tolerance 0.25] [--grid default|reduced|none]
-        [--sets oxford ipol mobgap trundle] [--set key=value ...] [--per-segment]
-The loaded walks and their preprocessing are cached on disk (bench/walkdata.py). The full grid (32
+        [--sets oxford ipol mobgap trundle] [--set key=value ...] [--per-segment] [--misses]
+For iterating: ``--grid none`` scores the shipped defaults only (about 20 s once the walks are
+cached), ``--sets mobgap`` or ``--sets oxford mobgap`` loads fewer sets. The loaded walks and their preprocessing are cached on disk (bench/walkdata.py). The full grid (32
 configurations) takes about 3 min on an idle core, ``--grid reduced`` (4) well under one.
 """
 from __future__ import annotations
@@ -54,7 +55,14 @@ sys.path.insert(0, str(ROOT / "bench"))
 import walkdata as wd  # noqa: E402
 
 from pipeline.signal.cadence import CadenceParams, cadence_track, check_counts  # noqa: E402
-from pipeline.signal.steps import StepParams, detect_steps, match_events  # noqa: E402
+from pipeline.signal.steps import (  # noqa: E402
+    MISS_REASONS,
+    StepParams,
+    candidate_crossings,
+    detect_steps,
+    match_events,
+    miss_reasons,
+)
 
 #: The parameters the training part chooses (every value is tried with every other).
 GRID: dict[str, tuple] = {
@@ -121,14 +129,56 @@ def segment_rows(walks, pres, params: StepParams) -> pd.DataFrame:
         st = detect_steps(pre, params)
         ts = st["t_start_s"].to_numpy(float)
         mid = (ts + st["t_end_s"].to_numpy(float)) / 2
+        ct, cok = [], []  # every upward crossing and whether it passes the step limits (for --misses)
+        for k in np.unique(pre.piece):
+            sel = np.flatnonzero(pre.piece == k)
+            cc = candidate_crossings(pre.norm[sel], pre.fs_hz, params)
+            ct.append(pre.t_s[sel][0] + cc["t_offset_s"])
+            cok.append(cc["ok"])
+        crossings, crossing_ok = np.concatenate(ct), np.concatenate(cok)
         for s in w.segments:
             n = int(np.sum((mid >= s.start_s) & (mid < s.end_s)))
             ev = w.events_s[(w.events_s >= s.start_s) & (w.events_s <= s.end_s)] if w.events_s.size else w.events_s
             rows.append(dict(dataset=w.dataset, participant=w.participant, recording_id=w.recording_id,
                              segment_id=s.segment_id, kind=s.kind, start_s=s.start_s, end_s=s.end_s,
                              true_steps=s.true_steps, detected_steps=n,
-                             rel_error=(n - s.true_steps) / s.true_steps, starts=ts, events=ev))
+                             rel_error=(n - s.true_steps) / s.true_steps, starts=ts, events=ev,
+                             crossings=crossings, crossing_ok=crossing_ok))
     return pd.DataFrame(rows)
+
+
+def misses(rows: pd.DataFrame, offset: float, tol: float, slow_s: float = 1.0) -> pd.DataFrame:
+    """Every reference event of a part with why it is missed (:func:`miss_reasons`) and where it
+    lies: ``start`` / ``end`` (before the first / after the last detection inside the segment's
+    window), else ``inside``; ``slow``: its nearer neighbouring event is more than ``slow_s`` away."""
+    out = []
+    for r in rows.itertuples():
+        if r.events.size == 0:
+            continue
+        d = r.starts - offset
+        d = d[(d >= r.start_s - tol) & (d <= r.end_s + tol)]
+        why = miss_reasons(d + offset, r.events, tol, r.crossings, r.crossing_ok, offset)
+        ev = np.sort(r.events)
+        gap = np.diff(ev)
+        near = np.minimum(np.r_[np.inf, gap], np.r_[gap, np.inf])
+        where = np.where(d.size == 0, "inside", np.where(ev < (d.min() if d.size else 0) - tol, "start",
+                         np.where(ev > (d.max() if d.size else 0) + tol, "end", "inside")))
+        for e, y, wh, nr in zip(ev, why, where, near, strict=True):
+            out.append(dict(recording_id=r.recording_id, segment_id=r.segment_id, kind=r.kind, event_s=e,
+                            reason=y, where=str(wh), slow=bool(nr > slow_s)))
+    return pd.DataFrame(out, columns=["recording_id", "segment_id", "kind", "event_s", "reason", "where", "slow"])
+
+
+def _misses_table(m: pd.DataFrame) -> str:
+    """Missed events by reason (rows) and place (columns; ``slow`` counted apart)."""
+    x = m[m.reason != "matched"]
+    if x.empty:
+        return "    no missed events"
+    t = pd.crosstab(pd.Categorical(x.reason, MISS_REASONS[1:]), x["where"], dropna=False)
+    t.index.name, t.columns.name = "reason", None
+    t["of them slow"] = x.groupby("reason").slow.sum().reindex(t.index).fillna(0).astype(int)
+    t["all"] = t.drop(columns="of them slow").sum(axis=1)
+    return "\n".join("    " + line for line in t.to_string().splitlines())
 
 
 def cadence_coverage(walks, pres, rows: pd.DataFrame, params: CadenceParams | None = None) -> pd.DataFrame:
@@ -283,6 +333,11 @@ def main(argv=None) -> int:
     ap.add_argument("--select", choices=("best", "tie-vote"), default="best",
                     help="how the training part chooses a configuration (see choose(); best: the lowest objective)")
     ap.add_argument("--per-segment", action="store_true", help="print every segment of the held-out parts")
+    ap.add_argument("--misses", action="store_true",
+                    help="classify every missed reference event of the held-out mobgap parts (timing: a detection "
+                         "within 2 × tolerance; dropped: a crossing within tolerance passed the step limits and a "
+                         "later rule removed it; weak: it failed them; none: no crossing) by place (bout start / "
+                         "end / inside, slow: the nearer neighbouring event > max_step_duration_s away)")
     a = ap.parse_args(argv)
     t0 = time.time()
     if not wd.available(a.data):
@@ -319,6 +374,12 @@ def main(argv=None) -> int:
             if name == "leave mobgap out":
                 for kind in ("daily", "lab"):
                     print(_fmt(f"  mobgap {kind} bouts", summary(test[test.kind == kind], off, a.tolerance)))
+        if a.misses and name == "leave mobgap out":
+            m = misses(test[test.kind == "daily"], off, a.tolerance, configs[k].max_step_duration_s)
+            print(f"    missed daily-life events ({int((m.reason != 'matched').sum())} of {len(m)}):")
+            print(_misses_table(m))
+            if a.per_segment:
+                print(m[m.reason != "matched"].to_string(index=False))
         if a.per_segment:
             print(test[["recording_id", "segment_id", "true_steps", "detected_steps", "rel_error"]].to_string(index=False))
     print("\nIN SAMPLE (the shipped defaults, chosen while looking at every set; offset per set):")

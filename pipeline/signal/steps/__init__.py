@@ -26,20 +26,23 @@ from pipeline.signal.steps.bridging import (
 from pipeline.signal.steps.detect import (
     bout_links,
     bout_mask,
+    candidate_crossings,
     crossing_level,
     detect_step_starts,
     detect_steps,
+    extend_bouts,
     periodicity,
     stationary_mask,
+    step_similarity,
 )
-from pipeline.signal.steps.events import estimate_offset, match_events
+from pipeline.signal.steps.events import MISS_REASONS, estimate_offset, match_events, miss_reasons
 from pipeline.signal.steps.params import G0, LEVEL_MODES, PATTERNS, Q_VALUES, STEP_COLUMNS, StepParams
 from pipeline.signal.steps.patterns import step_patterns
 
 __all__ = [
-    "G0", "LEVEL_MODES", "PATTERNS", "Q_VALUES", "STEP_COLUMNS", "StepParams",
-    "bout_links", "bout_mask", "cadence_fill", "crossing_level", "detect_step_starts", "detect_steps",
-    "estimate_offset", "gap_overlap", "interval_activity", "local_step_period", "lost_steps",
-    "match_events", "periodicity", "stationary_mask", "step_patterns", "turn_angle", "turn_steps", "turning_mask",
+    "G0", "LEVEL_MODES", "MISS_REASONS", "PATTERNS", "Q_VALUES", "STEP_COLUMNS", "StepParams",
+    "bout_links", "bout_mask", "cadence_fill", "candidate_crossings", "crossing_level", "detect_step_starts",
+    "detect_steps", "estimate_offset", "extend_bouts", "gap_overlap", "interval_activity", "local_step_period", "lost_steps",
+    "match_events", "miss_reasons", "periodicity", "stationary_mask", "step_patterns", "step_similarity", "turn_angle", "turn_steps", "turning_mask",
     "vertical_heading",
 ]

@@ -195,7 +195,8 @@ def interval_activity(pre: Preprocessed, starts_s: np.ndarray) -> np.ndarray:
 def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray, max_step_s: float,
                ratio: float, min_gap_fraction: float, min_turn_rad: float, max_bridge_s: float,
                window_s: float, activity: np.ndarray | None = None, min_activity_rel: float = 0.0,
-               seen: np.ndarray | None = None, in_turn: np.ndarray | None = None) -> np.ndarray:
+               seen: np.ndarray | None = None, in_turn: np.ndarray | None = None,
+               exclude: np.ndarray | None = None) -> np.ndarray:
     """Start times of the steps a norm detector cannot see between two detected step starts.
 
     Three cases leave a walker stepping while the detector sees no step: a gap in the raw data (a
@@ -233,6 +234,8 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
         :func:`~pipeline.signal.steps.detect.bout_links`): their activity is the turn's, not
         hidden steps, so the activity case does not apply (missing data or a turn inside the
         interval still do)
+    exclude : (m − 1,) bool or None, intervals that are one step each, seen (the slow first or
+        last step of a bout, :func:`~pipeline.signal.steps.detect.extend_bouts`): never bridged
     in_turn : (m − 1,) bool or None, intervals with a start inside a turn (:func:`turning_mask`):
         T and A are the straight walking's, so these are not among the nearby intervals (a
         walker shuffling round makes short, irregular intervals)
@@ -262,7 +265,10 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     # activity case only applies to these: within max_step_s, an active interval is just a step
     # the detector read as one, e.g. a stride of an arm-swinging phone)
     long = iv > max_step_s
-    for k in np.flatnonzero((long | (missing > 0) | (turn >= min_turn_rad)) & (iv <= max_bridge_s)):
+    todo = (long | (missing > 0) | (turn >= min_turn_rad)) & (iv <= max_bridge_s)
+    if exclude is not None:
+        todo &= ~np.asarray(exclude, bool)
+    for k in np.flatnonzero(todo):
         lo, hi = np.searchsorted(cm, mid[k] - window_s / 2), np.searchsorted(cm, mid[k] + window_s / 2)
         if hi - lo < 3:
             continue
@@ -280,31 +286,38 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
 
 
 def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning: np.ndarray | None = None,
-                     psi: np.ndarray | None = None) -> pd.DataFrame:
+                     psi: np.ndarray | None = None, extended: np.ndarray | None = None) -> pd.DataFrame:
     """Add the steps lost in raw-data gaps and turns (:func:`lost_steps`) to the detected ones.
 
     ``turning`` and ``psi`` (per sample of ``pre``: :func:`turning_mask`, :func:`vertical_heading`):
     an interval of at most ``turn_gap_s`` that is one slow step of a turn (:func:`turn_steps`) is
     a walker stepping round, each step seen: its activity is the turn's, not hidden steps.
+    ``extended`` (per row of ``df``, or None): the slow first and last steps of a bout
+    (:func:`~pipeline.signal.steps.detect.extend_bouts`); the interval that joins one to its
+    bout is one step, seen (a walker starting or stopping, not steps the norm hid): never bridged.
 
     Step ends and p1 are recomputed (3.1 step 4, eq. 7). The patterns p2…p6 of an inferred step
     come from its own samples when they are there (a turn), else from its neighbours (a gap);
     a detected step that lost more than ``bridge_min_gap_fraction`` of its duration to a gap gets
     its neighbours' patterns too. ``inferred`` and ``patterns_imputed`` flag both.
     """
-    df = df.sort_values("t_start_s", kind="stable").reset_index(drop=True)
+    order = np.argsort(df["t_start_s"].to_numpy(float), kind="stable")
+    df = df.iloc[order].reset_index(drop=True)
     ts = df["t_start_s"].to_numpy(float)
     missing = gap_overlap(ts[:-1], ts[1:], pre.gaps_s)
     turn = turn_angle(pre, ts[:-1], ts[1:], psi)
     activity = interval_activity(pre, ts)
-    seen = in_turn = None
+    seen = in_turn = exclude = None
     if turning is not None and psi is not None and p.turn_gap_s > 0:
         at = np.clip(np.searchsorted(pre.t_s, ts), 0, pre.t_s.size - 1)
         seen = turn_steps(turning[at], psi[at], np.deg2rad(p.bridge_turn_deg)) & (np.diff(ts) <= p.turn_gap_s)
         in_turn = turning[at][1:] | turning[at][:-1]
+    if extended is not None and extended.any():
+        ext = np.asarray(extended, bool)[order]
+        exclude = ext[1:] | ext[:-1]
     lost = lost_steps(ts, missing, turn, p.max_step_duration_s, p.bridge_ratio, p.bridge_min_gap_fraction,
                       np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s,
-                      activity=activity, min_activity_rel=p.bridge_activity_rel, seen=seen, in_turn=in_turn)
+                      activity=activity, min_activity_rel=p.bridge_activity_rel, seen=seen, in_turn=in_turn, exclude=exclude)
     if lost.size:
         prev = np.clip(np.searchsorted(ts, lost) - 1, 0, None)
         add = df.iloc[prev].copy()

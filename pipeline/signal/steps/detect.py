@@ -116,6 +116,30 @@ def _candidates(x, level, amp, fs, p: StepParams):
     return idx, frac, heights, rises, ok
 
 
+def candidate_crossings(norm: np.ndarray, fs_hz: float, params: StepParams) -> dict:
+    """Every upward crossing of one piece's norm through its crossing level (3.1 step 3), before
+    any interval, periodicity or bout rule.
+
+    Parameters
+    ----------
+    norm : (n,) acceleration norm, m/s², uniform at fs_hz
+    fs_hz : sampling rate, Hz
+    params : StepParams
+
+    Returns
+    -------
+    dict of arrays, one entry per crossing: ``t_offset_s`` (s from the first sample, sub-sample),
+    ``index``, ``peak_height_ms2``, ``rise_rate_ms3``, ``ok`` (passes the peak-height, rise-rate
+    and return limits); and, per sample, ``level_ms2`` and ``amplitude_ms2`` (the local amplitude)
+    """
+    x = np.asarray(norm, float)
+    level = crossing_level(x, fs_hz, params)
+    amp = moving_std(x, int(round(params.amplitude_window_s * fs_hz)))
+    idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, params)
+    return {"t_offset_s": (idx - 1 + frac) / fs_hz, "index": idx, "peak_height_ms2": heights,
+            "rise_rate_ms3": rises, "ok": ok, "level_ms2": level, "amplitude_ms2": amp}
+
+
 def _select(times: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
     """Greedy selection: keep a crossing when it is at least min_interval after the last kept one."""
     keep = np.zeros(times.size, bool)
@@ -238,13 +262,12 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     empty = {k: np.zeros(0) for k in ("t_offset_s", "level_ms2", "peak_height_ms2", "rise_rate_ms3")}
     empty["index"] = np.zeros(0, int)
     empty["filled"] = np.zeros(0, bool)
+    empty["extended"] = np.zeros(0, bool)
     if x.size < 3:
         return empty
-    level = crossing_level(x, fs_hz, p)
-    amp = moving_std(x, int(round(p.amplitude_window_s * fs_hz)))
-    idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, p)
-    idx, frac, heights, rises = idx[ok], frac[ok], heights[ok], rises[ok]
-    times = (idx - 1 + frac) / fs_hz
+    cc = candidate_crossings(x, fs_hz, p)
+    level, ok = cc["level_ms2"], cc["ok"]
+    idx, heights, rises, times = cc["index"][ok], cc["peak_height_ms2"][ok], cc["rise_rate_ms3"][ok], cc["t_offset_s"][ok]
     # pass 1: absolute minimum interval (3.1 step 3)
     keep = _select(times, np.full(times.size, p.min_step_interval_s))
     if p.cadence_fraction > 0 and keep.sum() >= 3:
@@ -268,6 +291,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
             filled = np.concatenate([filled, np.ones(add_t.size, bool)])
             order = np.argsort(times, kind="stable")
             times, idx, heights, rises, keep, filled = (a[order] for a in (times, idx, heights, rises, keep, filled))
+    pool = keep & ~filled  # crossings that pass the step rules: what a bout may grow by (extend_bouts)
     if p.min_periodicity > 0 and keep.any():
         kidx = np.flatnonzero(keep)
         r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
@@ -295,6 +319,10 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
             members = np.flatnonzero(bout_id == b)
             if members.size >= 3 and kh[members[-1]] < p.bout_end_rel * np.nanmedian(kh[members]):
                 keep[kidx[members[-1]]] = False
+    extended = np.zeros(times.size, bool)
+    if p.extend_max_gap_s > 0 and keep.any():
+        extended = extend_bouts(times, heights, idx, x - level, fs_hz, keep, pool, p)
+        keep |= extended
     return {
         "t_offset_s": times[keep],
         "index": idx[keep],
@@ -302,7 +330,133 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         "peak_height_ms2": heights[keep],
         "rise_rate_ms3": rises[keep],
         "filled": filled[keep],
+        "extended": extended[keep],
     }
+
+
+def step_similarity(d: np.ndarray, fs_hz: float, members: np.ndarray, cands: np.ndarray,
+                    period_s: float) -> np.ndarray:
+    """How much each candidate crossing's step looks like the steps of its bout.
+
+    One step cycle of the norm around each crossing, [i − T/4, i + 3T/4) with T the bout's step
+    period, is centred and scaled to unit norm; the bout's template is the mean of its members'
+    cycles, and a candidate's similarity is the correlation of its cycle with the template
+    (Pearson's r: independent of the candidate's amplitude, so a quieter step of the same gait
+    still matches, while the settling of the norm when a walk stops, or handling the device,
+    does not).
+
+    Parameters
+    ----------
+    d : (n,) norm minus its crossing level, m/s²
+    fs_hz : sampling rate, Hz
+    members : (m,) sample indices of the bout's step starts
+    cands : (c,) sample indices of the candidate crossings
+    period_s : the bout's step period, s
+
+    Returns
+    -------
+    (c,) dimensionless in [−1, 1] (0 where a cycle runs off the piece or is flat)
+    """
+    n = d.size
+    L = max(3, int(round(period_s * fs_hz)))
+    a = L // 4
+
+    def cycles(ix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ix = np.asarray(ix, int)
+        ok = (ix - a >= 0) & (ix - a + L <= n)
+        w = np.zeros((ix.size, L))
+        if ok.any():
+            w[ok] = np.lib.stride_tricks.sliding_window_view(d, L)[ix[ok] - a]
+        w = w - w.mean(axis=1, keepdims=True)
+        nrm = np.linalg.norm(w, axis=1)
+        ok &= nrm > 1e-12
+        w[ok] /= nrm[ok, None]
+        w[~ok] = 0.0
+        return w, ok
+
+    wm, okm = cycles(members)
+    out = np.zeros(np.asarray(cands).size)
+    if not okm.any() or out.size == 0:
+        return out
+    tpl = wm[okm].mean(axis=0)
+    tn = np.linalg.norm(tpl)
+    if tn <= 1e-12:
+        return out
+    wc, okc = cycles(cands)
+    out[okc] = wc[okc] @ (tpl / tn)
+    return out
+
+
+def extend_bouts(times: np.ndarray, heights: np.ndarray, idx: np.ndarray, d: np.ndarray, fs_hz: float,
+                 keep: np.ndarray, pool: np.ndarray, p: StepParams) -> np.ndarray:
+    """Steps at the ends of each walking bout that the bout rules dropped, found by the bout's own steps.
+
+    A walker starting, stopping or turning round steps slowly and irregularly (1–2.5 s apart, no
+    rhythm), so the first and last steps of a bout fall outside the interval and periodicity
+    rules, though each is a clear heel strike. From each bout of ``keep`` (starts linked by
+    :func:`bout_links`), the nearest candidate of ``pool`` before its first step (after its last)
+    is added when it lies at most ``extend_max_gap_s`` away, at least the cadence-aware minimum
+    interval (``cadence_fraction`` × the bout's median step interval T), peaks at least
+    ``bout_end_rel`` × the bout's median peak height and its step cycle correlates with the bout's
+    (:func:`step_similarity`) at least ``extend_min_similarity``; the bout then grows from it,
+    and so on. A candidate that fails is passed over, and the search goes on to the next one
+    within the gap. Only slow steps are added (more than ``max_step_duration_s`` from the edge: a
+    crossing at a walking interval that the periodicity rule dropped stays dropped), and a bout
+    never grows towards another bout that starts within ``extend_max_gap_s`` or, with
+    ``bridge_lost_steps``, ``bridge_max_s`` (that gap is left to
+    :func:`~pipeline.signal.steps.bridging.lost_steps`).
+
+    Parameters
+    ----------
+    times : (m,) sorted candidate start times, s; heights : (m,) their peak heights, m/s²
+    idx : (m,) their sample indices; d : (n,) norm minus its crossing level, m/s²
+    fs_hz : Hz
+    keep : (m,) bool, the starts kept so far; pool : (m,) bool, the candidates a bout may grow by
+    p : StepParams (``extend_max_gap_s``, ``extend_min_similarity``, ``cadence_fraction``,
+        ``min_step_interval_s``, ``bout_end_rel``, and the bout rules of :func:`bout_links`)
+
+    Returns
+    -------
+    (m,) bool, the added starts
+    """
+    added = np.zeros(times.size, bool)
+    kidx = np.flatnonzero(keep)
+    if kidx.size < 2:
+        return added
+    links = bout_links(times[kidx], p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm)
+    bout_id = np.concatenate([[0], np.cumsum(~links)])
+    free = pool & ~keep
+    for b in np.unique(bout_id):
+        members = kidx[bout_id == b]
+        if members.size < max(2, int(p.min_bout_steps)):
+            continue
+        iv = np.diff(times[members])
+        iv = iv[iv <= p.max_step_duration_s]
+        if iv.size == 0:
+            continue
+        T = float(np.median(iv))
+        h_min = p.bout_end_rel * float(np.nanmedian(heights[members]))
+        slow = p.max_step_duration_s  # a step at a walking interval that the rules dropped stays dropped
+        near = max(p.extend_max_gap_s, p.bridge_max_s if p.bridge_lost_steps else 0.0)
+        for direction in (1, -1):
+            edge = members[-1] if direction == 1 else members[0]
+            while True:
+                dt = direction * (times - times[edge])
+                ahead = dt[kidx][dt[kidx] > 0]  # the next bout's start in this direction
+                if ahead.size and ahead.min() <= near:
+                    break  # two bouts this close: the gap between them is lost_steps' (bridging)
+                cand = np.flatnonzero(free & (dt > slow) & (dt <= p.extend_max_gap_s) & (heights >= h_min))
+                if cand.size == 0:
+                    break
+                cand = cand[np.argsort(dt[cand], kind="stable")]
+                sim = step_similarity(d, fs_hz, idx[members], idx[cand], T)
+                good = cand[sim >= p.extend_min_similarity]
+                if good.size == 0:
+                    break
+                edge = int(good[0])
+                added[edge] = True
+                free[edge] = False
+    return added
 
 
 def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhythm: float = 2.5,
@@ -391,6 +545,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     psi = vertical_heading(pre) if p.turn_steps else None
     turning = None if psi is None else turning_mask(pre, p.periodicity_window_s, np.deg2rad(p.bridge_turn_deg), psi)
     rows = []
+    extended: list[bool] = []  # a slow first or last step of a bout (extend_bouts)
     for k in np.unique(pre.piece):
         sel = np.flatnonzero(pre.piece == k)
         x = pre.norm[sel]
@@ -413,8 +568,9 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
             pats = step_patterns(xp, v, fs, i0, min(i1, x.size), ts, te, g_level)
             rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_ms2"][j]),
                          float(found["rise_rate_ms3"][j]), bool(found["filled"][j]), False))
+            extended.append(bool(found["extended"][j]))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
     if p.bridge_lost_steps and len(df) >= 3:
-        df = _with_lost_steps(df, pre, p, turning, psi)
+        df = _with_lost_steps(df, pre, p, turning, psi, np.asarray(extended, bool))
     df.insert(0, "step_index", np.arange(len(df), dtype=int))
     return df

@@ -109,6 +109,15 @@ class StepParams:
         from 41.3 % to 21.5 % (mobgap daily MAPE 7.8 → 9.3 %), but it moves the grid's choice
         for the other sets, and Oxford held out goes from 1.10 % to 1.67 % (target ≤ 1.2 %), so
         it is off by default.
+    extend_max_gap_s : float
+        A walker starting, stopping or turning round steps slowly and irregularly, so the first
+        and last steps of a bout fall outside the bout rules: a bout grows by a crossing up to
+        this far beyond its first or last step whose step cycle correlates with the bout's own
+        steps (:func:`extend_bouts`), s; 2.5 s is the slowest cadence the detector is for (0.4
+        steps/s), not tuned on the data; 0 disables.
+    extend_min_similarity : float
+        Smallest correlation of such a crossing's step cycle with the mean cycle of its bout's
+        steps (:func:`step_similarity`), dimensionless in (−1, 1].
     bridge_lost_steps : bool
         Infer the steps the norm cannot show (see :func:`lost_steps`): where two detected starts
         are more than ``bridge_ratio`` local step intervals apart and raw data are missing
@@ -162,6 +171,8 @@ class StepParams:
     stride_fill_max_sps: float = 2.2  # steps/s, fastest walking a stride reading may give; 0 = off
     turn_steps: bool = True
     turn_gap_s: float = 0.0  # s, longest slow step of a turn inside a bout (2.5 s = 0.4 steps/s); 0 = off
+    extend_max_gap_s: float = 0.0  # s, a bout grows by steps this far beyond its ends; 0 = off
+    extend_min_similarity: float = 0.7  # correlation with the bout's mean step cycle
     bridge_lost_steps: bool = True
     bridge_ratio: float = 1.5  # × local step interval
     bridge_min_gap_fraction: float = 0.25  # × local step interval
@@ -206,6 +217,10 @@ class StepParams:
             raise ValueError(f"bout_gap_s must be > 0 s and bout_rhythm > 1, got {self.bout_gap_s}, {self.bout_rhythm}")
         if self.turn_gap_s < 0:
             raise ValueError(f"turn_gap_s must be >= 0 s (0: off), got {self.turn_gap_s}")
+        if self.extend_max_gap_s < 0:
+            raise ValueError(f"extend_max_gap_s must be >= 0 s (0: off), got {self.extend_max_gap_s}")
+        if not (-1.0 < self.extend_min_similarity <= 1.0):
+            raise ValueError(f"extend_min_similarity must be in (-1, 1], got {self.extend_min_similarity}")
         if self.stride_fill_max_sps < 0:
             raise ValueError(f"stride_fill_max_sps must be >= 0 steps/s (0: off), got {self.stride_fill_max_sps}")
         if not self.bridge_ratio > 1:
