@@ -119,3 +119,30 @@ def test_report_on_a_copied_database_alone_gives_the_same_pages_figures_and_kali
     files = sorted(str(p.relative_to(out)) for d in ("figures", "kalibr") for p in (out / d).glob("*"))
     assert files and sorted(str(p.relative_to(copy)) for d in ("figures", "kalibr") for p in (copy / d).glob("*")) == files
     assert [f for f in files if (copy / f).read_bytes() != (out / f).read_bytes()] == []
+
+
+def _readme_query(comment: str) -> str:
+    """The SQL of the README's example query under the shell comment `comment`."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = text.split(f"# {comment}\n", 1)[1]
+    return block.split('pdr-batch query reports/sample "', 1)[1].split('"', 1)[0]
+
+
+def test_readme_unlabelled_query_counts_each_mode_its_own_steps(sample_runs):
+    """The README's 'how much of each unlabelled recording was walking' query: a recording's steps
+    are split over its modes (not its totals repeated on every mode's row, N14)."""
+    *_, out = sample_runs
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    try:
+        got = con.execute(_readme_query("how much of each unlabelled recording was walking, and how many of "
+                                        "its steps were kept for PDR")).fetchdf()
+        assert len(got) and got.groupby("recording_id")["label"].nunique().max() > 1  # several modes per recording
+        for rid, g in got.groupby("recording_id"):
+            n_pdr = con.execute("select count(*) from pdr_steps where recording_id = ?", [rid]).fetchone()[0]
+            n_all = con.execute("select count(*) from steps where recording_id = ?", [rid]).fetchone()[0]
+            assert g["pdr_steps"].sum() == n_pdr
+            assert g["detected_steps"].sum() <= n_all
+            assert (g["pdr_steps"] <= g["detected_steps"]).all()
+            assert (g.loc[~g["label"].isin(["walking"]), "pdr_steps"] == 0).all()
+    finally:
+        con.close()
