@@ -54,6 +54,19 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
     return links
 
 
+def _turn_error_text(turn_deg: pd.Series) -> str:
+    """The headline turn error of out-and-back walks: median of ||turn| − 180°| [°] over the walks
+    whose |turn| [°] is within 90° of 180° (a U-turn; a loop's turn is no U-turn). The median |turn|
+    itself sits near 180° even when every walk is off by 10° on either side."""
+    a = turn_deg.dropna().abs()
+    u = a[(a >= 90) & (a <= 270)]
+    if u.empty:
+        return ""
+    which = "" if len(u) == len(a) else f" over the {plural(len(u), 'walk')} with a U-turn (|turn| within 90° of 180°)"
+    return (f"; turn error median ||turn| − 180°| **{(u - 180).abs().median():.1f}°**{which} "
+            f"(|turn| {u.min():.1f}–{u.max():.1f}°)")
+
+
 def _closure_section(con) -> str:
     if not table_exists(con, "closure"):
         return "No closure table: `closure` is missing (walks that return to their start need segments or recordings with `walked_distance_m`).\n"
@@ -73,7 +86,7 @@ def _closure_section(con) -> str:
     if not ob.empty:
         lines += [f"Walks that return to their start: **{len(ob)}**; median closure error "
                   f"**{ob['closure_pct'].median():.2f} %** of the distance walked (75th percentile "
-                  f"{ob['closure_pct'].quantile(0.75):.2f} %); median |turn| **{ob['turn_deg'].abs().median():.1f}°**.", ""]
+                  f"{ob['closure_pct'].quantile(0.75):.2f} %){_turn_error_text(ob['turn_deg'])}.", ""]
     else:
         lines += ["No walk of known length is declared to return to its start, so no closure error is reported.", ""]
     cols = [c for c in ("recording_id", "segment_id", "n_steps", "walked_distance_m", "pdr_distance_m", "closure_m",
