@@ -48,19 +48,33 @@ def _norm(con, recording_id: str, figure: str) -> tuple[np.ndarray, np.ndarray]:
     return df["t_s"].to_numpy(float), df["norm_ms2"].to_numpy(float)
 
 
+def _scope_text(r) -> str:
+    """Which part of a recording a `step_cadence` row covers: the whole recording or one segment, with
+    its span [s] on the recording's clock."""
+    span = f"{float(r.start_s):.1f}–{float(r.end_s):.1f} s"
+    return f"the whole recording, {span}" if r.scope == "recording" else f"segment {md_escape(str(r.segment_id))}, {span}"
+
+
 def _figure_recordings(con) -> list[tuple[str, str]]:
     """(recording_id, why shown) of the step-detection figures: the recordings whose count is
     doubtful (cadence check) or furthest from the truth first, then a spread of the others."""
     ids = _df(con, "select recording_id from steps group by recording_id order by recording_id")["recording_id"].tolist()
     picked: dict[str, str] = {}
     if _has_rows(con, "step_cadence"):
-        for r in _df(con, "select recording_id, max(abs(cadence_disagreement)) as d from step_cadence where flagged "
-                          "group by recording_id order by d desc nulls last, recording_id").itertuples(index=False):
-            picked.setdefault(r.recording_id, "doubtful count (cadence check)")
+        # the most doubtful row of each recording, with its scope: a recording's count can be doubtful
+        # while a segment inside it is exact (the walk-off after a trial counts at recording scope)
+        for r in _df(con, "select recording_id, scope, segment_id, start_s, end_s, detected_steps, cadence_steps "
+                          "from step_cadence where flagged order by abs(cadence_disagreement) desc nulls last, "
+                          "recording_id, scope, segment_id").itertuples(index=False):
+            implied = (f", about {float(r.cadence_steps):.0f} from the cadence"
+                       if pd.notna(r.cadence_steps) else "")
+            picked.setdefault(r.recording_id, f"doubtful count of {_scope_text(r)} (cadence check: "
+                                              f"{int(r.detected_steps)} detected{implied})")
     if _has_rows(con, "step_count_errors"):
-        for r in _df(con, "select recording_id, rel_error from step_count_errors where abs(rel_error) > 0.05 "
+        for r in _df(con, "select recording_id, segment_id, rel_error from step_count_errors where abs(rel_error) > 0.05 "
                           "order by abs(rel_error) desc, recording_id").itertuples(index=False):
-            picked.setdefault(r.recording_id, f"step-count error {100 * float(r.rel_error):+.1f} %")
+            picked.setdefault(r.recording_id, f"step-count error {100 * float(r.rel_error):+.1f} % in segment "
+                                              f"{md_escape(str(r.segment_id))}")
     chosen = [(rid, why) for rid, why in picked.items() if rid in ids][:N_SAMPLE_RECORDINGS - 1]
     rest = [rid for rid in ids if rid not in dict(chosen)]
     n_rest = min(N_SAMPLE_RECORDINGS - len(chosen), len(rest))
