@@ -425,7 +425,10 @@ TABLES: tuple[Table, ...] = (
         unique=("recording_id", "window_start_s")),
     Table("confusion", "confusion matrices of the out-of-sample predictions", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
-        c("true_label", VARCHAR, req=True), c("predicted_label", VARCHAR, req=True), c("n", BIGINT, req=True, gt=0)),
+        c("true_label", VARCHAR, req=True), c("predicted_label", VARCHAR, req=True, doc="the most probable label"),
+        c("n", BIGINT, doc="windows classified (maximum posterior at least reject_threshold)", req=True, ge=0),
+        c("n_rejected", BIGINT, doc="windows left unclassified (below reject_threshold); n + n_rejected over a "
+          "true label's row: every window of it, as balanced_accuracy counts them", req=True, ge=0)),
         unique=("model", "scheme", "true_label", "predicted_label")),
     Table("stage_timings", "wall-clock time and peak memory of every stage of the latest run", (
         c("run_id", VARCHAR, req=True), c("phase", VARCHAR, req=True, values=("run", "recording", "set")),

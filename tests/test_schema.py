@@ -74,7 +74,7 @@ def test_a_database_that_drifts_from_the_contract_is_reported():
     con.execute("alter table steps add column surprise double")
     con.execute("alter table trajectory drop column y_m")
     con.execute("create or replace table confusion as select 'm' as model, 's' as scheme, 'a' as true_label, "
-                "'b' as predicted_label, 1.5 as n")
+                "'b' as predicted_label, 1.5 as n, 0::bigint as n_rejected")
     con.execute("create table scratch (x integer)")
     problems = {name: problem for name, _, problem in schema.schema_problems(con)}
     assert problems == {

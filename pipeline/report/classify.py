@@ -108,17 +108,29 @@ def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
 def _confusion_section(con) -> str:
     if not table_exists(con, "confusion"):
         return "## Confusion matrices\n\nNo data: the table `confusion` is missing.\n"
-    cf = query_frame(con, "select model, scheme, true_label, predicted_label, n from confusion")
+    cf = query_frame(con, "select * from confusion")
     if cf.empty:
         return "## Confusion matrices\n\nNo data: no labelled window predictions.\n"
-    out = ["## Confusion matrices", "",
-           "Rows are the true motion mode, columns the predicted one, counted over the windows that were "
-           "classified (not rejected) in each scheme's out-of-sample predictions.", ""]
+    every = "n_rejected" in cf.columns  # a database of pdr-batch 0.1 before n_rejected: accepted only
+    if every:
+        cf["n_all"] = cf["n"] + cf["n_rejected"]
+        text = ("Rows are the true motion mode, columns the most probable predicted one, counted over every window "
+                "of each scheme's out-of-sample predictions, as `balanced_accuracy` counts them (the mean over rows "
+                "of the diagonal / the row's windows). `of which rejected` says how many of the row's windows fall below "
+                "`reject_threshold` (left unclassified by partial classification, 4.3; they are counted in the "
+                "row's cells at their most probable label, and left out of the `*_accepted` columns).")
+    else:
+        cf["n_all"] = cf["n"]
+        text = ("Rows are the true motion mode, columns the predicted one, counted over the windows that were "
+                "classified (not rejected) in each scheme's out-of-sample predictions.")
+    out = ["## Confusion matrices", "", text, ""]
     cf["_o"] = cf["scheme"].map({s: i for i, s in enumerate(HONEST_ORDER)}).fillna(99)
     for (_, scheme, model), g in cf.groupby(["_o", "scheme", "model"], sort=True):
-        m = g.pivot_table(index="true_label", columns="predicted_label", values="n", aggfunc="sum", fill_value=0)
+        m = g.pivot_table(index="true_label", columns="predicted_label", values="n_all", aggfunc="sum", fill_value=0)
         labels = sorted(set(m.index) | set(m.columns))
         m = m.reindex(index=labels, columns=labels, fill_value=0).astype(int)
+        if every:
+            m["of which rejected"] = g.groupby("true_label")["n_rejected"].sum().reindex(labels, fill_value=0).astype(int)
         m.insert(0, "true \\ predicted", m.index)
         out += [f"**{md_escape(model)} — {md_escape(scheme)}**", "", md_table(m.reset_index(drop=True))]
     return "\n".join(out) + "\n"

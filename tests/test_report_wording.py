@@ -1,0 +1,98 @@
+"""Report wording that must say what its numbers are (new-user findings N11, N13): pages rendered
+from small hand-made tables in an in-memory DuckDB."""
+from __future__ import annotations
+
+import duckdb
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.report import pdr
+
+
+def _con(**tables: pd.DataFrame) -> duckdb.DuckDBPyConnection:
+    con = duckdb.connect()
+    for name, df in tables.items():
+        con.register(f"_{name}", df)
+        con.execute(f"create table {name} as select * from _{name}")
+    return con
+
+
+def test_pdr_headline_turn_error_is_the_median_distance_from_180():
+    """U-turns read 170°, −190° and 185°: median |turn| is 185° (looks fine), the turn error
+    median ||turn| − 180°| is 10° (N11 b)."""
+    cl = pd.DataFrame({"recording_id": ["a", "b", "c"], "segment_id": ["w", "w", "w"], "n_steps": [30, 30, 30],
+                       "walked_distance_m": [20.0] * 3, "pdr_distance_m": [20.0] * 3, "closure_m": [1.0, 1.0, 1.0],
+                       "closure_rel": [0.05] * 3, "turn_deg": [170.0, -190.0, 185.0], "returns_to_start": [True] * 3,
+                       "reason": [None] * 3})
+    text = pdr._closure_section(_con(closure=cl))
+    assert "median ||turn| − 180°| **10.0°**" in text
+    assert "(|turn| 170.0–190.0°)" in text
+
+
+def test_doubtful_caption_says_which_part_of_the_recording_it_covers():
+    """A recording whose trial count is exact but whose whole-recording count is doubtful: the
+    figure's caption names the recording scope and span, not just 'doubtful count' (N11 e)."""
+    from pipeline.report import steps
+
+    st = pd.DataFrame({"recording_id": ["r1", "r2"], "step_index": [0, 0], "t_start_s": [1.0, 1.0],
+                       "t_end_s": [1.5, 1.5]})
+    cad = pd.DataFrame({"recording_id": ["r1", "r1", "r2"], "scope": ["recording", "segment", "segment"],
+                        "segment_id": ["all", "trial", "walk"], "start_s": [0.0, 4.5, 2.0],
+                        "end_s": [40.0, 24.0, 30.0], "detected_steps": [41, 30, 20], "cadence_steps": [47.0, 30.0, 28.0],
+                        "cadence_disagreement": [-0.13, 0.0, -0.29], "flagged": [True, False, True]})
+    why = dict(steps._figure_recordings(_con(steps=st, step_cadence=cad)))
+    assert why["r1"] == "doubtful count of the whole recording, 0.0–40.0 s (cadence check: 41 detected, about 47 from the cadence)"
+    assert why["r2"].startswith("doubtful count of segment walk, 2.0–30.0 s")
+
+
+def _md_tables(text: str) -> list[pd.DataFrame]:
+    """The markdown tables of a page, as frames of strings."""
+    out, rows = [], []
+    for line in text.splitlines() + [""]:
+        if line.startswith("|"):
+            rows.append([cell.strip() for cell in line.strip("|").split("|")])
+        elif rows:
+            out.append(pd.DataFrame(rows[2:], columns=rows[0]))
+            rows = []
+    return out
+
+
+def test_confusion_matrices_give_the_headline_balanced_accuracy_and_say_what_was_rejected():
+    """With windows rejected, the matrices count every window (rows equal across models) and a
+    `rejected` column; the mean of each matrix's row recalls is the evaluation table's
+    balanced_accuracy (N13: they counted accepted windows only and gave balanced_accuracy_accepted)."""
+    from pathlib import Path
+
+    from test_classify import _synthetic_windows
+
+    from pipeline.classify import ClassifyParams, evaluate
+    from pipeline.config import load_config
+    from pipeline.db import create_from_frame
+    from pipeline.report.classify import _confusion_section
+    from pipeline.stages import run_stages
+
+    df = _synthetic_windows()
+    rng = np.random.default_rng(3)  # classes that overlap: errors and rejections
+    df["acc_std_ms2"] *= np.exp(rng.normal(0, 2.5, len(df)))
+    df["peak_freq_hz"] += rng.normal(0, 0.8, len(df))
+    res = evaluate(df, ClassifyParams(models=("gauss_bayes", "lda"), schemes=("loso",),
+                                                        reject_threshold=0.9))
+    con = duckdb.connect()
+    create_from_frame(con, "window_predictions", res["window_predictions"])
+    run_stages(con, load_config(), Path("."), only=("confusion",))
+    ev = res["classifier_evaluation"].set_index("model")
+    assert (ev["coverage"] < 1).all() and (ev["balanced_accuracy"] < 1).all()  # rejections and errors
+    assert (ev["balanced_accuracy"] != ev["balanced_accuracy_accepted"]).all()
+    text = _confusion_section(con)
+    tables = _md_tables(text)
+    assert len(tables) == 2
+    for model, m in zip(("gauss_bayes", "lda"), tables, strict=True):
+        assert f"**{model} — loso**" in text
+        labels = list(m.iloc[:, 0])
+        cells = m[labels].astype(int)
+        recall = [cells.loc[i, lab] / cells.loc[i].sum() for i, lab in enumerate(labels)]
+        assert sum(recall) / len(recall) == pytest.approx(ev.loc[model, "balanced_accuracy"], abs=1e-12)
+        n_windows = int(ev.loc[model, "n_windows"])
+        assert int(cells.to_numpy().sum()) == n_windows
+        assert int(m["of which rejected"].astype(int).sum()) == round((1 - ev.loc[model, "coverage"]) * n_windows)
