@@ -307,7 +307,9 @@ TABLES: tuple[Table, ...] = (
         c("noise_alpha", BIGINT, doc="identified power-law noise type", ge=-2, le=2),
         c("interval_skew", DOUBLE, "1", "third-cumulant factor of the adev interval, 1 = chi-squared", gt=0),
         c("edf_source", VARCHAR, doc="edf from the data's own differences or from the noise model", values=("measured", "model")),
-        c("fit_adev", DOUBLE, _GU, "the fitted noise model at tau_s", ge=0)),
+        c("fit_adev", DOUBLE, _GU, "the fitted noise model at tau_s", ge=0),
+        _frac("periodic_share", "of the Allan variance at tau_s, explained by narrow lines of the spectrum "
+              "(a sinusoid, vibration); above [allan] periodic_share_max the tau is left out of the noise terms")),
         unique=("recording_id", "sensor", "axis", "method", "tau_s")),
     Table("noise_parameters", "noise terms of a static recording per sensor axis (chapter 2.1–2.2, Table 1)", (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
@@ -331,7 +333,10 @@ TABLES: tuple[Table, ...] = (
                c("rate_random_walk_datasheet", DOUBLE), c("rate_random_walk_unit", VARCHAR),
                c("grade_reason", VARCHAR),
                c("grade_basis", VARCHAR, values=("measured", "bound", "extrapolation", "bound, extrapolation")),
-               c("white_noise_extrapolated", BOOLEAN))),
+               c("white_noise_extrapolated", BOOLEAN),
+               c("periodic_hz", DOUBLE, "Hz", "the spectral line (periodic disturbance) holding most of the Allan "
+                 "variance at the taus left out of the noise terms; NULL: none", gt=0),
+               c("periodic_rms", DOUBLE, _GU, "rms of that line", ge=0))),
     Table("error_model_fits", "bias models fitted to a static recording (GM, AR(p), eq. 3–5)", (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
         c("block_s", DOUBLE, "s", gt=0), c("model", VARCHAR, req=True), c("parameter", VARCHAR, req=True),

@@ -531,3 +531,32 @@ def test_compiled_kernel_cache_is_kept_outside_the_package(tmp_path):
                          text=True, check=True)
     assert out.stdout.strip() == str(tmp_path / "pdr-batch" / "numba")
     assert list((tmp_path / "pdr-batch" / "numba").rglob("*.nbi")), "the compiled kernel was not cached there"
+
+
+def test_figure_legend_covers_no_point_or_marker():
+    """An ADIS16405-like gyro (white noise, a flicker floor, rate random walk): every plotted point
+    and noise-term marker (▼ N, ◆ B, ▲ K) lies inside the axes and outside the legend (N2 f: the
+    legend's box in the lower left hid the K markers at τ = 3 s, the y range cut a K off)."""
+    rng = np.random.default_rng(5)
+    n, fs = 400_000, 100.0
+    gyro = np.column_stack([white_noise(n, fs, 7e-4, rng) + flicker_noise(n, fs, 2e-4, rng)
+                            + rate_random_walk(n, fs, k, rng) for k in (3e-6, 1.2e-5, 1.6e-5)])
+    acc = np.column_stack([white_noise(n, fs, 4e-3, rng) for _ in range(3)])
+    allan, noise = A.characterise(fs, acc, gyro)
+    fig = RA._figure(allan[allan["sensor"] == "gyro"], noise[noise["sensor"] == "gyro"], "gyro", "gyro")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = [b.get_window_extent() for b in fig.legends + ([ax.get_legend()] if ax.get_legend() else [])]
+    box = ax.get_window_extent()
+    points = 0
+    for line in ax.lines:
+        if line.get_marker() in ("None", None, "") or not len(line.get_xdata()):
+            continue
+        xy = ax.transData.transform(np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float))
+        for x, y in xy[np.all(np.isfinite(xy), axis=1)]:
+            points += 1
+            assert box.x0 <= x <= box.x1 and box.y0 <= y <= box.y1, (line.get_marker(), x, y)
+            assert not any(b.contains(x, y) for b in legend), (line.get_marker(), x, y)
+    assert points > 100
+    plt = pytest.importorskip("matplotlib.pyplot")
+    plt.close(fig)

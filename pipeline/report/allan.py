@@ -137,12 +137,22 @@ def kalibr_yaml(noise_rows: pd.DataFrame, fs_hz: float, rostopic: str = "/imu0")
 
 
 # ------------------------------------------------------------------ figure
-#: (left, right, bottom, top) of the Allan figure, fractions of its 7.5 × 5.2 in.
-ALLAN_FIGURE_MARGINS = (0.11, 0.98, 0.10, 0.93)
+#: (left, right, bottom, top) of the Allan figure, fractions of its 7.5 × 6.2 in: the legend sits
+#: below the axes, where it covers no point or marker (N2 f: it hid the K markers at τ = 3 s).
+ALLAN_FIGURE_MARGINS = (0.11, 0.98, 0.22, 0.94)
 
 
 def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sensor: str) -> None:
-    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    fig = _figure(allan, noise, title, sensor)
+    # fixed margins: the tick labels are powers of ten and the axis labels one line each
+    write_figure(fig, path, dpi=110, margins=ALLAN_FIGURE_MARGINS)
+
+
+def _figure(allan: pd.DataFrame, noise: pd.DataFrame, title: str, sensor: str):
+    """The Allan deviation figure of one sensor: curves with CI, the noise-term lines and their
+    markers (▼ N, ◆ B, ▲ K), the model fit; the legend below the axes."""
+    fig, ax = plt.subplots(figsize=(7.5, 6.2))
+    marks: list[float] = []  # marker heights, kept inside the y range
     unit = _SI_UNIT.get(sensor, "")
     tmin, tmax = float(allan["tau_s"].min()), float(allan["tau_s"].max())
     for axis in ("x", "y", "z"):
@@ -169,6 +179,7 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
                 ax.plot(tau, n_w / np.sqrt(tau), ls=":", color=c, lw=0.9)
                 unsure = _flag(r, "white_noise_bound") or _flag(r, "white_noise_extrapolated")
                 ax.plot([1.0], [n_w], marker="v", color=c, ms=7, ls="none", mfc="none" if unsure else c)
+                marks.append(n_w)
             if np.isfinite(b) and b > 0:
                 tb = _num(r, "tau_bias_instability_s")
                 lo_t, hi_t = (tb / 10, tb * 10) if np.isfinite(tb) else (tmin, tmax)
@@ -176,17 +187,19 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
                 if np.isfinite(tb):
                     ax.plot([tb], [_BI_DIVISOR * b], marker="D", color=c, ms=6, ls="none",
                             mfc="none" if _flag(r, "bias_instability_bound") else c)
+                    marks.append(_BI_DIVISOR * b)
             if np.isfinite(k) and k > 0:
                 ax.plot(tau, k * np.sqrt(tau / 3.0), ls="-.", color=c, lw=0.9)
                 ax.plot([3.0], [k], marker="^", color=c, ms=7, ls="none",
                         mfc="none" if _flag(r, "rate_random_walk_bound") else c)
+                marks.append(k)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(tmin / 1.5, tmax * 1.5)
-    ys = allan["adev"].to_numpy(float)
+    ys = np.concatenate([allan["adev"].to_numpy(float), np.asarray(marks, dtype=float)])
     ys = ys[np.isfinite(ys) & (ys > 0)]
     if ys.size:
-        ax.set_ylim(ys.min() / 3, ys.max() * 3)
+        ax.set_ylim(ys.min() / 2, ys.max() * 3)
     ax.set_xlabel("averaging time τ [s]")
     ax.set_ylabel(f"Allan deviation σ(τ) [{unit}]")
     ax.set_title(title)
@@ -198,9 +211,10 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
     ax.plot([], [], marker="D", mfc="none", color="grey", ls="none", label="hollow: a bound or an extrapolation")
     if "fit_adev" in allan.columns:
         ax.plot([], [], color="grey", lw=2.5, alpha=0.35, label="least-squares model fit")
-    ax.legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.85)
-    # fixed margins: the tick labels are powers of ten and the axis labels one line each
-    write_figure(fig, path, dpi=110, margins=ALLAN_FIGURE_MARGINS)
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 0.005), ncol=3,
+               frameon=False)
+    return fig
 
 
 # ------------------------------------------------------------------ tables
@@ -350,12 +364,14 @@ def render(con, out_dir: Path) -> str:
         "measured from the data at τ ≤ 33 samples) and the estimate's skewness (a shifted chi-squared, which "
         "keeps the nominal coverage where clusters are few), the chapter's non-overlapping estimator (eq. 1) "
         "beside it. Noise terms in SI: "
-        "white noise N as a density (the −½ line at τ = 1 s), bias instability B = flat-region minimum / 0.664, "
+        "white noise N as a density (the −½ line at τ = 1 s), bias instability B = the flat region's first minimum / 0.664, "
         "rate random walk K (the +½ line at τ = 3 s); datasheet units: ARW °/√h and VRW m/s/√h, °/h and mg, "
         "°/h/√h and m/s/h/√h. (≤) marks a value that is only an upper bound because the curve does not show "
         "the slope or floor it is read from (a bias instability is a bound when white noise alone explains the "
         "minimum, or the curve still falls at the longest τ); (extrap.) marks a white noise read from a −½ slope "
-        "that does not include τ = 1 s. A grade computed from a bound is marked (at least): the sensor is this "
+        "that does not include τ = 1 s. A periodic disturbance (a narrow line in the record's spectrum: a "
+        "sinusoid, vibration) is named in the warnings with its frequency; the τ where it holds more than "
+        "`[allan] periodic_share_max` of the Allan variance are left out of the readings. A grade computed from a bound is marked (at least): the sensor is this "
         "grade or better. Gyros are graded by bias instability and ARW against Table 1; Table 1 "
         "gives no accelerometer noise terms, so accelerometers are graded by their bias instability against "
         "the table's pre-calibration bias (a necessary condition only).",

@@ -11,10 +11,12 @@ from pipeline.signal.allan.curve import allan_curve
 from pipeline.signal.allan.fit import model_adev
 from pipeline.signal.allan.grade import datasheet_units, grade_sensor
 from pipeline.signal.allan.params import AllanParams
+from pipeline.signal.allan.periodic import PeriodicLine, line_allan_variance, periodic_lines, periodic_share
 from pipeline.signal.allan.terms import NoiseTerms, noise_terms
 
 ALLAN_COLUMNS = ["sensor", "axis", "method", "tau_s", "adev", "adev_lo", "adev_hi", "n_clusters", "edf", "noise_alpha",
-                 "interval_skew", "edf_source", "fit_adev"]
+                 "interval_skew", "edf_source", "fit_adev", "periodic_share"]
+_UNIT = {"acc": "m/s^2", "gyro": "rad/s"}
 
 
 def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
@@ -37,14 +39,18 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
         sensor (gyro/acc), axis (x/y/z), method (overlapping/non_overlapping), tau_s [s],
         adev, adev_lo, adev_hi [rad/s or m/s^2], n_clusters [terms], edf [-], noise_alpha [-],
         interval_skew [-] (third-cumulant factor of the interval, 1: chi-squared), edf_source
-        ("measured" from the data's own differences, or "model"), fit_adev [rad/s or m/s^2] (the fitted model at tau_s; overlapping rows only, else NaN).
+        ("measured" from the data's own differences, or "model"), fit_adev [rad/s or m/s^2] (the fitted model at tau_s; overlapping rows only, else NaN),
+        periodic_share [-] (fraction of the Allan variance at tau_s explained by narrow spectral
+        lines, `periodic.periodic_share`).
     noise_parameters : DataFrame
         sensor, axis, white_noise [rad/s/sqrt(Hz) | m/s^2/sqrt(Hz)], bias_instability [rad/s | m/s^2],
         rate_random_walk [rad/s/sqrt(s) | m/s^2/sqrt(s)], grade, warnings ("; "-joined), and
         ``*_lo``/``*_hi``/``*_bound`` columns, datasheet-unit values (``*_datasheet``,
         ``*_unit``), ``fit_*`` model values, ``tau_bias_instability_s`` [s], ``record_length_s``,
         ``required_record_length_s`` [s], ``grade_reason``, ``grade_basis`` (`grade_basis`),
-        ``white_noise_extrapolated``.
+        ``white_noise_extrapolated``, ``periodic_hz`` [Hz] and ``periodic_rms`` [rad/s | m/s^2]
+        (the spectral line that holds most of the Allan variance where the periodic share exceeds
+        ``params.periodic_share_max``; NaN when no tau does).
     """
     if not (isinstance(fs_hz, (int, float, np.floating, np.integer)) and np.isfinite(fs_hz) and fs_hz > 0):
         raise ValueError(f"fs_hz must be a positive sample rate in Hz, got {fs_hz!r}")
@@ -72,6 +78,7 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
             if not np.all(np.isfinite(y)):
                 raise DataError(f"{sensor} {axis}: NaN or infinite samples; the Allan analysis needs a gap-free record")
             curves = {}
+            lines = periodic_lines(y, fs_hz)
             for method, ov in (("overlapping", True), ("non_overlapping", False)):
                 c = allan_curve(y, fs_hz, params.tau_grid, ov, params.confidence, params.min_terms,
                                 None, params.noise_id_min_points)
@@ -81,9 +88,15 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
                     "adev_lo": c.adev_lo, "adev_hi": c.adev_hi, "n_clusters": c.n.astype(np.int64),
                     "edf": c.edf, "noise_alpha": c.alpha.astype(np.int64),
                     "interval_skew": c.skew, "edf_source": c.edf_source,
+                    "periodic_share": periodic_share(lines, c.taus, c.adev),
                 }))
-            nt = noise_terms(curves["overlapping"], params.slope_tolerance, params.bias_instability_rel_accuracy,
-                             params.fit_gauss_markov, params.fit_model_error, params.bias_instability_min_edf)
+            ovc = curves["overlapping"]
+            exclude = allan_rows[-2]["periodic_share"].to_numpy(float) > params.periodic_share_max
+            nt = noise_terms(ovc, params.slope_tolerance, params.bias_instability_rel_accuracy,
+                             params.fit_gauss_markov, params.fit_model_error, params.bias_instability_min_edf,
+                             exclude=exclude)
+            main_line, periodic_warn = periodic_note(lines, ovc.taus, ovc.adev, exclude, params.periodic_share_max,
+                                                     _UNIT[sensor])
             fitted = model_adev(curves["overlapping"].taus, nt.fit_quantization, nt.fit_white_noise,
                                 nt.fit_bias_instability, nt.fit_rate_random_walk, nt.fit_ramp,
                                 nt.fit_gm_sigma, nt.fit_gm_tau_s)
@@ -99,7 +112,9 @@ def characterise(fs_hz: float, acc: np.ndarray, gyro: Optional[np.ndarray],
                 reason += f"; borderline: the confidence interval spans {g_lo} to {g_hi}"
             row = {"sensor": sensor, "axis": axis, "white_noise": nt.white_noise,
                    "bias_instability": nt.bias_instability, "rate_random_walk": nt.rate_random_walk,
-                   "grade": grade, "warnings": "; ".join(nt.warnings)}
+                   "grade": grade, "warnings": "; ".join(periodic_warn + list(nt.warnings)),
+                   "periodic_hz": main_line.f_hz if main_line else np.nan,
+                   "periodic_rms": main_line.rms if main_line else np.nan}
             for name, val in nt.__dict__.items():
                 if name not in row and name != "warnings":
                     row[name] = val
@@ -132,3 +147,27 @@ def basis_note(sensor: str, nt: NoiseTerms) -> str:
     if sensor == "gyro" and nt.white_noise_extrapolated and not nt.white_noise_bound:
         notes.append("the ARW is extrapolated to tau = 1 s from a -1/2 slope elsewhere on the curve")
     return "; ".join(notes)
+
+
+def periodic_note(lines: list[PeriodicLine], taus: np.ndarray, adev: np.ndarray, exclude: np.ndarray,
+                  share_max: float, unit: str) -> tuple[Optional[PeriodicLine], list[str]]:
+    """The line that holds most of the Allan variance at the excluded taus, and the warning that
+    names it (frequency [Hz], period [s], rms [unit], the other lines, the tau range [s] left out).
+    (None, []) when no tau is excluded."""
+    if not lines or not np.any(exclude):
+        return None, []
+    avar = np.asarray(adev, dtype=float) ** 2
+    own = [float(np.max(line_allan_variance([ln], taus)[exclude] / avar[exclude])) for ln in lines]
+    order = np.argsort(own)[::-1]
+    main = lines[int(order[0])]
+    others = [lines[int(i)] for i in order[1:] if own[int(i)] >= 0.01]
+    more = ""
+    if others:
+        shown = ", ".join(f"{ln.f_hz:.3g}" for ln in others[:4])
+        more = f"; with {len(others)} weaker line{'s' if len(others) > 1 else ''} at {shown}{' …' if len(others) > 4 else ''} Hz"
+    t_out = np.asarray(taus, dtype=float)[exclude]
+    return main, [f"periodic disturbance: a spectral line at {main.f_hz:.3g} Hz (period {1.0 / main.f_hz:.3g} s, rms "
+                  f"{main.rms:.2g} {unit}, {main.ratio:.0f}x the spectrum around it{more}) makes more than "
+                  f"{share_max:.0%} of the Allan variance at tau {t_out.min():.3g}–{t_out.max():.3g} s (IEEE 952 "
+                  "sinusoidal term: a hump, then a fall steeper than white noise); those taus are left out of "
+                  "the N, B and K readings and the model fit"]

@@ -77,6 +77,20 @@ def noise_id_lag1(cluster_means: np.ndarray, dmax: int = 2) -> int:
     return int(min(2, max(-2, round(p))))
 
 
+def _local_slope_type(t: np.ndarray, d: np.ndarray, e: np.ndarray, i: int) -> tuple[float, float]:
+    """Noise type p = -2 mu - 1 of the curve's slope mu between the neighbours of point i [-], and
+    its standard error from their EDFs e [-] (log sigma has variance about 1 / (2 EDF));
+    (nan, nan) at the ends or without finite neighbours. t [s], d [any unit]."""
+    if i <= 0 or i >= t.size - 1:
+        return float("nan"), float("nan")
+    a, b = i - 1, i + 1
+    if not (d[a] > 0 and d[b] > 0 and e[a] > 0 and e[b] > 0 and np.isfinite(e[a]) and np.isfinite(e[b])):
+        return float("nan"), float("nan")
+    span = math.log(t[b] / t[a])
+    p = -2.0 * math.log(d[b] / d[a]) / span - 1.0
+    return p, 2.0 * math.sqrt(0.5 / e[a] + 0.5 / e[b]) / span
+
+
 def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarray,
                 edf_for: Callable[[np.ndarray, np.ndarray], np.ndarray], fallback: int = 0,
                 z: float = NOISE_CHANGE_Z) -> tuple[np.ndarray, np.ndarray]:
@@ -105,7 +119,9 @@ def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarr
     source : (n,) str array
         ``"lag1"`` (identified), ``"held"`` (lag-1 estimate within its scatter of the previous
         type, previous type kept), ``"carried"`` (too few clusters: last identified type),
-        ``"span slope"`` (too few clusters, the slope since the last identified tau is redder).
+        ``"span slope"`` (too few clusters, the slope since the last identified tau is redder),
+        ``"slope"`` (the local slope over the neighbouring taus contradicts the lag-1 type beyond
+        both estimates' scatter: the type of that slope, `_local_slope_type`).
     """
     est = np.asarray(est, dtype=float)
     n = est.size
@@ -113,6 +129,11 @@ def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarr
     source = np.full(n, "lag1", dtype=object)
     prev: int | None = None
     i0 = -1
+    t = np.asarray(taus, dtype=float)
+    d = np.asarray(dev, dtype=float)
+    # the EDF of each point under its provisional lag-1 type: for the uncertainty of the local slope
+    provisional = np.where(np.isfinite(est), np.clip(np.round(np.nan_to_num(est)), -2, 2), fallback).astype(np.int64)
+    e_prov = np.asarray(edf_for(provisional, np.arange(n)), dtype=float) if n else np.zeros(0)
     for i in range(n):
         if not np.isfinite(est[i]):
             continue
@@ -120,6 +141,16 @@ def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarr
         if prev is not None and a != prev and abs(est[i] - prev) <= max(0.5, z * float(se[i])):
             a = prev
             source[i] = "held"
+        p_s, se_s = _local_slope_type(t, d, e_prov, i)
+        # the curve's own slope over the two neighbouring taus contradicts the lag-1 type: more
+        # than a whole type away (neither that type alone nor mixed with a neighbouring one gives
+        # the slope) and beyond both estimates' scatter. Lag-1 on cluster averages also sees power
+        # below the Allan filter's band (a slow wander under a flicker floor read -2 on a flat
+        # curve). The slope's type then, among those a slope tells apart (-2, -1, 0).
+        if np.isfinite(p_s) and -2.5 <= p_s <= 0.5 and abs(p_s - a) > 1.0 and \
+                abs(est[i] - p_s) > z * math.hypot(float(se[i]), se_s):
+            a = int(round(p_s))
+            source[i] = "slope"
         alpha[i], prev, i0 = a, a, i
     carried = np.flatnonzero(~np.isfinite(est))
     if carried.size == 0:
@@ -132,8 +163,6 @@ def noise_types(est: np.ndarray, se: np.ndarray, taus: np.ndarray, dev: np.ndarr
     e[carried] = np.asarray(edf_for(alpha, carried), dtype=float)
     if ref not in set(carried.tolist()):
         e[ref] = float(np.asarray(edf_for(alpha, np.array([ref])), dtype=float)[0])
-    t = np.asarray(taus, dtype=float)
-    d = np.asarray(dev, dtype=float)
     for i in map(int, carried):
         if i == ref or not (d[i] > 0 and d[ref] > 0 and e[i] > 0 and e[ref] > 0):
             continue

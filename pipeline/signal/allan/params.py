@@ -48,6 +48,11 @@ class AllanParams:
         sensors deviate from the power-law model (filters, sample-and-hold, periodic terms) by a
         few percent, which the chi-squared error of the many-EDF short-tau points does not cover.
         0 is optimal when the model is exact (synthetic power-law noise).
+    periodic_share_max : float
+        A tau at which narrow spectral lines (a sinusoid, vibration: `periodic.periodic_lines`)
+        explain more than this fraction of the Allan variance is left out of the slope readings
+        of N and K and of the model fit, and the lines are named in the warnings [fraction];
+        1 keeps every tau.
     min_samples : int
         Shortest record analysed [samples]; shorter ones raise DataError.
     static_window_s : float
@@ -80,6 +85,7 @@ class AllanParams:
     bias_instability_min_edf: float = 20.0
     fit_gauss_markov: bool = False
     fit_model_error: float = 0.02
+    periodic_share_max: float = 0.1
     min_samples: int = 1000
     static_window_s: float = 1.0
     static_acc_std_ms2: float = 0.05
@@ -109,6 +115,8 @@ class AllanParams:
             raise ValueError(f"AllanParams.bias_instability_min_edf must be >= 1, got {self.bias_instability_min_edf}")
         if not 0.0 <= self.fit_model_error < 1.0:
             raise ValueError(f"AllanParams.fit_model_error must be in [0, 1), got {self.fit_model_error}")
+        if not 0.0 < self.periodic_share_max <= 1.0:
+            raise ValueError(f"AllanParams.periodic_share_max must be in (0, 1], got {self.periodic_share_max}")
         if int(self.min_samples) < 16:
             raise ValueError(f"AllanParams.min_samples must be >= 16, got {self.min_samples}")
         for name in ("static_window_s", "static_acc_std_ms2", "static_gyro_std_rad_s", "static_min_duration_s",

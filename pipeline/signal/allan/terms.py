@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 import scipy  # its submodules load on first use (scipy.stats, …)
@@ -83,8 +84,23 @@ def _line_interval(value: float, vals: np.ndarray, w: np.ndarray, cand: np.ndarr
     return (value * math.exp(-math.hypot(s_lo, spread)), value * math.exp(math.hypot(s_hi, spread)))
 
 
+def _first_floor_minimum(d: np.ndarray, lo: np.ndarray, pool: np.ndarray) -> int:
+    """Index of the flat region's first minimum: among the points ``pool`` (ascending indices), the
+    first local minimum whose interval reaches the lowest point's value (the floor begins there:
+    chapter 2.1.2, "the curve levels off"; IEEE 952 reads B at the flat region), not a later point
+    that happens to lie lower within the scatter. d, lo: Allan deviation and its lower limit [u]."""
+    g = int(pool[np.argmin(d[pool])])
+    for k, i in enumerate(map(int, pool)):
+        left = k == 0 or d[i] <= d[int(pool[k - 1])]
+        right = k == pool.size - 1 or d[i] <= d[int(pool[k + 1])]
+        if left and right and lo[i] <= d[g]:
+            return i
+    return g
+
+
 def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: float = 0.1,
-                fit_gauss_markov: bool = False, model_error: float = 0.02, min_edf: float = 20.0) -> NoiseTerms:
+                fit_gauss_markov: bool = False, model_error: float = 0.02, min_edf: float = 20.0,
+                exclude: Optional[np.ndarray] = None) -> NoiseTerms:
     """Read white noise, bias instability and rate random walk from an Allan curve.
 
     Slope-line reading (IEEE Std 952 Annex C):
@@ -95,7 +111,9 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
       such a region N <= min sigma sqrt(tau) (every term adds to the variance) is reported as an
       upper bound, with a warning; an extrapolated line more than 25 % away from the curve at
       tau = 1 s is warned about.
-    * B: minimum of the curve (among points with EDF >= ``min_edf``) / 0.664. An upper bound
+    * B: the flat region's first minimum (`_first_floor_minimum`, among points with EDF >=
+      ``min_edf``) / 0.664; when later points lie lower within the scatter, its interval reaches
+      down to the lowest of them (with a warning), beyond the scatter B is a bound. An upper bound
       (``bias_instability_bound``, lower limit 0) when the minimum is the longest tau (the curve
       has not levelled off), or the longest tau with that EDF while a later point is lower, or when white noise and a measured rate random walk explain it (their
       lines, added in variance, reach the one-sided 99 % lower limit of the minimum: no flicker
@@ -119,6 +137,10 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     min_edf : float
         The flat-region minimum is searched among the points with at least this EDF (all points
         when none has).
+    exclude : (n,) bool array, optional
+        Taus of the curve left out of every reading and of the fit (a periodic component holds
+        too much of their variance: `periodic.periodic_share`); their neighbours' slopes are still
+        measured on the whole curve.
     """
     if not 0.0 < slope_tolerance < 0.5:
         raise ValueError(f"slope_tolerance must be in (0, 0.5), got {slope_tolerance}")
@@ -130,12 +152,17 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     if np.count_nonzero(good) < 3:
         raise DataError("Allan curve has fewer than 3 usable points; the record is too short for noise terms")
     skew = curve.skew if curve.skew.size == curve.taus.size else np.ones(curve.taus.size)
-    t, d, lo, hi, edf, skew = t[good], d[good], lo[good], hi[good], edf[good], skew[good]
+    out = np.zeros(curve.taus.size, dtype=bool) if exclude is None else np.asarray(exclude, dtype=bool)
+    if out.shape != curve.taus.shape:
+        raise ValueError(f"exclude must have one flag per tau ({curve.taus.size}), got shape {out.shape}")
+    if np.count_nonzero(good & ~out) < 3:
+        out = np.zeros_like(out)  # too little left: read the whole curve (the caller's warning says why)
+    t, d, lo, hi, edf, skew, out = t[good], d[good], lo[good], hi[good], edf[good], skew[good], out[good]
     slope = local_slopes(t, d)
     # the minimum among the points known well enough: the global minimum of a noisy flat region
     # sits on a low-EDF point that happens to be low (biased low)
-    firm = np.flatnonzero(edf >= min_edf)
-    imin = int(firm[np.argmin(d[firm])]) if firm.size else int(np.argmin(d))
+    firm = np.flatnonzero((edf >= min_edf) & ~out)
+    imin = _first_floor_minimum(d, lo, firm if firm.size else np.flatnonzero(~out))
     # --- white noise, -1/2 line read at tau = 1 s
     # a point is on a slope line when both segments beside it have that slope (a central slope
     # alone lets a kink, e.g. sample-and-hold at the shortest tau, pass as -1/2)
@@ -149,7 +176,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         ok_r = np.abs(seg_r - target) <= slope_tolerance
         ok_l[0] = ok_r[0]
         ok_r[-1] = ok_l[-1]
-        return ok_l & ok_r
+        return ok_l & ok_r & ~out
 
     # weights: chi-squared information with the fit's model-error floor, so the many-EDF shortest
     # taus do not decide alone
@@ -164,7 +191,9 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         if n_extrap:
             warn.append(f"white noise: -1/2 slope seen for tau {t[cand].min():.3g}-{t[cand].max():.3g} s, "
                         "extrapolated to tau = 1 s")
-        if n_extrap and t[0] <= 1.0 <= t[-1]:
+        at_1s = np.flatnonzero((t[:-1] <= 1.0) & (t[1:] >= 1.0))
+        periodic_at_1s = at_1s.size > 0 and bool(out[at_1s[0]] or out[at_1s[0] + 1])
+        if n_extrap and t[0] <= 1.0 <= t[-1] and not periodic_at_1s:
             d1 = float(np.exp(np.interp(0.0, np.log(t), np.log(d))))  # the curve at tau = 1 s
             if n_w > 1.25 * d1 or n_w < 0.8 * d1:
                 warn.append(f"white noise: the extrapolated -1/2 line is {n_w / d1:.2g}x the curve at tau = 1 s "
@@ -185,14 +214,18 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         k_lo, k_hi = _line_interval(k, vals, wts[cand], cand, d, lo, hi, edf)
         k_bound = False
     else:
-        idx = np.flatnonzero(np.arange(t.size) >= imin)
+        idx = np.flatnonzero((np.arange(t.size) >= imin) & ~out)
         vals = d[idx] * np.sqrt(3.0 / t[idx])
         j = idx[int(np.argmin(vals))]
         k = float(d[j] * np.sqrt(3.0 / t[j]))
         k_lo, k_hi, k_bound = 0.0, float(hi[j] * np.sqrt(3.0 / t[j])), True
         warn.append("rate random walk: no +1/2 slope after the minimum (record too short or RRW below the "
                     "flicker floor); K is an upper bound")
-    fit = fit_noise_model(curve, fit_gauss_markov, curve.confidence, model_error)
+    if exclude is not None and np.any(exclude):
+        fit_curve = replace(curve, edf=np.where(np.asarray(exclude, dtype=bool), np.nan, curve.edf))
+    else:
+        fit_curve = curve
+    fit = fit_noise_model(fit_curve, fit_gauss_markov, curve.confidence, model_error)
     # --- bias instability, minimum / 0.664
     b = d[imin] / _BI_DIVISOR
     b_lo, b_hi = lo[imin] / _BI_DIVISOR, hi[imin] / _BI_DIVISOR
@@ -207,7 +240,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     lines_at_min = math.hypot(white_at_min, rrw_at_min)
     # beyond the firmly known taus the curve may go on falling (a 10-min record: the minimum of the
     # firm points sits at their longest tau, the points after it are lower): no flat region seen
-    lower_after = np.flatnonzero((np.arange(t.size) > imin) & (d < d[imin]))
+    lower_after = np.flatnonzero((np.arange(t.size) > imin) & (d < d[imin]) & ~out)
     if imin == t.size - 1:
         b_bound = True
         warn.append("bias instability: curve still falling at the longest tau (no flat region); B is an "
@@ -230,12 +263,26 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         warn.append(f"bias instability: the minimum at tau = {t[imin]:.3g} s is the longest tau known with EDF >= "
                     f"{min_edf:g}, and the curve falls further beyond it (to {d[j]:.3g} at tau = {t[j]:.3g} s, EDF "
                     f"{edf[j]:.2g}): no flat region resolved; B is an upper bound, record longer")
+    elif lower_after.size and float(hi[lower_after].min()) < lo[imin]:
+        b_bound = True
+        j = int(lower_after[np.argmin(hi[lower_after])])
+        warn.append(f"bias instability: the curve falls below the first minimum (tau = {t[imin]:.3g} s) beyond its "
+                    f"interval later (to {d[j]:.3g} at tau = {t[j]:.3g} s, EDF {edf[j]:.2g}): no flat region "
+                    "resolved; B is an upper bound, record longer")
     elif imin == 0:
         warn.append("bias instability: minimum at the shortest tau (no white-noise region); B is not a flicker floor")
     elif abs(slope[imin]) > slope_tolerance:
         warn.append(f"bias instability: flat region not clearly resolved (slope {slope[imin]:+.2f} at the minimum)")
     if b_bound:
         b_lo = 0.0  # an upper bound: any smaller value, 0 included, fits the curve
+    elif lower_after.size:
+        # later points of the flat region lie lower, within the scatter: which tau B is read at is
+        # part of its uncertainty, so its interval reaches down to the lowest of them
+        j = int(lower_after[np.argmin(d[lower_after])])
+        b_lo = min(b_lo, float(d[j]) / _BI_DIVISOR)
+        warn.append(f"bias instability: read at the flat region's first minimum (tau = {t[imin]:.3g} s); the curve "
+                    f"dips to {d[j]:.3g} at tau = {t[j]:.3g} s (EDF {edf[j]:.2g}, within the scatter), and B's "
+                    f"interval covers a reading there ({d[j] / _BI_DIVISOR:.3g})")
     if t.size >= 3 and slope[-1] > 0.5 + 2 * slope_tolerance:
         warn.append(f"slope {slope[-1]:+.2f} at the longest tau: a rate ramp or drift (e.g. temperature) is present")
     # a poor fit is one whose residuals exceed both 10 % and what the points' own scatter explains
