@@ -20,9 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.ndimage
-import scipy.signal
-import scipy.stats
+import scipy  # its submodules (signal, ndimage, stats) load on first use: a no-op run imports none
 
 #: Longest Welch window, 2^16 samples (0.0015 Hz bins at 100 Hz): a longer record averages more
 #: windows instead (a 24 h record at 100 Hz: 263), which keeps the cost linear in its length.
