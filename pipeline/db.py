@@ -19,6 +19,7 @@ from pipeline import quick
 from pipeline.errors import DiskFullError, PdrError
 from pipeline.files import path_state
 from pipeline.paths import DB_NAME, LOCK_NAME, MARKER_NAME, sql_dir
+from pipeline.procs import pid_alive
 
 log = logging.getLogger("pdr-batch")
 STAGE_RE = re.compile(r"^(\d{3})_([a-z0-9_]+)\.sql$")
@@ -84,16 +85,6 @@ BUILDING_GLOB = f".{DB_NAME}.building-*"
 #: Locks this process holds (POSIX locks do not exclude the process holding them).
 _HELD: set[str] = set()
 _HELD_GUARD = threading.Lock()
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _out_error(out_dir: Path, exc: OSError) -> PdrError:
@@ -176,7 +167,7 @@ def run_lock(out_dir: Path, wait_s: float = 0.0) -> Iterator[Path]:
         fh.seek(0)
         previous = fh.read().strip()
         if previous and previous != str(os.getpid()):
-            alive = previous.isdigit() and _pid_alive(int(previous))
+            alive = previous.isdigit() and pid_alive(int(previous))
             log.warning("a previous pdr-batch run on %s (pid %s) did not finish (%s); its lock is taken over "
                         "and its leftover files removed; the results of the last finished run are kept",
                         out_dir, previous, "killed?" if not alive else "it no longer holds the lock")

@@ -41,6 +41,7 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
 
 from pipeline.errors import ConfigError, DiskFullError
+from pipeline.procs import pid_alive
 
 log = logging.getLogger("pdr-batch")
 
@@ -108,21 +109,6 @@ def worker_pool(jobs: int) -> cf.ProcessPoolExecutor:
                                   initializer=_init_worker, initargs=(os.getpid(), log_setup, here))
 
 
-def _alive(pid: int) -> bool:
-    """Whether process ``pid`` runs (a zombie, dead but not yet reaped by its parent, does not)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as f:
-            return f.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
-    except (OSError, IndexError):  # no /proc (not Linux): alive as far as can be told
-        return True
-
-
 def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None],
                  here: tuple[dict[str, str], str, list[str]] | None = None) -> None:
     """Worker initializer: the worker exits when the run that started it dies (even by SIGKILL);
@@ -143,7 +129,7 @@ def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None],
         except (OSError, AttributeError):
             pass
     anchor = os.getppid()  # the run (spawned) or the fork server
-    if not _alive(parent_pid):  # the run died before the kernel was told
+    if not pid_alive(parent_pid):  # the run died before the kernel was told
         os._exit(1)
     if here is not None:
         env, cwd, path = here
@@ -166,7 +152,7 @@ def _init_worker(parent_pid: int, log_setup: tuple[int, str | None, str | None],
     def watch() -> None:
         while True:
             time.sleep(1.0)
-            if os.getppid() != anchor or not _alive(parent_pid):
+            if os.getppid() != anchor or not pid_alive(parent_pid):
                 os._exit(1)
 
     threading.Thread(target=watch, name="pdr-batch-parent-watchdog", daemon=True).start()

@@ -685,3 +685,22 @@ def test_a_full_disk_says_so_and_keeps_the_previous_result(done_run, small_disk)
     filler.unlink()
     res = cli("run", str(data), "--out", str(out), "-q", "-j", "1")
     assert res.returncode == 0, res.stderr
+
+
+def test_a_zombie_counts_as_dead_for_the_lock_and_the_watchdog():
+    """pipeline.procs.pid_alive, the one liveness test of the lock and the workers' watchdog: a
+    child that exited but is not reaped yet (a zombie) is dead; this process is alive."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from pipeline.procs import pid_alive
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.monotonic() + 10
+    while pid_alive(child.pid) and time.monotonic() < deadline:  # exits, stays unreaped
+        time.sleep(0.05)
+    assert not pid_alive(child.pid)
+    child.wait()
+    assert pid_alive(os.getpid())
