@@ -50,6 +50,7 @@ sys.path.insert(0, str(ROOT / "data" / "manifests"))
 import make_manifests  # noqa: E402
 
 from pipeline.manifest import read_manifest  # noqa: E402
+from pipeline.parallel import stop_fork_server  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
 from pipeline.schema import PER_RUN_COLUMNS, RUN_RECORD_TABLES  # noqa: E402
 from pipeline.synthetic import synthetic_session  # noqa: E402
@@ -123,6 +124,7 @@ def timed_run(data: Path, out: Path, jobs: int) -> tuple[float, float]:
     """(wall-clock s, CPU s) of one run."""
     t0, c0 = time.perf_counter(), _cpu_s()
     summary = run_pipeline(data, out, jobs=jobs, progress=False)
+    stop_fork_server()  # as a `pdr-batch run` process ends: its workers' CPU is counted once they are reaped
     seconds, cpu = time.perf_counter() - t0, _cpu_s() - c0
     if summary.n_failed or summary.broken_checks or summary.report_failures:
         raise SystemExit(f"bench: the run did not succeed: {summary}")
