@@ -767,8 +767,10 @@ def _refuse_interleaved(acc: np.ndarray, path: Path) -> None:
     (a gyro, a gravity-free acceleration) are interleaved with the accelerometer's.
 
     ``acc`` (n, 3) m/s². A with-gravity accelerometer stays above 0.3 g but in free fall (a run's
-    flight, a jump), which lasts several samples; rows that switch between below and above 0.3 g
-    on more than a fifth of consecutive pairs are not one sensor.
+    flight, a jump), which lasts a few samples: at 25 Hz a running trunk switches on at most about
+    a fifth of consecutive rows. Rows that switch on more than 40 % of them (a second sensor at a
+    third of the accelerometer's rate or more: strict alternation switches on every row) are not
+    one sensor.
     """
     n = acc.shape[0]
     if n < 100:
@@ -779,7 +781,7 @@ def _refuse_interleaved(acc: np.ndarray, path: Path) -> None:
         low_rows += int(low.sum())
         switches += int(np.count_nonzero(low[1:] != low[:-1])) + (int(carry != low[0]) if carry is not None else 0)
         carry = bool(low[-1])
-    if 0.2 * n <= low_rows <= 0.8 * n and switches > 0.2 * n:
+    if 0.2 * n <= low_rows <= 0.8 * n and switches > 0.4 * n:
         raise DataError(f"{path.name}: the acceleration switches between near 0 and near g on {switches} of {n} "
                         "consecutive rows: another sensor's rows are interleaved with the accelerometer's (an "
                         "event-style log); name the column that says which sensor each row is from in sensor_column")

@@ -211,6 +211,16 @@ def test_interleaved_rows_without_a_sensor_column_fail(tmp_path):
         ingest(tmp_path, spec("mix.csv", gyro_columns=()))
 
 
+def test_free_fall_of_a_run_at_25_hz_is_not_taken_for_interleaved_rows(tmp_path):
+    """A running trunk at 25 Hz: |a| near 0 in each flight (2 of every 9 samples), 22 % of rows switch."""
+    t = np.arange(0, 20, 0.04)
+    flight = (np.arange(t.size) % 9) < 2
+    acc = np.column_stack([0.3 * np.sin(t), 0.2 * np.cos(t), np.where(flight, 0.5, 2.2 * G0)])
+    write_csv(tmp_path / "run.csv", ["t_s", "ax", "ay", "az"], np.column_stack([t, acc]).tolist())
+    info, _ = ingest(tmp_path, spec("run.csv", gyro_columns=()))
+    assert info.n_samples == t.size
+
+
 def test_a_text_label_column_is_not_taken_for_a_sensor_column(tmp_path):
     t, acc, gyro, _ = walk_rows()
     lines = ["t_s,label,ax,ay,az"] + [f"{t[i]:.4f},{'walking' if i % 2 else 'standing'}," +
