@@ -160,6 +160,19 @@ def row_sensor(value: str) -> tuple[str, int] | None:
     return None
 
 
+def row_sensor_values(counts: list[tuple[str, int]]) -> dict[str, str]:
+    """The value that names ``acc`` and the one that names ``gyro`` (where any does) among an
+    event-style log's sensor-column values and their row counts: the best :func:`row_sensor` rank
+    (calibrated before uncalibrated), then the most rows, then the first in ``counts``."""
+    best: dict[str, tuple[int, int]] = {}
+    out: dict[str, str] = {}
+    for v, n in counts:
+        k = row_sensor(v)
+        if k is not None and (k[0] not in best or (k[1], -n) < best[k[0]]):
+            best[k[0]], out[k[0]] = (k[1], -n), v
+    return out
+
+
 def names_sensors(values: list[str]) -> bool:
     """Whether the distinct values of a text column look like an event-style log's sensor names
     (at least one names the accelerometer or gyro, and at least two name some sensor)."""

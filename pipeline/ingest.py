@@ -23,7 +23,7 @@ from pathlib import Path
 import duckdb
 import numpy as np
 
-from pipeline.columns import find_triples, names_sensors, row_sensor
+from pipeline.columns import find_triples, names_sensors, row_sensor_values
 from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
@@ -484,7 +484,7 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
     columns = [c for c, _ in described]
     types = dict(described)
     if probe is not None and probe.ragged:
-        warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
+        warnings.append(PADDED_WARNING)
     if probe is not None and spec.sample_rate_hz and (spec.time_column is None or spec.time_unit == "samples"):
         # The rate is all the time there is: a preamble that says otherwise (XSens "Acquisition
         # frequency: 100 Hz") would put every time-based result off by the ratio, silently.
@@ -577,7 +577,7 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
             samples = _fetch_samples(con, base.replace(src, padded), bool(gyro_cols), max_samples, path)
         except _ReadFailed as exc2:
             raise reader_error(exc2, spec, path, probe) from None
-        warnings.append("rows shorter than the header (an event-style or ragged log) were padded with empty cells")
+        warnings.append(PADDED_WARNING)
     missing: list[tuple[float, float]] = []
     if gyro_file is not None:
         samples.gyro, missing = _gyro_from_file(con, spec, gyro_file, params, samples.t_s, warnings)
@@ -608,15 +608,15 @@ def _row_sensor_conditions(con, src: str, column: str, spec: RecordingSpec, path
     """
     counts = _sensor_counts(con, src, column, spec, path, probe)
     listed = ", ".join(f"{v!r} ({n} rows)" for v, n in counts[:12]) or "none"
+    named = row_sensor_values(counts)
 
     def pick(kind: str, given: str | None) -> str | None:
-        if given is not None:
-            same = [v for v, _ in counts if v.lower() == given.strip().lower()]
-            if not same:
-                raise DataError(f"{path.name}: no row has {column} = {given!r} ({kind}_sensor); its values are {listed}")
-            return same[0]
-        ranked = sorted((k[1], -n, v) for v, n in counts if (k := row_sensor(v)) is not None and k[0] == kind)
-        return ranked[0][2] if ranked else None
+        if given is None:
+            return named.get(kind)
+        same = [v for v, _ in counts if v.lower() == given.strip().lower()]
+        if not same:
+            raise DataError(f"{path.name}: no row has {column} = {given!r} ({kind}_sensor); its values are {listed}")
+        return same[0]
 
     acc_v = pick("acc", spec.acc_sensor)
     if acc_v is None:
@@ -653,6 +653,9 @@ def _refuse_undeclared_sensor_column(con, src: str, described: list[tuple[str, s
                             "(acc_columns then name the x, y, z columns; acc_sensor / gyro_sensor the values of "
                             "the accelerometer's and gyro's rows if they are not recognised)")
 
+
+#: The warning of a file whose short rows the reader padded (removed again when only a cut-off last line was short).
+PADDED_WARNING = "rows shorter than the header (an event-style or ragged log) were padded with empty cells"
 
 #: Rows per batch streamed from DuckDB, and per block of the chunked checks and of the Parquet writer.
 BLOCK_ROWS = 1 << 20
@@ -766,7 +769,7 @@ def _refuse_interleaved(acc: np.ndarray, path: Path) -> None:
     """DataError when the rows alternate between |a| near g and near 0: another sensor's rows
     (a gyro, a gravity-free acceleration) are interleaved with the accelerometer's.
 
-    ``acc`` (n, 3) m/s². A with-gravity accelerometer stays above 0.3 g but in free fall (a run's
+    ``acc`` (n, 3) m/s², in file order (before duplicate stamps are dropped). A with-gravity accelerometer stays above 0.3 g but in free fall (a run's
     flight, a jump), which lasts a few samples: at 25 Hz a running trunk switches on at most about
     a fifth of consecutive rows. Rows that switch on more than 40 % of them (a second sensor at a
     third of the accelerometer's rate or more: strict alternation switches on every row) are not
@@ -789,9 +792,8 @@ def _refuse_interleaved(acc: np.ndarray, path: Path) -> None:
 
 def _coarse_clock_message(t: np.ndarray, n_differ: int, n: int, spec: RecordingSpec, path: Path) -> str:
     """Why many rows share a stamp (``t`` sorted, s): the stamps are rounded coarser than the rows come."""
-    distinct = max(1, n - int(np.count_nonzero(np.diff(t) == 0)))
-    per_stamp = n / distinct
     d = np.diff(t)
+    per_stamp = n / max(1, n - int(np.count_nonzero(d == 0)))  # rows per distinct stamp
     tick = float(np.median(d[d > 0])) if (d > 0).any() else 0.0
     rate = f" ({per_stamp / tick:.0f} Hz would fit)" if tick > 0 else ""
     return (f"{path.name}: {n_differ} rows share their time stamp with the row before but not its values "
@@ -817,10 +819,9 @@ def _drop_cut_last_row(smp: Samples, path: Path, warnings: list[str]) -> Samples
     else:
         return smp
     if missing:  # the reader padded the short last line: not an event-style log's rows
-        pad = "rows shorter than the header (an event-style or ragged log) were padded with empty cells"
         others = np.isnan(smp.acc[:-1]).any() or (smp.gyro is not None and np.isnan(smp.gyro[:-1]).any())
-        if pad in warnings and not others:
-            warnings.remove(pad)
+        if PADDED_WARNING in warnings and not others:
+            warnings.remove(PADDED_WARNING)
     warnings.append(f"dropped the last data row ({n}): {why}, as when a log is cut off while it is written")
     return Samples(smp.t_s[:-1], smp.acc[:-1], smp.gyro[:-1] if smp.gyro is not None else None)
 

@@ -40,9 +40,14 @@ SEGMENT_COLUMNS = ("recording_id", "segment_id", "start_s", "end_s", "label", "w
                    "returns_to_start")
 EVENT_COLUMNS = ("recording_id", "t_s", "kind")
 
+#: recordings.csv's number columns and what each must be (:func:`_number`'s options)
+RECORDING_NUMBERS: dict[str, dict[str, bool]] = {
+    "skip_rows": {"integer": True, "nonneg": True}, "sample_rate_hz": {"positive": True},
+    "walked_distance_m": {"positive": True}, "true_steps": {"integer": True, "nonneg": True},
+    "x0_m": {}, "y0_m": {}, "psi0_rad": {},
+}
 #: manifest columns that hold numbers (read with a decimal comma from a ;-separated table)
-NUMBER_COLUMNS = frozenset({"skip_rows", "sample_rate_hz", "walked_distance_m", "true_steps", "x0_m", "y0_m",
-                            "psi0_rad", "start_s", "end_s", "t_s"})
+NUMBER_COLUMNS = frozenset(RECORDING_NUMBERS) | {"start_s", "end_s", "t_s"}
 
 FILE_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz", ".tsv", ".tsv.gz", ".parquet")
 #: seconds per unit; ``samples`` a counter at sample_rate_hz, ``iso`` ISO 8601 date-times
@@ -442,17 +447,9 @@ def _parse_recording_row(data_dir: Path, row_no: int, row: dict) -> tuple[dict, 
             else:
                 kwargs[column] = table[text.lower()]
 
-    for column, parse, opts in (
-        ("skip_rows", _number, {"integer": True, "nonneg": True}),
-        ("sample_rate_hz", _number, {"positive": True}),
-        ("walked_distance_m", _number, {"positive": True}),
-        ("true_steps", _number, {"integer": True, "nonneg": True}),
-        ("x0_m", _number, {}),
-        ("y0_m", _number, {}),
-        ("psi0_rad", _number, {}),
-    ):
+    for column, opts in RECORDING_NUMBERS.items():
         try:
-            value = parse(row.get(column), **opts)
+            value = _number(row.get(column), **opts)
         except ValueError as exc:
             bad(column, str(exc))
             continue

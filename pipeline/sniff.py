@@ -34,7 +34,7 @@ from pipeline.columns import (
     Triple,
     find_triples,
     names_sensors,
-    row_sensor,
+    row_sensor_values,
     sensor_kind,
     split_name,
     unit_from_words,
@@ -382,18 +382,15 @@ def _sensor_rows(ev: FileEvidence, df: pd.DataFrame) -> dict[str, np.ndarray]:
                 _SENSOR_COLUMN_NAME.search(str(c)) and pd.api.types.is_integer_dtype(col.dtype)):
             continue
         text = col.astype("string").str.strip()
-        distinct = [str(v) for v in text.dropna().unique()[:21] if str(v)]
-        if not 2 <= len(distinct) <= 20 or not names_sensors(distinct):
+        present = text.dropna()
+        counts = [(str(v), int(n)) for v, n in present[present != ""].value_counts().head(21).items()]
+        if not 2 <= len(counts) <= 20 or not names_sensors([v for v, _ in counts]):
             continue
-        found: dict[str, tuple[int, str]] = {}
-        for v in distinct:
-            kind = row_sensor(v)
-            if kind is not None and (kind[0] not in found or kind[1] < found[kind[0]][0]):
-                found[kind[0]] = (kind[1], v)
+        found = row_sensor_values(counts)
         if "acc" not in found:
             continue
         ev.sensor_col = str(c)
-        ev.sensor_values = {k: v for k, (_, v) in found.items()}
+        ev.sensor_values = found
         return {k: (text == v).to_numpy(dtype=bool, na_value=False) for k, v in ev.sensor_values.items()}
     return {}
 
