@@ -96,7 +96,7 @@ def envelope(n: int, y: np.ndarray, bins: int) -> np.ndarray:
     return np.unique(np.asarray(idx))
 
 
-def norm_series(pre, steps: pd.DataFrame | None, labelled: bool) -> pd.DataFrame:
+def norm_series(pre, steps: pd.DataFrame | None, labelled: bool, focus_s: float | None = None) -> pd.DataFrame:
     """The acceleration norm (eq. 6) behind the step figures of steps.md.
 
     Parameters
@@ -104,17 +104,20 @@ def norm_series(pre, steps: pd.DataFrame | None, labelled: bool) -> pd.DataFrame
     pre : the preprocessed recording (``t_s`` s, ``norm`` m/s²)
     steps : its detected steps (``t_start_s``, s), or None (a static recording)
     labelled : whether the recording has labels (activity or a labelled segment)
+    focus_s : where the step figure's excerpt should start instead of the first step, s (the
+        start of a periodic stretch with no step, ``step_cadence.silent_start_s``), or None
 
     Returns
     -------
     DataFrame figure, t_s (s), norm_ms2 (m/s²): ``step_detection`` rows for ``STEP_FIGURE_S``
-    from ``STEP_FIGURE_LEAD_S`` before the first step (when there are steps); ``motion_modes``
-    rows, the norm's envelope over the whole recording (:func:`envelope`), for a recording
-    without labels that has steps.
+    from ``STEP_FIGURE_LEAD_S`` before ``focus_s`` or else the first step (when there are steps);
+    ``motion_modes`` rows, the norm's envelope over the whole recording (:func:`envelope`), for a
+    recording without labels that has steps.
     """
     parts = []
     if steps is not None and len(steps):
-        t0 = float(steps["t_start_s"].min()) - STEP_FIGURE_LEAD_S
+        start = float(steps["t_start_s"].min()) if focus_s is None or not np.isfinite(focus_s) else float(focus_s)
+        t0 = start - STEP_FIGURE_LEAD_S
         m = (pre.t_s >= t0) & (pre.t_s <= t0 + STEP_FIGURE_S)
         parts.append(pd.DataFrame({"figure": "step_detection", "t_s": pre.t_s[m], "norm_ms2": pre.norm[m]}))
         if not labelled:
@@ -212,7 +215,7 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         with timer("cadence"):
             step_tables, cadence_warnings = _cadence_and_events(pre, steps, spec, config)
         labelled = spec.activity is not None or any(s.label is not None for s in spec.segments)
-        tables["norm_series"] = norm_series(pre, steps, labelled)
+        tables["norm_series"] = norm_series(pre, steps, labelled, _silent_start(step_tables["step_cadence"]))
         del pre  # the 25 Hz signals are done with: the heading and the Allan analysis use the raw samples
         if released:
             assert raw_store is not None
@@ -236,6 +239,15 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=False,
                               budget_cache=budget_cache))
     return tables, warnings
+
+
+def _silent_start(cadence: pd.DataFrame) -> float | None:
+    """The start of the longest periodic stretch with no step that the cadence check found in the
+    whole recording (its ``recording`` row of ``step_cadence``), s, or None."""
+    rec = cadence[cadence["scope"] == "recording"]
+    if rec.empty or not np.isfinite(rec["silent_start_s"].iloc[0]):
+        return None
+    return float(rec["silent_start_s"].iloc[0])
 
 
 def _detect(pre, config: Config) -> pd.DataFrame:

@@ -200,6 +200,8 @@ TABLES: tuple[Table, ...] = (
         c("count_resolution_steps", DOUBLE, "", "smallest count difference the cadence estimate resolves over the "
           "span (ends of periodic motion, lag resolution); a smaller one is flagged only when a count reaches 3 steps", ge=0),
         c("silent_periodic_s", DOUBLE, "s", "longest periodic stretch over [cadence] min_silent_s with no step", ge=0),
+        c("silent_start_s", DOUBLE, "s", "where that stretch starts (NULL when there is none); steps.md's figure "
+          "of a recording shows its excerpt from there"),
         c("flagged", BOOLEAN, doc="also a doubtful-step-count warning in recordings.warnings", req=True),
         c("reason", VARCHAR)),
         unique=("recording_id", "segment_id")),

@@ -82,6 +82,8 @@ def test_check_flags_disagreement_and_silent_walking(rng):
     silent = check_counts(tr, holes, [("segment", "a", 5.0, 25.0, 40)])
     assert silent.flagged.iloc[0] and silent.silent_periodic_s.iloc[0] == pytest.approx(9.0, abs=0.3)  # 11.5 → 20.5 s
     assert "no step for" in silent.reason.iloc[0]
+    assert silent.silent_start_s.iloc[0] == pytest.approx(11.5, abs=0.3)  # where steps.md's figure starts
+    assert np.isnan(ok.silent_start_s.iloc[0])
 
 
 def test_standing_implies_no_steps(rng):

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from pipeline.recording import MODE_FIGURE_BINS, STEP_FIGURE_LEAD_S, STEP_FIGURE_S, envelope, norm_series
 
@@ -38,3 +39,16 @@ def test_norm_series_windows_the_first_step_and_envelopes_unlabelled_recordings(
     assert 0 < len(modes) <= 2 * MODE_FIGURE_BINS
     assert np.isclose(modes.norm_ms2.max(), pre.norm.max()) and np.isclose(modes.norm_ms2.min(), pre.norm.min())
     assert norm_series(pre, None, labelled=False).empty
+
+
+def test_norm_series_shows_a_periodic_stretch_without_steps_when_there_is_one():
+    """A recording the cadence check flags for periodic motion with no step (steps from 30 s, walking
+    from 0 s): the figure's excerpt starts at that stretch, so it shows what the warning says."""
+    fs = 25.0
+    t = np.arange(0, 600, 1 / fs)
+    pre = SimpleNamespace(t_s=t, norm=9.81 + np.sin(2 * np.pi * 1.8 * t))
+    steps = pd.DataFrame({"t_start_s": [30.0, 30.6, 31.2]})
+    got = norm_series(pre, steps, labelled=True, focus_s=4.0)
+    assert got.t_s.min() == pytest.approx(4.0 - STEP_FIGURE_LEAD_S, abs=1 / fs)
+    assert got.t_s.max() <= 4.0 - STEP_FIGURE_LEAD_S + STEP_FIGURE_S + 1e-9
+    assert norm_series(pre, steps, labelled=True, focus_s=float("nan")).t_s.min() >= 30.0 - STEP_FIGURE_LEAD_S - 1e-9

@@ -2,6 +2,7 @@
 (Fig. 5 style), K per calibration group, step-event precision/recall."""
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -116,8 +117,8 @@ def _fig4(con, figs: Path) -> list[str]:
                 ax.plot(ev - t0, np.full(ev.size, float(np.min(norm))), "k^", label="reference step event")
         ax.set_xlabel("time from the start of this excerpt [s]")
         ax.set_ylabel("norm [m/s²]")
-        ax.set_title(f"Step detection: {rid} ({why}; excerpt from t = {t0:.2f} s on its clock)",
-                     fontsize=9)
+        ax.set_title(textwrap.fill(f"Step detection: {rid} ({why}; excerpt from t = {t0:.2f} s on its clock)",
+                                   110), fontsize=9)
         ax.legend(loc="upper right", fontsize=8)
         lines.append(save_figure(fig, figs, f"steps_{safe_name(rid)}.png",
                                  f"step detection, {md_escape(rid)} ({why})") + "\n")

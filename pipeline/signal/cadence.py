@@ -385,7 +385,8 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     periodic time), periodic_s (s), cadence_steps (implied count), cadence_disagreement
     ((detected − implied) / implied, fraction; NaN when nothing is implied), count_resolution_steps
     (:func:`count_resolution`, steps), silent_periodic_s (longest periodic stretch without a step
-    start, s, 0 when none exceeds min_silent_s), flagged, reason. Flagged: |disagreement| >
+    start, s, 0 when none exceeds min_silent_s), silent_start_s (where that stretch starts, s; NaN
+    when there is none), flagged, reason. Flagged: |disagreement| >
     max_disagreement, unless the difference is within count_resolution_steps and neither count
     reaches ``MIN_BOUT_STEPS`` (standing beside a walk is given 1–2 steps: no walk, no doubt; a
     bout whose count the estimate cannot resolve to max_disagreement is flagged, its reason says
@@ -425,8 +426,9 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         rows.append({"scope": scope, "segment_id": sid, "start_s": a, "end_s": b, "detected_steps": int(n),
                      "cadence_sps": cad, "periodic_s": t_per, "cadence_steps": exp, "cadence_disagreement": dis,
                      "count_resolution_steps": res, "silent_periodic_s": (longest[1] - longest[0]) if longest else 0.0,
+                     "silent_start_s": longest[0] if longest else float("nan"),
                      "flagged": bool(reasons), "reason": "; ".join(reasons) or None})
     return pd.DataFrame(rows, columns=["scope", "segment_id", "start_s", "end_s", "detected_steps", "cadence_sps",
                                        "periodic_s", "cadence_steps", "cadence_disagreement", "count_resolution_steps",
-                                       "silent_periodic_s",
+                                       "silent_periodic_s", "silent_start_s",
                                        "flagged", "reason"])
