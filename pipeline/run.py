@@ -218,7 +218,7 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
         for table in PER_RECORDING_TABLES:
             results_path(out_dir_p, table, key).unlink(missing_ok=True)
     if row["error"] == ABANDONED:  # another run may own OUT now: its state is not ours to write
-        return dict(row, stage_timings=timer.records)
+        return dict(row, stage_timings=timer.records, warning_list=warnings)
     fault_point("task")
     try:
         save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
@@ -226,7 +226,7 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
         if exc.errno in (errno.ENOSPC, errno.EDQUOT):
             raise dbm.disk_full(out_dir_p, exc) from None
         raise
-    return dict(row, stage_timings=timer.records)
+    return dict(row, stage_timings=timer.records, warning_list=warnings)
 
 
 class _WarehouseSamples:
@@ -418,7 +418,9 @@ class _Progress:
         if self.bar is not None:
             self.bar.update(self.task, description=text[:60])
 
-    def advance(self, row: dict) -> None:
+    def advance(self, row: dict, warnings: list[str] | None = None) -> None:
+        """One recording done: its row (``recordings``) and its warnings one by one (None: the
+        row's ``warnings`` text is one warning)."""
         self.done += 1
         if self.bar is not None:
             self.bar.update(self.task, advance=1, description=f"recordings (last: {row['recording_id'][:30]})")
@@ -426,11 +428,16 @@ class _Progress:
             log.warning("recording %s failed: %s", row["recording_id"], (row["error"] or "").splitlines()[0])
         elif row.get("warnings") and self.bar is None:
             # no bar (--quiet, cron): the log is where a user looks, one line per recording processed;
-            # a warning that many recordings share (an accelerometer-only folder's "no gyro") thrice
-            text = " ".join(str(row["warnings"]).split())
-            self.said[text] = self.said.get(text, 0) + 1
-            if self.said[text] <= REPEATED_WARNINGS_SHOWN:
-                log.warning("recording %s: %s", row["recording_id"], text)
+            # a warning that many recordings share (an accelerometer-only folder's "no gyro") thrice,
+            # each warning counted on its own (a recording's other warnings are still shown)
+            texts = [" ".join(str(w).split()) for w in (warnings if warnings else [row["warnings"]])]
+            shown = []
+            for text in dict.fromkeys(texts):
+                self.said[text] = self.said.get(text, 0) + 1
+                if self.said[text] <= REPEATED_WARNINGS_SHOWN:
+                    shown.append(text)
+            if shown:
+                log.warning("recording %s: %s", row["recording_id"], "; ".join(shown))
 
     def close(self) -> None:
         if self.bar is not None:
@@ -438,7 +445,7 @@ class _Progress:
             self.bar.stop()
         for text, n in self.said.items():
             if n > REPEATED_WARNINGS_SHOWN:
-                log.warning("%d more recordings with the same warnings (recordings.warnings has each): %s",
+                log.warning("%d more recordings with the same warning (recordings.warnings has each): %s",
                             n - REPEATED_WARNINGS_SHOWN, text if len(text) <= 120 else text[:117] + "...")
 
 
@@ -646,8 +653,9 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
             save_state(out_dir, partition_key(spec.recording_id), {"fingerprint": fpd, "row": result})
         timings.extend(("recording", stage, spec.recording_id, sec, rss)
                        for stage, sec, rss in result.pop("stage_timings", []))
+        warning_list = result.pop("warning_list", None)
         rows[i] = result
-        bar.advance(result)
+        bar.advance(result, warning_list)
         fault_point("workers")
 
     in_process = not scheduler and (jobs <= 1 or len(todo) <= 1)
