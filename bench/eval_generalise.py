@@ -190,7 +190,10 @@ def cadence_coverage(walks, pres, rows: pd.DataFrame, params: CadenceParams | No
         if r.empty:
             continue
         track = cadence_track(pre.t_s, pre.norm, pre.fs_hz, pre.piece, cp)
-        spans = [("segment", x.segment_id, x.start_s, x.end_s, x.detected_steps) for x in r.itertuples()]
+        # as the pipeline: a segment labelled walking (IPOL trials, mobgap bouts, trundle pieces) implies
+        # cadence × its span; an Oxford walk is a whole file with activity walking (its recording row)
+        spans = [("segment", x.segment_id, x.start_s, x.end_s, x.detected_steps, w.dataset != "oxford")
+                 for x in r.itertuples()]
         chk = check_counts(track, r.starts.iloc[0], spans, cp)
         chk["recording_id"] = w.recording_id
         out.append(chk)

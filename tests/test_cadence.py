@@ -341,3 +341,26 @@ def test_walking_that_runs_into_a_file_edge_is_told_apart_from_a_walk_between_st
     assert walking_at_edges(tr, cut, cut + 1 / 1.8, 0.0, 28.0) == ["start", "end"]
     whole = np.arange(0.05, 27.4, 1 / 1.8)
     assert walking_at_edges(tr, whole, whole + 1 / 1.8, 0.0, 28.0) == []
+
+
+def test_a_labelled_walking_bout_implies_its_cadence_over_its_whole_span(rng):
+    """A reference bout (segment labelled walking) of 12 s at 1.5 steps/s whose middle 4 s are
+    irregular (a turn: steps of varying length, not periodic to the estimate): its periodic time
+    alone implies about two thirds of its 18 steps, so the exact count was flagged; the label says
+    the whole span is walking, and cadence × span implies the 18."""
+    t = np.arange(0, 20, 1 / FS)
+    x = 9.81 + rng.normal(0, 0.02, t.size)
+    walk = (t >= 4) & (t < 16)
+    x = np.where(walk, 9.81 + 2.0 * np.sin(2 * np.pi * 1.5 * t), x)
+    turn = (t >= 8) & (t < 12)
+    x = np.where(turn, 9.81 + rng.normal(0, 1.2, t.size), x)
+    tr = cadence_track(t, x, FS)
+    starts = np.arange(4.0, 16.0, 1 / 1.5)
+    plain = check_counts(tr, starts, [("segment", "wb", 4.0, 16.0, 18)]).iloc[0]
+    assert plain.periodic_s < 10.0 and plain.cadence_steps < 15  # the turn is not periodic to the estimate
+    labelled = check_counts(tr, starts, [("segment", "wb", 4.0, 16.0, 18, True)]).iloc[0]
+    assert labelled.cadence_steps == pytest.approx(18, abs=1.0)
+    assert labelled.cadence_sps == pytest.approx(1.5, rel=0.05)
+    assert not labelled.flagged
+    short = check_counts(tr, starts[:12], [("segment", "wb", 4.0, 16.0, 12, True)]).iloc[0]
+    assert short.flagged and "labelled walking" in short.reason  # a third missed is still doubtful

@@ -376,7 +376,11 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     ----------
     track : :func:`cadence_track` of the recording
     step_starts_s : (m,) detected step starts, s
-    spans : iterable of (scope, segment_id, start_s, end_s, detected steps)
+    spans : iterable of (scope, segment_id, start_s, end_s, detected steps[, walking]); ``walking``
+        (default False): the span is labelled walking from start to end (a reference bout), so
+        the implied count is the cadence over its periodic time × the whole span: the estimate's
+        slots blur a short bout's ends and its turns into "not periodic", and its periodic time
+        alone implied 8 steps for a 12.3 s daily-life bout of 17 (mobgap-lab)
     params : CadenceParams (max_disagreement, min_silent_s)
 
     Returns
@@ -397,8 +401,12 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     p = params or CadenceParams()
     ts = np.asarray(step_starts_s, float)
     rows = []
-    for scope, sid, a, b, n in spans:
+    for span in spans:
+        scope, sid, a, b, n = span[:5]
+        walking = bool(span[5]) if len(span) > 5 else False
         exp, t_per, cad = expected_steps(track, a, b)
+        if walking and t_per > 0:
+            exp = cad * (b - a)  # the label says the whole span is walking
         inside = track[(track["t_s"] >= a) & (track["t_s"] < b)] if not track.empty else track
         silent = silent_periodic_runs(inside, ts, p.min_silent_s)
         dis = (n - exp) / exp if exp > 0 else float("nan")
@@ -414,7 +422,8 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
                       if abs(n - exp) <= res else "")
             # what the implied count rests on, so that a user can judge it (a broken-up bout is periodic
             # for only part of its span, and then implies too few steps)
-            basis = f" = {cad:.2f} steps/s × {t_per:.1f} s periodic of {b - a:.1f} s"
+            basis = (f" = {cad:.2f} steps/s × {b - a:.1f} s labelled walking ({t_per:.1f} s of it periodic)"
+                     if walking and t_per > 0 else f" = {cad:.2f} steps/s × {t_per:.1f} s periodic of {b - a:.1f} s")
             reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f}{basis} "
                            f"({100 * dis:+.0f} %){within}")
         elif exp < 1 and n >= 3:
