@@ -130,8 +130,13 @@ def full_run(data: Path, out: Path, jobs: int, simulate_cache: Path | None = Non
     """Seconds for a full `pdr-batch run` into a fresh OUT, and the run's stage_timings.
 
     ``simulate_cache``: the simulation's tables are taken from this shared cache folder
-    (``PDR_BATCH_SIMULATE_CACHE``) instead of being computed for the fresh OUT."""
+    (``PDR_BATCH_SIMULATE_CACHE``) instead of being computed for the fresh OUT. The recordings'
+    noise budgets kept there by an earlier run are removed first: they depend on the recordings'
+    noise terms, so every timed run computes its own (kept, a run after another over the same data
+    skipped their Monte Carlo: the --jobs 2 run of --compare-jobs did, after the --jobs 1 run)."""
     shutil.rmtree(out, ignore_errors=True)
+    if simulate_cache is not None:
+        shutil.rmtree(simulate_cache / "noise_budget", ignore_errors=True)
     old = os.environ.pop("PDR_BATCH_SIMULATE_CACHE", None)
     if simulate_cache is not None:
         os.environ["PDR_BATCH_SIMULATE_CACHE"] = str(simulate_cache)

@@ -45,6 +45,7 @@ Evaluation schemes (``scheme`` column):
 from __future__ import annotations
 
 import warnings
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -297,7 +298,7 @@ def _held_out_distances(X: np.ndarray, y: np.ndarray, groups: np.ndarray, featur
 
 def outside_trained_classes(X: np.ndarray, y: np.ndarray, Xu: np.ndarray, feature_names: list[str],
                             params: ClassifyParams = ClassifyParams(),
-                            groups: np.ndarray | None = None) -> np.ndarray:
+                            groups: np.ndarray | None = None, limits: np.ndarray | None = None) -> np.ndarray:
     """Which windows of ``Xu`` resemble none of the classes trained on (X, y): a boolean per row.
 
     The classifier of eq. 21–22 always returns one of the trained classes, with a posterior near 1
@@ -319,26 +320,45 @@ def outside_trained_classes(X: np.ndarray, y: np.ndarray, Xu: np.ndarray, featur
     Xu : windows to test (m, q), finite.
     feature_names : names of the q columns (which are scale features, log-scaled).
     groups : (n,) recording of each training window.
+    limits : the classes' limits of :func:`novelty_limits` for (X, y, groups), if known.
     """
-    from scipy.stats import chi2
-
     Xu = np.asarray(Xu, dtype=float)
     y = np.asarray(y)
     if params.novelty_level >= 1.0 or len(Xu) == 0:
         return np.zeros(len(Xu), dtype=bool)
     model = make_model("gauss_bayes", feature_names, params).fit(X, y)
+    if limits is None:
+        limits = novelty_limits(X, y, feature_names, params, groups, model=model)
+    d2 = model[-1].class_mahalanobis(model[:-1].transform(Xu))
+    return np.all(d2 > np.asarray(limits, dtype=float)[None, :], axis=1)
+
+
+def novelty_limits(X: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams = ClassifyParams(),
+                   groups: np.ndarray | None = None, model: Pipeline | None = None) -> np.ndarray:
+    """The squared-Mahalanobis limit of each trained class (sorted labels) beyond which a window is
+    outside it (:func:`outside_trained_classes`): the larger of the ``novelty_level`` quantile of
+    χ² with as many degrees of freedom as features and that quantile of the class's own training
+    windows' d², each held out by recording (``groups``; in-sample without them or for a class of
+    one recording). Depends on the labelled windows alone. ``model``: the ``gauss_bayes``
+    pipeline already fitted on (X, y), if the caller has it. Dimensionless (d² of standardised
+    features), shape (r,).
+    """
+    from scipy.stats import chi2
+
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y)
+    if model is None:
+        model = make_model("gauss_bayes", feature_names, params).fit(X, y)
     transform, gb = model[:-1], model[-1]
     d2_train = gb.class_mahalanobis(transform.transform(X))
     own = np.searchsorted(gb.classes_, y)
     held = (_held_out_distances(X, y, np.asarray(groups), feature_names, params, gb.classes_)
             if groups is not None else [np.zeros(0)] * len(gb.classes_))
     q = X.shape[1]
-    limit = np.array([max(float(chi2.ppf(params.novelty_level, q)),
-                          float(np.quantile(held[j] if held[j].size else d2_train[own == j, j],
-                                            params.novelty_level)))
-                      for j in range(len(gb.classes_))])
-    d2 = gb.class_mahalanobis(transform.transform(Xu))
-    return np.all(d2 > limit[None, :], axis=1)
+    return np.array([max(float(chi2.ppf(params.novelty_level, q)),
+                         float(np.quantile(held[j] if held[j].size else d2_train[own == j, j],
+                                           params.novelty_level)))
+                     for j in range(len(gb.classes_))])
 
 
 def lda_projection(X: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams = ClassifyParams(),
@@ -489,7 +509,69 @@ def reject_table(pred: pd.DataFrame, thresholds) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), n_jobs: int = 1) -> dict[str, pd.DataFrame]:
+#: One fit of the evaluation: (model, training rows, [test rows, ...]), rows of the fit's matrix.
+FitItem = tuple[str, np.ndarray, list[np.ndarray]]
+
+#: Relative cost of one training window for a model (a random forest of 200 trees against a
+#: covariance): what the fits are balanced on when they are spread over processes.
+_FIT_COST = {"random_forest": 100.0}
+
+
+def fit_predict(Z: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams,
+                items: list[FitItem], n_jobs: int = 1) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """For each item (model, train, tests): the model fitted on the rows ``Z[train]`` with labels
+    ``y[train]``, and its predicted labels and maximum posteriors (0–1) for each ``Z[test]``.
+    ``Z``: (n, q) features, its first ``len(y)`` rows labelled; what a pool worker runs."""
+    out = []
+    for model, tr, tests in items:
+        fitted = _fit(model, feature_names, params, Z[tr], y[tr], n_jobs)
+        out.append([_predict(fitted, Z[te]) for te in tests])
+    return out
+
+
+def _start_fits(Z: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams,
+                items: list[FitItem], n_jobs: int, pool) -> Callable[[], list]:
+    """Start the fits of ``items``; returns the function that waits for their results (in item order).
+
+    With a process ``pool`` (concurrent.futures; its workers, ``n_jobs`` of them, grow one tree at a
+    time) the fits are dealt out costliest first into a few batches per worker, each batch one task
+    (it carries ``Z`` once); meanwhile this process is free. Without, they run here when collected,
+    the forest with ``n_jobs`` threads. A fit's result depends on neither (fixed seeds, one thread to
+    predict). A pool whose worker died: the fits are run here."""
+    if pool is None or len(items) < 2:
+        return lambda: fit_predict(Z, y, feature_names, params, items, n_jobs)
+    from concurrent.futures.process import BrokenProcessPool
+
+    cost = [len(tr) * _FIT_COST.get(model, 1.0) + sum(len(te) for te in tests) for model, tr, tests in items]
+    n_batches = min(len(items), 3 * max(1, n_jobs))
+    batches: list[list[int]] = [[] for _ in range(n_batches)]
+    load = [0.0] * n_batches
+    for i in sorted(range(len(items)), key=lambda i: -cost[i]):  # longest first, into the lightest batch
+        b = int(np.argmin(load))
+        batches[b].append(i)
+        load[b] += cost[i]
+    order = sorted((b for b in range(n_batches) if batches[b]), key=lambda b: -load[b])
+    futures = [(batches[b], pool.submit(fit_predict, Z, y, feature_names, params, [items[i] for i in batches[b]]))
+               for b in order]
+
+    def collect() -> list:
+        out: list = [None] * len(items)
+        try:
+            for idx, fut in futures:
+                for i, res in zip(idx, fut.result(), strict=True):
+                    out[i] = res
+        except BrokenProcessPool:
+            import logging
+
+            logging.getLogger("pdr-batch").warning("a classifier worker died; fitting the models in this process")
+            return fit_predict(Z, y, feature_names, params, items, n_jobs)
+        return out
+
+    return collect
+
+
+def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), n_jobs: int = 1,
+             pool=None, cv: dict[str, pd.DataFrame] | None = None) -> dict[str, pd.DataFrame]:
     """Evaluate every model under every applicable scheme and predict the unlabelled windows.
 
     Parameters
@@ -498,7 +580,11 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
         absent), window_start_s, window_end_s (s), label (null = unlabelled or straddling) and
         feature columns (see :mod:`pipeline.signal.features`).
     params : classifier parameters.
-    n_jobs : threads that grow a random forest (the results do not depend on it).
+    n_jobs : threads that grow a random forest, or with ``pool`` its workers (the results depend on
+        neither).
+    pool : a process pool (concurrent.futures) to spread the fits over, or None.
+    cv : the cross-validation of these labelled windows with these ``params``, as an earlier call
+        returned it (:data:`CV_TABLES`): only the unlabelled windows are predicted.
 
     Returns
     -------
@@ -514,6 +600,9 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
     n_windows, n_recordings, n_folds, features.
     ``reject_curve`` — model, scheme, threshold, coverage, n_accepted, accuracy_accepted,
     balanced_accuracy_accepted.
+    ``novelty_limits`` (when unlabelled windows were tested) — label, limit: the classes'
+    :func:`novelty_limits` (d², dimensionless).
+    The labelled windows alone decide every table but the ``applied`` rows (:func:`cv_part`).
     """
     need = {"recording_id", "window_start_s", "window_end_s", "label"}
     missing = need - set(features.columns)
@@ -525,31 +614,62 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
     if "split" not in df:
         df["split"] = None
     cols = select_features(df, params)
-    pred_cols = ["recording_id", "window_start_s", "window_end_s", "model", "scheme", "fold", "true_label",
-                 "predicted_label", "posterior", "rejected", "outside_classes"]
-    eval_cols = ["model", "scheme", "accuracy", "balanced_accuracy", "coverage", "reject_threshold",
-                 "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds", "features"]
     lab = df[df["label"].notna()].reset_index(drop=True)
-    out_pred: list[pd.DataFrame] = []
-    evals = []
     if not cols or lab["label"].nunique() < 2:
-        empty = pd.DataFrame(columns=pred_cols)
-        return {"window_predictions": empty, "classifier_evaluation": pd.DataFrame(columns=eval_cols),
+        empty = pd.DataFrame(columns=PRED_COLS)
+        return {"window_predictions": empty, "classifier_evaluation": pd.DataFrame(columns=EVAL_COLS),
                 "reject_curve": reject_table(empty, params.reject_grid)}
     X = lab[cols].to_numpy(float)
     y = lab["label"].astype(str).to_numpy()
-    every_window: dict[str, object] = {}  # model -> fitted on every labelled window (in_sample)
-    for scheme in params.schemes:
-        folds = list(_folds(scheme, lab, params))
-        if not folds:
-            continue
+    unl = df[df["label"].isna()].reset_index(drop=True)
+    Xu = unl[cols].to_numpy(float)
+    ok = np.all(np.isfinite(Xu), axis=1) if len(unl) else np.zeros(0, dtype=bool)
+    Z = np.vstack([X, Xu[ok]]) if ok.any() else X
+    unlabelled = np.arange(len(X), len(Z))  # rows of Z: the finite unlabelled windows
+    items: list[FitItem] = []
+    plan = []  # (scheme, model, folds, item of each fold)
+    applied_from: dict[str, tuple[int, int]] = {}  # model -> (item, test) predicting the unlabelled windows
+    if cv is None:
+        for scheme in params.schemes:
+            folds = list(_folds(scheme, lab, params))
+            if not folds:
+                continue
+            for model in params.models:
+                ids = []
+                for _, tr, te in folds:
+                    tests = [te]
+                    if scheme == "in_sample" and ok.any() and model not in applied_from:
+                        # trained on every labelled window, as `applied` is: one fit for both
+                        applied_from[model] = (len(items), 1)
+                        tests.append(unlabelled)
+                    ids.append(len(items))
+                    items.append((model, tr, tests))
+                plan.append((scheme, model, folds, ids))
+    if ok.any():
         for model in params.models:
+            if model not in applied_from:
+                applied_from[model] = (len(items), 0)
+                items.append((model, np.arange(len(X)), [unlabelled]))
+    collect = _start_fits(Z, y, cols, params, items, n_jobs, pool)
+    # meanwhile (the fits may be in other processes): which unlabelled windows no class explains
+    outside = np.zeros(len(unl), dtype=bool)
+    limits = None
+    if ok.any() and params.novelty_level < 1.0:
+        groups = lab["recording_id"].astype(str).to_numpy()
+        known = (cv or {}).get("novelty_limits")
+        if known is not None and len(known):
+            limits = known.sort_values("label")["limit"].to_numpy(float)
+        else:
+            limits = novelty_limits(X, y, cols, params, groups)
+        outside[ok] = outside_trained_classes(X, y, Xu[ok], cols, params, groups=groups, limits=limits)
+    results = collect()
+    if cv is None:
+        out_pred: list[pd.DataFrame] = []
+        evals = []
+        for scheme, model, folds, ids in plan:
             parts = []
-            for f, tr, te in folds:
-                fitted = _fit(model, cols, params, X[tr], y[tr], n_jobs)
-                if scheme == "in_sample":  # trained on every labelled window, as `applied` is
-                    every_window[model] = fitted
-                p, post = _predict(fitted, X[te])
+            for (f, _, te), i in zip(folds, ids, strict=True):
+                p, post = results[i][0]
                 parts.append(pd.DataFrame({"i": te, "fold": f, "predicted_label": p, "posterior": post}))
             pr = pd.concat(parts, ignore_index=True)
             w = lab.loc[pr["i"], ["recording_id", "window_start_s", "window_end_s"]].reset_index(drop=True)
@@ -559,7 +679,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
             w["posterior"] = pr["posterior"].to_numpy(float)
             w["rejected"] = w["posterior"] < params.reject_threshold
             w["outside_classes"] = pd.array([pd.NA] * len(w), dtype="boolean")
-            out_pred.append(w[pred_cols])
+            out_pred.append(w[PRED_COLS])
             t, p = w["true_label"].to_numpy(str), w["predicted_label"].to_numpy(str)
             acc, bal = _metrics(t, p)
             keep = ~w["rejected"].to_numpy()
@@ -569,17 +689,13 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
                           "accuracy_accepted": acc_a, "balanced_accuracy_accepted": bal_a,
                           "n_windows": int(len(w)), "n_recordings": int(w["recording_id"].nunique()),
                           "n_folds": int(len(folds)), "features": ",".join(cols)})
-    pred = pd.concat(out_pred, ignore_index=True) if out_pred else pd.DataFrame(columns=pred_cols)
-    curve = reject_table(pred, params.reject_grid)
+        pred = pd.concat(out_pred, ignore_index=True) if out_pred else pd.DataFrame(columns=PRED_COLS)
+        evaluation = pd.DataFrame(evals, columns=EVAL_COLS)
+        curve = reject_table(pred, params.reject_grid)
+    else:
+        pred, evaluation, curve = cv["window_predictions"], cv["classifier_evaluation"], cv["reject_curve"]
     # applied: every labelled window trains, unlabelled windows are predicted
-    unl = df[df["label"].isna()].reset_index(drop=True)
     if len(unl):
-        Xu = unl[cols].to_numpy(float)
-        ok = np.all(np.isfinite(Xu), axis=1)
-        outside = np.zeros(len(unl), dtype=bool)
-        if ok.any():
-            outside[ok] = outside_trained_classes(X, y, Xu[ok], cols, params,
-                                                  groups=lab["recording_id"].astype(str).to_numpy())
         sustained = sustained_outside(outside, unl["recording_id"].to_numpy(), unl["window_start_s"].to_numpy())
         for model in params.models:
             w = unl[["recording_id", "window_start_s", "window_end_s"]].copy()
@@ -587,13 +703,33 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
             p = np.full(len(unl), None, dtype=object)
             post = np.full(len(unl), np.nan)
             if ok.any():
-                fitted = every_window.get(model)
-                if fitted is None:
-                    fitted = _fit(model, cols, params, X, y, n_jobs)
-                p[ok], post[ok] = _predict(fitted, Xu[ok])
+                i, k = applied_from[model]
+                p[ok], post[ok] = results[i][k]
             w["predicted_label"], w["posterior"] = p, post
             w["rejected"] = ~(post >= params.reject_threshold) | sustained
             w["outside_classes"] = pd.array(outside, dtype="boolean")
-            pred = pd.concat([pred, w[pred_cols]], ignore_index=True)
-    return {"window_predictions": pred, "classifier_evaluation": pd.DataFrame(evals, columns=eval_cols),
-            "reject_curve": curve}
+            pred = pd.concat([pred, w[PRED_COLS]], ignore_index=True)
+    out = {"window_predictions": pred, "classifier_evaluation": evaluation, "reject_curve": curve}
+    if limits is not None:
+        out["novelty_limits"] = pd.DataFrame({"label": np.unique(y), "limit": limits})
+    return out
+
+
+#: The tables of :func:`evaluate` that the labelled windows alone decide (the ``applied`` rows of
+#: window_predictions left out): what a run keeps to skip the cross-validation of an unchanged
+#: labelled set.
+CV_TABLES = ("window_predictions", "classifier_evaluation", "reject_curve", "novelty_limits")
+
+
+def cv_part(results: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
+    """The :data:`CV_TABLES` of an :func:`evaluate` result, for its ``cv`` argument."""
+    out = {k: v for k, v in results.items() if k in CV_TABLES}
+    wp = out["window_predictions"]
+    out["window_predictions"] = wp[wp["scheme"] != "applied"].reset_index(drop=True)
+    return out
+
+
+PRED_COLS = ["recording_id", "window_start_s", "window_end_s", "model", "scheme", "fold", "true_label",
+             "predicted_label", "posterior", "rejected", "outside_classes"]
+EVAL_COLS = ["model", "scheme", "accuracy", "balanced_accuracy", "coverage", "reject_threshold",
+             "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds", "features"]

@@ -640,13 +640,21 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
     if bar.bar is not None:
         bar.bar.update(bar.task, total=max(len(todo), 1), completed=0 if todo else 1)
 
+    args: list[tuple] = []
+    in_process = not scheduler and (jobs <= 1 or len(todo) <= 1)
+    if not in_process and not set_stages.simulate_cached(out_dir, config):
+        # The simulation needs no recording: a worker computes it beside them (cached for the set
+        # stage); first, so that it is not the last task left, with the other workers idle.
+        args.append(("simulate", str(out_dir), config))
+    first = len(args)  # todo[k] is task first + k
+
     def done(k: int, result: dict | None, error: str | None) -> None:
-        if k == len(todo):  # the simulation task: its tables are in the cache now (or recomputed later)
+        if k < first:  # the simulation task: its tables are in the cache now (or recomputed later)
             if error:
                 log.warning("the simulation task failed (%s); the simulate stage computes it", error)
             timings.extend(("set", stage, None, sec, rss) for stage, sec, rss in (result or {}).get("stage_timings", []))
             return
-        i, spec, fpd = todo[k]
+        i, spec, fpd = todo[k - first]
         if result is None:
             result = base_row(spec)
             result.update(status="failed", error=error)
@@ -658,13 +666,9 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
         bar.advance(result, warning_list)
         fault_point("workers")
 
-    in_process = not scheduler and (jobs <= 1 or len(todo) <= 1)
     budget = None if scheduler else memory_budget(config, 1 if in_process else min(jobs, len(todo)))
-    args: list[tuple] = [("recording", spec, str(data_dir), str(out_dir), config, fpd,
-                          bar.stage if in_process else None, budget, str(os.getpid())) for i, spec, fpd in todo]
-    if not in_process and not set_stages.simulate_cached(out_dir, config):
-        # The simulation needs no recording: a worker computes it beside them (cached for the set stage).
-        args.append(("simulate", str(out_dir), config))
+    args += [("recording", spec, str(data_dir), str(out_dir), config, fpd,
+              bar.stage if in_process else None, budget, str(os.getpid())) for i, spec, fpd in todo]
     run_tasks(_task, args, jobs, scheduler, done)
     return [rows[i] for i in sorted(rows)], n_skipped, timings
 
@@ -804,6 +808,12 @@ REPORT_PAGES = (
 )
 
 
+#: Pages rendered in the run's process also when there are page workers, their figures
+#: (``pipeline.report.common.draw_apart``) drawn in those workers: the Allan page draws two
+#: figures per static recording, more than every other page together, one after the other.
+FIGURES_APART = frozenset({"allan.md"})
+
+
 @dataclass
 class Reports:
     """The pages written, and the pages that could not be rendered: (page, error)."""
@@ -821,9 +831,10 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
     ``failed`` with the error, and the callers exit 1. The other pages are still written.
     ``progress`` shows the page being rendered. run.md is rendered last. With ``reuse``, a page
     whose tables and files are unchanged since it was rendered is left as it is
-    (:mod:`pipeline.page_cache`). With a process ``pool`` the pages other than run.md are
-    rendered in it, beside each other (:func:`render_page_apart`); the pages are still written,
-    and their keys stored, here, in the same order. ``digests`` (table -> page_cache.table_digest)
+    (:mod:`pipeline.page_cache`). With a process ``pool`` the pages other than run.md and
+    :data:`FIGURES_APART` are rendered in it, beside each other (:func:`render_page_apart`); those
+    are rendered here, first, with their figures drawn in it; the pages are still written, and
+    their keys stored, here. ``digests`` (table -> page_cache.table_digest)
     holds the digests known of this database's tables; those taken here are added to it.
     """
     from pipeline import page_cache
@@ -838,12 +849,14 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
         else:
             todo.append((name, module_name))
     apart = {}
-    if pool is not None and sum(name != "run.md" for name, _ in todo) >= 2:
-        # the longest first (the Allan page draws two figures per static recording)
-        for name, module_name in sorted(todo, key=lambda p: p[0] != "allan.md"):
-            if name != "run.md":
+    here = [p for p in todo if p[0] in FIGURES_APART] if pool is not None else []
+    if pool is not None and sum(name != "run.md" and name not in FIGURES_APART for name, _ in todo) >= 2:
+        for name, module_name in todo:
+            if name != "run.md" and name not in FIGURES_APART:
                 page_cache.forget(out_dir, name)
                 apart[name] = pool.submit(render_page_apart, str(out_dir), name, module_name)
+    # the pages drawn here whose figures go to the pool first, so that those fill the workers
+    todo = here + [p for p in todo if p not in here]
     rendered = 0
     for name, module_name in todo:
         if progress is not None:
@@ -856,6 +869,9 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
                 text, tables, written, error = apart[name].result()
             except Exception as exc:  # the worker died: the page is reported like one that raised
                 text, tables, written, error = None, set(), None, f"{type(exc).__name__}: {exc} (the page's worker)"
+        elif (name, module_name) in here and pool is not None:  # its figures drawn in the pool, beside the pages
+            page_cache.forget(out_dir, name)
+            text, tables, written, error = _render_page_here(con, out_dir, module_name, pool)
         else:
             page_cache.forget(out_dir, name)
             before = page_cache.snapshot(out_dir)
@@ -876,18 +892,38 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
     return out
 
 
-def _render_page(con: duckdb.DuckDBPyConnection, out_dir: Path, module_name: str) -> tuple[str | None, set[str], str | None]:
-    """(markdown, the tables it read, None) of one page, or (None, tables, the error)."""
+def _render_page(con: duckdb.DuckDBPyConnection, out_dir: Path, module_name: str,
+                 pool: cf.Executor | None = None) -> tuple[str | None, set[str], str | None]:
+    """(markdown, the tables it read, None) of one page, or (None, tables, the error). With a
+    ``pool``, the figures the page draws with ``draw_apart`` are drawn in its workers."""
     import importlib
 
     from pipeline import page_cache
+    from pipeline.report.common import figures_apart
 
     reads = page_cache.ReadLog(con)
     try:
-        return importlib.import_module(module_name).render(reads, out_dir), reads.tables, None
+        with figures_apart(pool):
+            text = importlib.import_module(module_name).render(reads, out_dir)
+        return text, reads.tables, None
     except Exception as exc:
         frame = traceback.extract_tb(exc.__traceback__)[-1]
         return None, reads.tables, f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:{frame.lineno})"
+
+
+def _render_page_here(con: duckdb.DuckDBPyConnection, out_dir: Path, module_name: str,
+                      pool: cf.Executor) -> tuple[str | None, set[str], list[str], str | None]:
+    """One page rendered here, its figures in ``pool``: as :func:`render_page_apart` returns it."""
+    from pipeline.report.common import recording_writes
+
+    with recording_writes() as files:
+        text, tables, error = _render_page(con, out_dir, module_name, pool)
+    return text, tables, _relative(out_dir, files), error
+
+
+def _relative(out_dir: Path, files: list[Path]) -> list[str]:
+    out = Path(out_dir).resolve()
+    return sorted({str(Path(f).resolve().relative_to(out)) for f in files})
 
 
 def render_page_apart(out_dir: str, name: str, module_name: str) -> tuple[str | None, set[str], list[str], str | None]:
@@ -900,7 +936,7 @@ def render_page_apart(out_dir: str, name: str, module_name: str) -> tuple[str | 
     try:
         with recording_writes() as files:
             text, tables, error = _render_page(con, out, module_name)
-        return text, tables, sorted({str(Path(f).resolve().relative_to(out.resolve())) for f in files}), error
+        return text, tables, _relative(out, files), error
     finally:
         con.close()
 

@@ -45,17 +45,55 @@ def classify_key(build: Build) -> str:
 
 def classify_tables(build: Build) -> dict[str, pd.DataFrame]:
     """Cross-validated motion-mode classification over every recording's windows (chapter 4), and
-    the LDA projection of Fig. 12."""
-    from pipeline.classify import evaluate, lda_projection_frame
+    the LDA projection of Fig. 12.
+
+    The cross-validation is kept in OUT/warehouse/classify_cv/<key> (:func:`classify_cv_key`: the
+    labelled windows, [classify], the code): a run whose labelled windows are unchanged (an
+    unlabelled recording added or changed) only predicts the unlabelled windows. With ``--jobs``
+    above 1 the fits are spread over that many worker processes."""
+    from pipeline.classify import cv_part, evaluate, lda_projection_frame
+    from pipeline.parallel import worker_pool
 
     feats = _features(build)
     if feats.empty:
         return {}
-    # the run's cores grow the random forests' trees (the set stages run alone)
     jobs = int((build.run or {}).get("jobs", 1) or 1)
-    results = dict(evaluate(feats, build.config.classify, n_jobs=jobs))
+    cache = classify_cv_root(build.out_dir) / classify_cv_key(feats, build.config)
+    cv = {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))} if cache.is_dir() else None
+    pool = worker_pool(jobs) if jobs > 1 else None  # the run's cores: the set stages run alone
+    try:
+        results = dict(evaluate(feats, build.config.classify, n_jobs=jobs, pool=pool, cv=cv))
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
+    if cv is None:
+        cached(cache, lambda: cv_part(results))
+        _prune(cache.parent, keep=cache.name)
+    results.pop("novelty_limits", None)
     results["lda_projection"] = lda_projection_frame(feats, build.config.classify)
     return results
+
+
+def classify_cv_root(out_dir: Path | str) -> Path:
+    return Path(out_dir) / "warehouse" / "classify_cv"
+
+
+def classify_cv_key(feats: pd.DataFrame, config: Config) -> str:
+    """The cross-validation's cache key: the code, [classify] and the labelled windows' rows
+    (features, label, recording, subject, split, times), in the order the stage reads them."""
+    lab = feats[feats["label"].notna()]
+    rows_hash = int(pd.util.hash_pandas_object(lab, index=False).sum()) if not lab.empty else 0
+    return _key("cv", repr(config.classify), list(feats.columns), rows_hash, len(lab))
+
+
+def _prune(root: Path, keep: str, n: int = 3) -> None:
+    """Leave the ``n`` newest key folders of ``root`` (``keep`` among them)."""
+    import shutil
+
+    folders = sorted((p for p in root.iterdir() if p.is_dir() and p.name != keep),
+                     key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in folders[n - 1:]:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def trajectory_stage(build: Build) -> int:

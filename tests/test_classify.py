@@ -446,3 +446,72 @@ def test_forest_fits_on_threads_leave_the_warning_filters_as_they_were():
             _fit("random_forest", ["a", "b", "c"], params, X, y, n_jobs=2)
             assert warnings.filters == before
     assert not [w for w in caught if "should be used with" in str(w.message)]
+
+
+def _classify_build(con, out_dir, feats: pd.DataFrame, jobs: int = 1):
+    """A set-stage Build whose database holds ``feats`` as window_features (and its recordings)."""
+    from pipeline.config import load_config
+    from pipeline.stages import Build
+
+    con.execute("drop table if exists window_features")
+    con.execute("drop table if exists recordings")
+    create_from_frame(con, "window_features", feats.drop(columns=["subject", "split"]))
+    create_from_frame(con, "recordings", feats[["recording_id", "subject", "split"]].drop_duplicates())
+    config = load_config(None, {"classify": {"models": ["gauss_bayes", "random_forest"], "n_trees": 10}})
+    return Build(con, config, Path(out_dir), run={"jobs": jobs})
+
+
+def _with_unlabelled(df: pd.DataFrame, n: int) -> pd.DataFrame:
+    unl = df.iloc[:n].copy()
+    unl["recording_id"], unl["label"], unl["subject"] = "unlabelled", None, "s9"
+    return pd.concat([df, unl], ignore_index=True)
+
+
+def test_an_unchanged_labelled_set_reuses_its_cross_validation_and_a_changed_label_does_not(tmp_path):
+    """newuser4 N14: one unlabelled file added to 276 redid the whole cross-validation (70 of 87 s).
+    The cross-validation is kept under a key of the labelled windows: an unlabelled recording added
+    reads it (seen here by a value written into the kept table), and gives the tables a fresh
+    computation gives; a changed label computes it again."""
+    import duckdb
+
+    from pipeline.set_stages import classify_cv_root, classify_tables
+
+    df = _synthetic_windows()
+    con = duckdb.connect()
+    out = tmp_path / "out"
+    first = classify_tables(_classify_build(con, out, _with_unlabelled(df, 4)))
+    kept = list(classify_cv_root(out).iterdir())
+    assert len(kept) == 1 and (kept[0] / "classifier_evaluation.parquet").is_file()
+    assert (first["window_predictions"]["scheme"] == "applied").any()
+    more = _with_unlabelled(df, 9)  # the unlabelled recording grew; the labelled windows did not change
+    fresh = classify_tables(_classify_build(duckdb.connect(), tmp_path / "fresh", more))
+    again = classify_tables(_classify_build(con, out, more))
+    assert list(classify_cv_root(out).iterdir()) == kept
+    for name in ("window_predictions", "classifier_evaluation", "reject_curve", "lda_projection"):
+        pd.testing.assert_frame_equal(again[name].reset_index(drop=True), fresh[name].reset_index(drop=True),
+                                      check_dtype=False, check_exact=True, obj=name)
+    ev = pd.read_parquet(kept[0] / "classifier_evaluation.parquet")
+    ev["accuracy"] = -1.0  # what only a reused cross-validation can answer
+    ev.to_parquet(kept[0] / "classifier_evaluation.parquet", index=False)
+    assert (classify_tables(_classify_build(con, out, more))["classifier_evaluation"]["accuracy"] == -1.0).all()
+    relabelled = more.copy()
+    relabelled.loc[relabelled.index[0], "label"] = "walking"  # one labelled window changes its label
+    changed = classify_tables(_classify_build(con, out, relabelled))
+    assert (changed["classifier_evaluation"]["accuracy"] >= 0).all()
+    assert len(list(classify_cv_root(out).iterdir())) == 2
+
+
+def test_fits_spread_over_a_pool_give_the_tables_of_one_process():
+    from pipeline.parallel import worker_pool
+
+    feats = _with_unlabelled(_synthetic_windows(), 6)
+    params = ClassifyParams(models=("gauss_bayes", "lda", "random_forest"), n_trees=20)
+    here = evaluate(feats, params)
+    pool = worker_pool(2)
+    try:
+        apart = evaluate(feats, params, n_jobs=2, pool=pool)
+    finally:
+        pool.shutdown()
+    assert here.keys() == apart.keys()
+    for name in here:
+        pd.testing.assert_frame_equal(here[name], apart[name], check_exact=True, obj=name)

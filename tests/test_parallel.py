@@ -200,14 +200,41 @@ def _tables(out: Path) -> dict[str, pd.DataFrame]:
         con.close()
 
 
+@pytest.fixture(scope="module")
+def sample_pool_run(tmp_path_factory):
+    """data/sample run with --jobs 2 (a process pool): (summary, OUT)."""
+    out = tmp_path_factory.mktemp("pool") / "out"
+    return run_pipeline(ROOT / "data" / "sample", out, jobs=2, progress=False), out
+
+
 @pytest.mark.slow
-def test_local_cluster_gives_the_same_tables_as_the_process_pool(tmp_path):
+def test_jobs_2_gives_the_tables_pages_and_figures_of_jobs_1(sample_pool_run, tmp_path):
+    """--jobs 2 spreads the per-recording tasks, the simulation, the classifier's fits and the
+    pages' figures over two processes: every table, page (but run.md's times) and file is the
+    same as one process writes."""
+    pool, out2 = sample_pool_run
+    one = run_pipeline(ROOT / "data" / "sample", tmp_path / "one", jobs=1, progress=False)
+    assert (one.n_ok, one.n_failed) == (pool.n_ok, pool.n_failed) and one.n_ok > 0
+    a, b = _tables(tmp_path / "one"), _tables(out2)
+    assert a.keys() == b.keys()
+    for name in a:
+        pd.testing.assert_frame_equal(a[name], b[name], check_exact=True, obj=name)
+    files = sorted(str(p.relative_to(tmp_path / "one")) for d in ("figures", "kalibr")
+                   for p in (tmp_path / "one" / d).iterdir())
+    assert files == sorted(str(p.relative_to(out2)) for d in ("figures", "kalibr") for p in (out2 / d).iterdir())
+    assert any(f.startswith("figures/allan_") for f in files)
+    for f in files + [p.name for p in out2.glob("*.md") if p.name != "run.md"]:
+        assert (tmp_path / "one" / f).read_bytes() == (out2 / f).read_bytes(), f
+
+
+@pytest.mark.slow
+def test_local_cluster_gives_the_same_tables_as_the_process_pool(sample_pool_run, tmp_path):
     pytest.importorskip("distributed")
     sample = ROOT / "data" / "sample"
-    pool = run_pipeline(sample, tmp_path / "pool", jobs=2, progress=False)
+    pool, pool_out = sample_pool_run
     dask_run = run_pipeline(sample, tmp_path / "dask", jobs=2, scheduler="local:2", progress=False)
     assert (pool.n_ok, pool.n_failed) == (dask_run.n_ok, dask_run.n_failed) and pool.n_ok > 0
-    a, b = _tables(tmp_path / "pool"), _tables(tmp_path / "dask")
+    a, b = _tables(pool_out), _tables(tmp_path / "dask")
     assert a.keys() == b.keys()
     for name in a:
         pd.testing.assert_frame_equal(a[name], b[name], check_exact=True, obj=name)

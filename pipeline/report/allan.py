@@ -29,6 +29,7 @@ from pipeline.grades import (  # noqa: E402
     MG_TO_M_S2,
 )
 from pipeline.report.common import (  # noqa: E402
+    draw_apart,
     figures_dir,
     fmt,
     md_escape,
@@ -394,7 +395,8 @@ def render(con, out_dir: Path) -> str:
             if a_s.empty:
                 continue
             name = f"allan_{safe_name(rid)}_{sensor}.png"
-            _plot(a_s, n_r[n_r["sensor"] == sensor] if len(n_r) else n_r, f"{rid} — {sensor}", figs / name, sensor)
+            draw_apart(_plot, a_s, n_r[n_r["sensor"] == sensor] if len(n_r) else n_r, f"{rid} — {sensor}",
+                       figs / name, sensor)
             parts.append(f"![Allan deviation of {md_escape(rid)} {sensor}](figures/{name})")
             parts.append("")
         if n_r.empty:

@@ -5,7 +5,7 @@ import math
 import re
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Callable, Iterator
 
 import pandas as pd
 
@@ -121,6 +121,55 @@ def recording_writes() -> Iterator[list[Path]]:
 def _wrote(path: Path) -> None:
     if _WRITTEN is not None:
         _WRITTEN.append(Path(path))
+
+
+#: The pool (concurrent.futures) that :func:`draw_apart` gives figures to, and their futures, while
+#: a page renders in :func:`figures_apart`.
+_APART: tuple[Any, list] | None = None
+
+
+@contextmanager
+def figures_apart(pool) -> Iterator[None]:
+    """Inside the block, :func:`draw_apart` draws its figures in the worker processes of ``pool``
+    (None: here); the block ends once every figure is written (their paths are recorded as if
+    written here, :func:`recording_writes`), and raises the first figure's error."""
+    global _APART
+    if pool is None:
+        yield
+        return
+    outer, _APART = _APART, (pool, [])
+    futures = _APART[1]
+    try:
+        yield
+    finally:
+        _APART = outer
+        errors = []
+        for fut in futures:
+            try:
+                for path in fut.result():
+                    _wrote(Path(path))
+            except Exception as exc:
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+
+def draw_apart(func: Callable[..., None], *args) -> None:
+    """``func(*args)``: a module-level function that draws one figure from its arguments (frames,
+    paths; picklable) and writes it with :func:`write_figure`. In a pool's worker inside
+    :func:`figures_apart` (the figure is the same), else here."""
+    if _APART is None:
+        func(*args)
+        return
+    pool, futures = _APART
+    futures.append(pool.submit(_drawn, func, args))
+
+
+def _drawn(func: Callable[..., None], args: tuple) -> list[str]:
+    """What a worker runs for :func:`draw_apart`: the paths the figure wrote."""
+    with recording_writes() as files:
+        func(*args)
+    return [str(f) for f in files]
 
 
 def write_file(path: Path, text: str) -> None:
