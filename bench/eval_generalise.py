@@ -79,6 +79,45 @@ REDUCED_GRID: dict[str, tuple] = {
 }
 
 
+#: Two of mobgap's reference initial contacts closer than this are one contact listed twice, s: no
+#: gait puts two initial contacts 0.1 s apart (4 steps/s, a sprint, is 0.25 s). HA001 Test11's
+#: bout wb3 starts with 76.41 and 76.42 s, of the same foot (reference/wb_reference.csv:
+#: min_ic_gap_s 0.01, n_same_side_consecutive 1), and its true_steps (contacts − 1) counts both.
+#: The other sets are left as they are: Oxford's events are either foot pad's transitions (the two
+#: pads switch within 0.1 s of each other 16 times) and its counts are the official ones.
+LISTED_TWICE_S = 0.1
+
+
+def merge_listed_twice(walks: list, min_gap_s: float = LISTED_TWICE_S) -> tuple[list, int]:
+    """The walks with every mobgap reference contact less than ``min_gap_s`` after the one before it
+    dropped (one contact listed twice, s) and the bout's true steps (its contacts − 1) recounted;
+    other sets' walks unchanged; returns (walks, number of contacts dropped).
+
+    One-to-one matching (:func:`~pipeline.signal.steps.match_events`) can pair one detection with
+    only one of the two, so a contact listed twice is always a miss and one step too many."""
+    out, n = [], 0
+    for w in walks:
+        ev = np.sort(np.asarray(w.events_s, float))
+        if w.dataset != "mobgap" or ev.size < 2:
+            out.append(w)
+            continue
+        keep = np.ones(ev.size, bool)
+        last = ev[0]
+        for i in range(1, ev.size):
+            if ev[i] - last < min_gap_s:
+                keep[i] = False
+            else:
+                last = ev[i]
+        if keep.all():
+            out.append(w)
+            continue
+        n += int((~keep).sum())
+        segs = [dataclasses.replace(s, true_steps=max(int(np.sum((ev[keep] >= s.start_s) & (ev[keep] <= s.end_s))) - 1, 0))
+                for s in w.segments]
+        out.append(dataclasses.replace(w, events_s=ev[keep], segments=segs))
+    return out, n
+
+
 def parse_overrides(items: list[str]) -> dict:
     """key=value pairs → typed StepParams keyword arguments."""
     kinds = {f.name: f.type for f in dataclasses.fields(StepParams)}
@@ -335,6 +374,9 @@ def main(argv=None) -> int:
     ap.add_argument("--set", nargs="*", default=[], help="StepParams overrides key=value (applied to every config)")
     ap.add_argument("--select", choices=("best", "tie-vote"), default="best",
                     help="how the training part chooses a configuration (see choose(); best: the lowest objective)")
+    ap.add_argument("--reference-duplicates", choices=("merge", "keep"), default="merge",
+                    help="merge: a reference contact less than 0.1 s after the one before is one contact listed "
+                         "twice and is dropped (mobgap bouts recounted); keep: score the references as listed")
     ap.add_argument("--per-segment", action="store_true", help="print every segment of the held-out parts")
     ap.add_argument("--misses", action="store_true",
                     help="classify every missed reference event of the held-out mobgap parts (timing: a detection "
@@ -346,6 +388,9 @@ def main(argv=None) -> int:
     if not wd.available(a.data):
         raise SystemExit(f"no data sets found under {a.data} (set --data or PDR_SHARED_DATA)")
     walks = wd.load_sets(a.data, a.sets)
+    n_twice = 0
+    if a.reference_duplicates == "merge":
+        walks, n_twice = merge_listed_twice(walks)
     pres = [wd.preprocessed(w) for w in walks]
     base = parse_overrides(a.set)
     default_p = StepParams(**base)
@@ -360,6 +405,8 @@ def main(argv=None) -> int:
         results.append(cache[p])
     default_rows = (results[configs.index(default_p)] if default_p in configs
                     else cached_segment_rows(walks, pres, default_p))
+    print(f"reference contacts listed twice (< {LISTED_TWICE_S} s after the one before): "
+          + (f"{n_twice} dropped" if a.reference_duplicates == "merge" else "kept (--reference-duplicates keep)"))
     print(f"{len(walks)} recordings, {len(default_rows)} segments, {len(configs)} detector configurations "
           f"({', '.join(f'{k} ∈ {v}' for k, v in g.items()) if a.grid != 'none' else 'defaults only'}); "
           f"tolerance ±{a.tolerance} s")

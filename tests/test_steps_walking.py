@@ -11,6 +11,7 @@ from pipeline.signal.steps import (
     cadence_fill,
     detect_step_starts,
     detect_steps,
+    interval_period,
     local_step_period,
     lost_steps,
     match_events,
@@ -70,6 +71,42 @@ def test_lost_steps_in_and_around_a_turn_hand_worked():
     kw2 = {**kw, "activity": None, "min_activity_rel": 0.0}
     assert np.allclose(lost_steps(sh, np.zeros(ivs.size), turn, **kw2), [4.65, 5.1, 5.55])  # T = 0.4 s
     assert np.allclose(lost_steps(sh, np.zeros(ivs.size), turn, **kw2, in_turn=in_turn), [4.8, 5.4])  # T = 0.6 s
+
+
+def test_lost_steps_of_a_turn_beside_a_gap_take_the_norms_cadence():
+    # walking at 0.5 s into a turn that shuffles on (every interval has a start in the turn), and a
+    # 1.5 s interval with 0.8 s of dropped packets in it: with the turn's intervals left out, fewer
+    # than 3 straight ones remain to give T, so the two steps the gap hid were not inferred
+    # (ipol_7-3 with turn_gap_s); the norm's autocorrelation cadence (0.5 s) gives T instead
+    t = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.5, 4.0, 4.5, 5.0])
+    iv = np.diff(t)
+    missing = np.where(iv > 1.0, 0.8, 0.0)
+    in_turn = np.array([False, False, True, True, True, True, True, True])
+    kw = dict(max_step_s=1.0, ratio=1.5, min_gap_fraction=0.25, min_turn_rad=np.pi / 4, max_bridge_s=4.0,
+              window_s=10.0, in_turn=in_turn)
+    assert lost_steps(t, missing, np.zeros(iv.size), **kw).size == 0
+    period = np.full(iv.size, 0.5)
+    assert np.allclose(lost_steps(t, missing, np.zeros(iv.size), **kw, cadence_period_s=period), [2.5, 3.0])
+    # where the norm is not periodic either, nothing is guessed
+    none = np.full(iv.size, np.nan)
+    assert lost_steps(t, missing, np.zeros(iv.size), **kw, cadence_period_s=none).size == 0
+    # with 3 straight intervals nearby, T is theirs (0.5 s), not the cadence's (here 0.7 s)
+    kw_straight = {**kw, "in_turn": np.zeros(iv.size, bool)}
+    assert np.allclose(lost_steps(t, missing, np.zeros(iv.size), **kw_straight, cadence_period_s=np.full(iv.size, 0.7)),
+                       [2.5, 3.0])
+
+
+def test_interval_period_reads_the_norms_step_period():
+    fs = 100.0
+    t = np.arange(0, 20, 1 / fs)
+    acc = np.zeros((t.size, 3))
+    acc[:, 2] = 9.81 + 2.0 * np.sin(2 * np.pi * 1.8 * t)  # 1.8 steps/s
+    still = t >= 12.0
+    acc[still, 2] = 9.81
+    pre = preprocess(t, acc, None)
+    T = interval_period(pre, np.array([4.0, 6.0, 8.0, 14.0, 18.0]), 4.0, 2.2)
+    assert np.allclose(T[:2], 1 / 1.8, rtol=0.03)
+    assert np.isnan(T[-1])  # standing: not periodic, no period
 
 
 def test_slow_steps_round_a_turn_keep_their_bout():

@@ -16,6 +16,7 @@ from pipeline.signal.steps.bridging import (
     cadence_fill,
     gap_overlap,
     interval_activity,
+    interval_period,
     local_step_period,
     lost_steps,
     turn_angle,
@@ -42,7 +43,7 @@ from pipeline.signal.steps.patterns import step_patterns
 __all__ = [
     "G0", "LEVEL_MODES", "MISS_REASONS", "PATTERNS", "Q_VALUES", "STEP_COLUMNS", "StepParams",
     "bout_links", "bout_mask", "cadence_fill", "candidate_crossings", "crossing_level", "detect_step_starts",
-    "detect_steps", "estimate_offset", "extend_bouts", "gap_overlap", "interval_activity", "local_step_period", "lost_steps",
+    "detect_steps", "estimate_offset", "extend_bouts", "gap_overlap", "interval_activity", "interval_period", "local_step_period", "lost_steps",
     "match_events", "miss_reasons", "periodicity", "stationary_mask", "step_patterns", "step_similarity", "turn_angle", "turn_steps", "turning_mask",
     "vertical_heading",
 ]

@@ -178,6 +178,43 @@ def turn_steps(turning: np.ndarray, heading_rad: np.ndarray, min_turn_rad: float
     return tm[1:] & tm[:-1] & (np.abs(np.diff(np.asarray(heading_rad, float))) < min_turn_rad)
 
 
+def interval_period(pre: Preprocessed, starts_s: np.ndarray, window_s: float, max_stride_sps: float) -> np.ndarray:
+    """Autocorrelation step period of the norm around each interval between consecutive starts, s.
+
+    The median of :func:`local_step_period` (per piece) over the samples within ±``window_s`` / 2
+    of the interval's midpoint that are periodic; NaN where none is.
+
+    Parameters
+    ----------
+    pre : Preprocessed
+    starts_s : (m,) sorted step starts, s (recording clock)
+    window_s : s
+    max_stride_sps : fastest cadence a stride reading may give, steps/s (0: never read as a stride)
+
+    Returns
+    -------
+    (m − 1,) s
+    """
+    t = np.asarray(starts_s, float)
+    if t.size < 2:
+        return np.zeros(0)
+    period = np.full(pre.t_s.size, np.nan)
+    for k in np.unique(pre.piece):
+        sel = np.flatnonzero(pre.piece == k)
+        if sel.size >= 3:
+            period[sel] = local_step_period(pre.norm[sel], pre.fs_hz, max_stride_sps if max_stride_sps > 0 else 1e-9)
+    mid = (t[:-1] + t[1:]) / 2
+    lo = np.searchsorted(pre.t_s, mid - window_s / 2)
+    hi = np.searchsorted(pre.t_s, mid + window_s / 2)
+    out = np.full(mid.size, np.nan)
+    for j in range(mid.size):
+        v = period[lo[j]:hi[j]]
+        v = v[np.isfinite(v)]
+        if v.size:
+            out[j] = float(np.median(v))
+    return out
+
+
 def interval_activity(pre: Preprocessed, starts_s: np.ndarray) -> np.ndarray:
     """Standard deviation of the norm (m/s²) inside each interval between consecutive starts (s)."""
     t = np.asarray(starts_s, float)
@@ -196,7 +233,7 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
                ratio: float, min_gap_fraction: float, min_turn_rad: float, max_bridge_s: float,
                window_s: float, activity: np.ndarray | None = None, min_activity_rel: float = 0.0,
                seen: np.ndarray | None = None, in_turn: np.ndarray | None = None,
-               exclude: np.ndarray | None = None) -> np.ndarray:
+               exclude: np.ndarray | None = None, cadence_period_s: np.ndarray | None = None) -> np.ndarray:
     """Start times of the steps a norm detector cannot see between two detected step starts.
 
     Three cases leave a walker stepping while the detector sees no step: a gap in the raw data (a
@@ -239,6 +276,11 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     in_turn : (m − 1,) bool or None, intervals with a start inside a turn (:func:`turning_mask`):
         T and A are the straight walking's, so these are not among the nearby intervals (a
         walker shuffling round makes short, irregular intervals)
+    cadence_period_s : (m − 1,) s or None, the autocorrelation step period of the norm at each
+        interval (:func:`local_step_period`; NaN where the norm is not periodic): T where fewer
+        than 3 nearby intervals are left to give it (with ``in_turn``, a U-turn beside a gap
+        leaves few straight ones), an estimate that does not rest on the detected starts; the
+        activity case, which needs A, does not apply then
 
     Returns
     -------
@@ -253,7 +295,9 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     clean = (iv <= max_step_s) & (missing == 0) & (turn < min_turn_rad)
     if in_turn is not None:
         clean &= ~np.asarray(in_turn, bool)
-    if clean.sum() < 3:
+    # T where fewer than 3 nearby intervals give it (NaN: none)
+    fallback = np.full(iv.size, np.nan) if cadence_period_s is None else np.asarray(cadence_period_s, float)
+    if clean.sum() < 3 and cadence_period_s is None:
         return np.zeros(0)
     mid = (t[:-1] + t[1:]) / 2
     cm, civ = mid[clean], iv[clean]
@@ -270,12 +314,13 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
         todo &= ~np.asarray(exclude, bool)
     for k in np.flatnonzero(todo):
         lo, hi = np.searchsorted(cm, mid[k] - window_s / 2), np.searchsorted(cm, mid[k] + window_s / 2)
-        if hi - lo < 3:
+        own = hi - lo >= 3
+        if not own and not np.isfinite(fallback[k]):
             continue
-        T = float(np.median(civ[lo:hi]))
+        T = float(np.median(civ[lo:hi])) if own else float(fallback[k])
         if iv[k] < ratio * T:
             continue
-        active = (use_act and long[k] and not (seen is not None and seen[k])
+        active = (own and use_act and long[k] and not (seen is not None and seen[k])
                   and act[k] >= min_activity_rel * float(np.median(cact[lo:hi])))
         if missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad and not active:
             continue
@@ -307,17 +352,20 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
     missing = gap_overlap(ts[:-1], ts[1:], pre.gaps_s)
     turn = turn_angle(pre, ts[:-1], ts[1:], psi)
     activity = interval_activity(pre, ts)
-    seen = in_turn = exclude = None
+    seen = in_turn = exclude = cadence_T = None
     if turning is not None and psi is not None and p.turn_gap_s > 0:
         at = np.clip(np.searchsorted(pre.t_s, ts), 0, pre.t_s.size - 1)
         seen = turn_steps(turning[at], psi[at], np.deg2rad(p.bridge_turn_deg)) & (np.diff(ts) <= p.turn_gap_s)
         in_turn = turning[at][1:] | turning[at][:-1]
+        # the turn's intervals give no T: where fewer than 3 straight ones are left, the norm's cadence does
+        cadence_T = interval_period(pre, ts, p.cadence_window_s, p.stride_fill_max_sps)
     if extended is not None and extended.any():
         ext = np.asarray(extended, bool)[order]
         exclude = ext[1:] | ext[:-1]
     lost = lost_steps(ts, missing, turn, p.max_step_duration_s, p.bridge_ratio, p.bridge_min_gap_fraction,
                       np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s,
-                      activity=activity, min_activity_rel=p.bridge_activity_rel, seen=seen, in_turn=in_turn, exclude=exclude)
+                      activity=activity, min_activity_rel=p.bridge_activity_rel, seen=seen, in_turn=in_turn, exclude=exclude,
+                      cadence_period_s=cadence_T)
     if lost.size:
         prev = np.clip(np.searchsorted(ts, lost) - 1, 0, None)
         add = df.iloc[prev].copy()
