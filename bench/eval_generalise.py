@@ -28,7 +28,8 @@ belongs to a segment when its midpoint lies in [start, end) (as sql/010_step_seg
 
 Usage:
     python bench/eval_generalise.py [--data ../shared/data] [--tolerance 0.25] [--grid default|reduced|none]
-        [--sets oxford ipol mobgap trundle] [--set key=value ...] [--per-segment] [--misses]
+        [--sets oxford ipol mobgap trundle] [--set key=value ...] [--grid-add key=v1,v2 ...]
+        [--reference-duplicates merge|keep] [--per-segment] [--misses]
 For iterating: ``--grid none`` scores the shipped defaults only (about 20 s once the walks are
 cached), ``--sets mobgap`` or ``--sets oxford mobgap`` loads fewer sets. The loaded walks and their preprocessing are cached on disk (bench/walkdata.py). The full grid (32
 configurations) takes about 3 min on an idle core, ``--grid reduced`` (4) well under one.
@@ -372,6 +373,9 @@ def main(argv=None) -> int:
                          "(no choice, in-sample)")
     ap.add_argument("--sets", nargs="*", default=list(wd.SETS), choices=wd.SETS, help="data sets to load")
     ap.add_argument("--set", nargs="*", default=[], help="StepParams overrides key=value (applied to every config)")
+    ap.add_argument("--grid-add", nargs="*", default=[], metavar="KEY=V1,V2",
+                    help="one more StepParams field for the training part to choose (every value with every "
+                         "configuration of the grid), e.g. turn_gap_s=0,2.5")
     ap.add_argument("--select", choices=("best", "tie-vote"), default="best",
                     help="how the training part chooses a configuration (see choose(); best: the lowest objective)")
     ap.add_argument("--reference-duplicates", choices=("merge", "keep"), default="merge",
@@ -394,7 +398,10 @@ def main(argv=None) -> int:
     pres = [wd.preprocessed(w) for w in walks]
     base = parse_overrides(a.set)
     default_p = StepParams(**base)
-    g = REDUCED_GRID if a.grid == "reduced" else GRID
+    g = dict(REDUCED_GRID if a.grid == "reduced" else GRID)
+    for kv in a.grid_add:  # key=v1,v2: one more parameter the training part chooses
+        k, vs = kv.split("=", 1)
+        g[k] = tuple(parse_overrides([f"{k}={v}"])[k] for v in vs.split(","))
     grid = [{}] if a.grid == "none" else [dict(zip(g, v, strict=True)) for v in itertools.product(*g.values())]
     configs = [StepParams(**{**base, **g}) for g in grid]
     cache: dict[StepParams, pd.DataFrame] = {}

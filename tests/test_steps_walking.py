@@ -90,6 +90,15 @@ def test_lost_steps_of_a_turn_beside_a_gap_take_the_norms_cadence():
     # where the norm is not periodic either, nothing is guessed
     none = np.full(iv.size, np.nan)
     assert lost_steps(t, missing, np.zeros(iv.size), **kw, cadence_period_s=none).size == 0
+    # an active 1.5 s interval in the turn (no gap, no turn inside it) holds hidden steps too: A is
+    # then the activity of the nearby step-long intervals, turn or not
+    act = np.ones(iv.size)
+    kw_act = {**kw, "activity": act, "min_activity_rel": 0.5}
+    assert lost_steps(t, np.zeros(iv.size), np.zeros(iv.size), **kw_act).size == 0
+    assert np.allclose(lost_steps(t, np.zeros(iv.size), np.zeros(iv.size), **kw_act, cadence_period_s=period), [2.5, 3.0])
+    quiet = np.where(iv > 1.0, 0.2, 1.0)  # a pause: far below the walking's activity
+    assert lost_steps(t, np.zeros(iv.size), np.zeros(iv.size), **{**kw_act, "activity": quiet},
+                      cadence_period_s=period).size == 0
     # with 3 straight intervals nearby, T is theirs (0.5 s), not the cadence's (here 0.7 s)
     kw_straight = {**kw, "in_turn": np.zeros(iv.size, bool)}
     assert np.allclose(lost_steps(t, missing, np.zeros(iv.size), **kw_straight, cadence_period_s=np.full(iv.size, 0.7)),

@@ -279,8 +279,9 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     cadence_period_s : (m − 1,) s or None, the autocorrelation step period of the norm at each
         interval (:func:`local_step_period`; NaN where the norm is not periodic): T where fewer
         than 3 nearby intervals are left to give it (with ``in_turn``, a U-turn beside a gap
-        leaves few straight ones), an estimate that does not rest on the detected starts; the
-        activity case, which needs A, does not apply then
+        leaves few straight ones), an estimate that does not rest on the detected starts; A is
+        then the median activity of every nearby interval of at most max_step_s without missing
+        data, in a turn or not
 
     Returns
     -------
@@ -304,6 +305,10 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
     use_act = activity is not None and min_activity_rel > 0
     act = np.asarray(activity, float) if use_act else np.zeros(iv.size)
     cact = act[clean]
+    # where T is the cadence's, A is that of every nearby step-long interval without missing data
+    # (turn or not: a walker stepping round moves the norm as much as walking)
+    wide = (iv <= max_step_s) & (missing == 0)
+    wm, wact = mid[wide], act[wide]
     out = []
     # candidates: intervals with missing data or a turn, and intervals longer than a step (the
     # activity case only applies to these: within max_step_s, an active interval is just a step
@@ -320,8 +325,12 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
         T = float(np.median(civ[lo:hi])) if own else float(fallback[k])
         if iv[k] < ratio * T:
             continue
-        active = (own and use_act and long[k] and not (seen is not None and seen[k])
-                  and act[k] >= min_activity_rel * float(np.median(cact[lo:hi])))
+        if own:
+            a_near = cact[lo:hi]
+        else:
+            a_near = wact[np.searchsorted(wm, mid[k] - window_s / 2):np.searchsorted(wm, mid[k] + window_s / 2)]
+        active = (use_act and long[k] and not (seen is not None and seen[k]) and a_near.size >= 3
+                  and act[k] >= min_activity_rel * float(np.median(a_near)))
         if missing[k] < min_gap_fraction * T and turn[k] < min_turn_rad and not active:
             continue
         n = int(round(iv[k] / T)) - 1
