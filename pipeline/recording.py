@@ -339,8 +339,8 @@ def _cadence_check(pre, steps: pd.DataFrame, spec: RecordingSpec, config: Config
     edges = walking_at_edges(track, ts, steps["t_end_s"].to_numpy(float), t0, t1)
     if edges:
         warnings.append(f"walking runs into the recording's {' and '.join(edges)}: a step cut by the file's edge is "
-                        "not counted (pieces of one continuous walk lose about half a step at each cut edge, so a "
-                        "sum over short files is low)")
+                        "not counted, so pieces of one continuous walk count low (about half a step at each cut "
+                        "edge; set [steps] edge_steps = true to count a step whose heel strike is in the file)")
     return out
 
 

@@ -304,3 +304,24 @@ def test_mobgap_lab_daily_life_bouts():
     # bench/eval_generalise.py, defaults (in sample): 7.8 %; without a gyro the turn exemption is off
     assert np.mean(errs) < 0.10, errs
     assert not flags_missing  # every bout the default detector gets wrong by > 10 % and > 2 steps is flagged
+
+
+def test_a_file_cut_from_a_walk_counts_the_steps_at_its_edges():
+    """newuser4 N15: a file cut out of a continuous walk starts inside one step's rise and ends
+    after another step's peak, before the norm falls back: both heel strikes are in the file. The
+    first step's crossing came before the file's first sample and the last one's norm never returned
+    below the level, so both were dropped (10 s pieces of Oxford walks: −3.4 % in all);
+    ``edge_steps`` counts them."""
+    w = synthetic_walk(n_steps=30, step_freq_hz=1.8, step_lengths_m=0.7, fs_hz=100.0, standing_s=3.0)
+    s = w["step_starts_s"]
+    T = 1 / 1.8
+    edges = StepParams(edge_steps=True)
+
+    def count(a, b, p=edges):
+        m = (w["t_s"] >= a) & (w["t_s"] < b)
+        return len(detect_steps(preprocess(w["t_s"][m], w["acc"][m], None), p))
+
+    assert count(s[5] - 0.2 * T, s[25] - 0.2 * T) == 20  # cut between steps: steps 5…24
+    assert count(s[5] + 0.05 * T, s[25] + 0.45 * T) == 21  # inside step 5's rise, after step 25's peak
+    assert count(s[5] + 0.05 * T, s[25] + 0.1 * T) == 20  # step 25 still rising when the file ends: not counted
+    assert count(s[5] + 0.05 * T, s[25] + 0.45 * T, StepParams()) == 19  # the default (off): both edge steps lost

@@ -76,16 +76,26 @@ def crossing_level(norm: np.ndarray, fs_hz: float, params: StepParams) -> np.nda
     return moving_mean(x, n)
 
 
-def _upward_crossings(x: np.ndarray, level: np.ndarray) -> np.ndarray:
-    """Indices i with x[i-1] < level[i-1] and x[i] >= level[i]."""
+def _upward_crossings(x: np.ndarray, level: np.ndarray, edge: bool = False) -> np.ndarray:
+    """Indices i with x[i-1] < level[i-1] and x[i] >= level[i]; with ``edge``, also 0 when
+    x[0] >= level[0] and the norm rises from there (a piece that starts inside a step's rise: its
+    crossing came before the first sample, but the heel strike that follows is in the piece)."""
     d = x - level
-    return np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0)) + 1
+    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0)) + 1
+    if edge and d.size > 1 and d[0] >= 0 and d[1] > d[0]:
+        idx = np.concatenate([[0], idx])
+    return idx
 
 
 def _candidates(x, level, amp, fs, p: StepParams):
-    """Upward crossings with their sub-sample time offset, peak height and rise rate."""
+    """Upward crossings with their sub-sample time offset, peak height and rise rate.
+
+    With ``edge_steps``, where the signal runs out at the piece's edges: a step whose crossing came
+    before the first sample starts at it (:func:`_upward_crossings`); a crossing whose norm has
+    not fallen back below the level when the piece ends within ``max_above_s`` (the file cut the
+    step) is not rejected for that, once its peak is in the piece."""
     d = x - level
-    idx = _upward_crossings(x, level)
+    idx = _upward_crossings(x, level, p.edge_steps)
     n = x.size
     search = max(2, int(round(p.peak_search_s * fs)))
     slope = np.gradient(x) * fs  # m/s³
@@ -99,9 +109,12 @@ def _candidates(x, level, amp, fs, p: StepParams):
         if above > 0:
             pos = np.searchsorted(neg, i)
             lim = max(above, p.above_rel * (i - idx[k - 1])) if k > 0 and p.above_rel > 0 else above
-            returns[k] = pos < neg.size and neg[pos] - i <= lim
-        d0, d1 = d[i - 1], d[i]
-        frac[k] = d0 / (d0 - d1) if d1 != d0 else 0.0  # linear interpolation of the crossing
+            returns[k] = neg[pos] - i <= lim if pos < neg.size else (p.edge_steps and n - i <= lim)  # piece ended first
+        if i == 0:  # the piece starts above the level, rising: its first sample
+            frac[k] = 1.0
+        else:
+            d0, d1 = d[i - 1], d[i]
+            frac[k] = d0 / (d0 - d1) if d1 != d0 else 0.0  # linear interpolation of the crossing
         j_end = min(n, i + search)
         seg = d[i:j_end]
         below = np.flatnonzero(seg < 0)
@@ -109,7 +122,9 @@ def _candidates(x, level, amp, fs, p: StepParams):
         stop = max(stop, 1)
         j_peak = int(np.argmax(seg[:stop]))
         heights[k] = seg[j_peak]
-        rises[k] = float(np.max(slope[i - 1 : i + j_peak + 1]))
+        if p.edge_steps and i + j_peak >= n - 1:
+            returns[k] = False  # still rising when the piece ends: its peak (the heel strike) is not in it
+        rises[k] = float(np.max(slope[max(i - 1, 0) : i + j_peak + 1]))
     ok = returns & (heights >= np.maximum(p.min_peak_height_ms2, p.peak_height_rel * amp[idx])) & (
         rises >= p.min_rise_rate_ms3
     )

@@ -48,6 +48,11 @@ class StepParams:
         A slow step stays above the level longer: the limit ``max_above_s`` is raised to this ×
         the time since the previous upward crossing, dimensionless (0 disables; a walk's settling
         crossing comes soon after its last step, a slow step long after the previous one).
+    edge_steps : bool
+        A file cut out of a walk starts inside a step and ends inside another: count a step whose
+        upward crossing came before the piece's first sample (the norm starts above the level,
+        rising) and a last step whose norm has not fallen back below the level when the piece ends
+        within ``max_above_s``, once its peak is in the piece (off by default: see README; ``bench/eval_edges.py``).
     min_step_interval_s : float
         Absolute minimum time between accepted crossings, s (≈ 0.25 s: 4 steps/s, a sprint).
     cadence_fraction : float
@@ -156,6 +161,7 @@ class StepParams:
     amplitude_window_s: float = 4.0  # s
     peak_search_s: float = 0.5  # s
     max_above_s: float = 0.8  # s
+    edge_steps: bool = False
     min_step_interval_s: float = 0.25  # s
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
