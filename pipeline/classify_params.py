@@ -38,6 +38,9 @@ class ClassifyParams:
     pdr_modes : motion modes that enable PDR (4.4): in a recording without labels only the steps
         inside intervals classified as one of these feed step counts, step-length models,
         distances and tracks (table ``pdr_steps``).
+    still_modes : motion modes without locomotion: the steps that continue a PDR interval's
+        rhythm into an interval of one of these (or into rejected windows) and stop within a
+        window are kept for PDR (table ``walk_edges``); into any other mode they are not.
     merge_gap_s : accepted windows of one mode closer than this (s) form one interval.
     novelty_level : an unlabelled window is outside the trained classes when, for every class,
         its squared Mahalanobis distance (eq. 20's exponent, log-scaled standardised features)
@@ -61,6 +64,7 @@ class ClassifyParams:
     seed: int = 0
     applied_model: str = ""
     pdr_modes: tuple[str, ...] = ("walking",)
+    still_modes: tuple[str, ...] = ("stationary",)
     merge_gap_s: float = 0.5
     novelty_level: float = 0.999
 
@@ -87,6 +91,9 @@ class ClassifyParams:
             raise ValueError(f"n_trees must be a positive integer, got {self.n_trees!r}")
         if self.applied_model and self.applied_model not in self.models:
             raise ValueError(f"applied_model must be one of models {self.models!r}, got {self.applied_model!r}")
+        overlap = set(self.still_modes) & set(self.pdr_modes)
+        if overlap:
+            raise ValueError(f"still_modes and pdr_modes share {sorted(overlap)!r}: a mode either enables PDR or is still")
         if not (self.merge_gap_s >= 0):
             raise ValueError(f"merge_gap_s must be >= 0 s, got {self.merge_gap_s!r}")
         if not (0.0 < self.novelty_level <= 1.0):

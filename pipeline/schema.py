@@ -165,11 +165,25 @@ TABLES: tuple[Table, ...] = (
         c("end_s", DOUBLE, "s", req=True), c("n_windows", BIGINT, req=True, gt=0),
         _frac("mean_posterior", req=True)),
         unique=("recording_id", "interval_index")),
+    Table("walk_edges", "steps that continue a PDR interval's rhythm past its edge (recordings without labels)", (
+        _id(), c("interval_index", INTEGER, doc="the PDR interval (motion_intervals.interval_index)", req=True, ge=0),
+        c("side", VARCHAR, doc="end: after the interval; start: before it", req=True, values=("end", "start")),
+        c("edge_s", DOUBLE, "s", "the interval's end (side end) or start", req=True),
+        c("period_s", DOUBLE, "s", "median interval between the interval's consecutive steps", req=True, gt=0),
+        c("n_steps", BIGINT, doc="steps past the edge that continue the rhythm", req=True, gt=0),
+        c("first_mid_s", DOUBLE, "s", "midpoint of the first of them", req=True),
+        c("last_mid_s", DOUBLE, "s", "midpoint of the last of them", req=True),
+        c("quiet_s", DOUBLE, "s", "time without a step beyond the outermost of them"),
+        c("stretch_labels", VARCHAR, doc="the modes of the intervals holding them (none: no interval)", req=True),
+        c("kept", BOOLEAN, doc="they feed PDR (pdr_steps): they end in a stop within a window, in still modes", req=True),
+        c("reason", VARCHAR, doc="why they are not kept", values=("another motion mode", "no stop within a window"))),
+        unique=("recording_id", "interval_index", "side")),
     Table("pdr_steps", "the steps that feed counts, models, distances and tracks (chapter 4.4)", (
         *_STEP, c("piece", BIGINT, doc="-1: an inferred step in a hole between pieces", ge=-1), c("level_ms2", DOUBLE, "m/s²"), c("peak_height_ms2", DOUBLE, "m/s²"),
         c("rise_rate_ms3", DOUBLE, "m/s³"), c("inferred", BOOLEAN, req=True), c("patterns_imputed", BOOLEAN, req=True),
         c("heading_rad", DOUBLE, "rad"), c("heading_gap_s", DOUBLE, "s", gt=0),
-        c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval; "
+        c("mode_source", VARCHAR, doc="labels: recording has labels; classifier: steps in a pdr_modes interval "
+                                      "(or continuing its rhythm to a stop, walk_edges); "
                                       "unclassified: no labels, nothing to train on", req=True,
           values=("labels", "classifier", "unclassified")),
         c("stretch_label", VARCHAR, doc="label (or applied mode) of the stretch holding the step's midpoint"),

@@ -169,3 +169,50 @@ def simulate_tables(build: Build) -> dict[str, pd.DataFrame]:
     from pipeline.simulate import simulate_tables as compute
 
     return compute(build.config.simulate)
+
+
+def walk_edge_text(n_steps: int, mode: str, side: str, edge_s: float, period_s: float, labels: str) -> str:
+    """The warning for steps that continue a PDR interval's rhythm past its edge without a stop
+    (``walk_edges`` rows not kept for want of a stop); times in s."""
+    where = "after" if side == "end" else "before"
+    edge = "ending" if side == "end" else "starting"
+    into = "no interval (rejected windows)" if labels == "none" else f"a stretch classified {labels.replace(',', '/')}"
+    return (f"{n_steps} detected step(s) {where} the {mode} interval {edge} at {edge_s:.1f} s continue its rhythm "
+            f"({period_s:.2f} s per step) into {into} and do not come to a stop within a window: "
+            f"left out of PDR (pdr_steps, walk_edges); the walk may be longer than its interval")
+
+
+def walk_edge_warnings(build: Build) -> int:
+    """Append to ``recordings.warnings`` the continuations of ``walk_edges`` that are dropped
+    although they run into a still mode or into no interval (no stop within a window); returns
+    the number of recordings warned. Written on every run, since `recordings` is."""
+    import logging
+
+    rows = build.con.execute("""
+        select e.recording_id, e.n_steps, m.label, e.side, e.edge_s, e.period_s, e.stretch_labels
+        from walk_edges e
+        join motion_intervals m using (recording_id, interval_index)
+        where not e.kept and e.reason = 'no stop within a window'
+        order by e.recording_id, e.edge_s""").fetchall()
+    texts: dict[str, list[str]] = {}
+    for rid, n, mode, side, edge_s, period_s, labels in rows:
+        texts.setdefault(str(rid), []).append(walk_edge_text(int(n), str(mode), str(side), float(edge_s),
+                                                             float(period_s), str(labels)))
+    if not texts:
+        return 0
+    frame = pd.DataFrame({"recording_id": list(texts), "more": ["; ".join(t) for t in texts.values()]})
+    build.con.register("walk_edge_text", frame)
+    try:
+        build.con.execute("""
+            update recordings
+            set warnings = case when coalesce(recordings.warnings, '') = '' then w.more
+                                else recordings.warnings || '; ' || w.more end
+            from walk_edge_text w
+            where recordings.recording_id = w.recording_id""").fetchall()
+    finally:
+        build.con.unregister("walk_edge_text")
+    if not build.reused:
+        log = logging.getLogger("pdr-batch")
+        for rid, more in texts.items():
+            log.warning("recording %s: %s", rid, more)
+    return len(texts)

@@ -162,7 +162,11 @@ def _stages() -> tuple[Stage, ...]:
               func="pipeline.set_stages:classify_tables", key="pipeline.set_stages:classify_key"),
         _sql("006_recording_labels.sql"),
         _sql("007_motion_intervals.sql"),
+        _sql("007_walk_edges.sql"),
         _sql("008_pdr_steps.sql"),
+        Stage("walk_edge_warnings", "set", ("walk_edges", "recordings"), (),
+              "none (written on every run: recordings.warnings is)",
+              func="pipeline.set_stages:walk_edge_warnings", every_run=True),
         _sql("010_step_segments.sql"),
         _sql("020_step_count_errors.sql"),
         _sql("030_step_length_walks.sql"),
@@ -211,6 +215,8 @@ def stage_params(config: Config) -> dict:
         "model": config.classify.mode_model,          # [classify] applied_model
         "pdr_modes": list(config.classify.pdr_modes),  # [classify] pdr_modes
         "merge_gap_s": config.classify.merge_gap_s,    # [classify] merge_gap_s, s
+        "still_modes": list(config.classify.still_modes),  # [classify] still_modes
+        "window_s": config.windows.window_s,           # [windows] window_s, s
         "max_missing": config.steps.max_missing_calibration,  # [steps] max_missing_calibration
         "min_group_walks": config.step_length.min_group_walks,  # [step_length] min_group_walks
         "model_scope": config.step_length.model_scope,          # [step_length] model_scope

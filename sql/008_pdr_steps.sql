@@ -3,7 +3,8 @@
 --   'labels'       the recording has labels (activity or labelled segments): every step is kept,
 --                  the segments say what each stretch is;
 --   'classifier'   no labels: only steps whose midpoint lies in a motion_intervals interval of a
---                  mode listed in [classify] pdr_modes;
+--                  mode listed in [classify] pdr_modes, and those that continue such an
+--                  interval's rhythm past its edge up to a stop (walk_edges.kept);
 --   'unclassified' no labels and no applied prediction (nothing labelled to train on): every
 --                  step is kept, as without classification.
 -- stretch_label says what the step's stretch is labelled (or classified) as: a step kept in a
@@ -57,6 +58,9 @@ final as (
                   where i.recording_id = t.recording_id
                     and (t.t_start_s + t.t_end_s) / 2 >= i.start_s
                     and (t.t_start_s + t.t_end_s) / 2 < i.end_s)
+       or exists (select 1 from walk_edges e
+                  where e.recording_id = t.recording_id and e.kept
+                    and (t.t_start_s + t.t_end_s) / 2 between e.first_mid_s and e.last_mid_s)
     order by recording_id, step_index
 )
 select * from final

@@ -248,6 +248,9 @@ def test_motion_intervals_merge_runs_and_rejected_windows_break_them():
     assert con.execute("select label, start_s, end_s from motion_intervals").fetchall() == [("running", 0.0, 30.0)]
 
 
+PDR_STAGES = ("recording_labels", "motion_intervals", "walk_edges", "pdr_steps", "walk_edge_warnings")
+
+
 def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
     from pipeline.config import load_config
     from pipeline.stages import run_stages
@@ -260,7 +263,7 @@ def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
                        for r in ("u", "seg", "act", "none")], ignore_index=True)
     con = _stage_db(p, steps, {"u": None, "seg": None, "act": "walking", "none": None}, labelled_segments=("seg",))
     con.execute("delete from window_predictions where recording_id = 'none'")
-    run_stages(con, load_config(), Path("."), only=("recording_labels", "motion_intervals", "pdr_steps"))
+    run_stages(con, load_config(), Path("."), only=PDR_STAGES)
     got = dict(con.execute("select recording_id, count(*) from pdr_steps group by all").fetchall())
     # u: walking in [5, 10) and [15, 20): 10 steps; the others keep all 20
     assert got == {"u": 10, "seg": 20, "act": 20, "none": 20}
@@ -269,8 +272,73 @@ def test_pdr_steps_keep_walking_steps_of_unlabelled_recordings_only():
     kept = con.execute("select (t_start_s + t_end_s) / 2 from pdr_steps where recording_id = 'u'").fetchall()
     assert all(5 <= m < 10 or 15 <= m < 20 for (m,) in kept)
     run_stages(con, load_config(overrides={"classify": {"pdr_modes": ["walking", "running"]}}), Path("."),
-               only=("recording_labels", "motion_intervals", "pdr_steps"))
+               only=PDR_STAGES)
     assert con.execute("select count(*) from pdr_steps where recording_id = 'u'").fetchall()[0][0] == 15
+
+
+def _walk_then(rid, labels, last_step_s, period_s=0.5, first_step_s=6.0, end_s=None):
+    """A walk with one step every period_s from first_step_s to last_step_s (starts, s; each step a
+    period long), classified window by window as labels (5 s windows from 0 s)."""
+    starts = np.arange(first_step_s, last_step_s + 1e-9, period_s)
+    steps = pd.DataFrame({"recording_id": rid, "step_index": np.arange(starts.size),
+                          "t_start_s": starts, "t_end_s": starts + period_s})
+    return _applied(rid, labels), steps
+
+
+def _edges_db(cases):
+    preds, steps = zip(*cases, strict=True)
+    con = _stage_db(pd.concat(preds, ignore_index=True), pd.concat(steps, ignore_index=True),
+                    {c[1]["recording_id"].iloc[0]: None for c in cases})
+    from pipeline.config import load_config
+    from pipeline.stages import run_stages
+
+    run_stages(con, load_config(), Path("."), only=PDR_STAGES)
+    return con
+
+
+def test_steps_that_walk_on_past_a_walking_interval_into_standing_are_kept_up_to_the_stop():
+    # walking classified 5-20 s, the walk goes on (a step every 0.5 s) until a step starting at
+    # 22.5 s, then standing to 30 s (newuser4 N12: the last window is mostly standing)
+    con = _edges_db([_walk_then("stop", ["stationary", "walking", "walking", "walking", "stationary", "stationary"],
+                                22.5),
+                     # the same, but the steps go on for the whole recording: no stop within a window
+                     _walk_then("on", ["stationary", "walking", "walking", "walking", "stationary", "stationary"],
+                                29.0),
+                     # walking turns into running at a similar cadence: another mode, not continued
+                     _walk_then("run", ["stationary", "walking", "walking", "walking", "running", "stationary"],
+                                22.5)])
+    got = dict(con.execute("select recording_id, count(*) from pdr_steps group by all").fetchall())
+    n_true = {"stop": 34, "on": 47, "run": 34}                      # steps starting 6.0 ... 22.5 / 29.0
+    # in the walking interval [5, 20): midpoints 6.25 ... 19.75, 28 steps; 'stop' keeps its last 6
+    assert got == {"stop": n_true["stop"], "on": 28, "run": 28}
+    edges = con.execute("""select recording_id, side, n_steps, kept, reason, stretch_labels from walk_edges
+                           order by 1, 2""").fetchall()
+    assert edges == [("on", "end", 10, False, "no stop within a window", "stationary"),   # 20.25 ... 24.75
+                     ("run", "end", 6, False, "another motion mode", "running"),
+                     ("stop", "end", 6, True, None, "stationary")]
+    warned = dict(con.execute("select recording_id, warnings from recordings").fetchall())
+    assert warned["stop"] is None and warned["run"] is None
+    assert "10 detected step(s) after the walking interval ending at 20.0 s continue its rhythm" in warned["on"]
+    assert "left out of PDR" in warned["on"]
+    # a run that reuses the database writes `recordings` afresh and the warning again, once
+    from pipeline.config import load_config
+    from pipeline.stages import Build, run_stages
+
+    con.execute("update recordings set warnings = null")
+    build = Build(con, load_config(), Path("."), reused=True)
+    assert [s for s, _ in run_stages(con, build.config, Path("."), build=build, only=PDR_STAGES)] == ["walk_edge_warnings"]
+    again = con.execute("select warnings from recordings where recording_id = 'on'").fetchone()[0]
+    assert again == warned["on"]
+
+
+def test_a_walk_that_starts_inside_a_standing_window_keeps_its_first_steps():
+    # standing until 3.0 s, then steps every 0.6 s; the first window (0-5 s) is classified standing
+    con = _edges_db([_walk_then("late", ["stationary", "walking", "walking", "stationary"], 14.4, period_s=0.6,
+                                first_step_s=3.0)])
+    first = con.execute("select min(t_start_s), count(*) from pdr_steps").fetchone()
+    assert first[0] == pytest.approx(3.0)
+    edge = con.execute("select side, n_steps, kept, quiet_s from walk_edges where side = 'start'").fetchone()
+    assert edge[:3] == ("start", 3, True) and edge[3] == pytest.approx(3.0)  # 3.0, 3.6, 4.2 s; still from 0 s
 
 
 def test_report_renders_tables_figures_and_no_data(tmp_path):

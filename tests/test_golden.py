@@ -143,6 +143,18 @@ def test_readme_unlabelled_query_counts_each_mode_its_own_steps(sample_runs):
             assert g["pdr_steps"].sum() == n_pdr
             assert g["detected_steps"].sum() <= n_all
             assert (g["pdr_steps"] <= g["detected_steps"]).all()
-            assert (g.loc[~g["label"].isin(["walking"]), "pdr_steps"] == 0).all()
+            # a PDR step in a mode's interval other than walking continues a walking interval's
+            # rhythm up to a stop (walk_edges.kept): the sample session's walk starts at 49.15 s, 0.85 s
+            # before its walking interval, and those two steps are kept
+            continued = con.execute("""
+                select m.label, count(*) from pdr_steps p
+                join motion_intervals m on m.recording_id = p.recording_id
+                 and (p.t_start_s + p.t_end_s) / 2 >= m.start_s and (p.t_start_s + p.t_end_s) / 2 < m.end_s
+                join walk_edges e on e.recording_id = p.recording_id and e.kept
+                 and (p.t_start_s + p.t_end_s) / 2 between e.first_mid_s and e.last_mid_s
+                where p.recording_id = ? and m.label <> 'walking' group by all""", [rid]).fetchall()
+            others = g.loc[~g["label"].isin(["walking"])].set_index("label")["pdr_steps"]
+            assert others[others > 0].to_dict() == dict(continued)
+        assert int(got.loc[got["label"] == "running", "pdr_steps"].sum()) == 0  # another gait: not continued
     finally:
         con.close()

@@ -178,7 +178,9 @@ def _walking_section(con, figs: Path) -> list[str]:
     lines = head + [
         "A recording without labels is classified window by window (classify.md); only its steps whose "
         "midpoint lies in an interval of a PDR mode (`[classify] pdr_modes`, default walking) feed the "
-        "step counts, step-length models, distances and tracks (table `pdr_steps`). `unclassified` "
+        "step counts, step-length models, distances and tracks (table `pdr_steps`), with the steps that "
+        "continue such an interval's rhythm past its edge into a still mode up to a stop (table `walk_edges`). "
+        "`unclassified` "
         "means the folder's labels name fewer than two motion modes, so no classifier could be trained and "
         "every step is kept.\n",
         md_table(summary), *warn]
