@@ -166,7 +166,7 @@ def _stages() -> tuple[Stage, ...]:
         _sql("008_pdr_steps.sql"),
         Stage("walk_edge_warnings", "set", ("walk_edges", "recordings"), (),
               "none (written on every run: recordings.warnings is)",
-              func="pipeline.set_stages:walk_edge_warnings", every_run=True),
+              func="pipeline.set_stages:walk_edge_warnings", timed=False, every_run=True),
         _sql("010_step_segments.sql"),
         _sql("020_step_count_errors.sql"),
         _sql("030_step_length_walks.sql"),
