@@ -18,7 +18,7 @@ from pipeline.db import create_from_frame
 from pipeline.signal.steps import PATTERNS
 from pipeline.stages import run_stages
 
-STAGES = ("recording_labels", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
+STAGES = ("recording_labels", "walk_edges", "pdr_steps", "step_segments", "step_count_errors", "step_length_walks",
           "step_length_models", "step_length_honest", "step_length_groups", "distance_estimates", "trajectory_steps", "trajectory")
 
 
