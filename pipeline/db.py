@@ -347,6 +347,20 @@ SANDBOX_CONFIG = {
 }
 
 
+def held_advice(exc: BaseException) -> str:
+    """What to do when DuckDB could not lock a database file because another process holds it
+    (a user's `duckdb` shell or a notebook with the file open for writing): '' for other errors."""
+    text = str(exc)
+    if "Could not set lock" not in text and "Conflicting lock" not in text:
+        return ""
+    import re
+
+    pid = re.search(r"\(PID (\d+)\)", text)
+    who = f"process {pid.group(1)}" if pid else "another program"
+    return (f"; {who} has it open for writing (a duckdb shell, a notebook?): close it there, or open it "
+            "read-only (`duckdb -readonly`), and run again")
+
+
 def open_results(out_dir: Path, read_only: bool = True, sandbox: bool = False) -> duckdb.DuckDBPyConnection:
     """Open OUT/results.duckdb (read-only by default), with a clear error when it is absent.
 
@@ -359,4 +373,4 @@ def open_results(out_dir: Path, read_only: bool = True, sandbox: bool = False) -
     try:
         return duckdb.connect(str(path), read_only=read_only, config=dict(SANDBOX_CONFIG) if sandbox else {})
     except duckdb.Error as exc:
-        raise PdrError(f"{path}: cannot be opened: {str(exc).splitlines()[0]}") from None
+        raise PdrError(f"{path}: cannot be opened: {str(exc).splitlines()[0]}{held_advice(exc)}") from None

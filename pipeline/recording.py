@@ -148,7 +148,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
                       ingest: IngestResult | None = None,
                       timer: StageTimer | None = None,
                       raw_store: RawStore | None = None,
-                      budget_cache: Path | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
+                      budget_cache: Path | None = None,
+                      budget_used: list[str] | None = None) -> tuple[dict[str, pd.DataFrame], list[str]]:
     """Run the numeric stages on one recording.
 
     Parameters
@@ -167,6 +168,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         memory holds either the raw or the 25 Hz signals with their stage, not both
     budget_cache : folder of the noise budgets already simulated (:func:`cached_noise_budget`),
         optional: a budget whose inputs are there is read, not simulated again
+    budget_used : the cache entries (file stems) this recording's budget read or wrote are
+        appended to it (so that a run can prune the entries no recording uses), optional
 
     Returns
     -------
@@ -234,10 +237,11 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
                 t_s, acc, gyro = raw_store.reload()
 
     if spec.purpose == "static":
-        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True, budget_cache=budget_cache))
+        tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=True, budget_cache=budget_cache,
+                              budget_used=budget_used))
     elif spec.purpose is None:
         tables.update(_static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer, whole=False,
-                              budget_cache=budget_cache))
+                              budget_cache=budget_cache, budget_used=budget_used))
     return tables, warnings
 
 
@@ -419,7 +423,7 @@ MAX_MOVING_SHARE = 0.01
 
 
 def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, whole: bool,
-            budget_cache: Path | None = None) -> dict[str, pd.DataFrame]:
+            budget_cache: Path | None = None, budget_used: list[str] | None = None) -> dict[str, pd.DataFrame]:
     """Allan deviation (eq. 1), noise terms, grade, error-model fits (eq. 2–5), implied PDR budget."""
     from pipeline.signal.allan import characterise, find_static_intervals, moving_fraction
 
@@ -461,30 +465,40 @@ def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, wh
         except DataError as exc:
             warnings.append(f"no error-model fit: {exc}")
         with timer("noise_budget"):
-            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id, warnings, budget_cache)
+            out["noise_budget"] = _noise_budget(noise, acc[sel], config, spec.recording_id, warnings, budget_cache,
+                                                budget_used)
     return out
 
 
+def noise_budget_key(terms: tuple, config: Config) -> str:
+    """The cache key (file stem) of the noise budget of gyro noise ``terms`` under ``[simulate]``
+    and this code version."""
+    import hashlib
+    import json
+
+    from pipeline import code_version
+
+    values = [repr(float(v)) if v is not None else "None" for v in terms]
+    return hashlib.sha256(json.dumps([code_version(), repr(config.simulate), *values]).encode()).hexdigest()[:20]
+
+
 def cached_noise_budget(cache: Path | None, terms: tuple, config: Config,
-                        compute: Callable[[], pd.DataFrame]) -> pd.DataFrame:
+                        compute: Callable[[], pd.DataFrame], used: list[str] | None = None) -> pd.DataFrame:
     """The Monte Carlo budget of the gyro noise ``terms`` (white noise, bias instability, rate random
     walk; as ``noise_parameters``) under ``[simulate]``: read from folder ``cache`` when simulated
     before with the same inputs and code, else ``compute()`` (raises ValueError for unusable
     terms) stored there. The budget depends on nothing else (its seed and run count are fixed), so
     a recording processed again (another ``[steps]`` setting, a changed manifest row) whose noise
     terms are the same does not simulate it again; changed terms or ``[simulate]`` do. ``source``
-    is the caller's to set."""
-    import hashlib
-    import json
+    is the caller's to set. ``used`` (optional) gets the entry's key appended."""
     import os
     import uuid
 
-    from pipeline import code_version
-
     if cache is None:
         return compute()
-    values = [repr(float(v)) if v is not None else "None" for v in terms]
-    key = hashlib.sha256(json.dumps([code_version(), repr(config.simulate), *values]).encode()).hexdigest()[:20]
+    key = noise_budget_key(terms, config)
+    if used is not None:
+        used.append(key)
     path = Path(cache) / f"{key}.parquet"
     if path.is_file():
         try:
@@ -502,11 +516,33 @@ def cached_noise_budget(cache: Path | None, terms: tuple, config: Config,
     return df
 
 
+def prune_noise_budgets(cache: Path, keep: set[str]) -> int:
+    """Remove from ``cache`` the budgets (``<key>.parquet``) whose key is not in ``keep``, and the
+    half-written files of a run that died (``.<key>.parquet.<pid>-<tag>``); returns how many files
+    were removed. A file that cannot be removed stays (it costs space, not results)."""
+    removed = 0
+    if not Path(cache).is_dir():
+        return 0
+    for path in Path(cache).iterdir():
+        entry = path.name.endswith(".parquet") and not path.name.startswith(".")
+        if not path.is_file() or (entry and path.stem in keep):
+            continue
+        if not entry and not path.name.startswith("."):
+            continue  # not ours
+        try:
+            path.unlink()
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 def _noise_budget(noise: pd.DataFrame, acc: np.ndarray, config: Config, source: str,
-                  warnings: list[str], cache: Path | None = None) -> pd.DataFrame:
+                  warnings: list[str], cache: Path | None = None, used: list[str] | None = None) -> pd.DataFrame:
     """PDR error budget implied by the measured noise terms of the heading gyro.
 
-    ``cache``: folder of budgets simulated before (:func:`cached_noise_budget`), or None.
+    ``cache``: folder of budgets simulated before (:func:`cached_noise_budget`), or None; ``used``
+    gets the key of the cache entry read or written.
 
     The heading gyro is the axis closest to the gravity direction of the static log (``acc`` in
     m/s²). Where the log's mean acceleration is far from g (gravity removed, or a moving log), the
@@ -532,7 +568,8 @@ def _noise_budget(noise: pd.DataFrame, acc: np.ndarray, config: Config, source: 
     r = rows.iloc[0]
     terms = (r["white_noise"], r["bias_instability"], r["rate_random_walk"])
     try:
-        df = cached_noise_budget(cache, terms, config, lambda: budget_from_noise_terms(*terms, params=config.simulate))
+        df = cached_noise_budget(cache, terms, config, lambda: budget_from_noise_terms(*terms, params=config.simulate),
+                                 used)
     except ValueError:
         return pd.DataFrame()
     df["source"] = source

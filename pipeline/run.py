@@ -38,7 +38,7 @@ from pipeline.parallel import check_scheduler, run_tasks, stop_pool, worker_pool
 from pipeline.paths import default_config_path, default_out_dir
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
-from pipeline.warehouse import partition_key, samples_path
+from pipeline.warehouse import parquet_whole, partition_key, samples_path
 
 log = logging.getLogger("pdr-batch")
 
@@ -83,6 +83,7 @@ class RecordingWork:
     warnings: list[str] = field(default_factory=list)
     info: IngestResult | None = None  # once ingested
     samples: Samples | None = None  # the ingested samples, until the kernels take them
+    budget_keys: list[str] = field(default_factory=list)  # the noise-budget cache entries it used
 
 
 def ingest_stage(w: RecordingWork) -> None:
@@ -131,7 +132,8 @@ def kernels_stage(w: RecordingWork) -> None:
     assert store.smp is not None
     tables, more = process_recording(store.smp.t_s, store.smp.acc, store.smp.gyro, info.fs_hz, w.spec, w.config,
                                      ingest=info, timer=w.timer, raw_store=store,
-                                     budget_cache=set_stages.noise_budget_cache(w.out_dir, w.config))
+                                     budget_cache=set_stages.noise_budget_cache(w.out_dir, w.config),
+                                     budget_used=w.budget_keys)
     del store
     w.warnings += more
     with w.timer("write_results"):
@@ -219,9 +221,9 @@ def recording_task(spec: RecordingSpec, data_dir: str, out_dir: str, config: Con
             results_path(out_dir_p, table, key).unlink(missing_ok=True)
     if row["error"] == ABANDONED:  # another run may own OUT now: its state is not ours to write
         return dict(row, stage_timings=timer.records, warning_list=warnings)
-    fault_point("task")
+    fault_point("task", spec.recording_id)
     try:
-        save_state(out_dir_p, key, {"fingerprint": fp, "row": row})
+        save_state(out_dir_p, key, {"fingerprint": fp, "row": row, "noise_budget_keys": work.budget_keys})
     except OSError as exc:
         if exc.errno in (errno.ENOSPC, errno.EDQUOT):
             raise dbm.disk_full(out_dir_p, exc) from None
@@ -350,20 +352,22 @@ def _task(kind: str, *args):
     return recording_task(*args)
 
 
-def fault_point(phase: str) -> None:
+def fault_point(phase: str, subject: str | None = None) -> None:
     """A named point of a run where the fault-injection tests stop or kill the process.
 
     ``PDR_BATCH_FAULT=kill:<phase>`` SIGKILLs the process there, ``stop:<phase>`` sends it SIGSTOP
     (the test then kills it); phases: ``workers`` (the parent, after the first recording is done,
-    with the worker pids on stderr), ``task`` (a worker, before it saves its state), ``build``
+    with the worker pids on stderr), ``task`` (a worker, its recording's results written, before
+    it saves its state; ``kill:task:<recording_id>`` only that recording's), ``build``
     (the database is built, not yet checkpointed), ``swap`` (the new database is in place, the
     pages are not), ``pages`` (the first page is written). Unset, it does nothing.
     """
     spec = os.environ.get("PDR_BATCH_FAULT")
     if not spec or ":" not in spec:
         return
-    action, _, where = spec.partition(":")
-    if where != phase:
+    action, _, rest = spec.partition(":")
+    where, _, who = rest.partition(":")
+    if where != phase or (who and who != subject):
         return
     import multiprocessing
     import signal
@@ -530,6 +534,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                     con.close()
                 dbm.swap_into_place(building, out_dir)
             fault_point("swap")
+            prune_noise_budget_cache(out_dir, config, rows)
             # a reused database: its tables but those written again have the digests taken last run
             digests = page_cache.known_digests(out_dir, _last_run_id(history), stages.rewritten_tables() + ("checks",)) \
                 if reuse else {}
@@ -546,6 +551,33 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     return RunSummary(run_id, out_dir, len(rows), n_ok, n_failed, n_skipped, failures=failures,
                       reports=reports.written, report_failures=reports.failed, manifest_notes=notes,
                       broken_checks=broken)
+
+
+def prune_noise_budget_cache(out_dir: Path, config: Config, rows: list[dict]) -> int:
+    """Remove the noise budgets of OUT/warehouse/simulate/noise_budget that no recording of this
+    run uses (each ok recording's state lists the entries its budget read or wrote; a reused
+    recording's are those of the run that processed it); returns how many files were removed.
+    A cache outside OUT (``PDR_BATCH_SIMULATE_CACHE``, shared by several output folders) is left
+    alone, and so is any cache when a recording's state predates the list (it cannot say)."""
+    from pipeline.recording import prune_noise_budgets
+
+    cache = set_stages.noise_budget_cache(out_dir, config)
+    try:
+        cache.resolve().relative_to(Path(out_dir).resolve())
+    except ValueError:
+        return 0
+    keep: set[str] = set()
+    for row in rows:
+        if row.get("status") != "ok":
+            continue
+        state = load_state(out_dir, partition_key(row["recording_id"])) or {}
+        if "noise_budget_keys" not in state:
+            return 0
+        keep.update(state["noise_budget_keys"] or ())
+    n = prune_noise_budgets(cache, keep)
+    if n:
+        log.info("removed %d noise budget(s) no recording uses from %s", n, cache)
+    return n
 
 
 def set_inputs_key(manifest: Manifest, rows: list[dict], config: Config, out_dir: Path) -> str:
@@ -599,6 +631,21 @@ def _reusable(history: pd.DataFrame, key: str, out_dir: Path) -> bool:
 Timing = tuple[str, str, "str | None", float, float]
 
 
+def _warehouse_whole(out_dir: Path, recording_id: str) -> bool:
+    """Whether a recording's warehouse files (its samples, and each result file it has) are whole
+    Parquet files (:func:`pipeline.warehouse.parquet_whole`); a damaged one (cut short by a full
+    disk, a copy or a backup that stopped) is said on stderr, and the recording is processed again."""
+    key = partition_key(recording_id)
+    files = [samples_path(out_dir, recording_id)] + [results_path(out_dir, t, key) for t in PER_RECORDING_TABLES]
+    if not files[0].exists():
+        return False
+    damaged = [f for f in files if f.exists() and not parquet_whole(f)]
+    if damaged:
+        log.warning("recording %s: its warehouse file(s) %s are damaged (cut short?): processed again",
+                    recording_id, ", ".join(str(f.relative_to(out_dir)) for f in damaged))
+    return not damaged
+
+
 def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Config, jobs: int,
                  scheduler: str | None, bar: _Progress) -> tuple[list[dict], int, list[Timing]]:
     """Plan and run the per-recording tasks; returns every recording's row, the skip count and
@@ -629,7 +676,7 @@ def _process_all(manifest: Manifest, data_dir: Path, out_dir: Path, config: Conf
         prev_row = (previous or {}).get("row")
         if (prev_fp and prev_row and prev_row.get("status") == "ok"
                 and all(prev_fp.get(k) == fpd[k] for k in ("content_hash", "manifest_hash", "config_hash", "code_version"))
-                and samples_path(out_dir, spec.recording_id).exists()):
+                and _warehouse_whole(out_dir, spec.recording_id)):
             prev_row = dict(prev_row, reused=True)
             rows[i] = prev_row
             n_skipped += 1
@@ -691,8 +738,8 @@ def read_history(out_dir: Path) -> pd.DataFrame:
                 return pd.DataFrame()  # e.g. written by `pdr-batch simulate` alone
             return old.execute("select * from runs").fetchdf()
     except duckdb.Error as exc:
-        raise PdrError(f"cannot read the run history in {path}: {str(exc).splitlines()[0]}; "
-                       "if another program has it open for writing, close it and run again "
+        advice = dbm.held_advice(exc) or "; if another program has it open for writing, close it and run again"
+        raise PdrError(f"cannot read the run history in {path}: {str(exc).splitlines()[0]}{advice} "
                        "(nothing was changed)") from None
 
 
@@ -728,14 +775,38 @@ def warehouse_stage(build: stages.Build) -> None:
     dbm.create_from_frame(con, "events", events_frame(build.manifest))
     ok = recordings.loc[recordings["status"] == "ok", "recording_id"].tolist()
     for table in PER_RECORDING_TABLES:
-        paths = [results_path(out_dir, table, partition_key(r)) for r in ok]
+        paths = {results_path(out_dir, table, partition_key(r)): r for r in ok}
         files = [str(f) for f in paths if f.exists()]
         if files:
-            con.execute(f'create or replace table "{table}" as select * from read_parquet(?, union_by_name = true)',
-                        [files]).fetchall()
+            try:
+                con.execute(f'create or replace table "{table}" as select * from read_parquet(?, union_by_name = true)',
+                            [files]).fetchall()
+            except duckdb.Error as exc:
+                raise _damaged_results(con, out_dir, paths, exc) from None
             schema.conform(con, table)
         else:
             con.execute(schema.empty_table_sql(table)).fetchall()
+
+
+def _damaged_results(con: duckdb.DuckDBPyConnection, out_dir: Path, paths: dict[Path, str],
+                     exc: duckdb.Error) -> PdrError:
+    """The error for warehouse result files DuckDB cannot read although they looked whole: each
+    file is read alone, the recordings of those that fail lose their state (the next run processes
+    them again), and the message names them."""
+    from pipeline.state import state_path
+
+    bad = []
+    for path, rid in paths.items():
+        if not path.exists():
+            continue
+        try:
+            con.execute("select * from read_parquet(?)", [str(path)]).fetchall()
+        except duckdb.Error:
+            bad.append((path, rid))
+            state_path(out_dir, partition_key(rid)).unlink(missing_ok=True)
+    names = ", ".join(f"{p.relative_to(out_dir)} ({r})" for p, r in bad) or "(none alone)"
+    return PdrError(f"warehouse result files cannot be read: {names}: {str(exc).splitlines()[0]}; their "
+                    "recordings are processed again by the next run: run again (the previous results are kept)")
 
 
 def runs_stage(build: stages.Build) -> None:

@@ -249,8 +249,14 @@ def cached(cache: Path, compute: Callable[[], dict[str, pd.DataFrame]]) -> dict[
     import os
     import shutil
 
+    from pipeline.warehouse import parquet_whole
+
     if cache.is_dir():
-        return {p.stem: pd.read_parquet(p) for p in sorted(cache.glob("*.parquet"))}
+        files = sorted(cache.glob("*.parquet"))
+        if all(parquet_whole(p) for p in files):
+            return {p.stem: pd.read_parquet(p) for p in files}
+        log.warning("the cached tables in %s are damaged (a file cut short): computed again", cache)
+        shutil.rmtree(cache, ignore_errors=True)
     tables = compute()
     building = cache.with_name(f"{cache.name}.building-{os.getpid()}")
     building.mkdir(parents=True, exist_ok=True)

@@ -42,3 +42,20 @@ def read_samples(out_dir: Path, recording_id: str, columns: list[str] | None = N
     if not path.exists():
         raise FileNotFoundError(f"no warehouse samples for recording {recording_id!r} at {path}")
     return pd.read_parquet(path, columns=columns)
+
+
+def parquet_whole(path: Path) -> bool:
+    """Whether ``path`` looks like a whole Parquet file: ``PAR1`` at both ends and a footer length
+    that fits (a file cut short, by a full disk or a copy that stopped, fails this; reads 12 bytes)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+            size = fh.seek(0, 2)
+            if size < 12:
+                return False
+            fh.seek(size - 8)
+            tail = fh.read(8)
+    except OSError:
+        return False
+    footer = int.from_bytes(tail[:4], "little")
+    return head == b"PAR1" and tail[4:] == b"PAR1" and footer + 12 <= size

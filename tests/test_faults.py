@@ -704,3 +704,161 @@ def test_a_zombie_counts_as_dead_for_the_lock_and_the_watchdog():
     assert not pid_alive(child.pid)
     child.wait()
     assert pid_alive(os.getpid())
+
+
+@pytest.mark.slow
+def test_a_read_only_out_of_a_previous_run_is_a_message_and_keeps_its_results(done_run, shared_tmp):
+    """An OUT whose previous results were made read-only (chmod -R a-w, a mounted backup): the run
+    says that it cannot write there, exits 2 and leaves everything as it was."""
+    data = shared_tmp / "data"
+    shutil.copytree(done_run[0], data)
+    for p in [data, *data.rglob("*")]:
+        p.chmod(0o755 if p.is_dir() else 0o644)
+    out = shared_tmp / "o"
+    shutil.copytree(done_run[1], out)
+    write_walk(data / "w1.csv", seed=78, duration_s=12.0)  # something to do
+    if os.geteuid() == 0:
+        for p in [out, *out.rglob("*")]:
+            os.chown(p, 65534, 65534, follow_symlinks=False)
+    for p in [out, *out.rglob("*")]:
+        p.chmod(0o555 if p.is_dir() else 0o444)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    res = as_user(shared_tmp, "run", str(data), "--out", str(out), "-q", "-j", "1")
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "cannot be written (permission denied)" in res.stderr and "Traceback" not in res.stderr
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_recording_fails_that_recording_alone_and_the_next_run_redoes_it(kill_setup, tmp_path):
+    """SIGKILL of one worker after its recording's results are written, before its state is
+    saved (the out-of-memory killer): that recording fails with a message saying so, the other
+    three are processed and the run completes; the next run processes it again (its half-done
+    files are not taken) and the tables equal those of a run without the fault."""
+    data, _, clean = kill_setup
+    out = tmp_path / "out"
+    res = cli("run", str(data), "--out", str(out), "-q", "-j", "2", env={"PDR_BATCH_FAULT": "kill:task:walk 2"})
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert "recording walk 2 failed: the worker process died while processing this recording" in res.stderr
+    assert "3 ok, 1 failed" in res.stdout and "Traceback" not in res.stderr
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    status = dict(con.execute("select recording_id, status from recordings").fetchall())
+    n_steps = dict(con.execute("select recording_id, count(*) from steps group by all").fetchall())
+    con.close()
+    assert status == {"walk 0": "ok", "walk 1": "ok", "walk 2": "failed", "walk 3": "ok"}
+    assert "walk 2" not in n_steps and len(n_steps) == 3  # its written files are not read
+    res = cli("run", str(data), "--out", str(out), "-q", "-j", "2")
+    assert res.returncode == 0, res.stderr
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    reused = dict(con.execute("select recording_id, reused from recordings").fetchall())
+    con.close()
+    assert reused == {"walk 0": True, "walk 1": True, "walk 2": False, "walk 3": True}
+    assert public_tables(out) == public_tables(clean)
+
+
+def _cut_short(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _footer_zeroed(path: Path) -> None:
+    """Ends and footer length intact, the footer's content zeroed: looks whole, cannot be read."""
+    data = bytearray(path.read_bytes())
+    n = int.from_bytes(data[-8:-4], "little")
+    data[-8 - n:-8] = bytes(n)
+    path.write_bytes(bytes(data))
+
+
+def test_a_cut_short_warehouse_file_is_processed_again(done_run, tmp_path, caplog):
+    """A recording's warehouse files cut short (a full disk, a copy that stopped): the recording
+    is not reused but processed again, with a warning; the tables are those of the run before."""
+    from pipeline.warehouse import partition_key, samples_path
+
+    data, done = done_run
+    out = tmp_path / "out"
+    shutil.copytree(done, out)
+    (out / "warehouse" / "quick_check.json").unlink(missing_ok=True)  # no quick answer: the run looks
+    _cut_short(runmod.results_path(out, "steps", partition_key("walk 0")))
+    _cut_short(samples_path(out, "walk 1"))
+    res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q", "-j", "1"])
+    assert res.exit_code == 0, res.output
+    assert "recording walk 0: its warehouse file(s) warehouse/results/steps/" in caplog.text
+    assert "are damaged (cut short?): processed again" in caplog.text
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    reused = dict(con.execute("select recording_id, reused from recordings").fetchall())
+    con.close()
+    assert reused == {"walk 0": False, "walk 1": False}
+    assert public_tables(out) == public_tables(done)
+
+
+def test_an_unreadable_warehouse_file_that_looks_whole_stops_the_run_and_the_next_one_redoes_it(done_run, tmp_path):
+    from pipeline.state import state_path
+    from pipeline.warehouse import partition_key
+
+    data, done = done_run
+    out = tmp_path / "out"
+    shutil.copytree(done, out)
+    (out / "warehouse" / "quick_check.json").unlink(missing_ok=True)
+    write_walk(data / "w1.csv", seed=79, duration_s=12.0)  # walk 1 processed, walk 0 reused
+    try:
+        _footer_zeroed(runmod.results_path(out, "steps", partition_key("walk 0")))
+        before = (out / "results.duckdb").read_bytes()
+        res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q", "-j", "1"])
+        assert res.exit_code == 2, res.output
+        assert "warehouse result files cannot be read: warehouse/results/steps/" in res.output
+        assert "(walk 0)" in res.output and "run again" in res.output and "Traceback" not in res.output
+        assert (out / "results.duckdb").read_bytes() == before
+        assert not state_path(out, partition_key("walk 0")).exists()
+        res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q", "-j", "1"])
+        assert res.exit_code == 0, res.output
+    finally:
+        write_walk(data / "w1.csv", seed=1, duration_s=12.0)
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    n = dict(con.execute("select recording_id, count(*) from steps group by all").fetchall())
+    con.close()
+    assert set(n) == {"walk 0", "walk 1"}
+
+
+def test_a_damaged_set_stage_cache_is_computed_again(tmp_path, caplog):
+    import pandas as pd
+
+    from pipeline.stages import cached
+
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"t": pd.DataFrame({"x": range(1000)})}
+
+    cached(tmp_path / "k", compute)
+    assert cached(tmp_path / "k", compute)["t"]["x"].sum() == 499500 and len(calls) == 1  # read
+    _cut_short(tmp_path / "k" / "t.parquet")
+    assert cached(tmp_path / "k", compute)["t"]["x"].sum() == 499500 and len(calls) == 2
+    assert "damaged" in caplog.text
+    assert cached(tmp_path / "k", compute)["t"]["x"].sum() == 499500 and len(calls) == 2  # whole again
+
+
+def test_a_results_database_held_by_a_duckdb_shell_is_a_message_in_every_command(done_run, tmp_path):
+    """A user's `duckdb results.duckdb` shell (or a notebook) holds the file for writing: run,
+    query and report say who holds it and what to do, exit 2, and change nothing."""
+    data, done = done_run
+    out = tmp_path / "out"
+    shutil.copytree(done, out)
+    (out / "warehouse" / "quick_check.json").unlink(missing_ok=True)
+    db = out / "results.duckdb"
+    holder = subprocess.Popen([sys.executable, "-c", "import duckdb, sys, time; c = duckdb.connect(sys.argv[1]); "
+                               "print('ready', flush=True); time.sleep(120)", str(db)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "ready"
+        before = db.read_bytes()
+        for args in (["run", str(data), "--out", str(out), "-q"], ["query", str(out), "select 1"],
+                     ["report", str(out)]):
+            res = runner.invoke(app, args)
+            assert res.exit_code == 2, (args, res.output)
+            assert f"process {holder.pid} has it open for writing" in res.output, (args, res.output)
+            assert "close it there" in res.output and "Traceback" not in res.output
+        assert db.read_bytes() == before
+    finally:
+        holder.kill()
+        holder.wait()

@@ -70,3 +70,41 @@ def test_a_budget_simulated_before_is_read_not_simulated_again(tmp_path, monkeyp
     changed = load_config(overrides={"simulate": {"step_length_m": 0.8}})
     moved = _noise_budget(_noise(), acc, changed, "rec_a", [], tmp_path)
     assert len(calls) == 4 and not moved["distance_m"].equals(plain["distance_m"])
+
+
+def test_budgets_no_recording_of_the_run_uses_are_pruned(tmp_path, monkeypatch):
+    """OUT/warehouse/simulate/noise_budget keeps the entries the run's ok recordings used (listed in
+    their states, reused recordings' too) and loses the others and half-written leftovers; a cache
+    shared through PDR_BATCH_SIMULATE_CACHE is not touched."""
+    from pipeline.run import prune_noise_budget_cache
+    from pipeline.set_stages import noise_budget_cache
+    from pipeline.state import save_state
+    from pipeline.warehouse import partition_key
+
+    monkeypatch.delenv("PDR_BATCH_SIMULATE_CACHE", raising=False)
+    out, config = tmp_path / "out", load_config()
+    cache = noise_budget_cache(out, config)
+    acc = np.tile([0.1, 9.79, 0.2], (200, 1))
+    used: list[str] = []
+    _noise_budget(_noise(), acc, config, "a", [], cache, used)           # recording a's budget
+    other = _noise()
+    other.loc[1, "white_noise"] = 3e-4
+    used_b: list[str] = []
+    _noise_budget(other, acc, config, "b", [], cache, used_b)            # b's, before b changed
+    assert len(used) == 1 and (cache / f"{used[0]}.parquet").is_file() and len(list(cache.glob("*.parquet"))) == 2
+    (cache / f".{used[0]}.parquet.999-abcdef").write_bytes(b"half")      # a dead run's leftover
+    (cache / "README.txt").write_text("not ours")
+    save_state(out, partition_key("a"), {"row": {"status": "ok"}, "noise_budget_keys": used})
+    save_state(out, partition_key("b"), {"row": {"status": "ok"}, "noise_budget_keys": []})  # b is not static now
+    save_state(out, partition_key("c"), {"row": {"status": "failed"}, "noise_budget_keys": used_b})
+    rows = [{"recording_id": r, "status": s} for r, s in (("a", "ok"), ("b", "ok"), ("c", "failed"))]
+    assert prune_noise_budget_cache(out, config, rows) == 2
+    assert sorted(p.name for p in cache.iterdir()) == sorted([f"{used[0]}.parquet", "README.txt"])
+    again: list[str] = []
+    _noise_budget(_noise(), acc, config, "a", [], cache, again)          # read, not simulated again
+    assert again == used
+    # a shared cache serves other output folders: left alone
+    monkeypatch.setenv("PDR_BATCH_SIMULATE_CACHE", str(tmp_path / "shared"))
+    shared = noise_budget_cache(out, config)
+    _noise_budget(other, acc, config, "b", [], shared, [])
+    assert prune_noise_budget_cache(out, config, rows) == 0 and len(list(shared.glob("*.parquet"))) == 1
