@@ -77,8 +77,10 @@ WORKER_PRELOAD = (
     "pipeline.signal.cadence", "pipeline.signal.allan", "pipeline.signal.allan._jit", "pipeline.signal.error_models",
     "scipy.signal", "scipy.ndimage", "scipy.linalg",
     "pipeline.report.run", "pipeline.report.steps", "pipeline.report.pdr", "pipeline.report.allan",
-    "pipeline.report.simulate", "pipeline.report.classify",
+    "pipeline.report.simulate", "pipeline.report.classify", "pipeline.classify",
 )
+#: Preloaded as well when the run starts a LocalCluster, whose workers come from the same server.
+DASK_PRELOAD = ("distributed",)
 
 
 def start_method() -> str:
@@ -86,13 +88,26 @@ def start_method() -> str:
     return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 
 
-def _context():
+def _context(dask: bool = False):
     method = start_method()
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
         # read when this process first starts its fork server; a module that fails to import is skipped
-        ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+        ctx.set_forkserver_preload(list(WORKER_PRELOAD) + (list(DASK_PRELOAD) if dask else []))
     return ctx
+
+
+def start_fork_server(dask: bool = False) -> None:
+    """Start this process's fork server now, if it has none (``dask``: one that preloads Dask for
+    a LocalCluster's workers too): it imports the workers' libraries while this process plans the
+    run, instead of when the first pool starts, and is ready for the pools of the set stages and
+    the pages when the recordings ran on Dask. Nothing where there is no fork server."""
+    if start_method() != "forkserver":
+        return
+    _context(dask)
+    from multiprocessing import forkserver
+
+    forkserver.ensure_running()  # spawns the server and returns; the server preloads on its own
 
 
 def worker_pool(jobs: int) -> cf.ProcessPoolExecutor:
@@ -271,6 +286,18 @@ def dask_client(scheduler: str, jobs: int):
 
 
 def _run_dask(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str, on_done: OnDone) -> None:
+    if parse_scheduler(scheduler, jobs)[0] == "local" and start_method() == "forkserver":
+        # a LocalCluster's workers come from this process's fork server, with the pipeline's
+        # libraries imported (spawned, each imported them again: newuser4, 72 s against 30 s)
+        import dask
+
+        with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+            start_fork_server(dask=True)
+            return _run_dask_here(func, args_list, jobs, scheduler, on_done)
+    return _run_dask_here(func, args_list, jobs, scheduler, on_done)
+
+
+def _run_dask_here(func: Callable, args_list: Sequence[tuple], jobs: int, scheduler: str, on_done: OnDone) -> None:
     client = dask_client(scheduler, jobs)  # first: it says what to install when distributed is missing
     from distributed import as_completed
 

@@ -34,7 +34,7 @@ from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
 from pipeline.manifest import Manifest, RecordingSpec, read_manifest
-from pipeline.parallel import check_scheduler, run_tasks, stop_pool, worker_pool
+from pipeline.parallel import check_scheduler, parse_scheduler, run_tasks, start_fork_server, stop_pool, worker_pool
 from pipeline.paths import default_config_path, default_out_dir
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
 from pipeline.timing import StageTimer, max_rss_mb
@@ -494,6 +494,9 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
     jobs = jobs or os.cpu_count() or 1
     if scheduler:
         check_scheduler(scheduler, jobs)
+    local_cluster = bool(scheduler) and parse_scheduler(scheduler or "", jobs)[0] == "local"
+    if jobs > 1 or local_cluster:
+        start_fork_server(dask=local_cluster)  # it imports the workers' libraries meanwhile
     if progress is None:
         progress = sys.stderr.isatty()
 

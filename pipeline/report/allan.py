@@ -13,14 +13,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from pipeline.grades import (  # noqa: E402
+from pipeline.grades import (
     BELOW_CONSUMER,
     DEG_H_TO_RAD_S,
     DEG_SQRT_H_TO_RAD_SQRT_S,
@@ -28,7 +24,7 @@ from pipeline.grades import (  # noqa: E402
     GRADES,
     MG_TO_M_S2,
 )
-from pipeline.report.common import (  # noqa: E402
+from pipeline.report.common import (
     draw_apart,
     figures_dir,
     fmt,
@@ -152,6 +148,12 @@ def _plot(allan: pd.DataFrame, noise: pd.DataFrame, title: str, path: Path, sens
 def _figure(allan: pd.DataFrame, noise: pd.DataFrame, title: str, sensor: str):
     """The Allan deviation figure of one sensor: curves with CI, the noise-term lines and their
     markers (▼ N, ◆ B, ▲ K), the model fit; the legend below the axes."""
+    # imported here: the page is rendered in the run's process, its figures in the page workers
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(7.5, 6.2))
     marks: list[float] = []  # marker heights, kept inside the y range
     unit = _SI_UNIT.get(sensor, "")
