@@ -2,8 +2,10 @@
 
 A recording is processed again only when its file content, its manifest row (with its segments
 and events) or the effective configuration changed, or the code version did. The file content
-hash is recomputed only when the file's size or modification time changed, so a re-run with
-nothing changed reads no raw data at all.
+hash is recomputed only when the file's size, modification time, status-change time or inode
+changed, so a re-run with nothing changed reads no raw data at all. (Size and mtime alone are
+not enough: `cp -p`, `rsync -a`, `tar x` and loggers that stamp a file with its recording time
+restore the mtime of new content; no tool but the kernel sets the ctime.)
 """
 from __future__ import annotations
 
@@ -26,6 +28,8 @@ class Fingerprint:
     manifest_hash: str
     config_hash: str
     code_version: str
+    file_ctime_ns: int = 0
+    file_inode: int = 0
 
     def same_inputs(self, other: "Fingerprint") -> bool:
         return (self.content_hash, self.manifest_hash, self.config_hash, self.code_version) == (
@@ -64,18 +68,21 @@ def save_state(out_dir: Path, key: str, state: dict) -> None:
 
 def fingerprint(path: Path, manifest_hash: str, config_hash: str, code_version: str,
                 previous: dict | None, also: tuple[Path, ...] = ()) -> Fingerprint:
-    """The inputs' fingerprint, reusing the previous content hash when size and mtime are unchanged.
+    """The inputs' fingerprint, reusing the previous content hash when the file's size, mtime,
+    ctime and inode are all unchanged.
 
     ``also``: further files the recording reads (a ``gyro_path``); their content is hashed every
     time and joined to the main file's hash."""
     st = path.stat()
     prev = (previous or {}).get("fingerprint") or {}
-    if (not also and prev.get("file_size") == st.st_size and prev.get("file_mtime_ns") == st.st_mtime_ns
-            and prev.get("content_hash")):
+    same_file = (prev.get("file_size"), prev.get("file_mtime_ns"), prev.get("file_ctime_ns"), prev.get("file_inode")) \
+        == (st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino)
+    if not also and same_file and prev.get("content_hash"):
         content = prev["content_hash"]
     else:
         content = "+".join([file_hash(path)] + [file_hash(p) for p in also])
-    return Fingerprint(st.st_size, st.st_mtime_ns, content, manifest_hash, config_hash, code_version)
+    return Fingerprint(st.st_size, st.st_mtime_ns, content, manifest_hash, config_hash, code_version,
+                       st.st_ctime_ns, st.st_ino)
 
 
 def fingerprint_dict(fp: Fingerprint) -> dict:

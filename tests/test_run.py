@@ -89,6 +89,30 @@ def test_exit_0_and_incremental_rerun(folder):
     assert f"## Checks ({n_checks} rules, 0 broken)" in (out / "run.md").read_text()
 
 
+def test_new_content_with_the_old_size_and_mtime_is_processed_again(ran):
+    """newuser5 N11: a re-export copied with `cp -p` / `rsync -a` (same size, mtime restored) was
+    "unchanged since the last run, reused": the content hash was kept while size and mtime matched.
+    The status-change time cannot be restored, so it is in the shortcut too."""
+    import os
+
+    data, out = ran
+    f = data / "w1.csv"
+    st = f.stat()
+    text = f.read_bytes()
+    i = text.index(b"\n", len(text) // 2) + 1
+    j = text.index(b",", i) + 1
+    changed = text[:j] + (b"1" if text[j:j + 1] != b"1" else b"2") + text[j + 1:]  # one digit of one value
+    assert len(changed) == len(text) and changed != text
+    f.write_bytes(changed)
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert f.stat().st_size == st.st_size and f.stat().st_mtime_ns == st.st_mtime_ns
+    runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+    con = duckdb.connect(str(out / "results.duckdb"), read_only=True)
+    reused = dict(con.execute("select recording_id, reused from recordings where status = 'ok'").fetchall())
+    con.close()
+    assert reused == {"walk 0": True, "walk 1": False, "walk 2": True}
+
+
 def test_a_broken_rule_is_an_error_in_run_md_and_exit_1(folder, monkeypatch):
     data, out = folder
     rule = ("sql/checks/no_step_before_2s.sql", "select recording_id, t_start_s from steps where t_start_s < 2")
