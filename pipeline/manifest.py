@@ -18,6 +18,7 @@ import os
 import posixpath
 import re
 import stat
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path, PurePosixPath
 
@@ -211,7 +212,9 @@ def _excel_cell(value: object) -> str:
 
 
 def _read_xlsx(path: Path) -> pd.DataFrame:
-    """The first sheet of an .xlsx manifest as text cells (numbers as Excel shows them)."""
+    """The sheet of an .xlsx manifest named as the file (``recordings`` in recordings.xlsx), else its
+    first sheet, as text cells (numbers as Excel shows them); ``attrs["sheet"]`` and
+    ``attrs["sheets"]`` name it and all sheets."""
     try:
         import openpyxl
     except ImportError:
@@ -221,18 +224,29 @@ def _read_xlsx(path: Path) -> pd.DataFrame:
     except Exception as exc:  # openpyxl raises many kinds for a damaged file
         raise ManifestError(f"{path.name}: not a readable .xlsx workbook ({type(exc).__name__}: {exc})") from None
     try:
-        rows = [[_excel_cell(v) for v in row] for row in book.worksheets[0].iter_rows(values_only=True)]
+        names = [ws.title for ws in book.worksheets]
+        sheet = next((ws for ws in book.worksheets if ws.title.strip().lower() == path.stem.lower()), book.worksheets[0])
+        rows = [[_excel_cell(v) for v in row] for row in sheet.iter_rows(values_only=True)]
+        title = sheet.title
     finally:
         book.close()
-    rows = [r for r in rows if any(c.strip() for c in r)]
-    if not rows:
-        return pd.DataFrame()
+    first = next((i for i, r in enumerate(rows) if any(c.strip() for c in r)), None)
+    if first is None:
+        empty = pd.DataFrame()
+        empty.attrs.update(sheet=title, sheets=names)
+        return empty
+    rows = rows[first:]
     width = max(len(r) for r in rows)
     rows = [r + [""] * (width - len(r)) for r in rows]
     # An empty header cell is named as pandas' CSV reader names it, so that two of them stay two
     # columns (and one with values in it is reported, not lost).
     header = [str(c).strip() or f"Unnamed: {i}" for i, c in enumerate(rows[0])]
-    return pd.DataFrame(rows[1:], columns=header)
+    # blank rows stay (dropped by _read_table, which keeps the index): row k of the frame is the
+    # sheet's row first + k + 2, as the spreadsheet numbers it
+    df = pd.DataFrame(rows[1:], columns=header)
+    df.index = df.index + first
+    df.attrs.update(sheet=title, sheets=names)
+    return df
 
 
 def manifest_file(data_dir: Path, name: str) -> Path:
@@ -242,21 +256,56 @@ def manifest_file(data_dir: Path, name: str) -> Path:
     return xlsx if path_state(path) == "missing" and path_state(xlsx) != "missing" else path
 
 
-def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
+def _extra_cells(text: str, sep: str, path: Path, offset: int = 0) -> None:
+    """Raise ManifestError when a row holds values beyond the header's columns (a stray separator);
+    empty cells there (``…,walk,,`` pasted from a spreadsheet) are fine."""
+    reader = csv.reader(io.StringIO(text), delimiter=sep, skipinitialspace=True)
+    header = next(reader, None)
+    if header is None:
+        return
+    width = len(header)
+    bad = [(reader.line_num + offset, len(row)) for row in reader
+           if len(row) > width and any(c.strip() for c in row[width:])]
+    if bad:
+        rows = ", ".join(f"row {n} has {k}" for n, k in bad[:3]) + (f" (and {len(bad) - 3} more)" if len(bad) > 3 else "")
+        raise ManifestError(f"{path.name}: {rows} cells with values beyond the header's {width} columns; remove the "
+                            "stray separator(s), or add a header cell for that column")
+
+
+def _known_case(df: pd.DataFrame, known: tuple[str, ...]) -> pd.DataFrame:
+    """Header cells that are a known column in another case or with spaces (``Recording_ID``,
+    ``Acc Unit``) renamed to it, unless that column is there too."""
+    rename: dict[str, str] = {}
+    for c in df.columns:
+        name = "_".join(str(c).lower().split())
+        if c not in known and name in known and name not in df.columns and name not in rename.values():
+            rename[c] = name
+    return df.rename(columns=rename) if rename else df
+
+
+def _read_table(path: Path, required: tuple[str, ...], known: tuple[str, ...] = ()) -> pd.DataFrame:
     """Read one manifest table (CSV, or the first sheet of an .xlsx) as text; raise ManifestError when unusable.
 
-    What a spreadsheet leaves behind is ignored: completely empty rows (``;;;;``), columns with
-    an empty header and no values, spaces around cells.
+    What a spreadsheet leaves behind is ignored: completely empty rows (``;;;;``, or empty
+    lines), columns with an empty header and no values, spaces around cells, empty cells past
+    the header's last column. A header cell that is one of ``known`` (or ``required``) in
+    another case counts as it. ``attrs["row_numbers"]`` holds each row's number as a
+    spreadsheet shows it (header = 1, blank rows counted).
     """
     state = path_state(path)
     if state != "file":
         raise ManifestError(f"{path.name}: {'does not exist' if state == 'missing' else 'is ' + state}; "
                             "it must be a regular file")
+    offset = 0
+    where = ""
     if path.suffix.lower() == ".xlsx":
-        df = _read_xlsx(path)
+        df = _read_xlsx(path)  # its index counts the sheet's rows already
         sep = "xlsx"
+        sheets = df.attrs.get("sheets", [])
+        where = (f"sheet {df.attrs.get('sheet')!r}" + (f" of {', '.join(map(repr, sheets))}; the sheet named "
+                 f"{path.stem!r} is read, else the first" if len(sheets) > 1 else ""))
         if df.empty and not len(df.columns):
-            raise ManifestError(f"{path.name}: the first sheet is empty; it needs a header row with at least "
+            raise ManifestError(f"{path.name}: {where} is empty; it needs a header row with at least "
                                 f"{', '.join(required)}")
     else:
         try:  # only a regular file is read: a FIFO or device is refused, never waited on
@@ -265,6 +314,9 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
             raise ManifestError(f"{path.name}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
         except OSError as exc:
             raise ManifestError(f"{path.name}: cannot be read: {describe_os_error(exc)}") from None
+        blank_lead = re.match(r"(?:[ \t]*\r?\n)*", text)
+        offset = blank_lead.group().count("\n") if blank_lead else 0  # empty lines above the header
+        text = text[blank_lead.end():] if blank_lead else text
         sample = text[:4096]
         if not sample.strip():
             raise ManifestError(f"{path.name}: the file is empty; it needs a header row with at least {', '.join(required)}")
@@ -273,12 +325,16 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
             sep = dialect.delimiter
         except csv.Error:
             sep = ","
+        _extra_cells(text, sep, path, offset)
         try:
-            df = pd.read_csv(io.StringIO(text), sep=sep, dtype=str, keep_default_na=False,
-                             skipinitialspace=True, skip_blank_lines=True)
+            with warnings.catch_warnings():  # empty cells past the header (checked above) are dropped
+                warnings.simplefilter("ignore", pd.errors.ParserWarning)
+                df = pd.read_csv(io.StringIO(text), sep=sep, dtype=str, keep_default_na=False,
+                                 skipinitialspace=True, skip_blank_lines=False, index_col=False)
         except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
             raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
     df.columns = [str(c).strip() for c in df.columns]
+    df = _known_case(df, tuple(known) + tuple(c for c in required if c not in known))
     df = df.fillna("").astype(str)
     if sep == ";":  # a European spreadsheet's CSV: numbers come with a decimal comma (5,36)
         for c in NUMBER_COLUMNS.intersection(df.columns):
@@ -289,14 +345,14 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
     if len(df.columns):
         blank = df.apply(lambda col: col.str.strip().eq("")).all(axis=1)
         df = df[~blank]
-    df.attrs["row_numbers"] = [int(i) + 2 for i in df.index]  # spreadsheet rows: header = 1
+    df.attrs["row_numbers"] = [int(i) + 2 + offset for i in df.index]  # spreadsheet rows: header = 1
     df = df.reset_index(drop=True)
     missing = [c for c in required if c not in df.columns]
     if missing:
-        raise ManifestError(
-            f"{path.name}: missing required column(s) {', '.join(missing)} "
-            f"(found: {', '.join(df.columns) or 'none'}; separator used: {sep!r})"
-        )
+        found = ", ".join(c for c in df.columns if not c.startswith("Unnamed: ")) or "none"
+        how = (f"{where}; the header must be its first non-empty row" if sep == "xlsx"
+               else f"separator used: {sep!r}")
+        raise ManifestError(f"{path.name}: missing required column(s) {', '.join(missing)} (found: {found}; {how})")
     return df
 
 
@@ -563,7 +619,7 @@ def read_manifest(data_dir: Path) -> Manifest:
         raise ManifestError(
             f"{data_dir} has no {RECORDINGS}; run `pdr-batch init {data_dir}` to write a template from the files found"
         )
-    df = _read_table(rec_path, REQUIRED_RECORDING_COLUMNS)
+    df = _read_table(rec_path, REQUIRED_RECORDING_COLUMNS, RECORDING_COLUMNS)
     manifest = Manifest(data_dir=data_dir)
     unknown = [c for c in df.columns if c not in RECORDING_COLUMNS]
     misspelt = misspelt_columns(unknown, df.columns)
@@ -700,7 +756,7 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
     problems: list[Problem] = []
     if path_state(path) == "missing":
         return out, problems
-    df = _read_table(path, ("recording_id", "start_s", "end_s"))
+    df = _read_table(path, ("recording_id", "start_s", "end_s"), SEGMENT_COLUMNS)
     name = path.name  # the file actually read: .csv or .xlsx
     seen: set[tuple[str, str]] = set()
     for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
@@ -744,7 +800,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
     problems: list[Problem] = []
     if path_state(path) == "missing":
         return out, problems
-    df = _read_table(path, ("recording_id", "t_s"))
+    df = _read_table(path, ("recording_id", "t_s"), EVENT_COLUMNS)
     name = path.name  # the file actually read: .csv or .xlsx
     other_kinds: dict[tuple[str, str], list[int]] = {}  # (recording, kind) -> rows: one warning each, not per row
     for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):

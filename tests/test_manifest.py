@@ -298,3 +298,69 @@ def test_a_semicolon_manifest_reads_decimal_commas(tmp_path):
     assert spec.ok and spec.walked_distance_m == 20.5 and spec.acc_columns == ("ax", "ay", "az")
     (seg,) = spec.segments
     assert (seg.start_s, seg.end_s, seg.walked_distance_m) == (0.5, 9.75, 20.5)
+
+
+def test_a_value_past_the_headers_last_column_is_refused_with_its_row(tmp_path):
+    """newuser5 N9: a stray comma in the first data row made pandas take the row's first cells as an
+    index, and check and run ended in a traceback (exit 1)."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv"), recording_row("b", "a.csv")])
+    lines = (tmp_path / "recordings.csv").read_text().splitlines()
+    (tmp_path / "recordings.csv").write_text("\n".join([lines[0], lines[1] + ",oops", lines[2]]) + "\n")
+    with pytest.raises(ManifestError, match=r"recordings.csv: row 2 has \d+ cells with values beyond the header's"):
+        read_manifest(tmp_path)
+    # empty cells past the last column (a spreadsheet's trailing separators) are nothing
+    (tmp_path / "recordings.csv").write_text("\n".join([lines[0], lines[1] + ",,", lines[2] + ","]) + "\n")
+    m = read_manifest(tmp_path)
+    assert [s.recording_id for s in m.recordings] == ["a", "b"] and all(s.ok for s in m.recordings)
+
+
+def test_column_names_in_another_case_count_as_the_column(tmp_path):
+    """newuser5 N4: `Recording_ID`, `Path`, `Acc Unit` were refused, one error per column."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv", walked_distance_m="20")])
+    lines = (tmp_path / "recordings.csv").read_text().splitlines()
+    header = [{"recording_id": "Recording_ID", "path": "Path", "acc_unit": "Acc Unit",
+               "walked_distance_m": "WALKED_DISTANCE_M"}.get(c, c) for c in lines[0].split(",")]
+    (tmp_path / "recordings.csv").write_text("\n".join([",".join(header)] + lines[1:]) + "\n")
+    m = read_manifest(tmp_path)
+    (spec,) = m.recordings
+    assert spec.ok and spec.recording_id == "a" and spec.walked_distance_m == 20
+    assert not [p for p in m.problems if "not used" in p.message]
+
+
+def test_row_numbers_count_blank_rows_as_the_spreadsheet_does(tmp_path):
+    """newuser5 N3: blank rows were skipped before numbering, so a message named the wrong row."""
+    write_walk(tmp_path / "a.csv")
+    header = ["recording_id", "path", "sample_rate_hz", "acc_columns", "acc_unit"]
+    good = ["a", "a.csv", 100, "ax,ay,az", "m/s^2"]
+    _xlsx(tmp_path / "recordings.xlsx", [header, good, [None] * 5, [None] * 5, ["b", "/abs/b.csv", 100, "ax,ay,az", "m/s^2"]])
+    m = read_manifest(tmp_path)
+    assert {s.recording_id: s.row for s in m.recordings} == {"a": 2, "b": 5}
+    assert "recordings.xlsx, row 5, column path" in m.recordings[1].errors[0]
+    (tmp_path / "recordings.xlsx").unlink()
+    (tmp_path / "recordings.csv").write_text(
+        "\n" + ",".join(header) + "\n" + ",".join(map(str, good)).replace("ax,ay,az", '"ax,ay,az"') + "\n\n\n"
+        + "b,/abs/b.csv,100,\"ax,ay,az\",m/s^2\n")
+    m = read_manifest(tmp_path)
+    assert {s.recording_id: s.row for s in m.recordings} == {"a": 3, "b": 6}  # an empty line above the header too
+
+
+def test_xlsx_reads_the_sheet_named_as_the_file_and_names_the_sheets(tmp_path):
+    """newuser5 N6: an instructions sheet first and the table on sheet 'recordings'."""
+    openpyxl = pytest.importorskip("openpyxl")
+    write_walk(tmp_path / "a.csv")
+    book = openpyxl.Workbook()
+    book.active.title = "README"
+    book.active.append(["This workbook lists the recordings of study X"])
+    ws = book.create_sheet("Recordings")
+    ws.append(["recording_id", "path", "sample_rate_hz", "acc_columns", "acc_unit"])
+    ws.append(["a", "a.csv", 100, "ax,ay,az", "m/s^2"])
+    book.save(tmp_path / "recordings.xlsx")
+    m = read_manifest(tmp_path)
+    assert [s.recording_id for s in m.recordings] == ["a"] and m.recordings[0].ok
+    book.remove(ws)
+    book.create_sheet("table").append(["recording_id", "path"])
+    book.save(tmp_path / "recordings.xlsx")
+    with pytest.raises(ManifestError, match=r"sheet 'README' of 'README', 'table'; the sheet named 'recordings' is read"):
+        read_manifest(tmp_path)
