@@ -28,7 +28,7 @@ from pipeline.config import IngestParams
 from pipeline.errors import DataError
 from pipeline.files import describe_os_error, open_regular
 from pipeline.manifest import TIME_UNITS, RecordingSpec, file_problem
-from pipeline.signal.gyro_check import rate_ratio, unit_warning
+from pipeline.signal.gyro_check import rate_ratio, unit_refused, unit_warning
 from pipeline.text import plural
 from pipeline.units import G0
 from pipeline.warehouse import SAMPLE_COLUMNS, SAMPLE_DTYPE
@@ -1087,6 +1087,8 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
         fit = rate_ratio(t, acc, gyro)
         if fit is not None:
             unit_note = unit_warning(fit[0], fit[1], spec.gyro_unit)
+            if unit_note and unit_refused(fit[0], fit[1], spec.gyro_unit):
+                raise DataError(f"{path.name}: {unit_note}")
             if unit_note:
                 warnings.append(unit_note)
 

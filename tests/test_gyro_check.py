@@ -11,7 +11,8 @@ from conftest import shared_set
 
 from pipeline.config import IngestParams
 from pipeline.ingest import ingest_samples
-from pipeline.signal.gyro_check import rate_ratio, unit_warning
+from pipeline.errors import DataError
+from pipeline.signal.gyro_check import REFUSE_BELOW, rate_ratio, unit_refused, unit_warning
 from pipeline.units import G0
 
 
@@ -45,6 +46,16 @@ def test_swapped_rad_and_deg_are_named(declared, factor, fix):
     ratio, tilt = rate_ratio(t, acc, w * factor)  # what ingest stores with the wrong unit
     msg = unit_warning(ratio, tilt, declared)
     assert msg is not None and fix in msg and f"with gyro_unit {declared}" in msg
+    assert unit_refused(ratio, tilt, declared)  # 57 times off: refused, not only warned about
+    assert not unit_refused(ratio * 180 / math.pi if declared == "deg/s" else ratio * math.pi / 180, tilt,
+                            "rad/s" if declared == "deg/s" else "deg/s")
+
+
+def test_a_mild_contradiction_is_a_warning_only():
+    """Between the warning's 0.15 and the refusal's 0.1 the recording is kept, with the warning."""
+    assert unit_warning(0.12, 0.5, "deg/s") is not None and not unit_refused(0.12, 0.5, "deg/s")
+    assert unit_refused(REFUSE_BELOW * 0.9, 0.5, "deg/s")
+    assert not unit_refused(0.05, 0.05, "deg/s")  # too little tilt to tell
 
 
 def test_a_still_sensor_says_nothing():
@@ -68,5 +79,6 @@ def test_real_ipol_is_silent_and_deg_declared_for_rad_is_caught(tmp_path):
     data = shared_set("ipol-gait")
     info, _ = ingest_samples(_ipol_spec(data, "rad/s"), data, tmp_path / "a.parquet", IngestParams())
     assert not any("gyro unit" in w for w in info.warnings)
-    info, _ = ingest_samples(_ipol_spec(data, "deg/s"), data, tmp_path / "b.parquet", IngestParams())
-    assert any("gyro unit: with gyro_unit deg/s" in w and "set gyro_unit = rad/s" in w for w in info.warnings)
+    # newuser5 N12: rad/s read as deg/s changed counts, distances and every turn and was only a warning
+    with pytest.raises(DataError, match=r"gyro unit: with gyro_unit deg/s .*set gyro_unit = rad/s"):
+        ingest_samples(_ipol_spec(data, "deg/s"), data, tmp_path / "b.parquet", IngestParams())

@@ -23,6 +23,10 @@ MIN_RATIO = 0.15
 MAX_RATIO = 20.0
 #: p95 of the tilt rate (rad/s) below which the recording does not move enough to tell
 MIN_TILT_RAD_S = 0.1
+#: beyond these the declared unit is refused, not warned about, when the other unit explains the
+#: ratio: 3.5 times below and 7.7 times above the 0.35–6.5 measured on real recordings
+REFUSE_BELOW = 0.1
+REFUSE_ABOVE = 50.0
 
 
 def rate_ratio(t_s: np.ndarray, acc_ms2: np.ndarray, gyro_rad_s: np.ndarray, rate_hz: float = 25.0,
@@ -73,3 +77,13 @@ def unit_warning(ratio: float, tilt95_rad_s: float, gyro_unit: str) -> str | Non
     return (f"gyro unit: with gyro_unit {gyro_unit} the gyro turns {ratio:.3g} times as fast as the accelerometer "
             f"sees gravity turn (95th percentiles, {tilt95_rad_s:.2f} rad/s of tilt; a rotation gives about 1 or "
             f"more); {fix}")
+
+
+def unit_refused(ratio: float, tilt95_rad_s: float, gyro_unit: str) -> bool:
+    """Whether the contradiction is strong enough to refuse the recording (a wrong gyro unit changes
+    the step detector's turn rules, every heading and turn, and through them counts and
+    distances): :func:`unit_warning` names the fix, and the ratio lies beyond ``REFUSE_BELOW`` or
+    ``REFUSE_ABOVE`` (dimensionless)."""
+    if unit_warning(ratio, tilt95_rad_s, gyro_unit) is None:
+        return False
+    return ratio < REFUSE_BELOW or ratio > REFUSE_ABOVE
