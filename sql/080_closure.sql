@@ -12,17 +12,25 @@
 -- no error, and the PDR track cannot tell which walks came back. A walk with a gap of dropped
 -- samples across which the heading is unknown (steps.heading_gap_s: inside a turn, or longer than
 -- [heading] unknown_gap_s) before any but its first step gets no closure or turn either: the
--- heading bridged across a lost U-turn read 336°, across a 60 s clock jump −396°.
+-- heading bridged across a lost U-turn read 336°, across a 60 s clock jump −396°. So does one
+-- before its first step when more than a second of that gap lies inside the walk's segment (the
+-- walk began before the hole: 5 s lost 1.6 s after a walk's start left the step after the hole
+-- as its first, and a closure of 40 % that was data loss).
 with segs as (
     select recording_id, segment_id, start_s, end_s, walked_distance_m, returns_to_start
     from segments
     where walked_distance_m is not null
 ),
 tr as (
-    select t.*, s.heading_gap_s, s.t_start_s as step_start_s, g.segment_id, g.walked_distance_m, g.returns_to_start,
+    select t.*, s.heading_gap_s, s.t_start_s as step_start_s, g.start_s as seg_start_s, g.segment_id,
+           g.walked_distance_m, g.returns_to_start,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) as k_first,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last,
-           count(*) over (partition by t.recording_id, g.segment_id) as n_seg
+           count(*) over (partition by t.recording_id, g.segment_id) as n_seg,
+           -- does this step's heading gap void the walk's closure: any step but the first, or the
+           -- first when more than 1 s of its gap lies inside the segment
+           (row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) > 1
+            or least(s.heading_gap_s, s.t_start_s - g.start_s) > 1.0) as counts
     from trajectory t
     join steps s on s.recording_id = t.recording_id and s.step_index = t.step_index
     join segs g on g.recording_id = t.recording_id
@@ -38,9 +46,8 @@ ends as (
            max(case when k_last = 1 then x_m end) as x_end_m,
            max(case when k_last = 1 then y_m end) as y_end_m,
            sum(step_length_m) as pdr_distance_m,
-           max(case when k_first > 1 then heading_gap_s end) as gap_s,
-           arg_max(case when k_first > 1 then step_start_s end,
-                   case when k_first > 1 then heading_gap_s end) as gap_step_s,
+           max(case when counts then heading_gap_s end) as gap_s,
+           arg_max(case when counts then step_start_s end, case when counts then heading_gap_s end) as gap_step_s,
            -- the legs' headings: medians over the first and the last quarter of the walk's steps
            -- (n_seg / 4 is a real division: k <= n/4 keeps floor(n/4) steps)
            median(case when k_first <= greatest(1, n_seg / 4) then heading_rad end) as heading_first_rad,

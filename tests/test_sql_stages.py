@@ -31,15 +31,18 @@ def _walk_steps(rng, n, t0=0.0, length=0.7):
     return df
 
 
-def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, returns: dict | None = None):
+def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, returns: dict | None = None,
+        starts: dict | None = None):
     """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording
-    (returns: {recording_id: returns_to_start}, default NULL)."""
+    (returns: {recording_id: returns_to_start}, default NULL; starts: {recording_id: the segment's
+    start_s}, default 0.1 s before the first step)."""
     con = duckdb.connect()
     recs, segs, steps, qual = [], [], [], []
     for rid, (st, dist) in walks.items():
         recs.append({"recording_id": rid, "status": "ok", "activity": "walking",
                      "calibration_group": (groups or {}).get(rid), "x0_m": None, "y0_m": None})
-        segs.append({"recording_id": rid, "segment_id": "trial", "start_s": float(st.t_start_s.min()) - 0.1,
+        segs.append({"recording_id": rid, "segment_id": "trial",
+                     "start_s": (starts or {}).get(rid, float(st.t_start_s.min()) - 0.1),
                      "end_s": float(st.t_end_s.max()) + 0.1, "label": "walking", "walked_distance_m": dist,
                      "true_steps": len(st) + 1, "returns_to_start": (returns or {}).get(rid)})
         steps.append(st.assign(recording_id=rid))
@@ -171,6 +174,22 @@ def test_a_walk_with_an_unknown_heading_gap_gets_no_closure_but_keeps_its_row(rn
                                        "gyro there): no closure or turn")
     for rid in ("gap_before", "clean"):
         assert cl.loc[rid, "turn_deg"] == pytest.approx(180.0) and pd.isna(cl.loc[rid, "reason"])
+
+
+def test_a_hole_after_a_walks_labelled_start_voids_its_closure(rng):
+    """newuser5 N13: 5 s lost 1.6 s after the walk's labelled start (5.36 s) took its first steps with
+    it; the step after the hole became the walk's first, so its gap 'did not matter' and a 40 %
+    closure that was data loss was scored. More than 1 s of the first step's gap inside the segment
+    voids the closure; a gap that ends just after the labelled start does not."""
+    walks = {w: (_walk_steps(rng, 20, t0=12.56), 14.0) for w in ("hole", "edge")}
+    walks["hole"][0]["heading_gap_s"] = np.where(np.arange(20) == 0, 5.01, np.nan)
+    walks["edge"][0]["heading_gap_s"] = np.where(np.arange(20) == 0, 5.01, np.nan)
+    con = _db(walks, returns=dict.fromkeys(walks, True), starts={"hole": 5.36, "edge": 12.0})
+    run_stages(con, load_config(), Path("."), only=STAGES + ("closure",))
+    cl = con.execute("select * from closure order by recording_id").fetchdf().set_index("recording_id")
+    assert cl.loc["hole", ["closure_m", "closure_rel", "turn_deg"]].isna().all()
+    assert cl.loc["hole", "reason"].startswith("the heading is unknown for 5.01 s before the step at t = 12.56 s")
+    assert cl.loc["edge", "turn_deg"] == pytest.approx(180.0) and pd.isna(cl.loc["edge", "reason"])
 
 
 def test_every_sql_stage_runs_on_empty_tables():
