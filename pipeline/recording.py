@@ -104,8 +104,8 @@ def norm_series(pre, steps: pd.DataFrame | None, labelled: bool, focus_s: float 
     pre : the preprocessed recording (``t_s`` s, ``norm`` m/s²)
     steps : its detected steps (``t_start_s``, s), or None (a static recording)
     labelled : whether the recording has labels (activity or a labelled segment)
-    focus_s : where the step figure's excerpt should start instead of the first step, s (the
-        start of a periodic stretch with no step, ``step_cadence.silent_start_s``), or None
+    focus_s : where the step figure's excerpt should start instead of the first step, s
+        (:func:`figure_focus`: the doubtful stretch steps.md's caption names), or None
 
     Returns
     -------
@@ -218,7 +218,8 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
         with timer("cadence"):
             step_tables, cadence_warnings = _cadence_and_events(pre, steps, spec, config)
         labelled = spec.activity is not None or any(s.label is not None for s in spec.segments)
-        tables["norm_series"] = norm_series(pre, steps, labelled, _silent_start(step_tables["step_cadence"]))
+        tables["norm_series"] = norm_series(pre, steps, labelled,
+                                            figure_focus(step_tables["step_cadence"], steps["t_start_s"].to_numpy(float)))
         del pre  # the 25 Hz signals are done with: the heading and the Allan analysis use the raw samples
         if released:
             assert raw_store is not None
@@ -245,13 +246,27 @@ def process_recording(t_s: np.ndarray, acc: np.ndarray, gyro: np.ndarray | None,
     return tables, warnings
 
 
-def _silent_start(cadence: pd.DataFrame) -> float | None:
-    """The start of the longest periodic stretch with no step that the cadence check found in the
-    whole recording (its ``recording`` row of ``step_cadence``), s, or None."""
-    rec = cadence[cadence["scope"] == "recording"]
-    if rec.empty or not np.isfinite(rec["silent_start_s"].iloc[0]):
+def figure_focus(cadence: pd.DataFrame, step_starts_s: np.ndarray) -> float | None:
+    """Where steps.md's figure of this recording should start, s, or None (at its first step).
+
+    steps.md captions the figure of a doubtful recording with its most doubtful ``step_cadence``
+    row (the largest |cadence_disagreement|, then scope and segment_id, as
+    ``pipeline.report.steps``): the figure shows that row's periodic stretch with no step when it
+    has one, else the first step inside a doubtful segment (or the segment's start).
+    ``step_starts_s`` (m,) the detected step starts, s.
+    """
+    flagged = cadence[cadence["flagged"]]
+    if flagged.empty:
         return None
-    return float(rec["silent_start_s"].iloc[0])
+    order = flagged.assign(_d=flagged["cadence_disagreement"].abs()).sort_values(
+        ["_d", "scope", "segment_id"], ascending=[False, True, True], na_position="last", kind="stable")
+    r = order.iloc[0]
+    if np.isfinite(r["silent_start_s"]):
+        return float(r["silent_start_s"])
+    if r["scope"] != "segment":
+        return None
+    inside = step_starts_s[(step_starts_s >= r["start_s"]) & (step_starts_s < r["end_s"])]
+    return float(inside.min()) if inside.size else float(r["start_s"])
 
 
 def _detect(pre, config: Config) -> pd.DataFrame:

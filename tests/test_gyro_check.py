@@ -10,8 +10,8 @@ import pytest
 from conftest import shared_set
 
 from pipeline.config import IngestParams
-from pipeline.ingest import ingest_samples
 from pipeline.errors import DataError
+from pipeline.ingest import ingest_samples
 from pipeline.signal.gyro_check import REFUSE_BELOW, rate_ratio, unit_refused, unit_warning
 from pipeline.units import G0
 

@@ -52,3 +52,23 @@ def test_norm_series_shows_a_periodic_stretch_without_steps_when_there_is_one():
     assert got.t_s.min() == pytest.approx(4.0 - STEP_FIGURE_LEAD_S, abs=1 / fs)
     assert got.t_s.max() <= 4.0 - STEP_FIGURE_LEAD_S + STEP_FIGURE_S + 1e-9
     assert norm_series(pre, steps, labelled=True, focus_s=float("nan")).t_s.min() >= 30.0 - STEP_FIGURE_LEAD_S - 1e-9
+
+
+def test_the_figure_starts_at_the_stretch_its_caption_names():
+    """newuser5 N7: steps.md captioned ipol_4-6's figure 'doubtful count of segment stand_after,
+    20.1–32.5 s' and showed 2.6–12.6 s of steady walking. The focus follows the caption's row: the
+    largest |disagreement|, its periodic stretch with no step, else its first step."""
+    from pipeline.recording import figure_focus
+
+    nan = float("nan")
+    cad = pd.DataFrame({"scope": ["recording", "segment", "segment"], "segment_id": ["all", "walk", "stand_after"],
+                        "start_s": [0.0, 5.0, 20.1], "end_s": [32.5, 20.1, 32.5],
+                        "cadence_disagreement": [0.05, -0.02, 1.5], "silent_start_s": [nan, nan, nan],
+                        "flagged": [False, False, True]})
+    starts = np.concatenate([np.arange(5.0, 20.0, 0.55), [23.7, 24.3, 24.9, 25.4, 25.8]])
+    assert figure_focus(cad, starts) == pytest.approx(23.7)
+    cad.loc[0, ["flagged", "cadence_disagreement", "silent_start_s"]] = [True, -2.0, 0.5]
+    assert figure_focus(cad, starts) == pytest.approx(0.5)  # the recording row now leads: its silent stretch
+    cad.loc[0, "silent_start_s"] = nan
+    assert figure_focus(cad, starts) is None  # a doubtful whole recording with no stretch: its first step
+    assert figure_focus(cad.assign(flagged=False), starts) is None
