@@ -3,7 +3,11 @@
 -- Walks with no calibration_group in the manifest form the group 'all' (DESIGN §2). A walk whose
 -- raw samples are missing for more than [steps] max_missing_calibration of its duration
 -- (segment_quality) has calibration = false: its step patterns are biased by the dropped
--- packets, so it is estimated but neither fits K nor ranks the models.
+-- packets, so it is estimated but neither fits K nor ranks the models. Nor does a walk whose
+-- step count the cadence check doubts by more than it can resolve (step_cadence: flagged, with
+-- |detected − cadence_steps| > count_resolution_steps or periodic motion with no step): its
+-- wrong count would set the K of every walk of its group (a sample rate declared 50 Hz for
+-- 100 Hz counted 8–20 of 32–39 steps and put the right walks of the group 46–68 % off).
 -- A walk with no detected step stays (never dropped): one row per pattern and q with sum_pq and
 -- the estimates downstream NULL, n_steps 0, calibration false and reason 'no step detected in
 -- the walk', so that it counts in step_length_models.n_walks_excluded and step_length_groups.
@@ -14,10 +18,14 @@ with walks as (
         g.walked_distance_m,
         coalesce(r.calibration_group, 'all') as calibration_group,
         q.missing_fraction,
-        coalesce(q.missing_fraction, 0) <= $max_missing as calibration
+        coalesce(q.missing_fraction, 0) <= $max_missing as complete,
+        c.reason as doubt,
+        coalesce(q.missing_fraction, 0) <= $max_missing and c.reason is null as calibration
     from segments g
     join recordings r on r.recording_id = g.recording_id and r.status = 'ok'
     left join segment_quality q on q.recording_id = g.recording_id and q.segment_id = g.segment_id
+    left join step_cadence c on c.recording_id = g.recording_id and c.segment_id = g.segment_id and c.flagged
+     and (abs(c.detected_steps - c.cadence_steps) > c.count_resolution_steps or c.silent_periodic_s > 0)
     where g.walked_distance_m is not null and g.walked_distance_m > 0
 ),
 patterns as (
@@ -61,10 +69,12 @@ with_steps as (
         s.n_steps,
         w.missing_fraction,
         w.calibration,
-        case when not w.calibration
+        case when not w.complete
              then 'raw samples missing for ' || round(100 * w.missing_fraction, 1)::varchar
                   || ' % of the walk (dropped packets), above [steps] max_missing_calibration = '
                   || round(100 * $max_missing, 1)::varchar || ' %: estimated, not calibrating'
+             when w.doubt is not null
+             then 'doubtful step count (step_cadence: ' || w.doubt || '): estimated, not calibrating'
         end as reason
     from walks w
     join sums s using (recording_id, segment_id)

@@ -122,6 +122,31 @@ def test_walks_with_dropped_packets_do_not_calibrate():
         pytest.approx(59 / 60)
 
 
+def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
+    """newuser5 N17: three walks of one group declared at half their sample rate counted 8–20 of
+    32–39 steps, flagged doubtful, and still fitted K: the group's right walks then read 46–68 % off.
+    A doubt beyond what the estimate resolves keeps the walk out of K (estimated, with the reason); a
+    count the estimate only cannot confirm (within its resolution) still calibrates."""
+    walks = {}
+    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0), "d": (12, 13.0)}.items():
+        st = _walk_steps(np.random.default_rng(0), n)
+        st["p1"] = 1.0
+        walks[rid] = (st, dist)
+    con = _db(walks)
+    con.execute("insert into step_cadence (recording_id, scope, segment_id, start_s, end_s, detected_steps, "
+                "cadence_steps, count_resolution_steps, silent_periodic_s, flagged, reason) values "
+                "('c', 'segment', 'trial', 0, 20, 30, 60, 4, 0, true, '30 steps detected, the cadence implies 60'), "
+                "('d', 'segment', 'trial', 0, 8, 12, 14, 3, 0, true, 'within the ±3 steps: the count is not confirmed')")
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
+                            "where pattern = 'p1' and q = 1 and calibration_group = 'all'").fetchall()[0]
+    assert (K, n, n_x) == (pytest.approx(45 / 42), 3, 1)  # a, b and d
+    cal, why = con.execute("select calibration, reason from step_length_walks where recording_id = 'c' "
+                           "and pattern = 'p1' and q = 1").fetchall()[0]
+    assert not cal and why == ("doubtful step count (step_cadence: 30 steps detected, the cadence implies 60): "
+                               "estimated, not calibrating")
+
+
 def test_trajectory_is_the_cumulative_sum_of_eq19(rng):
     walks = {"w0": (_walk_steps(rng, 20), 14.0), "w1": (_walk_steps(rng, 24), 17.0), "w2": (_walk_steps(rng, 22), 16.0)}
     con = _db(walks)
