@@ -2,6 +2,8 @@
 from small hand-made tables in an in-memory DuckDB."""
 from __future__ import annotations
 
+import re
+
 import duckdb
 import numpy as np
 import pandas as pd
@@ -96,3 +98,16 @@ def test_confusion_matrices_give_the_headline_balanced_accuracy_and_say_what_was
         n_windows = int(ev.loc[model, "n_windows"])
         assert int(cells.to_numpy().sum()) == n_windows
         assert int(m["of which rejected"].astype(int).sum()) == round((1 - ev.loc[model, "coverage"]) * n_windows)
+
+
+def test_figure_names_of_ids_that_differ_only_in_other_characters_differ():
+    """newuser5 N19: `IMU ü` and `IMU ö` shared allan_IMU__gyro.png and IMU__imu.yaml (the second
+    sensor's noise model under the first's name); ASCII ids keep their plain names."""
+    from pipeline.report.common import safe_name
+
+    ids = ["IMU ü", "IMU ö", "walk 1", "walk_1", "walk/1", "Müller walk", "Möller walk", "Ä" * 130, "Ä" * 131]
+    names = [safe_name(i) for i in ids]
+    assert len(set(names)) == len(ids)
+    assert all(re.fullmatch(r"[A-Za-z0-9._-]+", n) for n in names)
+    assert safe_name("walk_1") == "walk_1" and safe_name("oxford_Nexus_Jamie_Hard_InHand_1.x") == "oxford_Nexus_Jamie_Hard_InHand_1.x"
+    assert safe_name("walk 1").startswith("walk_1-") and safe_name("").startswith("unnamed-")

@@ -1,6 +1,7 @@
 """Helpers shared by the report pages: escaping, tables, figure set-up."""
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from contextlib import contextmanager
@@ -207,8 +208,17 @@ def save_figure(fig, fig_dir: Path, name: str, alt: str, dpi: int = 100, **savef
 
 
 def safe_name(text: str) -> str:
-    """A file-name-safe version of a recording id (for figure file names)."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", str(text))[:120] or "unnamed"
+    """A file-name-safe version of a recording id (for figure and Kalibr file names), one per id.
+
+    ASCII letters, digits and ``._-`` are kept; any other run of characters becomes ``_`` and the
+    name is cut at 120 characters, and then a digest of the id is appended (``IMU ü`` and
+    ``IMU ö`` were both ``IMU__``: the second sensor's figures and Kalibr file replaced the first's
+    under both names)."""
+    text = str(text)
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", text)[:120]
+    if name == text and name not in ("", ".", ".."):
+        return name
+    return f"{name or 'unnamed'}-{hashlib.sha1(text.encode('utf-8')).hexdigest()[:8]}"
 
 
 def table_exists(con, name: str) -> bool:
