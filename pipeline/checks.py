@@ -7,7 +7,7 @@ from pathlib import Path
 from pipeline.config import load_config
 from pipeline.errors import DataError, PdrError
 from pipeline.ingest import IngestResult, connect, ingest_recording
-from pipeline.manifest import RecordingSpec, read_manifest, span_problems
+from pipeline.manifest import RecordingSpec, pdr_mode_problems, read_manifest, span_problems
 from pipeline.paths import default_config_path
 from pipeline.text import plural
 
@@ -39,7 +39,8 @@ def check_data_folder(data_dir: Path) -> tuple[list[str], int]:
     manifest = read_manifest(data_dir)
     lines: list[str] = [f"configuration: {config.source} (hash {config.hash})"]
     n_errors = 0
-    general = [p for p in manifest.problems if p.recording_id is None]
+    general = [p for p in manifest.problems if p.recording_id is None] + pdr_mode_problems(
+        manifest, config.classify.pdr_modes)
     for p in general:
         lines.append(f"{p.severity}: {p}")
         n_errors += p.severity == "error"

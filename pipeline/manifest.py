@@ -720,6 +720,22 @@ def _unify_case(rows: list[dict]) -> list[Problem]:
 COMMON_LABELS = ("walking", "running", "stationary", "standing", "sitting", "stairs", "cycling")
 
 
+def pdr_mode_problems(manifest: Manifest, pdr_modes: tuple[str, ...]) -> list[Problem]:
+    """A warning when the folder has motion-mode labels and none of them is a ``[classify]
+    pdr_modes`` mode: no labelled step then counts, calibrates or walks a track, and the
+    classifier can predict no PDR mode for the unlabelled recordings (``walk`` for ``walking``
+    gave two walks 0 PDR steps and a −100 % step-count error each, with no word)."""
+    labels = sorted({x for spec in manifest.recordings
+                     for x in [spec.activity, *(seg.label for seg in spec.segments)] if x is not None})
+    if not labels or set(labels) & set(pdr_modes):
+        return []
+    return [Problem(RECORDINGS, None, None,
+                    f"no motion-mode label of this folder ({', '.join(labels)}) is a PDR mode ([classify] pdr_modes = "
+                    f"{', '.join(pdr_modes)}): no step of a labelled recording or segment feeds step counts, step "
+                    "length or tracks; label the walking ones walking, or name your label in [classify] pdr_modes",
+                    severity="warning")]
+
+
 def _lonely_labels(rows: list[dict], segments: dict[str, list[Segment]], seg_file: str) -> list[Problem]:
     """Warnings for a motion label used once in the folder that is close to a label used more
     (or to a common one): "walkng" beside "walking". Every distinct label is a class of the

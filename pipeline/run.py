@@ -33,7 +33,7 @@ from pipeline.config import Config, load_config
 from pipeline.errors import ConfigError, DataError, DiskFullError, PdrError
 from pipeline.ingest import IngestResult, Samples, TooLongError, ingest_samples, read_arrays
 from pipeline.ingest import connect as ingest_connect
-from pipeline.manifest import Manifest, RecordingSpec, read_manifest
+from pipeline.manifest import Manifest, RecordingSpec, pdr_mode_problems, read_manifest
 from pipeline.parallel import check_scheduler, parse_scheduler, run_tasks, start_fork_server, stop_pool, worker_pool
 from pipeline.paths import default_config_path, default_out_dir
 from pipeline.state import fingerprint, fingerprint_dict, load_state, save_state
@@ -487,6 +487,7 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
         config_path = default_config_path(data_dir)
     with quick.warnings_logged() as config_warnings:
         config = load_config(config_path)
+    notes += [f"{p.severity}: {p}" for p in pdr_mode_problems(manifest, config.classify.pdr_modes)]
     if jobs is None:
         jobs = config.run.jobs
     if jobs < 0:

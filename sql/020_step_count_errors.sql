@@ -18,6 +18,16 @@ detected as (
     from step_segments
     group by recording_id, segment_id
 ),
+-- every detected step of the segment, PDR mode or not: a segment whose steps all lie outside the
+-- [classify] pdr_modes (a label `walk` where pdr_modes says walking) says so, not "no step detected"
+all_detected as (
+    select t.recording_id, t.segment_id, count(*) as n_all
+    from truth t
+    join segments g using (recording_id, segment_id)
+    join steps s on s.recording_id = t.recording_id
+     and (s.t_start_s + s.t_end_s) / 2 >= g.start_s and (s.t_start_s + s.t_end_s) / 2 < g.end_s
+    group by t.recording_id, t.segment_id
+),
 cadence as (
     select recording_id, segment_id, cadence_sps, cadence_steps, cadence_disagreement, flagged, reason
     from step_cadence
@@ -35,9 +45,13 @@ final as (
         c.cadence_disagreement,
         c.flagged as cadence_flagged,
         c.reason as cadence_reason,
-        case when d.detected_steps is null then 'no step detected in the segment' end as reason
+        case when d.detected_steps is null and a.n_all > 0
+             then a.n_all::varchar || ' steps detected in the segment, none in a PDR mode ([classify] pdr_modes; '
+                  || coalesce('its label is ' || t.label || ', ', '') || 'see motion_intervals)'
+             when d.detected_steps is null then 'no step detected in the segment' end as reason
     from truth t
     left join detected d using (recording_id, segment_id)
+    left join all_detected a using (recording_id, segment_id)
     left join cadence c using (recording_id, segment_id)
     order by t.recording_id, t.segment_id
 )

@@ -364,3 +364,17 @@ def test_xlsx_reads_the_sheet_named_as_the_file_and_names_the_sheets(tmp_path):
     book.save(tmp_path / "recordings.xlsx")
     with pytest.raises(ManifestError, match=r"sheet 'README' of 'README', 'table'; the sheet named 'recordings' is read"):
         read_manifest(tmp_path)
+
+
+def test_labels_none_of_which_is_a_pdr_mode_are_a_warning(tmp_path):
+    """newuser5 N20: `walk` for `walking` left every labelled walk without PDR steps, unsaid."""
+    from pipeline.manifest import pdr_mode_problems
+
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv", activity="walk"), recording_row("b", "a.csv", activity="running")])
+    m = read_manifest(tmp_path)
+    [p] = pdr_mode_problems(m, ("walking",))
+    assert p.severity == "warning" and "no motion-mode label of this folder (running, walk) is a PDR mode" in p.message
+    assert pdr_mode_problems(m, ("walking", "walk")) == []
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    assert pdr_mode_problems(read_manifest(tmp_path), ("walking",)) == []  # no labels: nothing to say

@@ -32,18 +32,19 @@ def _walk_steps(rng, n, t0=0.0, length=0.7):
 
 
 def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, returns: dict | None = None,
-        starts: dict | None = None):
+        starts: dict | None = None, labels: dict | None = None):
     """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording
     (returns: {recording_id: returns_to_start}, default NULL; starts: {recording_id: the segment's
     start_s}, default 0.1 s before the first step)."""
     con = duckdb.connect()
     recs, segs, steps, qual = [], [], [], []
     for rid, (st, dist) in walks.items():
-        recs.append({"recording_id": rid, "status": "ok", "activity": "walking",
+        recs.append({"recording_id": rid, "status": "ok", "activity": (labels or {}).get(rid, "walking"),
                      "calibration_group": (groups or {}).get(rid), "x0_m": None, "y0_m": None})
         segs.append({"recording_id": rid, "segment_id": "trial",
                      "start_s": (starts or {}).get(rid, float(st.t_start_s.min()) - 0.1),
-                     "end_s": float(st.t_end_s.max()) + 0.1, "label": "walking", "walked_distance_m": dist,
+                     "end_s": float(st.t_end_s.max()) + 0.1, "label": (labels or {}).get(rid, "walking"),
+                     "walked_distance_m": dist,
                      "true_steps": len(st) + 1, "returns_to_start": (returns or {}).get(rid)})
         steps.append(st.assign(recording_id=rid))
         qual.append({"recording_id": rid, "segment_id": "trial", "n_samples": 0, "expected_samples": 0.0,
@@ -145,6 +146,21 @@ def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
                            "and pattern = 'p1' and q = 1").fetchall()[0]
     assert not cal and why == ("doubtful step count (step_cadence: 30 steps detected, the cadence implies 60): "
                                "estimated, not calibrating")
+
+
+def test_a_segment_whose_steps_lie_outside_the_pdr_modes_says_so(rng):
+    """newuser5 N20: two walks labelled `walk` (pdr_modes = walking) read 'no step detected in the
+    segment' with 269 and 294 steps in the steps table."""
+    walks = {"w": (_walk_steps(rng, 20), 14.0), "ok": (_walk_steps(rng, 20), 14.0)}
+    con = _db(walks, labels={"w": None})  # unlabelled: the classifier (trained on `walk`) says walk
+    model = load_config().classify.mode_model
+    con.execute("insert into window_predictions (recording_id, window_start_s, window_end_s, model, scheme, fold, "
+                f"predicted_label, posterior, rejected) values ('w', 0, 5, '{model}', 'applied', 0, 'walk', 0.99, false)")
+    con.execute("insert into motion_intervals (recording_id, start_s, end_s, label) values ('w', 0, 20, 'walk')")
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    why = dict(con.execute("select recording_id, reason from step_count_errors").fetchall())
+    assert why["ok"] is None
+    assert why["w"] == "20 steps detected in the segment, none in a PDR mode ([classify] pdr_modes; see motion_intervals)"
 
 
 def test_trajectory_is_the_cumulative_sum_of_eq19(rng):
