@@ -44,6 +44,7 @@ Evaluation schemes (``scheme`` column):
 """
 from __future__ import annotations
 
+import logging
 import warnings
 from typing import Callable
 
@@ -517,15 +518,27 @@ FitItem = tuple[str, np.ndarray, list[np.ndarray]]
 _FIT_COST = {"random_forest": 100.0}
 
 
+class FitFailure:
+    """A model that could not be fitted on a fold's training windows (``reason``: the error)."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+
+
 def fit_predict(Z: np.ndarray, y: np.ndarray, feature_names: list[str], params: ClassifyParams,
-                items: list[FitItem], n_jobs: int = 1) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+                items: list[FitItem], n_jobs: int = 1) -> list:
     """For each item (model, train, tests): the model fitted on the rows ``Z[train]`` with labels
-    ``y[train]``, and its predicted labels and maximum posteriors (0–1) for each ``Z[test]``.
-    ``Z``: (n, q) features, its first ``len(y)`` rows labelled; what a pool worker runs."""
-    out = []
+    ``y[train]``, and its predicted labels and maximum posteriors (0–1) for each ``Z[test]`` — or a
+    :class:`FitFailure` when the fit fails (a linear algebra error on a few, nearly identical
+    windows of a class: a small first folder of one's own). ``Z``: (n, q) features, its first
+    ``len(y)`` rows labelled; what a pool worker runs."""
+    out: list = []
     for model, tr, tests in items:
-        fitted = _fit(model, feature_names, params, Z[tr], y[tr], n_jobs)
-        out.append([_predict(fitted, Z[te]) for te in tests])
+        try:
+            fitted = _fit(model, feature_names, params, Z[tr], y[tr], n_jobs)
+            out.append([_predict(fitted, Z[te]) for te in tests])
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            out.append(FitFailure(f"{type(exc).__name__}: {' '.join(str(exc).split())}"))
     return out
 
 
@@ -667,6 +680,15 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
         out_pred: list[pd.DataFrame] = []
         evals = []
         for scheme, model, folds, ids in plan:
+            failed = next((results[i] for i in ids if isinstance(results[i], FitFailure)), None)
+            if failed is not None:
+                why = (f"{model} could not be fitted on the training windows of a fold ({failed.reason}): too few or "
+                       "too similar windows of a class; label more, or leave the model out ([classify] models)")
+                logging.getLogger("pdr-batch").warning("classifier: %s (%s)", why, scheme)
+                evals.append({"model": model, "scheme": scheme, "reject_threshold": params.reject_threshold,
+                              "n_windows": int(len(lab)), "n_recordings": int(lab["recording_id"].nunique()),
+                              "n_folds": int(len(folds)), "features": ",".join(cols), "reason": why})
+                continue
             parts = []
             for (f, _, te), i in zip(folds, ids, strict=True):
                 p, post = results[i][0]
@@ -688,7 +710,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
                           "coverage": float(keep.mean()), "reject_threshold": params.reject_threshold,
                           "accuracy_accepted": acc_a, "balanced_accuracy_accepted": bal_a,
                           "n_windows": int(len(w)), "n_recordings": int(w["recording_id"].nunique()),
-                          "n_folds": int(len(folds)), "features": ",".join(cols)})
+                          "n_folds": int(len(folds)), "features": ",".join(cols), "reason": None})
         pred = pd.concat(out_pred, ignore_index=True) if out_pred else pd.DataFrame(columns=PRED_COLS)
         evaluation = pd.DataFrame(evals, columns=EVAL_COLS)
         curve = reject_table(pred, params.reject_grid)
@@ -702,7 +724,7 @@ def evaluate(features: pd.DataFrame, params: ClassifyParams = ClassifyParams(), 
             w["model"], w["scheme"], w["fold"], w["true_label"] = model, "applied", 0, None
             p = np.full(len(unl), None, dtype=object)
             post = np.full(len(unl), np.nan)
-            if ok.any():
+            if ok.any() and not isinstance(results[applied_from[model][0]], FitFailure):  # else unclassified
                 i, k = applied_from[model]
                 p[ok], post[ok] = results[i][k]
             w["predicted_label"], w["posterior"] = p, post
@@ -732,4 +754,5 @@ def cv_part(results: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
 PRED_COLS = ["recording_id", "window_start_s", "window_end_s", "model", "scheme", "fold", "true_label",
              "predicted_label", "posterior", "rejected", "outside_classes"]
 EVAL_COLS = ["model", "scheme", "accuracy", "balanced_accuracy", "coverage", "reject_threshold",
-             "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds", "features"]
+             "accuracy_accepted", "balanced_accuracy_accepted", "n_windows", "n_recordings", "n_folds", "features",
+             "reason"]

@@ -432,7 +432,8 @@ TABLES: tuple[Table, ...] = (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),
         _frac("accuracy"), _frac("balanced_accuracy"), _frac("coverage"), _frac("reject_threshold"),
         _frac("accuracy_accepted"), _frac("balanced_accuracy_accepted"), c("n_windows", BIGINT, ge=0),
-        c("n_recordings", BIGINT, ge=0), c("n_folds", BIGINT, ge=0), c("features", VARCHAR)),
+        c("n_recordings", BIGINT, ge=0), c("n_folds", BIGINT, ge=0), c("features", VARCHAR),
+        c("reason", VARCHAR, doc="why the metrics are NULL: the model could not be fitted in a fold")),
         unique=("model", "scheme")),
     Table("reject_curve", "coverage and accuracy against the rejection threshold", (
         c("model", VARCHAR, req=True, values=MODELS), c("scheme", VARCHAR, req=True, values=SCHEMES),

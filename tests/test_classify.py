@@ -583,3 +583,33 @@ def test_fits_spread_over_a_pool_give_the_tables_of_one_process():
     assert here.keys() == apart.keys()
     for name in here:
         pd.testing.assert_frame_equal(here[name], apart[name], check_exact=True, obj=name)
+
+
+def test_a_model_whose_fit_fails_in_a_fold_is_reported_not_fatal(monkeypatch):
+    """newuser5 N21: a shortened segment left a fold 3 training windows and the LDA's eigen solver
+    raised LinAlgError; the whole run ended in a traceback. The model is left out of that scheme
+    with the reason (classifier_evaluation.reason, classify.md), the others are evaluated, and its
+    applied windows stay unclassified when its full fit fails too. (Fault injected in one model's
+    fits: which real windows make scipy fail is not portable.)"""
+    import pipeline.classify as cl
+
+    real = cl._fit
+
+    def failing(name, *args, **kw):
+        if name == "lda":
+            raise np.linalg.LinAlgError("The leading minor of order 2 of B is not positive definite.")
+        return real(name, *args, **kw)
+
+    monkeypatch.setattr(cl, "_fit", failing)
+    df = _synthetic_windows()
+    df.loc[df.index[:6], "label"] = None  # an unlabelled stretch to apply the models to
+    out = evaluate(df, ClassifyParams())
+    ev = out["classifier_evaluation"].set_index(["model", "scheme"])
+    lda = ev.xs("lda", level="model")
+    assert lda["balanced_accuracy"].isna().all() and lda["reason"].str.contains("LinAlgError").all()
+    others = ev.drop(index="lda", level="model")
+    assert others["balanced_accuracy"].notna().all() and others["reason"].isna().all()
+    pred = out["window_predictions"]
+    assert not (pred["model"].eq("lda") & pred["scheme"].ne("applied")).any()
+    applied = pred[pred["model"].eq("lda") & pred["scheme"].eq("applied")]
+    assert len(applied) == 6 and applied["predicted_label"].isna().all() and applied["rejected"].all()

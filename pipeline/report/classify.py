@@ -63,6 +63,11 @@ def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
              "of windows whose maximum posterior reaches `reject_threshold` (partial classification, 4.3) and the "
              "`*_accepted` columns are measured on those windows only.", "",
              md_table(ev[cols], digits=4)]
+    if "reason" in ev.columns and ev["reason"].notna().any():
+        lines.append("Not evaluated:\n")
+        for r in ev[ev["reason"].notna()].itertuples(index=False):
+            lines.append(f"- `{md_escape(r.scheme)}`, {md_escape(r.model)}: {md_escape(r.reason)}")
+        lines.append("")
     lines.append("Schemes:\n")
     for s in [s for s in HONEST_ORDER if s in set(ev["scheme"])] + sorted(set(ev["scheme"]) - set(HONEST_ORDER)):
         lines.append(f"- `{md_escape(s)}`: {SCHEME_TEXT.get(s, 'see pipeline.classify')}")
