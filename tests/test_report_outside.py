@@ -58,5 +58,10 @@ def test_unlabelled_recordings_of_a_placement_the_model_hardly_saw_are_warned_ab
     (line, blank) = _placement_lines(con, ["u_back", "u_wrist", "u_none"])
     assert line.startswith("**Warning:** classified by a model trained mostly on windows of other placements "
                            "(training windows: wrist 9, lower_back 3 of 12): u_back (lower_back).") and blank == ""
-    con.execute("delete from window_features where recording_id = 'b1'")  # one placement only: nothing to say
+    # one training placement only (newuser5 N24: a wrist-only model called a lower back's U-turn
+    # stationary, 7 of 39 steps left PDR, and this warning was not given): all the more reason
+    con.execute("delete from window_features where recording_id = 'b1'")
+    (line, _) = _placement_lines(con, ["u_back", "u_wrist"])
+    assert "(training windows: wrist 9 of 9): u_back (lower_back)." in line and "u_wrist" not in line
+    con.execute("update recordings set placement = null")  # no placement known: nothing to compare
     assert _placement_lines(con, ["u_back"]) == []

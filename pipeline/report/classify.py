@@ -328,7 +328,7 @@ def _placement_lines(con, recs: list[str]) -> list[str]:
         select coalesce(r.placement, '(none)') as placement, count(*) as n
         from window_features w join recordings r using (recording_id)
         where w.label is not null group by 1 order by n desc, placement""")
-    if train.empty or train["placement"].nunique() < 2:
+    if train.empty or set(train["placement"]) == {"(none)"}:  # no training placement known: nothing to compare
         return []
     total = int(train["n"].sum())
     counts = dict(zip(train["placement"], train["n"].astype(int), strict=True))
