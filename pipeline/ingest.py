@@ -73,6 +73,11 @@ class TextProbe:
     example: str | None = None  # a line that shows the decimal comma or the short rows
 
 
+#: below this input rate steps cannot be resolved (a warning: counts, step lengths and turns not
+#: usable); 10 Hz IPOL walks still counted within 2 steps of the truth, 5 Hz ones 12–32 of 32–39
+MIN_STEP_RATE_HZ = 8.0
+
+
 def _q(name: str) -> str:
     """Quote an SQL identifier."""
     return '"' + name.replace('"', '""') + '"'
@@ -1028,7 +1033,12 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
         raise DataError(f"{path.name}: only {duration:.2f} s long; at least {params.min_duration_s:g} s are needed")
     if nominal and spec.time_column and spec.time_unit != "samples" and abs(fs - nominal) > 0.1 * nominal:
         warnings.append(f"time stamps give {fs:.1f} Hz but sample_rate_hz says {nominal:g} Hz; using the stamps")
-    if processing_rate_hz and fs < processing_rate_hz * 0.98:
+    if fs < MIN_STEP_RATE_HZ and spec.purpose != "static":
+        warnings.append(f"the input rate {fs:.1f} Hz is below {MIN_STEP_RATE_HZ:g} Hz, too slow to resolve steps "
+                        "(walking at 2 steps/s shows 2–3 samples a step): its step counts, step lengths and "
+                        "turns are not usable (6 IPOL walks at 5 Hz counted 12–32 of 32–39 steps and turned "
+                        "−97° to +16° off); record at 20 Hz or more")
+    elif processing_rate_hz and fs < processing_rate_hz * 0.98:
         warnings.append(f"the input rate {fs:.1f} Hz is below the processing rate {processing_rate_hz:g} Hz: "
                         "the samples are interpolated up, which adds no information (step timing and the "
                         "step patterns are only as fine as the input)")

@@ -246,6 +246,17 @@ def test_input_slower_than_the_processing_rate_is_warned(tmp_path):
     assert not any("processing rate" in w for w in info.warnings)
 
 
+def test_input_too_slow_for_steps_says_their_results_are_not_usable(tmp_path):
+    """newuser5 N15: 5 Hz walks counted 12–32 of 32–39 steps and turned 97° off; the only word was
+    that interpolating up 'adds no information'. A static log at that rate (Allan) is fine."""
+    t, acc, gyro = walk_signal(30.0, 5.0, 0)
+    write_csv(tmp_path / "r.csv", HEADER, np.column_stack([t, acc, gyro]).tolist())
+    info, _ = ingest(tmp_path, spec("r.csv"), processing_rate_hz=25.0)
+    assert any("5.0 Hz is below 8 Hz, too slow to resolve steps" in w and "not usable" in w for w in info.warnings)
+    info, _ = ingest(tmp_path, spec("r.csv", purpose="static"), processing_rate_hz=25.0)
+    assert not any("too slow to resolve steps" in w for w in info.warnings)
+
+
 # --- event-style logs (item 1) ------------------------------------------------------------------
 
 def test_event_style_rows_shorter_than_the_header_are_read(tmp_path):
