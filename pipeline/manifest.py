@@ -882,12 +882,21 @@ def span_problems(spec: RecordingSpec, t_first_s: float, t_last_s: float,
         elif s.start_s < t_first_s - tolerance_s or s.end_s > t_last_s + tolerance_s:
             warnings.append(f"segment {s.segment_id!r} ({s.start_s:g}–{s.end_s:g} s) runs past the recording "
                             f"({span}); only the part inside is used")
+    starts = [s.start_s for s in spec.segments]
+    if starts and t_first_s >= 0.5 and abs(min(starts)) < 0.01:
+        # a first segment at 0 on a clock that starts later: the times were read off "time from the
+        # file's start" (a plot), and every segment sits t_first_s early, cutting its walk's start
+        warnings.append(f"segment times look measured from the file's start (the first segment starts at 0 s, "
+                        f"{span}): add {t_first_s:.3f} s to them if so; {clock}")
     ev = spec.events_t_s
     if ev:
         outside = [t for t in ev if t < t_first_s - tolerance_s or t > t_last_s + tolerance_s]
         if len(outside) == len(ev):
+            units = [unit for f, unit in ((1e-3, "milliseconds"), (1e-6, "microseconds"), (1e-9, "nanoseconds"))
+                     if t_first_s - tolerance_s <= min(ev) * f and max(ev) * f <= t_last_s + tolerance_s]
+            hint = f"; they look like {units[0]}: give them in seconds" if units else ""
             errors.append(f"none of the {len(ev)} events lies inside the recording ({span}, events "
-                          f"{min(ev):g}–{max(ev):g} s); {clock}")
+                          f"{min(ev):.3f}–{max(ev):.3f} s){hint}; {clock}")
         elif outside:
             warnings.append(f"{len(outside)} of {len(ev)} events lie outside the recording ({span}); they "
                             "count as missed by the step detector")

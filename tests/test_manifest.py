@@ -378,3 +378,20 @@ def test_labels_none_of_which_is_a_pdr_mode_are_a_warning(tmp_path):
     assert pdr_mode_problems(m, ("walking", "walk")) == []
     write_manifest(tmp_path, [recording_row("a", "a.csv")])
     assert pdr_mode_problems(read_manifest(tmp_path), ("walking",)) == []  # no labels: nothing to say
+
+
+def test_segments_from_the_files_start_and_events_in_ms_are_named():
+    """newuser5 N18, N22: segment times read off 'time from the file's start' on a clock that starts
+    at 3 s cut every walk's start, unflagged; events written in ms failed the recording with the
+    range printed as one number twice and no word of the factor 1000."""
+    from pipeline.manifest import RecordingSpec, Segment, span_problems
+
+    segs = (Segment("stand_before", 0.0, 5.36, "stationary", None, None), Segment("trial", 5.36, 25.8, "walking", 20.0, 35))
+    spec = RecordingSpec(recording_id="r", path="r.csv", row=2, segments=segs)
+    errors, warnings = span_problems(spec, 3.0, 31.48)
+    assert not errors
+    assert any("segment times look measured from the file's start" in w and "add 3.000 s" in w for w in warnings)
+    assert not any("file's start" in w for w in span_problems(spec, 0.0, 28.48)[1])  # a clock from 0
+    ev = RecordingSpec(recording_id="r", path="r.csv", row=2, events_t_s=(1797321600500.0, 1797321700250.0))
+    (err,), _ = span_problems(ev, 1797321600.0, 1797321743.94)
+    assert "events 1797321600500.000–1797321700250.000 s); they look like milliseconds: give them in seconds" in err
