@@ -661,6 +661,7 @@ def read_manifest(data_dir: Path) -> Manifest:
         first_rows.append((kwargs, problems))
     parsed = first_rows
     manifest.problems.extend(_unify_case([kwargs for kwargs, _ in parsed]))
+    manifest.problems.extend(_same_file_twice([kwargs for kwargs, _ in parsed]))
     if rec_path.name != RECORDINGS:  # recordings.xlsx: problems name the file the user edits
         def in_xlsx(p: Problem) -> Problem:
             return replace(p, file=rec_path.name) if p.file == RECORDINGS else p
@@ -714,6 +715,22 @@ def _unify_case(rows: list[dict]) -> list[Problem]:
                                     "only in case are one group; write them the same way to silence this",
                                     severity="warning"))
     return problems
+
+
+def _same_file_twice(rows: list[dict]) -> list[Problem]:
+    """A warning for rows that read the same samples (the same file, columns and sensor filter)
+    under two recording ids: its walks would calibrate K twice and its windows could land in the
+    training and the test folds of one cross-validation (an optimistic accuracy)."""
+    keys = ("path", "gyro_path", "acc_columns", "gyro_columns", "sensor_column", "acc_sensor", "gyro_sensor")
+    seen: dict[tuple, list[dict]] = {}
+    for kwargs in rows:
+        seen.setdefault(tuple(str(kwargs.get(k)) for k in keys), []).append(kwargs)
+    return [Problem(RECORDINGS, None, "path",
+                    f"rows {', '.join(str(k['row']) for k in same)} ({', '.join(repr(k['recording_id']) for k in same)}) "
+                    f"read the same samples of {same[0]['path']!r}: each is processed, so its walks calibrate K "
+                    "twice and its windows can fall in the training and the test folds of one cross-validation; "
+                    "keep one row", severity="warning")
+            for same in seen.values() if len(same) > 1]
 
 
 #: labels most folders use: a lone label close to one of them is probably it, misspelt

@@ -131,7 +131,7 @@ def test_group_spellings_that_differ_in_case_become_one_group(tmp_path):
     m = read_manifest(tmp_path)
     assert [s.placement for s in m.recordings] == ["BackPocket", "BackPocket", "BackPocket", "InHand"]
     assert {s.subject for s in m.recordings} == {"Ann"}
-    notes = [str(p) for p in m.problems if p.severity == "warning"]
+    notes = [str(p) for p in m.problems if p.severity == "warning" and "read the same samples" not in p.message]
     assert notes == [
         "recordings.csv, column subject: 'ann' (row 5) taken as 'Ann' (3 rows): spellings that differ only in case "
         "are one group; write them the same way to silence this",
@@ -395,3 +395,15 @@ def test_segments_from_the_files_start_and_events_in_ms_are_named():
     ev = RecordingSpec(recording_id="r", path="r.csv", row=2, events_t_s=(1797321600500.0, 1797321700250.0))
     (err,), _ = span_problems(ev, 1797321600.0, 1797321743.94)
     assert "events 1797321600500.000–1797321700250.000 s); they look like milliseconds: give them in seconds" in err
+
+
+def test_one_file_under_two_ids_is_a_warning(tmp_path):
+    """newuser5 N22: the same file listed twice calibrated K twice, unsaid; two devices' columns of
+    one file are two recordings, and fine."""
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv"), recording_row("b", "a.csv", gyro_columns=""),
+                              recording_row("a_again", "a.csv")])
+    m = read_manifest(tmp_path)
+    [p] = [p for p in m.problems if "read the same samples" in p.message]
+    assert p.severity == "warning" and p.message.startswith("rows 2, 4 ('a', 'a_again') read the same samples of 'a.csv'")
+    assert all(s.ok for s in m.recordings)
