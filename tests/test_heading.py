@@ -319,3 +319,21 @@ def test_long_recordings_in_blocks_agree_with_one_pass(monkeypatch, rng):
     assert blocks.stationary_fraction == whole.stationary_fraction
     assert abs(blocks.bias_vertical_rad_s - whole.bias_vertical_rad_s) < 1e-12
     assert abs(blocks.tilt_deg - whole.tilt_deg) < 1e-9
+
+
+def test_the_heading_is_held_across_a_gap_too_long_to_bridge():
+    """newuser5 N14: a 2 s hole in a straight walk, where the trunk's yaw oscillates at ±0.45 rad/s,
+    bent the track by 52°: eq. 17 took the rate after the hole × 2 s. Across a gap of unknown_gap_s
+    or more the heading is held (rectangle and trapezoid); shorter gaps are bridged as before."""
+    from pipeline.signal.heading import integrate_heading
+
+    t = np.concatenate([np.arange(0, 8, 0.01), np.arange(10, 14, 0.01)])  # 8–10 s lost
+    omega = 0.45 * np.sin(2 * np.pi * 0.9 * t + 1.2)  # the yaw of each stride, no turn
+    for method in ("rectangle", "trapezoid"):
+        bridged = integrate_heading(t, omega, method=method)
+        held = integrate_heading(t, omega, method=method, hold_gap_s=1.0)
+        k = int(np.searchsorted(t, 10.0))
+        jump_b, jump_h = bridged[k] - bridged[k - 1], held[k] - held[k - 1]
+        assert abs(jump_b) > 0.3 and jump_h == 0.0
+        assert np.ptp(held) < 0.3 < np.ptp(bridged)  # straight, within the strides' own yaw
+        np.testing.assert_array_equal(integrate_heading(t, omega, method=method, hold_gap_s=3.0), bridged)

@@ -496,7 +496,8 @@ def _bias_at(t_s: np.ndarray, knots: _BiasKnots) -> np.ndarray:
     return bias
 
 
-def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, method: str = "rectangle") -> np.ndarray:
+def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, method: str = "rectangle",
+                      hold_gap_s: float = np.inf) -> np.ndarray:
     """Heading at every gyro sample (eq. 17): ψ_λ = ψ_{λ-1} + ω_λ Δt_λ.
 
     Parameters
@@ -510,6 +511,10 @@ def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, met
         Heading at the first sample [rad].
     method : str
         ``"rectangle"`` (eq. 17 as printed) or ``"trapezoid"`` (ω averaged over each interval).
+    hold_gap_s : float
+        Across an interval Δt_λ at least this long [s] the heading is held (no increment): a gap
+        of dropped samples too long to bridge, where an edge's rate × the gap invents a turn (a
+        trunk's yaw oscillation of 0.45 rad/s over a 2 s hole bent a straight walk by 52°).
 
     Returns
     -------
@@ -537,6 +542,8 @@ def integrate_heading(t_s: np.ndarray, omega: np.ndarray, psi0: float = 0.0, met
         np.add(omega[..., 1:], omega[..., :-1], out=inc)
         inc *= 0.5
         inc *= dt  # eq. 17, trapezoidal rate over Δt
+    if np.isfinite(hold_gap_s):
+        inc[..., np.flatnonzero(dt >= hold_gap_s)] = 0.0
     del dt
     np.cumsum(inc, axis=-1, out=inc)
     psi += psi0
@@ -691,12 +698,15 @@ def step_headings(
     if gaps:
         where = ", ".join(f"{g:.2f} s at t = {t0:.2f} s" for t0, g in gaps[:5]) + (" …" if len(gaps) > 5 else "")
         warnings.append(f"{len(gaps)} gap(s) of dropped samples inside a turn or longer than {params.unknown_gap_s:g} s "
-                        f"({where}): the heading across them is unknown (bridged linearly, which can miss a turn or "
-                        "add one), so a walk that holds one gets no closure or turn (closure.reason)")
+                        f"({where}): the heading across them is unknown (held across those of {params.unknown_gap_s:g} s or "
+                        "more, bridged across shorter ones, which can miss a turn or add one), so a walk that holds "
+                        "one gets no closure or turn (closure.reason)")
     np.clip(up_z, -1.0, 1.0, out=up_z)
     tilt = float(np.degrees(np.median(np.arccos(up_z, out=up_z))))
     del up_z
-    psi = integrate_heading(t_s, omega, psi0_rad, params.integration)
+    # the heading is held across a gap of unknown_gap_s or more (its walk's closure is void anyway):
+    # bridging at the edges' rates would bend the track
+    psi = integrate_heading(t_s, omega, psi0_rad, params.integration, hold_gap_s=params.unknown_gap_s)
     heading = step_mean_heading(t_s, psi, t_start_s, t_end_s)
     return StepHeadingResult(
         heading_rad=heading,
