@@ -405,8 +405,12 @@ def test_render_page(tmp_path):
     create_from_frame(con, "noise_parameters", noise)
     md = report.render(con, tmp_path)
     assert "bench\\|1" in md  # escaped recording id
-    assert "(figures/allan_bench_1_gyro.png)" in md and (tmp_path / "figures" / "allan_bench_1_gyro.png").is_file()
-    assert (tmp_path / "kalibr" / "bench_1_imu.yaml").is_file()
+    from pipeline.report.common import safe_name
+
+    name = safe_name("bench|1")  # bench_1 and a digest of the id
+    assert name.startswith("bench_1-")
+    assert f"(figures/allan_{name}_gyro.png)" in md and (tmp_path / "figures" / f"allan_{name}_gyro.png").is_file()
+    assert (tmp_path / "kalibr" / f"{name}_imu.yaml").is_file()
     assert "Grade beside Table 1" in md and "0.0035" in md
 
 
