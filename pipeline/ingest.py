@@ -1046,11 +1046,16 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     gap = dt > 1.5 * med_dt
     n_gaps, gap_s = int(gap.sum()), float(np.sum(dt[gap] - med_dt))
     del dt, gap
-    missing = gap_s / duration if duration > 0 else 0.0
+    # The time the rows do not fill at the median interval: jittered stamps (long intervals that
+    # short ones make up for: a phone's ±3 ms on 10 ms read as 313 gaps, 7.8 % "missing") lose
+    # nothing; dropped samples (or a clock jump) lose their span. Never more than the long
+    # intervals' excess (two interleaved intervals can put the median below the mean).
+    lost_s = min(gap_s, max(0.0, duration - (t.size - 1) * med_dt))
+    missing = lost_s / duration if duration > 0 else 0.0
     if n_gaps and (spec.time_unit == "samples" or missing > 0.005):
         warnings.append(f"{plural(n_gaps, 'gap')} in the time stamps (intervals > 1.5 × the median "
-                        f"{1e3 * med_dt:.3g} ms; dropped samples?) totalling {gap_s:.2f} s "
-                        f"({100 * missing:.1f}% of the recording)")
+                        f"{1e3 * med_dt:.3g} ms: dropped samples, or the clock jumped) leaving {lost_s:.2f} s "
+                        f"without samples ({100 * missing:.1f}% of the recording)")
 
     med_norm = float(np.median(row_norm(acc)))
     dc = _window_dc(t, acc)

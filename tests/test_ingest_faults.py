@@ -464,3 +464,19 @@ def test_iso_time_unit_on_a_column_that_is_not_a_date_says_so(tmp_path):
     write_csv(tmp_path / "n.csv", HEADER, rows_with_time(np.arange(0, 20, 0.01)).tolist())
     with pytest.raises(DataError, match="time_unit = iso\\) holds '0.0', which is not an ISO 8601 date-time"):
         ingest(tmp_path, spec("n.csv", time_unit="iso"))
+
+
+def test_jittered_stamps_are_not_missing_samples_but_a_dropped_second_is(tmp_path):
+    """newuser5 N8: phone-like stamps ±3 ms on 10 ms, nothing dropped, read '313 gaps … dropped
+    samples? … 7.8 % of the recording' and that into recordings.missing_fraction."""
+    t, acc, gyro = walk_signal(30.0, 100.0, 0)
+    rng = np.random.default_rng(3)
+    tj = np.sort(t + rng.normal(0, 0.003, t.size))
+    write_csv(tmp_path / "j.csv", HEADER, np.column_stack([tj, acc, gyro]).tolist())
+    info, _ = ingest(tmp_path, spec("j.csv"))
+    assert info.missing_fraction < 0.01 and not any("gap" in w for w in info.warnings)  # was 0.08
+    keep = (t < 10.0) | (t >= 11.0)  # one second lost, and the jitter
+    write_csv(tmp_path / "d.csv", HEADER, np.column_stack([tj, acc, gyro])[keep].tolist())
+    info, _ = ingest(tmp_path, spec("d.csv"))
+    assert info.missing_fraction == pytest.approx(1.0 / 30.0, abs=0.004)
+    assert any("without samples" in w and "dropped samples, or the clock jumped" in w for w in info.warnings)
