@@ -77,6 +77,10 @@ class TextProbe:
 #: usable); 10 Hz IPOL walks still counted within 2 steps of the truth, 5 Hz ones 12–32 of 32–39
 MIN_STEP_RATE_HZ = 8.0
 
+#: rows with a missing, NaN or infinite value up to this share of the rows are dropped (dropped
+#: samples, with a warning); more fail the recording
+MAX_BAD_ROW_FRACTION = 0.01
+
 
 def _q(name: str) -> str:
     """Quote an SQL identifier."""
@@ -962,17 +966,30 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     has_gyro = smp.gyro is not None
     smp = _drop_cut_last_row(smp, path, warnings)
     keep = _merge_other_rows(smp, warnings, path)
-    every = bool(keep.all())
-    rows = None if every else np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
     chans = [("time", smp.t_s)] + [("a" + "xyz"[j], smp.acc[:, j]) for j in range(3)]
     if smp.gyro is not None:
         chans += [("g" + "xyz"[j], smp.gyro[:, j]) for j in range(3)]
+    # A few rows with an empty, NaN or infinite value (a logger writing a late sensor's cell empty)
+    # are dropped samples; more fail the recording, every column named in one message.
+    bad_rows = np.zeros(keep.size, bool)
+    found = []
     for what, x in chans:
-        bad = ~np.isfinite(x if every else x[keep])
+        bad = keep & ~np.isfinite(x)
         if bad.any():
-            first = int(np.argmax(bad)) if rows is None else int(rows[np.argmax(bad)])
-            raise DataError(f"{path.name}: {int(bad.sum())} missing, NaN or infinite {what} value(s) "
-                            f"(first at data row {first + 1}); fix or remove those rows")
+            found.append(f"{what} {int(bad.sum())} (first at data row {int(np.argmax(bad)) + 1})")
+            bad_rows |= bad
+        del bad
+    if found:
+        n_bad = int(bad_rows.sum())
+        if n_bad > MAX_BAD_ROW_FRACTION * int(keep.sum()):
+            raise DataError(f"{path.name}: {n_bad} rows with missing, NaN or infinite values ({'; '.join(found)}), "
+                            f"more than {100 * MAX_BAD_ROW_FRACTION:g} % of the rows; fix or remove those rows")
+        keep &= ~bad_rows
+        warnings.append(f"dropped {n_bad} row(s) with missing, NaN or infinite values ({'; '.join(found)}): "
+                        "they count as dropped samples")
+    del bad_rows
+    every = bool(keep.all())
+    rows = None if every else np.flatnonzero(keep)  # file data row index (0-based) of every kept sample
     n = int(keep.sum())
     if n < params.min_samples:
         raise DataError(f"{path.name}: only {n} samples; at least {params.min_samples} are needed")

@@ -297,7 +297,7 @@ def test_bad_input_fails_with_a_specific_message(tmp_path, case, match):
         write_csv(path, header, r.tolist())
     elif case in ("nan", "inf"):
         r = rows.copy()
-        r[7, 1] = np.nan if case == "nan" else np.inf
+        r[7::20, 1] = np.nan if case == "nan" else np.inf  # 5 % of the rows (a few are dropped samples)
         write_csv(path, header, [["nan" if np.isnan(v) else ("inf" if np.isinf(v) else v) for v in x] for x in r])
     elif case == "backwards":
         write_csv(path, header, rows[::-1].tolist())
@@ -331,9 +331,9 @@ def test_bad_input_fails_with_a_specific_message(tmp_path, case, match):
 def test_nan_message_names_row(tmp_path):
     _, _, _, rows = walk_rows()
     r = rows.astype(object)
-    r[7, 1] = "nan"
+    r[7::20, 1] = "nan"
     write_csv(tmp_path / "n.csv", ["t_s", "ax", "ay", "az", "gx", "gy", "gz"], r.tolist())
-    with pytest.raises(DataError, match=r"ax value\(s\) \(first at data row 8\)"):
+    with pytest.raises(DataError, match=r"\(ax \d+ \(first at data row 8\)\)"):
         ingest(tmp_path, spec("n.csv"))
 
 

@@ -365,7 +365,7 @@ def test_short_rows_beyond_the_probe_are_padded_too(tmp_path):
     (tmp_path / "late.csv").write_text("\n".join(lines) + "\n")
     info = ingest_recording(spec("late.csv", gyro_columns=()), tmp_path, tmp_path / "o.parquet", P)
     assert info.n_samples == t.size  # the accelerometer is in every row
-    with pytest.raises(DataError, match=r"gyro values? .*missing|missing, NaN or infinite gx value\(s\) \(first at data row 4001\)"):
+    with pytest.raises(DataError, match=r"gyro values? .*missing|missing, NaN or infinite values \(gx \d+ \(first at data row 4001\)"):
         ingest_recording(spec("late.csv"), tmp_path, tmp_path / "o.parquet", P)
 
 
@@ -434,12 +434,22 @@ def test_a_cut_off_last_line_is_dropped_with_a_warning(tmp_path, cut):
     assert not any("event-style" in w for w in info.warnings)
 
 
-def test_a_bad_row_that_is_not_the_last_still_fails(tmp_path):
+def test_a_few_empty_cells_are_dropped_samples_and_many_fail_naming_every_column(tmp_path):
+    """newuser5 N2: one empty cell failed the recording, and only the first bad column was named, so
+    a file with bad acc and gyro cells took one edit–check round per column."""
     rows = rows_with_time(np.arange(0, 20, 0.01))
-    rows[1000, 2] = np.nan
+    rows[1000, 2] = np.nan  # ay
+    rows[700, 5], rows[1300, 5] = np.nan, np.inf  # gy
     write_csv(tmp_path / "n.csv", HEADER, rows.tolist())
-    with pytest.raises(DataError, match="1 missing, NaN or infinite ay value.*data row 1001"):
-        ingest(tmp_path, spec("n.csv"))
+    info, (t, _, _) = ingest(tmp_path, spec("n.csv"))
+    assert info.n_samples == 1997 and 10.0 not in t
+    assert any("dropped 3 row(s) with missing, NaN or infinite values (ay 1 (first at data row 1001); gy 2 (first at "
+               "data row 701))" in w for w in info.warnings)
+    rows[::50, 1] = np.nan  # 2 % of the rows: not a few
+    write_csv(tmp_path / "m.csv", HEADER, rows.tolist())
+    with pytest.raises(DataError, match=r"40 rows with missing, NaN or infinite values \(ax 40 \(first at data row 1\); "
+                                        r"ay 1 .*; gy 2 .*\), more than 1 % of the rows"):
+        ingest(tmp_path, spec("m.csv"))
 
 
 @pytest.mark.parametrize("fmt, unit", [("%Y-%m-%dT%H:%M:%S.%fZ", "s"), ("%Y-%m-%d %H:%M:%S.%f", "iso"),
