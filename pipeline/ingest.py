@@ -529,11 +529,13 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         if bad_time is not None:
             raise DataError(f"{path.name}: time column {time_col!r} (time_unit = iso) holds {str(bad_time[0])!r}, "
                             "which is not an ISO 8601 date-time such as 2026-12-01T10:00:00.020Z")
+    text_row = _text_row(con, src, ([time_col] if time_col and not iso_time else []) + acc_cols + gyro_cols,
+                         types, warnings)
     # Columns that DuckDB did not type as numbers: find the first offending value for the message.
     for role, cols in (("time", [time_col] if time_col and not iso_time else []), ("acc", acc_cols),
                        ("gyro", gyro_cols)):
         for c in cols:
-            if not types[c].upper().startswith(_NUMERIC):
+            if text_row is None and not types[c].upper().startswith(_NUMERIC):
                 try:
                     bad = con.execute(
                         f"select {_q(c)} from {src} where {_q(c)} is not null and trim({_q(c)}::varchar) <> '' "
@@ -572,7 +574,7 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         t_expr = f"{index} / {rate!r}"  # counter or row index / rate -> s
 
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}"
+    base = f"select {t_expr} as t_s, {', '.join(sel)} from {src}" + (f" where {text_row}" if text_row else "")
     try:
         # One parse of the raw file, in file order (row i = data row i + 1), straight into arrays.
         samples = _fetch_samples(con, base, bool(gyro_cols), max_samples, path)
@@ -594,6 +596,29 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
                                       acc_cols, processing_rate_hz, con, src)
     info.gyro_missing_s = missing
     return info, samples
+
+
+def _text_row(con, src: str, used: list[str], types: dict[str, str], warnings: list[str]) -> str | None:
+    """The SQL condition that leaves out the one row of text among the numbers of the used columns
+    (a units row under the header, ``s, m/s^2, …``, as board loggers and Excel exports write, or a
+    header repeated where two logs were joined), with a warning; None when there is no such row
+    (and a column that is text elsewhere fails as before)."""
+    if not used or any(types[c].upper().startswith(_NUMERIC) for c in used):
+        return None  # a column DuckDB typed as numbers holds no text row
+
+    def text(c: str) -> str:
+        return f"({_q(c)} is not null and trim({_q(c)}::varchar) <> '' and try_cast({_q(c)} as double) is null)"
+
+    every, some = " and ".join(map(text, used)), " or ".join(map(text, used))
+    n_every, n_some = con.execute(f"select count(*) filter (where {every}), count(*) filter (where {some}) "
+                                  f"from {src}").fetchall()[0]
+    if not (n_every == 1 and n_some == 1):
+        return None
+    row = con.execute(f"select {', '.join(_q(c) for c in used)} from {src} where {every} limit 1").fetchall()[0]
+    shown = ", ".join(f"{c}: {str(v).strip()!r}" for c, v in zip(used, row, strict=True))
+    warnings.append(f"left out one row of text among the numbers ({shown}): a row of units under the header, or a "
+                    "header repeated inside the file; check that acc_unit and gyro_unit say the same")
+    return f"not ({every})"
 
 
 def _sensor_counts(con, src: str, column: str, spec: RecordingSpec, path: Path, probe: TextProbe | None,

@@ -490,3 +490,21 @@ def test_jittered_stamps_are_not_missing_samples_but_a_dropped_second_is(tmp_pat
     info, _ = ingest(tmp_path, spec("d.csv"))
     assert info.missing_fraction == pytest.approx(1.0 / 30.0, abs=0.004)
     assert any("without samples" in w and "dropped samples, or the clock jumped" in w for w in info.warnings)
+
+
+def test_a_units_row_under_the_header_is_left_out_with_a_warning(tmp_path):
+    """newuser5 N1: `t_s,ax,…` then `s,m/s^2,…,rad/s` (board loggers, Excel exports): every file was
+    refused ("time column 't_s' is not numeric (e.g. value 's')"). A second row of text fails as before."""
+    t, acc, gyro = walk_signal(20.0, 100.0, 0)
+    body = [",".join(f"{v:.6f}" for v in (t[i], *acc[i], *gyro[i])) for i in range(t.size)]
+    units = "s,m/s^2,m/s^2,m/s^2,rad/s,rad/s,rad/s"
+    (tmp_path / "u.csv").write_text("\n".join([",".join(HEADER), units] + body) + "\n")
+    info, (t2, acc2, _) = ingest(tmp_path, spec("u.csv"))
+    assert info.n_samples == t.size and t2[0] == pytest.approx(t[0])
+    np.testing.assert_allclose(acc2, acc, atol=1e-5)
+    assert any("left out one row of text among the numbers (t: 's', ax: 'm/s^2'" in w for w in info.warnings)
+    info, (t3, _, _) = ingest(tmp_path, spec("u.csv", time_column=None, sample_rate_hz=100.0))
+    assert info.n_samples == t.size and t3[1] == pytest.approx(0.01)  # the index clock skips it too
+    (tmp_path / "v.csv").write_text("\n".join([",".join(HEADER), units] + body[:1000] + [units] + body[1000:]) + "\n")
+    with pytest.raises(DataError, match="is not numeric"):
+        ingest(tmp_path, spec("v.csv"))
