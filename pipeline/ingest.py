@@ -426,6 +426,24 @@ def _is_iso_time(spec: RecordingSpec, column_type: str) -> bool:
     return spec.time_unit == "iso" or column_type.upper().startswith(_DATETIME)
 
 
+def _is_time_of_day(column_type: str) -> bool:
+    """Whether DuckDB read the time column as a time of day (``TIME``, no date)."""
+    u = column_type.upper()
+    return u.startswith("TIME") and not u.startswith("TIMESTAMP")
+
+
+def past_midnight(t_s: np.ndarray) -> np.ndarray:
+    """Seconds since midnight (s, in file order) continued across midnight: every step back of more
+    than 12 h adds a day (86 400 s) to the rest."""
+    t = np.asarray(t_s, dtype=np.float64)
+    if t.size < 2:
+        return t
+    back = np.diff(t) < -43_200.0
+    if not back.any():
+        return t
+    return t + np.concatenate([[0.0], 86_400.0 * np.cumsum(back)])
+
+
 def _clock_sql(column: str, iso: bool, spec: RecordingSpec) -> str:
     """SQL of the time column in s on the recording's clock: date-times as seconds since
     1970-01-01 UTC (an offset is honoured, none means UTC), a counter / sample_rate_hz, else × unit."""
@@ -518,7 +536,16 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         used = set(acc_cols) | set(gyro_cols) | ({time_col} if time_col else set())
         _refuse_undeclared_sensor_column(con, src, described, used, spec, path, probe)
 
-    iso_time = bool(time_col) and _is_iso_time(spec, types[time_col] if time_col else "")
+    tod_time = bool(time_col) and _is_time_of_day(types[time_col] if time_col else "")
+    if tod_time:
+        # hh:mm:ss(.fff) without a date (RTC loggers, SD-card boards): seconds since midnight, the
+        # clock continued across midnight below
+        if spec.time_unit != "s":
+            spec = replace(spec, time_unit="s")
+        warnings.append(f"time column {time_col!r} holds times of day without a date: read as seconds since midnight "
+                        "(past midnight the clock goes on: 00:00:01 after 23:59:59 is 86401 s); segment and event "
+                        "times are on that clock")
+    iso_time = not tod_time and bool(time_col) and _is_iso_time(spec, types[time_col] if time_col else "")
     if iso_time and spec.time_unit != "iso":
         spec = replace(spec, time_unit="iso")
         warnings.append(f"time column {time_col!r} holds date-times ({types[time_col]}): read as ISO 8601, in s since "
@@ -529,10 +556,10 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         if bad_time is not None:
             raise DataError(f"{path.name}: time column {time_col!r} (time_unit = iso) holds {str(bad_time[0])!r}, "
                             "which is not an ISO 8601 date-time such as 2026-12-01T10:00:00.020Z")
-    text_row = _text_row(con, src, ([time_col] if time_col and not iso_time else []) + acc_cols + gyro_cols,
+    text_row = _text_row(con, src, ([time_col] if time_col and not (iso_time or tod_time) else []) + acc_cols + gyro_cols,
                          types, warnings)
     # Columns that DuckDB did not type as numbers: find the first offending value for the message.
-    for role, cols in (("time", [time_col] if time_col and not iso_time else []), ("acc", acc_cols),
+    for role, cols in (("time", [time_col] if time_col and not (iso_time or tod_time) else []), ("acc", acc_cols),
                        ("gyro", gyro_cols)):
         for c in cols:
             if text_row is None and not types[c].upper().startswith(_NUMERIC):
@@ -565,7 +592,9 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
 
     # The manifest guarantees a rate for counters and for files without a time column, and a
     # time unit for a time column.
-    if time_col:
+    if time_col and tod_time:
+        t_expr = f"epoch(try_cast({_q(time_col)} as time))"  # time of day -> s since midnight
+    elif time_col:
         t_expr = _clock_sql(time_col, iso_time, spec)
     else:
         assert spec.sample_rate_hz is not None
@@ -589,6 +618,8 @@ def _ingest(con, spec: RecordingSpec, path: Path, out_path: Path, params: Ingest
         except _ReadFailed as exc2:
             raise reader_error(exc2, spec, path, probe) from None
         warnings.append(PADDED_WARNING)
+    if tod_time:
+        samples.t_s = past_midnight(samples.t_s)
     missing: list[tuple[float, float]] = []
     if gyro_file is not None:
         samples.gyro, missing = _gyro_from_file(con, spec, gyro_file, params, samples.t_s, warnings)

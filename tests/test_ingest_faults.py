@@ -508,3 +508,17 @@ def test_a_units_row_under_the_header_is_left_out_with_a_warning(tmp_path):
     (tmp_path / "v.csv").write_text("\n".join([",".join(HEADER), units] + body[:1000] + [units] + body[1000:]) + "\n")
     with pytest.raises(DataError, match="is not numeric"):
         ingest(tmp_path, spec("v.csv"))
+
+
+def test_times_of_day_without_a_date_are_seconds_since_midnight_across_midnight(tmp_path):
+    """newuser5 N23: `23:59:50.000` stamps (RTC loggers, SD-card boards) were refused with a Python
+    repr ('not numeric (e.g. value datetime.time(10, 0))')."""
+    t, acc, gyro = walk_signal(20.0, 100.0, 0)
+    start = 23 * 3600 + 59 * 60 + 50.0  # 23:59:50, ten seconds before midnight
+    stamps = [(start + x) % 86_400 for x in t]
+    hms = [f"{int(x // 3600):02d}:{int(x % 3600 // 60):02d}:{x % 60:06.3f}" for x in stamps]
+    lines = [",".join(HEADER)] + [",".join([hms[i]] + [f"{v:.6f}" for v in (*acc[i], *gyro[i])]) for i in range(t.size)]
+    (tmp_path / "tod.csv").write_text("\n".join(lines) + "\n")
+    info, (t2, _, _) = ingest(tmp_path, spec("tod.csv"))
+    np.testing.assert_allclose(t2, start + t, atol=1e-6)
+    assert info.n_gaps == 0 and any("times of day without a date" in w for w in info.warnings)
