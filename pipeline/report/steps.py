@@ -193,20 +193,21 @@ def _walking_section(con, figs: Path) -> list[str]:
         st = con.execute("select t_start_s from steps where recording_id = ? order by t_start_s", [rid]).fetchdf()
         kept = set(con.execute("select t_start_s from pdr_steps where recording_id = ?", [rid]).fetchdf()["t_start_s"])
         fig, ax = plt.subplots(figsize=(10, 3.2))
+        t0 = float(tn[0])  # time from the recording's start: an epoch clock read +1.797322e9 on the axis
         for lab, a, b in iv.itertuples(index=False):
-            ax.axvspan(a, b, color=MODE_COLORS.get(lab, "tab:gray"), alpha=0.15, lw=0)
-        ax.plot(tn, norm, lw=0.6, color="k", label="acceleration norm (eq. 6)")
+            ax.axvspan(a - t0, b - t0, color=MODE_COLORS.get(lab, "tab:gray"), alpha=0.15, lw=0)
+        ax.plot(tn - t0, norm, lw=0.6, color="k", label="acceleration norm (eq. 6)")
         t = st["t_start_s"].to_numpy(float)
         used = np.array([x in kept for x in t], dtype=bool)
         y = np.interp(t, tn, norm)
-        ax.plot(t[used], y[used], "v", color="tab:green", ms=4, label="step used for PDR")
-        ax.plot(t[~used], y[~used], "x", color="tab:red", ms=4, label="step left out (not walking)")
+        ax.plot(t[used] - t0, y[used], "v", color="tab:green", ms=4, label="step used for PDR")
+        ax.plot(t[~used] - t0, y[~used], "x", color="tab:red", ms=4, label="step left out (not walking)")
         handles, labels = ax.get_legend_handles_labels()
         for lab in sorted(set(iv["label"])):
             handles.append(plt.Rectangle((0, 0), 1, 1, color=MODE_COLORS.get(lab, "tab:gray"), alpha=0.3))
             labels.append(f"classified {lab}")
         ax.legend(handles, labels, loc="upper right", fontsize=7, ncol=2)
-        ax.set_xlabel("time [s]")
+        ax.set_xlabel(f"time from the recording's start [s] (t = {t0:.2f} s on its clock)")
         ax.set_ylabel("norm [m/s²]")
         ax.set_title(f"Motion modes and steps used for PDR: {rid}")
         lines.append(save_figure(fig, figs, f"walking_{safe_name(rid)}.png",
