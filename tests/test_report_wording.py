@@ -3,6 +3,7 @@ from small hand-made tables in an in-memory DuckDB."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import duckdb
 import numpy as np
@@ -111,3 +112,19 @@ def test_figure_names_of_ids_that_differ_only_in_other_characters_differ():
     assert all(re.fullmatch(r"[A-Za-z0-9._-]+", n) for n in names)
     assert safe_name("walk_1") == "walk_1" and safe_name("oxford_Nexus_Jamie_Hard_InHand_1.x") == "oxford_Nexus_Jamie_Hard_InHand_1.x"
     assert safe_name("walk 1").startswith("walk_1-") and safe_name("").startswith("unnamed-")
+
+
+def test_unlabelled_recordings_with_nothing_to_train_on_are_said_so():
+    """newuser5 N16: a folder without labels read 'No recording without labels to classify.' while
+    steps.md listed its 3 recordings as unlabelled."""
+    from pipeline import schema
+    from pipeline.report.classify import _timeline_section
+
+    con = duckdb.connect()
+    con.execute(schema.empty_table_sql("window_predictions"))
+    con.execute("create table recording_labels (recording_id varchar, has_labels boolean)")
+    con.execute("insert into recording_labels values ('a', false), ('b', false), ('c', true)")
+    text = _timeline_section(con, Path("."))
+    assert "2 recording(s) without labels, but no classifier could be trained" in text
+    con.execute("update recording_labels set has_labels = true")
+    assert "No recording without labels to classify." in _timeline_section(con, Path("."))

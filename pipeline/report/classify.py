@@ -274,6 +274,12 @@ def _timeline_section(con, fig_dir: Path) -> str:
         join recording_labels l using (recording_id)
         where p.scheme = 'applied' and not l.has_labels""")
     if wp.empty:
+        n_unl = (con.execute("select count(*) from recording_labels where not has_labels").fetchall()[0][0]
+                 if table_exists(con, "recording_labels") else 0)
+        if n_unl:  # nothing labelled to train on (newuser5 N16: the page said there was nothing to classify)
+            return (f"{head}\n\n{n_unl} recording(s) without labels, but no classifier could be trained: the "
+                    "folder's labels name fewer than two motion modes (label some recordings with `activity` or "
+                    "`segments.csv`). Every step of those recordings is used (steps.md, `unclassified`).\n")
         return f"{head}\n\nNo recording without labels to classify.\n"
     models = list(dict.fromkeys(wp["model"]))
     model = applied_model(con, models)
