@@ -6,6 +6,7 @@ The kill tests run the real CLI (`python -m pipeline run`) in a subprocess that 
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -286,20 +287,27 @@ def test_leftover_build_files_of_a_dead_run_are_removed(done_run, tmp_path, capl
     assert "pid 999999" in caplog.text and "did not finish" in caplog.text
 
 
-def test_history_that_cannot_be_read_stops_the_run(done_run, tmp_path):
-    data, done = done_run
-    out = tmp_path / "out"
-    shutil.copytree(done, out)
-    db = out / "results.duckdb"
+@contextlib.contextmanager
+def holding_open(db):
+    """Another process (a user's `duckdb` shell) holding the database ``db`` open read-write."""
     holder = subprocess.Popen([sys.executable, "-c", "import duckdb, sys, time; c = duckdb.connect(sys.argv[1]); "
                                "print('ready', flush=True); time.sleep(120)", str(db)],
                               stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "ready"
-        res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
+        yield holder
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_history_that_cannot_be_read_stops_the_run(done_run, tmp_path):
+    data, done = done_run
+    out = tmp_path / "out"
+    shutil.copytree(done, out)
+    db = out / "results.duckdb"
+    with holding_open(db):
+        res = runner.invoke(app, ["run", str(data), "--out", str(out), "-q"])
     assert res.exit_code == 2, res.output
     assert "cannot read the run history" in res.output
     assert run_ids(out) == run_ids(done)
@@ -846,11 +854,7 @@ def test_a_results_database_held_by_a_duckdb_shell_is_a_message_in_every_command
     shutil.copytree(done, out)
     (out / "warehouse" / "quick_check.json").unlink(missing_ok=True)
     db = out / "results.duckdb"
-    holder = subprocess.Popen([sys.executable, "-c", "import duckdb, sys, time; c = duckdb.connect(sys.argv[1]); "
-                               "print('ready', flush=True); time.sleep(120)", str(db)],
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline().strip() == "ready"
+    with holding_open(db) as holder:
         before = db.read_bytes()
         for args in (["run", str(data), "--out", str(out), "-q"], ["query", str(out), "select 1"],
                      ["report", str(out)]):
@@ -859,6 +863,3 @@ def test_a_results_database_held_by_a_duckdb_shell_is_a_message_in_every_command
             assert f"process {holder.pid} has it open for writing" in res.output, (args, res.output)
             assert "close it there" in res.output and "Traceback" not in res.output
         assert db.read_bytes() == before
-    finally:
-        holder.kill()
-        holder.wait()
