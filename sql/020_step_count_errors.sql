@@ -8,7 +8,7 @@
 -- (the counts differ by more than [cadence] max_disagreement, or periodic motion lasts more than
 -- [cadence] min_silent_s with no step) and its reason.
 with truth as (
-    select g.recording_id, g.segment_id, g.true_steps, g.label
+    select g.recording_id, g.segment_id, g.start_s, g.end_s, g.true_steps, g.label
     from segments g
     join recordings r on r.recording_id = g.recording_id and r.status = 'ok'
     where g.true_steps is not null and g.true_steps > 0
@@ -23,9 +23,8 @@ detected as (
 all_detected as (
     select t.recording_id, t.segment_id, count(*) as n_all
     from truth t
-    join segments g using (recording_id, segment_id)
     join steps s on s.recording_id = t.recording_id
-     and (s.t_start_s + s.t_end_s) / 2 >= g.start_s and (s.t_start_s + s.t_end_s) / 2 < g.end_s
+     and (s.t_start_s + s.t_end_s) / 2 >= t.start_s and (s.t_start_s + s.t_end_s) / 2 < t.end_s
     group by t.recording_id, t.segment_id
 ),
 cadence as (

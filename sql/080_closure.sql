@@ -26,15 +26,17 @@ tr as (
            g.walked_distance_m, g.returns_to_start,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) as k_first,
            row_number() over (partition by t.recording_id, g.segment_id order by t.step_index desc) as k_last,
-           count(*) over (partition by t.recording_id, g.segment_id) as n_seg,
-           -- does this step's heading gap void the walk's closure: any step but the first, or the
-           -- first when more than 1 s of its gap lies inside the segment
-           (row_number() over (partition by t.recording_id, g.segment_id order by t.step_index) > 1
-            or least(s.heading_gap_s, s.t_start_s - g.start_s) > 1.0) as counts
+           count(*) over (partition by t.recording_id, g.segment_id) as n_seg
     from trajectory t
     join steps s on s.recording_id = t.recording_id and s.step_index = t.step_index
     join segs g on g.recording_id = t.recording_id
      and (s.t_start_s + s.t_end_s) / 2 >= g.start_s and (s.t_start_s + s.t_end_s) / 2 < g.end_s
+),
+voiding as (
+    -- does this step's heading gap void the walk's closure: any step but the first, or the first
+    -- when more than 1 s of its gap lies inside the segment
+    select *, k_first > 1 or least(heading_gap_s, step_start_s - seg_start_s) > 1.0 as counts
+    from tr
 ),
 ends as (
     select recording_id, segment_id, any_value(walked_distance_m) as walked_distance_m,
@@ -52,7 +54,7 @@ ends as (
            -- (n_seg / 4 is a real division: k <= n/4 keeps floor(n/4) steps)
            median(case when k_first <= greatest(1, n_seg / 4) then heading_rad end) as heading_first_rad,
            median(case when k_last <= greatest(1, n_seg / 4) then heading_rad end) as heading_last_rad
-    from tr
+    from voiding
     group by recording_id, segment_id
 ),
 final as (
