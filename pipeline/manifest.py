@@ -677,6 +677,8 @@ def read_manifest(data_dir: Path) -> Manifest:
 
     for kwargs, problems in parsed:
         rid = kwargs["recording_id"]
+        problems.extend(_recording_truth_unused(kwargs, segments.get(rid, []), manifest_file(data_dir, SEGMENTS).name,
+                                                rec_path.name))
         own = problems + [p for p in seg_problems + ev_problems if p.recording_id == rid]
         errors = tuple(str(p) for p in own if p.severity == "error")
         warnings = tuple(str(p) for p in own if p.severity == "warning")
@@ -686,6 +688,34 @@ def read_manifest(data_dir: Path) -> Manifest:
         manifest.problems.extend(problems)
     manifest.problems.extend(seg_problems + ev_problems)
     return manifest
+
+
+def _recording_truth_unused(kwargs: dict, segs: list[Segment], seg_file: str, rec_file: str) -> list[Problem]:
+    """A warning when the recording row carries truth (walked_distance_m, true_steps) that no
+    table scores: a recording with segments is scored per segment, from the segment rows' truth
+    (sql/010–030), so its recording-level values were ignored without a word (newuser5 N22).
+    Values equal to the sum over the segments (the total written twice, as data/sample's
+    manifest does) lose nothing and are not warned about."""
+    if not segs:
+        return []
+    sums = {"walked_distance_m": sum(s.walked_distance_m or 0.0 for s in segs),
+            "true_steps": sum(s.true_steps or 0 for s in segs)}
+    given = {col: kwargs[col] for col in sums if kwargs.get(col) is not None}
+    differ = [col for col, v in given.items() if abs(float(v) - sums[col]) > 1e-6 * max(1.0, abs(float(v)))]
+    if not differ:
+        return []
+    with_truth = [s.segment_id for s in segs if (s.walked_distance_m or 0) > 0 or (s.true_steps or 0) > 0]
+    shown = ", ".join(repr(s) for s in with_truth[:4]) + (", …" if len(with_truth) > 4 else "")
+    values = " and ".join(f"{col} {given[col]:g}" for col in differ)
+    if with_truth:
+        total = " and ".join(f"{sums[col]:g}" for col in differ)
+        why = (f"its segments in {seg_file} are scored instead, from their own truth ({shown}; in sum {total}); "
+               "remove the values from the recording row, or correct the segment rows if they are the right ones")
+    else:
+        why = (f"the recording has segments in {seg_file}, none of which carries truth, so no walk of it is "
+               "scored; put the values on the row of the segment they were measured over")
+    return [Problem(rec_file, kwargs["row"], None, f"{values} on the recording row {'is' if len(differ) == 1 else 'are'} not used: {why}",
+                    kwargs["recording_id"], "warning")]
 
 
 def _unify_case(rows: list[dict]) -> list[Problem]:

@@ -60,7 +60,9 @@ def _segments_frame(spec: RecordingSpec) -> pd.DataFrame:
 
 
 def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.DataFrame:
-    """Share of the raw samples missing (dropped packets) in each segment, or the whole recording.
+    """Share of the raw samples missing (dropped packets) in each segment, or the whole recording,
+    and the longest hole in its stamps (a clock that jumps forward leaves one such hole, dropped
+    packets leave many short ones).
 
     Parameters
     ----------
@@ -71,7 +73,9 @@ def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.Da
     Returns
     -------
     DataFrame segment_id, n_samples, expected_samples ((end − start) · fs), missing_fraction
-    (1 − n / expected, clipped to [0, 1]).
+    (1 − n / expected, clipped to [0, 1]), longest_gap_s (s: the longest time without a sample
+    inside the segment beyond one sample interval, from its start to its end; 0 below half an
+    interval).
     """
     t = np.asarray(t_s, float)
     segs = [(s.segment_id, s.start_s, s.end_s) for s in spec.segments if s.start_s is not None and s.end_s is not None]
@@ -79,11 +83,16 @@ def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.Da
         segs = [("all", float(t[0]), float(t[-1]) + 1.0 / fs_hz)]
     rows = []
     for sid, a, b in segs:
-        n = int(np.count_nonzero((t >= a) & (t < b)))
+        inside = t[(t >= a) & (t < b)]
+        n = int(inside.size)
         expected = max((b - a) * fs_hz, 1.0)
+        stops = np.concatenate([[max(a, float(t[0]))], inside, [min(b, float(t[-1]) + 1.0 / fs_hz)]])
+        holes = np.diff(stops) - 1.0 / fs_hz
         rows.append({"segment_id": sid, "n_samples": n, "expected_samples": expected,
-                     "missing_fraction": float(np.clip(1.0 - n / expected, 0.0, 1.0))})
-    return pd.DataFrame(rows, columns=["segment_id", "n_samples", "expected_samples", "missing_fraction"])
+                     "missing_fraction": float(np.clip(1.0 - n / expected, 0.0, 1.0)),
+                     "longest_gap_s": longest if (longest := float(holes.max(initial=0.0))) >= 0.5 / fs_hz else 0.0})
+    return pd.DataFrame(rows, columns=["segment_id", "n_samples", "expected_samples", "missing_fraction",
+                                       "longest_gap_s"])
 
 
 def envelope(n: int, y: np.ndarray, bins: int) -> np.ndarray:

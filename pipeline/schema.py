@@ -227,7 +227,9 @@ TABLES: tuple[Table, ...] = (
         c("offset_s", DOUBLE, "s", "detector start − event"), c("tolerance_s", DOUBLE, "s", gt=0))),
     Table("segment_quality", "samples lost to dropped packets per segment", (
         _id(), c("segment_id", VARCHAR, req=True), c("n_samples", BIGINT, req=True, ge=0),
-        c("expected_samples", DOUBLE, req=True, ge=0), _frac("missing_fraction", "share of raw samples lost")),
+        c("expected_samples", DOUBLE, req=True, ge=0), _frac("missing_fraction", "share of raw samples lost"),
+        c("longest_gap_s", DOUBLE, "s", "the longest time without a sample inside the segment, beyond one interval "
+          "(one long hole: the clock jumped or the recording paused; many short ones: dropped packets)", ge=0)),
         unique=("recording_id", "segment_id")),
     Table("step_length_walks", "one row per walk of known length, pattern and q", (
         c("calibration_group", VARCHAR, req=True), _id(), c("segment_id", VARCHAR, req=True),

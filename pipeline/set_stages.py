@@ -182,20 +182,55 @@ def walk_edge_text(n_steps: int, mode: str, side: str, edge_s: float, period_s: 
             f"left out of PDR (pdr_steps, walk_edges); the walk may be longer than its interval")
 
 
+def walk_through_text(n_steps: int, mode: str, from_s: float, to_s: float, period_s: float, labels: str) -> str:
+    """The warning for a still stretch between two PDR intervals whose steps keep the walk's
+    rhythm from one to the other (a U-turn or a slow stretch classified stationary in the middle
+    of a walk, newuser5 N24); times in s."""
+    return (f"{n_steps} detected step(s) from {from_s:.1f} to {to_s:.1f} s, a stretch classified "
+            f"{labels.replace(',', '/')} between two {mode} intervals, keep the walk's rhythm ({period_s:.2f} s per "
+            f"step) through it from one to the other: left out of PDR (pdr_steps, walk_edges), so the walk's count, "
+            f"distance and track miss them; the classifier may have taken a turn or a slow stretch for standing "
+            f"(label the recording's segments, or add labelled walks of its placement)")
+
+
 def walk_edge_warnings(build: Build) -> int:
     """Append to ``recordings.warnings`` the continuations of ``walk_edges`` that are dropped
     although they run into a still mode or into no interval (no stop within a window); returns
-    the number of recordings warned. Written on every run, since `recordings` is."""
+    the number of recordings warned. Written on every run, since `recordings` is.
+
+    A still stretch whose steps continue the rhythm of the PDR interval before it and of the one
+    after it (the two continuations meet: the end side's last step lies at or past the start
+    side's first) is one warning naming the stretch, not two naming its edges."""
     import logging
 
     rows = build.con.execute("""
-        select e.recording_id, e.n_steps, m.label, e.side, e.edge_s, e.period_s, e.stretch_labels
+        select e.recording_id, e.interval_index, e.n_steps, m.label, e.side, e.edge_s, e.period_s,
+               e.stretch_labels, e.first_mid_s, e.last_mid_s
         from walk_edges e
         join motion_intervals m using (recording_id, interval_index)
         where not e.kept and e.reason = 'no stop within a window'
         order by e.recording_id, e.edge_s""").fetchall()
+    through: dict[tuple, tuple] = {}  # (recording, end side's interval) -> the start side met
+    for a in rows:
+        for b in rows:
+            if (a[0] == b[0] and a[4] == "end" and b[4] == "start" and b[1] > a[1] and a[9] >= b[8]
+                    and not any(c[0] == a[0] and c[4] == "start" and a[1] < c[1] < b[1] for c in rows)):
+                through[(a[0], a[1])] = b
+    met = {(b[0], b[1]) for b in through.values()}
     texts: dict[str, list[str]] = {}
-    for rid, n, mode, side, edge_s, period_s, labels in rows:
+    for rid, idx, n, mode, side, edge_s, period_s, labels, _first, _last in rows:
+        if side == "start" and (rid, idx) in met:
+            continue
+        if side == "end" and (rid, idx) in through:
+            b = through[(rid, idx)]
+            n_through = build.con.execute(
+                "select count(*) from steps where recording_id = ? and (t_start_s + t_end_s) / 2 >= ? "
+                "and (t_start_s + t_end_s) / 2 < ?", [rid, float(edge_s), float(b[5])]).fetchall()
+            labels_all = ",".join(sorted(set(str(labels).split(",")) | set(str(b[7]).split(","))))
+            texts.setdefault(str(rid), []).append(walk_through_text(
+                int(n_through[0][0]) if n_through else int(n), str(mode), float(edge_s), float(b[5]),
+                float(period_s), labels_all))
+            continue
         texts.setdefault(str(rid), []).append(walk_edge_text(int(n), str(mode), str(side), float(edge_s),
                                                              float(period_s), str(labels)))
     if not texts:

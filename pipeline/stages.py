@@ -164,7 +164,7 @@ def _stages() -> tuple[Stage, ...]:
         _sql("007_motion_intervals.sql"),
         _sql("007_walk_edges.sql"),
         _sql("008_pdr_steps.sql"),
-        Stage("walk_edge_warnings", "set", ("walk_edges", "recordings"), (),
+        Stage("walk_edge_warnings", "set", ("walk_edges", "motion_intervals", "steps", "recordings"), (),
               "none (written on every run: recordings.warnings is)",
               func="pipeline.set_stages:walk_edge_warnings", timed=False, every_run=True),
         _sql("010_step_segments.sql"),

@@ -3,8 +3,9 @@
 -- Walks with no calibration_group in the manifest form the group 'all' (DESIGN §2). A walk whose
 -- raw samples are missing for more than [steps] max_missing_calibration of its duration
 -- (segment_quality) has calibration = false: its step patterns are biased by the dropped
--- packets, so it is estimated but neither fits K nor ranks the models. Nor does a walk whose
--- step count the cadence check doubts by more than it can resolve (step_cadence: flagged, with
+-- packets, so it is estimated but neither fits K nor ranks the models (its reason speaks of a
+-- clock jump, not of dropped packets, when one hole in the stamps, longest_gap_s, holds at least
+-- half of the missing time). Nor does a walk whose step count the cadence check doubts by more than it can resolve (step_cadence: flagged, with
 -- |detected − cadence_steps| > count_resolution_steps or periodic motion with no step): its
 -- wrong count would set the K of every walk of its group (a sample rate declared 50 Hz for
 -- 100 Hz counted 8–20 of 32–39 steps and put the right walks of the group 46–68 % off).
@@ -18,6 +19,8 @@ with walks as (
         g.walked_distance_m,
         coalesce(r.calibration_group, 'all') as calibration_group,
         q.missing_fraction,
+        q.longest_gap_s,
+        (g.end_s - g.start_s) * q.missing_fraction as missing_s,
         coalesce(q.missing_fraction, 0) <= $max_missing as complete,
         c.reason as doubt,
         coalesce(q.missing_fraction, 0) <= $max_missing and c.reason is null as calibration
@@ -69,7 +72,13 @@ with_steps as (
         s.n_steps,
         w.missing_fraction,
         w.calibration,
-        case when not w.complete
+        case when not w.complete and w.longest_gap_s >= 0.5 * w.missing_s
+             then 'the time stamps jump ' || round(w.longest_gap_s, 1)::varchar
+                  || ' s forward inside the walk (a clock jump, a pause, or a stretch of samples lost): '
+                  || round(100 * w.missing_fraction, 1)::varchar
+                  || ' % of its span has no samples, above [steps] max_missing_calibration = '
+                  || round(100 * $max_missing, 1)::varchar || ' %: estimated, not calibrating'
+             when not w.complete
              then 'raw samples missing for ' || round(100 * w.missing_fraction, 1)::varchar
                   || ' % of the walk (dropped packets), above [steps] max_missing_calibration = '
                   || round(100 * $max_missing, 1)::varchar || ' %: estimated, not calibrating'

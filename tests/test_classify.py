@@ -613,3 +613,27 @@ def test_a_model_whose_fit_fails_in_a_fold_is_reported_not_fatal(monkeypatch):
     assert not (pred["model"].eq("lda") & pred["scheme"].ne("applied")).any()
     applied = pred[pred["model"].eq("lda") & pred["scheme"].eq("applied")]
     assert len(applied) == 6 and applied["predicted_label"].isna().all() and applied["rejected"].all()
+
+
+def test_a_stationary_stretch_inside_a_walk_whose_steps_keep_the_rhythm_is_one_warning_with_its_span():
+    # newuser5 N24: a U-turn window in the middle of a walk classified stationary (15-20 s) between
+    # two walking intervals; the steps go on at 0.6 s through it and are left out of PDR
+    labels = ["stationary", "walking", "walking", "stationary", "walking", "walking", "stationary"]
+    con = _edges_db([_walk_then("turn", labels, 29.0, period_s=0.6)])
+    starts = np.arange(6.0, 29.0 + 1e-9, 0.6)
+    inside = int(np.count_nonzero((starts + 0.3 >= 15.0) & (starts + 0.3 < 20.0)))
+    warned = con.execute("select warnings from recordings where recording_id = 'turn'").fetchone()[0]
+    assert f"{inside} detected step(s) from 15.0 to 20.0 s, a stretch classified stationary between two " \
+           "walking intervals, keep the walk's rhythm (0.60 s per step)" in warned
+    assert "left out of PDR" in warned
+    assert "continue its rhythm" not in warned  # not also as two edge warnings counting the same steps twice
+    dropped = con.execute("""select count(*) from steps s where not exists (select 1 from pdr_steps p
+                             where p.recording_id = s.recording_id and p.step_index = s.step_index)""").fetchone()[0]
+    assert dropped == inside
+    # a stretch whose steps stop inside it (a real pause between two walks) is not this warning
+    paused = np.concatenate([np.arange(6.0, 15.5, 0.6), np.arange(20.5, 29.0, 0.6)])
+    steps = pd.DataFrame({"recording_id": "pause", "step_index": np.arange(paused.size),
+                          "t_start_s": paused, "t_end_s": paused + 0.6})
+    con = _edges_db([(_applied("pause", labels), steps)])
+    warned = con.execute("select warnings from recordings where recording_id = 'pause'").fetchone()[0]
+    assert warned is None or "between two walking intervals" not in warned

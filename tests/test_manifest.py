@@ -407,3 +407,28 @@ def test_one_file_under_two_ids_is_a_warning(tmp_path):
     [p] = [p for p in m.problems if "read the same samples" in p.message]
     assert p.severity == "warning" and p.message.startswith("rows 2, 4 ('a', 'a_again') read the same samples of 'a.csv'")
     assert all(s.ok for s in m.recordings)
+
+
+def test_recording_level_truth_beside_segments_with_their_own_truth_is_said_to_be_unused(tmp_path):
+    """newuser5 N22: walked_distance_m / true_steps on the recording row were ignored without a word
+    when the recording has segments (only the segments' truth is scored). The same total written
+    twice (as data/sample does) loses nothing and is not warned about."""
+    for rid in ("same", "other", "bare"):
+        write_walk(tmp_path / f"{rid}.csv")
+    write_manifest(tmp_path, [recording_row("same", "same.csv", walked_distance_m=20, true_steps=35),
+                              recording_row("other", "other.csv", walked_distance_m=30, true_steps=35),
+                              recording_row("bare", "bare.csv", true_steps=35)])
+    (tmp_path / "segments.csv").write_text(
+        "recording_id,segment_id,start_s,end_s,label,walked_distance_m,true_steps\n"
+        "same,stand,0,2,stationary,,0\nsame,trial,2,10,walking,20,35\n"
+        "other,stand,0,2,stationary,,0\nother,trial,2,10,walking,20,35\n"
+        "bare,trial,2,10,walking,,\n")
+    m = read_manifest(tmp_path)
+    warned = {s.recording_id: " ".join(s.warnings) for s in m.recordings}
+    assert warned["same"] == ""
+    assert ("recordings.csv, row 3: walked_distance_m 30 on the recording row is not used: its segments in "
+            "segments.csv are scored instead, from their own truth ('trial'; in sum 20)") in warned["other"]
+    assert "true_steps" not in warned["other"]  # equal to the segments' sum: nothing lost
+    assert "true_steps 35 on the recording row is not used: the recording has segments in segments.csv, none " \
+           "of which carries truth, so no walk of it is scored" in warned["bare"]
+    assert all(s.ok for s in m.recordings)

@@ -32,7 +32,7 @@ def _walk_steps(rng, n, t0=0.0, length=0.7):
 
 
 def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, returns: dict | None = None,
-        starts: dict | None = None, labels: dict | None = None):
+        starts: dict | None = None, labels: dict | None = None, longest_gap: dict | None = None):
     """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording
     (returns: {recording_id: returns_to_start}, default NULL; starts: {recording_id: the segment's
     start_s}, default 0.1 s before the first step)."""
@@ -48,7 +48,8 @@ def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, re
                      "true_steps": len(st) + 1, "returns_to_start": (returns or {}).get(rid)})
         steps.append(st.assign(recording_id=rid))
         qual.append({"recording_id": rid, "segment_id": "trial", "n_samples": 0, "expected_samples": 0.0,
-                     "missing_fraction": (missing or {}).get(rid, 0.0)})
+                     "missing_fraction": (missing or {}).get(rid, 0.0),
+                     "longest_gap_s": (longest_gap or {}).get(rid, 0.0)})
     create_from_frame(con, "recordings", pd.DataFrame(recs).astype({"calibration_group": object, "x0_m": float, "y0_m": float}))
     create_from_frame(con, "segments", pd.DataFrame(segs).astype({"returns_to_start": "boolean"}))
     create_from_frame(con, "steps", pd.concat(steps, ignore_index=True))
@@ -121,6 +122,43 @@ def test_walks_with_dropped_packets_do_not_calibrate():
     run_stages(con, load_config(overrides={"steps": {"max_missing_calibration": 1.0}}), Path("."), only=STAGES)
     assert con.execute("select K from step_length_models where pattern = 'p1' and q = 1").fetchall()[0][0] == \
         pytest.approx(59 / 60)
+
+
+def test_a_clock_jump_inside_a_walk_is_named_a_clock_jump_not_dropped_packets():
+    """newuser5 N22: a clock that jumps 60 s forward inside a walk (no row lost) was refused for
+    calibration as 'raw samples missing for 74.6 % of the walk (dropped packets)'."""
+    walks = {}
+    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "jump": (30, 27.0), "drops": (30, 27.0)}.items():
+        st = _walk_steps(np.random.default_rng(0), n)
+        walks[rid] = (st, dist)
+    span = {rid: float(st.t_end_s.max() - st.t_start_s.min()) + 0.2 for rid, (st, _) in walks.items()}
+    con = _db(walks, missing={"jump": 0.746, "drops": 0.2},
+              longest_gap={"jump": 0.746 * span["jump"], "drops": 0.05})
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    reason = dict(con.execute("select recording_id, any_value(reason) from step_length_walks group by 1").fetchall())
+    assert reason["jump"] == (f"the time stamps jump {round(0.746 * span['jump'], 1)} s forward inside the walk "
+                              "(a clock jump, a pause, or a stretch of samples lost): 74.6 % of its span has no samples, above "
+                              "[steps] max_missing_calibration = 10.0 %: estimated, not calibrating")
+    assert reason["drops"].startswith("raw samples missing for 20.0 % of the walk (dropped packets)")
+    assert reason["a"] is None
+
+
+def test_segment_quality_tells_one_long_hole_from_many_short_ones():
+    from pipeline.manifest import RecordingSpec, Segment
+    from pipeline.recording import segment_quality
+
+    t = np.arange(0, 20, 0.01)
+    jump = np.where(t >= 9.0, t + 60.0, t)                     # the clock jumps 60 s at 9 s, no row lost
+    drops = np.delete(t, np.arange(500, 1500, 10))             # every 10th sample of 5-15 s lost
+    segs = (Segment("walk", 5.0, 15.0 + 60.0, "walking", 20.0, None),)
+    spec = RecordingSpec(recording_id="r", path="x", row=2, segments=segs)
+    q = segment_quality(jump, 100.0, spec).iloc[0]
+    assert q["longest_gap_s"] == pytest.approx(60.0, abs=0.02)
+    assert q["longest_gap_s"] >= 0.5 * q["missing_fraction"] * 70.0
+    q = segment_quality(drops, 100.0, RecordingSpec(recording_id="r", path="x", row=2,
+                                                      segments=(Segment("walk", 5.0, 15.0, "walking", 20.0, None),)))
+    q = q.iloc[0]
+    assert q["longest_gap_s"] == pytest.approx(0.01, abs=1e-6) and q["missing_fraction"] == pytest.approx(0.1, abs=1e-3)
 
 
 def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
