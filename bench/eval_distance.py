@@ -27,8 +27,14 @@ and the step windows are the reference's: what is left is the step-length model'
 
 Why a subject's K scatters from walk to walk (``--scatter``, IPOL): per walk and form K = 20 m /
 Σ p^q and its deviation from the subject's mean, with its correlates (speed, count error, dropped
-packets, U-turn steps) and the floor the walks set (the true mean step length's scatter left after
-a fit on the true speed). What dropped packets do (``--gap-masks N``): the drops of N trials with
+packets, U-turn steps) and the true mean step length's scatter left after a fit on the true speed
+(a model to compare with, not a floor: :func:`speed_fit_loo`).
+
+Where the distance error comes from (``--decompose``, IPOL): the step count by region of the walk
+(start, U-turn, straight legs, stop) against the reference footsteps, the same out-of-sample
+procedure with one region's steps replaced by the reference's or with the first / last step left
+out, where a fixed form's error sits along the walk (variance share per region), each form alone
+without a choice, its step-to-step noise, and the selection among the 24 models. What dropped packets do (``--gap-masks N``): the drops of N trials with
 drops imposed on each clean trial, count and Σ p^q before and after, with the shipped patterns and
 with every step's own interpolated patterns.
 
@@ -398,9 +404,9 @@ def k_scatter(shared: Path, db: Path) -> dict:
     (walks with and without dropped packets apart), its correlation with the walk's speed (20 m
     over the trial's duration), its count error (detected − reference footsteps), its missing
     fraction and the reference footsteps inside the U-turn, the mean correlation of the deviations
-    of two different forms (a cause they share: the walk, not the pattern), and the floor set by
-    the walk itself: the within-subject scatter of the true mean step length (20 m / reference
-    footsteps) left after a per-subject fit on the walk's true speed (which no pattern measures).
+    of two different forms (a cause they share: the walk, not the pattern), and the within-subject scatter of the true mean step length (20 m / reference
+    footsteps) left after a per-subject fit on the walk's true speed (RMS in sample, and leave-one-walk-out:
+    :func:`speed_fit_loo`; a model to compare with, not a floor: see there).
     """
     con = duckdb.connect(str(db), read_only=True)
     try:
@@ -449,7 +455,246 @@ def k_scatter(shared: Path, db: Path) -> dict:
     slope = float((walk["log_l"] * walk["log_v"]).sum() / (walk["log_v"] ** 2).sum())
     return {"per_form": pd.DataFrame(per_form).T, "mean_form_corr": float(cc[np.triu_indices_from(cc, 1)].mean()),
             "n_walks": len(walk), "true_step_length_sd": pooled_sd(walk["log_l"], len(walk)),
-            "after_speed_sd": pooled_sd(walk["log_l"] - slope * walk["log_v"], len(walk) - 1), "speed_slope": slope}
+            "after_speed_sd": pooled_sd(walk["log_l"] - slope * walk["log_v"], len(walk) - 1), "speed_slope": slope,
+            "after_speed_loo": per_subject(speed_fit_loo(walk.set_index("recording_id")), walk.set_index("recording_id")["subject"])}
+
+
+def speed_fit_loo(walk: pd.DataFrame) -> pd.Series:
+    """Leave-one-walk-out error (fraction) of the true mean step length predicted from the walk's true speed.
+
+    ``walk``: one row per walk (index recording_id) with subject, log_l and log_v (log of the true
+    mean step length, m, and of 20 m over the trial's duration, m/s; any per-subject centring).
+    Walk h: log L = the subject's mean over its other walks + b·(log v − their mean), b fitted on
+    every other walk (within-subject centred). It is a model, not a floor: v is 20 m over the
+    duration, so what it leaves is the cadence's share (L = v / f), which p1 measures.
+    """
+    out = {}
+    for h in walk.index:
+        o = walk.drop(index=h)
+        yl = o["log_l"] - o.groupby("subject")["log_l"].transform("mean")
+        xv = o["log_v"] - o.groupby("subject")["log_v"].transform("mean")
+        b = float((yl * xv).sum() / (xv ** 2).sum())
+        same = o[o["subject"] == walk.loc[h, "subject"]]
+        pred = same["log_l"].mean() + b * (walk.loc[h, "log_v"] - same["log_v"].mean())
+        out[h] = float(np.exp(pred - walk.loc[h, "log_l"]) - 1)
+    return pd.Series(out)
+
+
+# --- where a walk's distance error comes from (--decompose) -------------------------------------
+
+#: the parts of an IPOL trial a step can fall in (reference times): the first two and the last two
+#: footsteps (the start from standing, the stop), the U-turn (UTurnBoundaries), the straight legs
+REGIONS = ("start", "turn", "straight", "end")
+
+
+def ipol_reference(shared: Path) -> dict[str, dict]:
+    """Per IPOL trial: reference footsteps inside TrialBoundaries as steps from one heel strike to the
+    next (t_start_s, t_end_s, s; the first from its own toe-off), and the U-turn's [start, end) (s)."""
+    out = {}
+    for f in sorted((shared / "ipol-gait" / "GaitData").glob("*.json")):
+        meta = json.loads(f.read_text())
+        a, b = meta["TrialBoundaries"]
+        foot = sorted((e for e in meta["LeftFootEvents"] + meta["RightFootEvents"] if a <= e[0] < b), key=lambda e: e[1])
+        if not foot:
+            continue
+        te = np.array([e[1] for e in foot], float) / 100.0  # packets -> s (100 Hz)
+        ts = np.r_[foot[0][0] / 100.0, te[:-1]]
+        out[f"ipol_{f.stem}"] = {"t_start_s": ts, "t_end_s": te, "uturn_s": np.array(meta["UTurnBoundaries"], float) / 100.0,
+                                 "duration_s": (b - a) / 100.0}
+    return out
+
+
+def step_regions(t_start_s: np.ndarray, t_end_s: np.ndarray, ref: dict, offset_s: float = 0.0) -> np.ndarray:
+    """Region (REGIONS) of each step by its midpoint less ``offset_s`` (s), on the reference's times:
+    before the second reference heel strike 'start', from the start of the second-last reference
+    step 'end', inside the U-turn 'turn', else 'straight'."""
+    mid = (np.asarray(t_start_s, float) + np.asarray(t_end_s, float)) / 2 - offset_s
+    first_end, last_start = ref["t_end_s"][1], ref["t_start_s"][-2]
+    u0, u1 = ref["uturn_s"]
+    return np.where(mid < first_end, "start", np.where(mid >= last_start, "end",
+                    np.where((mid >= u0) & (mid < u1), "turn", "straight")))
+
+
+def step_offset(t_end_s: np.ndarray, ref_end_s: np.ndarray) -> float:
+    """Median signed time (s) from the reference heel strike nearest each detected step's end to it."""
+    j = np.clip(np.searchsorted(ref_end_s, t_end_s), 1, ref_end_s.size - 1)
+    near = np.where(np.abs(t_end_s - ref_end_s[j - 1]) <= np.abs(t_end_s - ref_end_s[j]), ref_end_s[j - 1], ref_end_s[j])
+    return float(np.median(t_end_s - near))
+
+
+def count_by_region(steps: pd.DataFrame, ref: dict[str, dict]) -> pd.DataFrame:
+    """Per walk: detected minus reference steps in each region (d_start … d_end), the total count
+    error, and the reference count. ``steps``: the trial's steps (recording_id, t_start_s, t_end_s)."""
+    rows = []
+    for rid, st in steps.groupby("recording_id"):
+        if rid not in ref:
+            continue
+        r = ref[rid]
+        off = step_offset(st["t_end_s"].to_numpy(float), r["t_end_s"])
+        det = step_regions(st["t_start_s"].to_numpy(float), st["t_end_s"].to_numpy(float), r, off)
+        true = step_regions(r["t_start_s"], r["t_end_s"], r)
+        rows.append({"recording_id": rid, "n_true": r["t_end_s"].size, "count_error": len(st) - r["t_end_s"].size,
+                     **{f"d_{g}": int((det == g).sum() - (true == g).sum()) for g in REGIONS}})
+    return pd.DataFrame(rows).set_index("recording_id")
+
+
+def fixed_form_loo(walks: pd.DataFrame) -> pd.DataFrame:
+    """Leave-one-walk-out relative error (fraction) of every form on its own, no choice made.
+
+    ``walks``: rows of step_length_walks (calibration walks) with ``subject``; walk h of a subject is
+    predicted by K fitted on the subject's other walks (eq. 14) times its Σ p^q (eq. 15).
+    Returns walks × forms.
+    """
+    w = walks.assign(form=[_form(p, q) for p, q in zip(walks["pattern"], walks["q"], strict=True)])
+    tot = w.groupby(["subject", "form"])[["walked_distance_m", "sum_pq"]].transform("sum")
+    est = (tot["walked_distance_m"] - w["walked_distance_m"]) / (tot["sum_pq"] - w["sum_pq"]) * w["sum_pq"]  # eq. 14–15
+    w["rel_error"] = est / w["walked_distance_m"] - 1
+    return w.pivot_table(index="recording_id", columns="form", values="rel_error", aggfunc="first")
+
+
+def per_subject(err: pd.Series, subject: pd.Series) -> float:
+    """Mean over subjects of the per-subject mean |error| (the headline's statistic), fraction."""
+    return float(err.abs().groupby(subject.loc[err.index]).mean().mean())
+
+
+def region_variance(steps: pd.DataFrame, walks: pd.DataFrame, ref: dict[str, dict], pattern: str, q: float) -> pd.DataFrame:
+    """Which part of the walk a fixed form's leave-one-walk-out error comes from.
+
+    Each walk's estimate K·Σ p^q (K from the subject's other walks, eq. 14–15) is split by the
+    region of its steps (REGIONS, 'straight' split at the U-turn into 'out' and 'back'); per region
+    the metres (mean), their within-subject standard deviation (m) and the share of the variance
+    of the walks' total that the region carries with its covariances (fraction; sums to 1).
+    """
+    w = walks[(walks["pattern"] == pattern) & np.isclose(walks["q"], q)].set_index("recording_id")
+    parts = []
+    for rid, st in steps[steps["recording_id"].isin(w.index)].groupby("recording_id"):
+        r = ref[rid]
+        off = step_offset(st["t_end_s"].to_numpy(float), r["t_end_s"])
+        reg = step_regions(st["t_start_s"].to_numpy(float), st["t_end_s"].to_numpy(float), r, off)
+        mid = (st["t_start_s"].to_numpy(float) + st["t_end_s"].to_numpy(float)) / 2 - off
+        reg = np.where(reg == "straight", np.where(mid < r["uturn_s"][0], "out", "back"), reg)
+        parts.append(pd.Series(st[pattern].to_numpy(float) ** q, index=reg).groupby(level=0).sum().rename(rid))
+    R = pd.DataFrame(parts).fillna(0.0)
+    subj, s = w.loc[R.index, "subject"], w.loc[R.index, "walked_distance_m"]
+    tot_s, tot_p = s.groupby(subj).transform("sum"), R.sum(axis=1).groupby(subj).transform("sum")
+    metres = R.mul((tot_s - s) / (tot_p - R.sum(axis=1)), axis=0)  # eq. 14 without the walk, eq. 15 per region
+    dev = metres - metres.groupby(subj).transform("mean")
+    cov = dev.cov(ddof=0)
+    order = [c for c in ("start", "out", "turn", "back", "end") if c in metres]
+    return pd.DataFrame({"metres": metres.mean(), "sd_m": dev.std(ddof=0), "variance_share": cov.sum() / cov.to_numpy().sum()}).loc[order]
+
+
+def step_noise(steps: pd.DataFrame, ref: dict[str, dict], pattern: str, q: float) -> float:
+    """Step-to-step noise of p^q on the straight legs (fraction of its mean): the standard deviation of
+    successive differences / √2, steps whose patterns were imputed or inferred left out."""
+    d, m = [], []
+    for rid, st in steps.groupby("recording_id"):
+        if rid not in ref:
+            continue
+        off = step_offset(st["t_end_s"].to_numpy(float), ref[rid]["t_end_s"])
+        reg = step_regions(st["t_start_s"].to_numpy(float), st["t_end_s"].to_numpy(float), ref[rid], off)
+        x = st[pattern].to_numpy(float) ** q
+        ok = (reg == "straight") & ~st["patterns_imputed"].to_numpy(bool) & ~st["inferred"].to_numpy(bool)
+        pair = ok[1:] & ok[:-1]
+        d.append(np.diff(x)[pair])
+        m.append(x[ok])
+    return float(np.std(np.concatenate(d)) / np.sqrt(2) / np.mean(np.concatenate(m)))
+
+
+def choose_and_score(db: Path, work: Path, halves: dict[str, list[str]], steps: pd.DataFrame | None = None) -> dict:
+    """The headline's out-of-sample procedure for one variant of the trial steps: [step_length] chosen
+    on one half of the subjects, scored on the other, both ways. Returns the pooled per-subject
+    figure ('oos') and each scored half's (fraction) with its choice."""
+    res, per = {}, []
+    for tune, score in (("odd", "even"), ("even", "odd")):
+        scores = {json.dumps(sl): distance_score(restage(db, work, sl, halves[tune], steps=steps))["mean"]
+                  for sl in STEP_LENGTH_CANDIDATES}
+        best = min(scores, key=lambda k: scores[k])
+        d = distance_score(restage(db, work, json.loads(best), halves[score], steps=steps))
+        res[score] = (d["mean"], json.loads(best))
+        per.append(d["per_group"])
+    res["oos"] = float(pd.concat(per).mean())
+    return res
+
+
+def decompose(shared: Path, db: Path, work: Path, halves: dict[str, list[str]]) -> None:
+    """Print where IPOL's selection-honest distance error comes from, with numbers (--decompose)."""
+    ref = ipol_reference(shared)
+    con = duckdb.connect(str(db), read_only=True)
+    try:
+        walks = con.execute("""select w.*, r.subject from step_length_walks w join recordings r using (recording_id)
+                               where w.calibration and w.segment_id = 'trial'""").fetchdf()
+        trial = con.execute("""select s.*, p.patterns_imputed, p.inferred from step_segments s
+                               join pdr_steps p using (recording_id, step_index)
+                               where s.segment_id = 'trial' order by s.recording_id, s.t_start_s""").fetchdf()
+        raw = con.execute("""select s.* exclude (step_index) from steps s join segments g using (recording_id)
+                             where g.segment_id = 'trial' and (s.t_start_s + s.t_end_s) / 2 >= g.start_s
+                               and (s.t_start_s + s.t_end_s) / 2 < g.end_s order by s.recording_id, s.t_start_s""").fetchdf()
+    finally:
+        con.close()
+    cal = sorted(walks["recording_id"].unique())
+    subject = walks.drop_duplicates("recording_id").set_index("recording_id")["subject"]
+    print("  DECOMPOSITION of the IPOL distance error (66 calibration walks; out of sample = the headline's odd/even procedure)")
+    cb = count_by_region(trial[trial["recording_id"].isin(cal)], ref)
+    rest = cb["d_straight"] + cb["d_end"]  # a stop's short steps shift the boundary between the two
+    print(f"  1. step count: {int((cb['count_error'] != 0).sum())} of {len(cb)} walks off, mean |error| "
+          f"{cb['count_error'].abs().mean():.2f} steps ({pct((cb['count_error'].abs() / cb['n_true']).mean())}); "
+          "detected − reference by region (walks off / net steps): " + ", ".join(
+              f"{g} {int((cb[f'd_{g}'] != 0).sum())} / {int(cb[f'd_{g}'].sum()):+d}" for g in ("start", "turn"))
+          + f", straight legs and stop {int((rest != 0).sum())} / {int(rest.sum()):+d}")
+    fx = fixed_form_loo(walks)
+    nd = walks[(walks["pattern"] == "p1") & np.isclose(walks["q"], 1.0)].set_index("recording_id")["n_steps"].loc[cb.index]
+    for name, n in (("detected", nd.astype(float)), ("reference", cb["n_true"].astype(float))):
+        m = walks.drop_duplicates("recording_id").set_index("recording_id")["walked_distance_m"].loc[n.index]
+        g = subject.loc[n.index]
+        est = (m.groupby(g).transform("sum") - m) / (n.groupby(g).transform("sum") - n) * n  # eq. 14–15 with p^0
+        print(f"     a constant step length per subject (K·N, leave-one-walk-out) with the {name} count: "
+              f"{pct(per_subject(est / m - 1, subject))}")
+    base = choose_and_score(db, work, halves)
+    print(f"     the shipped procedure, detector's steps: {pct(base['oos'])} (even {pct(base['even'][0])}, odd {pct(base['odd'][0])})")
+    ref_steps = reference_steps(shared, db)
+    ref_steps = ref_steps[ref_steps["recording_id"].isin(cal)]
+    ref_reg = pd.concat([pd.Series(step_regions(g["t_start_s"], g["t_end_s"], ref[rid]), index=g.index)
+                         for rid, g in ref_steps.groupby("recording_id")])
+    det_reg = pd.concat([pd.Series(step_regions(g["t_start_s"], g["t_end_s"], ref[rid],
+                                                step_offset(g["t_end_s"].to_numpy(float), ref[rid]["t_end_s"])), index=g.index)
+                         for rid, g in raw.groupby("recording_id") if rid in ref])
+    for name, regs in (("the start's", {"start"}), ("the U-turn's", {"turn"}), ("the straight legs' and the stop's", {"straight", "end"}),
+                       ("all", set(REGIONS))):
+        mixed = pd.concat([raw[~det_reg.reindex(raw.index).isin(regs) | ~raw["recording_id"].isin(cal)],
+                           ref_steps[ref_reg.loc[ref_steps.index].isin(regs)]], ignore_index=True)
+        v = choose_and_score(db, work, halves, steps=mixed.drop(columns=["step_index"], errors="ignore"))
+        print(f"     {name} steps replaced by the reference footsteps (count exact there, the reference's windows): "
+              f"{pct(v['oos'])} (even {pct(v['even'][0])}, odd {pct(v['odd'][0])})")
+    raw = raw.sort_values(["recording_id", "t_start_s"])
+    k_in = raw.groupby("recording_id").cumcount()
+    n_in = raw.groupby("recording_id")["t_start_s"].transform("size")
+    for name, keep in (("first step left out", k_in > 0), ("last step left out", k_in < n_in - 1),
+                       ("first and last left out", (k_in > 0) & (k_in < n_in - 1))):
+        v = choose_and_score(db, work, halves, steps=raw[keep.to_numpy()].reset_index(drop=True))
+        print(f"  2. start/stop: {name}: {pct(v['oos'])} (even {pct(v['even'][0])}, odd {pct(v['odd'][0])})")
+    for form in ("p6^0.33", "p4^0.33"):
+        p, q = form.split("^")[0], 1 / 3
+        rv = region_variance(trial, walks, ref, p, q)
+        print(f"     {form}: where its walk error comes from (region: mean metres, within-subject sd, share of the variance): "
+              + "; ".join(f"{g} {r.metres:.2f} m, {r.sd_m:.3f} m, {100 * r.variance_share:.0f} %" for g, r in rv.iterrows()))
+    print("  3. the pattern's scatter: each form alone, leave-one-walk-out per subject (no choice): " + ", ".join(
+        f"{f} {pct(per_subject(fx[f], subject))}" for f in sorted(fx, key=lambda f: per_subject(fx[f], subject))[:6]))
+    per = []
+    for tune, score in (("odd", "even"), ("even", "odd")):
+        f = min(fx, key=lambda f: per_subject(fx[f][subject.loc[fx.index].isin(halves[tune])], subject))
+        e = fx[f][subject.loc[fx.index].isin(halves[score])]
+        per.append(e)
+        print(f"     one form chosen on {tune}: {f}, scored on {score} {pct(per_subject(e, subject))}")
+    print(f"     one form chosen on the other half, pooled: {pct(per_subject(pd.concat(per), subject))}")
+    print("     step-to-step noise on the straight legs (sd of successive differences / √2, of the mean): " + ", ".join(
+        f"{p}^{q:.2g} {pct(step_noise(trial, ref, p, q))} (over 34 steps {pct(step_noise(trial, ref, p, q) / np.sqrt(34))})"
+        for p, q in (("p1", 1.0), ("p4", 1 / 3), ("p6", 1 / 3), ("p6", 0.5))))
+    best = fx.abs().groupby(subject.loc[fx.index]).mean().min(axis=1)
+    print(f"     the best single form per subject, chosen seeing every walk of it (optimistic, not a floor): {pct(best.mean())}")
+    print(f"  4. selection among 24 models: the procedure above {pct(base['oos'])} against one form chosen on the "
+          f"other half {pct(per_subject(pd.concat(per), subject))}; each candidate's figure on all subjects is in "
+          "'every candidate' above")
 
 
 def other_set(name: str, work: Path, step_length: dict, heading: dict, jobs: int) -> dict:
@@ -484,6 +729,10 @@ def main(argv=None) -> int:
     ap.add_argument("--scatter", action="store_true",
                     help="IPOL: where a subject's per-walk K scatters (speed, count, dropped packets, U-turn) and "
                          "the floor the walks themselves set")
+    ap.add_argument("--decompose", action="store_true",
+                    help="IPOL: where the selection-honest distance error comes from: step count by region (start, "
+                         "U-turn, straight, stop), start/stop steps left out, each form's scatter alone, step noise, "
+                         "the selection among 24 models")
     ap.add_argument("--heading", nargs="*", default=[],
                     help="heading candidates as KEY=V1,V2 (e.g. bias_mode=interpolate,mean); default: the defaults only")
     a = ap.parse_args(argv)
@@ -501,6 +750,7 @@ def main(argv=None) -> int:
     heading_for_others: dict = {}
     if "ipol" in a.sets:
         r = ipol(a, a.work, headings)
+        halves = r["halves"]  # (r is reused by the loops below)
         print("IPOL (subjects odd: " + " ".join(r["halves"]["odd"]) + "; even: " + " ".join(r["halves"]["even"]) + ")")
         per_subject, closures, turns = [], [], []
         for d in r["directions"]:
@@ -555,8 +805,13 @@ def main(argv=None) -> int:
                       f"U-turn steps {r.corr_turn_steps:+.2f}")
             print(f"    mean correlation of two forms' deviations {ks['mean_form_corr']:.2f}; the true mean step length "
                   f"(20 m / reference footsteps) scatters {pct(ks['true_step_length_sd'])} within a subject, "
-                  f"{pct(ks['after_speed_sd'])} after a fit on the walk's true speed (slope {ks['speed_slope']:.2f}), "
-                  "which no pattern measures")
+                  f"{pct(ks['after_speed_sd'])} (RMS, in sample) after a fit on the walk's true speed (slope "
+                  f"{ks['speed_slope']:.2f}); leave-one-walk-out in the headline's statistic (per-subject mean |error|) "
+                  f"that fit reads {pct(ks['after_speed_loo'])}. It is not a floor of K·p^q models: the speed is 20 m over "
+                  "the duration, so what it leaves is the cadence's share of the step length (L = v/f), which p1 measures, "
+                  "and amplitude patterns respond to the step length itself, not to speed alone")
+        if a.decompose:
+            decompose(a.shared, a.work / "runs" / "ipol_0" / dbm.DB_NAME, a.work, halves)
         if a.gap_masks:
             gw, gs = gap_masks(a.shared, a.gap_masks)
             print(f"  dropped packets imposed on clean trials ({len(gw)} walks; missing {pct(gw['missing'].mean())} "
