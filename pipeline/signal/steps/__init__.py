@@ -32,6 +32,8 @@ from pipeline.signal.steps.detect import (
     detect_step_starts,
     detect_steps,
     extend_bouts,
+    interval_longest,
+    longest_step,
     periodicity,
     stationary_mask,
     step_similarity,
@@ -43,7 +45,7 @@ from pipeline.signal.steps.patterns import step_patterns
 __all__ = [
     "G0", "LEVEL_MODES", "MISS_REASONS", "PATTERNS", "Q_VALUES", "STEP_COLUMNS", "StepParams",
     "bout_links", "bout_mask", "cadence_fill", "candidate_crossings", "crossing_level", "detect_step_starts",
-    "detect_steps", "estimate_offset", "extend_bouts", "gap_overlap", "interval_activity", "interval_period", "local_step_period", "lost_steps",
+    "detect_steps", "estimate_offset", "extend_bouts", "gap_overlap", "interval_activity", "interval_longest", "interval_period", "local_step_period", "longest_step", "lost_steps",
     "match_events", "miss_reasons", "periodicity", "stationary_mask", "step_patterns", "step_similarity", "turn_angle", "turn_steps", "turning_mask",
     "vertical_heading",
 ]

@@ -20,13 +20,20 @@ from pipeline.signal.preprocess import Preprocessed
 from pipeline.signal.steps.params import PATTERNS, StepParams
 from pipeline.signal.steps.patterns import _impute_patterns, _patterns_at, _piece_at
 
+#: Slowest cadence whose period :func:`local_step_period` reports, steps/s: the detector is for
+#: walking from 0.4 steps/s (issue 11), and a period read at a whole lag scatters by a lag sample
+#: or two (0.04 s at 25 Hz): at exactly 0.4 steps/s every other window read 2.52 s and was dropped
+#: as out of the cadence check's range (0.4 steps/s); this margin keeps them.
+SLOWEST_STEP_SPS = 0.35
+
 
 def local_step_period(norm: np.ndarray, fs_hz: float, max_stride_sps: float) -> np.ndarray:
     """Step period of the walking around each sample of one piece, s; NaN where the norm is not periodic.
 
     The autocorrelation cadence of :func:`pipeline.signal.cadence.cadence_track` (windows of a
     few seconds; a period L is read as a stride when r(L / 2) is not anti-correlated and 2 / L is
-    at most ``max_stride_sps``), one value per sample of the slot each window speaks for.
+    at most ``max_stride_sps``), one value per sample of the slot each window speaks for; periods
+    down to ``SLOWEST_STEP_SPS``.
 
     Parameters
     ----------
@@ -42,7 +49,8 @@ def local_step_period(norm: np.ndarray, fs_hz: float, max_stride_sps: float) -> 
 
     x = np.asarray(norm, float)
     out = np.full(x.size, np.nan)
-    tr = cadence_track(np.arange(x.size) / fs_hz, x, fs_hz, None, CadenceParams(max_stride_cadence_sps=max_stride_sps))
+    tr = cadence_track(np.arange(x.size) / fs_hz, x, fs_hz, None,
+                       CadenceParams(max_stride_cadence_sps=max_stride_sps, min_cadence_sps=SLOWEST_STEP_SPS))
     tr = tr[tr["periodic"]]
     i0 = np.clip(np.round(tr["t0_s"].to_numpy(float) * fs_hz).astype(int), 0, x.size)
     i1 = np.clip(np.round(tr["t1_s"].to_numpy(float) * fs_hz).astype(int), 0, x.size)
@@ -340,7 +348,8 @@ def lost_steps(starts_s: np.ndarray, missing_s: np.ndarray, turn_rad: np.ndarray
 
 
 def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning: np.ndarray | None = None,
-                     psi: np.ndarray | None = None, extended: np.ndarray | None = None) -> pd.DataFrame:
+                     psi: np.ndarray | None = None, extended: np.ndarray | None = None,
+                     longest: np.ndarray | None = None) -> pd.DataFrame:
     """Add the steps lost in raw-data gaps and turns (:func:`lost_steps`) to the detected ones.
 
     ``turning`` and ``psi`` (per sample of ``pre``: :func:`turning_mask`, :func:`vertical_heading`):
@@ -349,6 +358,11 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
     ``extended`` (per row of ``df``, or None): the slow first and last steps of a bout
     (:func:`~pipeline.signal.steps.detect.extend_bouts`); the interval that joins one to its
     bout is one step, seen (a walker starting or stopping, not steps the norm hid): never bridged.
+    ``longest`` (per row of ``df``, s, or None: ``max_step_duration_s``): the longest step of each
+    start's interval to the next (:func:`~pipeline.signal.steps.detect.interval_longest`); an interval longer than
+    ``max_step_duration_s`` but within it is one slow step, seen (slow walking, the norm periodic
+    at that period): its activity is not hidden steps, and a step ends at most this long after
+    its start.
 
     Step ends and p1 are recomputed (3.1 step 4, eq. 7). The patterns p2…p6 of an inferred step
     come from its own samples when they are there (a turn), else from its neighbours (a gap);
@@ -357,6 +371,8 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
     """
     order = np.argsort(df["t_start_s"].to_numpy(float), kind="stable")
     df = df.iloc[order].reset_index(drop=True)
+    longest_s = (np.full(len(df), p.max_step_duration_s) if longest is None
+                 else np.asarray(longest, float)[order])
     ts = df["t_start_s"].to_numpy(float)
     missing = gap_overlap(ts[:-1], ts[1:], pre.gaps_s)
     turn = turn_angle(pre, ts[:-1], ts[1:], psi)
@@ -371,13 +387,19 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
     if extended is not None and extended.any():
         ext = np.asarray(extended, bool)[order]
         exclude = ext[1:] | ext[:-1]
+    iv = np.diff(ts)
+    slow_step = (iv > p.max_step_duration_s) & (iv <= longest_s[:-1])  # one slow step each, seen
+    if slow_step.any():
+        seen = slow_step if seen is None else (seen | slow_step)
     lost = lost_steps(ts, missing, turn, p.max_step_duration_s, p.bridge_ratio, p.bridge_min_gap_fraction,
                       np.deg2rad(p.bridge_turn_deg), p.bridge_max_s, p.cadence_window_s,
                       activity=activity, min_activity_rel=p.bridge_activity_rel, seen=seen, in_turn=in_turn, exclude=exclude,
                       cadence_period_s=cadence_T)
+    df["_longest_s"] = longest_s
     if lost.size:
         prev = np.clip(np.searchsorted(ts, lost) - 1, 0, None)
         add = df.iloc[prev].copy()
+        add["_longest_s"] = p.max_step_duration_s
         add["t_start_s"] = lost
         add["piece"] = _piece_at(pre, lost)
         add[["peak_height_ms2", "rise_rate_ms3"]] = np.nan
@@ -393,7 +415,7 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
         link = np.append((piece[1:] == piece[:-1]) | (piece[:-1] < 0), False) | inferred
         nxt = np.append(ts[1:], np.inf)
         te_old = df["t_end_s"].to_numpy(float)
-        te = np.where(link, np.minimum(nxt, ts + p.max_step_duration_s), te_old)
+        te = np.where(link, np.minimum(nxt, ts + df["_longest_s"].to_numpy(float)), te_old)
         df["t_end_s"] = te
         df["p1"] = 1.0 / (te - ts)  # eq. 7
         # an inferred step, and a detected one that now ends earlier, get the patterns of their samples
@@ -401,6 +423,7 @@ def _with_lost_steps(df: pd.DataFrame, pre: Preprocessed, p: StepParams, turning
             pats = _patterns_at(pre, float(ts[i]), float(te[i]), float(df.loc[i, "level_ms2"]))
             if pats is not None:
                 df.loc[i, list(PATTERNS[1:])] = pats[1:]
+    df = df.drop(columns="_longest_s")
     dur = (df["t_end_s"] - df["t_start_s"]).to_numpy(float)
     lost_part = gap_overlap(ts, df["t_end_s"].to_numpy(float), pre.gaps_s)
     hurt = lost_part > p.bridge_min_gap_fraction * dur

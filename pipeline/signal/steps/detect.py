@@ -87,8 +87,12 @@ def _upward_crossings(x: np.ndarray, level: np.ndarray, edge: bool = False) -> n
     return idx
 
 
-def _candidates(x, level, amp, fs, p: StepParams):
+def _candidates(x, level, amp, fs, p: StepParams, longest: np.ndarray | None = None):
     """Upward crossings with their sub-sample time offset, peak height and rise rate.
+
+    ``longest`` (per sample, s, or None): the longest step there (:func:`longest_step`); the
+    limit ``max_above_s`` grows with it by longest / ``max_step_duration_s`` (a slow step stays
+    above the level longer).
 
     With ``edge_steps``, where the signal runs out at the piece's edges: a step whose crossing came
     before the first sample starts at it (:func:`_upward_crossings`); a crossing whose norm has
@@ -108,7 +112,8 @@ def _candidates(x, level, amp, fs, p: StepParams):
     for k, i in enumerate(idx):
         if above > 0:
             pos = np.searchsorted(neg, i)
-            lim = max(above, p.above_rel * (i - idx[k - 1])) if k > 0 and p.above_rel > 0 else above
+            own = above if longest is None else max(above, int(round(p.max_above_s * longest[i] / p.max_step_duration_s * fs)))
+            lim = max(own, p.above_rel * (i - idx[k - 1])) if k > 0 and p.above_rel > 0 else own
             returns[k] = neg[pos] - i <= lim if pos < neg.size else (p.edge_steps and n - i <= lim)  # piece ended first
         if i == 0:  # the piece starts above the level, rising: its first sample
             frac[k] = 1.0
@@ -131,7 +136,8 @@ def _candidates(x, level, amp, fs, p: StepParams):
     return idx, frac, heights, rises, ok
 
 
-def candidate_crossings(norm: np.ndarray, fs_hz: float, params: StepParams) -> dict:
+def candidate_crossings(norm: np.ndarray, fs_hz: float, params: StepParams,
+                        longest: np.ndarray | None = None) -> dict:
     """Every upward crossing of one piece's norm through its crossing level (3.1 step 3), before
     any interval, periodicity or bout rule.
 
@@ -140,6 +146,7 @@ def candidate_crossings(norm: np.ndarray, fs_hz: float, params: StepParams) -> d
     norm : (n,) acceleration norm, m/s², uniform at fs_hz
     fs_hz : sampling rate, Hz
     params : StepParams
+    longest : (n,) longest step at each sample, s (:func:`longest_step`), or None: max_step_duration_s
 
     Returns
     -------
@@ -150,9 +157,65 @@ def candidate_crossings(norm: np.ndarray, fs_hz: float, params: StepParams) -> d
     x = np.asarray(norm, float)
     level = crossing_level(x, fs_hz, params)
     amp = moving_std(x, int(round(params.amplitude_window_s * fs_hz)))
-    idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, params)
+    idx, frac, heights, rises, ok = _candidates(x, level, amp, fs_hz, params, longest)
     return {"t_offset_s": (idx - 1 + frac) / fs_hz, "index": idx, "peak_height_ms2": heights,
             "rise_rate_ms3": rises, "ok": ok, "level_ms2": level, "amplitude_ms2": amp}
+
+
+def longest_step(period_s: np.ndarray | None, max_step_s: float, rel: float) -> np.ndarray | float:
+    """The longest step at each sample, s: L = max(max_step_s, rel × T) where the norm is periodic
+    with the autocorrelation step period T (:func:`~pipeline.signal.steps.bridging.local_step_period`),
+    max_step_s elsewhere (a pause, handling, standing) or when ``rel`` is 0.
+
+    Parameters
+    ----------
+    period_s : (n,) local step period per sample, s (NaN: not periodic), or None
+    max_step_s : longest step at a normal cadence, s (``max_step_duration_s``, chapter 3.1 step 4)
+    rel : dimensionless (``period_step_rel``)
+
+    Returns
+    -------
+    (n,) s, or the scalar max_step_s when there is no period or rel is 0
+    """
+    if period_s is None or rel <= 0:
+        return max_step_s
+    T = np.asarray(period_s, float)
+    return np.where(np.isfinite(T), np.maximum(max_step_s, rel * np.nan_to_num(T, nan=0.0)), max_step_s)
+
+
+def interval_longest(starts_s: np.ndarray, period_s: np.ndarray | None, fs_hz: float, max_step_s: float,
+                     rel: float) -> np.ndarray:
+    """The longest step allowed for each interval between consecutive starts, s.
+
+    L_k = max(max_step_s, rel × T_k), T_k the median autocorrelation step period
+    (:func:`~pipeline.signal.steps.bridging.local_step_period`) over [t_k, t_{k+1}], when the norm is
+    periodic at every sample of it (as :func:`~pipeline.signal.steps.bridging.cadence_fill`
+    asks); max_step_s where it is not (a pause, handling, standing) and when ``rel`` is 0: an
+    interval I_k ≤ L_k is one step (:func:`bout_links`).
+
+    Parameters
+    ----------
+    starts_s : (m,) sorted step starts, s from the piece's first sample
+    period_s : (n,) local step period per sample of the piece, s (NaN: not periodic), or None
+    fs_hz : sampling rate, Hz
+    max_step_s : longest step at a normal cadence, s (``max_step_duration_s``, chapter 3.1 step 4)
+    rel : dimensionless (``period_step_rel``)
+
+    Returns
+    -------
+    (m − 1,) s
+    """
+    t = np.asarray(starts_s, float)
+    out = np.full(max(t.size - 1, 0), float(max_step_s))
+    if period_s is None or rel <= 0 or t.size < 2:
+        return out
+    T = np.asarray(period_s, float)
+    for k, (a, b) in enumerate(zip(t[:-1], t[1:], strict=True)):
+        i0, i1 = max(int(np.ceil(a * fs_hz)), 0), min(int(np.floor(b * fs_hz)) + 1, T.size)
+        v = T[i0:i1]
+        if v.size and np.all(np.isfinite(v)):
+            out[k] = max(max_step_s, rel * float(np.median(v)))
+    return out
 
 
 def _select(times: np.ndarray, min_interval: np.ndarray) -> np.ndarray:
@@ -270,7 +333,10 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     -------
     dict of arrays (one entry per step): ``t_offset_s`` start time from the first sample, s
     (sub-sample, linear interpolation of the crossing); ``index`` sample index at or just after the
-    crossing; ``level_ms2``; ``peak_height_ms2``; ``rise_rate_ms3``.
+    crossing; ``level_ms2``; ``peak_height_ms2``; ``rise_rate_ms3``; ``filled`` (added by
+    :func:`cadence_fill`); ``extended`` (:func:`extend_bouts`); ``longest_s`` the longest step
+    of the interval to the next start, s (:func:`interval_longest`: ``max_step_duration_s``, or
+    more in slow walking with ``period_step_rel``; ``max_step_duration_s`` for the last).
     """
     p = params or StepParams()
     x = np.asarray(norm, float)
@@ -278,9 +344,14 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     empty["index"] = np.zeros(0, int)
     empty["filled"] = np.zeros(0, bool)
     empty["extended"] = np.zeros(0, bool)
+    empty["longest_s"] = np.zeros(0)
     if x.size < 3:
         return empty
-    cc = candidate_crossings(x, fs_hz, p)
+    period = (local_step_period(x, fs_hz, p.stride_fill_max_sps if p.stride_fill_max_sps > 0 else 1e-9)
+              if p.period_step_rel > 0 or p.stride_fill_max_sps > 0 else None)
+    longest_here = longest_step(period, p.max_step_duration_s, p.period_step_rel)
+    longest = None if np.isscalar(longest_here) else np.asarray(longest_here, float)
+    cc = candidate_crossings(x, fs_hz, p, longest)
     level, ok = cc["level_ms2"], cc["ok"]
     idx, heights, rises, times = cc["index"][ok], cc["peak_height_ms2"][ok], cc["rise_rate_ms3"][ok], cc["t_offset_s"][ok]
     # pass 1: absolute minimum interval (3.1 step 3)
@@ -293,8 +364,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         # where several candidates compete inside one interval, prefer the one with the larger peak:
         keep = _select_best(times, heights, min_iv)
     filled = np.zeros(times.size, bool)
-    if p.stride_fill_max_sps > 0 and keep.sum() >= 2:
-        period = local_step_period(x, fs_hz, p.stride_fill_max_sps)
+    if p.stride_fill_max_sps > 0 and keep.sum() >= 2 and period is not None:
         add_t = cadence_fill(times[keep], period, fs_hz, p.bridge_max_s)
         if add_t.size:
             add_i = np.clip(np.floor(add_t * fs_hz).astype(int) + 1, 1, x.size - 1)
@@ -307,10 +377,19 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
             order = np.argsort(times, kind="stable")
             times, idx, heights, rises, keep, filled = (a[order] for a in (times, idx, heights, rises, keep, filled))
     pool = keep & ~filled  # crossings that pass the step rules: what a bout may grow by (extend_bouts)
+    # the longest step at each start, s (the limits of a slow step's crossing and periodicity)
+    step_max = np.full(times.size, p.max_step_duration_s) if longest is None else longest[idx]
+
+    def limits(k: np.ndarray) -> np.ndarray:  # the longest step of each interval between the starts k (sorted)
+        return interval_longest(times[k], period, fs_hz, p.max_step_duration_s, p.period_step_rel)
     if p.min_periodicity > 0 and keep.any():
         kidx = np.flatnonzero(keep)
-        r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s,
-                        max(2 * p.max_step_duration_s, p.bout_gap_s))  # a stride, or one slow step
+        max_lag = max(2 * p.max_step_duration_s, p.bout_gap_s)  # a stride, or one slow step
+        r = periodicity(x - level, fs_hz, idx[kidx], p.periodicity_window_s, p.periodicity_min_lag_s, max_lag)
+        slow = step_max[kidx] > p.max_step_duration_s
+        if slow.any():  # a slow walk's stride: lags up to two of its longest steps
+            r[slow] = periodicity(x - level, fs_hz, idx[kidx[slow]], p.periodicity_window_s, p.periodicity_min_lag_s,
+                                  max(max_lag, 2 * float(step_max[kidx[slow]].max())))
         aperiodic = r < p.min_periodicity
         if turning is not None:
             aperiodic &= ~turning[idx[kidx]]
@@ -322,12 +401,12 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         return turn_steps(turning[idx[k]], heading_rad[idx[k]], np.deg2rad(p.bridge_turn_deg))
 
     kidx = np.flatnonzero(keep)
-    keep[kidx] = bout_mask(times[kidx], p.max_step_duration_s, int(p.min_bout_steps), p.bout_gap_s, p.bout_rhythm,
+    keep[kidx] = bout_mask(times[kidx], limits(kidx), int(p.min_bout_steps), p.bout_gap_s, p.bout_rhythm,
                            turn_step_of(kidx), p.turn_gap_s)
     if p.bout_end_rel > 0 and keep.any():
         kidx = np.flatnonzero(keep)
         kh = heights[kidx]
-        links = bout_links(times[kidx], p.max_step_duration_s, p.bout_gap_s, p.bout_rhythm, turn_step_of(kidx),
+        links = bout_links(times[kidx], limits(kidx), p.bout_gap_s, p.bout_rhythm, turn_step_of(kidx),
                            p.turn_gap_s)
         bout_id = np.concatenate([[0], np.cumsum(~links)])
         for b in np.unique(bout_id):
@@ -338,6 +417,8 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
     if p.extend_max_gap_s > 0 and keep.any():
         extended = extend_bouts(times, heights, idx, x - level, fs_hz, keep, pool, p)
         keep |= extended
+    kidx = np.flatnonzero(keep)
+    step_limit = np.append(limits(kidx), p.max_step_duration_s)  # of each kept start's interval to the next
     return {
         "t_offset_s": times[keep],
         "index": idx[keep],
@@ -346,6 +427,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         "rise_rate_ms3": rises[keep],
         "filled": filled[keep],
         "extended": extended[keep],
+        "longest_s": step_limit,
     }
 
 
@@ -474,7 +556,7 @@ def extend_bouts(times: np.ndarray, heights: np.ndarray, idx: np.ndarray, d: np.
     return added
 
 
-def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhythm: float = 2.5,
+def bout_links(times: np.ndarray, max_interval_s: float | np.ndarray, gap_s: float = 0.0, rhythm: float = 2.5,
                turn_step: np.ndarray | None = None, turn_gap_s: float = 0.0) -> np.ndarray:
     """Which consecutive step starts belong to one walking bout.
 
@@ -490,7 +572,8 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     Parameters
     ----------
     times : (m,) sorted step start times, s
-    max_interval_s : an interval up to this always links, s
+    max_interval_s : an interval up to this always links, s (scalar, or (m − 1,) one per interval:
+        the longest step of each interval, :func:`interval_longest`)
     gap_s : longest interval inside a bout, s (≤ max_interval_s disables the rhythm rule)
     rhythm : largest ratio between neighbouring intervals that keeps the rhythm, dimensionless
     turn_step : (m − 1,) bool or None, intervals that are a step of a turn (:func:`turn_steps`)
@@ -504,7 +587,7 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     link = iv <= max_interval_s
     if turn_step is not None and turn_gap_s > 0 and iv.size:
         link |= np.asarray(turn_step, bool) & (iv <= turn_gap_s)
-    if gap_s > max_interval_s and iv.size > 2:
+    if iv.size > 2 and gap_s > float(np.min(max_interval_s)):
         ok = (iv <= gap_s) & (iv > max_interval_s / 2)
         pair = ok[1:] & ok[:-1] & (np.abs(np.log(np.maximum(iv[1:], 1e-9) / np.maximum(iv[:-1], 1e-9))) <= np.log(rhythm))
         # pair k joins intervals k and k+1; a run of m ≥ 2 consecutive pairs keeps one rhythm over
@@ -515,7 +598,7 @@ def bout_links(times: np.ndarray, max_interval_s: float, gap_s: float = 0.0, rhy
     return link
 
 
-def bout_mask(times: np.ndarray, max_interval_s: float, min_steps: int, gap_s: float = 0.0,
+def bout_mask(times: np.ndarray, max_interval_s: float | np.ndarray, min_steps: int, gap_s: float = 0.0,
               rhythm: float = 2.5, turn_step: np.ndarray | None = None, turn_gap_s: float = 0.0) -> np.ndarray:
     """Mask of the step starts that belong to walking bouts of at least ``min_steps`` steps.
 
@@ -552,7 +635,8 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     -------
     DataFrame, one row per step, columns:
     step_index (0-based, over the recording), t_start_s and t_end_s (s, recording clock; end =
-    next start or start + max_step_duration_s, never beyond the piece), p1 (1/s), p2 and p3
+    next start or start + max_step_duration_s (with ``period_step_rel``, the next start when it
+    lies within the interval's longest step, :func:`interval_longest`), never beyond the piece), p1 (1/s), p2 and p3
     ((m/s²)²), p4 (m/s), p5 and p6 (m/s²), piece, level_ms2 (crossing level used, also the g
     of eq. 10), peak_height_ms2 (above the level), rise_rate_ms3.
     """
@@ -561,6 +645,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
     turning = None if psi is None else turning_mask(pre, p.periodicity_window_s, np.deg2rad(p.bridge_turn_deg), psi)
     rows = []
     extended: list[bool] = []  # a slow first or last step of a bout (extend_bouts)
+    longest: list[float] = []  # the longest step of each start's interval to the next, s (interval_longest)
     for k in np.unique(pre.piece):
         sel = np.flatnonzero(pre.piece == k)
         x = pre.norm[sel]
@@ -575,7 +660,7 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
         for j in range(starts.size):
             ts = float(starts[j])
             nxt = float(starts[j + 1]) if j + 1 < starts.size else np.inf
-            te = min(nxt, ts + p.max_step_duration_s, piece_end)  # 3.1 step 4
+            te = min(nxt, ts + float(found["longest_s"][j]), piece_end)  # 3.1 step 4
             i0 = int(np.ceil((ts - t[0]) * fs - 1e-9))
             i1 = int(np.ceil((te - t[0]) * fs - 1e-9))
             i1 = max(i1, i0 + 1)
@@ -584,8 +669,9 @@ def detect_steps(pre: Preprocessed, params: StepParams | None = None) -> pd.Data
             rows.append((ts, te, *pats, int(k), g_level, float(found["peak_height_ms2"][j]),
                          float(found["rise_rate_ms3"][j]), bool(found["filled"][j]), False))
             extended.append(bool(found["extended"][j]))
+            longest.append(float(found["longest_s"][j]))
     df = pd.DataFrame(rows, columns=list(STEP_COLUMNS[1:]))
     if p.bridge_lost_steps and len(df) >= 3:
-        df = _with_lost_steps(df, pre, p, turning, psi, np.asarray(extended, bool))
+        df = _with_lost_steps(df, pre, p, turning, psi, np.asarray(extended, bool), np.asarray(longest, float))
     df.insert(0, "step_index", np.arange(len(df), dtype=int))
     return df

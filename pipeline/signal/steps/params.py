@@ -62,6 +62,17 @@ class StepParams:
         Window over which the local median step interval is taken, s.
     max_step_duration_s : float
         Maximum duration of a step, s (chapter 3.1 step 4).
+    period_step_rel : float
+        The longest step follows the walker's own step period: where the norm is periodic all
+        through the interval between two starts, with the autocorrelation step period T there
+        (:func:`~pipeline.signal.steps.bridging.local_step_period`), the interval is one step, and
+        links the two starts into one bout, up to L = max(``max_step_duration_s``, this × T)
+        (:func:`~pipeline.signal.steps.detect.interval_longest`); at a crossing, the limits on
+        the step's time scale grow with the local L by L / ``max_step_duration_s``
+        (``max_above_s``, the periodicity rule's longest lag): slow walking (0.4–1 steps/s) keeps
+        its steps and its bouts, while a pause inside a walk, where the norm is not periodic or
+        T is the walk's short period, still ends the bout, dimensionless (1.5: the bridging
+        rule's ``bridge_ratio``, above which an interval holds more than one step); 0 disables.
     bout_gap_s : float
         Longest interval between two starts inside one walking bout, s: an interval above
         ``max_step_duration_s`` still links two starts when it is at most this and keeps the
@@ -166,6 +177,7 @@ class StepParams:
     cadence_fraction: float = 0.6  # × local median step interval
     cadence_window_s: float = 10.0  # s
     max_step_duration_s: float = 1.0  # s
+    period_step_rel: float = 0.0  # × local autocorrelation step period, longest step; 0 = off
     above_rel: float = 0.0  # × time since the previous upward crossing, 0 = off
     bout_gap_s: float = 1.0  # s, longest interval inside a walking bout
     bout_rhythm: float = 1.5  # largest ratio of neighbouring intervals in a slow bout
@@ -221,6 +233,8 @@ class StepParams:
             )
         if not self.bout_gap_s > 0 or not self.bout_rhythm > 1:
             raise ValueError(f"bout_gap_s must be > 0 s and bout_rhythm > 1, got {self.bout_gap_s}, {self.bout_rhythm}")
+        if self.period_step_rel < 0:
+            raise ValueError(f"period_step_rel must be >= 0 (0: off), got {self.period_step_rel}")
         if self.turn_gap_s < 0:
             raise ValueError(f"turn_gap_s must be >= 0 s (0: off), got {self.turn_gap_s}")
         if self.extend_max_gap_s < 0:
