@@ -366,28 +366,47 @@ def _cadence_check(pre, steps: pd.DataFrame, spec: RecordingSpec, config: Config
         warnings.append(f"doubtful step count in {where}: {r.reason}")
     edges = walking_at_edges(track, ts, steps["t_end_s"].to_numpy(float), t0, t1)
     if edges:
-        warnings.append(f"walking runs into the recording's {' and '.join(edges)}: a step cut by the file's edge is "
-                        "not counted, so pieces of one continuous walk count low (about half a step at each cut "
-                        "edge; set [steps] edge_steps = true to count a step whose heel strike is in the file)")
+        warnings.append(edge_warning(edges))
     return out
 
 
 def walking_at_edges(track: pd.DataFrame, t_start_s: np.ndarray, t_end_s: np.ndarray, t0: float, t1: float,
-                     ) -> list[str]:
-    """Which edges of a recording (``start``, ``end``) walking runs into: the cadence track's slot
-    at the edge is periodic and the first (last) detected step lies more than half a step period
-    from it. ``track`` from :func:`pipeline.signal.cadence.cadence_track`; times in s."""
-    out: list[str] = []
+                     ) -> list[tuple[str, float]]:
+    """The edges of a recording (``start``, ``end``) that walking runs into, each with the time
+    from the edge to its nearest counted step (s): the cadence track's slot at the edge is periodic
+    and the first (last) detected step lies between half a step period and
+    :data:`EDGE_REACH_PERIODS` step periods from the edge — room for the one step the edge cut.
+    A step farther in says the motion at the edge was not the walk's (picking the sensor up before
+    a walk that starts standing, newuser6 M0); a long periodic stretch with no step is the cadence
+    check's warning, not this one. ``track`` from :func:`pipeline.signal.cadence.cadence_track`;
+    times in s."""
+    out: list[tuple[str, float]] = []
     per = track[track["periodic"].astype(bool)]
     if per.empty or t_start_s.size == 0:
         return out
     first, last = per.iloc[0], per.iloc[-1]
     slot = float(track["t1_s"].iloc[0] - track["t0_s"].iloc[0])
-    if float(first["t0_s"]) <= t0 + slot and t_start_s[0] - t0 > 0.5 / float(first["cadence_sps"]):
-        out.append("start")
-    if float(last["t1_s"]) >= t1 - slot and t1 - t_end_s[-1] > 0.5 / float(last["cadence_sps"]):
-        out.append("end")
+    gap0, gap1 = float(t_start_s[0] - t0), float(t1 - t_end_s[-1])
+    p0, p1 = 1.0 / float(first["cadence_sps"]), 1.0 / float(last["cadence_sps"])  # step periods, s
+    if float(first["t0_s"]) <= t0 + slot and 0.5 * p0 < gap0 <= EDGE_REACH_PERIODS * p0:
+        out.append(("start", gap0))
+    if float(last["t1_s"]) >= t1 - slot and 0.5 * p1 < gap1 <= EDGE_REACH_PERIODS * p1:
+        out.append(("end", gap1))
     return out
+
+
+#: How far from a file's edge (in step periods) its first or last counted step may lie for the walk
+#: to run into the edge: the cut step's own period and a margin for a short first step.
+EDGE_REACH_PERIODS = 2.0
+
+
+def edge_warning(edges: list[tuple[str, float]]) -> str:
+    """The warning for :func:`walking_at_edges`'s edges (each named with its gap, s)."""
+    where = " and ".join(f"{e} (its {'first' if e == 'start' else 'last'} counted step "
+                         f"{'begins' if e == 'start' else 'ends'} {gap:.2f} s from it)" for e, gap in edges)
+    return (f"walking runs into the recording's {where}: a step cut by the file's edge is not counted, so pieces "
+            "of one continuous walk count low (about half a step at each cut edge; set [steps] edge_steps = true "
+            "to count a step whose heel strike is in the file)")
 
 
 #: What to export instead of a gravity-free acceleration, for the message that refuses one.

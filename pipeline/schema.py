@@ -307,6 +307,9 @@ TABLES: tuple[Table, ...] = (
         unique=("recording_id", "step_index")),
     Table("closure", "loop closure error of each track", (
         _id(), c("segment_id", VARCHAR, req=True), c("n_steps", BIGINT, req=True, gt=0),
+        c("first_step_index", BIGINT, doc="the walk's first and last step in trajectory (its start point is the "
+          "position before the first)", req=True, ge=0),
+        c("last_step_index", BIGINT, req=True, ge=0),
         c("walked_distance_m", DOUBLE, "m", gt=0), c("pdr_distance_m", DOUBLE, "m", ge=0),
         c("returns_to_start", BOOLEAN, doc="from segments; closure and turn are errors only when true"),
         c("closure_m", DOUBLE, "m", "NULL unless the walk returns to its start (and its heading is known throughout: "
@@ -360,7 +363,9 @@ TABLES: tuple[Table, ...] = (
         _id(), c("sensor", VARCHAR, req=True, values=SENSORS), c("axis", VARCHAR, req=True, values=AXES),
         c("block_s", DOUBLE, "s", gt=0), c("model", VARCHAR, req=True), c("parameter", VARCHAR, req=True),
         c("value", DOUBLE, doc="in unit"), c("unit", VARCHAR), c("log_likelihood", DOUBLE), c("aic", DOUBLE),
-        c("n", BIGINT, ge=0)),
+        c("n", BIGINT, ge=0),
+        c("note", VARCHAR, doc="why a gauss_markov / random_walk fit does not resolve the bias drift at this "
+          "block length (correlation time under 3 blocks); NULL when it does")),
         unique=("recording_id", "sensor", "axis", "model", "parameter")),
     Table("static_intervals", "long static stretches found in a recording", (
         _id(), c("start_s", DOUBLE, "s", req=True), c("end_s", DOUBLE, "s", req=True))),

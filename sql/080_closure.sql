@@ -42,6 +42,8 @@ ends as (
     select recording_id, segment_id, any_value(walked_distance_m) as walked_distance_m,
            any_value(returns_to_start) as returns_to_start,
            count(*) as n_steps,
+           min(step_index) as first_step_index,
+           max(step_index) as last_step_index,
            -- start point: position before the first step = its end point minus its own displacement
            max(case when k_first = 1 then x_m - step_length_m * cos(heading_rad) end) as x_start_m,
            max(case when k_first = 1 then y_m - step_length_m * sin(heading_rad) end) as y_start_m,
@@ -62,6 +64,8 @@ final as (
         recording_id,
         segment_id,
         n_steps,
+        first_step_index,
+        last_step_index,
         walked_distance_m,
         pdr_distance_m,
         returns_to_start,

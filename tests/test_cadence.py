@@ -338,9 +338,28 @@ def test_walking_that_runs_into_a_file_edge_is_told_apart_from_a_walk_between_st
     assert walking_at_edges(tr, starts, starts + 1 / 1.8, 0.0, 28.0) == []
     tr = cadence_track(t, x, FS)  # walking from the first sample to the last
     cut = np.arange(0.45, 27.0, 1 / 1.8)  # the first step cut by the file's start, the last one short of its end
-    assert walking_at_edges(tr, cut, cut + 1 / 1.8, 0.0, 28.0) == ["start", "end"]
+    edges = walking_at_edges(tr, cut, cut + 1 / 1.8, 0.0, 28.0)
+    assert [e for e, _ in edges] == ["start", "end"]
+    assert edges[0][1] == pytest.approx(0.45) and 0.5 / 1.8 < edges[1][1] < 2 / 1.8
     whole = np.arange(0.05, 27.4, 1 / 1.8)
     assert walking_at_edges(tr, whole, whole + 1 / 1.8, 0.0, 28.0) == []
+
+
+def test_handling_at_a_file_edge_before_a_walk_that_starts_standing_is_not_a_cut_walk(rng):
+    """newuser6 M0: IPOL trials start and end standing, with 2 s of handling (the sensor picked
+    up) at the file's very edge, periodic to the cadence track; the walk's first step is 5 s in.
+    That edge is not a walk cut by the file (and the warning names the gap where it is one)."""
+    from pipeline.recording import edge_warning, walking_at_edges
+
+    t, x = _steps_signal(1.8, 30.0, rng)
+    quiet = 9.81 + rng.normal(0, 0.02, t.size)
+    sig = np.where(((t >= 7) & (t < 23)) | (t < 2.0) | (t >= 28.0), x, quiet)
+    starts = np.arange(7.0, 23.0 - 0.5, 1 / 1.8)
+    tr = cadence_track(t, sig, FS)
+    assert tr["periodic"].iloc[0] and tr["periodic"].iloc[-1]  # the handling reads periodic
+    assert walking_at_edges(tr, starts, starts + 1 / 1.8, 0.0, 30.0) == []
+    msg = edge_warning([("start", 0.45), ("end", 0.61)])
+    assert "start (its first counted step begins 0.45 s from it) and end (its last counted step ends 0.61 s" in msg
 
 
 def test_a_labelled_walking_bout_implies_its_cadence_over_its_whole_span(rng):

@@ -92,7 +92,7 @@ def test_bias_series_and_fit_error_models_table():
     assert dt == 1.0 and series.shape == (600,)
     np.testing.assert_allclose(series, bias[:: int(fs)], atol=5e-4)
     df = em.fit_error_models(series, dt)
-    assert list(df.columns) == ["model", "parameter", "value", "unit", "log_likelihood", "aic", "n"]
+    assert list(df.columns) == ["model", "parameter", "value", "unit", "log_likelihood", "aic", "n", "note"]
     assert set(df["model"]) == {"random_constant", "gauss_markov", "random_walk", "ar"}
     tau = df.query("model == 'gauss_markov' and parameter == 'correlation_time'")["value"].item()
     assert 10 < tau < 500
@@ -123,4 +123,22 @@ def test_static_adis_gyro_bias_is_correlated():
     assert dt < tau < 1e5
     three = em.fit_static_recording(np.column_stack([gz, gz, gz])[:200_000], 100.0)
     assert set(three["axis"]) == {"x", "y", "z"} and (three["sensor"] == "gyro").all()
+    gm = three[three["model"] == "gauss_markov"]  # 1 s blocks: nearly white, said so (newuser6 M2)
+    assert gm["note"].notna().all() and "not resolved" in gm["note"].iloc[0]
     assert em.fit_static_recording(np.zeros((50, 3)) + 1.0, 100.0).empty
+
+
+def test_a_correlation_time_shorter_than_its_blocks_is_said_to_resolve_nothing():
+    """newuser6 M2: 1 s block means of an ADIS16405 gyro gave GM correlation times of 0.45–0.84 s
+    (and a random-walk sigma 60–300x the Allan K) with no caveat. Nearly white block means get a
+    note on the GM and random-walk rows; a GM series with a correlation time of 30 blocks none."""
+    rng = np.random.default_rng(5)
+    white = em.fit_error_models(rng.normal(0, 1e-3, 3000), 1.0)
+    noted = white[white["note"].notna()]
+    assert set(noted["model"]) == {"gauss_markov", "random_walk"}
+    tau = float(white.query("model == 'gauss_markov' and parameter == 'correlation_time'")["value"].iloc[0])
+    assert tau < em.RESOLVED_BLOCKS and "not resolved" in noted["note"].iloc[0] and f"{tau:.3g} s" in noted["note"].iloc[0]
+    gm = em.fit_error_models(em.gauss_markov(3000, 1.0, 30.0, 1e-4, rng=rng), 1.0)
+    assert gm["note"].isna().all()
+    assert em.unresolved_correlation_note(2.9, 1.0) and em.unresolved_correlation_note(3.1, 1.0) is None
+    assert em.unresolved_correlation_note(float("inf"), 1.0) is None  # a random walk: phi >= 1

@@ -230,6 +230,8 @@ def test_closure_only_for_walks_that_return_to_their_start(rng):
     assert cl.loc["back", "closure_rel"] == pytest.approx(closure / 14.0, rel=1e-9)
     assert cl.loc["back", "turn_deg"] == pytest.approx(180.0)
     assert pd.isna(cl.loc["back", "reason"])
+    steps = con.execute("select min(step_index), max(step_index) from trajectory where recording_id = 'back'").fetchall()[0]
+    assert (cl.loc["back", "first_step_index"], cl.loc["back", "last_step_index"]) == steps  # what pdr.md marks
     for rid, why in (("away", "does not return"), ("unsaid", "does not say")):
         assert cl.loc[rid, ["closure_m", "closure_rel", "turn_deg"]].isna().all()
         assert why in cl.loc[rid, "reason"] and cl.loc[rid, "n_steps"] == 20   # the row stays, with its reason

@@ -296,6 +296,14 @@ def _worst(noise: pd.DataFrame, sensor: str, mark_floor: bool = True) -> str:
     return f"{grade} (at least)" if floor and mark_floor else grade
 
 
+#: What a grade is and is not (newuser6 M3): the chapter's own words on Table 1.
+GRADE_CAVEAT = ("The grade names the best column of Table 1 whose example values the measured terms meet. The "
+                "chapter says of Table 1 that \"the values are examples only and should not be used as a "
+                "definition of the different quality levels\": a grade here is a comparison with those examples, "
+                "not a class of the sensor, and a term a few percent over an example value moves it a grade down "
+                "(the worst axis's values are in the table, each axis's reason below).")
+
+
 def _grade_table(noise: pd.DataFrame) -> str:
     g = noise[noise["sensor"] == "gyro"]
     a = noise[noise["sensor"] == "acc"]
@@ -419,6 +427,8 @@ def render(con, out_dir: Path) -> str:
                 if len(sub):
                     parts.append(_fit_table(sub))
         parts.append("### Grade beside Table 1")
+        parts.append("")
+        parts.append(GRADE_CAVEAT)
         parts.append("")
         parts.append(_grade_table(n_r))
         reasons = [f"- {md_escape(r['sensor'])} {md_escape(r['axis'])}: {md_escape(r['grade'])} — "

@@ -23,7 +23,22 @@ from pipeline.text import plural
 TRACKS_PER_FIGURE = 12
 
 
-def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
+def _with_origin(d: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """x, y (m) of a run of consecutive steps, led by the position before its first step (its end
+    point minus its own displacement, as sql/080_closure.sql takes a walk's start point)."""
+    x, y = d["x_m"].to_numpy(float), d["y_m"].to_numpy(float)
+    first = d.iloc[0]
+    if pd.notna(first.get("step_length_m")):
+        x = np.r_[x[0] - first["step_length_m"] * np.cos(first["heading_rad"]), x]
+        y = np.r_[y[0] - first["step_length_m"] * np.sin(first["heading_rad"]), y]
+    return x, y
+
+
+def _track_figures(tr: pd.DataFrame, walks: pd.DataFrame, figs: Path) -> list[str]:
+    """Track plots, TRACKS_PER_FIGURE a figure. A recording with walks of known length (``walks``:
+    recording_id, first_step_index, last_step_index, as in ``closure``) draws those walks in colour,
+    start and end marked where the closure table measures them, and its other steps in grey (a trial's
+    steps after its end, newuser6 M1); one without draws its whole track in colour."""
     ids = list(dict.fromkeys(tr["recording_id"]))
     links = []
     for page, start in enumerate(range(0, len(ids), TRACKS_PER_FIGURE)):
@@ -33,15 +48,20 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
         fig, axs = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.4 * nrow), squeeze=False)
         for ax, rid in zip(axs.ravel(), chunk, strict=False):
             d = tr[tr["recording_id"] == rid].sort_values("step_index")
-            x = np.concatenate([[d["x_m"].iloc[0] - d["step_length_m"].iloc[0] * np.cos(d["heading_rad"].iloc[0])]
-                                if "step_length_m" in d and d["step_length_m"].notna().iloc[0] else [],
-                                d["x_m"].to_numpy()])
-            y = np.concatenate([[d["y_m"].iloc[0] - d["step_length_m"].iloc[0] * np.sin(d["heading_rad"].iloc[0])]
-                                if "step_length_m" in d and d["step_length_m"].notna().iloc[0] else [],
-                                d["y_m"].to_numpy()])
-            ax.plot(x, y, ".-", ms=3, lw=1)
-            ax.plot(x[0], y[0], "go", label="start")
-            ax.plot(x[-1], y[-1], "rs", label="end")
+            own = walks[walks["recording_id"] == rid]
+            x, y = _with_origin(d)
+            if own.empty:
+                ax.plot(x, y, ".-", ms=3, lw=1, color="C0")
+                ax.plot(x[0], y[0], "go", label="start")
+                ax.plot(x[-1], y[-1], "rs", label="end")
+            else:
+                ax.plot(x, y, ".-", ms=2, lw=0.8, color="0.7", label="not in a walk of known length")
+                for w in own.itertuples():
+                    k = d["step_index"].between(w.first_step_index, w.last_step_index)
+                    wx, wy = _with_origin(d[k])
+                    ax.plot(wx, wy, ".-", ms=3, lw=1, color="C0")
+                    ax.plot(wx[0], wy[0], "go", label="start")
+                    ax.plot(wx[-1], wy[-1], "rs", label="end")
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_title(str(rid)[:40], fontsize=9)
             ax.set_xlabel("x (m; east if ψ0 is from a compass)")
@@ -49,7 +69,11 @@ def _track_figures(tr: pd.DataFrame, figs: Path) -> list[str]:
             ax.grid(alpha=0.3)
         for ax in axs.ravel()[len(chunk):]:
             ax.axis("off")
-        axs.ravel()[0].legend(fontsize=8)
+        handles: dict[str, object] = {}
+        for ax in axs.ravel()[:len(chunk)]:
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                handles.setdefault(lab, h)
+        axs.ravel()[0].legend(list(handles.values()), list(handles), fontsize=7)
         links.append(save_figure(fig, figs, f"pdr_tracks_{page + 1}.png", f"PDR tracks {page + 1}", dpi=90))
     return links
 
@@ -124,7 +148,13 @@ def render(con, out_dir: Path) -> str:
         parts.append("No tracks: no recording has both a gyro and detected steps with a step-length model.")
     else:
         n = tr["recording_id"].nunique()
-        parts += [f"Tracks of {plural(n, 'recording')}.", "", *_track_figures(tr, figs), ""]
+        walks = query_frame(con, "select recording_id, first_step_index, last_step_index from closure") \
+            if table_exists(con, "closure") else pd.DataFrame(columns=["recording_id", "first_step_index",
+                                                                        "last_step_index"])
+        note = (" Where a recording holds walks of known length (segments or recordings with `walked_distance_m`), "
+                "those walks are drawn in colour, their start and end marked where the closure table below "
+                "measures them, and the recording's other steps in grey.") if len(walks) else ""
+        parts += [f"Tracks of {plural(n, 'recording')}.{note}", "", *_track_figures(tr, walks, figs), ""]
     if not no_gyro.empty:
         names = ", ".join(md_escape(r) for r in no_gyro["recording_id"].head(30))
         more = f" and {len(no_gyro) - 30} more" if len(no_gyro) > 30 else ""

@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pipeline.grades import DAY_S, HOUR_S, MIN_S, PRINTED_TABLE2, PRINTED_TABLE3, PRINTED_TABLE4  # noqa: E402
-from pipeline.report.common import figures_dir, md_table, table_exists, table_frame, write_figure  # noqa: E402
+from pipeline.report.common import figures_dir, md_escape, md_table, table_exists, table_frame, write_figure  # noqa: E402
 
 
 def _frame(con, name: str) -> pd.DataFrame:
@@ -139,8 +139,18 @@ def _fits(con) -> str:
     df = _frame(con, "error_model_fits")
     if df.empty:
         return ""
-    cols = [c for c in ("recording_id", "model", "parameter", "value", "unit", "aic") if c in df.columns]
-    return "\n".join(["## Error-model fits of static recordings (eq. 2–5)", "", md_table(df[cols], digits=4), ""])
+    cols = [c for c in ("recording_id", "sensor", "axis", "block_s", "model", "parameter", "value", "unit", "aic")
+            if c in df.columns]
+    lines = ["## Error-model fits of static recordings (eq. 2–5)", "",
+             "Each axis's output averaged over blocks of `block_s` and fitted with each model; AIC compares the "
+             "models of one series.", "", md_table(df[cols], digits=4), ""]
+    if "note" in df.columns:
+        noted = df[df["note"].notna()].drop_duplicates(["recording_id", "sensor", "axis"])
+        lines += [f"- **{md_escape(r.recording_id)} {md_escape(r.sensor)} {md_escape(r.axis)}**: {md_escape(r.note)}"
+                  for r in noted.itertuples()]
+        if len(noted):
+            lines.append("")
+    return "\n".join(lines)
 
 
 def _fig3(df: pd.DataFrame, path: Path) -> None:

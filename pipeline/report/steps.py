@@ -309,6 +309,9 @@ def render(con, out_dir: Path) -> str:
             md.append(md_table(f))
         else:
             md.append("Every detected count agrees with the independent cadence estimate.\n")
+        md.append("The check sees disagreements larger than `[cadence] max_disagreement` of the count and than "
+                  "what the estimate resolves there (a few steps of a short walk): a count off by a step or two in "
+                  "a 30-step walk (steps read in a U-turn, a last step missed) passes it unflagged.\n")
 
     md += _against_label_section(con)
 

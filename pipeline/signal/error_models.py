@@ -478,7 +478,8 @@ def fit_error_models(bias: np.ndarray, dt_s: float, params: ErrorModelParams = E
     -------
     DataFrame
         Columns ``model, parameter, value, unit, log_likelihood, aic, n`` (log-likelihood and AIC
-        repeated on each row of a model; for comparison between models on the same series).
+        repeated on each row of a model; for comparison between models on the same series) and
+        ``note`` (:func:`unresolved_correlation_note` on the gauss_markov and random_walk rows, else None).
     """
     x = _check_series(bias, params.min_samples)
     rows: list[tuple] = []
@@ -515,7 +516,33 @@ def fit_error_models(bias: np.ndarray, dt_s: float, params: ErrorModelParams = E
     rows.append(("ar", "order", float(ar.order), "1", ar.log_likelihood, ar.aic, n))
     rows += [("ar", f"a{i + 1}", v, "1", ar.log_likelihood, ar.aic, n) for i, v in enumerate(ar.coefficients)]
     rows.append(("ar", "driving_sigma", ar.sigma_eta, unit, ar.log_likelihood, ar.aic, n))
-    return pd.DataFrame(rows, columns=["model", "parameter", "value", "unit", "log_likelihood", "aic", "n"])
+    out = pd.DataFrame(rows, columns=["model", "parameter", "value", "unit", "log_likelihood", "aic", "n"])
+    note = unresolved_correlation_note(gm.tau_s, dt_s)
+    out["note"] = np.where(out["model"].isin(["gauss_markov", "random_walk"]), note, None) if note else None
+    return out
+
+
+#: Blocks a fitted Gauss–Markov correlation time must span for the bias correlation to be resolved
+#: at that block length (φ = exp(−Δt/γ) ≥ exp(−1/3) ≈ 0.72 between neighbouring block means).
+RESOLVED_BLOCKS = 3.0
+
+
+def unresolved_correlation_note(tau_s: float, dt_s: float) -> str | None:
+    """Why a GM (eq. 3) and a random-walk (eq. 4) fit say nothing about the bias drift, or None.
+
+    A correlation time γ [s] shorter than :data:`RESOLVED_BLOCKS` intervals Δt [s] of the series
+    means the block means are nearly white: white noise dominates at that averaging time, γ is a
+    property of the block length (it grows with it; a bias instability, flicker, has no single
+    correlation time) and the random walk's driving σ is the white noise's, not a drift
+    (newuser6 M2: an ADIS16405 gyro at 1 s blocks gave γ = 0.45–0.84 s while its Allan curve
+    falls to 40–80 s)."""
+    if not (np.isfinite(tau_s) and tau_s < RESOLVED_BLOCKS * dt_s):
+        return None
+    return (f"correlation time {tau_s:.3g} s is shorter than {RESOLVED_BLOCKS:g} blocks of {dt_s:.3g} s: the "
+            "block means are nearly white (white noise dominates at this averaging time), so the bias "
+            "correlation is not resolved and the random walk's sigma is the white noise's, not a drift; read "
+            "the bias drift from the Allan curve (bias instability, allan.md), or fit longer blocks "
+            "([error_models] block_s)")
 
 
 def fit_static_recording(
@@ -539,7 +566,7 @@ def fit_static_recording(
     Returns
     -------
     DataFrame
-        ``sensor, axis, block_s, model, parameter, value, unit, log_likelihood, aic, n``
+        ``sensor, axis, block_s, model, parameter, value, unit, log_likelihood, aic, n, note``
         (empty with these columns when no axis could be fitted).
     """
     g = np.asarray(gyro, float)
@@ -556,5 +583,5 @@ def fit_static_recording(
         df.insert(0, "axis", axis)
         df.insert(0, "sensor", sensor)
         frames.append(df)
-    cols = ["sensor", "axis", "block_s", "model", "parameter", "value", "unit", "log_likelihood", "aic", "n"]
+    cols = ["sensor", "axis", "block_s", "model", "parameter", "value", "unit", "log_likelihood", "aic", "n", "note"]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
