@@ -352,14 +352,17 @@ def _cadence_check(pre, steps: pd.DataFrame, spec: RecordingSpec, config: Config
     ts = steps["t_start_s"].to_numpy(float)
     mid = (ts + steps["t_end_s"].to_numpy(float)) / 2
     t0, t1 = float(pre.t_s[0]), float(pre.t_s[-1]) + 1.0 / pre.fs_hz
-    spans: list[tuple] = [("recording", "all", t0, t1, ts.size)]
+    still = config.classify.still_modes  # a label in which nobody walks: its periodic motion is no missed step
+    spans: list[tuple] = [("recording", "all", t0, t1, ts.size, False,
+                           spec.activity if spec.activity in still else None)]
     for seg in spec.segments:
         if seg.start_s is None or seg.end_s is None:
             continue
         walking = seg.label in config.classify.pdr_modes
         if walking or seg.true_steps is not None:
             n = int(np.count_nonzero((mid >= seg.start_s) & (mid < seg.end_s)))
-            spans.append(("segment", seg.segment_id, seg.start_s, seg.end_s, n, walking))
+            spans.append(("segment", seg.segment_id, seg.start_s, seg.end_s, n, walking,
+                          seg.label if seg.label in still else None))
     out = check_counts(track, ts, spans, cp)
     for r in out[out.flagged].itertuples():
         where = "recording" if r.scope == "recording" else f"segment {r.segment_id}"

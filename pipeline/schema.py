@@ -209,7 +209,8 @@ TABLES: tuple[Table, ...] = (
         c("detected_steps", BIGINT, req=True, ge=0),
         c("cadence_sps", DOUBLE, "steps/s", "mean cadence over the periodic time", ge=0),
         c("periodic_s", DOUBLE, "s", "time of periodic motion", ge=0),
-        c("cadence_steps", DOUBLE, "", "the count that cadence implies", ge=0),
+        c("cadence_steps", DOUBLE, "", "the count that cadence implies; NaN in a span labelled a mode in which "
+          "nobody walks ([classify] still_modes: its periodic motion implies no step)", ge=0),
         c("cadence_disagreement", DOUBLE, "1", "(detected − cadence_steps)/cadence_steps"),
         c("count_resolution_steps", DOUBLE, "", "smallest count difference the cadence estimate resolves over the "
           "span (ends of periodic motion, lag resolution); a smaller one is flagged only when a count reaches 3 steps", ge=0),

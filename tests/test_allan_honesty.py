@@ -254,6 +254,23 @@ def test_extrapolated_white_noise_is_flagged_everywhere():
     assert "extrap." in table
 
 
+def test_an_extrapolated_white_noise_interval_spans_the_neighbouring_readings():
+    """newuser6 M8: N read from one tau on a short -1/2 stretch carried that point's sampling
+    interval (+-0.17 %), while sigma*sqrt(tau) one tau either side differs by 7-15 %."""
+    import re
+
+    y, fs = _phone_like(4)
+    curve = A.allan_curve(y, fs)
+    nt = A.noise_terms(curve)
+    assert nt.white_noise_extrapolated
+    a, b = map(float, re.search(r"-1/2 slope seen for tau ([\d.e+-]+)-([\d.e+-]+) s", " ".join(nt.warnings)).groups())
+    t, reads = curve.taus, curve.adev * np.sqrt(curve.taus)
+    inside = np.flatnonzero((t >= a * 0.999) & (t <= b * 1.001))
+    neighbours = [i for i in (inside.min() - 1, inside.max() + 1) if 0 <= i < t.size and t[i] < 100 * b]
+    assert neighbours
+    for i in neighbours:
+        assert nt.white_noise_lo <= reads[i] * (1 + 1e-9) and reads[i] <= nt.white_noise_hi * (1 + 1e-9)
+
 def test_grade_basis_bound_for_white_noise_gyro():
     rng = np.random.default_rng(8)
     n, fs = 200_000, 100.0

@@ -383,3 +383,19 @@ def test_a_labelled_walking_bout_implies_its_cadence_over_its_whole_span(rng):
     assert not labelled.flagged
     short = check_counts(tr, starts[:12], [("segment", "wb", 4.0, 16.0, 12, True)]).iloc[0]
     assert short.flagged and "labelled walking" in short.reason  # a third missed is still doubtful
+
+
+def test_a_span_labelled_still_implies_no_steps_from_its_periodic_motion(rng):
+    """newuser6 M7: ST HAR recordings labelled stationary, with periodic gestures, read "0 steps
+    detected, the cadence implies 13". In a span labelled a still mode nothing is implied; steps
+    detected there against the label are flagged."""
+    t, x = _steps_signal(1.8, 30.0, rng)
+    tr = cadence_track(t, x, FS)
+    rows = check_counts(tr, np.zeros(0), [("recording", "all", 0.0, 30.0, 0, False, "stationary")])
+    r = rows.iloc[0]
+    assert not r.flagged and r.reason is None and np.isnan(r.cadence_steps) and r.periodic_s > 20
+    starts = np.arange(1.0, 6.0, 1 / 1.8)
+    r = check_counts(tr, starts, [("segment", "s", 0.0, 30.0, starts.size, False, "stationary")]).iloc[0]
+    assert r.flagged and "9 steps detected where the manifest says 'stationary'" in r.reason
+    r = check_counts(tr, np.zeros(0), [("recording", "all", 0.0, 30.0, 0)]).iloc[0]
+    assert r.flagged and "implies" in r.reason  # unlabelled: the same motion is a doubtful 0

@@ -376,11 +376,16 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     ----------
     track : :func:`cadence_track` of the recording
     step_starts_s : (m,) detected step starts, s
-    spans : iterable of (scope, segment_id, start_s, end_s, detected steps[, walking]); ``walking``
-        (default False): the span is labelled walking from start to end (a reference bout), so
-        the implied count is the cadence over its periodic time × the whole span: the estimate's
-        slots blur a short bout's ends and its turns into "not periodic", and its periodic time
-        alone implied 8 steps for a 12.3 s daily-life bout of 17 (mobgap-lab)
+    spans : iterable of (scope, segment_id, start_s, end_s, detected steps[, walking[, still]]);
+        ``walking`` (default False): the span is labelled walking from start to end (a reference
+        bout), so the implied count is the cadence over its periodic time × the whole span: the
+        estimate's slots blur a short bout's ends and its turns into "not periodic", and its
+        periodic time alone implied 8 steps for a 12.3 s daily-life bout of 17 (mobgap-lab).
+        ``still`` (default None): the span's label when it is a mode in which nobody walks
+        (``[classify] still_modes``): its periodic motion (gestures, handling) implies no step, so
+        nothing is implied (cadence_steps NaN) and the row is flagged only when
+        ``MIN_BOUT_STEPS`` or more steps are detected against the label (newuser6 M7: ST HAR
+        recordings labelled stationary read "0 steps detected, the cadence implies 13")
     params : CadenceParams (max_disagreement, min_silent_s)
 
     Returns
@@ -404,7 +409,17 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
     for span in spans:
         scope, sid, a, b, n = span[:5]
         walking = bool(span[5]) if len(span) > 5 else False
+        still = span[6] if len(span) > 6 else None
         exp, t_per, cad = expected_steps(track, a, b)
+        if still:
+            rows.append({"scope": scope, "segment_id": sid, "start_s": a, "end_s": b, "detected_steps": int(n),
+                         "cadence_sps": cad, "periodic_s": t_per, "cadence_steps": float("nan"),
+                         "cadence_disagreement": float("nan"), "count_resolution_steps": float("nan"),
+                         "silent_periodic_s": 0.0, "silent_start_s": float("nan"), "flagged": n >= MIN_BOUT_STEPS,
+                         "reason": (f"{plural(n, 'step')} detected where the manifest says {still!r}, a mode in which "
+                                    "nobody walks ([classify] still_modes): the steps or the label are wrong"
+                                    if n >= MIN_BOUT_STEPS else None)})
+            continue
         if walking and t_per > 0:
             exp = cad * (b - a)  # the label says the whole span is walking
         inside = track[(track["t_s"] >= a) & (track["t_s"] < b)] if not track.empty else track

@@ -518,7 +518,7 @@ def fit_error_models(bias: np.ndarray, dt_s: float, params: ErrorModelParams = E
     rows.append(("ar", "driving_sigma", ar.sigma_eta, unit, ar.log_likelihood, ar.aic, n))
     out = pd.DataFrame(rows, columns=["model", "parameter", "value", "unit", "log_likelihood", "aic", "n"])
     note = unresolved_correlation_note(gm.tau_s, dt_s)
-    out["note"] = np.where(out["model"].isin(["gauss_markov", "random_walk"]), note, None) if note else None
+    out["note"] = [note if m in ("gauss_markov", "random_walk") else None for m in out["model"]]
     return out
 
 

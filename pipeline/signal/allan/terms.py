@@ -98,6 +98,23 @@ def _first_floor_minimum(d: np.ndarray, lo: np.ndarray, pool: np.ndarray) -> int
     return g
 
 
+def _widen_to_neighbours(n_lo: float, n_hi: float, d: np.ndarray, t: np.ndarray, cand: np.ndarray, imin: int,
+                         out: np.ndarray) -> tuple[float, float]:
+    """An extrapolated white noise's interval [u/sqrt(Hz)] widened to the readings
+    sigma·sqrt(tau) at the tau just outside its -1/2 region (the points before the minimum).
+
+    Where the -1/2 stretch is a point or two, its own interval is the sampling error of those
+    points (ADIS16405 acc x: +-0.17 %), while the reading moves by 7-15 % one tau either side
+    (newuser6 M8): the choice of tau is the larger uncertainty, and the interval says so.
+    ``d`` adev, ``t`` tau [s], ``cand`` the region's indices, ``imin`` the minimum's, ``out`` the
+    excluded taus."""
+    nb = [i for i in (int(cand.min()) - 1, int(cand.max()) + 1) if 0 <= i <= imin and not out[i]]
+    if not nb:
+        return n_lo, n_hi
+    vals = d[nb] * np.sqrt(t[nb])
+    return min(n_lo, float(vals.min())), max(n_hi, float(vals.max()))
+
+
 def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: float = 0.1,
                 fit_gauss_markov: bool = False, model_error: float = 0.02, min_edf: float = 20.0,
                 exclude: Optional[np.ndarray] = None) -> NoiseTerms:
@@ -191,6 +208,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
         if n_extrap:
             warn.append(f"white noise: -1/2 slope seen for tau {t[cand].min():.3g}-{t[cand].max():.3g} s, "
                         "extrapolated to tau = 1 s")
+            n_lo, n_hi = _widen_to_neighbours(n_lo, n_hi, d, t, cand, imin, out)
         at_1s = np.flatnonzero((t[:-1] <= 1.0) & (t[1:] >= 1.0))
         periodic_at_1s = at_1s.size > 0 and bool(out[at_1s[0]] or out[at_1s[0] + 1])
         if n_extrap and t[0] <= 1.0 <= t[-1] and not periodic_at_1s:
