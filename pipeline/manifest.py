@@ -771,8 +771,9 @@ def pdr_mode_problems(manifest: Manifest, pdr_modes: tuple[str, ...]) -> list[Pr
     """A warning when the folder has motion-mode labels and none of them is a ``[classify]
     pdr_modes`` mode: no labelled step then counts, calibrates or walks a track, and the
     classifier can predict no PDR mode for the unlabelled recordings (``walk`` for ``walking``
-    gave two walks 0 PDR steps and a −100 % step-count error each, with no word)."""
-    labels = sorted({x for spec in manifest.recordings
+    gave two walks 0 PDR steps and a −100 % step-count error each, with no word). The labels of
+    ``purpose = static`` recordings do not count: a folder of static logs walks nowhere (newuser6 M14)."""
+    labels = sorted({x for spec in manifest.recordings if (spec.purpose or "").lower() != "static"
                      for x in [spec.activity, *(seg.label for seg in spec.segments)] if x is not None})
     if not labels or set(labels) & set(pdr_modes):
         return []

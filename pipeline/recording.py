@@ -89,10 +89,18 @@ def segment_quality(t_s: np.ndarray, fs_hz: float, spec: RecordingSpec) -> pd.Da
         stops = np.concatenate([[max(a, float(t[0]))], inside, [min(b, float(t[-1]) + 1.0 / fs_hz)]])
         holes = np.diff(stops) - 1.0 / fs_hz
         rows.append({"segment_id": sid, "n_samples": n, "expected_samples": expected,
-                     "missing_fraction": float(np.clip(1.0 - n / expected, 0.0, 1.0)),
+                     "missing_fraction": _fraction_missing(n, expected),
                      "longest_gap_s": longest if (longest := float(holes.max(initial=0.0))) >= 0.5 / fs_hz else 0.0})
     return pd.DataFrame(rows, columns=["segment_id", "n_samples", "expected_samples", "missing_fraction",
                                        "longest_gap_s"])
+
+
+def _fraction_missing(n: int, expected: float) -> float:
+    """1 − n / expected samples, clipped to [0, 1]; below 1e-9 (the rounding of a whole segment's
+    span × rate) it is 0, so that ``missing_fraction = 0`` finds the walks with none missing
+    (newuser6 M15: 2.1e-14)."""
+    frac = float(np.clip(1.0 - n / expected, 0.0, 1.0))
+    return 0.0 if frac < 1e-9 else frac
 
 
 def envelope(n: int, y: np.ndarray, bins: int) -> np.ndarray:

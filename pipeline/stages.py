@@ -218,6 +218,7 @@ def stage_params(config: Config) -> dict:
         "still_modes": list(config.classify.still_modes),  # [classify] still_modes
         "window_s": config.windows.window_s,           # [windows] window_s, s
         "max_missing": config.steps.max_missing_calibration,  # [steps] max_missing_calibration
+        "max_count_error": config.steps.max_count_error_calibration,  # [steps] max_count_error_calibration
         "min_group_walks": config.step_length.min_group_walks,  # [step_length] min_group_walks
         "model_scope": config.step_length.model_scope,          # [step_length] model_scope
         "model_average": config.step_length.model_average,      # [step_length] model_average

@@ -9,10 +9,13 @@
 -- |detected − cadence_steps| > count_resolution_steps or periodic motion with no step): its
 -- wrong count would set the K of every walk of its group (a sample rate declared 50 Hz for
 -- 100 Hz counted 8–20 of 32–39 steps and put the right walks of the group 46–68 % off).
+-- Where the walk's true step count is known (step_count_errors), it decides instead of the cadence
+-- check: a walk off its true count by more than [steps] max_count_error_calibration of it (and by
+-- more than one step) does not calibrate, one counted right does, whatever the cadence's doubt.
 -- A walk with no detected step stays (never dropped): one row per pattern and q with sum_pq and
 -- the estimates downstream NULL, n_steps 0, calibration false and reason 'no step detected in
 -- the walk', so that it counts in step_length_models.n_walks_excluded and step_length_groups.
-with walks as (
+with judged as (
     select
         g.recording_id,
         g.segment_id,
@@ -22,14 +25,24 @@ with walks as (
         q.longest_gap_s,
         (g.end_s - g.start_s) * q.missing_fraction as missing_s,
         coalesce(q.missing_fraction, 0) <= $max_missing as complete,
-        c.reason as doubt,
-        coalesce(q.missing_fraction, 0) <= $max_missing and c.reason is null as calibration
+        case when e.true_steps is not null
+              and abs(e.detected_steps - e.true_steps) > greatest($max_count_error * e.true_steps, 1)
+             then printf('%d steps detected of %d true (%+.1f %%), off by more than [steps] '
+                         || 'max_count_error_calibration = %.0f %%', e.detected_steps, e.true_steps,
+                         100 * e.rel_error, 100 * $max_count_error)
+        end as miscount,
+        case when e.true_steps is null then c.reason end as doubt
     from segments g
     join recordings r on r.recording_id = g.recording_id and r.status = 'ok'
     left join segment_quality q on q.recording_id = g.recording_id and q.segment_id = g.segment_id
+    left join step_count_errors e on e.recording_id = g.recording_id and e.segment_id = g.segment_id
     left join step_cadence c on c.recording_id = g.recording_id and c.segment_id = g.segment_id and c.flagged
      and (abs(c.detected_steps - c.cadence_steps) > c.count_resolution_steps or c.silent_periodic_s > 0)
     where g.walked_distance_m is not null and g.walked_distance_m > 0
+),
+walks as (
+    select *, complete and miscount is null and doubt is null as calibration
+    from judged
 ),
 patterns as (
     unpivot (select recording_id, segment_id, step_index, p1, p2, p3, p4, p5, p6 from step_segments)
@@ -82,6 +95,8 @@ with_steps as (
              then 'raw samples missing for ' || round(100 * w.missing_fraction, 1)::varchar
                   || ' % of the walk (dropped packets), above [steps] max_missing_calibration = '
                   || round(100 * $max_missing, 1)::varchar || ' %: estimated, not calibrating'
+             when w.miscount is not null
+             then w.miscount || ': estimated, not calibrating'
              when w.doubt is not null
              then 'doubtful step count (step_cadence: ' || w.doubt || '): estimated, not calibrating'
         end as reason

@@ -55,3 +55,25 @@ def test_mobgap_lab_folder(tmp_path):
     m = read_manifest(tmp_path / "mg")
     assert all(s.ok for s in m.recordings)
     assert sum(len(s.segments) for s in m.recordings) == 11
+
+
+@pytest.mark.realdata
+def test_ipol_folder_events_are_heel_strikes_and_standing_holds_no_footstep(tmp_path):
+    """newuser6 M1, M4: the events were the footsteps' starts (toe-offs) while the README names
+    heel strikes, and the stretch after the trial was labelled stationary though 26 trials annotate
+    walking-off footsteps there (36 of 166 'stationary' training windows held steps)."""
+    import json
+
+    import pandas as pd
+
+    src = shared_set("ipol-gait")
+    assert mm.ipol(src.parent, tmp_path / "ip") > 60
+    ev = pd.read_csv(tmp_path / "ip" / "events.csv")
+    seg = pd.read_csv(tmp_path / "ip" / "segments.csv")
+    meta = json.loads((src / "GaitData" / "1-1.json").read_text())
+    ends = sorted(e[1] / 100.0 for e in meta["LeftFootEvents"] + meta["RightFootEvents"])
+    np.testing.assert_allclose(ev.loc[ev.recording_id == "ipol_1-1", "t_s"], ends, atol=0.006)
+    still = seg[seg.label == "stationary"]
+    for r in still.itertuples():  # no annotated contact inside a standing segment
+        t = ev.loc[ev.recording_id == r.recording_id, "t_s"].to_numpy()
+        assert not np.any((t > r.start_s + 0.011) & (t < r.end_s)), r

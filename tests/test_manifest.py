@@ -378,6 +378,8 @@ def test_labels_none_of_which_is_a_pdr_mode_are_a_warning(tmp_path):
     assert pdr_mode_problems(m, ("walking", "walk")) == []
     write_manifest(tmp_path, [recording_row("a", "a.csv")])
     assert pdr_mode_problems(read_manifest(tmp_path), ("walking",)) == []  # no labels: nothing to say
+    write_manifest(tmp_path, [recording_row("a", "a.csv", activity="stationary", purpose="static")])
+    assert pdr_mode_problems(read_manifest(tmp_path), ("walking",)) == []  # static logs walk nowhere (newuser6 M14)
 
 
 def test_segments_from_the_files_start_and_events_in_ms_are_named():

@@ -32,10 +32,12 @@ def _walk_steps(rng, n, t0=0.0, length=0.7):
 
 
 def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, returns: dict | None = None,
-        starts: dict | None = None, labels: dict | None = None, longest_gap: dict | None = None):
+        starts: dict | None = None, labels: dict | None = None, longest_gap: dict | None = None,
+        true_steps: dict | None = None):
     """walks: {recording_id: (steps, walked_distance_m)}; one segment 'trial' per recording
     (returns: {recording_id: returns_to_start}, default NULL; starts: {recording_id: the segment's
-    start_s}, default 0.1 s before the first step)."""
+    start_s}, default 0.1 s before the first step; true_steps: {recording_id: the segment's true
+    count or None}, default one more than its steps)."""
     con = duckdb.connect()
     recs, segs, steps, qual = [], [], [], []
     for rid, (st, dist) in walks.items():
@@ -45,7 +47,7 @@ def _db(walks: dict, missing: dict | None = None, groups: dict | None = None, re
                      "start_s": (starts or {}).get(rid, float(st.t_start_s.min()) - 0.1),
                      "end_s": float(st.t_end_s.max()) + 0.1, "label": (labels or {}).get(rid, "walking"),
                      "walked_distance_m": dist,
-                     "true_steps": len(st) + 1, "returns_to_start": (returns or {}).get(rid)})
+                     "true_steps": (true_steps or {}).get(rid, len(st) + 1), "returns_to_start": (returns or {}).get(rid)})
         steps.append(st.assign(recording_id=rid))
         qual.append({"recording_id": rid, "segment_id": "trial", "n_samples": 0, "expected_samples": 0.0,
                      "missing_fraction": (missing or {}).get(rid, 0.0),
@@ -171,7 +173,7 @@ def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
         st = _walk_steps(np.random.default_rng(0), n)
         st["p1"] = 1.0
         walks[rid] = (st, dist)
-    con = _db(walks)
+    con = _db(walks, true_steps={"c": None, "d": None})  # no true count: the cadence check's doubt decides
     con.execute("insert into step_cadence (recording_id, scope, segment_id, start_s, end_s, detected_steps, "
                 "cadence_steps, count_resolution_steps, silent_periodic_s, flagged, reason) values "
                 "('c', 'segment', 'trial', 0, 20, 30, 60, 4, 0, true, '30 steps detected, the cadence implies 60'), "
@@ -184,6 +186,31 @@ def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
                            "and pattern = 'p1' and q = 1").fetchall()[0]
     assert not cal and why == ("doubtful step count (step_cadence: 30 steps detected, the cadence implies 60): "
                                "estimated, not calibrating")
+
+
+def test_a_walks_true_count_decides_whether_it_calibrates_not_the_cadence_doubt():
+    """newuser6: a mobgap bout counted 13 of its 17 true steps fitted K (the cadence check did not
+    doubt it), one counted exactly (5 of 5) did not (the cadence check did). Where the true count is
+    known, a count off by more than [steps] max_count_error_calibration keeps the walk out of K and
+    a right one calibrates, doubted or not."""
+    walks = {}
+    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0), "d": (12, 13.0)}.items():
+        st = _walk_steps(np.random.default_rng(0), n)
+        st["p1"] = 1.0
+        walks[rid] = (st, dist)
+    con = _db(walks, true_steps={"a": 10, "b": 21, "c": 36, "d": 12})  # c: 30 of 36 (-16.7 %)
+    con.execute("insert into step_cadence (recording_id, scope, segment_id, start_s, end_s, detected_steps, "
+                "cadence_steps, count_resolution_steps, silent_periodic_s, flagged, reason) values "
+                "('d', 'segment', 'trial', 0, 8, 12, 24, 3, 0, true, '12 steps detected, the cadence implies 24')")
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
+                            "where pattern = 'p1' and q = 1 and calibration_group = 'all'").fetchall()[0]
+    assert (K, n, n_x) == (pytest.approx(45 / 42), 3, 1)  # a, b and d
+    cal = dict(con.execute("select recording_id, calibration from step_length_walks where pattern = 'p1' and q = 1").fetchall())
+    assert cal == {"a": True, "b": True, "c": False, "d": True}
+    why = con.execute("select reason from step_length_walks where recording_id = 'c' and pattern = 'p1' and q = 1").fetchall()[0][0]
+    assert why == ("30 steps detected of 36 true (-16.7 %), off by more than [steps] max_count_error_calibration = 10 %: "
+                   "estimated, not calibrating")
 
 
 def test_a_segment_whose_steps_lie_outside_the_pdr_modes_says_so(rng):
@@ -291,7 +318,10 @@ def test_segment_quality_counts_the_missing_samples():
     segs = (Segment("stand", 0.0, 5.0, "stationary", None, None), Segment("walk", 5.0, 15.0, "walking", 20.0, None))
     q = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2, segments=segs))
     got = dict(zip(q["segment_id"], q["missing_fraction"], strict=True))
-    assert got["stand"] == pytest.approx(0.0, abs=1e-9) and got["walk"] == pytest.approx(0.1, abs=1e-3)
+    assert got["stand"] == 0.0 and got["walk"] == pytest.approx(0.1, abs=1e-3)  # exactly 0 (newuser6 M15)
+    odd = segment_quality(np.arange(1234, 4234) / 100.0, 100.0, RecordingSpec(  # 2.2e-16 before: rounding of the span
+        recording_id="r", path="x", row=2, segments=(Segment("s", 12.84, 32.84, "walking", 20.0, None),)))
+    assert odd["missing_fraction"].iloc[0] == 0.0
     whole = segment_quality(t, 100.0, RecordingSpec(recording_id="r", path="x", row=2))
     assert whole["segment_id"].tolist() == ["all"] and whole["missing_fraction"].iloc[0] == pytest.approx(0.05, abs=1e-3)
 

@@ -8,8 +8,11 @@ taken from the sets' own annotation files:
 - oxford-step-counter: true steps = 0→1 transitions of either foot pad in stepcounter.csv (this
   recount gives exactly the totals of stats.csv); the transitions become events.csv.
 - ipol-gait: the trial segment between the TrialBoundaries packets (20 m walked, out 10 m, U-turn,
-  back 10 m) with true steps = number of footsteps, stationary segments before and after it, and
-  the footstep starts (packet / 100 Hz) as events; the trial returns to its start
+  back 10 m) with true steps = number of footsteps starting inside it, stationary segments
+  before it and after the last annotated footstep (some trials annotate footsteps after the trial
+  end, walking off: that stretch is left unlabelled, neither walking of the 20 m nor standing),
+  and the heel strikes (the footsteps' ends, packet / 100 Hz: a footstep is a swing, toe-off to
+  heel strike) as events, the contacts of every set's events; the trial returns to its start
   (``returns_to_start`` yes: its PDR closure is an error). Calibration groups per subject (default) or one
   group for all (``--ipol-group all``).
 - st-har: one recording per file, activity = the class folder; no subject ids.
@@ -151,10 +154,15 @@ def ipol(shared: Path, out: Path, group: str = "subject") -> int:
                      # some trials annotate footsteps after the trial end (walking off): only the
                      # steps that start inside the boundaries belong to the 20 m
                      "true_steps": sum(1 for e in foot if start <= e[0] < end)})
-        if last > end:
-            segs.append({"recording_id": rid, "segment_id": "stand_after", "start_s": end / FS_IPOL,
+        # walking off: footsteps annotated after the trial end are no standing (newuser6 M4: 36 of 166
+        # "stationary" training windows held them)
+        still_from = max([end] + [e[1] for e in foot if e[0] >= end])
+        if last > still_from:
+            segs.append({"recording_id": rid, "segment_id": "stand_after", "start_s": still_from / FS_IPOL,
                          "end_s": (last + 1) / FS_IPOL, "label": "stationary"})
-        events += [{"recording_id": rid, "t_s": f"{e[0] / FS_IPOL:.2f}", "kind": "step"} for e in sorted(foot)]
+        # the contacts (heel strikes, the footsteps' ends), as bench/walkdata.py and the README say
+        # (newuser6 M1: the starts, toe-offs, read precision and recall 1.9 points high)
+        events += [{"recording_id": rid, "t_s": f"{e[1] / FS_IPOL:.2f}", "kind": "step"} for e in sorted(foot)]
     _write(out / "recordings.csv", REC_HEADER, recs)
     _write(out / "segments.csv", SEG_HEADER, segs)
     _write(out / "events.csv", EV_HEADER, events)

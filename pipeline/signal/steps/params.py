@@ -160,6 +160,12 @@ class StepParams:
         A walk of known length whose raw samples are missing (dropped packets) for more than this
         fraction of its duration does not calibrate: it is left out of the K fit (eq. 14) and of
         the model ranking, and gets an out-of-sample estimate like any new walk; 1 keeps all.
+    max_count_error_calibration : float
+        A walk of known length and known true step count whose detected count is off by more than
+        this fraction of the true count (and by more than one step) does not calibrate either: its
+        wrong count would set its group's K (eq. 14). Where the true count is known, it decides,
+        not the cadence check's doubt (newuser6: a mobgap bout with 13 of 17 steps fitted K, one
+        counted exactly but doubted by the cadence check did not).
     """
 
     level_mode: str = "running_mean"
@@ -198,6 +204,7 @@ class StepParams:
     bridge_activity_rel: float = 0.5  # × local walking std of the norm, 0 = off
     bridge_max_s: float = 4.0  # s
     max_missing_calibration: float = 0.10  # fraction of the walk's samples
+    max_count_error_calibration: float = 0.10  # fraction of the walk's true step count
 
     def __post_init__(self) -> None:
         if self.level_mode not in LEVEL_MODES:
@@ -251,6 +258,8 @@ class StepParams:
             raise ValueError(f"bridge_activity_rel must be >= 0, got {self.bridge_activity_rel}")
         if not self.bridge_turn_deg > 0:
             raise ValueError(f"bridge_turn_deg must be > 0 degrees, got {self.bridge_turn_deg}")
+        if not self.max_count_error_calibration >= 0.0:
+            raise ValueError(f"max_count_error_calibration must be >= 0, got {self.max_count_error_calibration}")
         if not (0.0 <= self.max_missing_calibration <= 1.0):
             raise ValueError(f"max_missing_calibration must be in [0, 1], got {self.max_missing_calibration}")
         if not self.bridge_max_s > 0:
