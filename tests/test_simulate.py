@@ -204,9 +204,13 @@ def test_report_pages_render_with_and_without_tables(tmp_path):
                        "closure_m": [0.0, None], "closure_rel": [0.0, None], "turn_deg": [180.0, None],
                        "reason": [None, "the walk does not return to its start"]})
     create_from_frame(con, "trajectory", tr)
-    create_from_frame(con, "closure", cl)
+    create_from_frame(con, "closure", cl)  # first/last_step_index NULL (not given)
     md = pdr.render(con, tmp_path)
     assert "a\\|b" in md and "median closure error **0.00 %**" in md
+    con.execute("update closure set first_step_index = 10, last_step_index = 12")  # steps not in trajectory
+    assert "median closure error **0.00 %**" in pdr.render(con, tmp_path)
+    con.execute("alter table closure drop column first_step_index")  # an earlier version's database
+    assert "median closure error **0.00 %**" in pdr.render(con, tmp_path)
     # the walk that does not come back is listed with its reason, not scored
     assert "Walks that return to their start: **1**" in md and "| c | all | 4 | 4 | 4 | the walk does not return" in md
     assert (tmp_path / "figures" / "pdr_tracks_1.png").exists()

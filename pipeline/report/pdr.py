@@ -34,6 +34,19 @@ def _with_origin(d: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
+def _walk_steps(con) -> pd.DataFrame:
+    """recording_id, first_step_index, last_step_index of the walks of known length (``closure``);
+    empty when the table is missing or older than those columns (a database of an earlier version
+    re-rendered by ``pdr-batch report``)."""
+    cols = ["recording_id", "first_step_index", "last_step_index"]
+    if not table_exists(con, "closure"):
+        return pd.DataFrame(columns=cols)
+    have = {r[0] for r in con.execute("describe closure").fetchall()}
+    if not set(cols) <= have:
+        return pd.DataFrame(columns=cols)
+    return query_frame(con, "select recording_id, first_step_index, last_step_index from closure")
+
+
 def _track_figures(tr: pd.DataFrame, walks: pd.DataFrame, figs: Path) -> list[str]:
     """Track plots, TRACKS_PER_FIGURE a figure. A recording with walks of known length (``walks``:
     recording_id, first_step_index, last_step_index, as in ``closure``) draws those walks in colour,
@@ -58,6 +71,8 @@ def _track_figures(tr: pd.DataFrame, walks: pd.DataFrame, figs: Path) -> list[st
                 ax.plot(x, y, ".-", ms=2, lw=0.8, color="0.7", label="not in a walk of known length")
                 for w in own.itertuples():
                     k = d["step_index"].between(w.first_step_index, w.last_step_index)
+                    if not k.any():
+                        continue
                     wx, wy = _with_origin(d[k])
                     ax.plot(wx, wy, ".-", ms=3, lw=1, color="C0")
                     ax.plot(wx[0], wy[0], "go", label="start")
@@ -148,9 +163,7 @@ def render(con, out_dir: Path) -> str:
         parts.append("No tracks: no recording has both a gyro and detected steps with a step-length model.")
     else:
         n = tr["recording_id"].nunique()
-        walks = query_frame(con, "select recording_id, first_step_index, last_step_index from closure") \
-            if table_exists(con, "closure") else pd.DataFrame(columns=["recording_id", "first_step_index",
-                                                                        "last_step_index"])
+        walks = _walk_steps(con)
         note = (" Where a recording holds walks of known length (segments or recordings with `walked_distance_m`), "
                 "those walks are drawn in colour, their start and end marked where the closure table below "
                 "measures them, and the recording's other steps in grey.") if len(walks) else ""
