@@ -193,6 +193,69 @@ def walk_through_text(n_steps: int, mode: str, from_s: float, to_s: float, perio
             f"(label the recording's segments, or add labelled walks of its placement)")
 
 
+def still_bout_text(n_steps: int, label: str, from_s: float, to_s: float, period_s: float) -> str:
+    """The warning for a bout of detected steps that lies wholly in a stretch classified a still
+    mode, away from any PDR interval (newuser6 M3: a mobgap daily-life bout of 17 slow steps,
+    0.25 m/s, classified stationary at posterior 1.000 by a model trained on IPOL's trials); s."""
+    pace = f", {1.0 / period_s:.2f} steps/s" if period_s > 0 else ""
+    return (f"{n_steps} detected steps from {from_s:.1f} to {to_s:.1f} s{pace} lie in a stretch classified {label}: "
+            "left out of PDR (pdr_steps), so the recording's walking, distance and track miss them; the classifier may "
+            "have taken slow or unusual walking for standing (label the recording's segments, or add labelled walks "
+            "at that pace and placement)")
+
+
+#: The longest start-to-start interval inside one bout of :func:`still_bouts` (s): the slowest
+#: walking the detector is asked to count, 0.4 steps/s.
+STILL_BOUT_MAX_GAP_S = 2.5
+
+
+def still_bouts(build: Build) -> list[tuple]:
+    """Bouts of at least ``[steps] min_bout_steps`` consecutive detected steps (start to start at
+    most :data:`STILL_BOUT_MAX_GAP_S`) whose midpoints lie in one interval of a ``[classify]
+    still_modes`` mode, none of them in pdr_steps and none spoken of by a ``walk_edges``
+    continuation: (recording_id, label, n_steps, first_mid_s, last_mid_s, period_s) (s)."""
+    return build.con.execute("""
+        with still as (
+            select recording_id, interval_index, label, start_s, end_s
+            from motion_intervals where list_contains($still_modes, label)
+        ),
+        inside as (
+            select s.recording_id, s.step_index, s.t_start_s, (s.t_start_s + s.t_end_s) / 2 as mid_s,
+                   i.interval_index, i.label
+            from steps s
+            join still i on i.recording_id = s.recording_id
+             and (s.t_start_s + s.t_end_s) / 2 >= i.start_s and (s.t_start_s + s.t_end_s) / 2 < i.end_s
+            where not exists (select 1 from pdr_steps p
+                              where p.recording_id = s.recording_id and p.step_index = s.step_index)
+        ),
+        marked as (
+            select *, t_start_s - lag(t_start_s) over w as gap_s,
+                   case when lag(step_index) over w = step_index - 1
+                         and t_start_s - lag(t_start_s) over w <= $max_gap then 0 else 1 end as new_run
+            from inside
+            window w as (partition by recording_id, interval_index order by step_index)
+        ),
+        runs as (
+            select *, sum(new_run) over (partition by recording_id, interval_index order by step_index) as run
+            from marked
+        ),
+        bouts as (
+            select recording_id, any_value(label) as label, count(*) as n_steps, min(mid_s) as first_mid_s,
+                   max(mid_s) as last_mid_s, median(case when new_run = 0 then gap_s end) as period_s
+            from runs
+            group by recording_id, interval_index, run
+            having count(*) >= $min_steps
+        )
+        select recording_id, label, n_steps, first_mid_s, last_mid_s, coalesce(period_s, 0) from bouts b
+        where not exists (select 1 from walk_edges e
+                          where e.recording_id = b.recording_id and not e.kept
+                            and least(e.edge_s, e.first_mid_s) <= b.last_mid_s
+                            and greatest(e.edge_s, e.last_mid_s) >= b.first_mid_s)
+        order by recording_id, first_mid_s""", {"still_modes": list(build.config.classify.still_modes),
+                                                "max_gap": STILL_BOUT_MAX_GAP_S,
+                                                "min_steps": int(build.config.steps.min_bout_steps)}).fetchall()
+
+
 def walk_edge_warnings(build: Build) -> int:
     """Append to ``recordings.warnings`` the continuations of ``walk_edges`` that are dropped
     although they run into a still mode or into no interval (no stop within a window); returns
@@ -200,7 +263,8 @@ def walk_edge_warnings(build: Build) -> int:
 
     A still stretch whose steps continue the rhythm of the PDR interval before it and of the one
     after it (the two continuations meet: the end side's last step lies at or past the start
-    side's first) is one warning naming the stretch, not two naming its edges."""
+    side's first) is one warning naming the stretch, not two naming its edges. A bout that lies
+    wholly in a still stretch (:func:`still_bouts`) is a warning of its own."""
     import logging
 
     rows = build.con.execute("""
@@ -233,6 +297,9 @@ def walk_edge_warnings(build: Build) -> int:
             continue
         texts.setdefault(str(rid), []).append(walk_edge_text(int(n), str(mode), str(side), float(edge_s),
                                                              float(period_s), str(labels)))
+    for rid, label, n, first_s, last_s, period_s in still_bouts(build):
+        texts.setdefault(str(rid), []).append(still_bout_text(int(n), str(label), float(first_s), float(last_s),
+                                                              float(period_s)))
     if not texts:
         return 0
     frame = pd.DataFrame({"recording_id": list(texts), "more": ["; ".join(t) for t in texts.values()]})

@@ -637,3 +637,25 @@ def test_a_stationary_stretch_inside_a_walk_whose_steps_keep_the_rhythm_is_one_w
     con = _edges_db([(_applied("pause", labels), steps)])
     warned = con.execute("select warnings from recordings where recording_id = 'pause'").fetchone()[0]
     assert warned is None or "between two walking intervals" not in warned
+
+
+def test_a_slow_bout_wholly_inside_a_stretch_classified_stationary_is_a_warning():
+    """newuser6 M3: a mobgap daily-life bout of 17 slow steps (0.25 m/s) was classified stationary
+    at posterior 1.000 by a model trained on IPOL; its 13 detected steps left PDR with no word. A
+    bout of at least min_bout_steps steps wholly inside a still stretch is a warning with its span;
+    three steps (a fidget) are not."""
+    labels = ["walking", "walking", "stationary", "stationary", "stationary", "stationary", "stationary"]
+    walk = np.arange(0.5, 9.6, 0.5)
+    slow = 20.0 + 1.1 * np.arange(10)
+    fidget = np.array([33.0, 33.6, 34.2])
+    starts = np.concatenate([walk, slow])
+    steps = pd.DataFrame({"recording_id": "slow", "step_index": np.arange(starts.size),
+                          "t_start_s": starts, "t_end_s": starts + np.r_[np.full(walk.size, 0.5), np.full(10, 1.0)]})
+    f = np.concatenate([walk, fidget])
+    steps2 = pd.DataFrame({"recording_id": "fidget", "step_index": np.arange(f.size), "t_start_s": f, "t_end_s": f + 0.5})
+    con = _edges_db([(_applied("slow", labels), steps), (_applied("fidget", labels), steps2)])
+    warned = dict(con.execute("select recording_id, warnings from recordings").fetchall())
+    assert ("10 detected steps from 20.5 to 30.4 s, 0.91 steps/s lie in a stretch classified stationary: left out of "
+            "PDR") in warned["slow"]
+    assert warned["fidget"] is None or "lie in a stretch classified" not in warned["fidget"]
+    assert con.execute("select count(*) from pdr_steps where recording_id = 'slow'").fetchone()[0] == walk.size
