@@ -33,10 +33,16 @@ OFF = StepParams(period_step_rel=0.0)
 
 
 def test_longest_step_hand_worked():
-    period = np.array([np.nan, 0.5, 0.8, 2.0, 2.5])
-    assert np.allclose(longest_step(period, 1.0, 1.5), [1.0, 1.0, 1.2, 3.0, 3.75])
-    assert longest_step(period, 1.0, 0.0) == 1.0  # the rule off: the scalar max_step_duration_s
-    assert longest_step(None, 1.0, 1.5) == 1.0  # no period (no periodic norm at all)
+    fs = 10.0
+    period = np.full(100, 0.8)  # 10 s at 10 Hz: periodic at 0.8 s …
+    period[30:] = 2.0  # … slow from 3 s …
+    period[60:] = np.nan  # … and standing from 6 s
+    L = longest_step(period, fs, 1.0, 1.5)
+    assert np.allclose(L[[0, 10, 29]], 1.2)  # 1.5 × 0.8 s
+    assert np.allclose(L[[30, 30 + 0]], 3.0)  # 1.5 × 2.0 s, periodic through the next 3 s (to 6 s)
+    assert np.allclose(L[[31, 45, 59, 60, 99]], 1.0)  # a would-be slow step runs into the standing
+    assert longest_step(period, fs, 1.0, 0.0) == 1.0  # the rule off: the scalar max_step_duration_s
+    assert longest_step(None, fs, 1.0, 1.5) == 1.0  # no period (no periodic norm at all)
 
 
 def test_interval_longest_hand_worked():
@@ -68,8 +74,9 @@ def test_slow_walks_keep_their_steps(cadence):
     pre = preprocess(w["t_s"], w["acc"], w["gyro"])
     st = detect_steps(pre, PERIOD)
     m = match_events(st["t_start_s"], w["step_starts_s"], 0.25)
-    # at 0.4 steps/s the first step comes before the cadence windows read the walk as periodic
-    assert abs(len(st) - 30) <= 1 and m["recall"] >= 28 / 30, (len(st), m)
+    # at 0.4 steps/s the first and the last step lie where the cadence's 6 s windows do not read
+    # the walk as periodic all through the step (half of a window is standing)
+    assert 28 <= len(st) <= 31 and m["recall"] >= 28 / 30, (len(st), m)
     if cadence < 1.5:  # a slow step lasts to the next start, not max_step_duration_s
         iv = np.diff(st["t_start_s"].to_numpy())
         dur = (st["t_end_s"] - st["t_start_s"]).to_numpy()[:-1]

@@ -162,14 +162,17 @@ def candidate_crossings(norm: np.ndarray, fs_hz: float, params: StepParams,
             "rise_rate_ms3": rises, "ok": ok, "level_ms2": level, "amplitude_ms2": amp}
 
 
-def longest_step(period_s: np.ndarray | None, max_step_s: float, rel: float) -> np.ndarray | float:
-    """The longest step at each sample, s: L = max(max_step_s, rel × T) where the norm is periodic
-    with the autocorrelation step period T (:func:`~pipeline.signal.steps.bridging.local_step_period`),
-    max_step_s elsewhere (a pause, handling, standing) or when ``rel`` is 0.
+def longest_step(period_s: np.ndarray | None, fs_hz: float, max_step_s: float, rel: float) -> np.ndarray | float:
+    """The longest step that may start at each sample, s: L = max(max_step_s, rel × T) where the
+    norm is periodic with the autocorrelation step period T
+    (:func:`~pipeline.signal.steps.bridging.local_step_period`) from that sample all through the
+    next rel × T (the step it would start: a short periodic stretch inside handling or standing
+    does not make a slow step), max_step_s elsewhere and when ``rel`` is 0.
 
     Parameters
     ----------
     period_s : (n,) local step period per sample, s (NaN: not periodic), or None
+    fs_hz : sampling rate, Hz
     max_step_s : longest step at a normal cadence, s (``max_step_duration_s``, chapter 3.1 step 4)
     rel : dimensionless (``period_step_rel``)
 
@@ -180,7 +183,13 @@ def longest_step(period_s: np.ndarray | None, max_step_s: float, rel: float) -> 
     if period_s is None or rel <= 0:
         return max_step_s
     T = np.asarray(period_s, float)
-    return np.where(np.isfinite(T), np.maximum(max_step_s, rel * np.nan_to_num(T, nan=0.0)), max_step_s)
+    n = T.size
+    gaps = np.flatnonzero(~np.isfinite(T))
+    pos = np.searchsorted(gaps, np.arange(n))
+    next_gap = np.where(pos < gaps.size, gaps[np.minimum(pos, max(gaps.size - 1, 0))] if gaps.size else n, n)
+    L = rel * np.nan_to_num(T, nan=0.0)  # s
+    periodic = np.isfinite(T) & (next_gap - np.arange(n) >= np.ceil(L * fs_hz))  # through the would-be step
+    return np.where(periodic, np.maximum(max_step_s, L), max_step_s)
 
 
 def interval_longest(starts_s: np.ndarray, period_s: np.ndarray | None, fs_hz: float, max_step_s: float,
@@ -349,7 +358,7 @@ def detect_step_starts(norm: np.ndarray, fs_hz: float, params: StepParams | None
         return empty
     period = (local_step_period(x, fs_hz, p.stride_fill_max_sps if p.stride_fill_max_sps > 0 else 1e-9)
               if p.period_step_rel > 0 or p.stride_fill_max_sps > 0 else None)
-    longest_here = longest_step(period, p.max_step_duration_s, p.period_step_rel)
+    longest_here = longest_step(period, fs_hz, p.max_step_duration_s, p.period_step_rel)
     longest = None if np.isscalar(longest_here) else np.asarray(longest_here, float)
     cc = candidate_crossings(x, fs_hz, p, longest)
     level, ok = cc["level_ms2"], cc["ok"]
