@@ -2,8 +2,10 @@
 
 Reads the raw files directly (a tiny reader; no dependency on the pipeline's ingest):
 
-* IPOL gait (lower back, 100 Hz): stationary before the trial boundaries' start and after
-  their end, walking between; the subject is the person; leave-one-subject-out.
+* IPOL gait (lower back, 100 Hz): stationary before the trial boundaries' start and after the
+  last annotated footstep, walking between the boundaries (some trials annotate walking-off
+  footsteps after the trial's end: that stretch is left unlabelled, as
+  data/manifests/make_manifests.py leaves it); the subject is the person; leave-one-subject-out.
 * ST HAR (26 Hz, mg, three classes, one recording per CSV, no subject ids): recording-grouped,
   class-stratified k-fold (``recording_cv``).
 
@@ -84,10 +86,16 @@ def load_ipol(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
         start, end = (v / 100.0 for v in meta["TrialBoundaries"])
         base = {"recording_id": f"ipol-{meta['Filename']}", "subject": f"ipol-{meta['Subject']}",
                 "boundaries": np.array([start, end]), "activity": None}
+        feet = meta["LeftFootEvents"] + meta["RightFootEvents"]
+        still_from = max([end] + [e[1] / 100.0 for e in feet if e[0] / 100.0 >= end])  # after walking off
+
+        def segments(t0: float, t1: float) -> pd.DataFrame:
+            return pd.DataFrame({"start_s": [t0, start, end, still_from], "end_s": [start, end, still_from, t1],
+                                 "label": ["stationary", "walking", None, "stationary"]}).query("end_s > start_s")
+
         if cutoff_hz > 0:
             sig = _pipeline_pre(counter / 100.0, acc, gyr, cutoff_hz)
-            seg = pd.DataFrame({"start_s": [sig["t"][0], start, end], "end_s": [start, end, sig["t"][-1] + 1 / FS],
-                                "label": ["stationary", "walking", "stationary"]})
+            seg = segments(sig["t"][0], sig["t"][-1] + 1 / FS)
             recs.append({**base, **sig, "segments": seg})
             continue
         ts, ns, gs, ps = [], [], [], []
@@ -100,8 +108,7 @@ def load_ipol(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
             gs.append(np.sqrt(np.sum(r[:, 3:] ** 2, axis=1)))
             ps.append(np.full(r.shape[0], k))
         t = np.concatenate(ts)
-        seg = pd.DataFrame({"start_s": [t[0], start, end], "end_s": [start, end, t[-1] + 1 / FS],
-                            "label": ["stationary", "walking", "stationary"]})
+        seg = segments(t[0], t[-1] + 1 / FS)
         recs.append({**base, "t": t, "norm": np.concatenate(ns), "gyro": np.concatenate(gs),
                      "piece": np.concatenate(ps), "segments": seg})
     return recs
