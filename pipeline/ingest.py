@@ -1118,6 +1118,10 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
 
     gap = dt > 1.5 * med_dt
     n_gaps, gap_s = int(gap.sum()), float(np.sum(dt[gap] - med_dt))
+    # stamps as regular as a counter's (9 in 10 intervals within 5 % of the median: a logger's float
+    # seconds, not a phone's jittered clock): a long interval is a dropped sample, as with a counter
+    # (newuser5 N16: the same IPOL samples warned with PacketCounter stamps and not with t_s seconds)
+    regular = bool(n_gaps) and bool((~gap).any()) and float(np.percentile(np.abs(dt[~gap] - med_dt), 90)) <= 0.05 * med_dt
     del dt, gap
     # The time the rows do not fill at the median interval: jittered stamps (long intervals that
     # short ones make up for: a phone's ±3 ms on 10 ms read as 313 gaps, 7.8 % "missing") lose
@@ -1125,7 +1129,9 @@ def _check_and_finish(smp: Samples, out_path: Path, spec: RecordingSpec, path: P
     # intervals' excess (two interleaved intervals can put the median below the mean).
     lost_s = min(gap_s, max(0.0, duration - (t.size - 1) * med_dt))
     missing = lost_s / duration if duration > 0 else 0.0
-    if n_gaps and (spec.time_unit == "samples" or missing > 0.005):
+    # (a late stamp that the next, early one makes up for is no gap: regular stamps warn when the
+    # rows lose at least half of the long intervals' excess)
+    if n_gaps and (spec.time_unit == "samples" or (regular and lost_s >= 0.5 * gap_s) or missing > 0.005):
         warnings.append(f"{plural(n_gaps, 'gap')} in the time stamps (intervals > 1.5 × the median "
                         f"{1e3 * med_dt:.3g} ms: dropped samples, or the clock jumped) leaving {lost_s:.2f} s "
                         f"without samples ({100 * missing:.1f}% of the recording)")

@@ -203,12 +203,49 @@ def _label(value: object) -> str | None:
     return text.lower() if text is not None else None
 
 
-def _excel_cell(value: object) -> str:
+def _excel_cell(value: object) -> tuple[str, str | None]:
+    """A cell of an .xlsx sheet as text, and what the sheet shows when that differs. A cell
+    formatted as a time (``00:01:23.5``, which openpyxl reads as a time of day, or as a duration
+    for ``[h]:mm:ss``) is its seconds (83.5): a segment's time typed into Excel as a time
+    (newuser5 N16); a date-time cell stays as shown, and is refused where a number is meant."""
+    import datetime as dt
+
     if value is None:
-        return ""
+        return "", None
     if isinstance(value, float) and value.is_integer():
-        return str(int(value))
-    return str(value)
+        return str(int(value)), None
+    if isinstance(value, dt.time):
+        return repr(value.hour * 3600 + value.minute * 60 + value.second + value.microsecond / 1e6), value.isoformat()
+    if isinstance(value, dt.timedelta):
+        return repr(value.total_seconds()), str(value)
+    return str(value), None
+
+
+#: a time written as text (a CSV saved from a sheet whose cells were formatted as times, or typed so)
+_CLOCK_TEXT = re.compile(r"'(?:\d+:)?\d{1,2}:\d{2}(?:[.,]\d+)?'")
+
+
+def _time_hint(message: str, column: str) -> str:
+    """``message`` with what to write instead when the value looks like a clock time (mm:ss, hh:mm:ss)."""
+    if column in ("start_s", "end_s", "t_s") and _CLOCK_TEXT.match(message):
+        return (f"{message}: {column} is in seconds on the recording's clock (write 83.5 for 00:01:23.5; in a "
+                "spreadsheet, format the column as numbers)")
+    return message
+
+
+def time_cell_problems(df: pd.DataFrame, name: str, columns: tuple[str, ...]) -> list[Problem]:
+    """One warning per column of ``columns`` whose .xlsx cells were formatted as times and are
+    read as seconds (``df.attrs["time_cells"]``, from :func:`_read_table`)."""
+    cells = df.attrs.get("time_cells", {})
+    out = []
+    for col in columns:
+        if col in cells:
+            rows = cells[col]
+            row, shown, seconds = rows[0]
+            out.append(Problem(name, None, col, f"{len(rows)} cell(s) formatted as times are read as seconds (row "
+                               f"{row}: {shown} is {float(seconds):g} s), as on the recording's clock in seconds; "
+                               "format the column as numbers to silence this", severity="warning"))
+    return out
 
 
 def _read_xlsx(path: Path) -> pd.DataFrame:
@@ -226,10 +263,14 @@ def _read_xlsx(path: Path) -> pd.DataFrame:
     try:
         names = [ws.title for ws in book.worksheets]
         sheet = next((ws for ws in book.worksheets if ws.title.strip().lower() == path.stem.lower()), book.worksheets[0])
-        rows = [[_excel_cell(v) for v in row] for row in sheet.iter_rows(values_only=True)]
+        cells = [[_excel_cell(v) for v in row] for row in sheet.iter_rows(values_only=True)]
         title = sheet.title
     finally:
         book.close()
+    rows = [[text for text, _ in row] for row in cells]
+    # cells formatted as times: (sheet row index, column position) -> (as shown, seconds)
+    timed = {(i, j): (shown, text) for i, row in enumerate(cells) for j, (text, shown) in enumerate(row)
+             if shown is not None}
     first = next((i for i, r in enumerate(rows) if any(c.strip() for c in r)), None)
     if first is None:
         empty = pd.DataFrame()
@@ -245,7 +286,8 @@ def _read_xlsx(path: Path) -> pd.DataFrame:
     # sheet's row first + k + 2, as the spreadsheet numbers it
     df = pd.DataFrame(rows[1:], columns=header)
     df.index = df.index + first
-    df.attrs.update(sheet=title, sheets=names)
+    df.attrs.update(sheet=title, sheets=names,
+                    time_cells={(i - 1, j): v for (i, j), v in timed.items() if i > first})
     return df
 
 
@@ -283,6 +325,21 @@ def _known_case(df: pd.DataFrame, known: tuple[str, ...]) -> pd.DataFrame:
     return df.rename(columns=rename) if rename else df
 
 
+def _manifest_text(raw: bytes) -> str:
+    """A manifest CSV's text: UTF-8 (with or without a BOM), or UTF-16 as Excel's "Unicode text"
+    saves it (with a BOM; or without one, told by the NUL bytes of its ASCII characters);
+    raises UnicodeDecodeError otherwise."""
+    import codecs
+
+    if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        return raw.decode("utf-16")
+    head = raw[:4096]
+    if len(head) >= 4 and head.count(0) >= len(head) // 4:
+        odd_nul = head[1::2].count(0) > head[0::2].count(0)
+        return raw.decode("utf-16-le" if odd_nul else "utf-16-be")
+    return raw.decode("utf-8-sig")
+
+
 def _read_table(path: Path, required: tuple[str, ...], known: tuple[str, ...] = ()) -> pd.DataFrame:
     """Read one manifest table (CSV, or the first sheet of an .xlsx) as text; raise ManifestError when unusable.
 
@@ -309,9 +366,9 @@ def _read_table(path: Path, required: tuple[str, ...], known: tuple[str, ...] = 
                                 f"{', '.join(required)}")
     else:
         try:  # only a regular file is read: a FIFO or device is refused, never waited on
-            text = read_bytes(path).decode("utf-8-sig")
+            text = _manifest_text(read_bytes(path))
         except UnicodeDecodeError:
-            raise ManifestError(f"{path.name}: not a UTF-8 text file; save it as CSV (UTF-8)") from None
+            raise ManifestError(f"{path.name}: neither UTF-8 nor UTF-16 text; save it as CSV (UTF-8)") from None
         except OSError as exc:
             raise ManifestError(f"{path.name}: cannot be read: {describe_os_error(exc)}") from None
         blank_lead = re.match(r"(?:[ \t]*\r?\n)*", text)
@@ -335,6 +392,7 @@ def _read_table(path: Path, required: tuple[str, ...], known: tuple[str, ...] = 
             raise ManifestError(f"{path.name}: not a readable CSV table: {exc}") from None
     df.columns = [str(c).strip() for c in df.columns]
     df = _known_case(df, tuple(known) + tuple(c for c in required if c not in known))
+    positions = list(df.columns)  # the column of each position, as renamed (time cells are by position)
     df = df.fillna("").astype(str)
     if sep == ";":  # a European spreadsheet's CSV: numbers come with a decimal comma (5,36)
         for c in NUMBER_COLUMNS.intersection(df.columns):
@@ -346,6 +404,11 @@ def _read_table(path: Path, required: tuple[str, ...], known: tuple[str, ...] = 
         blank = df.apply(lambda col: col.str.strip().eq("")).all(axis=1)
         df = df[~blank]
     df.attrs["row_numbers"] = [int(i) + 2 + offset for i in df.index]  # spreadsheet rows: header = 1
+    timed: dict[str, list[tuple[int, str, str]]] = {}
+    for (i, j), (shown, seconds) in sorted(df.attrs.pop("time_cells", {}).items()):
+        if i in df.index and j < len(positions) and positions[j] in df.columns:
+            timed.setdefault(str(positions[j]), []).append((int(i) + 2, shown, seconds))
+    df.attrs["time_cells"] = timed
     df = df.reset_index(drop=True)
     missing = [c for c in required if c not in df.columns]
     if missing:
@@ -822,6 +885,7 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
         return out, problems
     df = _read_table(path, ("recording_id", "start_s", "end_s"), SEGMENT_COLUMNS)
     name = path.name  # the file actually read: .csv or .xlsx
+    problems += time_cell_problems(df, name, ("start_s", "end_s"))
     seen: set[tuple[str, str]] = set()
     for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
         rid = _text(row.get("recording_id"))
@@ -829,14 +893,18 @@ def _read_segments(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[Segmen
             problems.append(Problem(name, row_no, "recording_id",
                                     f"{rid!r} is not a recording_id of {RECORDINGS}; row ignored", None, "warning"))
             continue
-        try:
-            start = _number(row.get("start_s"))
-            end = _number(row.get("end_s"))
-            dist = _number(row.get("walked_distance_m"), positive=True)
-            steps = _number(row.get("true_steps"), integer=True, nonneg=True)
-        except ValueError as exc:
-            problems.append(Problem(name, row_no, None, str(exc), rid))
+        values: dict[str, float | int | None] = {}
+        bad = False
+        for col, rule in (("start_s", {}), ("end_s", {}), ("walked_distance_m", {"positive": True}),
+                          ("true_steps", {"integer": True, "nonneg": True})):
+            try:
+                values[col] = _number(row.get(col), **rule)
+            except ValueError as exc:
+                problems.append(Problem(name, row_no, col, _time_hint(str(exc), col), rid))
+                bad = True
+        if bad:
             continue
+        start, end, dist, steps = values["start_s"], values["end_s"], values["walked_distance_m"], values["true_steps"]
         try:
             returns = _bool(row.get("returns_to_start"))
         except ValueError as exc:
@@ -867,6 +935,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
     df = _read_table(path, ("recording_id", "t_s"), EVENT_COLUMNS)
     name = path.name  # the file actually read: .csv or .xlsx
     other_kinds: dict[tuple[str, str], list[int]] = {}  # (recording, kind) -> rows: one warning each, not per row
+    problems += time_cell_problems(df, name, ("t_s",))
     for row_no, row in zip(df.attrs["row_numbers"], df.to_dict("records"), strict=False):
         rid = _text(row.get("recording_id"))
         if rid is None or rid not in ids:
@@ -880,7 +949,7 @@ def _read_events(data_dir: Path, ids: set[str]) -> tuple[dict[str, list[float]],
         try:
             t = _number(row.get("t_s"))
         except ValueError as exc:
-            problems.append(Problem(name, row_no, "t_s", str(exc), rid))
+            problems.append(Problem(name, row_no, "t_s", _time_hint(str(exc), "t_s"), rid))
             continue
         if t is None:
             problems.append(Problem(name, row_no, "t_s", "empty", rid))

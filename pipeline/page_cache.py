@@ -155,3 +155,68 @@ def known_digests(out_dir: Path, run_id: str | None, rewritten: tuple[str, ...])
     if run_id is None or kept.get("run_id") != run_id:
         return {}
     return {t: d for t, d in kept.get("digests", {}).items() if t not in rewritten}
+
+
+def _ledger_path(out_dir: Path) -> Path:
+    return Path(out_dir) / "warehouse" / "page_files.json"  # beside the page records, not one of them
+
+
+def _recorded_files(out_dir: Path, pages: list[str]) -> dict[str, set[str]]:
+    """The files each page's record lists ({page: {path relative to OUT}}); a page without a
+    readable record is left out."""
+    out: dict[str, set[str]] = {}
+    for page in pages:
+        try:
+            record = json.loads(_record_path(Path(out_dir), page).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        out[page] = set(record.get("files", {}))
+    return out
+
+
+def files_written(out_dir: Path, pages: list[str]) -> set[str]:
+    """Every file the pages of OUT are known to have written (paths relative to OUT): those the
+    page records list now and those kept from earlier runs in ``OUT/warehouse/page_files.json``.
+    Taken before the pages are rendered again (rendering a page forgets its record)."""
+    try:
+        kept = set(json.loads(_ledger_path(out_dir).read_text(encoding="utf-8")).get("files", []))
+    except (OSError, ValueError, AttributeError):
+        kept = set()
+    for files in _recorded_files(out_dir, pages).values():
+        kept |= files
+    return kept
+
+
+#: the folders of OUT whose files the pages write (figures, Kalibr files): the only ones pruned
+PAGE_FILE_FOLDERS = ("figures", "kalibr")
+
+
+def prune_page_files(out_dir: Path, pages: list[str], before: set[str]) -> list[str]:
+    """Remove the files the pages wrote in an earlier run (``before``, :func:`files_written`) that
+    no page's record lists any more (a removed recording's figures and Kalibr file), and keep the
+    listed ones as the known files; returns the removed paths (relative to OUT). Only files the
+    pages are known to have written are removed, so a file of the user's in OUT/figures stays; and
+    nothing is removed when a page has no record (it failed: its files are not known)."""
+    out_dir = Path(out_dir)
+    recorded = _recorded_files(out_dir, pages)
+    if set(recorded) != set(pages):
+        return []
+    listed = set().union(*recorded.values()) if recorded else set()
+    removed = []
+    for rel in sorted(before - listed):
+        parts = Path(rel).parts
+        if len(parts) != 2 or parts[0] not in PAGE_FILE_FOLDERS or parts[1] in ("", ".", ".."):
+            continue
+        path = out_dir / rel
+        if path.is_file() and not path.is_symlink():
+            try:
+                path.unlink()
+            except OSError:
+                continue
+            removed.append(rel)
+    ledger = _ledger_path(out_dir)
+    ledger.parent.mkdir(parents=True, exist_ok=True)
+    tmp = ledger.with_name(f".{ledger.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"files": sorted(listed)}, indent=1), encoding="utf-8")
+    os.replace(tmp, ledger)
+    return removed

@@ -539,6 +539,9 @@ def run_pipeline(data_dir: Path, out_dir: Path | None = None, config_path: Path 
                 dbm.swap_into_place(building, out_dir)
             fault_point("swap")
             prune_noise_budget_cache(out_dir, config, rows)
+            if set_stages.prune_simulate_cache(out_dir, config):
+                log.info("removed the simulation tables of other [simulate] parameters or code from %s",
+                         set_stages.simulate_root(out_dir, config))
             # a reused database: its tables but those written again have the digests taken last run
             digests = page_cache.known_digests(out_dir, _last_run_id(history), stages.rewritten_tables() + ("checks",)) \
                 if reuse else {}
@@ -910,13 +913,16 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
     :data:`FIGURES_APART` are rendered in it, beside each other (:func:`render_page_apart`); those
     are rendered here, first, with their figures drawn in it; the pages are still written, and
     their keys stored, here. ``digests`` (table -> page_cache.table_digest)
-    holds the digests known of this database's tables; those taken here are added to it.
+    holds the digests known of this database's tables; those taken here are added to it. When
+    every page is written, the figures and Kalibr files the pages wrote before and show no more
+    (a removed recording's) are removed (:func:`pipeline.page_cache.prune_page_files`).
     """
     from pipeline import page_cache
 
     out = Reports()
     digests = {} if digests is None else digests  # of this database's tables, shared by the pages' keys
     pages = [p for p in REPORT_PAGES if p[0] != "run.md"] + [p for p in REPORT_PAGES if p[0] == "run.md"]
+    known_files = page_cache.files_written(out_dir, [name for name, _ in REPORT_PAGES])
     todo = []
     for name, module_name in pages:
         if reuse and page_cache.unchanged(con, out_dir, name, digests):
@@ -964,6 +970,11 @@ def write_reports(con: duckdb.DuckDBPyConnection, out_dir: Path, progress: _Prog
             fault_point("pages")
     order = [out_dir / name for name, _ in REPORT_PAGES]
     out.written.sort(key=order.index)
+    if not out.failed:
+        stale = page_cache.prune_page_files(out_dir, [name for name, _ in REPORT_PAGES], known_files)
+        if stale:
+            log.info("removed %d figure(s)/Kalibr file(s) no page shows any more (%s%s)", len(stale),
+                     ", ".join(stale[:3]), ", …" if len(stale) > 3 else "")
     return out
 
 

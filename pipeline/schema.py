@@ -242,7 +242,7 @@ TABLES: tuple[Table, ...] = (
           "the count is off the walk's true_steps by more than [steps] max_count_error_calibration (or, with no true "
           "count, the cadence check doubts it beyond its resolution: step_cadence), or no step was detected",
           req=True),
-        c("reason", VARCHAR, doc="why the walk does not calibrate (dropped packets, miscounted or doubtful count, no step detected)")),
+        c("reason", VARCHAR, doc="why the walk does not calibrate (dropped packets, a clock jump, miscounted or doubtful count, no step detected)")),
         unique=("recording_id", "segment_id", "pattern", "q")),
     Table("step_length_models", "K per calibration group (and `(pooled)`: every calibration walk, one K), pattern "
           "and q (eq. 14–16); the best of 24 on the same walks is optimistic: see step_length_groups", (

@@ -8,6 +8,7 @@ recordings (:func:`compute_simulation`), since it reads no recording.
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -56,6 +57,7 @@ def classify_tables(build: Build) -> dict[str, pd.DataFrame]:
 
     feats = _features(build)
     if feats.empty:
+        prune_key_folders(classify_cv_root(build.out_dir), keep=None)
         return {}
     jobs = int((build.run or {}).get("jobs", 1) or 1)
     cache = classify_cv_root(build.out_dir) / classify_cv_key(feats, build.config)
@@ -68,7 +70,7 @@ def classify_tables(build: Build) -> dict[str, pd.DataFrame]:
             pool.shutdown(wait=True)
     if cv is None:
         cached(cache, lambda: cv_part(results))
-        _prune(cache.parent, keep=cache.name)
+    prune_key_folders(cache.parent, keep=cache.name)  # another key's: a labelled set or [classify] no longer read
     results.pop("novelty_limits", None)
     results["lda_projection"] = lda_projection_frame(feats, build.config.classify)
     return results
@@ -86,14 +88,39 @@ def classify_cv_key(feats: pd.DataFrame, config: Config) -> str:
     return _key("cv", repr(config.classify), list(feats.columns), rows_hash, len(lab))
 
 
-def _prune(root: Path, keep: str, n: int = 3) -> None:
-    """Leave the ``n`` newest key folders of ``root`` (``keep`` among them)."""
+#: the names of the cache key folders :func:`_key` makes (16 hex digits): the only folders pruned
+KEY_FOLDER = re.compile(r"[0-9a-f]{16}")
+
+
+def prune_key_folders(root: Path, keep: str | None) -> list[str]:
+    """Remove the key folders of ``root`` (OUT/warehouse/classify_cv, OUT/warehouse/simulate) but
+    ``keep`` (None: all), and return their names. Only folders named like a key and holding
+    nothing but files (the cached tables, half-written temporaries) are removed: anything else in
+    ``root`` (the simulate cache's noise_budget folder, a user's file) stays."""
     import shutil
 
-    folders = sorted((p for p in root.iterdir() if p.is_dir() and p.name != keep),
-                     key=lambda p: p.stat().st_mtime, reverse=True)
-    for old in folders[n - 1:]:
+    if not root.is_dir() or root.is_symlink():
+        return []
+    removed = []
+    for old in sorted(root.iterdir()):
+        if (old.name == keep or not KEY_FOLDER.fullmatch(old.name) or old.is_symlink() or not old.is_dir()
+                or any(not p.is_file() or p.is_symlink() for p in old.iterdir())):
+            continue
         shutil.rmtree(old, ignore_errors=True)
+        removed.append(old.name)
+    return removed
+
+
+def prune_simulate_cache(out_dir: Path | str, config: Config) -> list[str]:
+    """Remove the simulation tables of OUT/warehouse/simulate computed for other [simulate]
+    parameters or another code version (the run reads only its own key's); returns the folder
+    names removed. A cache outside OUT (``PDR_BATCH_SIMULATE_CACHE``, shared) is left alone."""
+    root = simulate_root(out_dir, config)
+    try:
+        root.resolve().relative_to(Path(out_dir).resolve())
+    except ValueError:
+        return []
+    return prune_key_folders(root, keep=simulate_cache(out_dir, config).name)
 
 
 def trajectory_stage(build: Build) -> int:

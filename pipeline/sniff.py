@@ -115,6 +115,10 @@ class FileEvidence:
     sensor_values: dict[str, str] = field(default_factory=dict)
     #: columns DuckDB read as date-times (ISO 8601 stamps; their values here are s since 1970 UTC)
     iso_cols: set[str] = field(default_factory=set)
+    #: the rows read, raw unit: the time column's values and each triple's (n, 3) values (for the
+    #: per-file gyro unit check of :func:`_gyro_unit_notes`)
+    time_values: np.ndarray | None = None
+    samples: dict[tuple, np.ndarray] = field(default_factory=dict)
 
     @property
     def name_key(self) -> str:
@@ -354,8 +358,12 @@ def _read_evidence(ev: FileEvidence, n_rows: int = 20000) -> None:
                       for i in range(len(numeric) - 2)]
     else:
         ev.triples = [tr for tr in find_triples(ev.columns) if tr.kind != "other" and all(c in values for c in tr.columns)]
+    if ev.time_col is not None and ev.sensor_col is None:
+        ev.time_values = values[ev.time_col]
     for tr in ev.triples:
         full = np.column_stack([values[c] for c in tr.columns])
+        if ev.sensor_col is None:
+            ev.samples[tr.columns] = full
         # an event-style log: the accelerometer's rows show gravity, the gyro's rows the rates
         block = full if "acc" not in masks else full[masks["acc"]]
         block = block[np.isfinite(block).all(axis=1)]
@@ -438,6 +446,48 @@ def _guess_time_unit(median_dt: float, values_are_integer: bool, name: str) -> t
         note = (f"time_unit {unit} gives {1.0 / (median_dt * factor):.3g} Hz; "
                 f"{' or '.join(u for u, _ in fits if u != unit)} would also give a plausible rate: check")
     return unit, note
+
+
+def _gyro_unit_note(ev: FileEvidence, acc_cols: tuple, gyro_cols: tuple, acc_unit: str | None,
+                    gyro_unit: str, time_col: str | None, time_unit: str | None, n_files: int) -> str | None:
+    """A note when this file's own rows say that its gyro is in the other unit than the one drafted
+    for its header (newuser5 N12: two devices of one app, one header, rad/s and deg/s files, all
+    drafted deg/s): the ratio of the gyro's rate to the turning of gravity that ingest checks
+    (:func:`pipeline.signal.gyro_check.unit_warning`), on the rows init read. None when it fits,
+    when the file does not move enough to tell, or without a clock to put the rows on."""
+    from pipeline.manifest import ACC_UNITS, GYRO_UNITS
+    from pipeline.signal.gyro_check import rate_ratio, unit_warning
+
+    acc, gyro = ev.samples.get(acc_cols), ev.samples.get(gyro_cols)
+    if acc is None or gyro is None:
+        return None
+    per_s = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "iso": 1.0}
+    rate = ev.row.get("sample_rate_hz")
+    if time_col is not None and ev.time_values is not None and time_unit in per_s:
+        t = ev.time_values * per_s[str(time_unit)]
+    elif rate:
+        t = np.arange(len(acc)) / float(rate)  # type: ignore[arg-type]
+    else:
+        return None
+    ok = np.isfinite(t) & np.isfinite(acc).all(axis=1) & np.isfinite(gyro).all(axis=1)
+    t, acc, gyro = t[ok], acc[ok], gyro[ok]
+    if len(t) < 10 or not (np.diff(t) > 0).all():
+        return None
+    own_acc = _includes_gravity(float(np.median(np.linalg.norm(acc, axis=1)))) or acc_unit
+    if own_acc not in ACC_UNITS:
+        return None
+    fit = rate_ratio(t, acc * ACC_UNITS[own_acc], gyro * GYRO_UNITS[gyro_unit])
+    if fit is None:
+        return None
+    warning = unit_warning(fit[0], fit[1], gyro_unit)
+    if warning is None:
+        return None
+    other = "rad/s" if gyro_unit == "deg/s" else "deg/s"
+    said = f"the {n_files} files with this header are drafted {gyro_unit}" if n_files > 1 else \
+        f"drafted {gyro_unit} from the values' size"
+    return (f"this file's gyro looks like {other}: with gyro_unit {gyro_unit} it turns {fit[0]:.3g} times as fast "
+            f"as the accelerometer sees gravity turn (a gyro in its unit gives about 1 or more); {said}: set "
+            f"gyro_unit = {other} on this file's row")
 
 
 def _decide_group(members: list[FileEvidence]) -> None:
@@ -573,6 +623,11 @@ def _decide_group(members: list[FileEvidence]) -> None:
             row["gyro_unit"] = gyro_unit
             if gyro_note:
                 ev.notes.append(gyro_note)
+            if tr is not None and gyro_unit is not None:
+                own = _gyro_unit_note(ev, tr.columns, gyro_tr.columns, unit, gyro_unit,
+                                      time_col, time_unit, n)
+                if own:
+                    ev.notes.append(own)
             if gyro_axes_note:
                 ev.notes.append(gyro_axes_note)
         if time_col is not None:

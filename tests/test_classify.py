@@ -564,9 +564,12 @@ def test_an_unchanged_labelled_set_reuses_its_cross_validation_and_a_changed_lab
     assert (classify_tables(_classify_build(con, out, more))["classifier_evaluation"]["accuracy"] == -1.0).all()
     relabelled = more.copy()
     relabelled.loc[relabelled.index[0], "label"] = "walking"  # one labelled window changes its label
+    (classify_cv_root(out) / "mine.txt").write_text("a user's note")  # not the pipeline's: stays
     changed = classify_tables(_classify_build(con, out, relabelled))
     assert (changed["classifier_evaluation"]["accuracy"] >= 0).all()
-    assert len(list(classify_cv_root(out).iterdir())) == 2
+    # the old key's cross-validation is no longer read: removed (the 3 newest keys were kept)
+    left = sorted(p.name for p in classify_cv_root(out).iterdir())
+    assert len(left) == 2 and "mine.txt" in left and kept[0].name not in left
 
 
 def test_fits_spread_over_a_pool_give_the_tables_of_one_process():

@@ -492,6 +492,23 @@ def test_jittered_stamps_are_not_missing_samples_but_a_dropped_second_is(tmp_pat
     assert any("without samples" in w and "dropped samples, or the clock jumped" in w for w in info.warnings)
 
 
+def test_a_dropped_sample_in_regular_float_second_stamps_is_warned_as_with_a_counter(tmp_path):
+    """newuser5 N16: the same IPOL samples warned of their 1–4 dropped samples with PacketCounter
+    stamps (time_unit samples) and not with the stamps written as float seconds (0.1 % missing,
+    under the 0.5 % that jittered phone clocks need). Regular stamps are a counter's."""
+    t, acc, gyro = walk_signal(30.0, 100.0, 0)
+    keep = np.ones(t.size, bool)
+    keep[[700, 1500, 1501]] = False  # one sample, then two, lost
+    write_csv(tmp_path / "s.csv", HEADER, np.column_stack([t, acc, gyro])[keep].tolist())
+    info, _ = ingest(tmp_path, spec("s.csv"))
+    assert info.n_gaps == 2 and info.missing_fraction < 0.005
+    assert any(w.startswith("2 gaps in the time stamps") and "dropped samples" in w for w in info.warnings)
+    counter = np.column_stack([np.round(t * 100), acc, gyro])[keep]
+    write_csv(tmp_path / "c.csv", HEADER, counter.tolist())
+    info_c, _ = ingest(tmp_path, spec("c.csv", time_unit="samples", sample_rate_hz=100.0))
+    assert [w for w in info_c.warnings if "gap" in w] == [w for w in info.warnings if "gap" in w]
+
+
 def test_a_units_row_under_the_header_is_left_out_with_a_warning(tmp_path):
     """newuser5 N1: `t_s,ax,…` then `s,m/s^2,…,rad/s` (board loggers, Excel exports): every file was
     refused ("time column 't_s' is not numeric (e.g. value 's')"). A second row of text fails as before."""

@@ -222,3 +222,26 @@ def test_a_phyphox_folder_of_linear_acceleration_and_gyro_is_one_recording(tmp_p
     [row] = sniff_folder(tmp_path)
     assert row["recording_id"] == "w" and row["path"] == "w/Linear Accelerometer.csv"
     assert row["gyro_path"] == "w/Gyroscope.csv" and "without gravity" in str(row["notes"])
+
+
+def test_files_of_one_header_whose_gyro_is_in_another_unit_are_named_one_by_one(tmp_path):
+    """newuser5 N12: one app's export header, two devices: some files in rad/s, some in deg/s; init
+    drafted every file deg/s and said nothing about the gyro (the acc unit had a per-file note).
+    Each file's own rows are checked against the turning of gravity, as ingest checks them."""
+    import pandas as pd
+    from conftest import shared_set
+
+    src = shared_set("ipol-gait") / "GaitData"
+    for trial, deg in (("1-4", False), ("1-5", True), ("2-1", True)):
+        df = pd.read_csv(src / f"{trial}_lb.txt", sep="\t", skiprows=1)
+        gyro = df[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy() * (180 / np.pi if deg else 1.0)
+        rows = np.column_stack([df["PacketCounter"].to_numpy() / 100.0, df[["Acc_X", "Acc_Y", "Acc_Z"]].to_numpy(), gyro])
+        write_csv(tmp_path / f"w{trial}.csv", ["t_s", "ax", "ay", "az", "gx", "gy", "gz"],
+                  [[f"{v:.6f}" for v in r] for r in rows])
+    rows = {r["path"]: r for r in sniff_folder(tmp_path)}
+    assert {r["gyro_unit"] for r in rows.values()} == {"deg/s"}  # one unit per header, as before
+    note = str(rows["w1-4.csv"]["notes"])
+    assert re.search(r"this file's gyro looks like rad/s: with gyro_unit deg/s it turns 0\.0\d+ times as fast as "
+                     r"the accelerometer sees gravity turn .*the 3 files with this header are drafted deg/s: set "
+                     r"gyro_unit = rad/s on this file's row", note), note
+    assert "gyro looks like" not in str(rows["w1-5.csv"]["notes"]) + str(rows["w2-1.csv"]["notes"])

@@ -434,3 +434,64 @@ def test_recording_level_truth_beside_segments_with_their_own_truth_is_said_to_b
     assert "true_steps 35 on the recording row is not used: the recording has segments in segments.csv, none " \
            "of which carries truth, so no walk of it is scored" in warned["bare"]
     assert all(s.ok for s in m.recordings)
+
+
+def test_xlsx_segment_times_formatted_as_times_read_as_seconds_with_a_warning(tmp_path):
+    """newuser5 N16: segments.xlsx with its times typed as Excel times (mm:ss.00) failed every row
+    with "'00:00:05.360000' is not a number", no column named, no hint."""
+    import datetime as dt
+
+    openpyxl = pytest.importorskip("openpyxl")
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    book = openpyxl.Workbook()
+    sheet = book.active
+    sheet.title = "segments"
+    sheet.append(["recording_id", "segment_id", "start_s", "end_s", "label"])
+    sheet.append(["a", "stand", dt.time(0, 0, 0), dt.time(0, 0, 5, 360000), "stationary"])
+    sheet.append(["a", "walk", dt.time(0, 0, 5, 360000), dt.timedelta(seconds=83.5), "walking"])
+    for row in sheet.iter_rows(min_row=2, min_col=3, max_col=4):
+        for cell in row:
+            cell.number_format = "mm:ss.00"
+    book.save(tmp_path / "segments.xlsx")
+    m = read_manifest(tmp_path)
+    (spec,) = m.recordings
+    assert spec.ok, spec.errors
+    assert [(s.segment_id, s.start_s, s.end_s) for s in spec.segments] == [("stand", 0.0, 5.36), ("walk", 5.36, 83.5)]
+    warned = [str(p) for p in m.problems if "formatted as times" in p.message]
+    assert warned == ["segments.xlsx, column start_s: 2 cell(s) formatted as times are read as seconds (row 2: "
+                      "00:00:00 is 0 s), as on the recording's clock in seconds; format the column as numbers to "
+                      "silence this",
+                      "segments.xlsx, column end_s: 2 cell(s) formatted as times are read as seconds (row 2: "
+                      "00:00:05.360000 is 5.36 s), as on the recording's clock in seconds; format the column as "
+                      "numbers to silence this"]
+
+
+def test_a_segment_time_written_as_a_clock_is_refused_naming_the_column_and_what_to_write(tmp_path):
+    write_walk(tmp_path / "a.csv")
+    write_manifest(tmp_path, [recording_row("a", "a.csv")])
+    (tmp_path / "segments.csv").write_text("recording_id,segment_id,start_s,end_s,label\na,walk,00:01:23.5,01:40,walking\n")
+    (spec,) = read_manifest(tmp_path).recordings
+    assert not spec.ok
+    assert spec.errors == (
+        "segments.csv, row 2, column start_s: '00:01:23.5' is not a number: start_s is in seconds on the recording's "
+        "clock (write 83.5 for 00:01:23.5; in a spreadsheet, format the column as numbers)",
+        "segments.csv, row 2, column end_s: '01:40' is not a number: end_s is in seconds on the recording's clock "
+        "(write 83.5 for 00:01:23.5; in a spreadsheet, format the column as numbers)")
+
+
+@pytest.mark.parametrize("encoding", ["utf-16", "utf-16-le", "utf-16-be"])
+def test_a_utf16_manifest_as_excel_saves_unicode_text_is_read(tmp_path, encoding):
+    """newuser5 N16: Excel's "Unicode text" (UTF-16, tab-separated) was refused; data files in
+    UTF-16 were read."""
+    write_walk(tmp_path / "Müller.csv")
+    write_manifest(tmp_path, [recording_row("Müller", "Müller.csv")])
+    text = (tmp_path / "recordings.csv").read_text(encoding="utf-8").replace(",", "\t").replace('"ax\tay\taz"', "ax,ay,az")
+    text = text.replace('"gx\tgy\tgz"', "gx,gy,gz")
+    (tmp_path / "recordings.csv").write_bytes(text.encode(encoding))
+    (spec,) = read_manifest(tmp_path).recordings
+    assert spec.ok, spec.errors
+    assert spec.recording_id == "Müller" and spec.acc_columns == ("ax", "ay", "az")
+    (tmp_path / "recordings.csv").write_bytes("recording_id,path\nM\xfcller,a.csv\n".encode("latin-1") + b"\x81\xff")
+    with pytest.raises(ManifestError, match="neither UTF-8 nor UTF-16 text; save it as CSV"):
+        read_manifest(tmp_path)

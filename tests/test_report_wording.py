@@ -128,3 +128,62 @@ def test_unlabelled_recordings_with_nothing_to_train_on_are_said_so():
     assert "2 recording(s) without labels, but no classifier could be trained" in text
     con.execute("update recording_labels set has_labels = true")
     assert "No recording without labels to classify." in _timeline_section(con, Path("."))
+
+
+def test_one_groups_models_are_drawn_once_not_again_as_pooled(tmp_path):
+    """newuser5 N16: with one calibration group of 9 walks, steps.md drew "15 best models, group
+    (pooled)" beside the identical "group all"."""
+    from pipeline.report.steps import _fig5
+
+    rows = [{"calibration_group": g, "pattern": p, "q": 1.0, "rank": i + 1, "rel_error_in_sample": 0.01 * (i + 1),
+             "rel_error_loo": 0.02 * (i + 1), "n_walks": n}
+            for g, n in (("all", 9), ("(pooled)", 9)) for i, p in enumerate(("p1", "p2", "p3"))]
+    con = duckdb.connect()
+    con.register("m", pd.DataFrame(rows))
+    con.execute("create table step_length_models as select * from m")
+    figs = tmp_path / "figures"
+    figs.mkdir()
+    lines = _fig5(con, figs)
+    assert [p.name for p in figs.iterdir()] == ["step_models_all.png"]
+    assert lines[0] == "Group `(pooled)` holds the same walks as group all: the same models, drawn once.\n"
+    # two groups: the pooled models are other models, drawn
+    more = rows + [dict(r, calibration_group="B", n_walks=4) for r in rows[:3]]
+    con.register("m2", pd.DataFrame(more))
+    con.execute("create or replace table step_length_models as select * from m2")
+    for p in figs.iterdir():
+        p.unlink()
+    _fig5(con, figs)
+    assert len(list(figs.iterdir())) == 3
+
+
+def test_a_motion_label_has_one_colour_in_every_figure():
+    """newuser5 N16: classify.md's timeline drew stationary blue / walking orange, its feature figures
+    running blue / stationary orange / walking green (colours by position in each figure's labels)."""
+    from pipeline.report.common import mode_colors
+
+    three = mode_colors(["running", "stationary", "walking"])
+    two = mode_colors(["walking", "stationary"])
+    assert {k: three[k] for k in two} == two
+    assert mode_colors(["walking", "stairs", "cycling"])["walking"] == three["walking"]
+    other = mode_colors(["walking", "stairs", "cycling"])
+    assert len(set(other.values())) == 3 and not set(other.values()) - {"tab:green"} & set(three.values())
+
+
+def test_every_model_of_the_reject_curve_shows_when_their_points_coincide(tmp_path, monkeypatch):
+    """newuser5 N16: lda was in the legend of classify_reject_curve.png but hidden under
+    random_forest's identical points."""
+    from pipeline.report import classify as page
+
+    drawn = {}
+
+    def keep(fig, fig_dir, name, alt, **kw):
+        drawn[name] = [(ln.get_marker(), ln.get_linestyle(), ln.get_markersize()) for ln in fig.axes[0].get_lines()]
+        return f"![{alt}](figures/{name})"
+
+    monkeypatch.setattr(page, "save_figure", keep)
+    rc = pd.DataFrame([{"scheme": "loso", "model": m, "threshold": t, "coverage": 1 - t / 2, "accuracy_accepted": 0.9}
+                       for m in ("lda", "random_forest", "gauss_bayes") for t in (0.5, 0.9)])
+    page._reject_section(_con(reject_curve=rc), tmp_path)
+    lines = drawn["classify_reject_curve.png"]
+    assert len(lines) == 3 and len({(m, s) for m, s, _ in lines}) == 3
+    assert [z for _, _, z in lines] == sorted((z for _, _, z in lines), reverse=True)  # each drawn smaller, on top

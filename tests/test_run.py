@@ -418,3 +418,47 @@ def test_a_no_op_rerun_imports_no_numeric_or_plotting_library(ran):
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.stdout.strip().splitlines()[-1] == "[]", done.stdout + done.stderr
     assert _set_stages_of_last_run(out) == {"previous database copied (set inputs unchanged)", "recordings"}
+
+
+def test_a_removed_recordings_figures_are_removed_and_a_users_file_stays(ran):
+    """Figures and Kalibr files of a recording removed from the manifest stayed in OUT/figures for
+    good; the pages' own earlier files that no page shows any more are removed, nothing else."""
+    data, out = ran
+    figures = out / "figures"
+    before = sorted(p.name for p in figures.iterdir())
+    own = [n for n in before if "walk_2" in n]
+    assert own, before  # the recording to be removed has figures of its own
+    (figures / "mine.png").write_bytes(b"a user's picture")
+    rows = [recording_row(f"walk {i}", f"w{i}.csv", subject=f"S{i}") for i in range(2)]
+    rows.append(recording_row("<b>units|bad</b>", "bad_units.csv"))
+    write_manifest(data, rows)
+    assert runner.invoke(app, ["run", str(data), "--out", str(out), "-q"]).exit_code == 1  # bad_units fails
+    after = sorted(p.name for p in figures.iterdir())
+    assert not [n for n in after if "walk_2" in n], after
+    assert "mine.png" in after
+    # every figure a page links is there, and every file left but the user's is linked by a page
+    linked = {m for page in out.glob("*.md") for m in re.findall(r"\(figures/([^)]+)\)", page.read_text())}
+    assert linked <= set(after)
+    assert set(after) - linked - {"mine.png"} == set()
+
+
+def test_the_simulation_tables_of_other_parameters_are_removed_from_out(tmp_path, monkeypatch):
+    from pipeline.config import load_config
+    from pipeline.set_stages import prune_simulate_cache, simulate_cache, simulate_root
+
+    monkeypatch.delenv("PDR_BATCH_SIMULATE_CACHE", raising=False)
+    out = tmp_path / "out"
+    config = load_config()
+    current = simulate_cache(out, config)
+    root = simulate_root(out, config)
+    old = root / ("0" * 16)
+    for folder in (current, old, root / "noise_budget", root / "mine"):
+        folder.mkdir(parents=True)
+        (folder / "t.parquet").write_bytes(b"PAR1")
+    assert prune_simulate_cache(out, config) == ["0" * 16]
+    assert sorted(p.name for p in root.iterdir()) == sorted([current.name, "mine", "noise_budget"])
+    # a cache shared through PDR_BATCH_SIMULATE_CACHE (outside OUT) is never pruned
+    shared = tmp_path / "shared"
+    (shared / ("1" * 16)).mkdir(parents=True)
+    monkeypatch.setenv("PDR_BATCH_SIMULATE_CACHE", str(shared))
+    assert prune_simulate_cache(out, config) == [] and (shared / ("1" * 16)).is_dir()

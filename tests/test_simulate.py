@@ -214,3 +214,21 @@ def test_report_pages_render_with_and_without_tables(tmp_path):
     # the walk that does not come back is listed with its reason, not scored
     assert "Walks that return to their start: **1**" in md and "| c | all | 4 | 4 | 4 | the walk does not return" in md
     assert (tmp_path / "figures" / "pdr_tracks_1.png").exists()
+
+
+def test_a_measured_budget_shows_the_grade_allan_md_gives_its_gyro_axis():
+    """newuser5 N16: the budget implied by measured noise terms showed grade "–" for the ADIS units,
+    which allan.md grades "below consumer"."""
+    import duckdb
+
+    from pipeline.report.simulate import _budget
+
+    con = duckdb.connect()
+    con.execute("create table noise_budget as select * from (values ('adis', 'z', 'adis', null::varchar, 60.0, "
+                "'a walk'), ('adis', 'x', 'adis', null, 60.0, 'a walk')) t(recording_id, gyro_axis, source, grade, "
+                "duration_s, walk_path)")
+    con.execute("create table noise_parameters as select * from (values ('adis', 'gyro', 'z', 'below consumer'), "
+                "('adis', 'acc', 'x', 'consumer')) t(recording_id, sensor, axis, grade)")
+    page = _budget(con)
+    assert "| adis | z | adis | below consumer (Allan) | 60 |" in page
+    assert "| adis | x | adis | – | 60 |" in page  # no gyro grade for that axis: nothing claimed

@@ -20,6 +20,7 @@ from pipeline.report.common import (  # noqa: E402
     fmt,
     md_escape,
     md_table,
+    mode_colors,
     outside_classes_lines,
     query_frame,
     save_figure,
@@ -41,8 +42,8 @@ MAX_TIMELINES = 30
 
 
 def _label_colors(labels) -> dict:
-    cmap = plt.get_cmap("tab10")
-    return {lab: cmap(i % 10) for i, lab in enumerate(sorted(map(str, labels)))}
+    """The label colours of every figure of the page (:func:`pipeline.report.common.mode_colors`)."""
+    return dict(mode_colors(labels))
 
 
 def _evaluation_section(con) -> tuple[str, pd.DataFrame]:
@@ -141,6 +142,10 @@ def _confusion_section(con) -> str:
     return "\n".join(out) + "\n"
 
 
+_MARKERS = ("o", "s", "^", "D", "v", "x", "+")
+_LINES = ("-", "--", ":", "-.")
+
+
 def _reject_section(con, fig_dir: Path) -> str:
     if not table_exists(con, "reject_curve"):
         return "## Partial classification\n\nNo data: the table `reject_curve` is missing.\n"
@@ -150,9 +155,13 @@ def _reject_section(con, fig_dir: Path) -> str:
     schemes = [s for s in HONEST_ORDER if s in set(rc["scheme"]) and s != "in_sample"] or sorted(set(rc["scheme"]))
     fig, axes = plt.subplots(1, len(schemes), figsize=(5 * len(schemes), 4), squeeze=False)
     for ax, s in zip(axes[0], schemes, strict=True):
-        for model, g in rc[rc["scheme"] == s].groupby("model"):
+        # each model its own marker, line style and a smaller marker than the one drawn before, so
+        # that models with the same points all show (newuser5 N16: lda was hidden under random_forest)
+        for i, (model, g) in enumerate(rc[rc["scheme"] == s].groupby("model")):
             g = g.sort_values("threshold")
-            ax.plot(g["coverage"], g["accuracy_accepted"], marker="o", label=str(model))
+            ax.plot(g["coverage"], g["accuracy_accepted"], marker=_MARKERS[i % len(_MARKERS)],
+                    markersize=max(3.0, 10.0 - 1.5 * i), fillstyle="none", linestyle=_LINES[i % len(_LINES)],
+                    label=str(model))
         ax.set_xlabel("coverage (fraction of windows classified)")
         ax.set_ylabel("accuracy on accepted windows")
         ax.set_title(f"reject option — {s}")
@@ -295,7 +304,9 @@ def _timeline_section(con, fig_dir: Path) -> str:
     recs = sorted(wp["recording_id"].unique())
     shown = recs[:MAX_TIMELINES]
     labels = sorted(set(wp["mode"]) - {"unclassified", OUTSIDE})
-    colors = _label_colors(labels)
+    trained = (set(query_frame(con, "select distinct label from window_features where label is not null")["label"])
+               if table_exists(con, "window_features") else set())
+    colors = _label_colors(set(labels) | {str(x) for x in trained})  # the feature figures' colours
     colors["unclassified"] = (0.85, 0.85, 0.85, 1.0)
     colors[OUTSIDE] = (0.35, 0.35, 0.35, 1.0)
     figure = save_figure(_timeline_figure(wp, shown, labels, colors, model), fig_dir, "classify_timeline.png",

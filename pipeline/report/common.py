@@ -96,6 +96,24 @@ def md_table(df: pd.DataFrame, digits: int = 3) -> str:
     return "\n".join([header, sep, *rows]) + "\n"
 
 
+#: The colours of the common motion modes in every figure (steps.md, classify.md), matplotlib names.
+MODE_COLORS = {"walking": "tab:green", "running": "tab:orange", "stationary": "tab:blue"}
+#: The colours of other labels, in the order of their names (none of MODE_COLORS' nor grey).
+_OTHER_COLORS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def mode_colors(labels) -> dict[str, str]:
+    """A colour per motion label, the same in every figure: the common modes fixed (MODE_COLORS),
+    the others by their sorted position among ``labels``' others (newuser5 N16: classify.md's
+    timeline drew stationary blue and walking orange, its feature figures running blue,
+    stationary orange and walking green)."""
+    names = sorted({str(x) for x in labels})
+    others = [x for x in names if x not in MODE_COLORS]
+    out = {x: MODE_COLORS[x] for x in names if x in MODE_COLORS}
+    out.update({x: _OTHER_COLORS[i % len(_OTHER_COLORS)] for i, x in enumerate(others)})
+    return out
+
+
 def figures_dir(out_dir: Path) -> Path:
     """The folder where a page writes its PNG figures (created)."""
     path = Path(out_dir) / "figures"

@@ -131,8 +131,26 @@ def _budget(con) -> str:
         walks = sorted(set(nb["walk_path"].dropna())) if "walk_path" in nb.columns else []
         said = f"The walk: {'; '.join(walks)}." if walks else ""
         text += ["", "### Budgets implied by measured noise terms (Allan stage)", "", said, "",
-                 md_table(nb.drop(columns=["walk_path"], errors="ignore"), digits=3)]
+                 md_table(_measured_grades(con, nb.drop(columns=["walk_path"], errors="ignore")), digits=3)]
     return "\n".join(text) + "\n"
+
+
+def _measured_grades(con, nb: pd.DataFrame) -> pd.DataFrame:
+    """``noise_budget`` rows with the grade column of a measured budget (NULL in the table: the
+    terms are measured, not a grade's) showing the grade allan.md gives the gyro axis the budget
+    used, marked "(Allan)" (newuser5 N16: "–" here, "below consumer" on allan.md)."""
+    if "grade" not in nb.columns or not nb["grade"].isna().any() or "gyro_axis" not in nb.columns:
+        return nb
+    npar = _frame(con, "noise_parameters")
+    if npar.empty or not {"recording_id", "sensor", "axis", "grade"} <= set(npar.columns):
+        return nb
+    gyro = npar[npar["sensor"] == "gyro"]
+    graded = {(str(r.recording_id), str(r.axis)): str(r.grade) for r in gyro.itertuples() if pd.notna(r.grade)}
+    out = nb.copy()
+    out["grade"] = [g if pd.notna(g) else (f"{graded[(str(rid), str(ax))]} (Allan)" if (str(rid), str(ax)) in graded
+                                           else g)
+                    for g, rid, ax in zip(out["grade"], out["recording_id"], out["gyro_axis"], strict=True)]
+    return out
 
 
 def _fits(con) -> str:

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pipeline.report.common import (  # noqa: E402
+    MODE_COLORS,
     figures_dir,
     fmt,
     md_escape,
@@ -128,6 +129,16 @@ def _fig4(con, figs: Path) -> list[str]:
 def _fig5(con, figs: Path) -> list[str]:
     m = _df(con, "select * from step_length_models order by calibration_group, rank")
     out = []
+    groups = sorted(set(m["calibration_group"])) if "calibration_group" in m.columns else []
+    if len(groups) == 2 and "(pooled)" in groups and "n_walks" in m.columns:
+        # one group: '(pooled)' holds the same walks, so the same models and errors (newuser5 N16:
+        # its figure was drawn twice)
+        other = next(g for g in groups if g != "(pooled)")
+        n = {g: set(m.loc[m["calibration_group"] == g, "n_walks"]) for g in groups}
+        if n["(pooled)"] == n[other]:
+            m = m[m["calibration_group"] != "(pooled)"]
+            out.append(f"Group `(pooled)` holds the same walks as group {md_escape(other)}: the same models, drawn "
+                       "once.\n")
     for grp, g in m.groupby("calibration_group", sort=True):
         g = g.sort_values("rank").head(15)
         labels = [f"{r.pattern}, q={fmt(float(r.q), 2)}" for r in g.itertuples()]
@@ -143,9 +154,6 @@ def _fig5(con, figs: Path) -> list[str]:
         out.append(save_figure(fig, figs, f"step_models_{safe_name(grp)}.png",
                                f"15 best models, group {md_escape(grp)}") + "\n")
     return out
-
-
-MODE_COLORS = {"walking": "tab:green", "running": "tab:orange", "stationary": "tab:blue"}
 
 
 def _walking_section(con, figs: Path) -> list[str]:
