@@ -68,6 +68,13 @@ def _pipeline_pre(t: np.ndarray, acc: np.ndarray, gyro, cutoff_hz: float) -> dic
     return {"t": pre.t_s, "norm": pre.norm, "gyro": g, "piece": pre.piece}
 
 
+def _ipol_segments(t0: float, t1: float, start: float, end: float, still_from: float) -> pd.DataFrame:
+    """A trial's labelled stretches (s): standing to the trial's start, walking to its end, the
+    walking-off footsteps after it unlabelled, standing from ``still_from`` to ``t1``."""
+    return pd.DataFrame({"start_s": [t0, start, end, still_from], "end_s": [start, end, still_from, t1],
+                         "label": ["stationary", "walking", None, "stationary"]}).query("end_s > start_s")
+
+
 def load_ipol(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
     recs = []
     files = sorted(root.glob("GaitData/*_lb.txt"), key=lambda p: [int(v) for v in p.name[:-7].split("-")])
@@ -89,13 +96,9 @@ def load_ipol(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
         feet = meta["LeftFootEvents"] + meta["RightFootEvents"]
         still_from = max([end] + [e[1] / 100.0 for e in feet if e[0] / 100.0 >= end])  # after walking off
 
-        def segments(t0: float, t1: float) -> pd.DataFrame:
-            return pd.DataFrame({"start_s": [t0, start, end, still_from], "end_s": [start, end, still_from, t1],
-                                 "label": ["stationary", "walking", None, "stationary"]}).query("end_s > start_s")
-
         if cutoff_hz > 0:
             sig = _pipeline_pre(counter / 100.0, acc, gyr, cutoff_hz)
-            seg = segments(sig["t"][0], sig["t"][-1] + 1 / FS)
+            seg = _ipol_segments(sig["t"][0], sig["t"][-1] + 1 / FS, start, end, still_from)
             recs.append({**base, **sig, "segments": seg})
             continue
         ts, ns, gs, ps = [], [], [], []
@@ -108,7 +111,7 @@ def load_ipol(root: Path, size: int, cutoff_hz: float = 0.0) -> list[dict]:
             gs.append(np.sqrt(np.sum(r[:, 3:] ** 2, axis=1)))
             ps.append(np.full(r.shape[0], k))
         t = np.concatenate(ts)
-        seg = segments(t[0], t[-1] + 1 / FS)
+        seg = _ipol_segments(t[0], t[-1] + 1 / FS, start, end, still_from)
         recs.append({**base, "t": t, "norm": np.concatenate(ns), "gyro": np.concatenate(gs),
                      "piece": np.concatenate(ps), "segments": seg})
     return recs
