@@ -163,25 +163,36 @@ def test_segment_quality_tells_one_long_hole_from_many_short_ones():
     assert q["longest_gap_s"] == pytest.approx(0.01, abs=1e-6) and q["missing_fraction"] == pytest.approx(0.1, abs=1e-3)
 
 
-def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
-    """newuser5 N17: three walks of one group declared at half their sample rate counted 8–20 of
-    32–39 steps, flagged doubtful, and still fitted K: the group's right walks then read 46–68 % off.
-    A doubt beyond what the estimate resolves keeps the walk out of K (estimated, with the reason); a
-    count the estimate only cannot confirm (within its resolution) still calibrates."""
+def _four_p1_walks() -> dict:
+    """Walks a-d of 10, 20, 30 and 12 steps over 10, 22, 27 and 13 m, every p1 = 1 (so K = m per step)."""
     walks = {}
     for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0), "d": (12, 13.0)}.items():
         st = _walk_steps(np.random.default_rng(0), n)
         st["p1"] = 1.0
         walks[rid] = (st, dist)
+    return walks
+
+
+def _assert_k_from_a_b_d(con) -> None:
+    """Run the stages; K of p1^1 is fitted on walks a, b and d only (45 m over 42 steps, eq. 14)."""
+    run_stages(con, load_config(), Path("."), only=STAGES)
+    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
+                            "where pattern = 'p1' and q = 1 and calibration_group = 'all'").fetchall()[0]
+    assert (K, n, n_x) == (pytest.approx(45 / 42), 3, 1)
+
+
+def test_a_walk_whose_count_the_cadence_check_doubts_does_not_calibrate():
+    """newuser5 N17: three walks of one group declared at half their sample rate counted 8–20 of
+    32–39 steps, flagged doubtful, and still fitted K: the group's right walks then read 46–68 % off.
+    A doubt beyond what the estimate resolves keeps the walk out of K (estimated, with the reason); a
+    count the estimate only cannot confirm (within its resolution) still calibrates."""
+    walks = _four_p1_walks()
     con = _db(walks, true_steps={"c": None, "d": None})  # no true count: the cadence check's doubt decides
     con.execute("insert into step_cadence (recording_id, scope, segment_id, start_s, end_s, detected_steps, "
                 "cadence_steps, count_resolution_steps, silent_periodic_s, flagged, reason) values "
                 "('c', 'segment', 'trial', 0, 20, 30, 60, 4, 0, true, '30 steps detected, the cadence implies 60'), "
                 "('d', 'segment', 'trial', 0, 8, 12, 14, 3, 0, true, 'within the ±3 steps: the count is not confirmed')")
-    run_stages(con, load_config(), Path("."), only=STAGES)
-    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
-                            "where pattern = 'p1' and q = 1 and calibration_group = 'all'").fetchall()[0]
-    assert (K, n, n_x) == (pytest.approx(45 / 42), 3, 1)  # a, b and d
+    _assert_k_from_a_b_d(con)
     cal, why = con.execute("select calibration, reason from step_length_walks where recording_id = 'c' "
                            "and pattern = 'p1' and q = 1").fetchall()[0]
     assert not cal and why == ("doubtful step count (step_cadence: 30 steps detected, the cadence implies 60): "
@@ -193,19 +204,12 @@ def test_a_walks_true_count_decides_whether_it_calibrates_not_the_cadence_doubt(
     doubt it), one counted exactly (5 of 5) did not (the cadence check did). Where the true count is
     known, a count off by more than [steps] max_count_error_calibration keeps the walk out of K and
     a right one calibrates, doubted or not."""
-    walks = {}
-    for rid, (n, dist) in {"a": (10, 10.0), "b": (20, 22.0), "c": (30, 27.0), "d": (12, 13.0)}.items():
-        st = _walk_steps(np.random.default_rng(0), n)
-        st["p1"] = 1.0
-        walks[rid] = (st, dist)
+    walks = _four_p1_walks()
     con = _db(walks, true_steps={"a": 10, "b": 21, "c": 36, "d": 12})  # c: 30 of 36 (-16.7 %)
     con.execute("insert into step_cadence (recording_id, scope, segment_id, start_s, end_s, detected_steps, "
                 "cadence_steps, count_resolution_steps, silent_periodic_s, flagged, reason) values "
                 "('d', 'segment', 'trial', 0, 8, 12, 24, 3, 0, true, '12 steps detected, the cadence implies 24')")
-    run_stages(con, load_config(), Path("."), only=STAGES)
-    K, n, n_x = con.execute("select K, n_walks, n_walks_excluded from step_length_models "
-                            "where pattern = 'p1' and q = 1 and calibration_group = 'all'").fetchall()[0]
-    assert (K, n, n_x) == (pytest.approx(45 / 42), 3, 1)  # a, b and d
+    _assert_k_from_a_b_d(con)
     cal = dict(con.execute("select recording_id, calibration from step_length_walks where pattern = 'p1' and q = 1").fetchall())
     assert cal == {"a": True, "b": True, "c": False, "d": True}
     why = con.execute("select reason from step_length_walks where recording_id = 'c' and pattern = 'p1' and q = 1").fetchall()[0][0]
