@@ -673,6 +673,8 @@ def decompose(shared: Path, db: Path, work: Path, halves: dict[str, list[str]]) 
                        ("first and last left out", (k_in > 0) & (k_in < n_in - 1))):
         v = choose_and_score(db, work, halves, steps=raw[keep.to_numpy()].reset_index(drop=True))
         print(f"  2. start/stop: {name}: {pct(v['oos'])} (even {pct(v['even'][0])}, odd {pct(v['odd'][0])})")
+    edges = raw[((k_in == 0) | (k_in == n_in - 1)).to_numpy()]
+    v3 = choose_and_score(db, work, halves, steps=pd.concat([raw, edges, edges], ignore_index=True))
     for form in ("p6^0.33", "p4^0.33"):
         p, q = form.split("^")[0], 1 / 3
         rv = region_variance(trial, walks, ref, p, q)
@@ -695,6 +697,12 @@ def decompose(shared: Path, db: Path, work: Path, halves: dict[str, list[str]]) 
     print(f"  4. selection among 24 models: the procedure above {pct(base['oos'])} against one form chosen on the "
           f"other half {pct(per_subject(pd.concat(per), subject))}; each candidate's figure on all subjects is in "
           "'every candidate' above")
+    print(f"  5. a caution for this measure: every IPOL walk is 20 m, so an estimate that responds less to its walk scores "
+          f"better without being better: the shipped estimates moved 20 % of the way to the calibration walks' 20 m would read "
+          f"{pct(0.8 * base['oos'])} (the statistic scales with the move), and the first and last step of each walk counted "
+          f"3 times (in effect a constant of about 4 steps added to every walk) read {pct(v3['oos'])} (even {pct(v3['even'][0])}, "
+          f"odd {pct(v3['odd'][0])}). Such gains belong to the equal lengths, not to the method: an offset or a shrinkage "
+          "has to be shown on walks of other lengths before it is credited")
 
 
 def other_set(name: str, work: Path, step_length: dict, heading: dict, jobs: int) -> dict:
