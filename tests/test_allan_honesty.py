@@ -254,9 +254,11 @@ def test_extrapolated_white_noise_is_flagged_everywhere():
     assert "extrap." in table
 
 
-def test_an_extrapolated_white_noise_interval_spans_the_neighbouring_readings():
-    """newuser6 M8: N read from one tau on a short -1/2 stretch carried that point's sampling
-    interval (+-0.17 %), while sigma*sqrt(tau) one tau either side differs by 7-15 %."""
+def test_an_extrapolated_white_noise_from_a_long_stretch_keeps_its_interval():
+    """A -1/2 stretch of three or more points fixes the line; the readings just beside it are
+    bent by the terms that end it (here the 3 s smoothing), so they do not widen N's interval
+    (a stretch of one or two points does: the ADIS16405 accelerometer test in
+    test_allan_readings.py)."""
     import re
 
     y, fs = _phone_like(4)
@@ -266,10 +268,9 @@ def test_an_extrapolated_white_noise_interval_spans_the_neighbouring_readings():
     a, b = map(float, re.search(r"-1/2 slope seen for tau ([\d.e+-]+)-([\d.e+-]+) s", " ".join(nt.warnings)).groups())
     t, reads = curve.taus, curve.adev * np.sqrt(curve.taus)
     inside = np.flatnonzero((t >= a * 0.999) & (t <= b * 1.001))
-    neighbours = [i for i in (inside.min() - 1, inside.max() + 1) if 0 <= i < t.size and t[i] < 100 * b]
-    assert neighbours
-    for i in neighbours:
-        assert nt.white_noise_lo <= reads[i] * (1 + 1e-9) and reads[i] <= nt.white_noise_hi * (1 + 1e-9)
+    assert inside.size >= 3
+    before = reads[inside.min() - 1]  # lowered by the smoothing
+    assert before < nt.white_noise_lo and (nt.white_noise_hi - nt.white_noise_lo) / nt.white_noise < 0.2
 
 def test_grade_basis_bound_for_white_noise_gyro():
     rng = np.random.default_rng(8)
@@ -348,3 +349,24 @@ def test_ten_minutes_of_a_static_log_give_bias_instability_as_a_bound():
     assert nt.tau_bias_instability_s == pytest.approx(20.48)
     assert nt.bias_instability_bound and nt.bias_instability_lo == 0.0
     assert any("the curve falls further beyond it" in w for w in nt.warnings)
+
+
+def test_the_white_noise_interval_covers_about_its_nominal_share():
+    """newuser6 M6: on clean synthetic logs N's 68 % interval covered the truth on 36 of 36 axes,
+    2.1-2.7x wider than N's error: the points' own sampling scatter about the -1/2 line was added
+    to the best point's interval as if it were lack of fit. Now only the excess over it is."""
+    fs, n = 50.0, 60_000
+    density = 8.727e-5  # rad/s/sqrt(Hz), 0.3 deg/sqrt(h)
+    rrw = math.radians(10.0) / 3600.0  # rad/s/sqrt(s)
+    for k_scale in (0.0, 1.0):  # white alone; white and a rate random walk (N extrapolated past it)
+        cover, half, err = [], [], []
+        for seed in range(30):
+            rng = np.random.default_rng(seed)
+            y = density * math.sqrt(fs) * rng.standard_normal(n) + np.cumsum(
+                rng.normal(0, k_scale * rrw / math.sqrt(fs), n))
+            nt = A.noise_terms(A.allan_curve(y, fs))
+            cover.append(nt.white_noise_lo <= density <= nt.white_noise_hi)
+            half.append((nt.white_noise_hi - nt.white_noise_lo) / 2 / density)
+            err.append(nt.white_noise / density - 1)
+        assert 0.45 <= np.mean(cover) <= 0.93, (k_scale, np.mean(cover))
+        assert np.mean(half) < 2.0 * np.std(err), (k_scale, np.mean(half), np.std(err))

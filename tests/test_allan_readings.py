@@ -115,6 +115,11 @@ def test_adis16405_accelerometers_have_a_0565_hz_line_the_gyros_none(adis1):
         white = float(np.exp(np.mean(np.log(d * np.sqrt(t)))))
         assert noise.loc[("acc", axis), "white_noise"] == pytest.approx(white, rel=0.025)
         assert noise.loc[("acc", axis), "white_noise_extrapolated"]
+    # acc x reads N from the one tau 0.08 s: its interval spans the readings at 0.04 and 0.16 s
+    # (newuser6 M8: it was +-0.17 %, the sampling error of that one point)
+    t, d, _, _ = allantools.oadev(acc[:, 0], rate=100.0, data_type="freq", taus=np.array([0.04, 0.16]))
+    lo, hi = noise.loc[("acc", "x"), "white_noise_lo"], noise.loc[("acc", "x"), "white_noise_hi"]
+    assert np.all((lo <= d * np.sqrt(t) * 1.001) & (d * np.sqrt(t) <= hi * 1.001)), (lo, hi, d * np.sqrt(t))
 
 
 @pytest.mark.slow

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from statistics import NormalDist
 from typing import Optional
 
 import numpy as np
@@ -72,16 +73,29 @@ def _weighted_log_mean(values: np.ndarray, weights: np.ndarray) -> float:
 
 
 def _line_interval(value: float, vals: np.ndarray, w: np.ndarray, cand: np.ndarray, d: np.ndarray,
-                   lo: np.ndarray, hi: np.ndarray, edf: np.ndarray) -> tuple[float, float]:
-    """Interval of a slope-line reading: the chi-squared interval of its best point, widened (in
-    log) by the weighted spread of the points about the line (how well the line fits them)."""
+                   lo: np.ndarray, hi: np.ndarray, edf: np.ndarray, confidence: float) -> tuple[float, float]:
+    """Interval of a slope-line reading [u]: the chi-squared interval of its best point, widened
+    (in log) by how much more the points scatter about the line than their own sampling error
+    explains (the line's lack of fit).
+
+    The points' weighted spread in log, ``spread``, holds their sampling scatter too: added whole,
+    it made a clean white noise's 68 % interval 2-10x its error (36 of 36 axes covered, newuser6
+    M6). Only the excess, sqrt(max(0, spread² − mean σ_i²)), widens the interval, σ_i being a
+    point's log standard error, its log interval width / (2 z) at the curve's ``confidence``."""
+    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
     j = cand[np.argmax(edf[cand])]
     lv = np.log(vals)
     mean = np.sum(w * lv) / np.sum(w)
-    spread = math.sqrt(float(np.sum(w * (lv - mean) ** 2) / np.sum(w))) if vals.size > 1 else 0.0
+    excess = 0.0
+    if vals.size > 1:
+        spread2 = float(np.sum(w * (lv - mean) ** 2) / np.sum(w))
+        with np.errstate(divide="ignore"):
+            sig = np.log(hi[cand] / lo[cand]) / (2.0 * z)
+        sig2 = float(np.sum(w * sig**2) / np.sum(w)) if np.all(np.isfinite(sig)) else 0.0
+        excess = z * math.sqrt(max(0.0, spread2 - sig2))
     s_lo = math.log(d[j] / lo[j]) if lo[j] > 0 else float("inf")
     s_hi = math.log(hi[j] / d[j])
-    return (value * math.exp(-math.hypot(s_lo, spread)), value * math.exp(math.hypot(s_hi, spread)))
+    return (value * math.exp(-math.hypot(s_lo, excess)), value * math.exp(math.hypot(s_hi, excess)))
 
 
 def _first_floor_minimum(d: np.ndarray, lo: np.ndarray, pool: np.ndarray) -> int:
@@ -105,11 +119,14 @@ def _widen_to_neighbours(n_lo: float, n_hi: float, d: np.ndarray, t: np.ndarray,
 
     Where the -1/2 stretch is a point or two, its own interval is the sampling error of those
     points (ADIS16405 acc x: +-0.17 %), while the reading moves by 7-15 % one tau either side
-    (newuser6 M8): the choice of tau is the larger uncertainty, and the interval says so.
+    (newuser6 M8): the choice of tau is the larger uncertainty, and the interval says so. A
+    stretch of three or more points fixes the line, and the readings beside it are bent by the
+    terms that end it (a rate random walk: white + RRW logs read N +4 % at the next tau), so its
+    interval is left as it is.
     ``d`` adev, ``t`` tau [s], ``cand`` the region's indices, ``imin`` the minimum's, ``out`` the
     excluded taus."""
     nb = [i for i in (int(cand.min()) - 1, int(cand.max()) + 1) if 0 <= i <= imin and not out[i]]
-    if not nb:
+    if not nb or cand.size > 2:  # a longer stretch fixes the line; its neighbours are bent by other terms
         return n_lo, n_hi
     vals = d[nb] * np.sqrt(t[nb])
     return min(n_lo, float(vals.min())), max(n_hi, float(vals.max()))
@@ -202,7 +219,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     if cand.size:
         vals = d[cand] * np.sqrt(t[cand])
         n_w = _weighted_log_mean(vals, wts[cand])
-        n_lo, n_hi = _line_interval(n_w, vals, wts[cand], cand, d, lo, hi, edf)
+        n_lo, n_hi = _line_interval(n_w, vals, wts[cand], cand, d, lo, hi, edf, curve.confidence)
         n_bound = False
         n_extrap = not (t[cand].min() <= 1.0 <= t[cand].max())
         if n_extrap:
@@ -229,7 +246,7 @@ def noise_terms(curve: AllanCurve, slope_tolerance: float = 0.15, rel_accuracy: 
     if cand.size:
         vals = d[cand] * np.sqrt(3.0 / t[cand])
         k = _weighted_log_mean(vals, wts[cand])
-        k_lo, k_hi = _line_interval(k, vals, wts[cand], cand, d, lo, hi, edf)
+        k_lo, k_hi = _line_interval(k, vals, wts[cand], cand, d, lo, hi, edf, curve.confidence)
         k_bound = False
     else:
         idx = np.flatnonzero((np.arange(t.size) >= imin) & ~out)
