@@ -12,6 +12,14 @@ from pathlib import Path
 __version__ = "0.1.0"
 
 
+def cache_key(*parts: object, length: int = 16) -> str:
+    """A cache entry's name: the first ``length`` hex digits of the SHA-256 of :func:`code_version`
+    and ``parts`` (each as ``str``), so that a new code version never reads an old entry."""
+    import json
+
+    return hashlib.sha256(json.dumps([code_version(), *map(str, parts)]).encode()).hexdigest()[:length]
+
+
 @functools.lru_cache(maxsize=1)
 def code_version() -> str:
     """``__version__`` plus a digest of the package's Python and SQL sources.

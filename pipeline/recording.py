@@ -527,13 +527,10 @@ def _static(t_s, acc, gyro, fs_hz, spec, config, warnings, timer: StageTimer, wh
 def noise_budget_key(terms: tuple, config: Config) -> str:
     """The cache key (file stem) of the noise budget of gyro noise ``terms`` under ``[simulate]``
     and this code version."""
-    import hashlib
-    import json
-
-    from pipeline import code_version
+    from pipeline import cache_key
 
     values = [repr(float(v)) if v is not None else "None" for v in terms]
-    return hashlib.sha256(json.dumps([code_version(), repr(config.simulate), *values]).encode()).hexdigest()[:20]
+    return cache_key(repr(config.simulate), *values, length=20)
 
 
 def cached_noise_budget(cache: Path | None, terms: tuple, config: Config,

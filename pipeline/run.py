@@ -569,9 +569,7 @@ def prune_noise_budget_cache(out_dir: Path, config: Config, rows: list[dict]) ->
     from pipeline.recording import prune_noise_budgets
 
     cache = set_stages.noise_budget_cache(out_dir, config)
-    try:
-        cache.resolve().relative_to(Path(out_dir).resolve())
-    except ValueError:
+    if not set_stages.inside(cache, out_dir):
         return 0
     keep: set[str] = set()
     for row in rows:

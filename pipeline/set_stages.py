@@ -18,12 +18,9 @@ from pipeline.stages import Build, cached
 
 
 def _key(*parts: object) -> str:
-    import hashlib
-    import json
+    from pipeline import cache_key
 
-    from pipeline import code_version
-
-    return hashlib.sha256(json.dumps([code_version(), *map(str, parts)]).encode()).hexdigest()[:16]
+    return cache_key(*parts)
 
 
 def _features(build: Build) -> pd.DataFrame:
@@ -111,14 +108,22 @@ def prune_key_folders(root: Path, keep: str | None) -> list[str]:
     return removed
 
 
+def inside(path: Path, out_dir: Path | str) -> bool:
+    """Whether ``path`` lies in the output folder (a cache there is the run's to prune; one
+    outside, ``PDR_BATCH_SIMULATE_CACHE``, is shared by several output folders)."""
+    try:
+        Path(path).resolve().relative_to(Path(out_dir).resolve())
+    except ValueError:
+        return False
+    return True
+
+
 def prune_simulate_cache(out_dir: Path | str, config: Config) -> list[str]:
     """Remove the simulation tables of OUT/warehouse/simulate computed for other [simulate]
     parameters or another code version (the run reads only its own key's); returns the folder
     names removed. A cache outside OUT (``PDR_BATCH_SIMULATE_CACHE``, shared) is left alone."""
     root = simulate_root(out_dir, config)
-    try:
-        root.resolve().relative_to(Path(out_dir).resolve())
-    except ValueError:
+    if not inside(root, out_dir):
         return []
     return prune_key_folders(root, keep=simulate_cache(out_dir, config).name)
 

@@ -369,6 +369,42 @@ def silent_periodic_runs(track: pd.DataFrame, step_starts_s: np.ndarray, min_s: 
     return out
 
 
+def _judge(track: pd.DataFrame, ts: np.ndarray, a: float, b: float, n: int, walking: bool, exp: float,
+           t_per: float, cad: float, p: CadenceParams) -> tuple[float, float, float, list[str], tuple | None]:
+    """One span of :func:`check_counts` that is not labelled a still mode: (implied count, steps;
+    disagreement, fraction; count resolution, steps; the reasons to flag it; the longest periodic
+    stretch with no step start, (start, end) in s, or None). ``exp``, ``t_per`` (s), ``cad``
+    (steps/s): :func:`expected_steps` of the span [a, b) (s); ``ts`` the step starts, s."""
+    if walking and t_per > 0:
+        exp = cad * (b - a)  # the label says the whole span is walking
+    inside = track[(track["t_s"] >= a) & (track["t_s"] < b)] if not track.empty else track
+    silent = silent_periodic_runs(inside, ts, p.min_silent_s)
+    dis = (n - exp) / exp if exp > 0 else float("nan")
+    res = count_resolution(track, a, b)
+    reasons = []
+    # with no step detected, a disagreement needs periodic motion of min_silent_s (issue 11 item 3:
+    # "periodic motion lasts more than 5 s with no step"): a fidget of a second or two while
+    # standing is periodic for 2–4 s once the slots' margins are added, and implies a few steps
+    judged = n > 0 or t_per >= p.min_silent_s
+    if (judged and exp >= 1 and abs(dis) > p.max_disagreement
+            and (abs(n - exp) > res or max(n, exp) >= MIN_BOUT_STEPS)):
+        within = (f", within the ±{res:.0f} steps the estimate resolves here: the count is not confirmed"
+                  if abs(n - exp) <= res else "")
+        # what the implied count rests on, so that a user can judge it (a broken-up bout is periodic
+        # for only part of its span, and then implies too few steps)
+        basis = (f" = {cad:.2f} steps/s × {b - a:.1f} s labelled walking ({t_per:.1f} s of it periodic)"
+                 if walking and t_per > 0 else f" = {cad:.2f} steps/s × {t_per:.1f} s periodic of {b - a:.1f} s")
+        reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f}{basis} "
+                       f"({100 * dis:+.0f} %){within}")
+    elif exp < 1 and n >= 3:
+        reasons.append(f"{plural(n, 'step')} detected but no periodic motion found")
+    longest = max(silent, key=lambda g: g[1] - g[0]) if silent else None
+    if longest is not None:
+        reasons.append(f"periodic motion with no step for {longest[1] - longest[0]:.1f} s "
+                       f"({longest[0]:.1f}–{longest[1]:.1f} s)")
+    return exp, dis, res, reasons, longest
+
+
 def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: CadenceParams | None = None) -> pd.DataFrame:
     """Detected counts beside the cadence-implied ones, flagged where they disagree.
 
@@ -411,42 +447,14 @@ def check_counts(track: pd.DataFrame, step_starts_s: np.ndarray, spans, params: 
         walking = bool(span[5]) if len(span) > 5 else False
         still = span[6] if len(span) > 6 else None
         exp, t_per, cad = expected_steps(track, a, b)
-        if still:
-            rows.append({"scope": scope, "segment_id": sid, "start_s": a, "end_s": b, "detected_steps": int(n),
-                         "cadence_sps": cad, "periodic_s": t_per, "cadence_steps": float("nan"),
-                         "cadence_disagreement": float("nan"), "count_resolution_steps": float("nan"),
-                         "silent_periodic_s": 0.0, "silent_start_s": float("nan"), "flagged": n >= MIN_BOUT_STEPS,
-                         "reason": (f"{plural(n, 'step')} detected where the manifest says {still!r}, a mode in which "
-                                    "nobody walks ([classify] still_modes): the steps or the label are wrong"
-                                    if n >= MIN_BOUT_STEPS else None)})
-            continue
-        if walking and t_per > 0:
-            exp = cad * (b - a)  # the label says the whole span is walking
-        inside = track[(track["t_s"] >= a) & (track["t_s"] < b)] if not track.empty else track
-        silent = silent_periodic_runs(inside, ts, p.min_silent_s)
-        dis = (n - exp) / exp if exp > 0 else float("nan")
-        res = count_resolution(track, a, b)
-        reasons = []
-        # with no step detected, a disagreement needs periodic motion of min_silent_s (issue 11 item 3:
-        # "periodic motion lasts more than 5 s with no step"): a fidget of a second or two while
-        # standing is periodic for 2–4 s once the slots' margins are added, and implies a few steps
-        judged = n > 0 or t_per >= p.min_silent_s
-        if (judged and exp >= 1 and abs(dis) > p.max_disagreement
-                and (abs(n - exp) > res or max(n, exp) >= MIN_BOUT_STEPS)):
-            within = (f", within the ±{res:.0f} steps the estimate resolves here: the count is not confirmed"
-                      if abs(n - exp) <= res else "")
-            # what the implied count rests on, so that a user can judge it (a broken-up bout is periodic
-            # for only part of its span, and then implies too few steps)
-            basis = (f" = {cad:.2f} steps/s × {b - a:.1f} s labelled walking ({t_per:.1f} s of it periodic)"
-                     if walking and t_per > 0 else f" = {cad:.2f} steps/s × {t_per:.1f} s periodic of {b - a:.1f} s")
-            reasons.append(f"{plural(n, 'step')} detected, the cadence implies {exp:.0f}{basis} "
-                           f"({100 * dis:+.0f} %){within}")
-        elif exp < 1 and n >= 3:
-            reasons.append(f"{plural(n, 'step')} detected but no periodic motion found")
-        longest = max(silent, key=lambda g: g[1] - g[0]) if silent else None
-        if longest is not None:
-            reasons.append(f"periodic motion with no step for {longest[1] - longest[0]:.1f} s "
-                           f"({longest[0]:.1f}–{longest[1]:.1f} s)")
+        if still:  # nothing implied; steps against the label are the doubt
+            exp = dis = res = float("nan")
+            longest = None
+            reasons = ([f"{plural(n, 'step')} detected where the manifest says {still!r}, a mode in which "
+                        "nobody walks ([classify] still_modes): the steps or the label are wrong"]
+                       if n >= MIN_BOUT_STEPS else [])
+        else:
+            exp, dis, res, reasons, longest = _judge(track, ts, a, b, int(n), walking, exp, t_per, cad, p)
         rows.append({"scope": scope, "segment_id": sid, "start_s": a, "end_s": b, "detected_steps": int(n),
                      "cadence_sps": cad, "periodic_s": t_per, "cadence_steps": exp, "cadence_disagreement": dis,
                      "count_resolution_steps": res, "silent_periodic_s": (longest[1] - longest[0]) if longest else 0.0,
